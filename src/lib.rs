@@ -1,0 +1,27 @@
+//! rangedock: range-only relative docking of a drone next to a UWB beacon it cannot locate.
+//!
+//! Implements Cao, Qiu & Xie, "Relative docking and formation control via range and odometry
+//! measurements", IEEE TCNS 7(2), 2020. Equation numbers in this crate refer to that paper.
+//!
+//! Module map and data flow:
+//!
+//! ```text
+//! mission (TOML) ──> mission::Mission (validated once: (14), (15), a, n̄, vector lengths)
+//!                        │
+//!   range d_k ──┐        v
+//!               ├──> docking::DockingLaw::step  (PURE: (8) estimator, (9) excitation,
+//!   φ_{k−1} ────┘         │                         (10)–(12) saturated controller, triggers)
+//!                         v
+//!                  velocity setpoint ū_k, ‖ū_k‖ ≤ U
+//! ```
+//!
+//! - [`docking`]: the pure core (no I/O, clock, logging or async).
+//! - [`geometry`]: NED vectors and the mission dimension.
+//! - [`mission`]: TOML mission files → validated domain types.
+//! - [`sim`]: the offline closed loop on the paper's plant (1), with seeded noise as in Sec. V.
+
+pub mod docking;
+pub mod geometry;
+pub mod mission;
+pub mod report;
+pub mod sim;

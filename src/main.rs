@@ -1,0 +1,246 @@
+//! The `rangedock` command line: thin wrappers around the library.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use rangedock::docking::{RankFailureAction, Shaping, TriggerPolicy};
+use rangedock::geometry::Ned;
+use rangedock::mission::{Mission, SimWorld};
+use rangedock::{report, sim};
+
+#[derive(Parser)]
+#[command(name = "rangedock", version, about = "Range-only relative docking to a UWB beacon")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate a mission file and print the derived conditions (14), (15).
+    Check {
+        #[arg(long)]
+        config: PathBuf,
+    },
+    /// Run the closed loop offline on the paper's plant (1), as fast as the CPU allows.
+    Simulate {
+        #[arg(long)]
+        config: PathBuf,
+        /// Overrides sim.seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Overrides sim.duration_s.
+        #[arg(long)]
+        duration_s: Option<f64>,
+        /// Overrides sim.range_noise_std_m.
+        #[arg(long)]
+        range_noise_std_m: Option<f64>,
+        /// Overrides sim.odometry_noise_std_m.
+        #[arg(long)]
+        odometry_noise_std_m: Option<f64>,
+        /// Print one JSON object with the run's summary.
+        #[arg(long)]
+        json: bool,
+        /// Write the trajectory (k, t, p, q̂, ū, ξ, d) as CSV.
+        #[arg(long, value_name = "PATH")]
+        csv: Option<PathBuf>,
+        /// Draw landmark, target and path as SVG.
+        #[arg(long, value_name = "PATH.svg")]
+        plot: Option<PathBuf>,
+    },
+}
+
+/// Exit codes: 0 success, 1 runtime failure, 2 invalid mission or usage.
+const EXIT_RUNTIME: u8 = 1;
+const EXIT_INVALID: u8 = 2;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Check { config } => check(&config),
+        Command::Simulate {
+            config,
+            seed,
+            duration_s,
+            range_noise_std_m,
+            odometry_noise_std_m,
+            json,
+            csv,
+            plot,
+        } => {
+            let overrides = SimOverrides {
+                seed,
+                duration_s,
+                range_noise_std_m,
+                odometry_noise_std_m,
+            };
+            simulate(&config, &overrides, json, csv, plot)
+        }
+    }
+}
+
+fn load(path: &std::path::Path) -> Result<Mission, ExitCode> {
+    Mission::load(path).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(EXIT_INVALID)
+    })
+}
+
+fn fmt_vec(v: &Ned, n: usize) -> String {
+    let parts: Vec<String> = v.as_slice()[..n].iter().map(|x| format!("{x:.4}")).collect();
+    format!("[{}]", parts.join(", "))
+}
+
+fn check(path: &std::path::Path) -> ExitCode {
+    let mission = match load(path) {
+        Ok(m) => m,
+        Err(code) => return code,
+    };
+    let p = &mission.docking;
+    let g = &p.gains;
+    let n = p.dimension.n();
+    println!("mission OK: {}", path.display());
+    println!(
+        "  n = {n}, T = {} s, U = {} m/s, x* = {} (‖x*‖ = {:.4} m), estimator = {:?}",
+        g.period_s,
+        g.max_speed_m_s,
+        fmt_vec(&p.offset_m, n),
+        p.offset_m.norm(),
+        mission.estimator
+    );
+    println!("  (14) γ(TU)² = {:.6} < 2", g.condition_14());
+    println!(
+        "  (15) C = {} < β = {} < 1/T = {}",
+        g.c,
+        g.beta,
+        g.inverse_period()
+    );
+    let shaping = match p.shaping {
+        Shaping::Identity => "f(x) = x".to_owned(),
+        Shaping::Tanh { scale_m } => format!("f(x) = {scale_m}·tanh(x/{scale_m})"),
+    };
+    println!("  Assumption III.1: {shaping}");
+    let a = p.excitation.period_steps;
+    println!(
+        "  (9) a = {a}: Π rotates by 360°/{a}, τ₀ = a/2 = {} steps = {:.3} s, ρ₀ = {:?}{}",
+        a / 2,
+        f64::from(a / 2) * g.period_s,
+        p.excitation.rho0,
+        if n == 3 {
+            format!(", b₁ = {}, b₂ = {}", p.excitation.b1, p.excitation.b2)
+        } else {
+            String::new()
+        }
+    );
+    let policy = match p.triggers.policy {
+        TriggerPolicy::Initial => "initial (k = 0 … n̄−1)".to_owned(),
+        TriggerPolicy::Spaced { spacing_steps } => format!("spaced every {spacing_steps} steps"),
+    };
+    let action = match p.triggers.on_rank_failure {
+        RankFailureAction::Report => "report".to_owned(),
+        RankFailureAction::Retrigger { max_retriggers } => {
+            format!("retrigger (≤ {max_retriggers})")
+        }
+    };
+    println!(
+        "  (12) n̄ = {} ≥ n = {n}, policy {policy}, Assumption III.4 check: conditioning ≥ {} else {action}",
+        p.triggers.count, p.triggers.min_conditioning
+    );
+    if let Some(world) = &mission.sim {
+        let target = world.landmark_m + p.offset_m;
+        let distance = (world.start_m - target).norm();
+        println!(
+            "  sim: p* = {}, p₀ = {}, p* + x* = {}, lower bound ‖p₀ − (p*+x*)‖/U = {:.3} s, {} s simulated",
+            fmt_vec(&world.landmark_m, n),
+            fmt_vec(&world.start_m, n),
+            fmt_vec(&target, n),
+            distance / g.max_speed_m_s,
+            world.duration_s
+        );
+    }
+    ExitCode::SUCCESS
+}
+
+struct SimOverrides {
+    seed: Option<u64>,
+    duration_s: Option<f64>,
+    range_noise_std_m: Option<f64>,
+    odometry_noise_std_m: Option<f64>,
+}
+
+impl SimOverrides {
+    fn apply(&self, world: &mut SimWorld) {
+        if let Some(seed) = self.seed {
+            world.seed = seed;
+        }
+        if let Some(d) = self.duration_s {
+            world.duration_s = d;
+        }
+        if let Some(s) = self.range_noise_std_m {
+            world.range_noise_std_m = s;
+        }
+        if let Some(s) = self.odometry_noise_std_m {
+            world.odometry_noise_std_m = s;
+        }
+    }
+}
+
+fn simulate(
+    path: &std::path::Path,
+    overrides: &SimOverrides,
+    json: bool,
+    csv: Option<PathBuf>,
+    plot: Option<PathBuf>,
+) -> ExitCode {
+    let mission = match load(path) {
+        Ok(m) => m,
+        Err(code) => return code,
+    };
+    let Some(mut world) = mission.sim else {
+        eprintln!("error: {}: {}", path.display(), sim::SimError::NoWorld);
+        return ExitCode::from(EXIT_INVALID);
+    };
+    overrides.apply(&mut world);
+    if let Err(e) = world.validate() {
+        eprintln!("error: {e} (from a command-line flag)");
+        return ExitCode::from(EXIT_INVALID);
+    }
+    let outcome = match sim::run(&mission, &world) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_RUNTIME);
+        }
+    };
+    let dimension = mission.dimension();
+    if let Some(csv) = csv
+        && let Err(e) = report::write_csv(&outcome, dimension, &csv)
+    {
+        eprintln!("error: {e}");
+        return ExitCode::from(EXIT_RUNTIME);
+    }
+    if let Some(plot) = plot
+        && let Err(e) = report::write_plot(&outcome, dimension, &plot)
+    {
+        eprintln!("error: {e}");
+        return ExitCode::from(EXIT_RUNTIME);
+    }
+    let summary = report::summary_json(&outcome);
+    if json {
+        println!("{summary}");
+    } else {
+        let show = |v: Option<f64>| v.map_or("never".to_owned(), |t| format!("{t:.1} s"));
+        println!(
+            "{} steps ({} s): final error {:.4} m; settled within 0.1 m at {}, within 0.01 m at {}; lower bound {:.1} s",
+            outcome.trajectory.len(),
+            outcome.duration_s(),
+            outcome.final_error_m(),
+            show(outcome.settle_time_s(0.1)),
+            show(outcome.settle_time_s(0.01)),
+            outcome.lower_bound_s()
+        );
+    }
+    ExitCode::SUCCESS
+}

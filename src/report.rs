@@ -1,0 +1,202 @@
+//! Reports of a simulated run: the JSON summary, the trajectory CSV and an SVG plot in the style
+//! of the paper's Figs. 4–6 (landmark, docking target, path).
+
+use std::io::Write;
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use crate::geometry::{Dimension, Ned};
+use crate::sim::SimOutcome;
+
+/// Errors writing a report.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error("writing {path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("drawing {path}: {message}")]
+    Plot { path: String, message: String },
+}
+
+/// The JSON summary of one run.
+pub fn summary_json(outcome: &SimOutcome) -> serde_json::Value {
+    let last = outcome.trajectory.last();
+    serde_json::json!({
+        "final_error_m": outcome.final_error_m(),
+        "settle_time_0_5m_s": outcome.settle_time_s(0.5),
+        "settle_time_0_1m_s": outcome.settle_time_s(0.1),
+        "settle_time_0_01m_s": outcome.settle_time_s(0.01),
+        "lower_bound_s": outcome.lower_bound_s(),
+        "steps": outcome.trajectory.len(),
+        "duration_s": outcome.duration_s(),
+        "final_xi_m": last.map(|p| p.output.xi_m),
+        "final_position_m": last.map(|p| p.position_m.as_slice().to_vec()),
+        "target_m": outcome.target_m.as_slice().to_vec(),
+        "max_commanded_speed_m_s": outcome.max_commanded_speed_m_s(),
+        "seed": outcome.world.seed,
+        "range_noise_std_m": outcome.world.range_noise_std_m,
+        "odometry_noise_std_m": outcome.world.odometry_noise_std_m,
+    })
+}
+
+fn io_error(path: &Path) -> impl Fn(std::io::Error) -> ReportError + '_ {
+    move |source| ReportError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+/// Writes the trajectory: k, t, p, q̂, ū, ξ, d (one column per component in the mission's
+/// dimension).
+pub fn write_csv(outcome: &SimOutcome, dimension: Dimension, path: &Path) -> Result<(), ReportError> {
+    let file = std::fs::File::create(path).map_err(io_error(path))?;
+    let mut out = std::io::BufWriter::new(file);
+    let axes = &["n", "e", "d"][..dimension.n()];
+    let mut header = vec!["k".to_owned(), "t_s".to_owned()];
+    for prefix in ["p", "q_hat", "u_bar"] {
+        header.extend(axes.iter().map(|a| format!("{prefix}_{a}")));
+    }
+    header.extend(["xi_m".to_owned(), "d_m".to_owned()]);
+    writeln!(out, "{}", header.join(",")).map_err(io_error(path))?;
+    for point in &outcome.trajectory {
+        let o = &point.output;
+        let mut row = vec![o.step.to_string(), format!("{:.3}", point.t_s)];
+        for v in [&point.position_m, &o.q_hat_m, &o.velocity_m_s] {
+            row.extend(dimension.components(v).iter().map(|x| x.to_string()));
+        }
+        row.push(o.xi_m.to_string());
+        row.push(point.measured_range_m.to_string());
+        writeln!(out, "{}", row.join(",")).map_err(io_error(path))?;
+    }
+    out.flush().map_err(io_error(path))
+}
+
+fn plot_error(path: &Path) -> impl Fn(String) -> ReportError + '_ {
+    move |message| ReportError::Plot {
+        path: path.display().to_string(),
+        message,
+    }
+}
+
+/// Bounds of the points, padded by 10 % (and at least 1 m).
+fn padded_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
+    let pad = ((hi - lo) * 0.1).max(1.0);
+    (lo - pad)..(hi + pad)
+}
+
+/// Draws landmark p*, target p* + x*, start and path as an SVG file.
+pub fn write_plot(outcome: &SimOutcome, dimension: Dimension, path: &Path) -> Result<(), ReportError> {
+    let err = plot_error(path);
+    let root = SVGBackend::new(path, (900, 800)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let landmark = outcome.world.landmark_m;
+    let target = outcome.target_m;
+    let path_points: Vec<Ned> = outcome.trajectory.iter().map(|p| p.position_m).collect();
+    let mut all = path_points.clone();
+    all.extend([landmark, target]);
+    let caption = format!(
+        "rangedock: {}-D relative docking, final error {:.3} m",
+        dimension.n(),
+        outcome.final_error_m()
+    );
+    match dimension {
+        Dimension::Two => {
+            let mut chart = ChartBuilder::on(&root)
+                .caption(caption, ("sans-serif", 22))
+                .margin(20)
+                .x_label_area_size(40)
+                .y_label_area_size(50)
+                .build_cartesian_2d(
+                    padded_range(all.iter().map(|p| p.x)),
+                    padded_range(all.iter().map(|p| p.y)),
+                )
+                .map_err(|e| err(e.to_string()))?;
+            chart
+                .configure_mesh()
+                .x_desc("north (m)")
+                .y_desc("east (m)")
+                .draw()
+                .map_err(|e| err(e.to_string()))?;
+            chart
+                .draw_series(LineSeries::new(path_points.iter().map(|p| (p.x, p.y)), GREEN.stroke_width(2)))
+                .map_err(|e| err(e.to_string()))?
+                .label("path")
+                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], GREEN));
+            chart
+                .draw_series([Cross::new((landmark.x, landmark.y), 8, BLACK.stroke_width(2))])
+                .map_err(|e| err(e.to_string()))?
+                .label("landmark p*")
+                .legend(|(x, y)| Cross::new((x + 10, y), 6, BLACK));
+            chart
+                .draw_series([Circle::new((target.x, target.y), 8, RED.stroke_width(2))])
+                .map_err(|e| err(e.to_string()))?
+                .label("target p* + x*")
+                .legend(|(x, y)| Circle::new((x + 10, y), 6, RED));
+            if let (Some(first), Some(last)) = (path_points.first(), path_points.last()) {
+                chart
+                    .draw_series([
+                        TriangleMarker::new((first.x, first.y), 8, BLUE.filled()),
+                        TriangleMarker::new((last.x, last.y), 6, RED.filled()),
+                    ])
+                    .map_err(|e| err(e.to_string()))?;
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| err(e.to_string()))?;
+        }
+        Dimension::Three => {
+            // Plotters' 3-D y axis is vertical: show (north, down, east).
+            let mut chart = ChartBuilder::on(&root)
+                .caption(caption, ("sans-serif", 22))
+                .margin(20)
+                .build_cartesian_3d(
+                    padded_range(all.iter().map(|p| p.x)),
+                    padded_range(all.iter().map(|p| p.z)),
+                    padded_range(all.iter().map(|p| p.y)),
+                )
+                .map_err(|e| err(e.to_string()))?;
+            chart.with_projection(|mut pb| {
+                pb.yaw = 0.6;
+                pb.pitch = 0.35;
+                pb.scale = 0.85;
+                pb.into_matrix()
+            });
+            chart
+                .configure_axes()
+                .draw()
+                .map_err(|e| err(e.to_string()))?;
+            chart
+                .draw_series(LineSeries::new(path_points.iter().map(|p| (p.x, p.z, p.y)), GREEN.stroke_width(2)))
+                .map_err(|e| err(e.to_string()))?
+                .label("path")
+                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], GREEN));
+            chart
+                .draw_series([Cross::new((landmark.x, landmark.z, landmark.y), 8, BLACK.stroke_width(2))])
+                .map_err(|e| err(e.to_string()))?
+                .label("landmark p*")
+                .legend(|(x, y)| Cross::new((x + 10, y), 6, BLACK));
+            chart
+                .draw_series([Circle::new((target.x, target.z, target.y), 8, RED.stroke_width(2))])
+                .map_err(|e| err(e.to_string()))?
+                .label("target p* + x*")
+                .legend(|(x, y)| Circle::new((x + 10, y), 6, RED));
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| err(e.to_string()))?;
+        }
+    }
+    root.present().map_err(|e| err(e.to_string()))
+}
