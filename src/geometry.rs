@@ -76,15 +76,27 @@ mod tests {
 
     #[test]
     fn two_dimensional_projection_zeroes_down() {
-        assert_eq!(Dimension::Two.project(Ned::new(1.0, 2.0, 3.0)), Ned::new(1.0, 2.0, 0.0));
-        assert_eq!(Dimension::Three.project(Ned::new(1.0, 2.0, 3.0)), Ned::new(1.0, 2.0, 3.0));
+        assert_eq!(
+            Dimension::Two.project(Ned::new(1.0, 2.0, 3.0)),
+            Ned::new(1.0, 2.0, 0.0)
+        );
+        assert_eq!(
+            Dimension::Three.project(Ned::new(1.0, 2.0, 3.0)),
+            Ned::new(1.0, 2.0, 3.0)
+        );
     }
 
     #[test]
     fn vector_from_rejects_wrong_length() {
         assert_eq!(Dimension::Two.vector_from(&[1.0, 2.0, 3.0]), None);
         assert_eq!(Dimension::Three.vector_from(&[1.0, 2.0]), None);
-        assert_eq!(Dimension::Two.vector_from(&[1.0, 2.0]), Some(Ned::new(1.0, 2.0, 0.0)));
-        assert_eq!(Dimension::Two.components(&Ned::new(1.0, 2.0, 3.0)), &[1.0, 2.0]);
+        assert_eq!(
+            Dimension::Two.vector_from(&[1.0, 2.0]),
+            Some(Ned::new(1.0, 2.0, 0.0))
+        );
+        assert_eq!(
+            Dimension::Two.components(&Ned::new(1.0, 2.0, 3.0)),
+            &[1.0, 2.0]
+        );
     }
 }

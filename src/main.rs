@@ -11,7 +11,11 @@ use rangedock::mission::{Mission, SimWorld};
 use rangedock::{report, sim};
 
 #[derive(Parser)]
-#[command(name = "rangedock", version, about = "Range-only relative docking to a UWB beacon")]
+#[command(
+    name = "rangedock",
+    version,
+    about = "Range-only relative docking to a UWB beacon"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -32,13 +36,13 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
         /// Overrides sim.duration_s.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         duration_s: Option<f64>,
         /// Overrides sim.range_noise_std_m.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         range_noise_std_m: Option<f64>,
         /// Overrides sim.odometry_noise_std_m.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         odometry_noise_std_m: Option<f64>,
         /// Print one JSON object with the run's summary.
         #[arg(long)]
@@ -89,7 +93,10 @@ fn load(path: &std::path::Path) -> Result<Mission, ExitCode> {
 }
 
 fn fmt_vec(v: &Ned, n: usize) -> String {
-    let parts: Vec<String> = v.as_slice()[..n].iter().map(|x| format!("{x:.4}")).collect();
+    let parts: Vec<String> = v.as_slice()[..n]
+        .iter()
+        .map(|x| format!("{x:.4}"))
+        .collect();
     format!("[{}]", parts.join(", "))
 }
 

@@ -363,7 +363,7 @@ impl TryFrom<MissionFile> for Mission {
         let e = &file.excitation;
         let a = e.period_steps;
         let min_a = if dimension == Dimension::Three { 6 } else { 4 };
-        if a < min_a || a % 2 != 0 {
+        if a < min_a || !a.is_multiple_of(2) {
             return Err(invalid(
                 "excitation.period_steps",
                 a,

@@ -52,7 +52,11 @@ fn io_error(path: &Path) -> impl Fn(std::io::Error) -> ReportError + '_ {
 
 /// Writes the trajectory: k, t, p, q̂, ū, ξ, d (one column per component in the mission's
 /// dimension).
-pub fn write_csv(outcome: &SimOutcome, dimension: Dimension, path: &Path) -> Result<(), ReportError> {
+pub fn write_csv(
+    outcome: &SimOutcome,
+    dimension: Dimension,
+    path: &Path,
+) -> Result<(), ReportError> {
     let file = std::fs::File::create(path).map_err(io_error(path))?;
     let mut out = std::io::BufWriter::new(file);
     let axes = &["n", "e", "d"][..dimension.n()];
@@ -92,7 +96,11 @@ fn padded_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
 }
 
 /// Draws landmark p*, target p* + x*, start and path as an SVG file.
-pub fn write_plot(outcome: &SimOutcome, dimension: Dimension, path: &Path) -> Result<(), ReportError> {
+pub fn write_plot(
+    outcome: &SimOutcome,
+    dimension: Dimension,
+    path: &Path,
+) -> Result<(), ReportError> {
     let err = plot_error(path);
     let root = SVGBackend::new(path, (900, 800)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
@@ -125,12 +133,19 @@ pub fn write_plot(outcome: &SimOutcome, dimension: Dimension, path: &Path) -> Re
                 .draw()
                 .map_err(|e| err(e.to_string()))?;
             chart
-                .draw_series(LineSeries::new(path_points.iter().map(|p| (p.x, p.y)), GREEN.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    path_points.iter().map(|p| (p.x, p.y)),
+                    GREEN.stroke_width(2),
+                ))
                 .map_err(|e| err(e.to_string()))?
                 .label("path")
                 .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], GREEN));
             chart
-                .draw_series([Cross::new((landmark.x, landmark.y), 8, BLACK.stroke_width(2))])
+                .draw_series([Cross::new(
+                    (landmark.x, landmark.y),
+                    8,
+                    BLACK.stroke_width(2),
+                )])
                 .map_err(|e| err(e.to_string()))?
                 .label("landmark p*")
                 .legend(|(x, y)| Cross::new((x + 10, y), 6, BLACK));
@@ -176,17 +191,28 @@ pub fn write_plot(outcome: &SimOutcome, dimension: Dimension, path: &Path) -> Re
                 .draw()
                 .map_err(|e| err(e.to_string()))?;
             chart
-                .draw_series(LineSeries::new(path_points.iter().map(|p| (p.x, p.z, p.y)), GREEN.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    path_points.iter().map(|p| (p.x, p.z, p.y)),
+                    GREEN.stroke_width(2),
+                ))
                 .map_err(|e| err(e.to_string()))?
                 .label("path")
                 .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], GREEN));
             chart
-                .draw_series([Cross::new((landmark.x, landmark.z, landmark.y), 8, BLACK.stroke_width(2))])
+                .draw_series([Cross::new(
+                    (landmark.x, landmark.z, landmark.y),
+                    8,
+                    BLACK.stroke_width(2),
+                )])
                 .map_err(|e| err(e.to_string()))?
                 .label("landmark p*")
                 .legend(|(x, y)| Cross::new((x + 10, y), 6, BLACK));
             chart
-                .draw_series([Circle::new((target.x, target.z, target.y), 8, RED.stroke_width(2))])
+                .draw_series([Circle::new(
+                    (target.x, target.z, target.y),
+                    8,
+                    RED.stroke_width(2),
+                )])
                 .map_err(|e| err(e.to_string()))?
                 .label("target p* + x*")
                 .legend(|(x, y)| Circle::new((x + 10, y), 6, RED));

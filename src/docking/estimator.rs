@@ -82,7 +82,12 @@ mod tests {
         let q = p - (landmark + offset);
         let est = AdaptiveEstimator::new(q, 10.0);
         let phi = Ned::new(0.05, -0.02, 0.0);
-        let eps = est.innovation(range(&p, &landmark), range(&(p + phi), &landmark), &phi, &offset);
+        let eps = est.innovation(
+            range(&p, &landmark),
+            range(&(p + phi), &landmark),
+            &phi,
+            &offset,
+        );
         assert!(eps.abs() < 1e-12, "ε = {eps}");
     }
 
@@ -96,7 +101,12 @@ mod tests {
         let q_tilde = Ned::new(0.7, -2.0, 1.5);
         let est = AdaptiveEstimator::new(q + q_tilde, 10.0);
         let phi = Ned::new(0.04, 0.03, -0.05);
-        let eps = est.innovation(range(&p, &landmark), range(&(p + phi), &landmark), &phi, &offset);
+        let eps = est.innovation(
+            range(&p, &landmark),
+            range(&(p + phi), &landmark),
+            &phi,
+            &offset,
+        );
         assert!((eps + phi.dot(&q_tilde)).abs() < 1e-9);
     }
 

@@ -125,7 +125,12 @@ mod tests {
 
     #[test]
     fn sigma_spans_the_space_over_half_a_period() {
-        for (dimension, a) in [(Dimension::Two, 4u32), (Dimension::Two, 36), (Dimension::Three, 6), (Dimension::Three, 36)] {
+        for (dimension, a) in [
+            (Dimension::Two, 4u32),
+            (Dimension::Two, 36),
+            (Dimension::Three, 6),
+            (Dimension::Three, 36),
+        ] {
             let n = dimension.n();
             let s = sequence(dimension, &paper_params(a), (a / 2) as usize);
             let m = DMatrix::from_fn(n, s.len(), |r, c| s[c][r]);

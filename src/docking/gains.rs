@@ -20,19 +20,21 @@ pub struct Gains {
 /// Why a set of gains was rejected. Each variant names the paper condition it violates.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GainError {
-    #[error("T = {period_s} s: the sampling period must be finite and > 0")]
+    #[error("the sampling period T must be finite and > 0 (T = {period_s} s)")]
     NonPositivePeriod { period_s: f64 },
-    #[error("U = {max_speed_m_s} m/s: the speed bound must be finite and > 0")]
+    #[error("the speed bound U must be finite and > 0 (U = {max_speed_m_s} m/s)")]
     NonPositiveSpeed { max_speed_m_s: f64 },
-    #[error("γ = {gamma}: the estimator gain must be finite and > 0 (0 < Γ in (8))")]
+    #[error("the estimator gain must be finite and > 0, 0 < Γ in (8) (γ = {gamma})")]
     NonPositiveGamma { gamma: f64 },
-    #[error("γ = {gamma}: violates (14) γ(TU)² < 2 (γ(TU)² = {value})")]
+    #[error("violates (14) γ(TU)² < 2: γ(TU)² = {value:.6} with γ = {gamma}")]
     Condition14 { gamma: f64, value: f64 },
-    #[error("C = {c}: must be finite and > 0 (Assumption III.1 with C f(ξ) > 0 off target)")]
+    #[error("C must be finite and > 0 so that the excitation C f(ξ)σ of (10) acts (C = {c})")]
     NonPositiveC { c: f64 },
-    #[error("β = {beta}, C = {c}: violates (15) C < β")]
+    #[error("violates (15) C < β < 1/T: β = {beta} is not above C = {c}")]
     Condition15Lower { beta: f64, c: f64 },
-    #[error("β = {beta}, T = {period_s} s: violates (15) β < 1/T (1/T = {inverse_period})")]
+    #[error(
+        "violates (15) C < β < 1/T: β = {beta} is not below 1/T = {inverse_period} (T = {period_s} s)"
+    )]
     Condition15Upper {
         beta: f64,
         period_s: f64,

@@ -192,7 +192,9 @@ impl TriggerSet {
 fn extreme_eigenvalues(values: &[f64]) -> (f64, f64) {
     values
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        })
 }
 
 #[cfg(test)]
@@ -219,14 +221,20 @@ mod tests {
         let s1 = set.update(1, 3.1, &Ned::zeros(), &offset);
         let s2 = set.update(2, 3.2, &Ned::zeros(), &offset);
         assert!(s0.triggered_now && s1.triggered_now && !s2.triggered_now);
-        assert_eq!(set.points().iter().map(|p| p.step).collect::<Vec<_>>(), vec![0, 1]);
+        assert_eq!(
+            set.points().iter().map(|p| p.step).collect::<Vec<_>>(),
+            vec![0, 1]
+        );
     }
 
     #[test]
     fn spaced_policy_waits_spacing_steps_between_triggers() {
         let mut set = TriggerSet::new(
             Dimension::Two,
-            params(TriggerPolicy::Spaced { spacing_steps: 9 }, RankFailureAction::Report),
+            params(
+                TriggerPolicy::Spaced { spacing_steps: 9 },
+                RankFailureAction::Report,
+            ),
         );
         let offset = Ned::new(1.0, 0.0, 0.0);
         let taken: Vec<u64> = (0..30)
@@ -246,7 +254,11 @@ mod tests {
         set.accumulate(&Ned::new(0.1, 0.0, 0.0));
         set.update(1, 3.0, &Ned::zeros(), &offset);
         set.accumulate(&Ned::new(0.0, 0.2, 0.0));
-        let sums: Vec<Ned> = set.points().iter().map(|p| p.displacement_since_m).collect();
+        let sums: Vec<Ned> = set
+            .points()
+            .iter()
+            .map(|p| p.displacement_since_m)
+            .collect();
         assert!((sums[0] - Ned::new(0.1, 0.2, 0.0)).norm() < 1e-12);
         assert!((sums[1] - Ned::new(0.0, 0.2, 0.0)).norm() < 1e-12);
     }
@@ -301,6 +313,10 @@ mod tests {
         assert_eq!(status.retriggers, 1, "bounded by max_retriggers");
         assert_eq!(status.is_rank_ok, Some(false));
         let steps: Vec<u64> = set.points().iter().map(|p| p.step).collect();
-        assert_eq!(steps, vec![4, 2], "the oldest (k = 0) was replaced at k = 4");
+        assert_eq!(
+            steps,
+            vec![4, 2],
+            "the oldest (k = 0) was replaced at k = 4"
+        );
     }
 }

@@ -69,8 +69,9 @@ pub fn run(mission: &Mission, world: &SimWorld) -> Result<SimOutcome, SimError> 
     let mut displacement = Ned::zeros();
 
     for k in 0..steps {
-        let measured_range_m =
-            ((position - world.landmark_m).norm() + range_rng.normal(world.range_noise_std_m)).abs();
+        let measured_range_m = ((position - world.landmark_m).norm()
+            + range_rng.normal(world.range_noise_std_m))
+        .abs();
         let measured_displacement = if k == 0 {
             Ned::zeros()
         } else {
@@ -107,7 +108,9 @@ pub fn run(mission: &Mission, world: &SimWorld) -> Result<SimOutcome, SimError> 
 impl SimOutcome {
     /// ‖p_K − (p* + x*)‖ at the last step (m).
     pub fn final_error_m(&self) -> f64 {
-        self.trajectory.last().map_or(f64::NAN, |p| p.docking_error_m)
+        self.trajectory
+            .last()
+            .map_or(f64::NAN, |p| p.docking_error_m)
     }
 
     /// The time after which the docking error stays below `threshold_m` to the end of the run;

@@ -1,0 +1,235 @@
+//! Every invalid mission is rejected with a one-line error naming the key, its value and the
+//! violated condition. Each case starts from the known-good paper config and changes one thing.
+
+use rangedock::mission::{Mission, MissionError};
+
+const PAPER_2D: &str = include_str!("../config/paper-2d.toml");
+const PAPER_3D: &str = include_str!("../config/paper-3d.toml");
+
+/// Replaces the line starting with `key =` (first match) by `key = value`.
+fn with(text: &str, key: &str, value: &str) -> String {
+    let prefix = format!("{key} =");
+    let mut replaced = false;
+    let lines: Vec<String> = text
+        .lines()
+        .map(|line| {
+            if !replaced && line.trim_start().starts_with(&prefix) {
+                replaced = true;
+                format!("{key} = {value}")
+            } else {
+                line.to_owned()
+            }
+        })
+        .collect();
+    assert!(replaced, "fixture has no key {key}");
+    lines.join("\n")
+}
+
+fn rejection(text: &str) -> String {
+    match Mission::from_toml_str(text) {
+        Ok(_) => panic!("mission was accepted"),
+        Err(e) => {
+            let message = e.to_string();
+            assert!(!message.contains('\n'), "one line: {message}");
+            message
+        }
+    }
+}
+
+fn assert_rejected(text: &str, expected_fragments: &[&str]) {
+    let message = rejection(text);
+    for fragment in expected_fragments {
+        assert!(
+            message.contains(fragment),
+            "message {message:?} lacks {fragment:?}"
+        );
+    }
+}
+
+#[test]
+fn paper_configs_are_accepted() {
+    for text in [PAPER_2D, PAPER_3D] {
+        let mission = Mission::from_toml_str(text).unwrap();
+        assert!(mission.sim.is_some());
+    }
+}
+
+#[test]
+fn rejects_gamma_violating_condition_14() {
+    // γ(TU)² = 400 · 0.075² = 2.25
+    assert_rejected(
+        &with(PAPER_2D, "gamma", "400.0"),
+        &["gains.gamma = 400", "(14)", "γ(TU)² < 2"],
+    );
+}
+
+#[test]
+fn rejects_beta_not_above_c() {
+    assert_rejected(
+        &with(PAPER_2D, "beta", "0.5"),
+        &["gains.beta = 0.5", "(15)", "C < β"],
+    );
+}
+
+#[test]
+fn rejects_beta_not_below_inverse_period() {
+    assert_rejected(
+        &with(PAPER_2D, "beta", "12.0"),
+        &["gains.beta = 12", "(15)", "1/T"],
+    );
+}
+
+#[test]
+fn rejects_odd_excitation_period() {
+    assert_rejected(
+        &with(PAPER_2D, "period_steps", "35"),
+        &["excitation.period_steps = 35", "even"],
+    );
+}
+
+#[test]
+fn rejects_excitation_period_below_four() {
+    assert_rejected(
+        &with(PAPER_2D, "period_steps", "2"),
+        &["excitation.period_steps = 2", "≥ 4"],
+    );
+}
+
+#[test]
+fn rejects_three_d_excitation_period_that_cannot_span_space() {
+    assert_rejected(
+        &with(PAPER_3D, "period_steps", "4"),
+        &["excitation.period_steps = 4", "≥ 6", "Assumption III.2"],
+    );
+}
+
+#[test]
+fn rejects_fewer_triggers_than_the_dimension() {
+    assert_rejected(
+        &with(PAPER_3D, "count", "2"),
+        &["triggers.count = 2", "n̄ ≥ n = 3", "(12)"],
+    );
+}
+
+#[test]
+fn rejects_non_positive_speed_bound() {
+    assert_rejected(
+        &with(PAPER_2D, "max_speed_m_s", "0.0"),
+        &["mission.max_speed_m_s = 0", "U"],
+    );
+}
+
+#[test]
+fn rejects_non_positive_period() {
+    assert_rejected(
+        &with(PAPER_2D, "period_s", "-0.1"),
+        &["mission.period_s = -0.1", "T"],
+    );
+}
+
+#[test]
+fn rejects_offset_with_wrong_length() {
+    assert_rejected(
+        &with(PAPER_2D, "offset_m", "[1.0, 2.0, 3.0]"),
+        &[
+            "mission.offset_m = [1, 2, 3]",
+            "3 components",
+            "dimension is 2",
+        ],
+    );
+}
+
+#[test]
+fn rejects_landmark_with_wrong_length() {
+    assert_rejected(
+        &with(PAPER_3D, "landmark_m", "[5.0, 5.0]"),
+        &["sim.landmark_m", "2 components", "dimension is 3"],
+    );
+}
+
+#[test]
+fn rejects_start_and_initial_estimate_with_wrong_length() {
+    assert_rejected(
+        &with(PAPER_2D, "start_m", "[0.0]"),
+        &["sim.start_m", "1 components"],
+    );
+    assert_rejected(
+        &with(PAPER_2D, "initial_q_hat_m", "[0.0, 0.0, 0.0]"),
+        &["estimator.initial_q_hat_m", "3 components"],
+    );
+}
+
+#[test]
+fn rejects_dimension_other_than_two_or_three() {
+    assert_rejected(
+        &with(PAPER_2D, "dimension", "4"),
+        &["mission.dimension = 4", "2 or 3"],
+    );
+}
+
+#[test]
+fn rejects_rho0_that_is_not_a_unit_vector() {
+    assert_rejected(
+        &with(PAPER_2D, "rho0", "[2.0, 0.0]"),
+        &["excitation.rho0 = [2, 0]", "‖ρ₀‖ = 1"],
+    );
+}
+
+#[test]
+fn rejects_b_coefficients_that_let_sigma_exceed_one() {
+    let text = with(&with(PAPER_3D, "b1", "0.5"), "b2", "0.5");
+    assert_rejected(&text, &["excitation.b1", "Assumption III.2"]);
+}
+
+#[test]
+fn rejects_unknown_keys_naming_them() {
+    let text = PAPER_2D.replace("c = 1.0 ", "c = 1.0\ngama = 3.0 ");
+    assert_rejected(&text, &["unknown field `gama`", "gains"]);
+    let text = format!("{PAPER_2D}\n[extra]\nx = 1\n");
+    assert_rejected(&text, &["unknown field `extra`"]);
+}
+
+#[test]
+fn rejects_unknown_enum_values() {
+    assert_rejected(&with(PAPER_2D, "policy", "\"random\""), &["random"]);
+    assert_rejected(&with(PAPER_2D, "kind", "\"magic\""), &["magic"]);
+}
+
+#[test]
+fn rejects_negative_noise() {
+    assert_rejected(
+        &with(PAPER_2D, "range_noise_std_m", "-0.1"),
+        &["sim.range_noise_std_m = -0.1", "≥ 0"],
+    );
+}
+
+#[test]
+fn missing_required_key_is_named() {
+    let text: String = PAPER_2D
+        .lines()
+        .filter(|l| !l.starts_with("gamma"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert_rejected(&text, &["gamma"]);
+}
+
+#[test]
+fn load_reports_a_missing_file() {
+    let err = Mission::load(std::path::Path::new("/nonexistent/mission.toml")).unwrap_err();
+    assert!(matches!(err, MissionError::Load { .. }));
+    assert!(err.to_string().contains("/nonexistent/mission.toml"));
+}
+
+#[test]
+fn every_shipped_config_is_valid() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            Mission::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            checked += 1;
+        }
+    }
+    assert!(checked >= 2);
+}

@@ -1,0 +1,67 @@
+//! The core (`src/docking`, and `src/formation` once it exists) must stay pure: no async runtime,
+//! no MAVLink, no clock, no I/O, no logging. This fails the build when someone reaches for one.
+
+use std::path::{Path, PathBuf};
+
+const FORBIDDEN: &[&str] = &[
+    "tokio",
+    "mavlink",
+    "serialport",
+    "tracing",
+    "std::time",
+    "std::io",
+    "std::net",
+    "std::fs",
+    "std::thread",
+    "std::process",
+    "std::env",
+    "Instant",
+    "SystemTime",
+    "println!",
+    "eprintln!",
+    "print!",
+    "dbg!",
+];
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            rust_files(&path, out);
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            out.push(path);
+        }
+    }
+}
+
+#[test]
+fn core_modules_use_no_io_clock_runtime_or_logging() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    for core in ["docking", "formation"] {
+        rust_files(&root.join(core), &mut files);
+    }
+    assert!(
+        files.iter().any(|f| f.ends_with("docking/mod.rs")),
+        "the docking core was not found"
+    );
+    let mut violations = Vec::new();
+    for file in &files {
+        let text = std::fs::read_to_string(file).unwrap();
+        for (number, line) in text.lines().enumerate() {
+            for word in FORBIDDEN {
+                if line.contains(word) {
+                    violations.push(format!("{}:{}: {word}", file.display(), number + 1));
+                }
+            }
+        }
+    }
+    assert!(
+        violations.is_empty(),
+        "impure core:\n{}",
+        violations.join("\n")
+    );
+}

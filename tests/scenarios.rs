@@ -1,0 +1,123 @@
+//! Closed-loop scenarios on the paper's plant (1) with the Sec. V parameters.
+
+use rangedock::mission::Mission;
+use rangedock::sim;
+
+fn paper(dimension: u8) -> Mission {
+    let path = format!(
+        "{}/config/paper-{dimension}d.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    Mission::load(std::path::Path::new(&path)).unwrap()
+}
+
+#[test]
+fn paper_2d_docks_noise_free_within_600_s() {
+    // WHEN the 2-D paper mission runs noise-free for its 600 s
+    let mission = paper(2);
+    let world = mission.sim.unwrap();
+    let outcome = sim::run(&mission, &world).unwrap();
+    // THEN the vehicle ends within 0.1 m of p* + x* and stays there, the law never exceeds U
+    assert_eq!(outcome.trajectory.len(), 6000);
+    let settle = outcome.settle_time_s(0.1).expect("settles within 0.1 m");
+    assert!(settle < 600.0);
+    assert!(outcome.final_error_m() < 0.1, "{}", outcome.final_error_m());
+    assert!(outcome.max_commanded_speed_m_s() <= 0.75 + 1e-12);
+    // and it is slower than a vehicle that knew the target (the lower bound ~18 s)
+    assert!(settle > outcome.lower_bound_s());
+}
+
+#[test]
+fn paper_3d_docks_noise_free() {
+    // The 3-D law is slow (~2000 s to settle within 0.1 m), so run 3000 s.
+    let mission = paper(3);
+    let mut world = mission.sim.unwrap();
+    world.duration_s = 3000.0;
+    let outcome = sim::run(&mission, &world).unwrap();
+    let error_at = |t: f64| {
+        let k = (t / outcome.period_s) as usize;
+        outcome.trajectory[k].docking_error_m
+    };
+    assert!(error_at(0.0) > 15.0);
+    assert!(error_at(600.0) < 1.0, "{}", error_at(600.0));
+    assert!(outcome.final_error_m() < 0.1, "{}", outcome.final_error_m());
+    assert!(outcome.settle_time_s(0.1).is_some());
+    assert!(outcome.max_commanded_speed_m_s() <= 0.75 + 1e-12);
+}
+
+#[test]
+fn estimate_converges_to_the_true_relative_position() {
+    // q̂_k → q_k: the estimator (8) learns p_k − (p* + x*) from ranges and displacements alone.
+    let mission = paper(2);
+    let world = mission.sim.unwrap();
+    let outcome = sim::run(&mission, &world).unwrap();
+    let last = outcome.trajectory.last().unwrap();
+    let q = last.position_m - outcome.target_m;
+    assert!((last.output.q_hat_m - q).norm() < 0.1);
+    // and early on it was far off (q̂₀ = 0 while ‖q₀‖ ≈ 13.7 m)
+    let first = &outcome.trajectory[0];
+    assert!((first.output.q_hat_m - (first.position_m - outcome.target_m)).norm() > 10.0);
+}
+
+#[test]
+fn triggers_are_taken_and_pass_the_rank_check() {
+    let mission = paper(3);
+    let world = mission.sim.unwrap();
+    let outcome = sim::run(&mission, &world).unwrap();
+    let last = outcome.trajectory.last().unwrap().output.triggers;
+    assert_eq!(last.taken, 3);
+    assert_eq!(last.is_rank_ok, Some(true));
+    let taken_at: Vec<u64> = outcome
+        .trajectory
+        .iter()
+        .filter(|p| p.output.triggers.triggered_now)
+        .map(|p| p.output.step)
+        .collect();
+    assert_eq!(taken_at, vec![0, 9, 18]);
+}
+
+#[test]
+fn noisy_sec_v_case_ends_in_a_neighbourhood_of_the_target() {
+    // Sec. V: zero-mean Gaussian noise of variance 1e-4 on range and odometry. The paper reports
+    // convergence "to a small neighbourhood"; with this law that is measured at 0.2–1.3 m after
+    // 600 s (seeds 1–5), against 13.7 m at the start.
+    let mission = paper(2);
+    let mut world = mission.sim.unwrap();
+    world.range_noise_std_m = 0.01;
+    world.odometry_noise_std_m = 0.01;
+    for seed in 1..=3 {
+        world.seed = seed;
+        let outcome = sim::run(&mission, &world).unwrap();
+        assert!(
+            outcome.final_error_m() < 1.5,
+            "seed {seed}: {}",
+            outcome.final_error_m()
+        );
+    }
+}
+
+#[test]
+fn same_seed_reproduces_the_run_and_another_seed_does_not() {
+    let mission = paper(2);
+    let mut world = mission.sim.unwrap();
+    world.range_noise_std_m = 0.01;
+    world.duration_s = 60.0;
+    let a = sim::run(&mission, &world).unwrap();
+    let b = sim::run(&mission, &world).unwrap();
+    assert_eq!(a, b);
+    world.seed += 1;
+    let c = sim::run(&mission, &world).unwrap();
+    assert_ne!(a.trajectory, c.trajectory);
+}
+
+#[test]
+fn settle_time_is_measured_to_the_end_of_the_run() {
+    let mission = paper(2);
+    let mut world = mission.sim.unwrap();
+    world.duration_s = 10.0;
+    let outcome = sim::run(&mission, &world).unwrap();
+    // 10 s is less than the 18 s lower bound: cannot have settled.
+    assert_eq!(outcome.settle_time_s(0.1), None);
+    // Every point is below a threshold larger than the initial error: settled from t = 0.
+    assert_eq!(outcome.settle_time_s(100.0), Some(0.0));
+}
