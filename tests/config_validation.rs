@@ -1,6 +1,8 @@
 //! Every invalid mission is rejected with a one-line error naming the key, its value and the
 //! violated condition. Each case starts from the known-good paper config and changes one thing.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
 use rangedock::mission::{Mission, MissionError};
 
 const PAPER_2D: &str = include_str!("../config/paper-2d.toml");

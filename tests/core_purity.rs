@@ -1,6 +1,8 @@
 //! The core (`src/docking`, and `src/formation` once it exists) must stay pure: no async runtime,
 //! no MAVLink, no clock, no I/O, no logging. This fails the build when someone reaches for one.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
 use std::path::{Path, PathBuf};
 
 const FORBIDDEN: &[&str] = &[

@@ -1,5 +1,7 @@
 //! Closed-loop scenarios on the paper's plant (1) with the Sec. V parameters.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
 use rangedock::mission::Mission;
 use rangedock::sim;
 
