@@ -20,7 +20,7 @@
 //! per `spacing_steps` and at most `max_retriggers` times, so the triggers are eventually fixed
 //! as the convergence proof (Theorem III.11) assumes.
 
-use nalgebra::{Matrix2, Matrix3};
+use nalgebra::Matrix3;
 
 use super::controller::TriggerPoint;
 use crate::geometry::{Dimension, Ned};
@@ -176,11 +176,8 @@ impl TriggerSet {
             }
         }
         let (min, max) = match self.dimension {
-            Dimension::Two => {
-                let block = Matrix2::new(gram[(0, 0)], gram[(0, 1)], gram[(1, 0)], gram[(1, 1)]);
-                extreme_eigenvalues(block.symmetric_eigenvalues().as_slice())
-            }
-            Dimension::Three => extreme_eigenvalues(gram.symmetric_eigenvalues().as_slice()),
+            Dimension::Two => extreme_eigenvalues_2(&gram),
+            Dimension::Three => extreme_eigenvalues_3(&gram),
         };
         if max <= 0.0 {
             return Some(0.0);
@@ -189,12 +186,34 @@ impl TriggerSet {
     }
 }
 
-fn extreme_eigenvalues(values: &[f64]) -> (f64, f64) {
-    values
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
-            (lo.min(v), hi.max(v))
-        })
+/// Smallest and largest eigenvalue of the symmetric upper-left 2×2 block, in closed form
+/// (this runs every step; an iterative solver costs several times more).
+fn extreme_eigenvalues_2(m: &Matrix3<f64>) -> (f64, f64) {
+    let (a, b, d) = (m[(0, 0)], m[(0, 1)], m[(1, 1)]);
+    let mean = 0.5 * (a + d);
+    let radius = (0.25 * (a - d) * (a - d) + b * b).sqrt();
+    (mean - radius, mean + radius)
+}
+
+/// Smallest and largest eigenvalue of a symmetric 3×3 matrix by the trigonometric solution of
+/// its characteristic cubic.
+fn extreme_eigenvalues_3(m: &Matrix3<f64>) -> (f64, f64) {
+    let off = m[(0, 1)].powi(2) + m[(0, 2)].powi(2) + m[(1, 2)].powi(2);
+    let mean = m.trace() / 3.0;
+    let spread = (m[(0, 0)] - mean).powi(2)
+        + (m[(1, 1)] - mean).powi(2)
+        + (m[(2, 2)] - mean).powi(2)
+        + 2.0 * off;
+    let p = (spread / 6.0).sqrt();
+    if p <= f64::EPSILON * mean.abs().max(1.0) {
+        return (mean, mean);
+    }
+    let b = (m - Matrix3::identity() * mean) / p;
+    let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    let largest = mean + 2.0 * p * phi.cos();
+    let smallest = mean + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    (smallest, largest)
 }
 
 #[cfg(test)]
@@ -318,5 +337,38 @@ mod tests {
             vec![4, 2],
             "the oldest (k = 0) was replaced at k = 4"
         );
+    }
+
+    #[test]
+    fn closed_form_eigenvalues_match_the_iterative_solver() {
+        let mut seed = 12345u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for _ in 0..1000 {
+            let a = Matrix3::from_fn(|_, _| next());
+            let sym = a * a.transpose();
+            let reference = sym.symmetric_eigenvalues();
+            let (lo, hi) = extreme_eigenvalues_3(&sym);
+            assert!(
+                (lo - reference.min()).abs() < 1e-9,
+                "{lo} vs {}",
+                reference.min()
+            );
+            assert!(
+                (hi - reference.max()).abs() < 1e-9,
+                "{hi} vs {}",
+                reference.max()
+            );
+            let block = sym.fixed_view::<2, 2>(0, 0).into_owned();
+            let reference = block.symmetric_eigenvalues();
+            let (lo, hi) = extreme_eigenvalues_2(&sym);
+            assert!((lo - reference.min()).abs() < 1e-9);
+            assert!((hi - reference.max()).abs() < 1e-9);
+        }
+        assert_eq!(extreme_eigenvalues_3(&Matrix3::identity()), (1.0, 1.0));
     }
 }
