@@ -18,10 +18,12 @@
 //! - [`docking`]: the pure core (no I/O, clock, logging or async).
 //! - [`geometry`]: NED vectors and the mission dimension.
 //! - [`mission`]: TOML mission files → validated domain types.
+//! - [`plant`]: vehicle, position-estimate and UWB range models (pure, seeded), shared with the SITL.
 //! - [`sim`]: the offline closed loop on the paper's plant (1), with seeded noise as in Sec. V.
 
 pub mod docking;
 pub mod geometry;
 pub mod mission;
+pub mod plant;
 pub mod report;
 pub mod sim;

@@ -1,0 +1,154 @@
+//! The autopilot's local position estimate as seen from a companion computer: truth plus white
+//! noise, a Gauss–Markov (exponentially correlated) error and a random-walk drift, per axis, as
+//! an EKF fusing flow/IMU/vision would show.
+
+use crate::geometry::{Dimension, Ned};
+use crate::sim::rng::SimRng;
+
+/// Error model of the position estimate; all zero means perfect odometry.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PositionErrorParams {
+    /// Std of the white component per axis (m).
+    pub white_std_m: f64,
+    /// Stationary std of the Gauss–Markov component per axis (m).
+    pub markov_std_m: f64,
+    /// Correlation time of the Gauss–Markov component (s).
+    pub markov_tau_s: f64,
+    /// Random-walk drift intensity per axis (m/√s).
+    pub drift_m_per_sqrt_s: f64,
+}
+
+impl PositionErrorParams {
+    pub fn is_perfect(&self) -> bool {
+        self.white_std_m == 0.0 && self.markov_std_m == 0.0 && self.drift_m_per_sqrt_s == 0.0
+    }
+}
+
+/// State of the estimate's slowly varying error.
+#[derive(Debug, Clone)]
+pub struct PositionEstimate {
+    params: PositionErrorParams,
+    dimension: Dimension,
+    markov_m: Ned,
+    drift_m: Ned,
+    rng: SimRng,
+}
+
+impl PositionEstimate {
+    /// The Gauss–Markov state starts in its stationary distribution; the drift starts at 0.
+    pub fn new(params: PositionErrorParams, dimension: Dimension, mut rng: SimRng) -> Self {
+        let markov_m = dimension.project(Ned::from_fn(|_, _| rng.normal(params.markov_std_m)));
+        Self {
+            params,
+            dimension,
+            markov_m,
+            drift_m: Ned::zeros(),
+            rng,
+        }
+    }
+
+    /// Advances the correlated error by `dt_s` (exact discretisation of both processes).
+    pub fn advance(&mut self, dt_s: f64) {
+        let p = self.params;
+        if p.markov_std_m > 0.0 && p.markov_tau_s > 0.0 {
+            let decay = (-dt_s / p.markov_tau_s).exp();
+            let innovation_std = p.markov_std_m * (1.0 - decay * decay).sqrt();
+            let rng = &mut self.rng;
+            let noise = Ned::from_fn(|_, _| rng.normal(innovation_std));
+            self.markov_m = self.markov_m * decay + self.dimension.project(noise);
+        }
+        if p.drift_m_per_sqrt_s > 0.0 {
+            let std = p.drift_m_per_sqrt_s * dt_s.sqrt();
+            let rng = &mut self.rng;
+            let noise = Ned::from_fn(|_, _| rng.normal(std));
+            self.drift_m += self.dimension.project(noise);
+        }
+    }
+
+    /// One reading of the estimate for the true position `truth_m` (fresh white noise).
+    pub fn read(&mut self, truth_m: &Ned) -> Ned {
+        let std = self.params.white_std_m;
+        let rng = &mut self.rng;
+        let white = self.dimension.project(Ned::from_fn(|_, _| rng.normal(std)));
+        truth_m + self.markov_m + self.drift_m + white
+    }
+
+    /// The current slowly varying error (Gauss–Markov + drift), without white noise (m).
+    pub fn bias_m(&self) -> Ned {
+        self.markov_m + self.drift_m
+    }
+
+    /// Adds a jump to the estimate (an EKF reset), for fault injection.
+    pub fn jump(&mut self, offset_m: &Ned) {
+        self.drift_m += offset_m;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn perfect_model_reads_truth() {
+        let mut e = PositionEstimate::new(
+            PositionErrorParams::default(),
+            Dimension::Three,
+            SimRng::seed_from(1),
+        );
+        e.advance(0.1);
+        let truth = Ned::new(1.0, 2.0, 3.0);
+        assert_eq!(e.read(&truth), truth);
+    }
+
+    #[test]
+    fn gauss_markov_error_has_its_stationary_std() {
+        let params = PositionErrorParams {
+            markov_std_m: 0.03,
+            markov_tau_s: 2.0,
+            ..Default::default()
+        };
+        let mut samples = Vec::new();
+        for seed in 0..200 {
+            let mut e = PositionEstimate::new(params, Dimension::Two, SimRng::seed_from(seed));
+            for _ in 0..100 {
+                e.advance(0.1);
+                samples.push(e.bias_m().x);
+            }
+        }
+        let n = samples.len() as f64;
+        let std = (samples.iter().map(|x| x * x).sum::<f64>() / n).sqrt();
+        assert!((std - 0.03).abs() < 0.003, "{std}");
+    }
+
+    #[test]
+    fn drift_grows_with_the_square_root_of_time() {
+        let params = PositionErrorParams {
+            drift_m_per_sqrt_s: 0.005,
+            ..Default::default()
+        };
+        let mut finals = Vec::new();
+        for seed in 0..400 {
+            let mut e = PositionEstimate::new(params, Dimension::Two, SimRng::seed_from(seed));
+            for _ in 0..1000 {
+                e.advance(0.1); // 100 s
+            }
+            finals.push(e.bias_m().x);
+        }
+        let std = (finals.iter().map(|x| x * x).sum::<f64>() / finals.len() as f64).sqrt();
+        // 0.005 m/√s · √100 s = 0.05 m
+        assert!((std - 0.05).abs() < 0.006, "{std}");
+    }
+
+    #[test]
+    fn two_d_error_has_no_down_component() {
+        let params = PositionErrorParams {
+            white_std_m: 0.1,
+            markov_std_m: 0.1,
+            markov_tau_s: 1.0,
+            drift_m_per_sqrt_s: 0.1,
+        };
+        let mut e = PositionEstimate::new(params, Dimension::Two, SimRng::seed_from(3));
+        e.advance(1.0);
+        assert_eq!(e.read(&Ned::zeros()).z, 0.0);
+    }
+}
