@@ -27,6 +27,9 @@ enum Command {
     Check {
         #[arg(long)]
         config: PathBuf,
+        /// Override a mission key before validation, e.g. `--set gains.gamma=5` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
     },
     /// Run the closed loop offline on the paper's plant (1), as fast as the CPU allows.
     Simulate {
@@ -53,6 +56,16 @@ enum Command {
         /// Draw landmark, target and path as SVG.
         #[arg(long, value_name = "PATH.svg")]
         plot: Option<PathBuf>,
+        /// Override a mission key before validation, e.g. `--set estimator.kind=paper` or
+        /// `--set sim.outlier_probability=0.1` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// Monte-Carlo: run N seeds (seed, seed+1, …) in parallel and report median/p90/max.
+        #[arg(long)]
+        runs: Option<usize>,
+        /// Show a progress bar on stderr during Monte-Carlo runs.
+        #[arg(long)]
+        progress: bool,
     },
 }
 
@@ -63,7 +76,7 @@ const EXIT_INVALID: u8 = 2;
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Check { config } => check(&config),
+        Command::Check { config, overrides } => check(&config, &overrides),
         Command::Simulate {
             config,
             seed,
@@ -73,20 +86,30 @@ fn main() -> ExitCode {
             json,
             csv,
             plot,
+            overrides,
+            runs,
+            progress,
         } => {
-            let overrides = SimOverrides {
+            let sim_overrides = SimOverrides {
                 seed,
                 duration_s,
                 range_noise_std_m,
                 odometry_noise_std_m,
             };
-            simulate(&config, &overrides, json, csv, plot)
+            let outputs = Outputs {
+                json,
+                csv,
+                plot,
+                runs,
+                progress,
+            };
+            simulate(&config, &overrides, &sim_overrides, outputs)
         }
     }
 }
 
-fn load(path: &std::path::Path) -> Result<Mission, ExitCode> {
-    Mission::load(path).map_err(|e| {
+fn load(path: &std::path::Path, overrides: &[String]) -> Result<Mission, ExitCode> {
+    Mission::load_with_overrides(path, overrides).map_err(|e| {
         eprintln!("error: {e}");
         ExitCode::from(EXIT_INVALID)
     })
@@ -100,8 +123,8 @@ fn fmt_vec(v: &Ned, n: usize) -> String {
     format!("[{}]", parts.join(", "))
 }
 
-fn check(path: &std::path::Path) -> ExitCode {
-    let mission = match load(path) {
+fn check(path: &std::path::Path, overrides: &[String]) -> ExitCode {
+    let mission = match load(path, overrides) {
         Ok(m) => m,
         Err(code) => return code,
     };
@@ -110,7 +133,7 @@ fn check(path: &std::path::Path) -> ExitCode {
     let n = p.dimension.n();
     println!("mission OK: {}", path.display());
     println!(
-        "  n = {n}, T = {} s, U = {} m/s, x* = {} (‖x*‖ = {:.4} m), estimator = {:?}",
+        "  n = {n}, T = {} s, U = {} m/s, x* = {} (‖x*‖ = {:.4} m), estimator {:?}",
         g.period_s,
         g.max_speed_m_s,
         fmt_vec(&p.offset_m, n),
@@ -194,14 +217,28 @@ impl SimOverrides {
     }
 }
 
-fn simulate(
-    path: &std::path::Path,
-    overrides: &SimOverrides,
+struct Outputs {
     json: bool,
     csv: Option<PathBuf>,
     plot: Option<PathBuf>,
+    runs: Option<usize>,
+    progress: bool,
+}
+
+fn simulate(
+    path: &std::path::Path,
+    key_overrides: &[String],
+    overrides: &SimOverrides,
+    outputs: Outputs,
 ) -> ExitCode {
-    let mission = match load(path) {
+    let Outputs {
+        json,
+        csv,
+        plot,
+        runs,
+        progress,
+    } = outputs;
+    let mission = match load(path, key_overrides) {
         Ok(m) => m,
         Err(code) => return code,
     };
@@ -213,6 +250,9 @@ fn simulate(
     if let Err(e) = world.validate() {
         eprintln!("error: {e} (from a command-line flag)");
         return ExitCode::from(EXIT_INVALID);
+    }
+    if let Some(runs) = runs {
+        return monte_carlo(&mission, &world, runs, json, progress);
     }
     let outcome = match sim::run(&mission, &world) {
         Ok(o) => o,
@@ -240,14 +280,63 @@ fn simulate(
     } else {
         let show = |v: Option<f64>| v.map_or("never".to_owned(), |t| format!("{t:.1} s"));
         println!(
-            "{} steps ({} s): final error {:.4} m; settled within 0.1 m at {}, within 0.01 m at {}; lower bound {:.1} s",
+            "{} steps ({} s): final error {:.4} m, RMS last 60 s {:.4} m; settled within 0.1 m at {}, within 0.01 m at {}; lower bound {:.1} s",
             outcome.trajectory.len(),
             outcome.duration_s(),
             outcome.final_error_m(),
+            outcome.rms_error_last_s(60.0),
             show(outcome.settle_time_s(0.1)),
             show(outcome.settle_time_s(0.01)),
             outcome.lower_bound_s()
         );
+    }
+    ExitCode::SUCCESS
+}
+
+fn monte_carlo(
+    mission: &Mission,
+    world: &SimWorld,
+    runs: usize,
+    json: bool,
+    progress: bool,
+) -> ExitCode {
+    if runs == 0 {
+        eprintln!("error: --runs must be ≥ 1");
+        return ExitCode::from(EXIT_INVALID);
+    }
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let show = |done: usize| {
+        if progress {
+            let width = 30;
+            let filled = done * width / runs;
+            eprint!(
+                "\r[{}{}] {done}/{runs}",
+                "#".repeat(filled),
+                ".".repeat(width - filled)
+            );
+            if done == runs {
+                eprintln!();
+            }
+        }
+    };
+    let summary = match sim::monte_carlo::run_many(mission, world, runs, threads, &show) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_RUNTIME);
+        }
+    };
+    let value = summary.to_json();
+    if json {
+        println!("{value}");
+    } else {
+        match serde_json::to_string_pretty(&value) {
+            Ok(text) => println!("{text}"),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_RUNTIME);
+            }
+        }
     }
     ExitCode::SUCCESS
 }

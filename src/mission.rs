@@ -10,10 +10,11 @@ use std::path::Path;
 use serde::Deserialize;
 
 use crate::docking::{
-    DockingParams, ExcitationParams, GainError, Gains, RankFailureAction, Shaping, TriggerParams,
-    TriggerPolicy,
+    DockingParams, EstimatorParams, ExcitationParams, GainError, Gains, RankFailureAction,
+    RobustParams, Shaping, SurveyParams, TriggerParams, TriggerPolicy,
 };
 use crate::geometry::{Dimension, Ned};
+use crate::plant::{PlantParams, PositionErrorParams};
 
 /// Why a mission file was not accepted. Messages are one line and name the key.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -78,18 +79,47 @@ pub struct MissionSection {
 #[serde(rename_all = "lowercase")]
 pub enum EstimatorKind {
     /// The paper's adaptive estimator (8), unchanged.
-    #[default]
     Paper,
+    /// The engineered estimator (`docking::robust`), the default for new missions.
+    #[default]
+    Robust,
+    /// Survey pattern, robust fit, then fly (`docking::survey`).
+    Survey,
 }
 
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct EstimatorSection {
+    /// "robust" (default), "paper" or "survey".
     #[serde(default)]
     pub kind: EstimatorKind,
-    /// q̂₀ (m); default 0 as in Sec. V.
+    /// q̂₀ (m); default 0 as in Sec. V. Paper only.
     #[serde(default)]
     pub initial_q_hat_m: Option<Vec<f64>>,
+    /// Assumed range noise std (m); robust and survey. Default 0.1.
+    #[serde(default)]
+    pub range_std_m: Option<f64>,
+    /// Assumed short-term position-estimate error std (m); robust. Default 0.03.
+    #[serde(default)]
+    pub position_std_m: Option<f64>,
+    /// Assumed position-estimate drift (m/√s); robust. Default 0.005.
+    #[serde(default)]
+    pub drift_m_per_sqrt_s: Option<f64>,
+    /// Innovation gate (standard deviations); robust. Default 3.5.
+    #[serde(default)]
+    pub gate_sigma: Option<f64>,
+    /// Std below which the initial fit is accepted (m); robust. Default 1.0.
+    #[serde(default)]
+    pub init_max_std_m: Option<f64>,
+    /// κ: excitation bounded by κ × the estimate's std; robust. Default 1.0.
+    #[serde(default)]
+    pub excitation_uncertainty_gain: Option<f64>,
+    /// Survey pattern radius (m). Default 2.
+    #[serde(default)]
+    pub survey_radius_m: Option<f64>,
+    /// Survey pattern turns. Default 1.
+    #[serde(default)]
+    pub survey_turns: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
@@ -192,6 +222,46 @@ pub struct SimSection {
     /// Simulated duration (s); default 600.
     #[serde(default)]
     pub duration_s: Option<f64>,
+    /// "integrator" (the paper's plant (1), default) or "multicopter".
+    #[serde(default)]
+    pub plant: PlantKind,
+    /// Multicopter velocity-tracking time constant (s); default 0.3.
+    #[serde(default)]
+    pub velocity_lag_s: Option<f64>,
+    /// Multicopter acceleration limit (m/s²); default 3.
+    #[serde(default)]
+    pub max_accel_m_s2: Option<f64>,
+    /// Probability that a range sample is an NLOS outlier; default 0.
+    #[serde(default)]
+    pub outlier_probability: f64,
+    /// Outlier excess range, uniform in [min, max] (m); default [1, 5].
+    #[serde(default)]
+    pub outlier_min_m: Option<f64>,
+    #[serde(default)]
+    pub outlier_max_m: Option<f64>,
+    /// Tag sample rate (Hz); default one fresh sample per control period.
+    #[serde(default)]
+    pub range_rate_hz: Option<f64>,
+    /// Position-estimate white error std (m); default 0.
+    #[serde(default)]
+    pub position_white_std_m: f64,
+    /// Position-estimate Gauss–Markov error std (m); default 0.
+    #[serde(default)]
+    pub position_markov_std_m: f64,
+    /// Gauss–Markov correlation time (s); default 2.
+    #[serde(default)]
+    pub position_markov_tau_s: Option<f64>,
+    /// Position-estimate random-walk drift (m/√s); default 0.
+    #[serde(default)]
+    pub position_drift_m_per_sqrt_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum PlantKind {
+    #[default]
+    Integrator,
+    Multicopter,
 }
 
 /// The simulated world: what the vehicle cannot see.
@@ -201,10 +271,18 @@ pub struct SimWorld {
     pub landmark_m: Ned,
     /// p₀ (m, NED).
     pub start_m: Ned,
+    /// Std of Gaussian range noise (m).
     pub range_noise_std_m: f64,
+    /// Std of Gaussian noise added to each measured displacement, per axis (m) (Sec. V).
     pub odometry_noise_std_m: f64,
     pub seed: u64,
     pub duration_s: f64,
+    pub plant: PlantParams,
+    pub outlier_probability: f64,
+    pub outlier_min_m: f64,
+    pub outlier_max_m: f64,
+    pub range_rate_hz: Option<f64>,
+    pub position_error: PositionErrorParams,
 }
 
 impl SimWorld {
@@ -212,6 +290,58 @@ impl SimWorld {
     pub fn validate(&self) -> Result<(), MissionError> {
         non_negative("sim.range_noise_std_m", self.range_noise_std_m)?;
         non_negative("sim.odometry_noise_std_m", self.odometry_noise_std_m)?;
+        if !(0.0..=1.0).contains(&self.outlier_probability) {
+            return Err(invalid(
+                "sim.outlier_probability",
+                self.outlier_probability,
+                "must lie in [0, 1]",
+            ));
+        }
+        non_negative("sim.outlier_min_m", self.outlier_min_m)?;
+        if !(self.outlier_max_m.is_finite() && self.outlier_max_m >= self.outlier_min_m) {
+            return Err(invalid(
+                "sim.outlier_max_m",
+                self.outlier_max_m,
+                "must be finite and ≥ sim.outlier_min_m",
+            ));
+        }
+        if let Some(rate) = self.range_rate_hz
+            && !(rate.is_finite() && rate > 0.0)
+        {
+            return Err(invalid("sim.range_rate_hz", rate, "must be finite and > 0"));
+        }
+        let e = &self.position_error;
+        non_negative("sim.position_white_std_m", e.white_std_m)?;
+        non_negative("sim.position_markov_std_m", e.markov_std_m)?;
+        non_negative("sim.position_drift_m_per_sqrt_s", e.drift_m_per_sqrt_s)?;
+        if !(e.markov_tau_s.is_finite() && e.markov_tau_s > 0.0) {
+            return Err(invalid(
+                "sim.position_markov_tau_s",
+                e.markov_tau_s,
+                "must be finite and > 0",
+            ));
+        }
+        if let PlantParams::Multicopter {
+            velocity_lag_s,
+            max_accel_m_s2,
+            ..
+        } = self.plant
+        {
+            if !(velocity_lag_s.is_finite() && velocity_lag_s > 0.0) {
+                return Err(invalid(
+                    "sim.velocity_lag_s",
+                    velocity_lag_s,
+                    "must be finite and > 0",
+                ));
+            }
+            if !(max_accel_m_s2.is_finite() && max_accel_m_s2 > 0.0) {
+                return Err(invalid(
+                    "sim.max_accel_m_s2",
+                    max_accel_m_s2,
+                    "must be finite and > 0",
+                ));
+            }
+        }
         if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
             return Err(invalid(
                 "sim.duration_s",
@@ -227,13 +357,20 @@ impl SimWorld {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mission {
     pub docking: DockingParams,
-    pub estimator: EstimatorKind,
+    pub estimator: EstimatorParams,
     pub sim: Option<SimWorld>,
 }
 
 impl Mission {
     /// Reads and validates a mission file.
     pub fn load(path: &Path) -> Result<Self, MissionError> {
+        Self::load_with_overrides(path, &[])
+    }
+
+    /// Reads a mission file, applies `key=value` overrides (dotted keys as in the file, e.g.
+    /// `sim.outlier_probability=0.1`; values are TOML scalars or arrays), then validates the
+    /// result as a whole, so an override is checked exactly like a value in the file.
+    pub fn load_with_overrides(path: &Path, overrides: &[String]) -> Result<Self, MissionError> {
         let load_error = |message: String| MissionError::Load {
             path: path.display().to_string(),
             message,
@@ -241,8 +378,15 @@ impl Mission {
         if !path.is_file() {
             return Err(load_error("no such file".to_owned()));
         }
-        let file: MissionFile = config::Config::builder()
-            .add_source(config::File::from(path).format(config::FileFormat::Toml))
+        let mut builder = config::Config::builder()
+            .add_source(config::File::from(path).format(config::FileFormat::Toml));
+        for item in overrides {
+            let (key, value) = parse_override(item)?;
+            builder = builder
+                .set_override(key.as_str(), value)
+                .map_err(|e| load_error(e.to_string()))?;
+        }
+        let file: MissionFile = builder
             .build()
             .and_then(|c| c.try_deserialize())
             .map_err(|e| load_error(e.to_string()))?;
@@ -264,6 +408,46 @@ impl Mission {
 
     pub fn dimension(&self) -> Dimension {
         self.docking.dimension
+    }
+}
+
+/// Parses `key=value` where value is a TOML scalar or array.
+fn parse_override(item: &str) -> Result<(String, config::Value), MissionError> {
+    let Some((key, raw)) = item.split_once('=') else {
+        return Err(invalid("--set", item, "expected KEY=VALUE"));
+    };
+    let key = key.trim();
+    let document = format!("value = {}", raw.trim());
+    let parsed: toml::Value = match toml::from_str::<toml::Table>(&document) {
+        Ok(mut table) => table.remove("value").unwrap_or(toml::Value::Boolean(false)),
+        // A bare word is taken as a string: --set estimator.kind=paper.
+        Err(_) => toml::Value::String(raw.trim().to_owned()),
+    };
+    Ok((key.to_owned(), toml_to_config(parsed)))
+}
+
+fn toml_to_config(value: toml::Value) -> config::Value {
+    let kind = match value {
+        toml::Value::String(s) => config::ValueKind::String(s),
+        toml::Value::Integer(i) => config::ValueKind::I64(i),
+        toml::Value::Float(f) => config::ValueKind::Float(f),
+        toml::Value::Boolean(b) => config::ValueKind::Boolean(b),
+        toml::Value::Array(items) => {
+            config::ValueKind::Array(items.into_iter().map(toml_to_config).collect())
+        }
+        toml::Value::Datetime(d) => config::ValueKind::String(d.to_string()),
+        toml::Value::Table(t) => {
+            config::ValueKind::Table(t.into_iter().map(|(k, v)| (k, toml_to_config(v))).collect())
+        }
+    };
+    config::Value::new(None, kind)
+}
+
+fn positive(key: &str, value: f64) -> Result<f64, MissionError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(invalid(key, value, "must be finite and > 0"))
     }
 }
 
@@ -314,6 +498,53 @@ fn gain_error(e: GainError, file: &MissionFile) -> MissionError {
         GainError::NonPositiveC { .. } => invalid("gains.c", g.c, reason),
         GainError::Condition15Lower { .. } | GainError::Condition15Upper { .. } => {
             invalid("gains.beta", g.beta, reason)
+        }
+    }
+}
+
+/// The parameters of the selected estimator kind. Keys that belong to the other kinds are
+/// accepted and ignored, so that one mission file can be flown with any kind
+/// (`--set estimator.kind=paper`).
+fn estimator_params(e: &EstimatorSection) -> Result<EstimatorParams, MissionError> {
+    let range_std_m = match e.range_std_m {
+        Some(v) => positive("estimator.range_std_m", v)?,
+        None => 0.1,
+    };
+    match e.kind {
+        EstimatorKind::Paper => Ok(EstimatorParams::Paper),
+        EstimatorKind::Robust => {
+            let d = RobustParams::default();
+            let position_std_m = e.position_std_m.unwrap_or(d.position_std_m);
+            non_negative("estimator.position_std_m", position_std_m)?;
+            let drift = e.drift_m_per_sqrt_s.unwrap_or(d.drift_m_per_sqrt_s);
+            non_negative("estimator.drift_m_per_sqrt_s", drift)?;
+            let kappa = e
+                .excitation_uncertainty_gain
+                .unwrap_or(d.excitation_uncertainty_gain);
+            non_negative("estimator.excitation_uncertainty_gain", kappa)?;
+            Ok(EstimatorParams::Robust(RobustParams {
+                range_std_m,
+                position_std_m,
+                drift_m_per_sqrt_s: drift,
+                gate_sigma: positive("estimator.gate_sigma", e.gate_sigma.unwrap_or(d.gate_sigma))?,
+                init_max_std_m: positive(
+                    "estimator.init_max_std_m",
+                    e.init_max_std_m.unwrap_or(d.init_max_std_m),
+                )?,
+                excitation_uncertainty_gain: kappa,
+            }))
+        }
+        EstimatorKind::Survey => {
+            let d = SurveyParams::default();
+            Ok(EstimatorParams::Survey(SurveyParams {
+                radius_m: positive(
+                    "estimator.survey_radius_m",
+                    e.survey_radius_m.unwrap_or(d.radius_m),
+                )?,
+                turns: positive("estimator.survey_turns", e.survey_turns.unwrap_or(d.turns))?,
+                range_std_m,
+                refit_every_steps: d.refit_every_steps,
+            }))
         }
     }
 }
@@ -478,6 +709,7 @@ impl TryFrom<MissionFile> for Mission {
             Some(v) => vector("estimator.initial_q_hat_m", dimension, v)?,
             None => Ned::zeros(),
         };
+        let estimator = estimator_params(&file.estimator)?;
 
         let sim = match &file.sim {
             None => None,
@@ -492,6 +724,24 @@ impl TryFrom<MissionFile> for Mission {
                     odometry_noise_std_m: s.odometry_noise_std_m,
                     seed: s.seed,
                     duration_s: s.duration_s.unwrap_or(600.0),
+                    plant: match s.plant {
+                        PlantKind::Integrator => PlantParams::Integrator,
+                        PlantKind::Multicopter => PlantParams::Multicopter {
+                            velocity_lag_s: s.velocity_lag_s.unwrap_or(0.3),
+                            max_accel_m_s2: s.max_accel_m_s2.unwrap_or(3.0),
+                            max_speed_m_s: 12.0,
+                        },
+                    },
+                    outlier_probability: s.outlier_probability,
+                    outlier_min_m: s.outlier_min_m.unwrap_or(1.0),
+                    outlier_max_m: s.outlier_max_m.unwrap_or(5.0),
+                    range_rate_hz: s.range_rate_hz,
+                    position_error: PositionErrorParams {
+                        white_std_m: s.position_white_std_m,
+                        markov_std_m: s.position_markov_std_m,
+                        markov_tau_s: s.position_markov_tau_s.unwrap_or(2.0),
+                        drift_m_per_sqrt_s: s.position_drift_m_per_sqrt_s,
+                    },
                 };
                 world.validate()?;
                 Some(world)
@@ -518,7 +768,7 @@ impl TryFrom<MissionFile> for Mission {
                 shaping,
                 initial_q_hat_m,
             },
-            estimator: file.estimator.kind,
+            estimator,
             sim,
         })
     }

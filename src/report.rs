@@ -33,7 +33,8 @@ pub fn summary_json(outcome: &SimOutcome) -> serde_json::Value {
         "lower_bound_s": outcome.lower_bound_s(),
         "steps": outcome.trajectory.len(),
         "duration_s": outcome.duration_s(),
-        "final_xi_m": last.map(|p| p.output.xi_m),
+        "final_xi_m": last.and_then(|p| p.output).map(|o| o.xi_m),
+        "rms_error_last_60s_m": outcome.rms_error_last_s(60.0),
         "final_position_m": last.map(|p| p.position_m.as_slice().to_vec()),
         "target_m": outcome.target_m.as_slice().to_vec(),
         "max_commanded_speed_m_s": outcome.max_commanded_speed_m_s(),
@@ -66,13 +67,17 @@ pub fn write_csv(
     }
     header.extend(["xi_m".to_owned(), "d_m".to_owned()]);
     writeln!(out, "{}", header.join(",")).map_err(io_error(path))?;
-    for point in &outcome.trajectory {
-        let o = &point.output;
-        let mut row = vec![o.step.to_string(), format!("{:.3}", point.t_s)];
-        for v in [&point.position_m, &o.q_hat_m, &o.velocity_m_s] {
+    let nan = Ned::repeat(f64::NAN);
+    for (k, point) in outcome.trajectory.iter().enumerate() {
+        let mut row = vec![k.to_string(), format!("{:.3}", point.t_s)];
+        let (q_hat, velocity, xi) = match &point.output {
+            Some(o) => (o.q_hat_m, o.velocity_m_s, o.xi_m),
+            None => (nan, Ned::zeros(), f64::NAN),
+        };
+        for v in [&point.position_m, &q_hat, &velocity] {
             row.extend(dimension.components(v).iter().map(|x| x.to_string()));
         }
-        row.push(o.xi_m.to_string());
+        row.push(xi.to_string());
         row.push(point.measured_range_m.to_string());
         writeln!(out, "{}", row.join(",")).map_err(io_error(path))?;
     }

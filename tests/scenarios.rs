@@ -55,10 +55,10 @@ fn estimate_converges_to_the_true_relative_position() {
     let outcome = sim::run(&mission, &world).unwrap();
     let last = outcome.trajectory.last().unwrap();
     let q = last.position_m - outcome.target_m;
-    assert!((last.output.q_hat_m - q).norm() < 0.1);
+    assert!((last.output.unwrap().q_hat_m - q).norm() < 0.1);
     // and early on it was far off (q̂₀ = 0 while ‖q₀‖ ≈ 13.7 m)
     let first = &outcome.trajectory[0];
-    assert!((first.output.q_hat_m - (first.position_m - outcome.target_m)).norm() > 10.0);
+    assert!((first.output.unwrap().q_hat_m - (first.position_m - outcome.target_m)).norm() > 10.0);
 }
 
 #[test]
@@ -66,14 +66,15 @@ fn triggers_are_taken_and_pass_the_rank_check() {
     let mission = paper(3);
     let world = mission.sim.unwrap();
     let outcome = sim::run(&mission, &world).unwrap();
-    let last = outcome.trajectory.last().unwrap().output.triggers;
+    let last = outcome.trajectory.last().unwrap().output.unwrap().triggers;
     assert_eq!(last.taken, 3);
     assert_eq!(last.is_rank_ok, Some(true));
     let taken_at: Vec<u64> = outcome
         .trajectory
         .iter()
-        .filter(|p| p.output.triggers.triggered_now)
-        .map(|p| p.output.step)
+        .filter_map(|p| p.output)
+        .filter(|o| o.triggers.triggered_now)
+        .map(|o| o.step)
         .collect();
     assert_eq!(taken_at, vec![0, 9, 18]);
 }

@@ -24,13 +24,18 @@
 pub mod controller;
 pub mod estimator;
 pub mod excitation;
+pub mod fit;
 pub mod gains;
+pub mod robust;
+pub mod survey;
 pub mod triggers;
 
 pub use controller::{ErrorIndicator, Shaping, TriggerPoint};
 pub use estimator::AdaptiveEstimator;
 pub use excitation::{Excitation, ExcitationParams};
 pub use gains::{GainError, Gains};
+pub use robust::{RobustLaw, RobustParams};
+pub use survey::{SurveyLaw, SurveyParams};
 pub use triggers::{RankFailureAction, TriggerParams, TriggerPolicy, TriggerSet, TriggerStatus};
 
 use crate::geometry::{Dimension, Ned};
@@ -57,6 +62,21 @@ pub struct StepInput {
     /// φ_{k−1} = p_k − p_{k−1}: displacement since the previous step, measured by the vehicle's
     /// own position estimate (m, NED). Ignored at k = 0.
     pub displacement_m: Ned,
+    /// Whether `range_m` is a new sample since the previous step (a tag slower than the loop, or
+    /// a dropout, repeats the last one). The paper's law assumes a fresh range every step and
+    /// ignores this; the other estimators do not count a repeated sample twice.
+    pub range_is_new: bool,
+}
+
+impl StepInput {
+    /// A fresh range and the displacement since the last step.
+    pub fn fresh(range_m: f64, displacement_m: Ned) -> Self {
+        Self {
+            range_m,
+            displacement_m,
+            range_is_new: true,
+        }
+    }
 }
 
 /// Everything observable about one step.
@@ -72,8 +92,13 @@ pub struct StepOutput {
     pub saturation: f64,
     /// q̂_k (m, NED). The estimated docking point is at −q̂_k from the vehicle.
     pub q_hat_m: Ned,
-    /// ε_k of (8) (m²); `None` at k = 0.
+    /// ε_k of (8) (m²); `None` at k = 0 and for the other estimators.
     pub innovation_m2: Option<f64>,
+    /// Range innovation d_k − ‖s_k − θ̂‖ (m) of the `robust`/`survey` estimators when a range
+    /// was used; `None` for the paper's law.
+    pub range_innovation_m: Option<f64>,
+    /// Largest std of the landmark estimate (m) of the `robust`/`survey` estimators.
+    pub landmark_std_m: Option<f64>,
     /// ξ_k of (12) (m).
     pub xi_m: f64,
     /// ζ_k of (12) (m).
@@ -136,19 +161,7 @@ impl DockingLaw {
 
     /// One sampling instant: eqs. (8), (12), (9), (10), (11) in that order.
     pub fn step(&mut self, input: StepInput) -> Result<StepOutput, StepError> {
-        if !(input.range_m.is_finite() && input.range_m >= 0.0) {
-            return Err(StepError::InvalidRange {
-                range_m: input.range_m,
-            });
-        }
-        let d = input.displacement_m;
-        if !(d.x.is_finite() && d.y.is_finite() && d.z.is_finite()) {
-            return Err(StepError::InvalidDisplacement {
-                n: d.x,
-                e: d.y,
-                d: d.z,
-            });
-        }
+        validate_input(&input)?;
         let p = &self.params;
         let k = self.next_step;
         let range_m = input.range_m;
@@ -188,11 +201,69 @@ impl DockingLaw {
             saturation,
             q_hat_m: q_hat,
             innovation_m2,
+            range_innovation_m: None,
+            landmark_std_m: None,
             xi_m: indicator.xi_m,
             zeta_m: indicator.zeta_m,
             sigma,
             triggers: trigger_status,
         })
+    }
+}
+
+/// Rejects non-finite or negative inputs before any state changes.
+pub(crate) fn validate_input(input: &StepInput) -> Result<(), StepError> {
+    if !(input.range_m.is_finite() && input.range_m >= 0.0) {
+        return Err(StepError::InvalidRange {
+            range_m: input.range_m,
+        });
+    }
+    let d = input.displacement_m;
+    if !(d.x.is_finite() && d.y.is_finite() && d.z.is_finite()) {
+        return Err(StepError::InvalidDisplacement {
+            n: d.x,
+            e: d.y,
+            d: d.z,
+        });
+    }
+    Ok(())
+}
+
+/// Which estimator a mission flies with, and its parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum EstimatorParams {
+    /// The paper's adaptive estimator (8), unchanged.
+    Paper,
+    /// The engineered estimator of [`robust`].
+    Robust(RobustParams),
+    /// The survey-then-fly baseline of [`survey`].
+    Survey(SurveyParams),
+}
+
+/// A docking law of any kind, stepped the same way.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Docking {
+    Paper(DockingLaw),
+    Robust(RobustLaw),
+    Survey(SurveyLaw),
+}
+
+impl Docking {
+    pub fn new(params: DockingParams, estimator: EstimatorParams) -> Self {
+        match estimator {
+            EstimatorParams::Paper => Docking::Paper(DockingLaw::new(params)),
+            EstimatorParams::Robust(r) => Docking::Robust(RobustLaw::new(params, r)),
+            EstimatorParams::Survey(s) => Docking::Survey(SurveyLaw::new(params, s)),
+        }
+    }
+
+    /// One sampling instant of whichever law this is.
+    pub fn step(&mut self, input: StepInput) -> Result<StepOutput, StepError> {
+        match self {
+            Docking::Paper(law) => law.step(input),
+            Docking::Robust(law) => law.step(input),
+            Docking::Survey(law) => law.step(input),
+        }
     }
 }
 
@@ -227,10 +298,7 @@ mod tests {
         // q̂₀ = 0, so u₀ = C ξ₀ σ₀ with σ₀ = ρ₀ = north; ξ₀ = |d₀ − ‖x*‖| is large → saturated.
         let mut law = DockingLaw::new(paper_2d());
         let out = law
-            .step(StepInput {
-                range_m: 50f64.sqrt(),
-                displacement_m: Ned::zeros(),
-            })
+            .step(StepInput::fresh(50f64.sqrt(), Ned::zeros()))
             .unwrap();
         assert_eq!(out.step, 0);
         assert_eq!(out.innovation_m2, None);
@@ -247,10 +315,10 @@ mod tests {
             let mut law = DockingLaw::new(paper_2d());
             (0..200)
                 .map(|k| {
-                    law.step(StepInput {
-                        range_m: 7.0 + 0.01 * k as f64,
-                        displacement_m: Ned::new(0.01, -0.02, 0.0),
-                    })
+                    law.step(StepInput::fresh(
+                        7.0 + 0.01 * k as f64,
+                        Ned::new(0.01, -0.02, 0.0),
+                    ))
                     .unwrap()
                     .velocity_m_s
                 })
@@ -264,26 +332,14 @@ mod tests {
         let mut law = DockingLaw::new(paper_2d());
         let before = law.clone();
         assert!(matches!(
-            law.step(StepInput {
-                range_m: f64::NAN,
-                displacement_m: Ned::zeros()
-            }),
+            law.step(StepInput::fresh(f64::NAN, Ned::zeros())),
             Err(StepError::InvalidRange { .. })
         ));
         assert!(matches!(
-            law.step(StepInput {
-                range_m: 3.0,
-                displacement_m: Ned::new(0.0, f64::INFINITY, 0.0)
-            }),
+            law.step(StepInput::fresh(3.0, Ned::new(0.0, f64::INFINITY, 0.0))),
             Err(StepError::InvalidDisplacement { .. })
         ));
-        assert!(
-            law.step(StepInput {
-                range_m: -1.0,
-                displacement_m: Ned::zeros()
-            })
-            .is_err()
-        );
+        assert!(law.step(StepInput::fresh(-1.0, Ned::zeros())).is_err());
         assert_eq!(law, before);
     }
 
@@ -296,10 +352,7 @@ mod tests {
         let mut law = DockingLaw::new(params);
         for _ in 0..50 {
             let out = law
-                .step(StepInput {
-                    range_m: (target - landmark).norm(),
-                    displacement_m: Ned::zeros(),
-                })
+                .step(StepInput::fresh((target - landmark).norm(), Ned::zeros()))
                 .unwrap();
             assert!(out.velocity_m_s.norm() < 1e-12);
             assert!(out.xi_m < 1e-12);
@@ -311,10 +364,10 @@ mod tests {
         let mut law = DockingLaw::new(paper_2d());
         for k in 0..100 {
             let out = law
-                .step(StepInput {
-                    range_m: 6.0 + (k as f64 * 0.1).sin(),
-                    displacement_m: Ned::new(0.01, 0.02, 0.5),
-                })
+                .step(StepInput::fresh(
+                    6.0 + (k as f64 * 0.1).sin(),
+                    Ned::new(0.01, 0.02, 0.5),
+                ))
                 .unwrap();
             assert_eq!(out.velocity_m_s.z, 0.0);
             assert_eq!(out.q_hat_m.z, 0.0);

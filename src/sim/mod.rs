@@ -1,18 +1,26 @@
-//! The offline closed loop: the docking core flying the paper's plant (1), p_{k+1} = p_k + Tū_k,
-//! with optional additive Gaussian noise on range and odometry as in Sec. V. Deterministic for a
-//! given seed; no I/O (reports are written by [`crate::report`]).
+//! The offline closed loop: a docking law flying a simulated vehicle. With the defaults this is
+//! the paper's plant (1), p_{k+1} = p_k + Tū_k, with optional Gaussian noise on range and
+//! odometry as in Sec. V; `[sim]` can add the realistic models of [`crate::plant`] (multicopter
+//! lag, NLOS outliers, a slower tag, a drifting position estimate). Deterministic for a given
+//! seed; no I/O (reports are written by [`crate::report`]).
 
+pub mod monte_carlo;
 pub mod rng;
 
-use crate::docking::{DockingLaw, StepError, StepInput, StepOutput};
+use crate::docking::{Docking, StepError, StepInput, StepOutput};
 use crate::geometry::Ned;
 use crate::mission::{Mission, SimWorld};
+use crate::plant::{PositionEstimate, RangeModel, RangeModelParams, Vehicle};
 use rng::SimRng;
 
 /// Independent random streams, so that enabling one noise source leaves the others' draws
 /// unchanged.
 const RANGE_STREAM: u64 = 1;
 const ODOMETRY_STREAM: u64 = 2;
+const POSITION_STREAM: u64 = 3;
+
+/// Longest plant integration step (s); the control period is split into equal sub-steps.
+const MAX_PLANT_STEP_S: f64 = 0.02;
 
 /// One simulated sampling instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,8 +33,15 @@ pub struct TrajectoryPoint {
     pub measured_range_m: f64,
     /// ‖p_k − (p* + x*)‖ (m).
     pub docking_error_m: f64,
-    /// What the core said.
-    pub output: StepOutput,
+    /// What the core said; `None` while no range has ever arrived (the vehicle holds).
+    pub output: Option<StepOutput>,
+}
+
+impl TrajectoryPoint {
+    /// The commanded velocity (m/s): the core's ū, or zero while holding.
+    pub fn command_m_s(&self) -> Ned {
+        self.output.map_or(Ned::zeros(), |o| o.velocity_m_s)
+    }
 }
 
 /// Outcome of one closed-loop run.
@@ -53,47 +68,88 @@ pub enum SimError {
     },
 }
 
-/// Runs the closed loop for `world.duration_s` (⌈duration/T⌉ steps).
+/// Runs the closed loop for `world.duration_s` (round(duration/T) steps).
 pub fn run(mission: &Mission, world: &SimWorld) -> Result<SimOutcome, SimError> {
     let params = &mission.docking;
     let dimension = params.dimension;
     let period_s = params.gains.period_s;
     let steps = (world.duration_s / period_s).round().max(1.0) as u64;
     let target_m = world.landmark_m + dimension.project(params.offset_m);
+    let substeps = (period_s / MAX_PLANT_STEP_S).ceil().max(1.0) as u32;
+    let dt = period_s / f64::from(substeps);
 
-    let mut range_rng = SimRng::derive(world.seed, RANGE_STREAM);
+    let mut range_model = RangeModel::new(
+        RangeModelParams {
+            noise_std_m: world.range_noise_std_m,
+            outlier_probability: world.outlier_probability,
+            outlier_min_m: world.outlier_min_m,
+            outlier_max_m: world.outlier_max_m,
+            dropout_probability: 0.0,
+            rate_hz: world.range_rate_hz,
+        },
+        SimRng::derive(world.seed, RANGE_STREAM),
+    );
     let mut odometry_rng = SimRng::derive(world.seed, ODOMETRY_STREAM);
-    let mut law = DockingLaw::new(*params);
+    let mut estimate = PositionEstimate::new(
+        world.position_error,
+        dimension,
+        SimRng::derive(world.seed, POSITION_STREAM),
+    );
+    let mut vehicle = Vehicle::new(world.plant, dimension.project(world.start_m));
+    let mut law = Docking::new(*params, mission.estimator);
     let mut trajectory = Vec::with_capacity(steps as usize);
-    let mut position = dimension.project(world.start_m);
-    let mut displacement = Ned::zeros();
+    let mut previous_estimate: Option<Ned> = None;
+    let mut last_range_time: Option<f64> = None;
 
     for k in 0..steps {
-        let measured_range_m = ((position - world.landmark_m).norm()
-            + range_rng.normal(world.range_noise_std_m))
-        .abs();
-        let measured_displacement = if k == 0 {
-            Ned::zeros()
-        } else {
-            let noise = Ned::from_fn(|_, _| odometry_rng.normal(world.odometry_noise_std_m));
-            displacement + dimension.project(noise)
+        let t_s = k as f64 * period_s;
+        let truth = vehicle.position_m;
+        let position_estimate = estimate.read(&truth);
+        let reading = range_model.latest_at((truth - world.landmark_m).norm(), t_s);
+        let docking_error_m = (truth - target_m).norm();
+        let Some(reading) = reading else {
+            // No range has ever arrived: nothing to step the law with; hold.
+            trajectory.push(TrajectoryPoint {
+                t_s,
+                position_m: truth,
+                measured_range_m: f64::NAN,
+                docking_error_m,
+                output: None,
+            });
+            advance(&mut vehicle, &mut estimate, &Ned::zeros(), substeps, dt);
+            continue;
         };
+        let range_is_new = last_range_time != Some(reading.measured_at_s);
+        last_range_time = Some(reading.measured_at_s);
+        let displacement = match previous_estimate {
+            None => Ned::zeros(),
+            Some(previous) => {
+                let noise = Ned::from_fn(|_, _| odometry_rng.normal(world.odometry_noise_std_m));
+                position_estimate - previous + dimension.project(noise)
+            }
+        };
+        previous_estimate = Some(position_estimate);
         let output = law
             .step(StepInput {
-                range_m: measured_range_m,
-                displacement_m: measured_displacement,
+                range_m: reading.range_m,
+                displacement_m: displacement,
+                range_is_new,
             })
             .map_err(|source| SimError::Core { step: k, source })?;
         trajectory.push(TrajectoryPoint {
-            t_s: k as f64 * period_s,
-            position_m: position,
-            measured_range_m,
-            docking_error_m: (position - target_m).norm(),
-            output,
+            t_s,
+            position_m: truth,
+            measured_range_m: reading.range_m,
+            docking_error_m,
+            output: Some(output),
         });
-        // Plant (1): exact single integrator.
-        displacement = output.velocity_m_s * period_s;
-        position += displacement;
+        advance(
+            &mut vehicle,
+            &mut estimate,
+            &output.velocity_m_s,
+            substeps,
+            dt,
+        );
     }
 
     Ok(SimOutcome {
@@ -103,6 +159,19 @@ pub fn run(mission: &Mission, world: &SimWorld) -> Result<SimOutcome, SimError> 
         max_speed_m_s: params.gains.max_speed_m_s,
         trajectory,
     })
+}
+
+fn advance(
+    vehicle: &mut Vehicle,
+    estimate: &mut PositionEstimate,
+    command: &Ned,
+    substeps: u32,
+    dt: f64,
+) {
+    for _ in 0..substeps {
+        vehicle.step(command, dt);
+        estimate.advance(dt);
+    }
 }
 
 impl SimOutcome {
@@ -127,6 +196,18 @@ impl SimOutcome {
         }
     }
 
+    /// RMS docking error over the last `window_s` seconds (m).
+    pub fn rms_error_last_s(&self, window_s: f64) -> f64 {
+        let start = self.duration_s() - window_s;
+        let tail: Vec<f64> = self
+            .trajectory
+            .iter()
+            .filter(|p| p.t_s >= start - 1e-9)
+            .map(|p| p.docking_error_m * p.docking_error_m)
+            .collect();
+        (tail.iter().sum::<f64>() / tail.len().max(1) as f64).sqrt()
+    }
+
     /// ‖p₀ − (p* + x*)‖ / U: how long a vehicle that knew the target would need (s).
     pub fn lower_bound_s(&self) -> f64 {
         self.trajectory
@@ -143,7 +224,7 @@ impl SimOutcome {
     pub fn max_commanded_speed_m_s(&self) -> f64 {
         self.trajectory
             .iter()
-            .map(|p| p.output.velocity_m_s.norm())
+            .map(|p| p.command_m_s().norm())
             .fold(0.0, f64::max)
     }
 }

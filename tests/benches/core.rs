@@ -39,10 +39,7 @@ fn ns_per_core_step(mission: &Mission) -> f64 {
         let start = Instant::now();
         for _ in 0..steps {
             let range_m = (position - world.landmark_m).norm();
-            let out = law.step(black_box(StepInput {
-                range_m,
-                displacement_m: displacement,
-            }));
+            let out = law.step(black_box(StepInput::fresh(range_m, displacement)));
             let velocity = match out {
                 Ok(o) => o.velocity_m_s,
                 Err(e) => panic!("{e}"),

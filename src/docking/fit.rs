@@ -1,0 +1,287 @@
+//! Landmark fits from logged (position, range) pairs, shared by the `robust` and `survey`
+//! estimators.
+//!
+//! The linear fit is the squared-range regression behind (7), taken over every logged sample
+//! instead of one step: d_i² − ‖s_i‖² = −2 s_iᵀθ + c with c = ‖θ‖² (+ the range-noise variance,
+//! which c absorbs, so the bias noisy ranges put into squared ranges does not bias θ). It needs no
+//! initial guess. The robust fit then minimises Σ ρ(d_i − ‖s_i − θ‖) by Gauss–Newton with Huber
+//! weights and a final hard rejection of residuals beyond `reject_sigma` robust standard
+//! deviations (NLOS outliers are large and one-sided, so Huber alone would still lean on them).
+
+use nalgebra::{Matrix3, Matrix4, Vector4};
+
+use crate::geometry::{Dimension, Ned};
+
+/// One logged measurement: where the vehicle thought it was, and the range it measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeObservation {
+    /// Position in the estimator's frame (m, NED).
+    pub position_m: Ned,
+    /// Measured range (m).
+    pub range_m: f64,
+}
+
+/// Result of a robust fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LandmarkFit {
+    /// θ̂: landmark position in the estimator's frame (m, NED).
+    pub landmark_m: Ned,
+    /// Approximate covariance of θ̂ (m²); the down row and column are 0 in 2-D.
+    pub covariance_m2: Matrix3<f64>,
+    /// Samples kept after rejection.
+    pub inliers: usize,
+    /// Robust standard deviation of the inlier residuals (m).
+    pub residual_std_m: f64,
+}
+
+impl LandmarkFit {
+    /// Largest standard deviation of θ̂ over all directions (m).
+    pub fn max_std_m(&self) -> f64 {
+        max_std(&self.covariance_m2)
+    }
+}
+
+/// √λ_max of a 3×3 covariance (m).
+pub fn max_std(covariance: &Matrix3<f64>) -> f64 {
+    covariance
+        .symmetric_eigenvalues()
+        .iter()
+        .fold(0.0f64, |m, &v| m.max(v))
+        .sqrt()
+}
+
+fn mean_position(samples: &[RangeObservation]) -> Ned {
+    let sum: Ned = samples.iter().map(|s| s.position_m).sum();
+    sum / samples.len().max(1) as f64
+}
+
+/// The linear squared-range fit (no initial guess). `None` if the positions do not span the
+/// space (n + 1 affinely independent points are needed).
+pub fn linear_fit(samples: &[RangeObservation], dimension: Dimension) -> Option<Ned> {
+    if samples.len() < dimension.n() + 1 {
+        return None;
+    }
+    // Centre the positions: the normal equations are far better conditioned.
+    let centre = mean_position(samples);
+    let mut normal = Matrix4::<f64>::zeros();
+    let mut rhs = Vector4::<f64>::zeros();
+    let mut scale = 0.0f64;
+    for s in samples {
+        let p = dimension.project(s.position_m - centre);
+        scale = scale.max(p.norm_squared());
+        let a = Vector4::new(-2.0 * p.x, -2.0 * p.y, -2.0 * p.z, 1.0);
+        let y = s.range_m * s.range_m - p.norm_squared();
+        normal += a * a.transpose();
+        rhs += a * y;
+    }
+    if dimension == Dimension::Two {
+        // θ_down is not estimated in 2-D; pin it to 0.
+        normal[(2, 2)] += 1.0;
+    }
+    // Reject geometry that does not span the space: smallest eigenvalue of the position part
+    // relative to the spread.
+    let spread = normal.fixed_view::<3, 3>(0, 0).into_owned();
+    let smallest = match dimension {
+        Dimension::Two => {
+            let block = spread.fixed_view::<2, 2>(0, 0).into_owned();
+            block.symmetric_eigenvalues().min()
+        }
+        Dimension::Three => spread.symmetric_eigenvalues().min(),
+    };
+    if !(smallest > 1e-9 * (1.0 + 4.0 * scale * samples.len() as f64)) {
+        return None;
+    }
+    let solution = normal.cholesky()?.solve(&rhs);
+    let theta = Ned::new(solution[0], solution[1], solution[2]);
+    Some(dimension.project(theta + centre))
+}
+
+fn huber_weight(residual_m: f64, threshold_m: f64) -> f64 {
+    let a = residual_m.abs();
+    if a <= threshold_m {
+        1.0
+    } else {
+        threshold_m / a
+    }
+}
+
+fn median(values: &mut [f64]) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    values.sort_by(f64::total_cmp);
+    values[values.len() / 2]
+}
+
+/// Parameters of the robust fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustFitParams {
+    /// Huber threshold (m).
+    pub huber_m: f64,
+    /// Range noise the covariance is scaled with when the residuals are smaller (m).
+    pub range_std_m: f64,
+    /// Residuals beyond this many robust standard deviations are dropped (and at least
+    /// beyond 3 × `range_std_m`).
+    pub reject_sigma: f64,
+    /// Gauss–Newton iterations.
+    pub iterations: usize,
+}
+
+/// Robust nonlinear fit of θ starting from `initial` (or from the linear fit when `None`).
+pub fn robust_fit(
+    samples: &[RangeObservation],
+    dimension: Dimension,
+    initial: Option<Ned>,
+    params: &RobustFitParams,
+) -> Option<LandmarkFit> {
+    let mut theta = match initial {
+        Some(t) => dimension.project(t),
+        None => linear_fit(samples, dimension)?,
+    };
+    let mut keep = vec![true; samples.len()];
+    let mut information = Matrix3::identity();
+    let mut scale_m = params.range_std_m;
+    for pass in 0..2 {
+        for _ in 0..params.iterations {
+            let mut normal = Matrix3::<f64>::zeros();
+            let mut gradient = Ned::zeros();
+            for (s, &kept) in samples.iter().zip(&keep) {
+                if !kept {
+                    continue;
+                }
+                let delta = dimension.project(s.position_m - theta);
+                let distance = delta.norm();
+                if distance < 1e-9 {
+                    continue;
+                }
+                let u = delta / distance;
+                let r = s.range_m - distance;
+                let w = huber_weight(r, params.huber_m);
+                normal += u * u.transpose() * w;
+                gradient += u * (w * r);
+            }
+            if dimension == Dimension::Two {
+                normal[(2, 2)] += 1.0;
+            }
+            information = normal;
+            let Some(step) = normal.cholesky().map(|c| c.solve(&gradient)) else {
+                return None;
+            };
+            // r(θ + δ) ≈ r + uᵀδ, so the least-squares step is δ = −(Σwuuᵀ)⁻¹Σwur.
+            theta = dimension.project(theta - step);
+            if step.norm() < 1e-6 {
+                break;
+            }
+        }
+        let mut residuals: Vec<f64> = samples
+            .iter()
+            .map(|s| s.range_m - dimension.project(s.position_m - theta).norm())
+            .collect();
+        let mut absolute: Vec<f64> = residuals.iter().map(|r| r.abs()).collect();
+        scale_m = (1.4826 * median(&mut absolute)).max(1e-6);
+        if pass == 0 {
+            let limit = (params.reject_sigma * scale_m).max(3.0 * params.range_std_m);
+            for (k, r) in keep.iter_mut().zip(residuals.iter_mut()) {
+                *k = r.abs() <= limit;
+            }
+        }
+    }
+    let inliers = keep.iter().filter(|k| **k).count();
+    let sigma = scale_m.max(params.range_std_m);
+    let mut covariance = information.try_inverse()? * (sigma * sigma);
+    if dimension == Dimension::Two {
+        covariance[(2, 2)] = 0.0;
+        covariance[(0, 2)] = 0.0;
+        covariance[(1, 2)] = 0.0;
+        covariance[(2, 0)] = 0.0;
+        covariance[(2, 1)] = 0.0;
+    }
+    Some(LandmarkFit {
+        landmark_m: theta,
+        covariance_m2: covariance,
+        inliers,
+        residual_std_m: scale_m,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::rng::SimRng;
+
+    fn circle(landmark: Ned, radius: f64, count: usize, three_d: bool) -> Vec<RangeObservation> {
+        (0..count)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / count as f64;
+                let z = if three_d {
+                    0.5 * radius * (3.0 * a).cos()
+                } else {
+                    0.0
+                };
+                let p = Ned::new(radius * a.cos(), radius * a.sin(), z);
+                RangeObservation {
+                    position_m: p,
+                    range_m: (p - landmark).norm(),
+                }
+            })
+            .collect()
+    }
+
+    const PARAMS: RobustFitParams = RobustFitParams {
+        huber_m: 0.15,
+        range_std_m: 0.1,
+        reject_sigma: 4.0,
+        iterations: 10,
+    };
+
+    #[test]
+    fn linear_fit_is_exact_on_noise_free_ranges() {
+        let landmark = Ned::new(5.0, 5.0, 0.0);
+        let fit = linear_fit(&circle(landmark, 1.0, 8, false), Dimension::Two).unwrap();
+        assert!((fit - landmark).norm() < 1e-9, "{fit:?}");
+        let landmark = Ned::new(5.0, 5.0, 5.0);
+        let fit = linear_fit(&circle(landmark, 1.0, 12, true), Dimension::Three).unwrap();
+        assert!((fit - landmark).norm() < 1e-6, "{fit:?}");
+    }
+
+    #[test]
+    fn linear_fit_refuses_collinear_positions() {
+        let samples: Vec<RangeObservation> = (0..10)
+            .map(|i| {
+                let p = Ned::new(i as f64 * 0.1, 0.0, 0.0);
+                RangeObservation {
+                    position_m: p,
+                    range_m: (p - Ned::new(5.0, 5.0, 0.0)).norm(),
+                }
+            })
+            .collect();
+        assert_eq!(linear_fit(&samples, Dimension::Two), None);
+    }
+
+    #[test]
+    fn robust_fit_ignores_nlos_outliers() {
+        let landmark = Ned::new(5.0, 5.0, 0.0);
+        let mut samples = circle(landmark, 2.0, 200, false);
+        let mut rng = SimRng::seed_from(9);
+        for s in samples.iter_mut() {
+            s.range_m += rng.normal(0.1);
+        }
+        for s in samples.iter_mut().step_by(10) {
+            s.range_m += rng.uniform_in(1.0, 5.0);
+        }
+        let plain = linear_fit(&samples, Dimension::Two).unwrap();
+        let fit = robust_fit(&samples, Dimension::Two, None, &PARAMS).unwrap();
+        assert!(
+            (fit.landmark_m - landmark).norm() < 0.2,
+            "{:?}",
+            fit.landmark_m
+        );
+        assert!((fit.landmark_m - landmark).norm() < (plain - landmark).norm());
+        assert!(
+            fit.inliers <= 180,
+            "the 20 outliers were dropped: {}",
+            fit.inliers
+        );
+        assert!(fit.max_std_m() < 0.3);
+    }
+}

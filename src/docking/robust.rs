@@ -1,0 +1,313 @@
+//! `kind = "robust"`: the paper's structure — the squared-range regression behind (7), the
+//! controller (10)–(12) with saturation at U — with an estimator that survives real sensors.
+//! The method and its reasoning are in `docs/robust-estimator.md`.
+//!
+//! What changes against the paper, and why:
+//! 1. **Estimate the landmark, not q directly, over the whole baseline.** The state is θ̂, the
+//!    landmark's position in the vehicle's own position-estimate frame (positions s_k = Σφ since
+//!    the start). q̂_k = s_k − θ̂ − x* is then exactly the paper's q̂ (q is frame-free). One-step
+//!    differences d²_{k+1} − d²_k carry ~2dσ of noise against a signal of ‖φ‖·d; the whole
+//!    baseline carries the same noise against a signal of ‖s_k − s_j‖·d.
+//! 2. **Initialise by the linear squared-range fit** over the excitation phase (no initial guess,
+//!    no mirror ambiguity once the positions span the space), refined by a robust Gauss–Newton fit.
+//! 3. **Track with a Kalman gain** (an EKF on θ with the range measurement d = ‖s − θ‖) instead
+//!    of the fixed Γ = γI. Process noise models the position estimate's random-walk drift, which
+//!    moves θ in the vehicle's frame; measurement noise adds the position error to the range noise.
+//! 4. **Gate ranges** whose innovation exceeds `gate_sigma`·√S, which removes NLOS outliers (one-
+//!    sided, metres) without touching ordinary noise. A long run of rejections (a real jump of the
+//!    position estimate) is accepted with inflated covariance so the filter cannot lock itself out.
+//! 5. **Excite only while uncertain.** The excitation amplitude of (10) is C·f(min(ξ̂, κ·σ_θ)):
+//!    ξ̂ is (12) evaluated with ranges predicted from θ̂ (so noise does not keep the vehicle
+//!    circling), and σ_θ is the estimate's largest standard deviation.
+
+use nalgebra::Matrix3;
+
+use super::controller::{self, TriggerPoint};
+use super::excitation::Excitation;
+use super::fit::{self, RangeObservation, RobustFitParams};
+use super::triggers::TriggerSet;
+use super::{DockingParams, StepError, StepInput, StepOutput};
+use crate::geometry::{Dimension, Ned};
+
+/// Parameters of the robust estimator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustParams {
+    /// Assumed std of the range noise (m).
+    pub range_std_m: f64,
+    /// Assumed std of the position estimate's short-term error (m).
+    pub position_std_m: f64,
+    /// Assumed random-walk drift of the position estimate (m/√s); the EKF's process noise.
+    pub drift_m_per_sqrt_s: f64,
+    /// Innovation gate in standard deviations.
+    pub gate_sigma: f64,
+    /// The initial fit is accepted once its largest std is below this (m).
+    pub init_max_std_m: f64,
+    /// κ: excitation bounded by κ·σ_θ.
+    pub excitation_uncertainty_gain: f64,
+}
+
+impl Default for RobustParams {
+    fn default() -> Self {
+        Self {
+            range_std_m: 0.1,
+            position_std_m: 0.03,
+            drift_m_per_sqrt_s: 0.005,
+            gate_sigma: 3.5,
+            init_max_std_m: 1.0,
+            excitation_uncertainty_gain: 1.0,
+        }
+    }
+}
+
+/// Consecutive gated ranges after which the filter re-opens (a real jump, not outliers).
+const MAX_CONSECUTIVE_REJECTIONS: u32 = 20;
+/// The initial-fit buffer (the excitation phase lasts a few seconds).
+const MAX_INIT_SAMPLES: usize = 600;
+
+#[derive(Debug, Clone, PartialEq)]
+enum Phase {
+    /// No estimate yet: excite and log.
+    Acquire { samples: Vec<RangeObservation> },
+    /// EKF on θ.
+    Track {
+        theta: Ned,
+        covariance: Matrix3<f64>,
+    },
+}
+
+/// Diagnostics specific to the robust estimator.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RobustStatus {
+    /// Whether the EKF has been initialised.
+    pub is_tracking: bool,
+    /// Largest std of θ̂ (m); `None` while acquiring.
+    pub landmark_std_m: Option<f64>,
+    /// Ranges rejected by the gate so far.
+    pub rejected_ranges: u64,
+}
+
+/// The robust docking law's state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobustLaw {
+    params: DockingParams,
+    robust: RobustParams,
+    phase: Phase,
+    excitation: Excitation,
+    triggers: TriggerSet,
+    /// s_k: position in the estimate frame since the start (m).
+    position_m: Ned,
+    next_step: u64,
+    rejected: u64,
+    consecutive_rejections: u32,
+}
+
+impl RobustLaw {
+    pub fn new(params: DockingParams, robust: RobustParams) -> Self {
+        Self {
+            excitation: Excitation::new(params.dimension, &params.excitation),
+            triggers: TriggerSet::new(params.dimension, params.triggers),
+            params,
+            robust,
+            phase: Phase::Acquire {
+                samples: Vec::new(),
+            },
+            position_m: Ned::zeros(),
+            next_step: 0,
+            rejected: 0,
+            consecutive_rejections: 0,
+        }
+    }
+
+    pub fn status(&self) -> RobustStatus {
+        match &self.phase {
+            Phase::Acquire { .. } => RobustStatus {
+                is_tracking: false,
+                landmark_std_m: None,
+                rejected_ranges: self.rejected,
+            },
+            Phase::Track { covariance, .. } => RobustStatus {
+                is_tracking: true,
+                landmark_std_m: Some(fit::max_std(covariance)),
+                rejected_ranges: self.rejected,
+            },
+        }
+    }
+
+    fn fit_params(&self) -> RobustFitParams {
+        RobustFitParams {
+            huber_m: 1.5 * self.measurement_std_m(),
+            range_std_m: self.measurement_std_m(),
+            reject_sigma: 4.0,
+            iterations: 8,
+        }
+    }
+
+    fn measurement_std_m(&self) -> f64 {
+        self.robust
+            .range_std_m
+            .hypot(self.robust.position_std_m)
+            .max(1e-3)
+    }
+
+    /// EKF measurement update with gating; returns the innovation (m) when accepted.
+    fn update_track(&mut self, range_m: f64) -> Option<f64> {
+        let dimension = self.params.dimension;
+        let r = self.measurement_std_m().powi(2);
+        let gate = self.robust.gate_sigma;
+        let position = self.position_m;
+        let Phase::Track { theta, covariance } = &mut self.phase else {
+            return None;
+        };
+        let delta = dimension.project(position - *theta);
+        let predicted = delta.norm();
+        if predicted < 1e-6 {
+            return None;
+        }
+        // d = ‖s − θ‖ ⇒ ∂d/∂θ = −u with u = (s − θ)/‖s − θ‖.
+        let h = -delta / predicted;
+        let innovation = range_m - predicted;
+        let s = (h.transpose() * *covariance * h)[(0, 0)] + r;
+        if innovation.abs() > gate * s.sqrt() {
+            self.rejected += 1;
+            self.consecutive_rejections += 1;
+            if self.consecutive_rejections < MAX_CONSECUTIVE_REJECTIONS {
+                return None;
+            }
+            // Persistent disagreement: the geometry changed (an estimate reset), not an outlier.
+            *covariance += Matrix3::identity() * innovation.powi(2);
+            self.consecutive_rejections = 0;
+        } else {
+            self.consecutive_rejections = 0;
+        }
+        let s = (h.transpose() * *covariance * h)[(0, 0)] + r;
+        let gain = *covariance * h / s;
+        *theta = dimension.project(*theta + gain * innovation);
+        let i_kh = Matrix3::identity() - gain * h.transpose();
+        // Joseph form keeps the covariance symmetric positive semi-definite.
+        *covariance = i_kh * *covariance * i_kh.transpose() + gain * gain.transpose() * r;
+        project_covariance(covariance, dimension);
+        Some(innovation)
+    }
+
+    /// One sampling instant.
+    pub fn step(&mut self, input: StepInput) -> Result<StepOutput, StepError> {
+        super::validate_input(&input)?;
+        let dimension = self.params.dimension;
+        let k = self.next_step;
+        let offset = dimension.project(self.params.offset_m);
+        let period = self.params.gains.period_s;
+        if k > 0 {
+            let phi = dimension.project(input.displacement_m);
+            self.position_m += phi;
+            self.triggers.accumulate(&phi);
+        }
+        let mut innovation = None;
+
+        // Process noise: the drift of the position estimate moves θ in the vehicle's frame.
+        let q = self.robust.drift_m_per_sqrt_s.powi(2) * period;
+        if let Phase::Track { covariance, .. } = &mut self.phase {
+            *covariance += Matrix3::identity() * q;
+            project_covariance(covariance, dimension);
+        }
+
+        if input.range_is_new {
+            let fit_params = self.fit_params();
+            let init_max_std_m = self.robust.init_max_std_m;
+            match &mut self.phase {
+                Phase::Acquire { samples } => {
+                    if samples.len() >= MAX_INIT_SAMPLES {
+                        samples.remove(0);
+                    }
+                    samples.push(RangeObservation {
+                        position_m: self.position_m,
+                        range_m: input.range_m,
+                    });
+                    if samples.len() > dimension.n() + 2
+                        && let Some(f) = fit::robust_fit(samples, dimension, None, &fit_params)
+                        && f.max_std_m() < init_max_std_m
+                    {
+                        self.phase = Phase::Track {
+                            theta: f.landmark_m,
+                            covariance: f.covariance_m2,
+                        };
+                    }
+                }
+                Phase::Track { .. } => innovation = self.update_track(input.range_m),
+            }
+        }
+
+        let (q_hat, landmark_std, theta) = match &self.phase {
+            Phase::Acquire { .. } => (Ned::zeros(), None, None),
+            Phase::Track { theta, covariance } => (
+                dimension.project(self.position_m - theta - offset),
+                Some(fit::max_std(covariance)),
+                Some(*theta),
+            ),
+        };
+
+        // Predicted ranges: (12) without the measurement noise.
+        let predicted_range = theta
+            .map(|t| dimension.project(self.position_m - t).norm())
+            .unwrap_or(input.range_m);
+        let trigger_status = self.triggers.update(k, predicted_range, &q_hat, &offset);
+        let predicted_triggers: Vec<TriggerPoint> = self
+            .triggers
+            .points()
+            .iter()
+            .map(|p| TriggerPoint {
+                range_m: theta
+                    .map(|t| {
+                        dimension
+                            .project(self.position_m - p.displacement_since_m - t)
+                            .norm()
+                    })
+                    .unwrap_or(p.range_m),
+                ..*p
+            })
+            .collect();
+        let indicator = controller::error_indicator(predicted_range, &offset, &predicted_triggers);
+        let excitation_level = match landmark_std {
+            // Acquiring: excite at full strength, as the paper's law does from q̂₀ = 0.
+            None => indicator.xi_m,
+            Some(std) => indicator
+                .xi_m
+                .min(self.robust.excitation_uncertainty_gain * std),
+        };
+        let sigma = self.excitation.sigma();
+        let g = &self.params.gains;
+        let unsaturated = controller::control_input(
+            &q_hat,
+            g.beta,
+            g.c,
+            self.params.shaping.apply(excitation_level),
+            &sigma,
+        );
+        let (velocity, saturation) =
+            controller::project_to_speed_bound(&unsaturated, g.max_speed_m_s);
+        self.excitation.advance();
+        self.next_step = k + 1;
+        Ok(StepOutput {
+            step: k,
+            velocity_m_s: velocity,
+            unsaturated_m_s: unsaturated,
+            saturation,
+            q_hat_m: q_hat,
+            innovation_m2: None,
+            range_innovation_m: innovation,
+            landmark_std_m: landmark_std,
+            xi_m: indicator.xi_m,
+            zeta_m: indicator.zeta_m,
+            sigma,
+            triggers: trigger_status,
+        })
+    }
+}
+
+fn project_covariance(covariance: &mut Matrix3<f64>, dimension: Dimension) {
+    if dimension == Dimension::Two {
+        for i in 0..3 {
+            covariance[(2, i)] = 0.0;
+            covariance[(i, 2)] = 0.0;
+        }
+    }
+}

@@ -1,0 +1,188 @@
+//! `kind = "survey"`: the baseline a practical engineer would ship. Fly a short excitation
+//! pattern (a circle in 2-D, a helix in 3-D), fit the landmark by robust nonlinear least squares
+//! on the logged ranges and displacements (Huber loss, initial guess from the linear
+//! squared-range system), then fly to θ̂ + x* under a saturated P-controller (the −βq̂ part of
+//! (10) with proj_U of (11)) while refitting online.
+
+use nalgebra::Matrix3;
+
+use super::controller;
+use super::fit::{self, LandmarkFit, RangeObservation, RobustFitParams};
+use super::{DockingParams, StepError, StepInput, StepOutput, TriggerStatus};
+use crate::geometry::{Dimension, Ned};
+
+/// Parameters of the survey baseline.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurveyParams {
+    /// Radius of the pattern (m).
+    pub radius_m: f64,
+    /// Turns of the pattern.
+    pub turns: f64,
+    /// Assumed range noise (m); scales the Huber threshold.
+    pub range_std_m: f64,
+    /// Refit every this many steps while flying.
+    pub refit_every_steps: u32,
+}
+
+impl Default for SurveyParams {
+    fn default() -> Self {
+        Self {
+            radius_m: 2.0,
+            turns: 1.0,
+            range_std_m: 0.1,
+            refit_every_steps: 10,
+        }
+    }
+}
+
+/// Samples kept for online refits beyond the pattern's own (bounded memory).
+const MAX_RECENT_SAMPLES: usize = 3000;
+
+/// The survey law's state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurveyLaw {
+    params: DockingParams,
+    survey: SurveyParams,
+    /// s_k (m, estimate frame since the start).
+    position_m: Ned,
+    pattern_samples: Vec<RangeObservation>,
+    recent_samples: std::collections::VecDeque<RangeObservation>,
+    fit: Option<LandmarkFit>,
+    next_step: u64,
+}
+
+impl SurveyLaw {
+    pub fn new(params: DockingParams, survey: SurveyParams) -> Self {
+        Self {
+            params,
+            survey,
+            position_m: Ned::zeros(),
+            pattern_samples: Vec::new(),
+            recent_samples: std::collections::VecDeque::new(),
+            fit: None,
+            next_step: 0,
+        }
+    }
+
+    /// Steps the pattern lasts.
+    pub fn pattern_steps(&self) -> u64 {
+        let g = &self.params.gains;
+        let length = std::f64::consts::TAU * self.survey.radius_m * self.survey.turns;
+        (length / (g.max_speed_m_s * g.period_s)).ceil() as u64
+    }
+
+    /// The pattern's velocity at step k: a circle through the start point at speed U; in 3-D a
+    /// helix climbing R per turn (alternating up and down on later turns, so it stays bounded),
+    /// so that the positions are not coplanar.
+    fn pattern_velocity(&self, k: u64) -> Ned {
+        let g = &self.params.gains;
+        let radius = self.survey.radius_m.max(1e-3);
+        let omega = g.max_speed_m_s / radius;
+        let angle = omega * k as f64 * g.period_s;
+        let horizontal = Ned::new(angle.cos(), angle.sin(), 0.0);
+        match self.params.dimension {
+            Dimension::Two => horizontal * g.max_speed_m_s,
+            Dimension::Three => {
+                // Helix: climb R per turn, then the horizontal and vertical parts share U.
+                let vertical_speed = radius * omega / std::f64::consts::TAU;
+                let rise = if (angle / std::f64::consts::TAU) as u64 % 2 == 0 {
+                    1.0
+                } else {
+                    -1.0
+                };
+                let v = horizontal * g.max_speed_m_s + Ned::new(0.0, 0.0, rise * vertical_speed);
+                v * (g.max_speed_m_s / v.norm())
+            }
+        }
+    }
+
+    fn fit_params(&self) -> RobustFitParams {
+        RobustFitParams {
+            huber_m: 1.5 * self.survey.range_std_m,
+            range_std_m: self.survey.range_std_m,
+            reject_sigma: 4.0,
+            iterations: 6,
+        }
+    }
+
+    fn refit(&mut self) {
+        let mut all: Vec<RangeObservation> = self.pattern_samples.clone();
+        all.extend(self.recent_samples.iter().copied());
+        let initial = self.fit.map(|f| f.landmark_m);
+        if let Some(f) = fit::robust_fit(&all, self.params.dimension, initial, &self.fit_params()) {
+            self.fit = Some(f);
+        }
+    }
+
+    pub fn step(&mut self, input: StepInput) -> Result<StepOutput, StepError> {
+        super::validate_input(&input)?;
+        let dimension = self.params.dimension;
+        let k = self.next_step;
+        let offset = dimension.project(self.params.offset_m);
+        if k > 0 {
+            self.position_m += dimension.project(input.displacement_m);
+        }
+        let in_pattern = k < self.pattern_steps();
+        if input.range_is_new {
+            let sample = RangeObservation {
+                position_m: self.position_m,
+                range_m: input.range_m,
+            };
+            if in_pattern {
+                self.pattern_samples.push(sample);
+            } else {
+                if self.recent_samples.len() >= MAX_RECENT_SAMPLES {
+                    self.recent_samples.pop_front();
+                }
+                self.recent_samples.push_back(sample);
+            }
+        }
+        let every = u64::from(self.survey.refit_every_steps.max(1));
+        if !in_pattern && (self.fit.is_none() || k % every == 0) {
+            self.refit();
+        }
+        let g = &self.params.gains;
+        let (q_hat, unsaturated) = match (&self.fit, in_pattern) {
+            (Some(f), false) => {
+                let q_hat = dimension.project(self.position_m - f.landmark_m - offset);
+                (q_hat, -q_hat * g.beta)
+            }
+            _ => (Ned::zeros(), dimension.project(self.pattern_velocity(k))),
+        };
+        let (velocity, saturation) =
+            controller::project_to_speed_bound(&unsaturated, g.max_speed_m_s);
+        let predicted_range = self
+            .fit
+            .map(|f| dimension.project(self.position_m - f.landmark_m).norm())
+            .unwrap_or(input.range_m);
+        self.next_step = k + 1;
+        Ok(StepOutput {
+            step: k,
+            velocity_m_s: velocity,
+            unsaturated_m_s: unsaturated,
+            saturation,
+            q_hat_m: q_hat,
+            innovation_m2: None,
+            range_innovation_m: self
+                .fit
+                .map(|f| input.range_m - dimension.project(self.position_m - f.landmark_m).norm()),
+            landmark_std_m: self.fit.map(|f| fit::max_std(&f.covariance_m2)),
+            xi_m: (predicted_range - offset.norm()).abs(),
+            zeta_m: 0.0,
+            sigma: Ned::zeros(),
+            triggers: TriggerStatus {
+                taken: 0,
+                required: 0,
+                triggered_now: false,
+                conditioning: None,
+                is_rank_ok: None,
+                retriggers: 0,
+            },
+        })
+    }
+
+    /// Current fit (landmark in the estimate frame) and its covariance, if any.
+    pub fn landmark(&self) -> Option<(Ned, Matrix3<f64>)> {
+        self.fit.map(|f| (f.landmark_m, f.covariance_m2))
+    }
+}
