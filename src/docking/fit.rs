@@ -88,7 +88,8 @@ pub fn linear_fit(samples: &[RangeObservation], dimension: Dimension) -> Option<
         }
         Dimension::Three => spread.symmetric_eigenvalues().min(),
     };
-    if !(smallest > 1e-9 * (1.0 + 4.0 * scale * samples.len() as f64)) {
+    let floor = 1e-9 * (1.0 + 4.0 * scale * samples.len() as f64);
+    if smallest.is_nan() || smallest <= floor {
         return None;
     }
     let solution = normal.cholesky()?.solve(&rhs);
@@ -164,9 +165,7 @@ pub fn robust_fit(
                 normal[(2, 2)] += 1.0;
             }
             information = normal;
-            let Some(step) = normal.cholesky().map(|c| c.solve(&gradient)) else {
-                return None;
-            };
+            let step = normal.cholesky().map(|c| c.solve(&gradient))?;
             // r(θ + δ) ≈ r + uᵀδ, so the least-squares step is δ = −(Σwuuᵀ)⁻¹Σwur.
             theta = dimension.project(theta - step);
             if step.norm() < 1e-6 {

@@ -85,7 +85,7 @@ impl SurveyLaw {
             Dimension::Three => {
                 // Helix: climb R per turn, then the horizontal and vertical parts share U.
                 let vertical_speed = radius * omega / std::f64::consts::TAU;
-                let rise = if (angle / std::f64::consts::TAU) as u64 % 2 == 0 {
+                let rise = if ((angle / std::f64::consts::TAU) as u64).is_multiple_of(2) {
                     1.0
                 } else {
                     -1.0
@@ -138,7 +138,7 @@ impl SurveyLaw {
             }
         }
         let every = u64::from(self.survey.refit_every_steps.max(1));
-        if !in_pattern && (self.fit.is_none() || k % every == 0) {
+        if !in_pattern && (self.fit.is_none() || k.is_multiple_of(every)) {
             self.refit();
         }
         let g = &self.params.gains;
