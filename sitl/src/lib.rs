@@ -1,4 +1,25 @@
-//! rangedock-sitl: the SITL stub autopilot (a simulated PX4/ArduPilot vehicle and UWB tag).
+//! rangedock-sitl: a simulated PX4 / ArduPilot Copter and UWB tag that real MAVLink clients
+//! (MAVSDK, pymavlink, MAVProxy, QGroundControl, rangedock itself) can fly.
 //!
-//! This crate is a placeholder in the workspace until the SITL issue fills it; it builds and runs
-//! but simulates nothing yet.
+//! ```text
+//!                 ┌──────────────── run::Sitl (one thread, explicit sim clock) ───────────────┐
+//!  UDP / TCP ──>  │ link (reader threads) ─> autopilot::{px4, ardupilot} ─> world::World.step │
+//!  MAVLink   <──  │ link (loss injection) <─ outbox (ACKs, STATUSTEXT, streams)               │
+//!  pty (UWB) <──  │ uwb::TagEmulator <── plant::RangeModel per pair <── world range truth     │
+//!                 └───────────────────────────────────────────────────────────────────────────┘
+//! ```
+//!
+//! - [`world`]: pure, step-driven vehicles, behaviours, estimate, anchor, range truth.
+//! - [`autopilot`]: pure personalities: message in → state change + messages out.
+//! - [`uwb`]: NLink NodeFrame2 / DWM1001 `lec` / text encoders and the pty tag emulator.
+//! - [`link`]: MAVLink transports (UDP like PX4 SITL, TCP server like ArduPilot SITL).
+//! - [`faults`]: scheduled fault injection.
+//! - [`settings`]: CLI and config file → validated settings.
+//! - [`run`]: the real-time (or `--speedup K`) loop that wires it all.
+
+// The stacks still speak deprecated-but-current MAVLink (SET_MODE, REQUEST_DATA_STREAM,
+// BODY_NED, REQUEST_AUTOPILOT_CAPABILITIES), so the personalities must too.
+#[allow(deprecated)]
+pub mod autopilot;
+pub mod uwb;
+pub mod world;
