@@ -114,6 +114,9 @@ pub struct EstimatorSection {
     /// κ: excitation bounded by κ × the estimate's std; robust. Default 1.0.
     #[serde(default)]
     pub excitation_uncertainty_gain: Option<f64>,
+    /// 3-D acquisition helix radius (m); robust. Default 1.
+    #[serde(default)]
+    pub acquisition_radius_m: Option<f64>,
     /// Survey pattern radius (m). Default 2.
     #[serde(default)]
     pub survey_radius_m: Option<f64>,
@@ -532,6 +535,10 @@ fn estimator_params(e: &EstimatorSection) -> Result<EstimatorParams, MissionErro
                     e.init_max_std_m.unwrap_or(d.init_max_std_m),
                 )?,
                 excitation_uncertainty_gain: kappa,
+                acquisition_radius_m: positive(
+                    "estimator.acquisition_radius_m",
+                    e.acquisition_radius_m.unwrap_or(d.acquisition_radius_m),
+                )?,
             }))
         }
         EstimatorKind::Survey => {

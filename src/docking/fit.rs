@@ -41,12 +41,15 @@ impl LandmarkFit {
     }
 }
 
-/// √λ_max of a 3×3 covariance (m).
+/// √λ_max of a 3×3 covariance (m); +∞ for a matrix that is not finite.
 pub fn max_std(covariance: &Matrix3<f64>) -> f64 {
+    if covariance.iter().any(|v| !v.is_finite()) {
+        return f64::INFINITY;
+    }
     covariance
         .symmetric_eigenvalues()
         .iter()
-        .fold(0.0f64, |m, &v| m.max(v))
+        .fold(0.0f64, |m, &v| m.max(v.abs()))
         .sqrt()
 }
 
@@ -186,8 +189,22 @@ pub fn robust_fit(
         }
     }
     let inliers = keep.iter().filter(|k| **k).count();
-    let sigma = scale_m.max(params.range_std_m);
-    let mut covariance = information.try_inverse()? * (sigma * sigma);
+    // The noise level the covariance is scaled with: the assumed range noise until there are
+    // enough samples to measure it, then the residuals' own robust scale (floored, so that a lucky
+    // run of small residuals does not make the fit overconfident).
+    let sigma = if inliers >= 4 * (dimension.n() + 1) {
+        scale_m.max(0.1 * params.range_std_m)
+    } else {
+        scale_m.max(params.range_std_m)
+    };
+    // A fit that does not explain its own inliers (a far-away spurious solution of the linear
+    // system) is no fit.
+    if scale_m > 5.0 * params.range_std_m {
+        return None;
+    }
+    // Invert through Cholesky: an information matrix that is not positive definite means the
+    // geometry does not determine θ, whatever a general inverse would return.
+    let mut covariance = information.cholesky()?.inverse() * (sigma * sigma);
     if dimension == Dimension::Two {
         covariance[(2, 2)] = 0.0;
         covariance[(0, 2)] = 0.0;
@@ -201,6 +218,69 @@ pub fn robust_fit(
         inliers,
         residual_std_m: scale_m,
     })
+}
+
+/// How clearly the data prefer `fit` over its mirror image through the plane (3-D) or line
+/// (2-D) that the positions lie closest to — the ambiguity range-only localisation has when the
+/// vehicle has not yet moved enough across that plane. Returns the cost gap in units of the
+/// noise variance (2ΔHuber/σ², ≈ Δχ²); `None` if the mirror refines back into the same basin.
+pub fn mirror_margin(
+    samples: &[RangeObservation],
+    dimension: Dimension,
+    fit: &LandmarkFit,
+    params: &RobustFitParams,
+) -> Option<f64> {
+    let centre = mean_position(samples);
+    let mut scatter = Matrix3::<f64>::zeros();
+    for s in samples {
+        let p = dimension.project(s.position_m - centre);
+        scatter += p * p.transpose();
+    }
+    let normal = match dimension {
+        Dimension::Two => {
+            let block = scatter.fixed_view::<2, 2>(0, 0).into_owned();
+            let eig = block.symmetric_eigen();
+            let i = eig.eigenvalues.imin();
+            Ned::new(eig.eigenvectors[(0, i)], eig.eigenvectors[(1, i)], 0.0)
+        }
+        Dimension::Three => {
+            let eig = scatter.symmetric_eigen();
+            let i = eig.eigenvalues.imin();
+            eig.eigenvectors.column(i).into_owned()
+        }
+    };
+    let offset = (fit.landmark_m - centre).dot(&normal);
+    let mirrored = fit.landmark_m - normal * (2.0 * offset);
+    let refined = robust_fit(samples, dimension, Some(mirrored), params)?;
+    let separation = (refined.landmark_m - fit.landmark_m).norm();
+    if separation < 3.0 * fit.max_std_m().max(params.range_std_m) {
+        return None;
+    }
+    let huber = params.huber_m;
+    let sigma2 = fit.residual_std_m.max(params.range_std_m * 0.1).powi(2);
+    let gap = robust_cost(samples, dimension, &refined.landmark_m, huber)
+        - robust_cost(samples, dimension, &fit.landmark_m, huber);
+    Some(2.0 * gap / sigma2)
+}
+
+/// Σ Huber(d_i − ‖s_i − θ‖): the robust cost a candidate fit is judged by.
+pub fn robust_cost(
+    samples: &[RangeObservation],
+    dimension: Dimension,
+    landmark_m: &Ned,
+    huber_m: f64,
+) -> f64 {
+    samples
+        .iter()
+        .map(|s| {
+            let r = (s.range_m - dimension.project(s.position_m - landmark_m).norm()).abs();
+            if r <= huber_m {
+                0.5 * r * r
+            } else {
+                huber_m * (r - 0.5 * huber_m)
+            }
+        })
+        .sum()
 }
 
 #[cfg(test)]

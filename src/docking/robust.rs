@@ -44,6 +44,11 @@ pub struct RobustParams {
     pub init_max_std_m: f64,
     /// κ: excitation bounded by κ·σ_θ.
     pub excitation_uncertainty_gain: f64,
+    /// 3-D only: radius of the helix flown while acquiring (m). The paper's Σ moves the vehicle
+    /// very little vertically, and a landmark seen from nearly coplanar positions is ambiguous
+    /// (mirror image, and rotation about a straight flight line later), so 3-D acquisition flies
+    /// the survey's helix instead.
+    pub acquisition_radius_m: f64,
 }
 
 impl Default for RobustParams {
@@ -55,6 +60,7 @@ impl Default for RobustParams {
             gate_sigma: 3.5,
             init_max_std_m: 1.0,
             excitation_uncertainty_gain: 1.0,
+            acquisition_radius_m: 1.0,
         }
     }
 }
@@ -63,7 +69,9 @@ impl Default for RobustParams {
 const MAX_CONSECUTIVE_REJECTIONS: u32 = 20;
 /// The initial-fit buffer (the excitation phase lasts a few seconds).
 const MAX_INIT_SAMPLES: usize = 600;
-
+/// The mirror image must explain the ranges worse by this much (≈ Δχ², i.e. 4σ) before the
+/// initial fit is trusted.
+const MIRROR_MARGIN: f64 = 16.0;
 #[derive(Debug, Clone, PartialEq)]
 enum Phase {
     /// No estimate yet: excite and log.
@@ -225,6 +233,8 @@ impl RobustLaw {
                     if samples.len() > dimension.n() + 2
                         && let Some(f) = fit::robust_fit(samples, dimension, None, &fit_params)
                         && f.max_std_m() < init_max_std_m
+                        && fit::mirror_margin(samples, dimension, &f, &fit_params)
+                            .is_none_or(|margin| margin > MIRROR_MARGIN)
                     {
                         self.phase = Phase::Track {
                             theta: f.landmark_m,
@@ -275,13 +285,24 @@ impl RobustLaw {
         };
         let sigma = self.excitation.sigma();
         let g = &self.params.gains;
-        let unsaturated = controller::control_input(
-            &q_hat,
-            g.beta,
-            g.c,
-            self.params.shaping.apply(excitation_level),
-            &sigma,
-        );
+        let acquiring_in_3d = landmark_std.is_none() && dimension == Dimension::Three;
+        let unsaturated = if acquiring_in_3d {
+            super::survey::pattern_velocity(
+                dimension,
+                self.robust.acquisition_radius_m,
+                g.max_speed_m_s,
+                g.period_s,
+                k,
+            )
+        } else {
+            controller::control_input(
+                &q_hat,
+                g.beta,
+                g.c,
+                self.params.shaping.apply(excitation_level),
+                &sigma,
+            )
+        };
         let (velocity, saturation) =
             controller::project_to_speed_bound(&unsaturated, g.max_speed_m_s);
         self.excitation.advance();

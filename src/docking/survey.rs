@@ -35,6 +35,35 @@ impl Default for SurveyParams {
     }
 }
 
+/// The pattern's velocity at step k (m/s): a circle of `radius_m` through the start point at
+/// `speed_m_s`; in 3-D a helix climbing one radius per turn (alternating up and down on later
+/// turns, so it stays bounded), so that the positions are not coplanar.
+pub fn pattern_velocity(
+    dimension: Dimension,
+    radius_m: f64,
+    speed_m_s: f64,
+    period_s: f64,
+    k: u64,
+) -> Ned {
+    let radius = radius_m.max(1e-3);
+    let omega = speed_m_s / radius;
+    let angle = omega * k as f64 * period_s;
+    let horizontal = Ned::new(angle.cos(), angle.sin(), 0.0);
+    match dimension {
+        Dimension::Two => horizontal * speed_m_s,
+        Dimension::Three => {
+            let vertical_speed = radius * omega / std::f64::consts::TAU;
+            let rise = if ((angle / std::f64::consts::TAU) as u64).is_multiple_of(2) {
+                1.0
+            } else {
+                -1.0
+            };
+            let v = horizontal * speed_m_s + Ned::new(0.0, 0.0, rise * vertical_speed);
+            v * (speed_m_s / v.norm())
+        }
+    }
+}
+
 /// Samples kept for online refits beyond the pattern's own (bounded memory).
 const MAX_RECENT_SAMPLES: usize = 3000;
 
@@ -69,31 +98,6 @@ impl SurveyLaw {
         let g = &self.params.gains;
         let length = std::f64::consts::TAU * self.survey.radius_m * self.survey.turns;
         (length / (g.max_speed_m_s * g.period_s)).ceil() as u64
-    }
-
-    /// The pattern's velocity at step k: a circle through the start point at speed U; in 3-D a
-    /// helix climbing R per turn (alternating up and down on later turns, so it stays bounded),
-    /// so that the positions are not coplanar.
-    fn pattern_velocity(&self, k: u64) -> Ned {
-        let g = &self.params.gains;
-        let radius = self.survey.radius_m.max(1e-3);
-        let omega = g.max_speed_m_s / radius;
-        let angle = omega * k as f64 * g.period_s;
-        let horizontal = Ned::new(angle.cos(), angle.sin(), 0.0);
-        match self.params.dimension {
-            Dimension::Two => horizontal * g.max_speed_m_s,
-            Dimension::Three => {
-                // Helix: climb R per turn, then the horizontal and vertical parts share U.
-                let vertical_speed = radius * omega / std::f64::consts::TAU;
-                let rise = if ((angle / std::f64::consts::TAU) as u64).is_multiple_of(2) {
-                    1.0
-                } else {
-                    -1.0
-                };
-                let v = horizontal * g.max_speed_m_s + Ned::new(0.0, 0.0, rise * vertical_speed);
-                v * (g.max_speed_m_s / v.norm())
-            }
-        }
     }
 
     fn fit_params(&self) -> RobustFitParams {
@@ -147,7 +151,16 @@ impl SurveyLaw {
                 let q_hat = dimension.project(self.position_m - f.landmark_m - offset);
                 (q_hat, -q_hat * g.beta)
             }
-            _ => (Ned::zeros(), dimension.project(self.pattern_velocity(k))),
+            _ => (
+                Ned::zeros(),
+                pattern_velocity(
+                    dimension,
+                    self.survey.radius_m,
+                    g.max_speed_m_s,
+                    g.period_s,
+                    k,
+                ),
+            ),
         };
         let (velocity, saturation) =
             controller::project_to_speed_bound(&unsaturated, g.max_speed_m_s);
