@@ -21,5 +21,8 @@
 // BODY_NED, REQUEST_AUTOPILOT_CAPABILITIES), so the personalities must too.
 #[allow(deprecated)]
 pub mod autopilot;
+pub mod link;
+pub mod run;
+pub mod settings;
 pub mod uwb;
 pub mod world;

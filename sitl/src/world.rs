@@ -16,6 +16,9 @@ use rangedock::geometry::{Dimension, Ned};
 use rangedock::plant::{PlantParams, PositionErrorParams, PositionEstimate, Vehicle};
 use rangedock::sim::rng::SimRng;
 
+/// Climb speed command above which a vehicle on the ground lifts off (m/s).
+pub const LIFT_OFF_CLIMB_M_S: f64 = 0.15;
+
 /// Standard gravity (m/s²).
 pub const GRAVITY_M_S2: f64 = 9.80665;
 
@@ -136,7 +139,6 @@ pub struct SimVehicle {
     estimate_local_m: Ned,
     /// Simulation time from which the estimate is valid (s).
     estimate_valid_from_s: f64,
-    estimate_lost: bool,
     guidance: Guidance,
     motors_on: bool,
     on_ground: bool,
@@ -170,7 +172,7 @@ impl SimVehicle {
 
     /// Whether the autopilot has a usable local position estimate now.
     pub fn has_position_estimate(&self, now_s: f64) -> bool {
-        !self.estimate_lost && now_s >= self.estimate_valid_from_s
+        now_s >= self.estimate_valid_from_s
     }
 
     /// Makes the estimate invalid until `until_s` (EKF not yet converged), for fault injection.
@@ -315,7 +317,8 @@ impl SimVehicle {
         let ground_down_m = self.spec.start_m.z;
         if self.motors_on {
             let command = self.velocity_command(params, dt_s);
-            if self.on_ground && command.z < -1e-3 {
+            // Lift-off needs a deliberate climb command, not estimate noise in a position hold.
+            if self.on_ground && command.z < -LIFT_OFF_CLIMB_M_S {
                 self.on_ground = false;
                 events.push(VehicleEvent::LiftOff);
             }
@@ -412,7 +415,6 @@ impl World {
                     estimate_local_m: estimate.bias_m(),
                     estimate,
                     estimate_valid_from_s: 0.0,
-                    estimate_lost: false,
                     guidance: Guidance::Idle,
                     motors_on: false,
                     on_ground: true,

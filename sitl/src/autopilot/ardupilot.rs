@@ -185,7 +185,7 @@ impl ArduPilot {
         self.mode = mode;
         self.velocity_target_s = None;
         let here = Self::here(v, now_s);
-        let guidance = if !self.armed {
+        let guidance = if !self.armed || (v.is_on_ground() && mode != CopterMode::Land) {
             Guidance::Idle
         } else {
             match mode {

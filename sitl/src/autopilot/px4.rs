@@ -266,6 +266,7 @@ impl Px4 {
         self.mode = mode;
         let here = v.estimated_position_m(now_s).unwrap_or_default();
         let guidance = match mode {
+            Px4Mode::Position | Px4Mode::Hold if v.is_on_ground() => Guidance::Idle,
             Px4Mode::Position | Px4Mode::Hold => Guidance::HoldAt(here),
             Px4Mode::Takeoff => Guidance::Climb {
                 altitude_m: self.params.takeoff_altitude_m,
@@ -654,5 +655,153 @@ mod tests {
         ] {
             assert_eq!(Px4Mode::from_custom_mode(m.custom_mode()), Some(m));
         }
+    }
+}
+
+#[cfg(test)]
+mod flight_tests {
+    use super::*;
+    use crate::world::{FlightParams, VehicleSpec, World, WorldSpec};
+    use mavlink::dialects::common::{COMMAND_LONG_DATA, MavMessage};
+    use rangedock::plant::{PlantParams, PositionErrorParams};
+
+    pub(crate) fn world() -> World {
+        World::new(&WorldSpec {
+            vehicles: vec![VehicleSpec {
+                start_m: Ned::zeros(),
+                yaw_rad: 0.0,
+            }],
+            anchor_m: Ned::new(5.0, 5.0, 0.0),
+            plant: PlantParams::default_multicopter(),
+            estimate_error: PositionErrorParams {
+                white_std_m: 0.02,
+                drift_m_per_sqrt_s: 0.002,
+                ..Default::default()
+            },
+            flight: FlightParams::default(),
+            seed: 3,
+        })
+    }
+
+    pub(crate) fn params() -> AutopilotParams {
+        AutopilotParams {
+            takeoff_altitude_m: 2.5,
+            origin_lat_deg: 47.0,
+            origin_lon_deg: 8.0,
+            origin_alt_amsl_m: 488.0,
+        }
+    }
+
+    pub(crate) fn long(command: MavCmd, params: [f32; 7]) -> MavMessage {
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: params[0],
+            param2: params[1],
+            param3: params[2],
+            param4: params[3],
+            param5: params[4],
+            param6: params[5],
+            param7: params[6],
+            command,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        })
+    }
+
+    const GCS: MavHeader = MavHeader {
+        system_id: 255,
+        component_id: 190,
+        sequence: 0,
+    };
+
+    fn step(ap: &mut Px4, w: &mut World, seconds: f64, out: &mut Outbox) {
+        for _ in 0..(seconds / 0.005).round() as usize {
+            let events = w.step(0.005);
+            let now = w.time_s();
+            let v = w.vehicle_mut(0).unwrap();
+            for (_, e) in events {
+                ap.on_event(e, v, now, out);
+            }
+            ap.tick(v, now, out);
+        }
+    }
+
+    fn acks(out: &mut Outbox) -> Vec<(MavCmd, MavResult)> {
+        out.take()
+            .into_iter()
+            .filter_map(|m| match m {
+                MavMessage::COMMAND_ACK(a) => Some((a.command, a.result)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn takeoff_climbs_to_the_default_altitude_then_holds() {
+        let mut w = world();
+        let mut out = Outbox::default();
+        let mut ap = Px4::boot(1, params(), 0.0);
+        step(&mut ap, &mut w, 0.5, &mut out);
+        let now = w.time_s();
+        let v = w.vehicle_mut(0).unwrap();
+        ap.handle(
+            &GCS,
+            &long(
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                [1.0, 0., 0., 0., 0., 0., 0.],
+            ),
+            v,
+            now,
+            &mut out,
+        );
+        ap.handle(
+            &GCS,
+            &long(MavCmd::MAV_CMD_NAV_TAKEOFF, [f32::NAN; 7]),
+            v,
+            now,
+            &mut out,
+        );
+        assert_eq!(
+            acks(&mut out),
+            vec![
+                (
+                    MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                    MavResult::MAV_RESULT_ACCEPTED
+                ),
+                (MavCmd::MAV_CMD_NAV_TAKEOFF, MavResult::MAV_RESULT_ACCEPTED)
+            ]
+        );
+        assert_eq!(ap.mode(), Px4Mode::Takeoff);
+        step(&mut ap, &mut w, 6.0, &mut out);
+        assert_eq!(ap.mode(), Px4Mode::Hold);
+        let v = w.vehicle(0).unwrap();
+        assert!((v.height_m() - 2.5).abs() < 0.15, "{}", v.height_m());
+        step(&mut ap, &mut w, 5.0, &mut out);
+        let v = w.vehicle(0).unwrap();
+        assert!((v.height_m() - 2.5).abs() < 0.15, "{}", v.height_m());
+        assert!(ap.is_armed());
+    }
+
+    #[test]
+    fn holding_on_the_ground_does_not_hop() {
+        let mut w = world();
+        let mut out = Outbox::default();
+        let mut ap = Px4::boot(1, params(), 0.0);
+        let v = w.vehicle_mut(0).unwrap();
+        ap.handle(
+            &GCS,
+            &long(
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                [1.0, 0., 0., 0., 0., 0., 0.],
+            ),
+            v,
+            0.0,
+            &mut out,
+        );
+        step(&mut ap, &mut w, 5.0, &mut out);
+        assert!(w.vehicle(0).unwrap().is_on_ground());
+        assert!(ap.is_armed());
+        step(&mut ap, &mut w, 6.0, &mut out);
+        assert!(!ap.is_armed(), "COM_DISARM_PRFLT");
     }
 }

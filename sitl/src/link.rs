@@ -1,0 +1,300 @@
+//! MAVLink transports of the simulated autopilots, one link per vehicle:
+//! - UDP like PX4 SITL's onboard link: bind a local port, send everything to a fixed remote
+//!   (14540 + i), and latch onto the first other peer that talks to us (PX4's behaviour,
+//!   `mavlink.md` §1.6), so `udpout:` clients work too.
+//! - TCP server like ArduPilot SITL's SERIAL0 (5760 + 10·i): one client at a time; a new
+//!   connection replaces the old one.
+//!
+//! Reader threads parse frames (MAVLink 1 or 2; unknown ids, bad CRCs and undecodable payloads
+//! are skipped, never fatal) and hand them to the simulation loop over a channel; sending
+//! happens on the simulation thread. Outgoing frames are MAVLink 2.
+
+use std::io::Write;
+use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
+use std::sync::mpsc::Sender;
+use std::thread;
+use std::time::Duration;
+
+use mavlink::dialects::common::MavMessage;
+use mavlink::error::MessageReadError;
+use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
+
+/// Something a reader thread observed.
+#[derive(Debug)]
+pub enum Inbound {
+    /// A decoded message for vehicle `vehicle`.
+    Message {
+        vehicle: usize,
+        header: MavHeader,
+        message: Box<MavMessage>,
+        from: SocketAddr,
+    },
+    /// A TCP client connected to vehicle `vehicle`'s server.
+    TcpConnected {
+        vehicle: usize,
+        stream: TcpStream,
+        peer: SocketAddr,
+    },
+    /// The TCP client from `peer` went away.
+    TcpClosed { vehicle: usize, peer: SocketAddr },
+}
+
+/// Errors setting up a link.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    #[error("cannot bind {addr}: {source}")]
+    Bind {
+        addr: SocketAddr,
+        source: std::io::Error,
+    },
+    #[error("socket setup failed: {0}")]
+    Socket(#[from] std::io::Error),
+}
+
+/// How a vehicle's link is carried.
+#[derive(Debug)]
+enum Transport {
+    Udp {
+        socket: UdpSocket,
+        remote: SocketAddr,
+        latched: bool,
+    },
+    Tcp {
+        client: Option<(SocketAddr, TcpStream)>,
+    },
+}
+
+/// One vehicle's MAVLink link (sending side; receiving is done by its reader thread).
+#[derive(Debug)]
+pub struct Link {
+    vehicle: usize,
+    transport: Transport,
+    local: SocketAddr,
+}
+
+fn parse_datagram(datagram: &[u8], mut deliver: impl FnMut(MavHeader, MavMessage)) {
+    let mut reader = MavlinkReader::new(datagram);
+    loop {
+        match reader.read_any_message::<MavMessage>() {
+            Ok((header, message)) => deliver(header, message),
+            Err(MessageReadError::Parse(e)) => {
+                tracing::debug!("skipping undecodable MAVLink payload: {e:?}");
+            }
+            Err(_) => break,
+        }
+    }
+}
+
+impl Link {
+    /// A UDP link bound to `bind`, sending to `remote`.
+    pub fn udp(
+        vehicle: usize,
+        bind: SocketAddr,
+        remote: SocketAddr,
+        inbound: Sender<Inbound>,
+    ) -> Result<Self, LinkError> {
+        let socket =
+            UdpSocket::bind(bind).map_err(|source| LinkError::Bind { addr: bind, source })?;
+        let local = socket.local_addr()?;
+        let reader = socket.try_clone()?;
+        thread::Builder::new()
+            .name(format!("mavlink-udp-{vehicle}"))
+            .spawn(move || {
+                let mut buf = vec![0u8; 65_536];
+                loop {
+                    match reader.recv_from(&mut buf) {
+                        Ok((n, from)) => {
+                            let mut closed = false;
+                            parse_datagram(&buf[..n], |header, message| {
+                                let event = Inbound::Message {
+                                    vehicle,
+                                    header,
+                                    message: Box::new(message),
+                                    from,
+                                };
+                                closed |= inbound.send(event).is_err();
+                            });
+                            if closed {
+                                return;
+                            }
+                        }
+                        Err(e) => {
+                            // ICMP errors from a missing peer surface here; keep listening.
+                            tracing::trace!("UDP receive error: {e}");
+                            thread::sleep(Duration::from_millis(5));
+                        }
+                    }
+                }
+            })?;
+        Ok(Self {
+            vehicle,
+            transport: Transport::Udp {
+                socket,
+                remote,
+                latched: false,
+            },
+            local,
+        })
+    }
+
+    /// A TCP server link listening on `listen`.
+    pub fn tcp_server(
+        vehicle: usize,
+        listen: SocketAddr,
+        inbound: Sender<Inbound>,
+    ) -> Result<Self, LinkError> {
+        let listener = TcpListener::bind(listen).map_err(|source| LinkError::Bind {
+            addr: listen,
+            source,
+        })?;
+        let local = listener.local_addr()?;
+        thread::Builder::new()
+            .name(format!("mavlink-tcp-accept-{vehicle}"))
+            .spawn(move || {
+                for stream in listener.incoming() {
+                    let stream = match stream {
+                        Ok(s) => s,
+                        Err(e) => {
+                            tracing::warn!("TCP accept failed: {e}");
+                            thread::sleep(Duration::from_millis(50));
+                            continue;
+                        }
+                    };
+                    let Ok(peer) = stream.peer_addr() else {
+                        continue;
+                    };
+                    let _ = stream.set_nodelay(true);
+                    let Ok(reader) = stream.try_clone() else {
+                        continue;
+                    };
+                    if inbound
+                        .send(Inbound::TcpConnected {
+                            vehicle,
+                            stream,
+                            peer,
+                        })
+                        .is_err()
+                    {
+                        return;
+                    }
+                    let inbound = inbound.clone();
+                    let spawned = thread::Builder::new()
+                        .name(format!("mavlink-tcp-{vehicle}"))
+                        .spawn(move || {
+                            let mut reader = MavlinkReader::new(reader);
+                            loop {
+                                match reader.read_any_message::<MavMessage>() {
+                                    Ok((header, message)) => {
+                                        let event = Inbound::Message {
+                                            vehicle,
+                                            header,
+                                            message: Box::new(message),
+                                            from: peer,
+                                        };
+                                        if inbound.send(event).is_err() {
+                                            return;
+                                        }
+                                    }
+                                    Err(MessageReadError::Parse(e)) => {
+                                        tracing::debug!("skipping undecodable payload: {e:?}");
+                                    }
+                                    Err(MessageReadError::Io(e)) => {
+                                        tracing::info!(%peer, "TCP client gone: {e}");
+                                        let _ = inbound.send(Inbound::TcpClosed { vehicle, peer });
+                                        return;
+                                    }
+                                }
+                            }
+                        });
+                    if let Err(e) = spawned {
+                        tracing::warn!("cannot start a TCP reader: {e}");
+                    }
+                }
+            })?;
+        Ok(Self {
+            vehicle,
+            transport: Transport::Tcp { client: None },
+            local,
+        })
+    }
+
+    /// The local address (bound UDP port or TCP listening port).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.local
+    }
+
+    /// Where UDP output goes now (`None` for TCP).
+    pub fn udp_remote(&self) -> Option<SocketAddr> {
+        match &self.transport {
+            Transport::Udp { remote, .. } => Some(*remote),
+            Transport::Tcp { .. } => None,
+        }
+    }
+
+    pub fn vehicle(&self) -> usize {
+        self.vehicle
+    }
+
+    /// Notes who sent a datagram: the first foreign UDP peer becomes the remote (PX4 latch).
+    pub fn observe_sender(&mut self, from: SocketAddr) {
+        if let Transport::Udp {
+            remote, latched, ..
+        } = &mut self.transport
+            && !*latched
+        {
+            *latched = true;
+            if *remote != from {
+                tracing::info!(vehicle = self.vehicle, %from, "UDP link latched onto new peer");
+                *remote = from;
+            }
+        }
+    }
+
+    /// Adopts a new TCP client (replacing any previous one).
+    pub fn adopt_tcp_client(&mut self, stream: TcpStream, peer: SocketAddr) {
+        if let Transport::Tcp { client } = &mut self.transport {
+            let _ = stream.set_write_timeout(Some(Duration::from_millis(200)));
+            if let Some((old, s)) = client.take() {
+                tracing::info!(%old, "replacing TCP client");
+                let _ = s.shutdown(std::net::Shutdown::Both);
+            }
+            tracing::info!(vehicle = self.vehicle, %peer, "TCP client connected");
+            *client = Some((peer, stream));
+        }
+    }
+
+    /// Forgets the TCP client `peer` if it is the current one.
+    pub fn drop_tcp_client(&mut self, peer: SocketAddr) {
+        if let Transport::Tcp { client } = &mut self.transport
+            && client.as_ref().is_some_and(|(p, _)| *p == peer)
+        {
+            *client = None;
+        }
+    }
+
+    /// Sends one frame; I/O errors are logged (a dead TCP client is dropped), never fatal.
+    pub fn send(&mut self, header: MavHeader, message: &MavMessage) {
+        let mut frame = Vec::with_capacity(280);
+        if let Err(e) =
+            mavlink::write_versioned_msg(&mut frame, MavlinkVersion::V2, header, message)
+        {
+            tracing::warn!("cannot encode {message:?}: {e}");
+            return;
+        }
+        match &mut self.transport {
+            Transport::Udp { socket, remote, .. } => {
+                if let Err(e) = socket.send_to(&frame, *remote) {
+                    tracing::trace!("UDP send to {remote} failed: {e}");
+                }
+            }
+            Transport::Tcp { client } => {
+                if let Some((peer, stream)) = client
+                    && let Err(e) = stream.write_all(&frame)
+                {
+                    tracing::info!(%peer, "TCP send failed, dropping client: {e}");
+                    *client = None;
+                }
+            }
+        }
+    }
+}

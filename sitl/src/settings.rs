@@ -1,0 +1,767 @@
+//! Command line and config file → validated [`Settings`]. Every flag can also be given in the
+//! TOML file named by `--config` (same names, with `_` instead of `-`); the command line wins.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use clap::Parser;
+use rangedock::geometry::Ned;
+use rangedock::plant::{PlantParams, PositionErrorParams, RangeModelParams};
+use serde::Deserialize;
+
+use crate::autopilot::AutopilotKind;
+use crate::uwb::UwbProtocol;
+
+/// MAVLink transport of the simulated autopilot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TransportKind {
+    /// UDP: bind `--udp-bind`, send to `--udp-remote` (PX4 SITL style).
+    Udp,
+    /// TCP server on `--tcp-listen` (ArduPilot SITL style).
+    Tcp,
+}
+
+/// A time window in simulation seconds, `START:END`.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(try_from = "String")]
+pub struct Window {
+    pub start_s: f64,
+    pub end_s: f64,
+}
+
+impl Window {
+    pub fn contains(&self, t_s: f64) -> bool {
+        t_s >= self.start_s && t_s < self.end_s
+    }
+}
+
+impl TryFrom<String> for Window {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        parse_window(&s)
+    }
+}
+
+fn parse_window(s: &str) -> Result<Window, String> {
+    let (a, b) = s
+        .split_once(':')
+        .ok_or_else(|| format!("expected START:END in seconds, got {s:?}"))?;
+    let start_s: f64 = a.trim().parse().map_err(|e| format!("{a:?}: {e}"))?;
+    let end_s: f64 = if b.trim().is_empty() {
+        f64::INFINITY
+    } else {
+        b.trim().parse().map_err(|e| format!("{b:?}: {e}"))?
+    };
+    if !(start_s >= 0.0 && end_s > start_s) {
+        return Err(format!("window {s:?} must satisfy 0 <= START < END"));
+    }
+    Ok(Window { start_s, end_s })
+}
+
+/// Three comma-separated numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(try_from = "Triple")]
+pub struct Vec3(pub [f64; 3]);
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum Triple {
+    Text(String),
+    List([f64; 3]),
+}
+
+impl TryFrom<Triple> for Vec3 {
+    type Error = String;
+    fn try_from(t: Triple) -> Result<Self, String> {
+        match t {
+            Triple::Text(s) => parse_vec3(&s),
+            Triple::List(v) => Ok(Vec3(v)),
+        }
+    }
+}
+
+fn parse_vec3(s: &str) -> Result<Vec3, String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [a, b, c] = parts.as_slice() else {
+        return Err(format!("expected three comma-separated numbers, got {s:?}"));
+    };
+    let num = |x: &str| x.parse::<f64>().map_err(|e| format!("{x:?}: {e}"));
+    let v = [num(a)?, num(b)?, num(c)?];
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(format!("{s:?} is not finite"));
+    }
+    Ok(Vec3(v))
+}
+
+impl Vec3 {
+    pub fn ned(self) -> Ned {
+        Ned::new(self.0[0], self.0[1], self.0[2])
+    }
+}
+
+/// rangedock-sitl: a simulated PX4 / ArduPilot Copter and UWB tag for software-in-the-loop
+/// tests. Prints `MAVLINK …`, `UWB …` and `READY` lines on stdout when it is listening; logs
+/// to stderr (`RUST_LOG` sets the level). Times are simulation seconds.
+#[derive(Debug, Default, Parser)]
+#[command(name = "rangedock-sitl", version)]
+pub struct Cli {
+    /// Flight stack to imitate [default: px4].
+    #[arg(long, value_enum)]
+    pub autopilot: Option<AutopilotKind>,
+    /// Number of vehicles; vehicle i (1-based) has MAVLink system id i [default: 1].
+    #[arg(long)]
+    pub vehicles: Option<usize>,
+    /// UWB anchor (landmark) position N,E,D in metres, true frame [default: 5,5,0].
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub landmark_m: Option<Vec3>,
+    /// Start position N,E,D (m, true frame) of the next vehicle; repeat per vehicle. Missing
+    /// vehicles start 2 m east of the previous one [default: 0,0,0].
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub start_m: Vec<Vec3>,
+    /// Symlink to create for the next vehicle's UWB pty (repeat per vehicle).
+    #[arg(long)]
+    pub uwb_link: Vec<PathBuf>,
+    /// TOML file with any of these settings (flag names with `_`).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Seed of every random draw [default: 1].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Simulation speed relative to real time [default: 1].
+    #[arg(long)]
+    pub speedup: Option<f64>,
+    /// Stop after this much simulation time (s) [default: run until killed].
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+    /// Simulation step (s) [default: 0.005].
+    #[arg(long)]
+    pub step_s: Option<f64>,
+
+    /// MAVLink transport [default: udp for px4, tcp for ardupilot].
+    #[arg(long, value_enum)]
+    pub transport: Option<TransportKind>,
+    /// UDP: where vehicle 1 sends (vehicle i: port + i − 1) [default: 127.0.0.1:14540].
+    #[arg(long)]
+    pub udp_remote: Option<SocketAddr>,
+    /// UDP: local address of vehicle 1 (vehicle i: port + i − 1; port 0 = any)
+    /// [default: 127.0.0.1:14580].
+    #[arg(long)]
+    pub udp_bind: Option<SocketAddr>,
+    /// TCP: listening address of vehicle 1 (vehicle i: port + 10·(i − 1); port 0 = any)
+    /// [default: 127.0.0.1:5760].
+    #[arg(long)]
+    pub tcp_listen: Option<SocketAddr>,
+    /// Packet loss on the MAVLink link, each direction, percent [default: 0].
+    #[arg(long)]
+    pub mavlink_loss_pct: Option<f64>,
+
+    /// Takeoff altitude when a takeoff command gives none (m) [default: 2.5, PX4 MIS_TAKEOFF_ALT].
+    #[arg(long)]
+    pub takeoff_alt_m: Option<f64>,
+    /// Geodetic position of the true-frame origin: LAT,LON (deg),ALT AMSL (m)
+    /// [default: 47.397742,8.545594,488].
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub origin: Option<Vec3>,
+    /// Velocity-tracking time constant τ (s) [default: 0.3].
+    #[arg(long)]
+    pub velocity_lag_s: Option<f64>,
+    /// Acceleration limit (m/s²) [default: 3].
+    #[arg(long)]
+    pub max_accel_m_s2: Option<f64>,
+    /// Speed limit (m/s) [default: 12].
+    #[arg(long)]
+    pub max_speed_m_s: Option<f64>,
+
+    /// Position estimate: white noise std per axis (m) [default: 0.02].
+    #[arg(long)]
+    pub pos_white_std_m: Option<f64>,
+    /// Position estimate: Gauss–Markov error std per axis (m) [default: 0].
+    #[arg(long)]
+    pub pos_markov_std_m: Option<f64>,
+    /// Position estimate: Gauss–Markov correlation time (s) [default: 10].
+    #[arg(long)]
+    pub pos_markov_tau_s: Option<f64>,
+    /// Position estimate: random-walk drift (m/√s) [default: 0.002].
+    #[arg(long)]
+    pub pos_drift_m_per_sqrt_s: Option<f64>,
+    /// Fault: no position estimate until this time (s); arming is refused before it
+    /// [default: 0].
+    #[arg(long)]
+    pub no_position_until_s: Option<f64>,
+    /// Fault: at this time (s) the position estimate jumps (EKF reset) by `--estimate-jump-m`.
+    #[arg(long)]
+    pub estimate_jump_at_s: Option<f64>,
+    /// Size of the estimate jump N,E,D (m) [default: 1,0,0].
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub estimate_jump_m: Option<Vec3>,
+    /// Fault: at this time (s) the autopilot reboots: silence, then a fresh boot (disarmed;
+    /// a flying vehicle falls).
+    #[arg(long)]
+    pub reboot_at_s: Option<f64>,
+    /// Silence of a reboot (s) [default: 3].
+    #[arg(long)]
+    pub reboot_silence_s: Option<f64>,
+
+    /// Disable the UWB tag emulator.
+    #[arg(long)]
+    pub no_uwb: bool,
+    /// UWB serial protocol [default: nodeframe2].
+    #[arg(long, value_enum)]
+    pub uwb_protocol: Option<UwbProtocol>,
+    /// UWB frame rate (Hz) [default: 25].
+    #[arg(long)]
+    pub uwb_rate_hz: Option<f64>,
+    /// UWB range noise std (m) [default: 0.05].
+    #[arg(long)]
+    pub uwb_noise_std_m: Option<f64>,
+    /// UWB NLOS outlier probability per sample [default: 0].
+    #[arg(long)]
+    pub uwb_outlier_prob: Option<f64>,
+    /// UWB outlier excess range, lower bound (m) [default: 1].
+    #[arg(long)]
+    pub uwb_outlier_min_m: Option<f64>,
+    /// UWB outlier excess range, upper bound (m) [default: 5].
+    #[arg(long)]
+    pub uwb_outlier_max_m: Option<f64>,
+    /// UWB per-sample dropout probability [default: 0].
+    #[arg(long)]
+    pub uwb_dropout_prob: Option<f64>,
+    /// Fault: UWB silent (no frames) in START:END (s); repeatable; END may be empty (forever).
+    #[arg(long, value_parser = parse_window)]
+    pub uwb_dropout: Vec<Window>,
+    /// Fault: UWB ranges frozen at their value at START, during START:END (s).
+    #[arg(long, value_parser = parse_window)]
+    pub uwb_stuck: Option<Window>,
+}
+
+/// The config-file form of [`Cli`].
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SitlFile {
+    autopilot: Option<AutopilotKind>,
+    vehicles: Option<usize>,
+    landmark_m: Option<Vec3>,
+    #[serde(default)]
+    start_m: Vec<Vec3>,
+    #[serde(default)]
+    uwb_link: Vec<PathBuf>,
+    seed: Option<u64>,
+    speedup: Option<f64>,
+    duration_s: Option<f64>,
+    step_s: Option<f64>,
+    transport: Option<TransportKind>,
+    udp_remote: Option<SocketAddr>,
+    udp_bind: Option<SocketAddr>,
+    tcp_listen: Option<SocketAddr>,
+    mavlink_loss_pct: Option<f64>,
+    takeoff_alt_m: Option<f64>,
+    origin: Option<Vec3>,
+    velocity_lag_s: Option<f64>,
+    max_accel_m_s2: Option<f64>,
+    max_speed_m_s: Option<f64>,
+    pos_white_std_m: Option<f64>,
+    pos_markov_std_m: Option<f64>,
+    pos_markov_tau_s: Option<f64>,
+    pos_drift_m_per_sqrt_s: Option<f64>,
+    no_position_until_s: Option<f64>,
+    estimate_jump_at_s: Option<f64>,
+    estimate_jump_m: Option<Vec3>,
+    reboot_at_s: Option<f64>,
+    reboot_silence_s: Option<f64>,
+    #[serde(default)]
+    no_uwb: bool,
+    uwb_protocol: Option<UwbProtocol>,
+    uwb_rate_hz: Option<f64>,
+    uwb_noise_std_m: Option<f64>,
+    uwb_outlier_prob: Option<f64>,
+    uwb_outlier_min_m: Option<f64>,
+    uwb_outlier_max_m: Option<f64>,
+    uwb_dropout_prob: Option<f64>,
+    #[serde(default)]
+    uwb_dropout: Vec<Window>,
+    uwb_stuck: Option<Window>,
+}
+
+/// Errors in the settings; each names the offending key.
+#[derive(Debug, thiserror::Error)]
+pub enum SettingsError {
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("config file {path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{key} = {value}: {reason}")]
+    Invalid {
+        key: &'static str,
+        value: String,
+        reason: &'static str,
+    },
+}
+
+/// Fault injection schedule.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Faults {
+    /// Probability of losing one MAVLink frame, per direction.
+    pub mavlink_loss: f64,
+    pub no_position_until_s: f64,
+    pub estimate_jump: Option<(f64, Ned)>,
+    /// (time, silence) of a scheduled reboot (s).
+    pub reboot: Option<(f64, f64)>,
+    pub reboot_silence_s: f64,
+    pub uwb_dropouts: Vec<Window>,
+    pub uwb_stuck: Option<Window>,
+}
+
+/// UWB tag emulator settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UwbSettings {
+    pub protocol: UwbProtocol,
+    pub rate_hz: f64,
+    pub range: RangeModelParams,
+    /// Symlink per vehicle index (missing = none).
+    pub links: Vec<PathBuf>,
+}
+
+/// Where vehicle i's MAVLink link lives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Endpoint {
+    Udp {
+        bind: SocketAddr,
+        remote: SocketAddr,
+    },
+    Tcp {
+        listen: SocketAddr,
+    },
+}
+
+/// Validated settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    pub autopilot: AutopilotKind,
+    /// Start positions (m, true NED), one per vehicle.
+    pub starts_m: Vec<Ned>,
+    pub landmark_m: Ned,
+    pub seed: u64,
+    pub speedup: f64,
+    pub duration_s: Option<f64>,
+    pub step_s: f64,
+    /// One per vehicle.
+    pub endpoints: Vec<Endpoint>,
+    pub takeoff_alt_m: f64,
+    /// Latitude, longitude (deg), altitude AMSL (m) of the true-frame origin.
+    pub origin: [f64; 3],
+    pub plant: PlantParams,
+    pub estimate_error: PositionErrorParams,
+    pub faults: Faults,
+    /// `None` when the emulator is disabled.
+    pub uwb: Option<UwbSettings>,
+}
+
+fn check(
+    key: &'static str,
+    value: f64,
+    ok: impl Fn(f64) -> bool,
+    reason: &'static str,
+) -> Result<f64, SettingsError> {
+    if value.is_finite() && ok(value) {
+        Ok(value)
+    } else {
+        Err(SettingsError::Invalid {
+            key,
+            value: value.to_string(),
+            reason,
+        })
+    }
+}
+
+fn offset_port(addr: SocketAddr, by: usize) -> SocketAddr {
+    let mut a = addr;
+    if a.port() != 0 {
+        a.set_port(a.port().saturating_add(by as u16));
+    }
+    a
+}
+
+impl Settings {
+    /// Reads `--config` (if any) and merges it under the command line.
+    pub fn from_cli(cli: Cli) -> Result<Self, SettingsError> {
+        let file = match &cli.config {
+            None => SitlFile::default(),
+            Some(path) => {
+                let text = std::fs::read_to_string(path).map_err(|source| SettingsError::Read {
+                    path: path.clone(),
+                    source,
+                })?;
+                toml_from_str(&text).map_err(|message| SettingsError::Parse {
+                    path: path.clone(),
+                    message,
+                })?
+            }
+        };
+        Self::merge(cli, file)
+    }
+
+    fn merge(cli: Cli, file: SitlFile) -> Result<Self, SettingsError> {
+        let autopilot = cli
+            .autopilot
+            .or(file.autopilot)
+            .unwrap_or(AutopilotKind::Px4);
+        let vehicles = cli.vehicles.or(file.vehicles).unwrap_or(1);
+        if !(1..=250).contains(&vehicles) {
+            return Err(SettingsError::Invalid {
+                key: "vehicles",
+                value: vehicles.to_string(),
+                reason: "must be 1..=250",
+            });
+        }
+        let given = if cli.start_m.is_empty() {
+            file.start_m
+        } else {
+            cli.start_m
+        };
+        let mut starts_m: Vec<Ned> = given.iter().take(vehicles).map(|v| v.ned()).collect();
+        while starts_m.len() < vehicles {
+            let next = starts_m
+                .last()
+                .map_or(Ned::zeros(), |p| p + Ned::new(0.0, 2.0, 0.0));
+            starts_m.push(next);
+        }
+        let landmark_m = cli
+            .landmark_m
+            .or(file.landmark_m)
+            .unwrap_or(Vec3([5.0, 5.0, 0.0]))
+            .ned();
+        let speedup = check(
+            "speedup",
+            cli.speedup.or(file.speedup).unwrap_or(1.0),
+            |v| v > 0.0 && v <= 1000.0,
+            "must be in (0, 1000]",
+        )?;
+        let step_s = check(
+            "step_s",
+            cli.step_s.or(file.step_s).unwrap_or(0.005),
+            |v| (1e-4..=0.1).contains(&v),
+            "must be in [0.0001, 0.1]",
+        )?;
+        let duration_s = match cli.duration_s.or(file.duration_s) {
+            Some(d) => Some(check("duration_s", d, |v| v > 0.0, "must be > 0")?),
+            None => None,
+        };
+        let transport = cli.transport.or(file.transport).unwrap_or(match autopilot {
+            AutopilotKind::Px4 => TransportKind::Udp,
+            AutopilotKind::Ardupilot => TransportKind::Tcp,
+        });
+        let local = |port: u16| SocketAddr::from(([127, 0, 0, 1], port));
+        let udp_remote = cli.udp_remote.or(file.udp_remote).unwrap_or(local(14540));
+        let udp_bind = cli.udp_bind.or(file.udp_bind).unwrap_or(local(14580));
+        let tcp_listen = cli.tcp_listen.or(file.tcp_listen).unwrap_or(local(5760));
+        let endpoints = (0..vehicles)
+            .map(|i| match transport {
+                TransportKind::Udp => Endpoint::Udp {
+                    bind: offset_port(udp_bind, i),
+                    remote: offset_port(udp_remote, i),
+                },
+                TransportKind::Tcp => Endpoint::Tcp {
+                    listen: offset_port(tcp_listen, 10 * i),
+                },
+            })
+            .collect();
+        let positive = |v: f64| v > 0.0;
+        let non_negative = |v: f64| v >= 0.0;
+        let plant = PlantParams::Multicopter {
+            velocity_lag_s: check(
+                "velocity_lag_s",
+                cli.velocity_lag_s.or(file.velocity_lag_s).unwrap_or(0.3),
+                positive,
+                "must be > 0",
+            )?,
+            max_accel_m_s2: check(
+                "max_accel_m_s2",
+                cli.max_accel_m_s2.or(file.max_accel_m_s2).unwrap_or(3.0),
+                positive,
+                "must be > 0",
+            )?,
+            max_speed_m_s: check(
+                "max_speed_m_s",
+                cli.max_speed_m_s.or(file.max_speed_m_s).unwrap_or(12.0),
+                positive,
+                "must be > 0",
+            )?,
+        };
+        let estimate_error = PositionErrorParams {
+            white_std_m: check(
+                "pos_white_std_m",
+                cli.pos_white_std_m.or(file.pos_white_std_m).unwrap_or(0.02),
+                non_negative,
+                "must be >= 0",
+            )?,
+            markov_std_m: check(
+                "pos_markov_std_m",
+                cli.pos_markov_std_m
+                    .or(file.pos_markov_std_m)
+                    .unwrap_or(0.0),
+                non_negative,
+                "must be >= 0",
+            )?,
+            markov_tau_s: check(
+                "pos_markov_tau_s",
+                cli.pos_markov_tau_s
+                    .or(file.pos_markov_tau_s)
+                    .unwrap_or(10.0),
+                positive,
+                "must be > 0",
+            )?,
+            drift_m_per_sqrt_s: check(
+                "pos_drift_m_per_sqrt_s",
+                cli.pos_drift_m_per_sqrt_s
+                    .or(file.pos_drift_m_per_sqrt_s)
+                    .unwrap_or(0.002),
+                non_negative,
+                "must be >= 0",
+            )?,
+        };
+        let probability = |v: f64| (0.0..=1.0).contains(&v);
+        let loss_pct = check(
+            "mavlink_loss_pct",
+            cli.mavlink_loss_pct
+                .or(file.mavlink_loss_pct)
+                .unwrap_or(0.0),
+            |v| (0.0..=100.0).contains(&v),
+            "must be in [0, 100]",
+        )?;
+        let reboot_silence_s = check(
+            "reboot_silence_s",
+            cli.reboot_silence_s
+                .or(file.reboot_silence_s)
+                .unwrap_or(3.0),
+            positive,
+            "must be > 0",
+        )?;
+        let faults = Faults {
+            mavlink_loss: loss_pct / 100.0,
+            no_position_until_s: check(
+                "no_position_until_s",
+                cli.no_position_until_s
+                    .or(file.no_position_until_s)
+                    .unwrap_or(0.0),
+                non_negative,
+                "must be >= 0",
+            )?,
+            estimate_jump: cli.estimate_jump_at_s.or(file.estimate_jump_at_s).map(|t| {
+                let jump = cli
+                    .estimate_jump_m
+                    .or(file.estimate_jump_m)
+                    .unwrap_or(Vec3([1.0, 0.0, 0.0]));
+                (t, jump.ned())
+            }),
+            reboot: cli
+                .reboot_at_s
+                .or(file.reboot_at_s)
+                .map(|t| (t, reboot_silence_s)),
+            reboot_silence_s,
+            uwb_dropouts: if cli.uwb_dropout.is_empty() {
+                file.uwb_dropout
+            } else {
+                cli.uwb_dropout
+            },
+            uwb_stuck: cli.uwb_stuck.or(file.uwb_stuck),
+        };
+        let uwb = if cli.no_uwb || file.no_uwb {
+            None
+        } else {
+            let outlier_min_m = check(
+                "uwb_outlier_min_m",
+                cli.uwb_outlier_min_m
+                    .or(file.uwb_outlier_min_m)
+                    .unwrap_or(1.0),
+                non_negative,
+                "must be >= 0",
+            )?;
+            let outlier_max_m = check(
+                "uwb_outlier_max_m",
+                cli.uwb_outlier_max_m
+                    .or(file.uwb_outlier_max_m)
+                    .unwrap_or(5.0),
+                |v| v >= outlier_min_m,
+                "must be >= uwb_outlier_min_m",
+            )?;
+            Some(UwbSettings {
+                protocol: cli
+                    .uwb_protocol
+                    .or(file.uwb_protocol)
+                    .unwrap_or(UwbProtocol::Nodeframe2),
+                rate_hz: check(
+                    "uwb_rate_hz",
+                    cli.uwb_rate_hz.or(file.uwb_rate_hz).unwrap_or(25.0),
+                    |v| v > 0.0 && v <= 1000.0,
+                    "must be in (0, 1000]",
+                )?,
+                range: RangeModelParams {
+                    noise_std_m: check(
+                        "uwb_noise_std_m",
+                        cli.uwb_noise_std_m.or(file.uwb_noise_std_m).unwrap_or(0.05),
+                        non_negative,
+                        "must be >= 0",
+                    )?,
+                    outlier_probability: check(
+                        "uwb_outlier_prob",
+                        cli.uwb_outlier_prob
+                            .or(file.uwb_outlier_prob)
+                            .unwrap_or(0.0),
+                        probability,
+                        "must be in [0, 1]",
+                    )?,
+                    outlier_min_m,
+                    outlier_max_m,
+                    dropout_probability: check(
+                        "uwb_dropout_prob",
+                        cli.uwb_dropout_prob
+                            .or(file.uwb_dropout_prob)
+                            .unwrap_or(0.0),
+                        probability,
+                        "must be in [0, 1]",
+                    )?,
+                    rate_hz: None,
+                },
+                links: if cli.uwb_link.is_empty() {
+                    file.uwb_link
+                } else {
+                    cli.uwb_link
+                },
+            })
+        };
+        let origin = cli
+            .origin
+            .or(file.origin)
+            .unwrap_or(Vec3([47.397742, 8.545594, 488.0]));
+        check(
+            "origin",
+            origin.0[0],
+            |v| (-89.0..=89.0).contains(&v),
+            "latitude must be in [-89, 89]",
+        )?;
+        Ok(Self {
+            autopilot,
+            starts_m,
+            landmark_m,
+            seed: cli.seed.or(file.seed).unwrap_or(1),
+            speedup,
+            duration_s,
+            step_s,
+            endpoints,
+            takeoff_alt_m: check(
+                "takeoff_alt_m",
+                cli.takeoff_alt_m.or(file.takeoff_alt_m).unwrap_or(2.5),
+                |v| v > 0.0 && v < 1000.0,
+                "must be in (0, 1000)",
+            )?,
+            origin: origin.0,
+            plant,
+            estimate_error,
+            faults,
+            uwb,
+        })
+    }
+}
+
+fn toml_from_str(text: &str) -> Result<SitlFile, String> {
+    config::Config::builder()
+        .add_source(config::File::from_str(text, config::FileFormat::Toml))
+        .build()
+        .and_then(|c| c.try_deserialize::<SitlFile>())
+        .map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings(args: &[&str]) -> Result<Settings, SettingsError> {
+        let mut argv = vec!["rangedock-sitl"];
+        argv.extend_from_slice(args);
+        Settings::from_cli(Cli::try_parse_from(argv).unwrap())
+    }
+
+    #[test]
+    fn defaults_match_px4_sitl() {
+        let s = settings(&[]).unwrap();
+        assert_eq!(s.autopilot, AutopilotKind::Px4);
+        assert_eq!(
+            s.endpoints,
+            vec![Endpoint::Udp {
+                bind: "127.0.0.1:14580".parse().unwrap(),
+                remote: "127.0.0.1:14540".parse().unwrap(),
+            }]
+        );
+        assert_eq!(s.landmark_m, Ned::new(5.0, 5.0, 0.0));
+    }
+
+    #[test]
+    fn ardupilot_defaults_to_a_tcp_server_per_vehicle_like_sitl_instances() {
+        let s = settings(&["--autopilot", "ardupilot", "--vehicles", "2"]).unwrap();
+        assert_eq!(
+            s.endpoints,
+            vec![
+                Endpoint::Tcp {
+                    listen: "127.0.0.1:5760".parse().unwrap()
+                },
+                Endpoint::Tcp {
+                    listen: "127.0.0.1:5770".parse().unwrap()
+                },
+            ]
+        );
+        assert_eq!(s.starts_m[1], Ned::new(0.0, 2.0, 0.0));
+    }
+
+    #[test]
+    fn negative_coordinates_and_windows_parse() {
+        let s = settings(&[
+            "--start-m",
+            "-1,2,-0.5",
+            "--uwb-dropout",
+            "2:3.5",
+            "--uwb-dropout",
+            "10:",
+        ])
+        .unwrap();
+        assert_eq!(s.starts_m[0], Ned::new(-1.0, 2.0, -0.5));
+        assert_eq!(
+            s.faults.uwb_dropouts[0],
+            Window {
+                start_s: 2.0,
+                end_s: 3.5
+            }
+        );
+        assert!(s.faults.uwb_dropouts[1].contains(1e9));
+    }
+
+    #[test]
+    fn out_of_range_values_are_rejected_with_their_key() {
+        let e = settings(&["--mavlink-loss-pct", "120"]).unwrap_err();
+        assert!(e.to_string().starts_with("mavlink_loss_pct"), "{e}");
+        let e = settings(&["--uwb-outlier-min-m", "3", "--uwb-outlier-max-m", "2"]).unwrap_err();
+        assert!(e.to_string().starts_with("uwb_outlier_max_m"), "{e}");
+    }
+
+    #[test]
+    fn config_file_values_apply_under_the_command_line() {
+        let file = toml_from_str(
+            "autopilot = \"ardupilot\"\nseed = 7\nlandmark_m = [1.0, 2.0, 3.0]\nuwb_dropout = [\"1:2\"]\n",
+        )
+        .unwrap();
+        let cli = Cli::try_parse_from(["rangedock-sitl", "--seed", "9"]).unwrap();
+        let s = Settings::merge(cli, file).unwrap();
+        assert_eq!(s.autopilot, AutopilotKind::Ardupilot);
+        assert_eq!(s.seed, 9);
+        assert_eq!(s.landmark_m, Ned::new(1.0, 2.0, 3.0));
+        assert_eq!(s.faults.uwb_dropouts.len(), 1);
+    }
+
+    #[test]
+    fn unknown_config_keys_are_rejected() {
+        assert!(toml_from_str("autopliot = \"px4\"\n").is_err());
+    }
+}
