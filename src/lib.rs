@@ -19,6 +19,8 @@
 //! - [`geometry`]: NED vectors and the mission dimension.
 //! - [`mission`]: TOML mission files → validated domain types.
 //! - [`plant`]: vehicle, position-estimate and UWB range models (pure, seeded), shared with the SITL.
+//! - [`uwb`]: sans-IO decoders and encoders of real UWB modules' serial formats, and the
+//!   serial reader that survives unplugs.
 //! - [`sim`]: the offline closed loop on the paper's plant (1), with seeded noise as in Sec. V.
 
 pub mod docking;
@@ -27,3 +29,4 @@ pub mod mission;
 pub mod plant;
 pub mod report;
 pub mod sim;
+pub mod uwb;

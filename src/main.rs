@@ -67,6 +67,22 @@ enum Command {
         #[arg(long)]
         progress: bool,
     },
+    /// Print live ranges per peer from a UWB tag, with rate and error counters: the first thing
+    /// to run when wiring a tag.
+    Uwb {
+        /// Serial device, e.g. /dev/ttyUSB0.
+        #[arg(long)]
+        port: String,
+        /// Tag protocol: nlink, dwm1001-shell, dwm1001-tlv or text.
+        #[arg(long, default_value = "nlink")]
+        protocol: String,
+        /// Baud rate (default: the protocol's usual one).
+        #[arg(long)]
+        baud: Option<u32>,
+        /// Stop after this many seconds (default: run until interrupted).
+        #[arg(long)]
+        duration_s: Option<f64>,
+    },
 }
 
 /// Exit codes: 0 success, 1 runtime failure, 2 invalid mission or usage.
@@ -77,6 +93,12 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Check { config, overrides } => check(&config, &overrides),
+        Command::Uwb {
+            port,
+            protocol,
+            baud,
+            duration_s,
+        } => uwb_monitor(port, &protocol, baud, duration_s),
         Command::Simulate {
             config,
             seed,
@@ -339,4 +361,44 @@ fn monte_carlo(
         }
     }
     ExitCode::SUCCESS
+}
+
+fn uwb_monitor(
+    port: String,
+    protocol: &str,
+    baud: Option<u32>,
+    duration_s: Option<f64>,
+) -> ExitCode {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    let protocol: rangedock::uwb::Protocol = match protocol.parse() {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: --protocol {protocol}: {e}");
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    let mut options = rangedock::uwb::monitor::MonitorOptions::new(port, protocol);
+    options.baud = baud;
+    let stop = Arc::new(AtomicBool::new(false));
+    if let Some(seconds) = duration_s {
+        if !(seconds.is_finite() && seconds > 0.0) {
+            eprintln!("error: --duration-s {seconds}: must be finite and > 0");
+            return ExitCode::from(EXIT_INVALID);
+        }
+        let stop = Arc::clone(&stop);
+        std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_secs_f64(seconds));
+            stop.store(true, Ordering::Relaxed);
+        });
+    }
+    let mut out = std::io::stdout();
+    match rangedock::uwb::monitor::run_monitor(options, &mut out, &stop) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_RUNTIME)
+        }
+    }
 }

@@ -1,0 +1,367 @@
+//! `rangedock uwb --port DEV --protocol nlink [--baud N]`: what an integrator runs first when
+//! wiring a tag. Prints reader state changes as they happen and, every report interval, one line
+//! per peer (last range, rate, signal, age) plus the error counters. Argument parsing stays in
+//! the binary; this module only needs [`MonitorOptions`].
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::Write;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{RecvTimeoutError, sync_channel};
+use std::time::{Duration, Instant};
+
+use super::UwbError;
+use super::decoder::Protocol;
+use super::limits::RangeLimits;
+use super::reader::{
+    PortOpener, ReaderEvent, ReaderStats, SerialOpener, UnlistedPeers, UwbPortConfig,
+    spawn_reader_with,
+};
+use super::sample::{NodeRole, PeerId, RangeSample};
+
+/// Options of the `uwb` subcommand.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MonitorOptions {
+    /// Device path.
+    pub port: String,
+    /// Tag protocol.
+    pub protocol: Protocol,
+    /// Baud rate, bit/s; `None` = the protocol's default.
+    pub baud: Option<u32>,
+    /// Range limits (samples outside are counted, not shown).
+    pub limits: RangeLimits,
+    /// Time between reports.
+    pub report_interval: Duration,
+}
+
+impl MonitorOptions {
+    /// Options with default baud, limits and a 1 s report interval.
+    pub fn new(port: impl Into<String>, protocol: Protocol) -> Self {
+        Self {
+            port: port.into(),
+            protocol,
+            baud: None,
+            limits: RangeLimits::default(),
+            report_interval: Duration::from_secs(1),
+        }
+    }
+
+    fn port_config(&self) -> UwbPortConfig {
+        let mut c = UwbPortConfig::new(self.port.clone(), self.protocol, PeerId(0));
+        c.baud = self.baud.unwrap_or_else(|| self.protocol.default_baud());
+        c.limits = self.limits;
+        // Bring-up: show every peer the tag hears.
+        c.unlisted_peers = UnlistedPeers::Deliver;
+        c
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct PeerStats {
+    last_range_m: f64,
+    last_rx: Duration,
+    fp_dbm: Option<f64>,
+    rx_dbm: Option<f64>,
+    quality_pct: Option<u8>,
+    total: u64,
+    in_window: u64,
+}
+
+/// Per-peer statistics and the report text; pure so it is tested without a port.
+#[derive(Debug, Clone, Default)]
+pub struct PeerTable {
+    peers: BTreeMap<(Option<u8>, PeerId), PeerStats>,
+}
+
+fn role_name(role: Option<NodeRole>) -> String {
+    match role {
+        None => "-".into(),
+        Some(NodeRole::NODE) => "node".into(),
+        Some(NodeRole::ANCHOR) => "anchor".into(),
+        Some(NodeRole::TAG) => "tag".into(),
+        Some(NodeRole::CONSOLE) => "console".into(),
+        Some(NodeRole(r)) => format!("role{r}"),
+    }
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".into(), |v| format!("{v:.1}"))
+}
+
+impl PeerTable {
+    /// Records one sample.
+    pub fn record(&mut self, s: &RangeSample) {
+        let e = self
+            .peers
+            .entry((s.peer_role.map(|r| r.0), s.peer))
+            .or_default();
+        e.last_range_m = s.range_m;
+        e.last_rx = s.rx_time;
+        e.fp_dbm = s.signal.and_then(|q| q.fp_rssi_dbm);
+        e.rx_dbm = s.signal.and_then(|q| q.rx_rssi_dbm);
+        e.quality_pct = s.signal.and_then(|q| q.quality_pct);
+        e.total = e.total.saturating_add(1);
+        e.in_window = e.in_window.saturating_add(1);
+    }
+
+    /// Report text for the window of length `window` ending at `now` (same epoch as the
+    /// samples' `rx_time`); resets the per-window counts.
+    pub fn report(&mut self, now: Duration, window: Duration, stats: &ReaderStats) -> String {
+        let mut s = String::new();
+        let state = if stats.is_connected {
+            "connected"
+        } else {
+            "disconnected"
+        };
+        let _ = writeln!(
+            s,
+            "t={:.1}s {state}, {} peer(s)",
+            now.as_secs_f64(),
+            self.peers.len()
+        );
+        if !self.peers.is_empty() {
+            let _ = writeln!(
+                s,
+                "  {:>10} {:>8} {:>9} {:>8} {:>8} {:>7} {:>7} {:>4} {:>7}",
+                "peer", "role", "range_m", "rate_hz", "samples", "fp_dbm", "rx_dbm", "qf", "age_ms"
+            );
+        }
+        let secs = window.as_secs_f64();
+        for ((role, peer), p) in &mut self.peers {
+            let rate = if secs > 0.0 {
+                p.in_window as f64 / secs
+            } else {
+                0.0
+            };
+            let age_ms = now.saturating_sub(p.last_rx).as_millis();
+            let qf = p.quality_pct.map_or_else(|| "-".into(), |q| q.to_string());
+            let _ = writeln!(
+                s,
+                "  {:>10} {:>8} {:>9.3} {:>8.1} {:>8} {:>7} {:>7} {:>4} {:>7}",
+                format!("{peer} ({:#x})", peer.0),
+                role_name(role.map(NodeRole)),
+                p.last_range_m,
+                rate,
+                p.total,
+                opt(p.fp_dbm),
+                opt(p.rx_dbm),
+                qf,
+                age_ms
+            );
+            p.in_window = 0;
+        }
+        let c = &stats.decoder;
+        let l = &c.limits;
+        let _ = writeln!(
+            s,
+            "  frames {} | errors: checksum {} length {} syntax {} overflow {} device {} corrupt {} | \
+             rejected: marker {} zero {} negative {} below_min {} above_max {} non_finite {} | \
+             skipped {} B | dropped {} | reconnects {}",
+            c.frames_ok,
+            c.checksum_errors,
+            c.length_errors,
+            c.syntax_errors,
+            c.overflow_errors,
+            c.device_errors,
+            c.corrupted_entries,
+            l.invalid_marker,
+            l.zero,
+            l.negative,
+            l.below_min,
+            l.above_max,
+            l.non_finite,
+            c.bytes_skipped,
+            stats.samples_dropped,
+            stats.disconnects
+        );
+        s
+    }
+}
+
+fn describe(e: &ReaderEvent) -> String {
+    match e {
+        ReaderEvent::Connected { port } => format!("# connected {port}"),
+        ReaderEvent::OpenFailed {
+            port,
+            error,
+            retry_in,
+        } => format!("# cannot open {port}: {error} (retrying every ≤ {retry_in:?})"),
+        ReaderEvent::Disconnected { port, reason } => format!("# disconnected {port}: {reason:?}"),
+        ReaderEvent::ModulePhase { phase } => format!("# module start-up: {phase:?}"),
+        ReaderEvent::SamplesDropped { total } => format!("# monitor too slow: {total} dropped"),
+        ReaderEvent::Stopped => "# reader stopped".into(),
+    }
+}
+
+/// Runs the monitor on the configured serial port until `stop` is set.
+pub fn run_monitor(
+    opts: MonitorOptions,
+    out: &mut impl Write,
+    stop: &AtomicBool,
+) -> Result<ReaderStats, UwbError> {
+    let opener = SerialOpener::new(&opts.port_config());
+    run_monitor_with(opener, opts, out, stop)
+}
+
+/// [`run_monitor`] with a custom opener.
+pub fn run_monitor_with<O: PortOpener + 'static>(
+    opener: O,
+    opts: MonitorOptions,
+    out: &mut impl Write,
+    stop: &AtomicBool,
+) -> Result<ReaderStats, UwbError> {
+    let config = opts.port_config();
+    writeln!(
+        out,
+        "# rangedock uwb: {} at {} bit/s, protocol {}",
+        config.port, config.baud, config.protocol
+    )?;
+    let (tx, rx) = sync_channel(1024);
+    let (ev_tx, ev_rx) = std::sync::mpsc::channel();
+    let reader_stop = Arc::new(AtomicBool::new(false));
+    let epoch = Instant::now();
+    let handle = spawn_reader_with(
+        opener,
+        config,
+        tx,
+        move |e| drop(ev_tx.send(e)),
+        Arc::clone(&reader_stop),
+        epoch,
+    )?;
+    let mut table = PeerTable::default();
+    let mut window_start = epoch.elapsed();
+    let result = (|| -> Result<(), UwbError> {
+        while !stop.load(Ordering::Relaxed) {
+            let now = epoch.elapsed();
+            let due = window_start.saturating_add(opts.report_interval);
+            // Short waits keep the stop flag responsive.
+            let wait = due.saturating_sub(now).min(Duration::from_millis(100));
+            match rx.recv_timeout(wait) {
+                Ok(s) => table.record(&s),
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => break,
+            }
+            for e in ev_rx.try_iter() {
+                writeln!(out, "{}", describe(&e))?;
+            }
+            let now = epoch.elapsed();
+            if now >= due {
+                let report = table.report(now, now.saturating_sub(window_start), &handle.stats());
+                out.write_all(report.as_bytes())?;
+                out.flush()?;
+                window_start = now;
+            }
+        }
+        Ok(())
+    })();
+    reader_stop.store(true, Ordering::Relaxed);
+    let stats = handle.join()?;
+    for s in rx.try_iter() {
+        table.record(&s);
+    }
+    for e in ev_rx.try_iter() {
+        writeln!(out, "{}", describe(&e))?;
+    }
+    let now = epoch.elapsed();
+    out.write_all(
+        table
+            .report(now, now.saturating_sub(window_start), &stats)
+            .as_bytes(),
+    )?;
+    out.flush()?;
+    result.map(|()| stats)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use crate::uwb::nlink::tests::vendor_node_frame2;
+    use std::io::{self, Read};
+
+    #[test]
+    fn report_lists_each_peer_with_rate_and_counters() {
+        let mut t = PeerTable::default();
+        for i in 0..10u64 {
+            t.record(&RangeSample {
+                peer: PeerId(7),
+                peer_role: Some(NodeRole::ANCHOR),
+                range_m: 2.5,
+                module_time_ms: None,
+                rx_time: Duration::from_millis(100 * i),
+                signal: None,
+                protocol: Protocol::Nlink,
+            });
+        }
+        let mut stats = ReaderStats {
+            is_connected: true,
+            ..ReaderStats::default()
+        };
+        stats.decoder.checksum_errors = 3;
+        let r = t.report(Duration::from_millis(1000), Duration::from_secs(1), &stats);
+        assert!(r.contains("connected, 1 peer(s)"), "{r}");
+        assert!(r.contains("7 (0x7)"), "{r}");
+        assert!(r.contains("2.500"), "{r}");
+        assert!(r.contains("10.0"), "{r}");
+        assert!(r.contains("checksum 3"), "{r}");
+        let again = t.report(Duration::from_millis(2000), Duration::from_secs(1), &stats);
+        assert!(again.contains(" 0.0 "), "window count resets: {again}");
+    }
+
+    /// Serves one NLink frame, then sets the stop flag on the next read.
+    struct OneFrame {
+        frame: Option<Vec<u8>>,
+        stop: Arc<AtomicBool>,
+    }
+
+    impl Read for OneFrame {
+        fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+            match self.frame.take() {
+                Some(f) => {
+                    buf[..f.len()].copy_from_slice(&f);
+                    Ok(f.len())
+                }
+                None => {
+                    self.stop.store(true, Ordering::Relaxed);
+                    std::thread::sleep(Duration::from_millis(5));
+                    Err(io::ErrorKind::TimedOut.into())
+                }
+            }
+        }
+    }
+
+    impl Write for OneFrame {
+        fn write(&mut self, b: &[u8]) -> io::Result<usize> {
+            Ok(b.len())
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn monitor_prints_ranges_of_all_peers_until_stopped() {
+        let stop = Arc::new(AtomicBool::new(false));
+        let mut once = Some(OneFrame {
+            frame: Some(vendor_node_frame2()),
+            stop: Arc::clone(&stop),
+        });
+        let opener = move || once.take().ok_or_else(|| io::Error::other("gone"));
+        let mut out = Vec::new();
+        let stats = run_monitor_with(
+            opener,
+            MonitorOptions::new("fake", Protocol::Nlink),
+            &mut out,
+            &stop,
+        )
+        .unwrap();
+        let text = String::from_utf8(out).unwrap();
+        assert_eq!(stats.samples_sent, 4, "{text}");
+        assert!(text.contains("# connected fake"), "{text}");
+        for peer in ["0 (0x0)", "1 (0x1)", "2 (0x2)", "3 (0x3)"] {
+            assert!(text.contains(peer), "{peer} missing: {text}");
+        }
+        assert!(text.contains("6.728"), "{text}");
+    }
+}

@@ -1,0 +1,901 @@
+//! Serial reader: one std thread per tag that opens the port, decodes ranges and hands them to
+//! consumers through a bounded `std::sync::mpsc::SyncSender`, reopening the port with bounded
+//! exponential backoff after an unplug, EIO or EOF.
+//!
+//! I/O errors are sorted into three classes: read timeouts, `WouldBlock` and `Interrupted` mean
+//! "no data" and the loop goes on; any other read/write error or EOF is a disconnect and the
+//! port is reopened; malformed content is counted by the [`RangeDecoder`] and never ends the
+//! loop. Each state change is reported once through the event callback, never per byte.
+//!
+//! Channel policy: samples are sent with `try_send`. When the channel is full the **newest**
+//! sample is dropped and counted (`std::sync::mpsc` cannot drop the oldest from the sending
+//! side); the reader never blocks on a slow consumer, so the serial buffer never backs up.
+//! A consumer that wants only the latest range should drain the channel each cycle.
+
+use std::io::{self, Read, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{SyncSender, TrySendError};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use super::UwbError;
+use super::decoder::{Protocol, RangeDecoder, UwbCounters};
+use super::dwm1001::{Dwm1001Link, Dwm1001Mode, StartupPhase};
+use super::limits::RangeLimits;
+use super::sample::{PeerId, RangeSample};
+
+/// What to do with samples from peers that are neither the anchor nor a listed neighbour.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UnlistedPeers {
+    /// Count them (`ReaderStats::unlisted_peer_samples`) and drop them.
+    Drop,
+    /// Deliver them (monitor, bring-up).
+    Deliver,
+}
+
+/// Reopen backoff: starts at `initial`, doubles per failed attempt, capped at `max`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Backoff {
+    /// First delay.
+    pub initial: Duration,
+    /// Largest delay.
+    pub max: Duration,
+}
+
+impl Default for Backoff {
+    fn default() -> Self {
+        Self {
+            initial: Duration::from_millis(100),
+            max: Duration::from_secs(2),
+        }
+    }
+}
+
+/// `[uwb]` configuration of one tag.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UwbPortConfig {
+    /// Device path, e.g. `/dev/ttyUSB0` (a stable `/dev/serial/by-id/…` link survives re-plugs).
+    pub port: String,
+    /// Baud rate, bit/s.
+    pub baud: u32,
+    /// Tag protocol.
+    pub protocol: Protocol,
+    /// The docking landmark's anchor id.
+    pub anchor_id: PeerId,
+    /// Neighbour tag ids (formation).
+    pub neighbour_ids: Vec<PeerId>,
+    /// Policy for other peers.
+    pub unlisted_peers: UnlistedPeers,
+    /// Range sanity limits.
+    pub limits: RangeLimits,
+    /// Serial read timeout; bounds the stop-flag latency.
+    pub read_timeout: Duration,
+    /// Reopen backoff.
+    pub backoff: Backoff,
+}
+
+impl UwbPortConfig {
+    /// Configuration with the protocol's default baud rate and default limits, timeouts and
+    /// backoff; unlisted peers are dropped.
+    pub fn new(port: impl Into<String>, protocol: Protocol, anchor_id: PeerId) -> Self {
+        Self {
+            port: port.into(),
+            baud: protocol.default_baud(),
+            protocol,
+            anchor_id,
+            neighbour_ids: Vec::new(),
+            unlisted_peers: UnlistedPeers::Drop,
+            limits: RangeLimits::default(),
+            read_timeout: Duration::from_millis(50),
+            backoff: Backoff::default(),
+        }
+    }
+
+    /// Checks values that would make the reader useless.
+    pub fn validate(&self) -> Result<(), UwbError> {
+        if self.baud == 0 {
+            return Err(UwbError::InvalidBaud { baud: self.baud });
+        }
+        Ok(())
+    }
+
+    fn is_listed(&self, peer: PeerId) -> bool {
+        peer == self.anchor_id || self.neighbour_ids.contains(&peer)
+    }
+}
+
+/// Why a connection ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DisconnectReason {
+    /// The device returned end of file (e.g. pty master closed).
+    EndOfFile,
+    /// A read or write failed (EIO after unplug, hang-up, …).
+    Io {
+        /// Error kind.
+        kind: io::ErrorKind,
+        /// Error text.
+        message: String,
+    },
+}
+
+/// Reader state changes, each reported once.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReaderEvent {
+    /// The port was opened.
+    Connected {
+        /// Device path.
+        port: String,
+    },
+    /// Opening failed; reported again only when the error changes.
+    OpenFailed {
+        /// Device path.
+        port: String,
+        /// Error text.
+        error: String,
+        /// Delay before the next attempt.
+        retry_in: Duration,
+    },
+    /// The connection ended; the port will be reopened.
+    Disconnected {
+        /// Device path.
+        port: String,
+        /// Why.
+        reason: DisconnectReason,
+    },
+    /// DWM1001 start-up phase change.
+    ModulePhase {
+        /// New phase.
+        phase: StartupPhase,
+    },
+    /// The channel was full and samples started being dropped (reported once per episode).
+    SamplesDropped {
+        /// Samples dropped so far in total.
+        total: u64,
+    },
+    /// The reader stopped (stop flag or all receivers gone).
+    Stopped,
+}
+
+/// Reader counters, shared with the owner through [`ReaderHandle::stats`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ReaderStats {
+    /// Decoder counters, cumulative over connections.
+    pub decoder: UwbCounters,
+    /// Successful opens.
+    pub connects: u64,
+    /// Connections lost.
+    pub disconnects: u64,
+    /// Samples handed to the channel.
+    pub samples_sent: u64,
+    /// Samples dropped because the channel was full.
+    pub samples_dropped: u64,
+    /// Samples from unlisted peers dropped by [`UnlistedPeers::Drop`].
+    pub unlisted_peer_samples: u64,
+    /// True while the port is open.
+    pub is_connected: bool,
+}
+
+/// Opens the byte stream the reader works on; implemented for closures so tests can use pipes
+/// or scripted readers instead of hardware.
+pub trait PortOpener: Send {
+    /// The opened stream. Reads must time out (returning `TimedOut`/`WouldBlock`) rather
+    /// than block forever, or the stop flag is only seen when data arrives.
+    type Link: Read + Write;
+
+    /// Opens the stream.
+    fn open(&mut self) -> io::Result<Self::Link>;
+}
+
+impl<F, L> PortOpener for F
+where
+    F: FnMut() -> io::Result<L> + Send,
+    L: Read + Write,
+{
+    type Link = L;
+
+    fn open(&mut self) -> io::Result<L> {
+        self()
+    }
+}
+
+/// Opens a real serial port, 8N1, no flow control.
+#[derive(Debug, Clone)]
+pub struct SerialOpener {
+    port: String,
+    baud: u32,
+    read_timeout: Duration,
+}
+
+impl SerialOpener {
+    /// Opener for `config.port` at `config.baud`.
+    pub fn new(config: &UwbPortConfig) -> Self {
+        Self {
+            port: config.port.clone(),
+            baud: config.baud,
+            read_timeout: config.read_timeout,
+        }
+    }
+}
+
+impl PortOpener for SerialOpener {
+    type Link = Box<dyn serialport::SerialPort>;
+
+    fn open(&mut self) -> io::Result<Self::Link> {
+        serialport::new(&self.port, self.baud)
+            .data_bits(serialport::DataBits::Eight)
+            .parity(serialport::Parity::None)
+            .stop_bits(serialport::StopBits::One)
+            .flow_control(serialport::FlowControl::None)
+            .timeout(self.read_timeout)
+            .open()
+            .map_err(io::Error::from)
+    }
+}
+
+/// A running reader thread.
+#[derive(Debug)]
+pub struct ReaderHandle {
+    thread: JoinHandle<()>,
+    stats: Arc<Mutex<ReaderStats>>,
+}
+
+impl ReaderHandle {
+    /// Snapshot of the counters.
+    pub fn stats(&self) -> ReaderStats {
+        *self.stats.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Waits for the thread to end (set the stop flag first).
+    pub fn join(self) -> Result<ReaderStats, UwbError> {
+        let stats = Arc::clone(&self.stats);
+        self.thread
+            .join()
+            .map_err(|_| UwbError::Thread("reader thread panicked".into()))?;
+        Ok(*stats.lock().unwrap_or_else(PoisonError::into_inner))
+    }
+
+    /// True once the thread has ended.
+    pub fn is_finished(&self) -> bool {
+        self.thread.is_finished()
+    }
+}
+
+/// Spawns the reader for a real serial port. `rx_time` of every sample is measured from
+/// `epoch`. Stops when `stop` is set or every receiver is dropped.
+pub fn spawn_reader(
+    config: UwbPortConfig,
+    samples: SyncSender<RangeSample>,
+    on_event: impl FnMut(ReaderEvent) + Send + 'static,
+    stop: Arc<AtomicBool>,
+    epoch: Instant,
+) -> Result<ReaderHandle, UwbError> {
+    let opener = SerialOpener::new(&config);
+    spawn_reader_with(opener, config, samples, on_event, stop, epoch)
+}
+
+/// [`spawn_reader`] with a custom opener (tests, pty, TCP bridges).
+pub fn spawn_reader_with<O: PortOpener + 'static>(
+    mut opener: O,
+    config: UwbPortConfig,
+    samples: SyncSender<RangeSample>,
+    mut on_event: impl FnMut(ReaderEvent) + Send + 'static,
+    stop: Arc<AtomicBool>,
+    epoch: Instant,
+) -> Result<ReaderHandle, UwbError> {
+    config.validate()?;
+    let stats = Arc::new(Mutex::new(ReaderStats::default()));
+    let shared = Arc::clone(&stats);
+    let thread = std::thread::Builder::new()
+        .name(format!("uwb-reader {}", config.port))
+        .spawn(move || {
+            run_reader(
+                &mut opener,
+                &config,
+                &samples,
+                &mut on_event,
+                &shared,
+                &stop,
+                epoch,
+            );
+        })
+        .map_err(|e| UwbError::Thread(e.to_string()))?;
+    Ok(ReaderHandle { thread, stats })
+}
+
+/// How a connection ended.
+enum Served {
+    Stop,
+    Disconnected(DisconnectReason),
+}
+
+/// Sleeps up to `d` in short steps; returns false if `stop` was set.
+fn pause(d: Duration, stop: &AtomicBool) -> bool {
+    let until = Instant::now() + d;
+    while !stop.load(Ordering::Relaxed) {
+        let now = Instant::now();
+        if now >= until {
+            return true;
+        }
+        std::thread::sleep((until - now).min(Duration::from_millis(20)));
+    }
+    false
+}
+
+fn is_no_data(e: &io::Error) -> bool {
+    matches!(
+        e.kind(),
+        io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted
+    )
+}
+
+fn io_reason(e: &io::Error) -> DisconnectReason {
+    DisconnectReason::Io {
+        kind: e.kind(),
+        message: e.to_string(),
+    }
+}
+
+/// The reader's loop, on the calling thread: open, serve, reopen with backoff, until `stop`.
+pub fn run_reader<O: PortOpener>(
+    opener: &mut O,
+    config: &UwbPortConfig,
+    samples: &SyncSender<RangeSample>,
+    on_event: &mut dyn FnMut(ReaderEvent),
+    stats: &Mutex<ReaderStats>,
+    stop: &AtomicBool,
+    epoch: Instant,
+) {
+    let mut decoder = RangeDecoder::new(config.protocol, config.limits);
+    let mut delay = config.backoff.initial;
+    let mut last_open_error: Option<String> = None;
+    let mut dropping = false;
+    let lock = || stats.lock().unwrap_or_else(PoisonError::into_inner);
+    while !stop.load(Ordering::Relaxed) {
+        let link = match opener.open() {
+            Ok(link) => link,
+            Err(e) => {
+                let error = e.to_string();
+                if last_open_error.as_deref() != Some(error.as_str()) {
+                    on_event(ReaderEvent::OpenFailed {
+                        port: config.port.clone(),
+                        error: error.clone(),
+                        retry_in: delay,
+                    });
+                    last_open_error = Some(error);
+                }
+                if !pause(delay, stop) {
+                    break;
+                }
+                delay = delay.saturating_mul(2).min(config.backoff.max);
+                continue;
+            }
+        };
+        last_open_error = None;
+        {
+            let mut s = lock();
+            s.connects = s.connects.saturating_add(1);
+            s.is_connected = true;
+        }
+        on_event(ReaderEvent::Connected {
+            port: config.port.clone(),
+        });
+        decoder.reset_stream();
+        let mut ctx = Serve {
+            config,
+            decoder: &mut decoder,
+            samples,
+            on_event: &mut *on_event,
+            stats,
+            stop,
+            epoch,
+            dropping: &mut dropping,
+            delivered: false,
+        };
+        let served = ctx.serve(link);
+        let delivered = ctx.delivered;
+        {
+            let mut s = lock();
+            s.is_connected = false;
+            s.decoder = *decoder.counters();
+        }
+        match served {
+            Served::Stop => break,
+            Served::Disconnected(reason) => {
+                {
+                    let mut s = lock();
+                    s.disconnects = s.disconnects.saturating_add(1);
+                }
+                on_event(ReaderEvent::Disconnected {
+                    port: config.port.clone(),
+                    reason,
+                });
+            }
+        }
+        // A connection that delivered frames was healthy: retry quickly. One that failed at
+        // once (device that opens but errors) keeps backing off so the loop never spins.
+        delay = if delivered {
+            config.backoff.initial
+        } else {
+            delay.saturating_mul(2).min(config.backoff.max)
+        };
+        if !pause(delay, stop) {
+            break;
+        }
+    }
+    on_event(ReaderEvent::Stopped);
+}
+
+struct Serve<'a> {
+    config: &'a UwbPortConfig,
+    decoder: &'a mut RangeDecoder,
+    samples: &'a SyncSender<RangeSample>,
+    on_event: &'a mut dyn FnMut(ReaderEvent),
+    stats: &'a Mutex<ReaderStats>,
+    stop: &'a AtomicBool,
+    epoch: Instant,
+    dropping: &'a mut bool,
+    delivered: bool,
+}
+
+impl Serve<'_> {
+    fn serve<L: Read + Write>(&mut self, mut link: L) -> Served {
+        let mut driver = match self.config.protocol {
+            Protocol::Dwm1001Shell => Some(Dwm1001Link::new(
+                Dwm1001Mode::ShellStream,
+                self.epoch.elapsed(),
+            )),
+            Protocol::Dwm1001Tlv => Some(Dwm1001Link::new(
+                Dwm1001Mode::TlvPolling,
+                self.epoch.elapsed(),
+            )),
+            Protocol::Nlink | Protocol::Text => None,
+        };
+        let mut buf = vec![0u8; 4096];
+        let mut out = Vec::new();
+        loop {
+            if self.stop.load(Ordering::Relaxed) {
+                return Served::Stop;
+            }
+            if let Some(d) = &mut driver {
+                let now = self.epoch.elapsed();
+                if let Some(w) = d.poll_transmit(now) {
+                    // One write per command: the modules reject requests split across bursts.
+                    if let Err(e) = link.write_all(w).and_then(|()| link.flush())
+                        && !is_no_data(&e)
+                    {
+                        return Served::Disconnected(io_reason(&e));
+                    }
+                }
+                if let Some(phase) = d.take_phase_change() {
+                    (self.on_event)(ReaderEvent::ModulePhase { phase });
+                }
+            }
+            let n = match link.read(&mut buf) {
+                Ok(0) => return Served::Disconnected(DisconnectReason::EndOfFile),
+                Ok(n) => n,
+                Err(e) if is_no_data(&e) => continue,
+                Err(e) => return Served::Disconnected(io_reason(&e)),
+            };
+            let bytes = buf.get(..n).unwrap_or(&[]);
+            let rx_time = self.epoch.elapsed();
+            if let Some(d) = &mut driver
+                && !d.is_ready()
+            {
+                d.on_bytes(bytes, rx_time);
+                continue;
+            }
+            let frames = self.decoder.decode(bytes, rx_time, &mut out);
+            if frames > 0 {
+                self.delivered = true;
+                if let Some(d) = &mut driver {
+                    d.on_valid_frame(rx_time);
+                }
+            }
+            if self.deliver(&mut out) {
+                return Served::Stop;
+            }
+        }
+    }
+
+    /// Sends decoded samples; returns true when every receiver is gone.
+    fn deliver(&mut self, out: &mut Vec<RangeSample>) -> bool {
+        let mut s = self.stats.lock().unwrap_or_else(PoisonError::into_inner);
+        s.decoder = *self.decoder.counters();
+        let mut gone = false;
+        for sample in out.drain(..) {
+            if self.config.unlisted_peers == UnlistedPeers::Drop
+                && !self.config.is_listed(sample.peer)
+            {
+                s.unlisted_peer_samples = s.unlisted_peer_samples.saturating_add(1);
+                continue;
+            }
+            match self.samples.try_send(sample) {
+                Ok(()) => {
+                    s.samples_sent = s.samples_sent.saturating_add(1);
+                    *self.dropping = false;
+                }
+                Err(TrySendError::Full(_)) => {
+                    s.samples_dropped = s.samples_dropped.saturating_add(1);
+                    if !*self.dropping {
+                        *self.dropping = true;
+                        let total = s.samples_dropped;
+                        (self.on_event)(ReaderEvent::SamplesDropped { total });
+                    }
+                }
+                Err(TrySendError::Disconnected(_)) => gone = true,
+            }
+        }
+        gone
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use crate::uwb::nlink::tests::docking_node_frame3;
+    use std::path::PathBuf;
+    use std::sync::mpsc::{Receiver, sync_channel};
+
+    const WAIT: Duration = Duration::from_secs(10);
+
+    fn events() -> (
+        impl FnMut(ReaderEvent) + Send + 'static,
+        Receiver<ReaderEvent>,
+    ) {
+        let (tx, rx) = std::sync::mpsc::channel();
+        (move |e| drop(tx.send(e)), rx)
+    }
+
+    fn wait_event(rx: &Receiver<ReaderEvent>, want: impl Fn(&ReaderEvent) -> bool) -> ReaderEvent {
+        let deadline = Instant::now() + WAIT;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match rx.recv_timeout(left) {
+                Ok(e) if want(&e) => return e,
+                Ok(_) => {}
+                Err(e) => panic!("no matching event: {e}"),
+            }
+        }
+    }
+
+    fn config(port: &str, protocol: Protocol) -> UwbPortConfig {
+        let mut c = UwbPortConfig::new(port, protocol, PeerId(0));
+        c.backoff = Backoff {
+            initial: Duration::from_millis(10),
+            max: Duration::from_millis(100),
+        };
+        c
+    }
+
+    /// Scripted stream: yields chunks, then times out (no data) or returns EOF.
+    struct Script {
+        chunks: Vec<Vec<u8>>,
+        then_eof: bool,
+        written: Arc<Mutex<Vec<u8>>>,
+    }
+
+    impl Read for Script {
+        fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+            if self.chunks.is_empty() {
+                if self.then_eof {
+                    return Ok(0);
+                }
+                std::thread::sleep(Duration::from_millis(5));
+                return Err(io::ErrorKind::TimedOut.into());
+            }
+            let c = self.chunks.remove(0);
+            let n = c.len().min(buf.len());
+            buf[..n].copy_from_slice(&c[..n]);
+            Ok(n)
+        }
+    }
+
+    impl Write for Script {
+        fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+            self.written.lock().unwrap().extend_from_slice(buf);
+            Ok(buf.len())
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn reconnects_after_eof_and_reports_each_change_once() {
+        let frame = docking_node_frame3();
+        let mut opens = 0;
+        let f = frame.clone();
+        let opener = move || {
+            opens += 1;
+            match opens {
+                1 => Err(io::Error::new(io::ErrorKind::NotFound, "no such device")),
+                2 => Err(io::Error::new(io::ErrorKind::NotFound, "no such device")),
+                3 => Ok(Script {
+                    chunks: vec![f.clone()],
+                    then_eof: true,
+                    written: Default::default(),
+                }),
+                _ => Ok(Script {
+                    chunks: vec![f[..10].to_vec(), f[10..].to_vec()],
+                    then_eof: false,
+                    written: Default::default(),
+                }),
+            }
+        };
+        let (tx, rx) = sync_channel(16);
+        let (on_event, ev) = events();
+        let stop = Arc::new(AtomicBool::new(false));
+        let h = spawn_reader_with(
+            opener,
+            config("script", Protocol::Nlink),
+            tx,
+            on_event,
+            Arc::clone(&stop),
+            Instant::now(),
+        )
+        .unwrap();
+        for _ in 0..2 {
+            let s = rx.recv_timeout(WAIT).unwrap();
+            assert_eq!((s.peer, s.range_m), (PeerId(0), 2.5));
+        }
+        stop.store(true, Ordering::Relaxed);
+        let stats = h.join().unwrap();
+        let all: Vec<_> = ev.try_iter().collect();
+        let open_failed = all
+            .iter()
+            .filter(|e| matches!(e, ReaderEvent::OpenFailed { .. }))
+            .count();
+        assert_eq!(open_failed, 1, "{all:?}");
+        assert!(matches!(all[1], ReaderEvent::Connected { .. }), "{all:?}");
+        assert!(
+            matches!(
+                all[2],
+                ReaderEvent::Disconnected {
+                    reason: DisconnectReason::EndOfFile,
+                    ..
+                }
+            ),
+            "{all:?}"
+        );
+        assert!(matches!(all.last(), Some(ReaderEvent::Stopped)));
+        assert_eq!(
+            (stats.connects, stats.disconnects, stats.samples_sent),
+            (2, 1, 2)
+        );
+    }
+
+    #[test]
+    fn full_channel_drops_newest_and_reports_once() {
+        let frame = docking_node_frame3();
+        let chunks = vec![frame.clone(); 5];
+        let mut once = Some(Script {
+            chunks,
+            then_eof: false,
+            written: Default::default(),
+        });
+        let opener = move || once.take().ok_or_else(|| io::Error::other("gone"));
+        let (tx, rx) = sync_channel(2);
+        let (on_event, ev) = events();
+        let stop = Arc::new(AtomicBool::new(false));
+        let h = spawn_reader_with(
+            opener,
+            config("script", Protocol::Nlink),
+            tx,
+            on_event,
+            Arc::clone(&stop),
+            Instant::now(),
+        )
+        .unwrap();
+        wait_event(&ev, |e| {
+            matches!(e, ReaderEvent::SamplesDropped { total: 1 })
+        });
+        let deadline = Instant::now() + WAIT;
+        while h.stats().samples_dropped < 3 {
+            assert!(Instant::now() < deadline);
+            std::thread::yield_now();
+        }
+        stop.store(true, Ordering::Relaxed);
+        let stats = h.join().unwrap();
+        assert_eq!((stats.samples_sent, stats.samples_dropped), (2, 3));
+        assert_eq!(rx.try_iter().count(), 2);
+        assert!(
+            ev.try_iter()
+                .all(|e| !matches!(e, ReaderEvent::SamplesDropped { .. }))
+        );
+    }
+
+    #[test]
+    fn unlisted_peers_are_dropped_unless_configured() {
+        let frame = crate::uwb::nlink::tests::vendor_node_frame3(); // peers 0..3
+        for (policy, want) in [(UnlistedPeers::Drop, 2), (UnlistedPeers::Deliver, 4)] {
+            let mut once = Some(Script {
+                chunks: vec![frame.clone()],
+                then_eof: false,
+                written: Default::default(),
+            });
+            let opener = move || once.take().ok_or_else(|| io::Error::other("gone"));
+            let mut c = config("script", Protocol::Nlink);
+            c.neighbour_ids = vec![PeerId(3)];
+            c.unlisted_peers = policy;
+            let (tx, rx) = sync_channel(16);
+            let stop = Arc::new(AtomicBool::new(false));
+            let h = spawn_reader_with(opener, c, tx, |_| {}, Arc::clone(&stop), Instant::now())
+                .unwrap();
+            let got: Vec<_> = (0..want)
+                .map(|_| rx.recv_timeout(WAIT).unwrap().peer)
+                .collect();
+            stop.store(true, Ordering::Relaxed);
+            let stats = h.join().unwrap();
+            assert_eq!(stats.samples_sent, want as u64);
+            if policy == UnlistedPeers::Drop {
+                assert_eq!(got, vec![PeerId(0), PeerId(3)]);
+                assert_eq!(stats.unlisted_peer_samples, 2);
+            }
+        }
+    }
+
+    #[test]
+    fn dwm1001_tlv_reader_probes_then_polls() {
+        let written: Arc<Mutex<Vec<u8>>> = Default::default();
+        let w = Arc::clone(&written);
+        let response = crate::uwb::test_support::hex(
+            "40 01 00 41 0d d2 04 00 00 29 09 00 00 37 02 00 00 55 49 15 01
+             51 11 29 09 00 00 64 00 00 00 00 00 00 00 00 d0 07 00 00 64",
+        );
+        // A module that answers every loc_get request it has been sent.
+        struct Module {
+            written: Arc<Mutex<Vec<u8>>>,
+            answered: usize,
+            response: Vec<u8>,
+        }
+        impl Read for Module {
+            fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+                let requests = self.written.lock().unwrap().len() / 2;
+                if requests > self.answered {
+                    self.answered += 1;
+                    buf[..self.response.len()].copy_from_slice(&self.response);
+                    return Ok(self.response.len());
+                }
+                std::thread::sleep(Duration::from_millis(5));
+                Err(io::ErrorKind::TimedOut.into())
+            }
+        }
+        impl Write for Module {
+            fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+                self.written.lock().unwrap().extend_from_slice(buf);
+                Ok(buf.len())
+            }
+            fn flush(&mut self) -> io::Result<()> {
+                Ok(())
+            }
+        }
+        let mut once = Some(Module {
+            written: w,
+            answered: 0,
+            response,
+        });
+        let opener = move || once.take().ok_or_else(|| io::Error::other("gone"));
+        let mut c = config("script", Protocol::Dwm1001Tlv);
+        c.anchor_id = PeerId(0x1151);
+        let (tx, rx) = sync_channel(16);
+        let (on_event, ev) = events();
+        let stop = Arc::new(AtomicBool::new(false));
+        let h =
+            spawn_reader_with(opener, c, tx, on_event, Arc::clone(&stop), Instant::now()).unwrap();
+        wait_event(&ev, |e| {
+            matches!(
+                e,
+                ReaderEvent::ModulePhase {
+                    phase: StartupPhase::Ready
+                }
+            )
+        });
+        for _ in 0..3 {
+            let s = rx.recv_timeout(WAIT).unwrap();
+            assert_eq!((s.peer, s.range_m), (PeerId(0x1151), 2.345));
+        }
+        stop.store(true, Ordering::Relaxed);
+        h.join().unwrap();
+        let w = written.lock().unwrap();
+        assert!(w.chunks(2).all(|c| c == LOC_GET));
+    }
+    const LOC_GET: [u8; 2] = crate::uwb::dwm1001::LOC_GET_REQUEST;
+
+    /// A temp directory holding a symlink the reader is configured with.
+    struct LinkDir(PathBuf);
+
+    impl LinkDir {
+        fn new() -> Self {
+            let d = std::env::temp_dir().join(format!(
+                "uwb-pty-{}-{:?}",
+                std::process::id(),
+                std::thread::current().id()
+            ));
+            let _ = std::fs::remove_dir_all(&d);
+            std::fs::create_dir_all(&d).unwrap();
+            Self(d)
+        }
+        fn path(&self) -> PathBuf {
+            self.0.join("tag")
+        }
+        fn point_to(&self, target: &str) {
+            let _ = std::fs::remove_file(self.path());
+            std::os::unix::fs::symlink(target, self.path()).unwrap();
+        }
+    }
+
+    impl Drop for LinkDir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    fn pty() -> (serialport::TTYPort, serialport::TTYPort, String) {
+        use serialport::SerialPort;
+        let (master, slave) = serialport::TTYPort::pair().unwrap();
+        let name = slave.name().unwrap();
+        (master, slave, name)
+    }
+
+    /// Writes a frame on the master until a sample arrives (the reader may still be opening).
+    fn write_until_sample(
+        master: &mut serialport::TTYPort,
+        rx: &Receiver<RangeSample>,
+    ) -> RangeSample {
+        let deadline = Instant::now() + WAIT;
+        loop {
+            master.write_all(&docking_node_frame3()).unwrap();
+            if let Ok(s) = rx.recv_timeout(Duration::from_millis(100)) {
+                return s;
+            }
+            assert!(Instant::now() < deadline, "no sample from pty");
+        }
+    }
+
+    #[test]
+    fn reader_survives_pty_close_and_reopen() {
+        let dir = LinkDir::new();
+        let (mut master, slave, name) = pty();
+        dir.point_to(&name);
+        let port = dir.path().to_string_lossy().into_owned();
+        let (tx, rx) = sync_channel(64);
+        let (on_event, ev) = events();
+        let stop = Arc::new(AtomicBool::new(false));
+        let h = spawn_reader(
+            config(&port, Protocol::Nlink),
+            tx,
+            on_event,
+            Arc::clone(&stop),
+            Instant::now(),
+        )
+        .unwrap();
+        wait_event(&ev, |e| matches!(e, ReaderEvent::Connected { .. }));
+        let s = write_until_sample(&mut master, &rx);
+        assert_eq!(
+            (s.peer, s.range_m, s.module_time_ms),
+            (PeerId(0), 2.5, Some(123_456))
+        );
+
+        // WHEN the pty goes away (unplug)
+        drop(master);
+        drop(slave);
+        // THEN the reader reports one disconnect
+        wait_event(&ev, |e| matches!(e, ReaderEvent::Disconnected { .. }));
+
+        // WHEN a new device appears at the configured path
+        let (mut master2, _slave2, name2) = pty();
+        dir.point_to(&name2);
+        // THEN the reader reconnects and delivers again
+        wait_event(&ev, |e| matches!(e, ReaderEvent::Connected { .. }));
+        while rx.try_recv().is_ok() {}
+        let s = write_until_sample(&mut master2, &rx);
+        assert_eq!(s.range_m, 2.5);
+
+        stop.store(true, Ordering::Relaxed);
+        let stats = h.join().unwrap();
+        assert!(stats.connects >= 2 && stats.disconnects >= 1, "{stats:?}");
+        assert_eq!(stats.decoder.decode_errors(), 0);
+    }
+}

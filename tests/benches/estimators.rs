@@ -1,0 +1,108 @@
+//! The estimator comparison table: paper law, survey baseline and robust estimator on the same
+//! seeds, 20 Monte-Carlo runs per cell. Prints a Markdown table; asserts nothing.
+//!
+//! `cargo bench --bench estimators` (about a minute on two cores).
+
+use std::path::Path;
+
+use rangedock::mission::Mission;
+use rangedock::sim::monte_carlo::{Spread, Summary, run_many};
+
+const RUNS: usize = 20;
+const KINDS: [&str; 3] = ["paper", "survey", "robust"];
+
+fn summary(config: &str, kind: &str, extra: &[&str]) -> Summary {
+    let path = format!("{}/config/{config}.toml", env!("CARGO_MANIFEST_DIR"));
+    let mut overrides = vec![format!("estimator.kind={kind}")];
+    overrides.extend(extra.iter().map(|s| s.to_string()));
+    let mission = match Mission::load_with_overrides(Path::new(&path), &overrides) {
+        Ok(m) => m,
+        Err(e) => panic!("{path}: {e}"),
+    };
+    let world = mission.sim.unwrap_or_else(|| panic!("{path} has no [sim]"));
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    match run_many(&mission, &world, RUNS, threads, &|_| {}) {
+        Ok(s) => s,
+        Err(e) => panic!("{path}: {e}"),
+    }
+}
+
+fn show(x: Option<f64>, digits: usize) -> String {
+    x.map_or("never".to_owned(), |v| format!("{v:.digits$}"))
+}
+
+fn rms(s: &Summary) -> String {
+    let spread = Spread::of(s.runs.iter().map(|r| Some(r.rms_error_last_60s_m)));
+    format!("{} / {}", show(spread.median, 3), show(spread.p90, 3))
+}
+
+fn settle_ratio(s: &Summary, threshold_0_1: bool) -> String {
+    let spread = Spread::of(s.runs.iter().map(|r| {
+        let t = if threshold_0_1 {
+            r.settle_time_0_1m_s
+        } else {
+            r.settle_time_0_5m_s
+        };
+        t.map(|t| t / r.lower_bound_s)
+    }));
+    spread
+        .median
+        .map_or("never".to_owned(), |v| format!("{v:.2}×"))
+}
+
+fn main() {
+    let start = std::time::Instant::now();
+    println!("| case | what | paper law | survey | robust |");
+    println!("|---|---|---|---|---|");
+    for config in ["paper-2d", "paper-3d"] {
+        let cells: Vec<String> = KINDS
+            .iter()
+            .map(|k| settle_ratio(&summary(config, k, &["sim.duration_s=3000"]), true))
+            .collect();
+        println!(
+            "| {config} noise-free | settle < 0.1 m ÷ lower bound | {} |",
+            cells.join(" | ")
+        );
+    }
+    let cases: [(&str, &str, &[&str]); 4] = [
+        ("realistic-2d", "realistic-2d", &[]),
+        ("realistic-3d", "realistic-3d", &[]),
+        (
+            "realistic-2d with 10 % outliers",
+            "realistic-2d",
+            &["sim.outlier_probability=0.1"],
+        ),
+        (
+            "realistic-2d at T = 0.02 s",
+            "realistic-2d",
+            &["mission.period_s=0.02"],
+        ),
+    ];
+    for (label, config, extra) in cases {
+        let summaries: Vec<Summary> = KINDS.iter().map(|k| summary(config, k, extra)).collect();
+        let cells: Vec<String> = summaries.iter().map(rms).collect();
+        println!(
+            "| {label} | RMS error last 60 s (m), median / p90 | {} |",
+            cells.join(" | ")
+        );
+        if config == "realistic-2d" && extra.is_empty() {
+            let cells: Vec<String> = summaries.iter().map(|s| settle_ratio(s, false)).collect();
+            println!(
+                "| {label} | settle < 0.5 m ÷ lower bound, median | {} |",
+                cells.join(" | ")
+            );
+            let cells: Vec<String> = summaries
+                .iter()
+                .map(|s| format!("{:.2}", s.converged_fraction()))
+                .collect();
+            println!(
+                "| {label} | fraction within 0.5 m at the end | {} |",
+                cells.join(" | ")
+            );
+        }
+    }
+    println!(
+        "\n{RUNS} runs per cell, seeds 1–{RUNS}, 600 s each (3000 s noise-free); {:.1} s wall",
+        start.elapsed().as_secs_f64()
+    );
+}

@@ -1,0 +1,95 @@
+//! The engineered estimators against the paper's law on short Monte-Carlo runs (a few seeds).
+//! The full 20-run tables are a benchmark: `cargo bench --bench estimators`.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
+use rangedock::mission::Mission;
+use rangedock::sim::{self, monte_carlo::Spread};
+
+fn mission(name: &str, overrides: &[&str]) -> Mission {
+    let path = format!("{}/config/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    Mission::load_with_overrides(std::path::Path::new(&path), &overrides).unwrap()
+}
+
+/// Median RMS error over the last 60 s, and whether every run settled within 0.5 m.
+fn median_rms(name: &str, kind: &str, extra: &[&str], seeds: u64) -> (f64, bool) {
+    let set_kind = format!("estimator.kind={kind}");
+    let mut overrides = vec![set_kind.as_str(), "sim.duration_s=300"];
+    overrides.extend_from_slice(extra);
+    let m = mission(name, &overrides);
+    let world = m.sim.unwrap();
+    let summary = sim::monte_carlo::run_many(&m, &world, seeds as usize, 2, &|_| {}).unwrap();
+    let spread = Spread::of(summary.runs.iter().map(|r| Some(r.rms_error_last_60s_m)));
+    (spread.median.unwrap(), summary.converged_fraction() == 1.0)
+}
+
+#[test]
+fn robust_docks_noise_free_near_the_lower_bound() {
+    for name in ["paper-2d", "paper-3d"] {
+        let m = mission(name, &["estimator.kind=robust", "sim.duration_s=60"]);
+        let outcome = sim::run(&m, &m.sim.unwrap()).unwrap();
+        let ratio = outcome.settle_time_s(0.1).unwrap() / outcome.lower_bound_s();
+        // measured 1.04× (2-D) and 1.10× (3-D); the paper's law needs 26× / ≈ 94×
+        assert!(ratio < 1.15, "{name}: {ratio}");
+        assert!(
+            outcome.final_error_m() < 1e-6,
+            "{name}: {}",
+            outcome.final_error_m()
+        );
+    }
+}
+
+#[test]
+fn survey_docks_noise_free() {
+    for name in ["paper-2d", "paper-3d"] {
+        let m = mission(name, &["estimator.kind=survey", "sim.duration_s=60"]);
+        let outcome = sim::run(&m, &m.sim.unwrap()).unwrap();
+        assert!(
+            outcome.final_error_m() < 1e-6,
+            "{name}: {}",
+            outcome.final_error_m()
+        );
+        assert!(outcome.max_commanded_speed_m_s() <= 0.75 + 1e-12);
+    }
+}
+
+#[test]
+fn robust_beats_the_paper_law_on_realistic_sensors_and_matches_the_survey() {
+    for name in ["realistic-2d", "realistic-3d"] {
+        let (paper, _) = median_rms(name, "paper", &[], 3);
+        let (survey, survey_converged) = median_rms(name, "survey", &[], 3);
+        let (robust, robust_converged) = median_rms(name, "robust", &[], 3);
+        // WHEN flown with σ = 0.1 m, 2 % outliers, a drifting estimate and a lagging vehicle
+        // THEN the robust estimator is several times more accurate than the paper's law
+        assert!(
+            robust < 0.2 * paper,
+            "{name}: robust {robust} vs paper {paper}"
+        );
+        // and no worse than the survey baseline (a small margin for three seeds)
+        assert!(
+            robust < 1.25 * survey,
+            "{name}: robust {robust} vs survey {survey}"
+        );
+        assert!(robust_converged && survey_converged, "{name}");
+    }
+}
+
+#[test]
+fn robust_survives_ten_percent_outliers() {
+    let (robust, converged) = median_rms(
+        "realistic-2d",
+        "robust",
+        &["sim.outlier_probability=0.1"],
+        3,
+    );
+    assert!(robust < 0.3, "{robust}");
+    assert!(converged);
+}
+
+#[test]
+fn robust_never_commands_above_the_speed_bound() {
+    let m = mission("realistic-3d", &["sim.duration_s=120"]);
+    let outcome = sim::run(&m, &m.sim.unwrap()).unwrap();
+    assert!(outcome.max_commanded_speed_m_s() <= 0.75 + 1e-12);
+}
