@@ -50,8 +50,65 @@ fn settle_ratio(s: &Summary, threshold_0_1: bool) -> String {
         .map_or("never".to_owned(), |v| format!("{v:.2}×"))
 }
 
+/// The floor the position-estimate model forces on any estimator that holds the vehicle at the
+/// docking point (docs/robust-estimator.md): an oracle knows θ exactly on arrival at 20 s and
+/// sees the radial direction perfectly afterwards; the tangential random-walk drift
+/// (5 mm/√s, n − 1 axes) and, optionally, the Gauss–Markov error (3 cm, τ = 2 s, n axes) remain.
+fn drift_floor(n: usize, with_markov: bool, seed: u64) -> f64 {
+    use rangedock::sim::rng::SimRng;
+    let mut rng = SimRng::seed_from(seed);
+    let (dt, duration, arrival) = (0.1, 600.0, 20.0);
+    let decay = f64::exp(-dt / 2.0);
+    let markov_innovation = 0.03 * (1.0 - decay * decay).sqrt();
+    let mut drift = vec![0.0; n - 1];
+    let mut markov: Vec<f64> = (0..n).map(|_| rng.normal(0.03)).collect();
+    let (mut sum, mut count) = (0.0, 0usize);
+    let steps = (duration / dt) as usize;
+    for k in 1..=steps {
+        let t = k as f64 * dt;
+        if t > arrival {
+            drift
+                .iter_mut()
+                .for_each(|d| *d += rng.normal(0.005 * dt.sqrt()));
+        }
+        markov
+            .iter_mut()
+            .for_each(|m| *m = *m * decay + rng.normal(markov_innovation));
+        if t >= duration - 60.0 {
+            let mut e2: f64 = drift.iter().map(|d| d * d).sum();
+            if with_markov {
+                e2 += markov.iter().map(|m| m * m).sum::<f64>();
+            }
+            sum += e2;
+            count += 1;
+        }
+    }
+    (sum / count as f64).sqrt()
+}
+
+fn print_floor() {
+    println!("\n| floor (oracle, 400 seeds) | median | p90 |\n|---|---|---|");
+    for n in [2, 3] {
+        for with_markov in [false, true] {
+            let spread = Spread::of((0..400).map(|s| Some(drift_floor(n, with_markov, s))));
+            println!(
+                "| {n}-D, drift{} | {} m | {} m |",
+                if with_markov {
+                    " + Gauss–Markov"
+                } else {
+                    " alone"
+                },
+                show(spread.median, 3),
+                show(spread.p90, 3)
+            );
+        }
+    }
+}
+
 fn main() {
     let start = std::time::Instant::now();
+    print_floor();
+    println!();
     println!("| case | what | paper law | survey | robust |");
     println!("|---|---|---|---|---|");
     for config in ["paper-2d", "paper-3d"] {
