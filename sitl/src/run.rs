@@ -89,6 +89,7 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
         origin_lat_deg: settings.origin[0],
         origin_lon_deg: settings.origin[1],
         origin_alt_amsl_m: settings.origin[2],
+        stream_group_rate_hz: settings.ardupilot_sr_hz,
     };
     let stdout = std::io::stdout();
     let mut slots = Vec::new();

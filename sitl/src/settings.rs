@@ -155,6 +155,10 @@ pub struct Cli {
     /// Packet loss on the MAVLink link, each direction, percent [default: 0].
     #[arg(long)]
     pub mavlink_loss_pct: Option<f64>,
+    /// ArduPilot: boot-time rate of the EXTENDED_STATUS, POSITION and EXTRA1 stream groups,
+    /// like setting `SRn_EXT_STAT`/`SRn_POSITION`/`SRn_EXTRA1` (Hz) [default: 0 = none].
+    #[arg(long)]
+    pub ardupilot_sr_hz: Option<f64>,
 
     /// Takeoff altitude when a takeoff command gives none (m) [default: 2.5, PX4 MIS_TAKEOFF_ALT].
     #[arg(long)]
@@ -255,6 +259,7 @@ struct SitlFile {
     udp_bind: Option<SocketAddr>,
     tcp_listen: Option<SocketAddr>,
     mavlink_loss_pct: Option<f64>,
+    ardupilot_sr_hz: Option<f64>,
     takeoff_alt_m: Option<f64>,
     origin: Option<Vec3>,
     velocity_lag_s: Option<f64>,
@@ -351,6 +356,8 @@ pub struct Settings {
     /// One per vehicle.
     pub endpoints: Vec<Endpoint>,
     pub takeoff_alt_m: f64,
+    /// ArduPilot boot-time stream group rate (Hz), 0 = none.
+    pub ardupilot_sr_hz: f64,
     /// Latitude, longitude (deg), altitude AMSL (m) of the true-frame origin.
     pub origin: [f64; 3],
     pub plant: PlantParams,
@@ -657,6 +664,12 @@ impl Settings {
                 cli.takeoff_alt_m.or(file.takeoff_alt_m).unwrap_or(2.5),
                 |v| v > 0.0 && v < 1000.0,
                 "must be in (0, 1000)",
+            )?,
+            ardupilot_sr_hz: check(
+                "ardupilot_sr_hz",
+                cli.ardupilot_sr_hz.or(file.ardupilot_sr_hz).unwrap_or(0.0),
+                |v| (0.0..=100.0).contains(&v),
+                "must be in [0, 100]",
             )?,
             origin: origin.0,
             plant,

@@ -95,7 +95,7 @@ impl ArduPilot {
     pub fn boot(system_id: u8, params: AutopilotParams, now_s: f64) -> Self {
         let mut streams = StreamTable::default();
         streams.set(id::HEARTBEAT, Some(1.0), now_s);
-        Self {
+        let mut ap = Self {
             system_id,
             params,
             boot_s: now_s,
@@ -107,7 +107,18 @@ impl ArduPilot {
             landed_at_s: None,
             home_local_m: Ned::zeros(),
             reboot_requested: false,
+        };
+        let hz = params.stream_group_rate_hz;
+        if hz > 0.0 {
+            for group in [
+                MavDataStream::MAV_DATA_STREAM_EXTENDED_STATUS,
+                MavDataStream::MAV_DATA_STREAM_POSITION,
+                MavDataStream::MAV_DATA_STREAM_EXTRA1,
+            ] {
+                ap.request_data_stream(group, hz, true, now_s);
+            }
         }
+        ap
     }
 
     pub fn system_id(&self) -> u8 {
@@ -389,7 +400,7 @@ impl ArduPilot {
     fn request_data_stream(
         &mut self,
         stream: MavDataStream,
-        rate_hz: u16,
+        rate_hz: f64,
         start: bool,
         now_s: f64,
     ) {
@@ -410,7 +421,7 @@ impl ArduPilot {
             MavDataStream::MAV_DATA_STREAM_EXTRA1 => &[id::ATTITUDE],
             _ => &[],
         };
-        let interval_s = (start && rate_hz > 0).then(|| 1.0 / f64::from(rate_hz));
+        let interval_s = (start && rate_hz > 0.0).then(|| 1.0 / rate_hz);
         for m in members {
             self.streams.set(*m, interval_s, now_s);
         }
@@ -469,7 +480,7 @@ impl ArduPilot {
                 if self.is_for_me(r.target_system, r.target_component) {
                     self.request_data_stream(
                         r.req_stream_id,
-                        r.req_message_rate,
+                        f64::from(r.req_message_rate),
                         r.start_stop != 0,
                         now_s,
                     );

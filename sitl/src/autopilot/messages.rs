@@ -310,6 +310,7 @@ mod tests {
             origin_lat_deg: 47.0,
             origin_lon_deg: 8.0,
             origin_alt_amsl_m: 488.0,
+            stream_group_rate_hz: 0.0,
         };
         let (lat, lon, alt) = to_geodetic(&params, &Ned::new(111.19, 0.0, -10.0));
         assert!((lat - 47.001).abs() < 1e-5, "{lat}");

@@ -45,6 +45,8 @@ pub struct AutopilotParams {
     pub origin_lat_deg: f64,
     pub origin_lon_deg: f64,
     pub origin_alt_amsl_m: f64,
+    /// ArduPilot: boot-time rate of the EXTENDED_STATUS, POSITION, EXTRA1 groups (Hz, 0 = off).
+    pub stream_group_rate_hz: f64,
 }
 
 /// A command from COMMAND_LONG or COMMAND_INT, reduced to what the personalities need.

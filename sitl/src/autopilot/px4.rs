@@ -689,6 +689,7 @@ mod flight_tests {
             origin_lat_deg: 47.0,
             origin_lon_deg: 8.0,
             origin_alt_amsl_m: 488.0,
+            stream_group_rate_hz: 0.0,
         }
     }
 

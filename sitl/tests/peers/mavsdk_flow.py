@@ -1,0 +1,107 @@
+"""MAVSDK-Python against either personality: connect, wait for health, arm, take off,
+offboard (PX4) / guided (ArduPilot) velocity NED for a few seconds, check that
+telemetry.position_velocity_ned moved as commanded, land, disarm.
+
+usage: mavsdk_flow.py --connect URL --autopilot px4|ardupilot --grpc-port PORT
+"""
+import asyncio
+import sys
+import warnings
+
+warnings.filterwarnings("ignore", category=FutureWarning)
+
+from mavsdk import System
+from mavsdk.offboard import OffboardError, VelocityNedYaw
+
+
+class Failure(Exception):
+    pass
+
+
+def check(condition, message):
+    if not condition:
+        raise Failure(message)
+
+
+async def first(stream, predicate, timeout, what):
+    async def go():
+        async for item in stream:
+            if predicate(item):
+                return item
+    try:
+        return await asyncio.wait_for(go(), timeout)
+    except asyncio.TimeoutError:
+        raise Failure(f"timed out waiting for {what}")
+
+
+async def position(drone):
+    return await first(drone.telemetry.position_velocity_ned(), lambda p: True, 5, "position")
+
+
+async def main(url, autopilot, grpc_port):
+    drone = System(port=grpc_port)
+    await drone.connect(system_address=url)
+    await first(drone.core.connection_state(), lambda s: s.is_connected, 20, "connection")
+    print("connected", flush=True)
+    if autopilot == "ardupilot":
+        # ArduPilot streams nothing until asked.
+        await drone.telemetry.set_rate_position_velocity_ned(20.0)
+        await drone.telemetry.set_rate_position(10.0)
+    await first(drone.telemetry.health(),
+                lambda h: h.is_local_position_ok and h.is_home_position_ok and h.is_armable,
+                20, "health")
+    print("healthy", flush=True)
+    p0 = await position(drone)
+
+    await drone.action.arm()
+    await first(drone.telemetry.armed(), lambda a: a, 5, "armed")
+    # Default takeoff altitude: PX4 MIS_TAKEOFF_ALT 2.5 m; MAVSDK sends 2.0 m to ArduPilot.
+    # (set_takeoff_altitude would need the PARAM protocol, which the stub does not speak.)
+    await drone.action.takeoff()
+    p = await first(drone.telemetry.position_velocity_ned(),
+                    lambda p: p.position.down_m < p0.position.down_m - 1.8, 15, "takeoff altitude")
+    print(f"took off to {p.position.down_m:.2f}", flush=True)
+    await asyncio.sleep(1.0)
+
+    await drone.offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+    try:
+        await drone.offboard.start()
+    except OffboardError as e:
+        raise Failure(f"offboard start: {e._result.result}")
+    before = await position(drone)
+    await drone.offboard.set_velocity_ned(VelocityNedYaw(1.0, -0.5, 0.0, 0.0))
+    await asyncio.sleep(4.0)
+    after = await position(drone)
+    dn = after.position.north_m - before.position.north_m
+    de = after.position.east_m - before.position.east_m
+    print(f"moved north {dn:.2f} m east {de:.2f} m; v = {after.velocity.north_m_s:.2f}, "
+          f"{after.velocity.east_m_s:.2f}", flush=True)
+    check(3.0 <= dn <= 4.3, f"north displacement {dn:.2f} for 1 m/s over 4 s")
+    check(-2.2 <= de <= -1.4, f"east displacement {de:.2f} for -0.5 m/s over 4 s")
+    check(abs(after.velocity.north_m_s - 1.0) < 0.15, f"vn {after.velocity.north_m_s}")
+    check(abs(after.position.down_m - before.position.down_m) < 0.3, "altitude changed")
+
+    await drone.offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+    await drone.offboard.stop()
+    await drone.action.land()
+    await first(drone.telemetry.armed(), lambda a: not a, 30, "disarm after landing")
+    p = await position(drone)
+    check(abs(p.position.down_m - p0.position.down_m) < 0.2, f"landed at {p.position.down_m}")
+
+
+def arg(name):
+    return sys.argv[sys.argv.index(f"--{name}") + 1]
+
+
+if __name__ == "__main__":
+    try:
+        asyncio.run(asyncio.wait_for(
+            main(arg("connect"), arg("autopilot"), int(arg("grpc-port"))), 120))
+    except Failure as e:
+        print(f"FAIL: {e}", file=sys.stderr, flush=True)
+        sys.exit(1)
+    print("PASS", flush=True)
+    # mavsdk_server may linger; exit hard.
+    sys.stdout.flush()
+    import os
+    os._exit(0)
