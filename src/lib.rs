@@ -23,10 +23,14 @@
 //!   serial reader that survives unplugs.
 //! - [`sim`]: the offline closed loop on the paper's plant (1), with seeded noise as in Sec. V.
 
+pub mod autopilot;
 pub mod docking;
+pub mod flightlog;
 pub mod geometry;
 pub mod mission;
 pub mod plant;
 pub mod report;
+pub mod safety;
+pub mod service;
 pub mod sim;
 pub mod uwb;

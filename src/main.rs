@@ -67,6 +67,21 @@ enum Command {
         #[arg(long)]
         progress: bool,
     },
+    /// Fly the mission: connect to the autopilot and the UWB tag, dock, finish. Runs as a
+    /// systemd service (Type=notify); SIGTERM/SIGINT stop it cleanly.
+    Run {
+        #[arg(long)]
+        config: PathBuf,
+        /// Override a mission key before validation (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+    },
+    /// Re-run the docking core on a recorded step log and check that it reproduces every
+    /// setpoint exactly.
+    Replay {
+        /// A `*.steps.jsonl` file written by `rangedock run`.
+        steplog: PathBuf,
+    },
     /// Print live ranges per peer from a UWB tag, with rate and error counters: the first thing
     /// to run when wiring a tag.
     Uwb {
@@ -93,6 +108,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Check { config, overrides } => check(&config, &overrides),
+        Command::Run { config, overrides } => run_service(&config, &overrides),
+        Command::Replay { steplog } => replay(&steplog),
         Command::Uwb {
             port,
             protocol,
@@ -399,6 +416,104 @@ fn uwb_monitor(
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::from(EXIT_RUNTIME)
+        }
+    }
+}
+
+fn init_logging() {
+    use std::io::IsTerminal;
+    let _ = tracing_subscriber::fmt()
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+fn run_service(path: &std::path::Path, overrides: &[String]) -> ExitCode {
+    // Every config error is reported before any MAVLink traffic.
+    let mission = match load(path, overrides) {
+        Ok(m) => m,
+        Err(code) => return code,
+    };
+    if mission.service.uwb.is_none() {
+        eprintln!(
+            "error: {}: uwb.port is missing: rangedock run needs a [uwb] section",
+            path.display()
+        );
+        return ExitCode::from(EXIT_INVALID);
+    }
+    let mission_toml = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: {}: {e}", path.display());
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    init_logging();
+    let header = rangedock::flightlog::StepLogHeader {
+        rangedock_version: env!("CARGO_PKG_VERSION").to_owned(),
+        mission_toml,
+        overrides: overrides.to_vec(),
+    };
+    let runtime = match tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: tokio runtime: {e}");
+            return ExitCode::from(EXIT_RUNTIME);
+        }
+    };
+    let outcome = runtime.block_on(async move {
+        let (shutdown_tx, shutdown_rx) = tokio::sync::watch::channel(false);
+        tokio::spawn(async move {
+            use tokio::signal::unix::{SignalKind, signal};
+            let Ok(mut term) = signal(SignalKind::terminate()) else {
+                return;
+            };
+            tokio::select! {
+                _ = term.recv() => {}
+                _ = tokio::signal::ctrl_c() => {}
+            }
+            let _ = shutdown_tx.send(true);
+        });
+        rangedock::service::run(mission, header, shutdown_rx).await
+    });
+    match outcome {
+        Ok(rangedock::service::ExitReason::Aborted(why)) => {
+            eprintln!("mission aborted: {why}");
+            ExitCode::from(3)
+        }
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_RUNTIME)
+        }
+    }
+}
+
+fn replay(path: &std::path::Path) -> ExitCode {
+    match rangedock::flightlog::replay(path) {
+        Ok(report) => {
+            println!(
+                "{} steps replayed, {} setpoints differ{}",
+                report.steps,
+                report.mismatches,
+                report
+                    .first_mismatch
+                    .map(|(k, a, b)| format!(" (first at k = {k}: recorded {a:?}, replayed {b:?})"))
+                    .unwrap_or_default()
+            );
+            if report.mismatches == 0 {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(EXIT_RUNTIME)
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_INVALID)
         }
     }
 }

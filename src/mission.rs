@@ -50,6 +50,282 @@ pub struct MissionFile {
     pub triggers: TriggersSection,
     #[serde(default)]
     pub sim: Option<SimSection>,
+    #[serde(default)]
+    pub autopilot: AutopilotSection,
+    #[serde(default)]
+    pub uwb: Option<UwbSection>,
+    #[serde(default)]
+    pub service: ServiceSection,
+}
+
+/// `[autopilot]`: how `rangedock run` reaches the flight controller.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct AutopilotSection {
+    /// Connection URL; default `udpin:0.0.0.0:14540` (PX4's onboard link).
+    #[serde(default)]
+    pub url: Option<String>,
+    /// "auto" (from HEARTBEAT, default), "px4" or "ardupilot".
+    #[serde(default)]
+    pub kind: Option<String>,
+    /// Our MAVLink system id; default 1.
+    #[serde(default)]
+    pub system_id: Option<u8>,
+}
+
+/// `[uwb]`: the tag.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UwbSection {
+    /// Serial device, e.g. "/dev/ttyUSB0".
+    pub port: String,
+    /// Baud rate; default the protocol's usual one.
+    #[serde(default)]
+    pub baud: Option<u32>,
+    /// "nlink" (default), "dwm1001-shell", "dwm1001-tlv" or "text".
+    #[serde(default)]
+    pub protocol: Option<String>,
+    /// The landmark's anchor id as the tag reports it; default 0.
+    #[serde(default)]
+    pub anchor_id: Option<u32>,
+}
+
+/// `[service]`: how `rangedock run` flies the mission.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ServiceSection {
+    /// "pilot" (default: the pilot engages OFFBOARD/GUIDED; never arm on our own) or "auto".
+    #[serde(default)]
+    pub engage: Option<String>,
+    /// Take-off altitude for engage = "auto" (m above home); default 2.5.
+    #[serde(default)]
+    pub takeoff_alt_m: Option<f64>,
+    /// 2-D missions: flight altitude held by a vertical P-controller (m above the EKF origin);
+    /// default takeoff_alt_m.
+    #[serde(default)]
+    pub altitude_m: Option<f64>,
+    /// The anchor's altitude above the EKF origin (m); default 0. Its vertical separation is
+    /// removed from the 3-D range before the 2-D law uses it.
+    #[serde(default)]
+    pub anchor_altitude_m: Option<f64>,
+    /// "hold" (default) or "land".
+    #[serde(default)]
+    pub on_docked: Option<String>,
+    /// "hold" (default), "land" or "rtl".
+    #[serde(default)]
+    pub on_abort: Option<String>,
+    /// A range older than this stops the vehicle (s); default 0.5.
+    #[serde(default)]
+    pub uwb_timeout_s: Option<f64>,
+    /// A position older than this stops the vehicle (s); default 0.5.
+    #[serde(default)]
+    pub position_timeout_s: Option<f64>,
+    /// No HEARTBEAT for this long = link lost (s); default 3.
+    #[serde(default)]
+    pub link_timeout_s: Option<f64>,
+    /// Geofence: distance from the engage point (m); default 50.
+    #[serde(default)]
+    pub max_distance_m: Option<f64>,
+    /// Abort if not docked this long after engaging (s); default 600.
+    #[serde(default)]
+    pub mission_timeout_s: Option<f64>,
+    /// Docked when ξ stays below this (m) …; default 0.15.
+    #[serde(default)]
+    pub docked_threshold_m: Option<f64>,
+    /// … for this long (s); default 3.
+    #[serde(default)]
+    pub docked_hold_s: Option<f64>,
+    /// Directory for the step log and the telemetry log; default none (no records).
+    #[serde(default)]
+    pub log_dir: Option<String>,
+}
+
+/// What to do when the mission ends or aborts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EndAction {
+    Hold,
+    Land,
+    ReturnToLaunch,
+}
+
+/// How the mission is engaged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Engage {
+    /// The pilot switches to OFFBOARD/GUIDED; the service never arms.
+    Pilot,
+    /// The service sets the mode, arms and takes off (SITL and tests).
+    Auto,
+}
+
+/// Forced or detected autopilot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AutopilotChoice {
+    Detect,
+    Px4,
+    ArduPilot,
+}
+
+/// The validated `[autopilot]`, `[uwb]` and `[service]` sections.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServiceSettings {
+    pub url: String,
+    pub autopilot: AutopilotChoice,
+    pub system_id: u8,
+    pub uwb: Option<UwbSettings>,
+    pub engage: Engage,
+    pub takeoff_alt_m: f64,
+    pub altitude_m: f64,
+    pub anchor_altitude_m: f64,
+    pub on_docked: EndAction,
+    pub on_abort: EndAction,
+    pub uwb_timeout_s: f64,
+    pub position_timeout_s: f64,
+    pub link_timeout_s: f64,
+    pub max_distance_m: f64,
+    pub mission_timeout_s: f64,
+    pub docked_threshold_m: f64,
+    pub docked_hold_s: f64,
+    pub log_dir: Option<std::path::PathBuf>,
+}
+
+/// The validated `[uwb]` section.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UwbSettings {
+    pub port: String,
+    pub baud: Option<u32>,
+    pub protocol: crate::uwb::Protocol,
+    pub anchor_id: u32,
+}
+
+fn end_action(
+    key: &str,
+    value: Option<&String>,
+    allow_rtl: bool,
+) -> Result<EndAction, MissionError> {
+    match value.map(String::as_str) {
+        None | Some("hold") => Ok(EndAction::Hold),
+        Some("land") => Ok(EndAction::Land),
+        Some("rtl") if allow_rtl => Ok(EndAction::ReturnToLaunch),
+        Some(other) => Err(invalid(
+            key,
+            other,
+            if allow_rtl {
+                "must be \"hold\", \"land\" or \"rtl\""
+            } else {
+                "must be \"hold\" or \"land\""
+            },
+        )),
+    }
+}
+
+fn service_settings(file: &MissionFile) -> Result<ServiceSettings, MissionError> {
+    let a = &file.autopilot;
+    let s = &file.service;
+    let url = a
+        .url
+        .clone()
+        .unwrap_or_else(|| "udpin:0.0.0.0:14540".to_owned());
+    let scheme_ok = [
+        "udpin:",
+        "udpout:",
+        "udpbcast:",
+        "tcpin:",
+        "tcpout:",
+        "serial:",
+    ]
+    .iter()
+    .any(|p| url.starts_with(p));
+    if !scheme_ok {
+        return Err(invalid(
+            "autopilot.url",
+            &url,
+            "must start with udpin:, udpout:, udpbcast:, tcpin:, tcpout: or serial:",
+        ));
+    }
+    let autopilot = match a.kind.as_deref() {
+        None | Some("auto") => AutopilotChoice::Detect,
+        Some("px4") => AutopilotChoice::Px4,
+        Some("ardupilot") => AutopilotChoice::ArduPilot,
+        Some(other) => {
+            return Err(invalid(
+                "autopilot.kind",
+                other,
+                "must be \"auto\", \"px4\" or \"ardupilot\"",
+            ));
+        }
+    };
+    let system_id = a.system_id.unwrap_or(1);
+    if system_id == 0 {
+        return Err(invalid("autopilot.system_id", 0, "must be 1..=255"));
+    }
+    let uwb = match &file.uwb {
+        None => None,
+        Some(u) => {
+            let name = u.protocol.clone().unwrap_or_else(|| "nlink".to_owned());
+            let protocol = name
+                .parse()
+                .map_err(|e: crate::uwb::UwbError| invalid("uwb.protocol", &name, e.to_string()))?;
+            if u.port.trim().is_empty() {
+                return Err(invalid("uwb.port", "\"\"", "must name a serial device"));
+            }
+            Some(UwbSettings {
+                port: u.port.clone(),
+                baud: u.baud,
+                protocol,
+                anchor_id: u.anchor_id.unwrap_or(0),
+            })
+        }
+    };
+    let engage = match s.engage.as_deref() {
+        None | Some("pilot") => Engage::Pilot,
+        Some("auto") => Engage::Auto,
+        Some(other) => {
+            return Err(invalid(
+                "service.engage",
+                other,
+                "must be \"pilot\" or \"auto\"",
+            ));
+        }
+    };
+    let takeoff_alt_m = positive("service.takeoff_alt_m", s.takeoff_alt_m.unwrap_or(2.5))?;
+    let altitude_m = positive("service.altitude_m", s.altitude_m.unwrap_or(takeoff_alt_m))?;
+    let anchor_altitude_m = s.anchor_altitude_m.unwrap_or(0.0);
+    if !anchor_altitude_m.is_finite() {
+        return Err(invalid(
+            "service.anchor_altitude_m",
+            anchor_altitude_m,
+            "must be finite",
+        ));
+    }
+    Ok(ServiceSettings {
+        url,
+        autopilot,
+        system_id,
+        uwb,
+        engage,
+        takeoff_alt_m,
+        altitude_m,
+        anchor_altitude_m,
+        on_docked: end_action("service.on_docked", s.on_docked.as_ref(), false)?,
+        on_abort: end_action("service.on_abort", s.on_abort.as_ref(), true)?,
+        uwb_timeout_s: positive("service.uwb_timeout_s", s.uwb_timeout_s.unwrap_or(0.5))?,
+        position_timeout_s: positive(
+            "service.position_timeout_s",
+            s.position_timeout_s.unwrap_or(0.5),
+        )?,
+        link_timeout_s: positive("service.link_timeout_s", s.link_timeout_s.unwrap_or(3.0))?,
+        max_distance_m: positive("service.max_distance_m", s.max_distance_m.unwrap_or(50.0))?,
+        mission_timeout_s: positive(
+            "service.mission_timeout_s",
+            s.mission_timeout_s.unwrap_or(600.0),
+        )?,
+        docked_threshold_m: positive(
+            "service.docked_threshold_m",
+            s.docked_threshold_m.unwrap_or(0.15),
+        )?,
+        docked_hold_s: positive("service.docked_hold_s", s.docked_hold_s.unwrap_or(3.0))?,
+        log_dir: s.log_dir.as_ref().map(std::path::PathBuf::from),
+    })
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
@@ -362,6 +638,7 @@ pub struct Mission {
     pub docking: DockingParams,
     pub estimator: EstimatorParams,
     pub sim: Option<SimWorld>,
+    pub service: ServiceSettings,
 }
 
 impl Mission {
@@ -398,14 +675,30 @@ impl Mission {
 
     /// Parses and validates a mission from TOML text.
     pub fn from_toml_str(text: &str) -> Result<Self, MissionError> {
-        let file: MissionFile = config::Config::builder()
-            .add_source(config::File::from_str(text, config::FileFormat::Toml))
+        Self::from_toml_with_overrides(text, &[])
+    }
+
+    /// [`Self::from_toml_str`] with `key=value` overrides, as [`Self::load_with_overrides`].
+    pub fn from_toml_with_overrides(
+        text: &str,
+        overrides: &[String],
+    ) -> Result<Self, MissionError> {
+        let load_error = |message: String| MissionError::Load {
+            path: "<string>".to_owned(),
+            message,
+        };
+        let mut builder = config::Config::builder()
+            .add_source(config::File::from_str(text, config::FileFormat::Toml));
+        for item in overrides {
+            let (key, value) = parse_override(item)?;
+            builder = builder
+                .set_override(key.as_str(), value)
+                .map_err(|e| load_error(e.to_string()))?;
+        }
+        let file: MissionFile = builder
             .build()
             .and_then(|c| c.try_deserialize())
-            .map_err(|e| MissionError::Load {
-                path: "<string>".to_owned(),
-                message: e.to_string(),
-            })?;
+            .map_err(|e| load_error(e.to_string()))?;
         Self::try_from(file)
     }
 
@@ -717,6 +1010,7 @@ impl TryFrom<MissionFile> for Mission {
             None => Ned::zeros(),
         };
         let estimator = estimator_params(&file.estimator)?;
+        let service = service_settings(&file)?;
 
         let sim = match &file.sim {
             None => None,
@@ -777,6 +1071,7 @@ impl TryFrom<MissionFile> for Mission {
             },
             estimator,
             sim,
+            service,
         })
     }
 }

@@ -1,0 +1,421 @@
+//! Pure translation between MAVLink messages and rangedock's vehicle events and commands.
+//! No I/O: the link task feeds received messages in and sends what these functions build.
+
+use mavlink::dialects::common::{
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavComponent, MavFrame, MavMessage,
+    MavModeFlag, MavSeverity, MavState, MavType, PositionTargetTypemask,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
+};
+
+use crate::geometry::Ned;
+
+/// Which autopilot firmware the vehicle runs (from HEARTBEAT.autopilot, or forced in config).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AutopilotKind {
+    Px4,
+    ArduPilot,
+}
+
+/// The flight modes the service cares about, decoded from HEARTBEAT.custom_mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FlightMode {
+    /// PX4 OFFBOARD or ArduPilot GUIDED: external setpoints fly the vehicle.
+    External,
+    /// PX4 AUTO.LOITER (Hold) or ArduPilot LOITER/BRAKE.
+    Hold,
+    Land,
+    ReturnToLaunch,
+    Takeoff,
+    /// Anything else (manual, position control, missions …), with the raw custom_mode.
+    Other(u32),
+}
+
+/// PX4 main/sub modes (px4_custom_mode.h).
+const PX4_MAIN_AUTO: u32 = 4;
+const PX4_MAIN_OFFBOARD: u32 = 6;
+const PX4_SUB_TAKEOFF: u32 = 2;
+const PX4_SUB_LOITER: u32 = 3;
+const PX4_SUB_RTL: u32 = 5;
+const PX4_SUB_LAND: u32 = 6;
+/// ArduCopter mode numbers.
+const APM_GUIDED: u32 = 4;
+const APM_LOITER: u32 = 5;
+const APM_RTL: u32 = 6;
+const APM_LAND: u32 = 9;
+const APM_BRAKE: u32 = 17;
+
+impl FlightMode {
+    pub fn decode(kind: AutopilotKind, custom_mode: u32) -> Self {
+        match kind {
+            AutopilotKind::Px4 => {
+                let main = (custom_mode >> 16) & 0xFF;
+                let sub = (custom_mode >> 24) & 0xFF;
+                match (main, sub) {
+                    (PX4_MAIN_OFFBOARD, _) => FlightMode::External,
+                    (PX4_MAIN_AUTO, PX4_SUB_LOITER) => FlightMode::Hold,
+                    (PX4_MAIN_AUTO, PX4_SUB_LAND) => FlightMode::Land,
+                    (PX4_MAIN_AUTO, PX4_SUB_RTL) => FlightMode::ReturnToLaunch,
+                    (PX4_MAIN_AUTO, PX4_SUB_TAKEOFF) => FlightMode::Takeoff,
+                    _ => FlightMode::Other(custom_mode),
+                }
+            }
+            AutopilotKind::ArduPilot => match custom_mode {
+                APM_GUIDED => FlightMode::External,
+                APM_LOITER | APM_BRAKE => FlightMode::Hold,
+                APM_LAND => FlightMode::Land,
+                APM_RTL => FlightMode::ReturnToLaunch,
+                other => FlightMode::Other(other),
+            },
+        }
+    }
+
+    /// DO_SET_MODE params 2 and 3 for this mode, if the service ever requests it.
+    fn set_mode_params(self, kind: AutopilotKind) -> Option<(f32, f32)> {
+        match (kind, self) {
+            (AutopilotKind::Px4, FlightMode::External) => Some((PX4_MAIN_OFFBOARD as f32, 0.0)),
+            (AutopilotKind::Px4, FlightMode::Hold) => {
+                Some((PX4_MAIN_AUTO as f32, PX4_SUB_LOITER as f32))
+            }
+            (AutopilotKind::Px4, FlightMode::Land) => {
+                Some((PX4_MAIN_AUTO as f32, PX4_SUB_LAND as f32))
+            }
+            (AutopilotKind::Px4, FlightMode::ReturnToLaunch) => {
+                Some((PX4_MAIN_AUTO as f32, PX4_SUB_RTL as f32))
+            }
+            (AutopilotKind::ArduPilot, FlightMode::External) => Some((APM_GUIDED as f32, 0.0)),
+            (AutopilotKind::ArduPilot, FlightMode::Hold) => Some((APM_LOITER as f32, 0.0)),
+            (AutopilotKind::ArduPilot, FlightMode::Land) => Some((APM_LAND as f32, 0.0)),
+            (AutopilotKind::ArduPilot, FlightMode::ReturnToLaunch) => Some((APM_RTL as f32, 0.0)),
+            _ => None,
+        }
+    }
+}
+
+/// What a received message tells the service.
+#[derive(Debug, Clone, PartialEq)]
+pub enum VehicleEvent {
+    Heartbeat {
+        system_id: u8,
+        kind: AutopilotKind,
+        armed: bool,
+        mode: FlightMode,
+    },
+    /// LOCAL_POSITION_NED.
+    Position {
+        system_id: u8,
+        time_boot_ms: u32,
+        position_m: Ned,
+        velocity_m_s: Ned,
+    },
+    /// ATTITUDE yaw (rad), used to hold the heading.
+    Yaw {
+        system_id: u8,
+        yaw_rad: f64,
+    },
+    CommandAck {
+        system_id: u8,
+        command: MavCmd,
+        accepted: bool,
+        result: String,
+    },
+    StatusText {
+        system_id: u8,
+        text: String,
+    },
+}
+
+/// Translates one received message; `None` for messages the service ignores, and for
+/// heartbeats of non-autopilot components (GCS, other companions) and non-finite positions.
+pub fn translate(system_id: u32, component_id: u8, message: &MavMessage) -> Option<VehicleEvent> {
+    let system_id = u8::try_from(system_id).ok()?;
+    match message {
+        MavMessage::HEARTBEAT(h) => {
+            let kind = match h.autopilot {
+                MavAutopilot::MAV_AUTOPILOT_PX4 => AutopilotKind::Px4,
+                MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => AutopilotKind::ArduPilot,
+                _ => return None,
+            };
+            if component_id != MavComponent::MAV_COMP_ID_AUTOPILOT1 as u8 {
+                return None;
+            }
+            Some(VehicleEvent::Heartbeat {
+                system_id,
+                kind,
+                armed: h
+                    .base_mode
+                    .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
+                mode: FlightMode::decode(kind, h.custom_mode),
+            })
+        }
+        MavMessage::LOCAL_POSITION_NED(p) => {
+            let values = [p.x, p.y, p.z, p.vx, p.vy, p.vz];
+            if values.iter().any(|v| !v.is_finite()) {
+                return None;
+            }
+            Some(VehicleEvent::Position {
+                system_id,
+                time_boot_ms: p.time_boot_ms,
+                position_m: Ned::new(f64::from(p.x), f64::from(p.y), f64::from(p.z)),
+                velocity_m_s: Ned::new(f64::from(p.vx), f64::from(p.vy), f64::from(p.vz)),
+            })
+        }
+        MavMessage::ATTITUDE(a) if a.yaw.is_finite() => Some(VehicleEvent::Yaw {
+            system_id,
+            yaw_rad: f64::from(a.yaw),
+        }),
+        MavMessage::COMMAND_ACK(a) => Some(VehicleEvent::CommandAck {
+            system_id,
+            command: a.command,
+            accepted: a.result == mavlink::dialects::common::MavResult::MAV_RESULT_ACCEPTED,
+            result: format!("{:?}", a.result),
+        }),
+        MavMessage::STATUSTEXT(t) => Some(VehicleEvent::StatusText {
+            system_id,
+            text: t
+                .text
+                .to_str()
+                .unwrap_or("")
+                .trim_end_matches('\0')
+                .to_owned(),
+        }),
+        _ => None,
+    }
+}
+
+/// Velocity + absolute yaw, everything else ignored: 455 + 2048 = 2503 (what MAVSDK
+/// `set_velocity_ned` sends; ArduPilot's group semantics read it the same way).
+pub fn velocity_yaw_mask() -> PositionTargetTypemask {
+    PositionTargetTypemask::from_bits_truncate(2503)
+}
+
+/// SET_POSITION_TARGET_LOCAL_NED carrying a velocity (m/s, LOCAL_NED) and a heading (rad).
+pub fn velocity_setpoint(
+    target_system: u8,
+    time_boot_ms: u32,
+    velocity_m_s: &Ned,
+    yaw_rad: f64,
+) -> MavMessage {
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms,
+        target_system,
+        target_component: MavComponent::MAV_COMP_ID_AUTOPILOT1 as u8,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        type_mask: velocity_yaw_mask(),
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        vx: velocity_m_s.x as f32,
+        vy: velocity_m_s.y as f32,
+        vz: velocity_m_s.z as f32,
+        afx: 0.0,
+        afy: 0.0,
+        afz: 0.0,
+        yaw: yaw_rad as f32,
+        yaw_rate: 0.0,
+    })
+}
+
+/// COMMAND_LONG addressed to the autopilot component (PX4 refuses other targets).
+pub fn command(target_system: u8, command: MavCmd, params: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        target_system,
+        target_component: MavComponent::MAV_COMP_ID_AUTOPILOT1 as u8,
+        command,
+        confirmation: 0,
+        param1: params[0],
+        param2: params[1],
+        param3: params[2],
+        param4: params[3],
+        param5: params[4],
+        param6: params[5],
+        param7: params[6],
+    })
+}
+
+/// DO_SET_MODE (176) for `mode`; `None` if the mode cannot be requested.
+pub fn set_mode(
+    kind: AutopilotKind,
+    target_system: u8,
+    mode: FlightMode,
+    armed: bool,
+) -> Option<MavMessage> {
+    let (main, sub) = mode.set_mode_params(kind)?;
+    let base = if armed { 129.0 } else { 1.0 };
+    let unused = match kind {
+        AutopilotKind::Px4 => f32::NAN,
+        AutopilotKind::ArduPilot => 0.0,
+    };
+    Some(command(
+        target_system,
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [base, main, sub, unused, unused, unused, unused],
+    ))
+}
+
+/// ARM/DISARM (400).
+pub fn arm(target_system: u8, arm: bool) -> MavMessage {
+    command(
+        target_system,
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [if arm { 1.0 } else { 0.0 }, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )
+}
+
+/// NAV_TAKEOFF (22) to `altitude_m` above home.
+pub fn takeoff(kind: AutopilotKind, target_system: u8, altitude_m: f64) -> MavMessage {
+    let unused = match kind {
+        AutopilotKind::Px4 => f32::NAN,
+        AutopilotKind::ArduPilot => 0.0,
+    };
+    command(
+        target_system,
+        MavCmd::MAV_CMD_NAV_TAKEOFF,
+        [0.0, 0.0, 0.0, unused, unused, unused, altitude_m as f32],
+    )
+}
+
+/// NAV_LAND (21) at the current position.
+pub fn land(kind: AutopilotKind, target_system: u8) -> MavMessage {
+    let unused = match kind {
+        AutopilotKind::Px4 => f32::NAN,
+        AutopilotKind::ArduPilot => 0.0,
+    };
+    command(
+        target_system,
+        MavCmd::MAV_CMD_NAV_LAND,
+        [0.0, 0.0, 0.0, unused, unused, unused, unused],
+    )
+}
+
+/// SET_MESSAGE_INTERVAL (511) for message `id` at `rate_hz`.
+pub fn message_interval(target_system: u8, message_id: u32, rate_hz: f64) -> MavMessage {
+    command(
+        target_system,
+        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        [
+            message_id as f32,
+            (1e6 / rate_hz) as f32,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ],
+    )
+}
+
+/// The companion's own HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER, autopilot INVALID).
+pub fn companion_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+/// STATUSTEXT for the ground station (truncated to the 50-byte field).
+pub fn status_text(severity: MavSeverity, text: &str) -> MavMessage {
+    let mut clipped = String::new();
+    for c in text.chars() {
+        if clipped.len() + c.len_utf8() > 50 {
+            break;
+        }
+        clipped.push(c);
+    }
+    MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+        severity,
+        text: clipped.as_str().into(),
+        id: 0,
+        chunk_seq: 0,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decodes_documented_custom_modes() {
+        assert_eq!(
+            FlightMode::decode(AutopilotKind::Px4, 393_216),
+            FlightMode::External
+        );
+        assert_eq!(
+            FlightMode::decode(AutopilotKind::Px4, 50_593_792),
+            FlightMode::Hold
+        );
+        assert_eq!(
+            FlightMode::decode(AutopilotKind::Px4, 100_925_440),
+            FlightMode::Land
+        );
+        assert_eq!(
+            FlightMode::decode(AutopilotKind::Px4, 33_816_576),
+            FlightMode::Takeoff
+        );
+        assert_eq!(
+            FlightMode::decode(AutopilotKind::Px4, 196_608),
+            FlightMode::Other(196_608)
+        );
+        assert_eq!(
+            FlightMode::decode(AutopilotKind::ArduPilot, 4),
+            FlightMode::External
+        );
+        assert_eq!(
+            FlightMode::decode(AutopilotKind::ArduPilot, 17),
+            FlightMode::Hold
+        );
+        assert_eq!(
+            FlightMode::decode(AutopilotKind::ArduPilot, 9),
+            FlightMode::Land
+        );
+    }
+
+    #[test]
+    fn set_mode_uses_the_documented_parameters() {
+        let Some(MavMessage::COMMAND_LONG(c)) =
+            set_mode(AutopilotKind::Px4, 1, FlightMode::External, true)
+        else {
+            panic!("no command");
+        };
+        assert_eq!(c.command, MavCmd::MAV_CMD_DO_SET_MODE);
+        assert_eq!((c.param1, c.param2, c.param3), (129.0, 6.0, 0.0));
+        assert_eq!(c.target_component, 1);
+        let Some(MavMessage::COMMAND_LONG(c)) =
+            set_mode(AutopilotKind::ArduPilot, 1, FlightMode::External, false)
+        else {
+            panic!("no command");
+        };
+        assert_eq!((c.param1, c.param2, c.param4), (1.0, 4.0, 0.0));
+    }
+
+    #[test]
+    fn velocity_setpoint_is_velocity_only_with_yaw() {
+        let MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) =
+            velocity_setpoint(1, 10, &Ned::new(0.5, -0.25, 0.1), 1.0)
+        else {
+            panic!("wrong message");
+        };
+        assert_eq!(s.type_mask.bits(), 2503);
+        assert_eq!(s.coordinate_frame, MavFrame::MAV_FRAME_LOCAL_NED);
+        assert_eq!((s.vx, s.vy, s.vz, s.yaw), (0.5, -0.25, 0.1, 1.0));
+    }
+
+    #[test]
+    fn ignores_heartbeats_of_non_autopilots() {
+        let hb = companion_heartbeat();
+        assert_eq!(translate(1, 191, &hb), None);
+    }
+
+    #[test]
+    fn status_text_is_clipped_to_fifty_bytes() {
+        let MavMessage::STATUSTEXT(t) =
+            status_text(MavSeverity::MAV_SEVERITY_INFO, &"x".repeat(80))
+        else {
+            panic!("wrong message");
+        };
+        assert_eq!(t.text.to_str().unwrap_or("").len(), 50);
+    }
+}
