@@ -42,13 +42,32 @@ def recv(m, types, timeout, condition=None):
         left = deadline - time.monotonic()
         if left <= 0:
             raise Failure(f"no {types} {'matching condition ' if condition else ''}within {timeout} s")
-        msg = m.recv_match(type=types, blocking=True, timeout=min(left, 0.5))
+        msg = m.recv_match(blocking=True, timeout=min(left, 0.5))
         if msg is None:
+            continue
+        if msg.get_type() == "STATUSTEXT":
+            texts(m).append(msg)
+        if msg.get_type() not in types:
             continue
         if msg.get_srcComponent() != 1 and msg.get_type() != "COMMAND_ACK":
             continue
         if condition is None or condition(msg):
             return msg
+
+
+def texts(m):
+    """Every STATUSTEXT seen so far by recv()."""
+    if not hasattr(m, "seen_texts"):
+        m.seen_texts = []
+    return m.seen_texts
+
+
+def wait_text(m, needle, timeout):
+    """A STATUSTEXT containing `needle` (case-insensitive), already seen or arriving in time."""
+    for t in texts(m):
+        if needle in t.text.lower():
+            return t
+    return recv(m, ["STATUSTEXT"], timeout, lambda t: needle in t.text.lower())
 
 
 def wait_heartbeat(m, timeout=10.0, condition=None):

@@ -9,7 +9,7 @@ import time
 
 from common import (MASK_VELOCITY, Failure, check, close, command, connect, is_armed,
                     local_position, recv, run, send_velocity, stream_velocity_for,
-                    wait_heartbeat, arg)
+                    wait_heartbeat, wait_text, arg)
 from pymavlink import mavutil
 
 C = mavutil.mavlink
@@ -73,7 +73,7 @@ def no_position():
     check(r != C.MAV_RESULT_ACCEPTED, "GUIDED accepted without a position estimate")
     r = command(m, C.MAV_CMD_COMPONENT_ARM_DISARM, [1])
     check(r == C.MAV_RESULT_FAILED, f"arm result {r}")
-    recv(m, ["STATUSTEXT"], 2.0, lambda t: "position" in t.text.lower())
+    wait_text(m, "position", 2.0)
     check(not is_armed(wait_heartbeat(m, 2.0)), "heartbeat says armed")
 
 

@@ -7,7 +7,7 @@ import time
 
 from common import (NAN, PX4_HOLD, PX4_OFFBOARD, Failure, check, close, command, connect,
                     is_armed, local_position, recv, run, send_velocity, stream_velocity_for,
-                    wait_heartbeat, arg)
+                    wait_heartbeat, wait_text, arg)
 from pymavlink import mavutil
 
 C = mavutil.mavlink
@@ -76,7 +76,7 @@ def no_position():
     wait_heartbeat(m)
     r = command(m, C.MAV_CMD_COMPONENT_ARM_DISARM, [1])
     check(r != C.MAV_RESULT_ACCEPTED, "armed without a position estimate")
-    text = recv(m, ["STATUSTEXT"], 2.0, lambda t: "position" in t.text.lower())
+    text = wait_text(m, "position", 2.0)
     check(text.severity <= C.MAV_SEVERITY_CRITICAL, f"severity {text.severity}")
     hb = wait_heartbeat(m, 2.0)
     check(not is_armed(hb), "heartbeat says armed")
@@ -93,7 +93,7 @@ def preflight_disarm():
     wait_heartbeat(m)
     command(m, C.MAV_CMD_COMPONENT_ARM_DISARM, [1], expect=C.MAV_RESULT_ACCEPTED)
     wait_heartbeat(m, 3.0, is_armed)
-    recv(m, ["STATUSTEXT"], 15.0, lambda t: "preflight" in t.text.lower())
+    wait_text(m, "preflight", 15.0)
     wait_heartbeat(m, 3.0, lambda h: not is_armed(h))
 
 

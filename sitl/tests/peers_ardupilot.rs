@@ -1,0 +1,70 @@
+//! ArduPilot personality against independent peers: pymavlink (GUIDED by hand) and MAVSDK.
+
+mod support;
+
+use std::time::Duration;
+use support::{Sitl, python, run_peer};
+
+fn ardupilot(name: &str, extra: &[&str]) -> Sitl {
+    let mut args = vec![
+        "--autopilot",
+        "ardupilot",
+        "--tcp-listen",
+        "127.0.0.1:0",
+        "--no-uwb",
+    ];
+    args.extend_from_slice(extra);
+    Sitl::start(name, &args)
+}
+
+#[test]
+fn pymavlink_flies_ardupilot_guided_and_sees_guid_timeout_stop() {
+    let Some(py) = python(&["pymavlink"]) else {
+        return;
+    };
+    let sitl = ardupilot("ardupilot-pymavlink-flow", &[]);
+    let url = format!("tcp:127.0.0.1:{}", sitl.tcp_port());
+    run_peer(
+        &py,
+        "pymavlink_ardupilot.py",
+        &["--connect", &url],
+        Duration::from_secs(90),
+    );
+}
+
+#[test]
+fn ardupilot_refuses_to_arm_without_a_position_estimate() {
+    let Some(py) = python(&["pymavlink"]) else {
+        return;
+    };
+    let sitl = ardupilot("ardupilot-no-position", &["--no-position-until-s", "1000"]);
+    let url = format!("tcp:127.0.0.1:{}", sitl.tcp_port());
+    let args = ["--connect", url.as_str(), "--scenario", "no-position"];
+    run_peer(
+        &py,
+        "pymavlink_ardupilot.py",
+        &args,
+        Duration::from_secs(60),
+    );
+}
+
+#[test]
+fn mavsdk_flies_ardupilot_guided_velocity_ned() {
+    let Some(py) = python(&["mavsdk", "pymavlink"]) else {
+        return;
+    };
+    // MAVSDK asks for position rates but not SYS_STATUS; give the port SRn-like rates as an
+    // ArduPilot user would (SR0_EXT_STAT etc.) so that health is reported.
+    let sitl = ardupilot("ardupilot-mavsdk", &["--ardupilot-sr-hz", "4"]);
+    let url = format!("tcpout://127.0.0.1:{}", sitl.tcp_port());
+    let grpc = support::free_tcp_port().to_string();
+    let args = [
+        "--connect",
+        url.as_str(),
+        "--autopilot",
+        "ardupilot",
+        "--grpc-port",
+        &grpc,
+    ];
+    run_peer(&py, "mavsdk_flow.py", &args, Duration::from_secs(150));
+}
