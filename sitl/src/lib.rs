@@ -13,8 +13,8 @@
 //! - [`autopilot`]: pure personalities: message in → state change + messages out.
 //! - [`uwb`]: NLink NodeFrame2 / DWM1001 `lec` / text encoders and the pty tag emulator.
 //! - [`link`]: MAVLink transports (UDP like PX4 SITL, TCP server like ArduPilot SITL).
-//! - [`faults`]: scheduled fault injection.
-//! - [`settings`]: CLI and config file → validated settings.
+//! - [`settings`]: CLI and config file → validated settings, including the fault schedule
+//!   (MAVLink loss, reboot, estimate jump, UWB dropout windows and stuck ranges).
 //! - [`run`]: the real-time (or `--speedup K`) loop that wires it all.
 
 // The stacks still speak deprecated-but-current MAVLink (SET_MODE, REQUEST_DATA_STREAM,

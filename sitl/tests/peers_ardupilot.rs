@@ -1,5 +1,8 @@
 //! ArduPilot personality against independent peers: pymavlink (GUIDED by hand) and MAVSDK.
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod support;
 
 use std::time::Duration;

@@ -1,5 +1,8 @@
 //! PX4 personality against independent peers: pymavlink by hand and MAVSDK-Python.
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod support;
 
 use std::time::Duration;

@@ -1,5 +1,8 @@
 //! UWB tag emulator read through its pty by an independent Python decoder.
 
+// Test code: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod support;
 
 use std::time::Duration;

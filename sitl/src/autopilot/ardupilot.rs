@@ -476,15 +476,15 @@ impl ArduPilot {
                 let result = self.request_mode(m.custom_mode, v, now_s, out);
                 out.ack(MavCmd::MAV_CMD_DO_SET_MODE, result, header);
             }
-            MavMessage::REQUEST_DATA_STREAM(r) => {
-                if self.is_for_me(r.target_system, r.target_component) {
-                    self.request_data_stream(
-                        r.req_stream_id,
-                        f64::from(r.req_message_rate),
-                        r.start_stop != 0,
-                        now_s,
-                    );
-                }
+            MavMessage::REQUEST_DATA_STREAM(r)
+                if self.is_for_me(r.target_system, r.target_component) =>
+            {
+                self.request_data_stream(
+                    r.req_stream_id,
+                    f64::from(r.req_message_rate),
+                    r.start_stop != 0,
+                    now_s,
+                );
             }
             _ => {}
         }
