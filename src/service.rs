@@ -343,7 +343,8 @@ impl Service {
                     }
                 } else if !self.vehicle.armed {
                     self.send(translate::arm(sys, true));
-                } else if !airborne {
+                } else if altitude < 0.3 {
+                    // Only from the ground: a second take-off while climbing is refused.
                     self.send(translate::takeoff(kind, sys, target));
                 }
             }
@@ -418,7 +419,10 @@ impl Service {
             }
             Phase::Ready | Phase::Engaging => {
                 // PX4 accepts OFFBOARD only after setpoints have streamed; stream zero velocity.
-                self.zero_setpoint();
+                // Not to ArduPilot: a velocity target in GUIDED would cut its take-off short.
+                if self.vehicle.kind == Some(AutopilotKind::Px4) {
+                    self.zero_setpoint();
+                }
                 if self.vehicle.is_engaged() && self.is_airborne_enough() {
                     self.start_docking(now);
                 } else if settings.engage == Engage::Auto {

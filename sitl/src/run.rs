@@ -181,6 +181,22 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
     let mut jump_done = false;
     let mut reboot_done = false;
     let mut stuck_state = false;
+    let mut truth = match &settings.truth_out {
+        None => None,
+        Some(path) => match std::fs::File::create(path) {
+            Ok(file) => {
+                let mut w = std::io::BufWriter::new(file);
+                let _ = writeln!(w, "t_s,vehicle,n_m,e_m,d_m");
+                let _ = w.flush();
+                Some(w)
+            }
+            Err(e) => {
+                tracing::warn!(path = %path.display(), error = %e, "cannot write the truth CSV");
+                None
+            }
+        },
+    };
+    let mut next_truth_s = 0.0;
     loop {
         let target_s = started.elapsed().as_secs_f64() * settings.speedup;
         let mut steps = 0;
@@ -265,6 +281,18 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
                 {
                     port.write_frame(&bytes);
                 }
+            }
+            if let Some(w) = &mut truth
+                && now >= next_truth_s
+            {
+                next_truth_s += 0.1;
+                for i in 0..world.vehicle_count() {
+                    if let Some(v) = world.vehicle(i) {
+                        let p = v.true_position_m();
+                        let _ = writeln!(w, "{now:.3},{},{},{},{}", i + 1, p.x, p.y, p.z);
+                    }
+                }
+                let _ = w.flush();
             }
             if settings.duration_s.is_some_and(|d| now >= d) {
                 tracing::info!(time_s = now, "duration reached, stopping");

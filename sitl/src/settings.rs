@@ -207,6 +207,11 @@ pub struct Cli {
     #[arg(long)]
     pub reboot_silence_s: Option<f64>,
 
+    /// Write every vehicle's true position (t_s,vehicle,n_m,e_m,d_m, true frame) to this CSV at
+    /// 10 Hz, flushed per line: the ground truth tests judge docking against.
+    #[arg(long)]
+    pub truth_out: Option<PathBuf>,
+
     /// Disable the UWB tag emulator.
     #[arg(long)]
     pub no_uwb: bool,
@@ -274,6 +279,7 @@ struct SitlFile {
     estimate_jump_m: Option<Vec3>,
     reboot_at_s: Option<f64>,
     reboot_silence_s: Option<f64>,
+    truth_out: Option<PathBuf>,
     #[serde(default)]
     no_uwb: bool,
     uwb_protocol: Option<UwbProtocol>,
@@ -363,6 +369,8 @@ pub struct Settings {
     pub plant: PlantParams,
     pub estimate_error: PositionErrorParams,
     pub faults: Faults,
+    /// Ground-truth CSV, if requested.
+    pub truth_out: Option<PathBuf>,
     /// `None` when the emulator is disabled.
     pub uwb: Option<UwbSettings>,
 }
@@ -675,6 +683,7 @@ impl Settings {
             plant,
             estimate_error,
             faults,
+            truth_out: cli.truth_out.or(file.truth_out),
             uwb,
         })
     }
