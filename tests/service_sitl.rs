@@ -444,6 +444,64 @@ fn sigterm_sends_a_zero_setpoint_flushes_logs_and_exits_zero() {
         .unwrap();
     let last = last_setpoint(&bytes).expect("no setpoint in the tlog");
     assert_eq!(last, [0.0, 0.0, 0.0]);
+    // An independent reader, pymavlink, opens the tlog too (required in CI).
+    match std::env::var("RANGEDOCK_PYTHON") {
+        Ok(python) => {
+            let script = r#"
+import sys
+from pymavlink import mavutil
+m = mavutil.mavlink_connection(sys.argv[1])
+n = 0
+last = None
+while True:
+    msg = m.recv_match()
+    if msg is None:
+        break
+    n += 1
+    if msg.get_type() == 'SET_POSITION_TARGET_LOCAL_NED':
+        last = (msg.vx, msg.vy, msg.vz)
+print(n, last)
+"#;
+            let out = Command::new(python)
+                .args(["-c", script])
+                .arg(&tlog)
+                .output()
+                .unwrap();
+            let text = String::from_utf8_lossy(&out.stdout);
+            assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+            let count: usize = text.split_whitespace().next().unwrap().parse().unwrap();
+            assert!(count > 100, "pymavlink read only {count} messages");
+            assert!(text.contains("(0.0, 0.0, 0.0)"), "{text}");
+        }
+        Err(_) if std::env::var_os("CI").is_some() => {
+            panic!("RANGEDOCK_PYTHON is not set: run sitl/ci.sh (CI needs pymavlink)")
+        }
+        Err(_) => eprintln!("SKIPPED pymavlink tlog check: RANGEDOCK_PYTHON is not set"),
+    }
+}
+
+#[test]
+fn autopilot_reboot_stops_the_vehicle_and_the_link_recovers() {
+    let dir = temp_dir("reboot");
+    // The autopilot goes silent for 3 s while docking, then boots fresh (disarmed).
+    let sitl = start_sitl(&dir, "ardupilot", &["--reboot-at-s", "14", "--reboot-silence-s", "3"]);
+    let config = mission(&dir, &sitl, MISSION_2D);
+    let mut run = start_service(&dir, &config);
+    run.wait_for("engaging -> docking", Duration::from_secs(60));
+    // THEN the silence is a lost link: zero velocity, the law not stepped …
+    run.wait_for("failsafe link_lost", Duration::from_secs(30));
+    // … and after the reboot the vehicle talks again (disarmed: the pilot must re-engage).
+    run.wait_for("failsafe pilot_override", Duration::from_secs(30));
+    let records = records(&dir);
+    let lost: Vec<&serde_json::Value> = records.iter().filter(|r| r["failsafe"] == "link_lost").collect();
+    assert!(!lost.is_empty());
+    assert!(lost.iter().all(|r| r["k"].is_null()));
+    let kill = Command::new("kill")
+        .args(["-TERM", &run.child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    assert_eq!(run.wait_exit(Duration::from_secs(10)).code(), Some(0));
 }
 
 /// Walks a tlog (big-endian u64 µs timestamp + one MAVLink 2 frame, repeated) and returns the
