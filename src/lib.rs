@@ -24,6 +24,7 @@
 //! - [`sim`]: the offline closed loop on the paper's plant (1), with seeded noise as in Sec. V.
 
 pub mod autopilot;
+pub mod demo;
 pub mod docking;
 pub mod flightlog;
 pub mod geometry;

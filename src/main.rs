@@ -76,6 +76,13 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
     },
+    /// Start the SITL stub autopilot and fly a 2-D docking mission against it with the real
+    /// service; print how close to the true docking point the vehicle got.
+    Demo {
+        /// Where to put the logs (default: a new temporary directory).
+        #[arg(long)]
+        dir: Option<PathBuf>,
+    },
     /// Re-run the docking core on a recorded step log and check that it reproduces every
     /// setpoint exactly.
     Replay {
@@ -110,6 +117,7 @@ fn main() -> ExitCode {
         Command::Check { config, overrides } => check(&config, &overrides),
         Command::Run { config, overrides } => run_service(&config, &overrides),
         Command::Replay { steplog } => replay(&steplog),
+        Command::Demo { dir } => demo(dir),
         Command::Uwb {
             port,
             protocol,
@@ -514,6 +522,35 @@ fn replay(path: &std::path::Path) -> ExitCode {
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::from(EXIT_INVALID)
+        }
+    }
+}
+
+fn demo(dir: Option<PathBuf>) -> ExitCode {
+    init_logging();
+    let dir = dir.unwrap_or_else(|| {
+        std::env::temp_dir().join(format!("rangedock-demo-{}", std::process::id()))
+    });
+    println!(
+        "rangedock demo: SITL PX4 + UWB tag, 2-D mission x* = [6, -3] m from the anchor at (5, 5); logs in {}",
+        dir.display()
+    );
+    match rangedock::demo::run(&dir) {
+        Ok(result) => {
+            println!(
+                "outcome {:?}: docked (ξ below threshold for the hold time) {:.1} s after engaging; a vehicle that knew the target needs {:.1} s; true docking error {:.3} m",
+                result.outcome, result.seconds, result.lower_bound_s, result.docking_error_m
+            );
+            println!("step log and tlog: {}", result.log_dir.display());
+            if result.outcome == rangedock::service::ExitReason::Finished {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(EXIT_RUNTIME)
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_RUNTIME)
         }
     }
 }

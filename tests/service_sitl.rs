@@ -468,7 +468,11 @@ print(n, last)
                 .output()
                 .unwrap();
             let text = String::from_utf8_lossy(&out.stdout);
-            assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+            assert!(
+                out.status.success(),
+                "{text}{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
             let count: usize = text.split_whitespace().next().unwrap().parse().unwrap();
             assert!(count > 100, "pymavlink read only {count} messages");
             assert!(text.contains("(0.0, 0.0, 0.0)"), "{text}");
@@ -484,7 +488,11 @@ print(n, last)
 fn autopilot_reboot_stops_the_vehicle_and_the_link_recovers() {
     let dir = temp_dir("reboot");
     // The autopilot goes silent for 3 s while docking, then boots fresh (disarmed).
-    let sitl = start_sitl(&dir, "ardupilot", &["--reboot-at-s", "14", "--reboot-silence-s", "3"]);
+    let sitl = start_sitl(
+        &dir,
+        "ardupilot",
+        &["--reboot-at-s", "14", "--reboot-silence-s", "3"],
+    );
     let config = mission(&dir, &sitl, MISSION_2D);
     let mut run = start_service(&dir, &config);
     run.wait_for("engaging -> docking", Duration::from_secs(60));
@@ -493,7 +501,10 @@ fn autopilot_reboot_stops_the_vehicle_and_the_link_recovers() {
     // … and after the reboot the vehicle talks again (disarmed: the pilot must re-engage).
     run.wait_for("failsafe pilot_override", Duration::from_secs(30));
     let records = records(&dir);
-    let lost: Vec<&serde_json::Value> = records.iter().filter(|r| r["failsafe"] == "link_lost").collect();
+    let lost: Vec<&serde_json::Value> = records
+        .iter()
+        .filter(|r| r["failsafe"] == "link_lost")
+        .collect();
     assert!(!lost.is_empty());
     assert!(lost.iter().all(|r| r["k"].is_null()));
     let kill = Command::new("kill")
@@ -572,4 +583,30 @@ fn bad_config_is_rejected_before_any_mavlink_traffic() {
             "{bad}: MAVLink traffic was sent"
         );
     }
+}
+
+#[test]
+fn demo_docks_and_reports_the_true_error() {
+    let dir = temp_dir("demo");
+    let _ = sitl_binary();
+    let out = Command::new(env!("CARGO_BIN_EXE_rangedock"))
+        .args(["demo", "--dir"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("outcome Finished"), "{text}");
+    let error: f64 = text
+        .split("true docking error ")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(error < 0.3, "{text}");
 }

@@ -1,0 +1,213 @@
+//! `rangedock demo`: start the SITL stub autopilot, fly a 2-D docking mission against it with the
+//! real service (MAVLink over loopback UDP, the tag on a pty), and report how close to the true
+//! docking point the vehicle got.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use crate::flightlog::StepLogHeader;
+use crate::mission::Mission;
+
+/// Errors of the demo.
+#[derive(Debug, thiserror::Error)]
+pub enum DemoError {
+    #[error("{0} not found: build the simulator first with `cargo build --release --workspace`")]
+    NoSitl(String),
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    #[error("the simulator did not start: {0}")]
+    SitlStart(String),
+    #[error("mission: {0}")]
+    Mission(#[from] crate::mission::MissionError),
+    #[error("service: {0}")]
+    Service(#[from] crate::service::ServiceError),
+}
+
+/// What the demo measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoResult {
+    pub outcome: crate::service::ExitReason,
+    /// True horizontal distance to the docking point when the service declared "docked" and
+    /// started landing (m).
+    pub docking_error_m: f64,
+    /// Seconds from engaging to docked.
+    pub seconds: f64,
+    /// ‖start − target‖ / U (s).
+    pub lower_bound_s: f64,
+    pub log_dir: PathBuf,
+}
+
+const LANDMARK: [f64; 2] = [5.0, 5.0];
+const OFFSET: [f64; 2] = [6.0, -3.0];
+
+struct Guard(Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn free_port() -> Result<u16, DemoError> {
+    Ok(std::net::UdpSocket::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
+}
+
+/// Runs the demo in `dir` (created if needed).
+pub fn run(dir: &Path) -> Result<DemoResult, DemoError> {
+    let sitl = std::env::current_exe()?.with_file_name("rangedock-sitl");
+    if !sitl.exists() {
+        return Err(DemoError::NoSitl(sitl.display().to_string()));
+    }
+    std::fs::create_dir_all(dir)?;
+    let port = free_port()?;
+    let tag = dir.join("tag");
+    let truth = dir.join("truth.csv");
+    let mut child = Command::new(&sitl)
+        .args([
+            "--autopilot",
+            "px4",
+            "--landmark-m",
+            "5,5,0",
+            "--start-m",
+            "0,0,0",
+        ])
+        .args([
+            "--udp-remote",
+            &format!("127.0.0.1:{port}"),
+            "--udp-bind",
+            "127.0.0.1:0",
+        ])
+        .arg("--uwb-link")
+        .arg(&tag)
+        .arg("--truth-out")
+        .arg(&truth)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::from(std::fs::File::create(dir.join("sitl.log"))?))
+        .spawn()?;
+    let stdout = child
+        .stdout
+        .take()
+        .ok_or_else(|| DemoError::SitlStart("no stdout".to_owned()))?;
+    let guard = Guard(child);
+    let mut ready = false;
+    for line in BufReader::new(stdout).lines() {
+        if line?.trim() == "READY" {
+            ready = true;
+            break;
+        }
+    }
+    if !ready {
+        return Err(DemoError::SitlStart(format!(
+            "see {}",
+            dir.join("sitl.log").display()
+        )));
+    }
+    let logs = dir.join("logs");
+    let text = format!(
+        r#"[mission]
+dimension = 2
+offset_m = [{}, {}]
+period_s = 0.1
+max_speed_m_s = 0.75
+[estimator]
+kind = "robust"
+range_std_m = 0.05
+[gains]
+gamma = 10.0
+beta = 2.0
+c = 1.0
+[excitation]
+period_steps = 36
+[autopilot]
+url = "udpin:127.0.0.1:{port}"
+[uwb]
+port = "{}"
+[service]
+engage = "auto"
+on_docked = "land"
+log_dir = "{}"
+"#,
+        OFFSET[0],
+        OFFSET[1],
+        tag.display(),
+        logs.display()
+    );
+    let mission = Mission::from_toml_str(&text)?;
+    let header = StepLogHeader {
+        rangedock_version: env!("CARGO_PKG_VERSION").to_owned(),
+        mission_toml: text,
+        overrides: Vec::new(),
+    };
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let outcome = runtime.block_on(async move {
+        let (_keep, shutdown) = tokio::sync::watch::channel(false);
+        tokio::time::timeout(
+            Duration::from_secs(180),
+            crate::service::run(mission, header, shutdown),
+        )
+        .await
+    });
+    let outcome = match outcome {
+        Ok(result) => result?,
+        Err(_) => crate::service::ExitReason::Aborted("demo timeout".to_owned()),
+    };
+    drop(guard);
+    let (docking_error_m, seconds) = judge(&truth, &logs)?;
+    let target = [LANDMARK[0] + OFFSET[0], LANDMARK[1] + OFFSET[1]];
+    Ok(DemoResult {
+        outcome,
+        docking_error_m,
+        seconds,
+        lower_bound_s: (target[0].powi(2) + target[1].powi(2)).sqrt() / 0.75,
+        log_dir: logs,
+    })
+}
+
+/// The true docking error at the moment the step log leaves the docking phase, and how long the
+/// docking phase lasted.
+fn judge(truth: &Path, logs: &Path) -> Result<(f64, f64), DemoError> {
+    let mut engaged_at = None;
+    let mut docked_at = None;
+    if let Some(log) = std::fs::read_dir(logs)?
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.to_string_lossy().ends_with(".steps.jsonl"))
+    {
+        for line in std::fs::read_to_string(log)?.lines().skip(1) {
+            let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+                continue;
+            };
+            let t = v["t_s"].as_f64().unwrap_or(0.0);
+            match v["phase"].as_str() {
+                Some("docking") if engaged_at.is_none() => engaged_at = Some(t),
+                Some("docked") | Some("finishing") if docked_at.is_none() => docked_at = Some(t),
+                _ => {}
+            }
+        }
+    }
+    let rows: Vec<(f64, f64, f64)> = std::fs::read_to_string(truth)?
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let v: Vec<f64> = l.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+            (v.len() == 5).then(|| (v[0], v[2], v[3]))
+        })
+        .collect();
+    let target = [LANDMARK[0] + OFFSET[0], LANDMARK[1] + OFFSET[1]];
+    let error =
+        |(_, n, e): (f64, f64, f64)| ((n - target[0]).powi(2) + (e - target[1]).powi(2)).sqrt();
+    let seconds = match (engaged_at, docked_at) {
+        (Some(a), Some(b)) => b - a,
+        _ => f64::NAN,
+    };
+    // Landing keeps the horizontal position, so the last truth row judges the docking point.
+    let final_error = rows.last().map_or(f64::NAN, |r| error(*r));
+    Ok((final_error, seconds))
+}
