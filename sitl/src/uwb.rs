@@ -1,9 +1,10 @@
 //! UWB tag emulator: per vehicle, the frames a real tag would stream over its serial port,
 //! with ranges from [`rangedock::plant::RangeModel`] (noise, NLOS outliers, dropouts, stuck).
 //!
-//! Byte formats (`uwb.md`): Nooploop NLink NodeFrame2 (§1.2, byte-exact with the vendor vector),
-//! DWM1001 shell `lec` lines (§2.2) and the DW1000 Arduino text line (§4.1).
-//! TODO(#4): switch the encoders to `rangedock::uwb` once the driver issue lands it.
+//! Byte formats (`uwb.md`): Nooploop NLink NodeFrame2 (§1.2), DWM1001 shell `lec` lines (§2.2)
+//! and the DW1000 Arduino text line (§4.1), all produced by the encoders of `rangedock::uwb`, the
+//! same module whose decoders the service reads them with (and whose tests hold them byte-exact
+//! against the vendor vectors).
 //!
 //! Node ids on the air: the anchor is role 1 (ANCHOR) id 0; the tag on vehicle k (0-based) is
 //! role 2 (TAG) id k + 1, so every id is unique in the network.
@@ -13,6 +14,10 @@ use std::path::{Path, PathBuf};
 
 use rangedock::plant::{RangeModel, RangeModelParams};
 use rangedock::sim::rng::SimRng;
+use rangedock::uwb::NodeRole;
+use rangedock::uwb::dwm1001::{DistLine, ShellAnchor, encode_dist_line};
+use rangedock::uwb::nlink::{Node2, NodeFrame2, Rssi, encode_node_frame2};
+use rangedock::uwb::text::{Dw1000Range, encode_dw1000_line};
 use serialport::{ClearBuffer, SerialPort, TTYPort};
 
 use crate::world::{Node, World};
@@ -49,112 +54,6 @@ pub fn short_address(node: Node) -> u16 {
     }
 }
 
-/// One node block of a NodeFrame2 (13 bytes on the wire).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct NodeFrame2Block {
-    pub role: u8,
-    pub id: u8,
-    /// Distance (mm), i24 on the wire.
-    pub distance_mm: i32,
-    /// First-path RSSI, dBm = −value/2.
-    pub fp_rssi: u8,
-    /// Receive RSSI, dBm = −value/2.
-    pub rx_rssi: u8,
-    /// System time of this measurement (ms).
-    pub system_time_ms: u32,
-    pub reserved: [u8; 2],
-}
-
-/// NLink NodeFrame2 (`55 04`), length 120 + 13·N, sum-mod-256 checksum (`uwb.md` §1.2).
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct NodeFrame2 {
-    pub role: u8,
-    pub id: u8,
-    /// Network system time (ms).
-    pub system_time_ms: u32,
-    /// Position precision x, y, z (×0.01 m; 0xFF = unavailable).
-    pub eop: [u8; 3],
-    /// Position (mm, ENU in the anchor frame), i24 each.
-    pub position_mm: [i32; 3],
-    /// Velocity (×1e-4 m/s), i24 each.
-    pub velocity: [i32; 3],
-    pub reserved_31: [u8; 9],
-    /// Gyro (rad/s).
-    pub gyro: [f32; 3],
-    /// Accelerometer (m/s²).
-    pub accel: [f32; 3],
-    pub reserved_64: [u8; 12],
-    /// Euler angles (×0.01 deg).
-    pub euler_cdeg: [i16; 3],
-    pub quaternion: [f32; 4],
-    pub reserved_98: [u8; 4],
-    /// Time since the module booted (ms).
-    pub local_time_ms: u32,
-    pub reserved_106: [u8; 10],
-    /// Supply voltage (mV).
-    pub voltage_mv: u16,
-    pub nodes: Vec<NodeFrame2Block>,
-}
-
-fn push_i24(out: &mut Vec<u8>, value: i32) {
-    let v = value.clamp(-(1 << 23), (1 << 23) - 1);
-    out.extend_from_slice(&v.to_le_bytes()[..3]);
-}
-
-/// NLink checksum: sum of all bytes mod 256.
-pub fn nlink_checksum(bytes: &[u8]) -> u8 {
-    bytes.iter().fold(0u8, |acc, b| acc.wrapping_add(*b))
-}
-
-impl NodeFrame2 {
-    /// Encodes the frame; at most 255 node blocks are written.
-    pub fn encode(&self) -> Vec<u8> {
-        let nodes = &self.nodes[..self.nodes.len().min(255)];
-        let length = 120 + 13 * nodes.len();
-        let mut out = Vec::with_capacity(length);
-        out.extend_from_slice(&[0x55, 0x04]);
-        out.extend_from_slice(&(length as u16).to_le_bytes());
-        out.push(self.role);
-        out.push(self.id);
-        out.extend_from_slice(&self.system_time_ms.to_le_bytes());
-        out.extend_from_slice(&self.eop);
-        for v in self.position_mm {
-            push_i24(&mut out, v);
-        }
-        for v in self.velocity {
-            push_i24(&mut out, v);
-        }
-        out.extend_from_slice(&self.reserved_31);
-        for v in self.gyro.iter().chain(&self.accel) {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-        out.extend_from_slice(&self.reserved_64);
-        for v in self.euler_cdeg {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-        for v in self.quaternion {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-        out.extend_from_slice(&self.reserved_98);
-        out.extend_from_slice(&self.local_time_ms.to_le_bytes());
-        out.extend_from_slice(&self.reserved_106);
-        out.extend_from_slice(&self.voltage_mv.to_le_bytes());
-        out.push(nodes.len() as u8);
-        for n in nodes {
-            out.push(n.role);
-            out.push(n.id);
-            push_i24(&mut out, n.distance_mm);
-            out.push(n.fp_rssi);
-            out.push(n.rx_rssi);
-            out.extend_from_slice(&n.system_time_ms.to_le_bytes());
-            out.extend_from_slice(&n.reserved);
-        }
-        out.push(nlink_checksum(&out));
-        debug_assert_eq!(out.len(), length);
-        out
-    }
-}
-
 /// One measured range in a tag report.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MeasuredRange {
@@ -168,31 +67,40 @@ pub struct MeasuredRange {
 /// DWM1001 `lec` line: `DIST,n,AN0,<addr>,x,y,z,<dist>,…` (anchor coordinates unconfigured,
 /// 0.00; no `POS` block since a single anchor gives no position).
 pub fn encode_lec(ranges: &[MeasuredRange]) -> Vec<u8> {
-    let anchors: Vec<&MeasuredRange> = ranges.iter().filter(|r| r.peer == Node::Anchor).collect();
-    let mut line = format!("DIST,{}", anchors.len());
-    for (i, r) in anchors.iter().enumerate() {
-        line.push_str(&format!(
-            ",AN{i},{:04X},0.00,0.00,0.00,{:.2}",
-            short_address(r.peer),
-            r.range_m
-        ));
-    }
-    line.push_str("\r\n");
-    line.into_bytes()
+    let anchors: Vec<ShellAnchor> = ranges
+        .iter()
+        .filter(|r| r.peer == Node::Anchor)
+        .enumerate()
+        .map(|(i, r)| ShellAnchor {
+            index: i.min(255) as u8,
+            addr: short_address(r.peer),
+            anchor_pos_m: [0.0; 3],
+            distance_m: r.range_m,
+        })
+        .collect();
+    encode_dist_line(&DistLine {
+        declared: anchors.len().min(255) as u8,
+        anchors,
+        position: None,
+        corrupted_tokens: 0,
+    })
+    .into_bytes()
 }
 
 /// DW1000 Arduino text: one line per range.
 pub fn encode_text(ranges: &[MeasuredRange], rx_power_dbm: f64) -> Vec<u8> {
-    let mut out = String::new();
-    for r in ranges {
-        out.push_str(&format!(
-            "from: {:X}\t Range: {:.2} m\t RX power: {:.2} dBm\r\n",
-            short_address(r.peer),
-            r.range_m,
-            rx_power_dbm
-        ));
-    }
-    out.into_bytes()
+    ranges
+        .iter()
+        .flat_map(|r| {
+            encode_dw1000_line(&Dw1000Range {
+                from: Some(short_address(r.peer)),
+                range_m: r.range_m,
+                rx_power_dbm: Some(rx_power_dbm),
+                sampling_hz: None,
+            })
+            .into_bytes()
+        })
+        .collect()
 }
 
 /// RNG stream base for range models (one stream per (tag, peer) pair).
@@ -298,7 +206,7 @@ impl TagModel {
         }
         let ranges = self.measure(world, now_s);
         Some(match self.protocol {
-            UwbProtocol::Nodeframe2 => self.nodeframe2(&ranges, now_s).encode(),
+            UwbProtocol::Nodeframe2 => encode_node_frame2(&self.nodeframe2(&ranges, now_s)),
             UwbProtocol::Lec => encode_lec(&ranges),
             UwbProtocol::Text => encode_text(&ranges, -80.5),
         })
@@ -308,31 +216,42 @@ impl TagModel {
         let ms = |t: f64| ((t.max(0.0)) * 1000.0) as u64 as u32;
         let (role, id) = node_role_id(Node::Tag(self.vehicle));
         NodeFrame2 {
-            role,
+            role: NodeRole(role),
             id,
             system_time_ms: ms(now_s),
             // One anchor gives no position solution: precision unavailable, position 0.
-            eop: [0xFF; 3],
-            accel: [0.0, 0.0, crate::world::GRAVITY_M_S2 as f32],
+            eop_cm: [0xFF; 3],
+            pos_mm: [0; 3],
+            vel_100um_s: [0; 3],
+            reserved_31: [0; 9],
+            gyro_rad_s: [0.0; 3],
+            accel_m_s2: [0.0, 0.0, crate::world::GRAVITY_M_S2 as f32],
+            reserved_64: [0; 12],
+            euler_cdeg: [0; 3],
             quaternion: [1.0, 0.0, 0.0, 0.0],
+            reserved_98: [0; 4],
             local_time_ms: ms(now_s - self.boot_s),
+            reserved_106: [0; 10],
             voltage_mv: 4950,
             nodes: ranges
                 .iter()
                 .map(|r| {
                     let (role, id) = node_role_id(r.peer);
-                    NodeFrame2Block {
-                        role,
+                    Node2 {
+                        role: NodeRole(role),
                         id,
-                        distance_mm: (r.range_m * 1000.0).round() as i32,
-                        fp_rssi: 170,
-                        rx_rssi: 161,
+                        // i24 on the wire: saturate rather than wrap.
+                        distance_mm: (r.range_m * 1000.0)
+                            .round()
+                            .clamp(-8_388_607.0, 8_388_607.0)
+                            as i32,
+                        fp_rssi: Rssi(170),
+                        rx_rssi: Rssi(161),
                         system_time_ms: ms(r.measured_at_s),
                         reserved: [0; 2],
                     }
                 })
                 .collect(),
-            ..Default::default()
         }
     }
 }
@@ -430,93 +349,31 @@ impl Drop for TagPort {
 mod tests {
     use super::*;
 
-    const VENDOR_NODEFRAME2: &str = "55 04 ac 00 02 01 ba 66 1d 00 06 09 ff de 0a 00 df ff ff \
-        e8 03 00 fa ff ff 1a 00 00 00 00 00 c0 12 00 00 00 00 00 00 00 27 ac e2 3c 56 ed 1c 3c \
-        d2 70 3b bd 32 57 66 3e 3b cb 1b 41 93 70 61 bd 25 b2 6b 41 a1 22 6c 41 da da 6b 41 6d \
-        23 e9 23 70 dd db f7 30 3f 5f d6 31 3f ba 81 1e 3e 47 69 e2 bd 91 9b 40 40 c5 23 00 00 \
-        40 40 5c d5 1c 00 00 00 1d 00 6d 13 04 01 00 6b 0c 00 b1 9f a6 66 1d 00 16 45 01 01 ac \
-        15 00 b4 a1 a6 66 1d 00 d3 01 01 02 48 1a 00 ca 9f a6 66 1d 00 38 ba 01 03 2b 12 00 c6 \
-        a0 a6 66 1d 00 64 40 25";
-
-    fn hex(s: &str) -> Vec<u8> {
-        s.split_whitespace()
-            .map(|b| u8::from_str_radix(b, 16).unwrap())
-            .collect()
-    }
-
-    fn f32s<const N: usize>(b: &[u8]) -> [f32; N] {
-        std::array::from_fn(|i| f32::from_le_bytes(b[4 * i..4 * i + 4].try_into().unwrap()))
-    }
-
     #[test]
-    fn nodeframe2_encoder_reproduces_the_vendor_vector_byte_for_byte() {
-        let v = hex(VENDOR_NODEFRAME2);
-        let node = |role, id, distance_mm, fp_rssi, rx_rssi, reserved| NodeFrame2Block {
-            role,
-            id,
-            distance_mm,
-            fp_rssi,
-            rx_rssi,
-            system_time_ms: 1_926_822,
-            reserved,
-        };
-        let frame = NodeFrame2 {
-            role: 2,
-            id: 1,
-            system_time_ms: 1_926_842,
-            eop: [6, 9, 0xFF],
-            position_mm: [2782, -33, 1000],
-            velocity: [-6, 26, 0],
-            reserved_31: v[31..40].try_into().unwrap(),
-            gyro: f32s(&v[40..52]),
-            accel: f32s(&v[52..64]),
-            reserved_64: v[64..76].try_into().unwrap(),
-            euler_cdeg: [
-                i16::from_le_bytes([v[76], v[77]]),
-                i16::from_le_bytes([v[78], v[79]]),
-                i16::from_le_bytes([v[80], v[81]]),
-            ],
-            quaternion: f32s(&v[82..98]),
-            reserved_98: v[98..102].try_into().unwrap(),
-            local_time_ms: 9157,
-            reserved_106: v[106..116].try_into().unwrap(),
-            voltage_mv: 4973,
-            nodes: vec![
-                node(1, 0, 3179, 0xb1, 0x9f, [0x16, 0x45]),
-                node(1, 1, 5548, 0xb4, 0xa1, [0xd3, 0x01]),
-                node(1, 2, 6728, 0xca, 0x9f, [0x38, 0xba]),
-                node(1, 3, 4651, 0xc6, 0xa0, [0x64, 0x40]),
-            ],
-        };
-        assert_eq!(frame.encode(), v);
-    }
-
-    #[test]
-    fn nodeframe2_length_and_checksum_follow_the_node_count() {
-        let frame = NodeFrame2 {
-            nodes: vec![NodeFrame2Block::default(); 3],
-            ..Default::default()
-        };
-        let bytes = frame.encode();
-        assert_eq!(bytes.len(), 120 + 13 * 3);
-        assert_eq!(
-            u16::from_le_bytes([bytes[2], bytes[3]]) as usize,
-            bytes.len()
+    fn nodeframe2_frames_decode_to_the_measured_ranges() {
+        use rangedock::uwb::{Protocol, RangeDecoder, RangeLimits};
+        let model = TagModel::new(
+            0,
+            1,
+            UwbProtocol::Nodeframe2,
+            25.0,
+            RangeModelParams::default(),
+            1,
         );
-        assert_eq!(bytes[118], 3);
-        assert_eq!(
-            *bytes.last().unwrap(),
-            nlink_checksum(&bytes[..bytes.len() - 1])
-        );
-    }
-
-    #[test]
-    fn int24_fields_saturate_and_encode_negative_values() {
-        let mut out = Vec::new();
-        push_i24(&mut out, -33);
-        push_i24(&mut out, -8_388_000);
-        push_i24(&mut out, 1 << 30);
-        assert_eq!(out, hex("df ff ff 60 02 80 ff ff 7f"));
+        let frame = encode_node_frame2(&model.nodeframe2(
+            &[MeasuredRange {
+                peer: Node::Anchor,
+                range_m: 7.0711,
+                measured_at_s: 1.0,
+            }],
+            1.02,
+        ));
+        let mut decoder = RangeDecoder::new(Protocol::Nlink, RangeLimits::default());
+        let mut samples = Vec::new();
+        decoder.decode(&frame, std::time::Duration::ZERO, &mut samples);
+        assert_eq!(samples.len(), 1, "{:?}", decoder.counters());
+        assert!((samples[0].range_m - 7.071).abs() < 1e-9);
+        assert_eq!(samples[0].peer.0, 0);
     }
 
     #[test]
