@@ -44,10 +44,10 @@ pub struct RobustParams {
     pub init_max_std_m: f64,
     /// κ: excitation bounded by κ·σ_θ.
     pub excitation_uncertainty_gain: f64,
-    /// 3-D only: radius of the helix flown while acquiring (m). The paper's Σ moves the vehicle
-    /// very little vertically, and a landmark seen from nearly coplanar positions is ambiguous
-    /// (mirror image, and rotation about a straight flight line later), so 3-D acquisition flies
-    /// the survey's helix instead.
+    /// Radius of the circle (2-D) or helix (3-D) flown while acquiring (m). The paper's σ
+    /// scales with T, and in 3-D its Σ moves the vehicle very little vertically; a landmark seen
+    /// from nearly coplanar positions is ambiguous (mirror image, and later rotation about a
+    /// straight flight line), so acquisition flies the survey's pattern instead.
     pub acquisition_radius_m: f64,
 }
 
@@ -285,8 +285,10 @@ impl RobustLaw {
         };
         let sigma = self.excitation.sigma();
         let g = &self.params.gains;
-        let acquiring_in_3d = landmark_std.is_none() && dimension == Dimension::Three;
-        let unsaturated = if acquiring_in_3d {
+        // Acquiring: fly a circle (a helix in 3-D) of a fixed radius at U, so the baseline the
+        // initial fit sees depends on time and speed, not on T (the paper's σ turns by 2π/a per
+        // step: at T = 0.02 s its circle is 9 cm across).
+        let unsaturated = if landmark_std.is_none() {
             super::survey::pattern_velocity(
                 dimension,
                 self.robust.acquisition_radius_m,
