@@ -6,7 +6,7 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
 
-use rangedock::docking::{DockingLaw, StepInput};
+use rangedock::docking::{Docking, DockingLaw, EstimatorParams, RobustParams, StepInput};
 use rangedock::geometry::Ned;
 use rangedock::mission::Mission;
 use rangedock::sim;
@@ -75,6 +75,36 @@ fn simulated_steps_per_s(mission: &Mission, noisy: bool) -> (f64, f64) {
     (median(rates), median(walls))
 }
 
+/// ns per step of the robust estimator (EKF + controller), on the same closed loop. The
+/// acquisition phase (a batch fit per range) is the first second or two of a run; the figure is
+/// dominated by tracking, as a flight is.
+fn ns_per_robust_step(mission: &Mission) -> f64 {
+    let world = mission.sim.unwrap_or_else(|| panic!("config has no [sim]"));
+    let steps = 100_000u64;
+    let mut samples = Vec::new();
+    for _ in 0..5 {
+        let mut law = Docking::new(
+            mission.docking,
+            EstimatorParams::Robust(RobustParams::default()),
+        );
+        let mut position = world.start_m;
+        let mut displacement = Ned::zeros();
+        let start = Instant::now();
+        for _ in 0..steps {
+            let range_m = (position - world.landmark_m).norm();
+            let velocity = match law.step(black_box(StepInput::fresh(range_m, displacement))) {
+                Ok(o) => o.velocity_m_s,
+                Err(e) => panic!("{e}"),
+            };
+            displacement = velocity * mission.docking.gains.period_s;
+            position += displacement;
+        }
+        black_box(position);
+        samples.push(start.elapsed().as_nanos() as f64 / steps as f64);
+    }
+    median(samples)
+}
+
 fn main() {
     // `cargo bench` passes --bench; nothing to parse.
     for (label, name) in [("2-D", "paper-2d.toml"), ("3-D", "paper-3d.toml")] {
@@ -82,6 +112,10 @@ fn main() {
         let ns = ns_per_core_step(&mission);
         let (rate, wall) = simulated_steps_per_s(&mission, false);
         let (noisy_rate, _) = simulated_steps_per_s(&mission, true);
+        println!(
+            "{label}: robust estimator step {:.1} ns",
+            ns_per_robust_step(&mission)
+        );
         println!(
             "{label}: core step {ns:.1} ns; simulate {rate:.3e} steps/s noise-free ({:.2} ms for 600 s simulated), {noisy_rate:.3e} steps/s with Sec. V noise",
             wall * 1e3
