@@ -241,6 +241,18 @@ impl Drop for Run {
     }
 }
 
+/// Polls `condition` until it holds, failing after `timeout`.
+fn wait_until(timeout: Duration, condition: impl Fn() -> bool) {
+    let deadline = Instant::now() + timeout;
+    while !condition() {
+        assert!(
+            Instant::now() < deadline,
+            "condition not met within {timeout:?}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 fn step_log(dir: &Path) -> PathBuf {
     std::fs::read_dir(dir.join("logs"))
         .unwrap()
@@ -251,9 +263,10 @@ fn step_log(dir: &Path) -> PathBuf {
 
 fn records(dir: &Path) -> Vec<serde_json::Value> {
     let text = std::fs::read_to_string(step_log(dir)).unwrap();
+    // While the service runs, the last line may be half written: skip what does not parse yet.
     text.lines()
         .skip(1)
-        .map(|l| serde_json::from_str(l).unwrap())
+        .filter_map(|l| serde_json::from_str(l).ok())
         .collect()
 }
 
@@ -394,7 +407,13 @@ fn pilot_override_stops_commanding_and_resumes_on_re_engage() {
     pilot_command(&sitl, px4_set_mode(3.0, 0.0));
     run.wait_for("docking -> paused", Duration::from_secs(5));
     // THEN the service stops sending docking setpoints (only zero velocity, for re-engage)
-    std::thread::sleep(Duration::from_secs(2));
+    wait_until(Duration::from_secs(10), || {
+        records(&dir)
+            .iter()
+            .filter(|r| r["phase"] == "paused")
+            .count()
+            >= 20
+    });
     let paused: Vec<serde_json::Value> = records(&dir)
         .into_iter()
         .filter(|r| r["phase"] == "paused")
@@ -420,7 +439,10 @@ fn sigterm_sends_a_zero_setpoint_flushes_logs_and_exits_zero() {
     let config = mission(&dir, &sitl, MISSION_2D);
     let mut run = start_service(&dir, &config);
     run.wait_for("engaging -> docking", Duration::from_secs(60));
-    std::thread::sleep(Duration::from_secs(3));
+    // Mid-mission: the law has been flying for a few seconds.
+    wait_until(Duration::from_secs(20), || {
+        records(&dir).iter().filter(|r| !r["k"].is_null()).count() >= 30
+    });
     let kill = Command::new("kill")
         .args(["-TERM", &run.child.id().to_string()])
         .status()
@@ -428,9 +450,16 @@ fn sigterm_sends_a_zero_setpoint_flushes_logs_and_exits_zero() {
     assert!(kill.success());
     let status = run.wait_exit(Duration::from_secs(10));
     assert_eq!(status.code(), Some(0), "{}", run.log());
-    // Every step-log line parses, and the last one is from the docking phase.
-    let records = records(&dir);
-    assert!(records.len() > 30);
+    // After the exit every step-log line parses (flushed per line, nothing half written).
+    let text = std::fs::read_to_string(step_log(&dir)).unwrap();
+    for (i, line) in text.lines().enumerate() {
+        assert!(
+            serde_json::from_str::<serde_json::Value>(line).is_ok(),
+            "line {} does not parse: {line}",
+            i + 1
+        );
+    }
+    assert!(text.lines().count() > 30);
     // The last setpoint on the wire is zero velocity (read back from the telemetry log).
     let tlog = std::fs::read_dir(dir.join("logs"))
         .unwrap()
