@@ -1,0 +1,131 @@
+//! The MAVLink link task against a peer on a real loopback UDP socket: it heartbeats as an
+//! onboard controller (component 191), accepts MAVLink 1 as well as 2, and translates what it
+//! receives.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
+use std::time::Duration;
+
+use mavlink::dialects::common::{
+    HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState,
+    MavType,
+};
+use mavlink::{MavHeader, MavlinkVersion};
+use rangedock::autopilot::link::{self, LinkConfig, LinkEvent};
+use rangedock::autopilot::{AutopilotKind, FlightMode, VehicleEvent};
+
+fn frame(version: MavlinkVersion, message: &MavMessage) -> Vec<u8> {
+    let header = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 7,
+    };
+    let mut bytes = Vec::new();
+    mavlink::write_versioned_msg(&mut bytes, version, header, message).unwrap();
+    bytes
+}
+
+fn px4_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 393_216, // OFFBOARD
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+        base_mode: MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+            | MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+async fn next_vehicle_event(events: &mut tokio::sync::mpsc::Receiver<LinkEvent>) -> VehicleEvent {
+    loop {
+        match tokio::time::timeout(Duration::from_secs(5), events.recv()).await {
+            Ok(Some(LinkEvent::Vehicle(e))) => return e,
+            Ok(Some(_)) => continue,
+            Ok(None) => panic!("link ended"),
+            Err(_) => panic!("no vehicle event within 5 s"),
+        }
+    }
+}
+
+#[tokio::test]
+async fn heartbeats_as_companion_and_accepts_mavlink_1_and_2() {
+    let peer = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let port = peer.local_addr().unwrap().port();
+    let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let mut handle = link::spawn(
+        LinkConfig {
+            url: format!("udpout:127.0.0.1:{port}"),
+            system_id: 1,
+        },
+        None,
+        stop_rx,
+    );
+    // The companion's HEARTBEAT arrives first: MAVLink 2, component 191, onboard controller.
+    let mut buf = [0u8; 512];
+    let (n, from) = tokio::time::timeout(Duration::from_secs(3), peer.recv_from(&mut buf))
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(buf[0], 0xFD, "MAVLink 2");
+    assert_eq!(buf[6], 191, "component id");
+    assert_eq!(n, 21, "a HEARTBEAT v2 frame is 21 bytes");
+    assert_eq!(&buf[7..10], &[0, 0, 0], "message id 0 (HEARTBEAT)");
+    assert_eq!(
+        buf[10 + 4],
+        MavType::MAV_TYPE_ONBOARD_CONTROLLER as u8,
+        "mavtype"
+    );
+    // A MAVLink 1 HEARTBEAT from a PX4 autopilot is understood …
+    peer.send_to(&frame(MavlinkVersion::V1, &px4_heartbeat()), from)
+        .await
+        .unwrap();
+    let event = next_vehicle_event(&mut handle.events).await;
+    assert_eq!(
+        event,
+        VehicleEvent::Heartbeat {
+            system_id: 1,
+            kind: AutopilotKind::Px4,
+            armed: true,
+            mode: FlightMode::External
+        }
+    );
+    // … and so is a MAVLink 2 LOCAL_POSITION_NED.
+    let position = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+        time_boot_ms: 1234,
+        x: 1.5,
+        y: -2.0,
+        z: -3.0,
+        vx: 0.1,
+        vy: 0.0,
+        vz: 0.0,
+    });
+    peer.send_to(&frame(MavlinkVersion::V2, &position), from)
+        .await
+        .unwrap();
+    match next_vehicle_event(&mut handle.events).await {
+        VehicleEvent::Position {
+            time_boot_ms,
+            position_m,
+            ..
+        } => {
+            assert_eq!(time_boot_ms, 1234);
+            assert_eq!(
+                (position_m.x, position_m.y, position_m.z),
+                (1.5, -2.0, -3.0)
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    // Garbage on the wire is skipped, not fatal: the next valid frame still arrives.
+    peer.send_to(&[0xFD, 0x09, 0x00, 0x13, 0x37, 0xFF], from)
+        .await
+        .unwrap();
+    peer.send_to(&frame(MavlinkVersion::V2, &px4_heartbeat()), from)
+        .await
+        .unwrap();
+    assert!(matches!(
+        next_vehicle_event(&mut handle.events).await,
+        VehicleEvent::Heartbeat { .. }
+    ));
+}
