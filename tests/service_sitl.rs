@@ -639,3 +639,30 @@ fn demo_docks_and_reports_the_true_error() {
         .unwrap();
     assert!(error < 0.3, "{text}");
 }
+
+#[test]
+fn geofence_aborts_the_mission_with_on_abort() {
+    let dir = temp_dir("geofence");
+    let sitl = start_sitl(&dir, "px4", &[]);
+    let config = mission(&dir, &sitl, MISSION_2D);
+    // A 3 m fence around the engage point: the ~7 m flight must cross it.
+    let text = std::fs::read_to_string(&config).unwrap().replace(
+        "[service]\n",
+        "[service]\nmax_distance_m = 3.0\non_abort = \"hold\"\n",
+    );
+    std::fs::write(&config, text).unwrap();
+    let mut run = start_service(&dir, &config);
+    let status = run.wait_exit(Duration::from_secs(90));
+    // THEN the mission ends as aborted (exit 3), with the vehicle handed to its Hold mode
+    assert_eq!(status.code(), Some(3), "{}", run.log());
+    let log = run.log();
+    assert!(log.contains("failsafe geofence"), "{log}");
+    assert!(log.contains("vehicle mode Hold"), "{log}");
+    let records = records(&dir);
+    let first_abort = records
+        .iter()
+        .position(|r| r["failsafe"] == "geofence")
+        .expect("geofence in the step log");
+    // No docking setpoint after the fence was crossed.
+    assert!(records[first_abort..].iter().all(|r| r["k"].is_null()));
+}
