@@ -387,6 +387,10 @@ pub struct EstimatorSection {
     /// Std below which the initial fit is accepted (m); robust. Default 1.0.
     #[serde(default)]
     pub init_max_std_m: Option<f64>,
+    /// Minimum spread of the acquisition positions, in residual standard deviations, before the
+    /// initial fit is trusted; robust. Default 3.
+    #[serde(default)]
+    pub init_min_spread_sigmas: Option<f64>,
     /// κ: excitation bounded by κ × the estimate's std; robust. Default 1.0.
     #[serde(default)]
     pub excitation_uncertainty_gain: Option<f64>,
@@ -827,6 +831,11 @@ fn estimator_params(e: &EstimatorSection) -> Result<EstimatorParams, MissionErro
                     "estimator.init_max_std_m",
                     e.init_max_std_m.unwrap_or(d.init_max_std_m),
                 )?,
+                init_min_spread_sigmas: {
+                    let v = e.init_min_spread_sigmas.unwrap_or(d.init_min_spread_sigmas);
+                    non_negative("estimator.init_min_spread_sigmas", v)?;
+                    v
+                },
                 excitation_uncertainty_gain: kappa,
                 acquisition_radius_m: positive(
                     "estimator.acquisition_radius_m",

@@ -220,6 +220,30 @@ pub fn robust_fit(
     })
 }
 
+/// The smallest standard deviation of the positions over the n directions (m): how far the
+/// logged positions spread in their thinnest direction.
+pub fn thinnest_spread_m(samples: &[RangeObservation], dimension: Dimension) -> f64 {
+    if samples.is_empty() {
+        return 0.0;
+    }
+    let centre = mean_position(samples);
+    let mut scatter = Matrix3::<f64>::zeros();
+    for s in samples {
+        let p = dimension.project(s.position_m - centre);
+        scatter += p * p.transpose();
+    }
+    scatter /= samples.len() as f64;
+    let smallest = match dimension {
+        Dimension::Two => scatter
+            .fixed_view::<2, 2>(0, 0)
+            .into_owned()
+            .symmetric_eigenvalues()
+            .min(),
+        Dimension::Three => scatter.symmetric_eigenvalues().min(),
+    };
+    smallest.max(0.0).sqrt()
+}
+
 /// How clearly the data prefer `fit` over its mirror image through the plane (3-D) or line
 /// (2-D) that the positions lie closest to — the ambiguity range-only localisation has when the
 /// vehicle has not yet moved enough across that plane. Returns the cost gap in units of the

@@ -40,8 +40,13 @@ pub struct RobustParams {
     pub drift_m_per_sqrt_s: f64,
     /// Innovation gate in standard deviations.
     pub gate_sigma: f64,
-    /// The initial fit is accepted once its largest std is below this (m).
+    /// The initial fit is accepted once its largest std is below this (m) …
     pub init_max_std_m: f64,
+    /// … and the logged positions spread, in their thinnest direction, by at least this many
+    /// residual standard deviations. A short arc with noisy ranges can yield a fit whose
+    /// linearised covariance looks small while it sits in the wrong basin (measured: 4.5 m off
+    /// with 10 % outliers); with noise-free ranges the residuals vanish and so does the wait.
+    pub init_min_spread_sigmas: f64,
     /// κ: excitation bounded by κ·σ_θ.
     pub excitation_uncertainty_gain: f64,
     /// Radius of the circle (2-D) or helix (3-D) flown while acquiring (m). The paper's σ
@@ -59,6 +64,7 @@ impl Default for RobustParams {
             drift_m_per_sqrt_s: 0.005,
             gate_sigma: 3.5,
             init_max_std_m: 1.0,
+            init_min_spread_sigmas: 3.0,
             excitation_uncertainty_gain: 1.0,
             acquisition_radius_m: 1.0,
         }
@@ -221,6 +227,7 @@ impl RobustLaw {
         if input.range_is_new {
             let fit_params = self.fit_params();
             let init_max_std_m = self.robust.init_max_std_m;
+            let init_min_spread_sigmas = self.robust.init_min_spread_sigmas;
             match &mut self.phase {
                 Phase::Acquire { samples } => {
                     if samples.len() >= MAX_INIT_SAMPLES {
@@ -233,6 +240,8 @@ impl RobustLaw {
                     if samples.len() > dimension.n() + 2
                         && let Some(f) = fit::robust_fit(samples, dimension, None, &fit_params)
                         && f.max_std_m() < init_max_std_m
+                        && fit::thinnest_spread_m(samples, dimension)
+                            >= init_min_spread_sigmas * f.residual_std_m
                         && fit::mirror_margin(samples, dimension, &f, &fit_params)
                             .is_none_or(|margin| margin > MIRROR_MARGIN)
                     {

@@ -8,7 +8,13 @@ use std::path::Path;
 use rangedock::mission::Mission;
 use rangedock::sim::monte_carlo::{Spread, Summary, run_many};
 
-const RUNS: usize = 20;
+/// Runs per cell: 20 as the table asks; `RANGEDOCK_BENCH_RUNS=60` for tighter tails.
+fn runs() -> usize {
+    std::env::var("RANGEDOCK_BENCH_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20)
+}
 const KINDS: [&str; 3] = ["paper", "survey", "robust"];
 
 fn summary(config: &str, kind: &str, extra: &[&str]) -> Summary {
@@ -21,7 +27,7 @@ fn summary(config: &str, kind: &str, extra: &[&str]) -> Summary {
     };
     let world = mission.sim.unwrap_or_else(|| panic!("{path} has no [sim]"));
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    match run_many(&mission, &world, RUNS, threads, &|_| {}) {
+    match run_many(&mission, &world, runs(), threads, &|_| {}) {
         Ok(s) => s,
         Err(e) => panic!("{path}: {e}"),
     }
@@ -159,7 +165,9 @@ fn main() {
         }
     }
     println!(
-        "\n{RUNS} runs per cell, seeds 1–{RUNS}, 600 s each (3000 s noise-free); {:.1} s wall",
+        "\n{} runs per cell, seeds 1–{}, 600 s each (3000 s noise-free); {:.1} s wall",
+        runs(),
+        runs(),
         start.elapsed().as_secs_f64()
     );
 }
