@@ -655,26 +655,15 @@ impl Mission {
     /// `sim.outlier_probability=0.1`; values are TOML scalars or arrays), then validates the
     /// result as a whole, so an override is checked exactly like a value in the file.
     pub fn load_with_overrides(path: &Path, overrides: &[String]) -> Result<Self, MissionError> {
-        let load_error = |message: String| MissionError::Load {
-            path: path.display().to_string(),
-            message,
-        };
+        let label = path.display().to_string();
         if !path.is_file() {
-            return Err(load_error("no such file".to_owned()));
+            return Err(MissionError::Load {
+                path: label,
+                message: "no such file".to_owned(),
+            });
         }
-        let mut builder = config::Config::builder()
-            .add_source(config::File::from(path).format(config::FileFormat::Toml));
-        for item in overrides {
-            let (key, value) = parse_override(item)?;
-            builder = builder
-                .set_override(key.as_str(), value)
-                .map_err(|e| load_error(e.to_string()))?;
-        }
-        let file: MissionFile = builder
-            .build()
-            .and_then(|c| c.try_deserialize())
-            .map_err(|e| load_error(e.to_string()))?;
-        Self::try_from(file)
+        let source = config::File::from(path).format(config::FileFormat::Toml);
+        Self::build(source, overrides, label)
     }
 
     /// Parses and validates a mission from TOML text.
@@ -687,12 +676,19 @@ impl Mission {
         text: &str,
         overrides: &[String],
     ) -> Result<Self, MissionError> {
+        let source = config::File::from_str(text, config::FileFormat::Toml);
+        Self::build(source, overrides, "<string>".to_owned())
+    }
+
+    fn build<S>(source: S, overrides: &[String], label: String) -> Result<Self, MissionError>
+    where
+        S: config::Source + Send + Sync + 'static,
+    {
         let load_error = |message: String| MissionError::Load {
-            path: "<string>".to_owned(),
+            path: label.clone(),
             message,
         };
-        let mut builder = config::Config::builder()
-            .add_source(config::File::from_str(text, config::FileFormat::Toml));
+        let mut builder = config::Config::builder().add_source(source);
         for item in overrides {
             let (key, value) = parse_override(item)?;
             builder = builder

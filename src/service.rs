@@ -110,6 +110,15 @@ fn notify_systemd(state: &str) {
     }
 }
 
+/// The autopilot mode an end action hands the vehicle to.
+fn end_mode(action: EndAction) -> FlightMode {
+    match action {
+        EndAction::Hold => FlightMode::Hold,
+        EndAction::Land => FlightMode::Land,
+        EndAction::ReturnToLaunch => FlightMode::ReturnToLaunch,
+    }
+}
+
 fn age_s(now: Instant, at: Option<Instant>) -> Option<f64> {
     at.map(|t| now.saturating_duration_since(t).as_secs_f64())
 }
@@ -287,38 +296,18 @@ impl Service {
         if !self.command_due(now) {
             return;
         }
-        match action {
-            EndAction::Land => {
-                self.send(translate::land(kind, sys));
-                if let Some(m) =
-                    translate::set_mode(kind, sys, FlightMode::Land, self.vehicle.armed)
-                {
-                    self.send(m);
-                }
-            }
-            EndAction::Hold => {
-                if let Some(m) =
-                    translate::set_mode(kind, sys, FlightMode::Hold, self.vehicle.armed)
-                {
-                    self.send(m);
-                }
-            }
-            EndAction::ReturnToLaunch => {
-                if let Some(m) =
-                    translate::set_mode(kind, sys, FlightMode::ReturnToLaunch, self.vehicle.armed)
-                {
-                    self.send(m);
-                }
-            }
+        if action == EndAction::Land {
+            self.send(translate::land(kind, sys));
+        }
+        if let Some(m) = translate::set_mode(kind, sys, end_mode(action), self.vehicle.armed) {
+            self.send(m);
         }
     }
 
     fn end_action_done(&self, action: EndAction) -> bool {
-        match action {
-            EndAction::Land => self.vehicle.mode == Some(FlightMode::Land) || !self.vehicle.armed,
-            EndAction::Hold => self.vehicle.mode == Some(FlightMode::Hold),
-            EndAction::ReturnToLaunch => self.vehicle.mode == Some(FlightMode::ReturnToLaunch),
-        }
+        // A landed vehicle disarms: that also completes a landing.
+        self.vehicle.mode == Some(end_mode(action))
+            || (action == EndAction::Land && !self.vehicle.armed)
     }
 
     /// engage = "auto": mode, arm, take off, then OFFBOARD/GUIDED. One command per second,
@@ -384,7 +373,9 @@ impl Service {
     /// One control period.
     fn tick(&mut self, now: Instant) -> Option<ExitReason> {
         self.request_streams(now);
-        let settings = self.mission.service.clone();
+        let link_timeout_s = self.mission.service.link_timeout_s;
+        let uwb_timeout_s = self.mission.service.uwb_timeout_s;
+        let position_timeout_s = self.mission.service.position_timeout_s;
         let sample = self.range.borrow().clone();
         let range_age = self.range_age_s(now, &sample);
         let position_age = age_s(now, self.vehicle.position_at);
@@ -406,13 +397,13 @@ impl Service {
         let mut result = None;
         match self.phase {
             Phase::WaitVehicle => {
-                if heartbeat_age.is_some_and(|a| a < settings.link_timeout_s) {
+                if heartbeat_age.is_some_and(|a| a < link_timeout_s) {
                     self.set_phase(Phase::WaitRanges);
                 }
             }
             Phase::WaitRanges => {
-                if range_age.is_some_and(|a| a < settings.uwb_timeout_s)
-                    && position_age.is_some_and(|a| a < settings.position_timeout_s)
+                if range_age.is_some_and(|a| a < uwb_timeout_s)
+                    && position_age.is_some_and(|a| a < position_timeout_s)
                 {
                     self.set_phase(Phase::Ready);
                 }
@@ -425,7 +416,7 @@ impl Service {
                 }
                 if self.vehicle.is_engaged() && self.is_airborne_enough() {
                     self.start_docking(now);
-                } else if settings.engage == Engage::Auto {
+                } else if self.mission.service.engage == Engage::Auto {
                     self.set_phase(Phase::Engaging);
                     self.auto_engage(now);
                 }
@@ -448,9 +439,9 @@ impl Service {
             }
             Phase::Finishing => {
                 let action = if self.end_reason == Some(ExitReason::Finished) {
-                    settings.on_docked
+                    self.mission.service.on_docked
                 } else {
-                    settings.on_abort
+                    self.mission.service.on_abort
                 };
                 self.end_action(action, now);
                 let waited = self
@@ -585,12 +576,15 @@ impl Service {
         position: Ned,
         record: &mut StepRecord,
     ) -> Option<ExitReason> {
-        let settings = self.mission.service.clone();
+        let settings = &self.mission.service;
+        let (anchor_altitude_m, altitude_m) = (settings.anchor_altitude_m, settings.altitude_m);
+        let (docked_threshold_m, docked_hold_s) =
+            (settings.docked_threshold_m, settings.docked_hold_s);
         let dimension = self.mission.docking.dimension;
         let u_max = self.mission.docking.gains.max_speed_m_s;
         let range_is_new = self.last_range_rx != Some(sample.rx_time);
         self.last_range_rx = Some(sample.rx_time);
-        let anchor_down_m = -settings.anchor_altitude_m;
+        let anchor_down_m = -anchor_altitude_m;
         let range_m = match dimension {
             Dimension::Two => horizontal_range(sample.range_m, position.z - anchor_down_m),
             Dimension::Three => sample.range_m,
@@ -615,7 +609,7 @@ impl Service {
         let mut command = output.velocity_m_s;
         if dimension == Dimension::Two {
             // Hold the configured altitude with a P-controller (1/s), inside the same bound U.
-            let target_down = -settings.altitude_m;
+            let target_down = -altitude_m;
             command.z = (target_down - position.z).clamp(-0.5 * u_max, 0.5 * u_max);
         }
         let command = clamp_speed(command, u_max);
@@ -635,9 +629,9 @@ impl Service {
         record.u_bar_m_s = Some(array(&output.velocity_m_s));
         record.sent_m_s = Some(array(&command));
         record.xi_m = Some(output.xi_m);
-        if output.xi_m < settings.docked_threshold_m {
+        if output.xi_m < docked_threshold_m {
             let since = *self.docked_since.get_or_insert(now);
-            if now.duration_since(since).as_secs_f64() >= settings.docked_hold_s {
+            if now.duration_since(since).as_secs_f64() >= docked_hold_s {
                 self.announce(
                     MavSeverity::MAV_SEVERITY_NOTICE,
                     &format!("docked: xi {:.3} m", output.xi_m),

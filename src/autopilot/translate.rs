@@ -232,6 +232,15 @@ pub fn command(target_system: u8, command: MavCmd, params: [f32; 7]) -> MavMessa
     })
 }
 
+/// The value for COMMAND_LONG parameters a command does not use: NaN for PX4, 0 for ArduPilot
+/// (as MAVSDK sends them to each).
+fn unused_param(kind: AutopilotKind) -> f32 {
+    match kind {
+        AutopilotKind::Px4 => f32::NAN,
+        AutopilotKind::ArduPilot => 0.0,
+    }
+}
+
 /// DO_SET_MODE (176) for `mode`; `None` if the mode cannot be requested.
 pub fn set_mode(
     kind: AutopilotKind,
@@ -241,10 +250,7 @@ pub fn set_mode(
 ) -> Option<MavMessage> {
     let (main, sub) = mode.set_mode_params(kind)?;
     let base = if armed { 129.0 } else { 1.0 };
-    let unused = match kind {
-        AutopilotKind::Px4 => f32::NAN,
-        AutopilotKind::ArduPilot => 0.0,
-    };
+    let unused = unused_param(kind);
     Some(command(
         target_system,
         MavCmd::MAV_CMD_DO_SET_MODE,
@@ -263,10 +269,7 @@ pub fn arm(target_system: u8, arm: bool) -> MavMessage {
 
 /// NAV_TAKEOFF (22) to `altitude_m` above home.
 pub fn takeoff(kind: AutopilotKind, target_system: u8, altitude_m: f64) -> MavMessage {
-    let unused = match kind {
-        AutopilotKind::Px4 => f32::NAN,
-        AutopilotKind::ArduPilot => 0.0,
-    };
+    let unused = unused_param(kind);
     command(
         target_system,
         MavCmd::MAV_CMD_NAV_TAKEOFF,
@@ -276,10 +279,7 @@ pub fn takeoff(kind: AutopilotKind, target_system: u8, altitude_m: f64) -> MavMe
 
 /// NAV_LAND (21) at the current position.
 pub fn land(kind: AutopilotKind, target_system: u8) -> MavMessage {
-    let unused = match kind {
-        AutopilotKind::Px4 => f32::NAN,
-        AutopilotKind::ArduPilot => 0.0,
-    };
+    let unused = unused_param(kind);
     command(
         target_system,
         MavCmd::MAV_CMD_NAV_LAND,

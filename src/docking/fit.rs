@@ -84,13 +84,7 @@ pub fn linear_fit(samples: &[RangeObservation], dimension: Dimension) -> Option<
     // Reject geometry that does not span the space: smallest eigenvalue of the position part
     // relative to the spread.
     let spread = normal.fixed_view::<3, 3>(0, 0).into_owned();
-    let smallest = match dimension {
-        Dimension::Two => {
-            let block = spread.fixed_view::<2, 2>(0, 0).into_owned();
-            block.symmetric_eigenvalues().min()
-        }
-        Dimension::Three => spread.symmetric_eigenvalues().min(),
-    };
+    let (smallest, _) = thinnest_direction(&spread, dimension);
     let floor = 1e-9 * (1.0 + 4.0 * scale * samples.len() as f64);
     if smallest.is_nan() || smallest <= floor {
         return None;
@@ -220,27 +214,47 @@ pub fn robust_fit(
     })
 }
 
-/// The smallest standard deviation of the positions over the n directions (m): how far the
-/// logged positions spread in their thinnest direction.
-pub fn thinnest_spread_m(samples: &[RangeObservation], dimension: Dimension) -> f64 {
-    if samples.is_empty() {
-        return 0.0;
-    }
+/// Centre of the positions and Σ (sᵢ − centre)(sᵢ − centre)ᵀ over the n dimensions.
+fn position_scatter(samples: &[RangeObservation], dimension: Dimension) -> (Ned, Matrix3<f64>) {
     let centre = mean_position(samples);
     let mut scatter = Matrix3::<f64>::zeros();
     for s in samples {
         let p = dimension.project(s.position_m - centre);
         scatter += p * p.transpose();
     }
-    scatter /= samples.len() as f64;
-    let smallest = match dimension {
-        Dimension::Two => scatter
-            .fixed_view::<2, 2>(0, 0)
-            .into_owned()
-            .symmetric_eigenvalues()
-            .min(),
-        Dimension::Three => scatter.symmetric_eigenvalues().min(),
-    };
+    (centre, scatter)
+}
+
+/// Smallest eigenvalue of the n × n block of a symmetric matrix and its unit eigenvector.
+fn thinnest_direction(matrix: &Matrix3<f64>, dimension: Dimension) -> (f64, Ned) {
+    match dimension {
+        Dimension::Two => {
+            let eig = matrix
+                .fixed_view::<2, 2>(0, 0)
+                .into_owned()
+                .symmetric_eigen();
+            let i = eig.eigenvalues.imin();
+            (
+                eig.eigenvalues[i],
+                Ned::new(eig.eigenvectors[(0, i)], eig.eigenvectors[(1, i)], 0.0),
+            )
+        }
+        Dimension::Three => {
+            let eig = matrix.symmetric_eigen();
+            let i = eig.eigenvalues.imin();
+            (eig.eigenvalues[i], eig.eigenvectors.column(i).into_owned())
+        }
+    }
+}
+
+/// The smallest standard deviation of the positions over the n directions (m): how far the
+/// logged positions spread in their thinnest direction.
+pub fn thinnest_spread_m(samples: &[RangeObservation], dimension: Dimension) -> f64 {
+    if samples.is_empty() {
+        return 0.0;
+    }
+    let (_, scatter) = position_scatter(samples, dimension);
+    let (smallest, _) = thinnest_direction(&(scatter / samples.len() as f64), dimension);
     smallest.max(0.0).sqrt()
 }
 
@@ -254,25 +268,8 @@ pub fn mirror_margin(
     fit: &LandmarkFit,
     params: &RobustFitParams,
 ) -> Option<f64> {
-    let centre = mean_position(samples);
-    let mut scatter = Matrix3::<f64>::zeros();
-    for s in samples {
-        let p = dimension.project(s.position_m - centre);
-        scatter += p * p.transpose();
-    }
-    let normal = match dimension {
-        Dimension::Two => {
-            let block = scatter.fixed_view::<2, 2>(0, 0).into_owned();
-            let eig = block.symmetric_eigen();
-            let i = eig.eigenvalues.imin();
-            Ned::new(eig.eigenvectors[(0, i)], eig.eigenvectors[(1, i)], 0.0)
-        }
-        Dimension::Three => {
-            let eig = scatter.symmetric_eigen();
-            let i = eig.eigenvalues.imin();
-            eig.eigenvectors.column(i).into_owned()
-        }
-    };
+    let (centre, scatter) = position_scatter(samples, dimension);
+    let (_, normal) = thinnest_direction(&scatter, dimension);
     let offset = (fit.landmark_m - centre).dot(&normal);
     let mirrored = fit.landmark_m - normal * (2.0 * offset);
     let refined = robust_fit(samples, dimension, Some(mirrored), params)?;

@@ -166,8 +166,7 @@ impl SurveyLaw {
             controller::project_to_speed_bound(&unsaturated, g.max_speed_m_s);
         let predicted_range = self
             .fit
-            .map(|f| dimension.project(self.position_m - f.landmark_m).norm())
-            .unwrap_or(input.range_m);
+            .map(|f| dimension.project(self.position_m - f.landmark_m).norm());
         self.next_step = k + 1;
         Ok(StepOutput {
             step: k,
@@ -176,11 +175,9 @@ impl SurveyLaw {
             saturation,
             q_hat_m: q_hat,
             innovation_m2: None,
-            range_innovation_m: self
-                .fit
-                .map(|f| input.range_m - dimension.project(self.position_m - f.landmark_m).norm()),
+            range_innovation_m: predicted_range.map(|d| input.range_m - d),
             landmark_std_m: self.fit.map(|f| fit::max_std(&f.covariance_m2)),
-            xi_m: (predicted_range - offset.norm()).abs(),
+            xi_m: (predicted_range.unwrap_or(input.range_m) - offset.norm()).abs(),
             zeta_m: 0.0,
             sigma: Ned::zeros(),
             triggers: TriggerStatus {
