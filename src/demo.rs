@@ -146,11 +146,12 @@ log_dir = "{}"
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
+    let endpoints = crate::service::Endpoints::from_mission(&mission)?;
     let outcome = runtime.block_on(async move {
-        let (_keep, shutdown) = tokio::sync::watch::channel(false);
+        let cancel = tokio_util::sync::CancellationToken::new();
         tokio::time::timeout(
             Duration::from_secs(180),
-            crate::service::run(mission, header, shutdown),
+            crate::service::run(mission, header, endpoints, cancel),
         )
         .await
     });

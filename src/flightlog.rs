@@ -13,9 +13,8 @@ use mavlink::dialects::common::MavMessage;
 use mavlink::{MavHeader, MavlinkVersion};
 use serde::{Deserialize, Serialize};
 
-use crate::docking::{Docking, StepInput};
-use crate::geometry::Ned;
 use crate::mission::Mission;
+use crate::service::control::MissionControl;
 
 /// Errors of the flight records.
 #[derive(Debug, thiserror::Error)]
@@ -44,41 +43,13 @@ pub struct StepLogHeader {
     pub overrides: Vec<String>,
 }
 
-/// One control period.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct StepRecord {
-    /// Seconds since the service started.
-    pub t_s: f64,
-    /// Core step index k, when the core was stepped this period.
-    pub k: Option<u64>,
-    /// Range fed to the core (m, after removing the vertical separation in 2-D).
-    pub d_m: Option<f64>,
-    /// Whether that range was a new sample.
-    pub range_is_new: Option<bool>,
-    /// Local position estimate (m, NED).
-    pub p_m: Option<[f64; 3]>,
-    /// φ fed to the core (m, NED).
-    pub phi_m: Option<[f64; 3]>,
-    /// q̂ (m).
-    pub q_hat_m: Option<[f64; 3]>,
-    /// The core's ū (m/s).
-    pub u_bar_m_s: Option<[f64; 3]>,
-    /// What was actually sent (m/s), if anything.
-    pub sent_m_s: Option<[f64; 3]>,
-    pub xi_m: Option<f64>,
-    pub phase: String,
-    pub failsafe: Option<String>,
-}
+pub use crate::service::control::StepRecord;
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> FlightLogError + '_ {
     move |source| FlightLogError::Io {
         path: path.display().to_string(),
         source,
     }
-}
-
-pub fn array(v: &Ned) -> [f64; 3] {
-    [v.x, v.y, v.z]
 }
 
 /// Writer of the step log.
@@ -99,19 +70,23 @@ impl StepLog {
     }
 
     fn write_json(&mut self, value: &serde_json::Value) -> Result<(), FlightLogError> {
-        let path = self.path.clone();
-        writeln!(self.out, "{value}").map_err(io(&path))?;
-        // One line per period, flushed: a crash loses at most the period in flight.
-        self.out.flush().map_err(io(&path))
+        writeln!(self.out, "{value}").map_err(io(&self.path))?;
+        self.flush()
     }
 
+    /// Appends one record (buffered: call [`Self::flush`]; the record writer flushes whenever it
+    /// has caught up, so a crash loses at most the records still queued).
     pub fn write(&mut self, record: &StepRecord) -> Result<(), FlightLogError> {
-        let value = serde_json::to_value(record).map_err(|e| FlightLogError::Format {
+        serde_json::to_writer(&mut self.out, record).map_err(|e| FlightLogError::Format {
             path: self.path.display().to_string(),
             line: 0,
             message: e.to_string(),
         })?;
-        self.write_json(&value)
+        self.out.write_all(b"\n").map_err(io(&self.path))
+    }
+
+    pub fn flush(&mut self) -> Result<(), FlightLogError> {
+        self.out.flush().map_err(io(&self.path))
     }
 }
 
@@ -140,7 +115,20 @@ impl TelemetryLog {
     /// Appends one frame (as MAVLink 2) and flushes.
     pub fn record(&mut self, header: MavHeader, message: &MavMessage) {
         let now = self.epoch + self.started.elapsed();
-        let micros = now
+        self.record_at(now, header, message);
+        if self.out.flush().is_err() {
+            self.errors += 1;
+        }
+    }
+
+    /// Appends one frame stamped `at` (the time it crossed the link), without flushing.
+    pub fn record_at(
+        &mut self,
+        at: std::time::SystemTime,
+        header: MavHeader,
+        message: &MavMessage,
+    ) {
+        let micros = at
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_micros() as u64);
         self.scratch.clear();
@@ -151,9 +139,15 @@ impl TelemetryLog {
             return;
         }
         let ok = self.out.write_all(&micros.to_be_bytes()).is_ok()
-            && self.out.write_all(&self.scratch).is_ok()
-            && self.out.flush().is_ok();
+            && self.out.write_all(&self.scratch).is_ok();
         if !ok {
+            self.errors += 1;
+        }
+    }
+
+    /// Flushes buffered frames to the file.
+    pub fn flush(&mut self) {
+        if self.out.flush().is_err() {
             self.errors += 1;
         }
     }
@@ -162,15 +156,18 @@ impl TelemetryLog {
 /// Result of replaying a step log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReplayReport {
-    /// Core steps re-run.
-    pub steps: u64,
-    /// Steps whose ū differs from the recorded one (bit for bit).
+    /// Control periods re-run.
+    pub ticks: u64,
+    /// Periods in which the docking core stepped.
+    pub core_steps: u64,
+    /// Periods whose sent messages differ from the recorded ones (bit for bit).
     pub mismatches: u64,
-    /// The first mismatch: (k, recorded, replayed).
-    pub first_mismatch: Option<(u64, [f64; 3], [f64; 3])>,
+    /// The first mismatch: (t_s, recorded, replayed), as JSON.
+    pub first_mismatch: Option<(f64, String, String)>,
 }
 
-/// Re-runs the docking core on the inputs a step log recorded and compares every ū.
+/// Re-runs the mission controller on the inputs a step log recorded and compares everything it
+/// sent, setpoints and commands, bit for bit (floats are logged in their shortest exact form).
 pub fn replay(path: &Path) -> Result<ReplayReport, FlightLogError> {
     let file = File::open(path).map_err(io(path))?;
     let format = |line: usize, message: String| FlightLogError::Format {
@@ -188,11 +185,15 @@ pub fn replay(path: &Path) -> Result<ReplayReport, FlightLogError> {
     let header: StepLogHeader = serde_json::from_value(header["header"].clone())
         .map_err(|e| format(1, format!("not a step-log header: {e}")))?;
     let mission = mission_from_header(&header).map_err(|e| format(1, e))?;
-    let mut law = Docking::new(mission.docking, mission.estimator);
+    let mut control = MissionControl::new(&mission);
     let mut report = ReplayReport {
-        steps: 0,
+        ticks: 0,
+        core_steps: 0,
         mismatches: 0,
         first_mismatch: None,
+    };
+    let as_json = |sent: &[crate::service::control::Outgoing]| {
+        serde_json::to_string(sent).unwrap_or_else(|e| format!("unserialisable: {e}"))
     };
     for (index, line) in lines.enumerate() {
         let number = index + 2;
@@ -202,29 +203,29 @@ pub fn replay(path: &Path) -> Result<ReplayReport, FlightLogError> {
         }
         let record: StepRecord =
             serde_json::from_str(&line).map_err(|e| format(number, e.to_string()))?;
-        let (Some(k), Some(d), Some(phi), Some(recorded)) =
-            (record.k, record.d_m, record.phi_m, record.u_bar_m_s)
-        else {
-            continue;
-        };
-        let output = law
-            .step(StepInput {
-                range_m: d,
-                displacement_m: Ned::new(phi[0], phi[1], phi[2]),
-                range_is_new: record.range_is_new.unwrap_or(true),
-            })
-            .map_err(|e| format(number, e.to_string()))?;
-        if output.step != k {
+        let Some(input) = record.input else {
             return Err(format(
                 number,
-                format!("step {k} replayed as {}", output.step),
+                "the record has no inputs (written by a rangedock before 0.2?)".to_owned(),
+            ));
+        };
+        let output = control.tick(input);
+        report.ticks += 1;
+        if output.record.k.is_some() {
+            report.core_steps += 1;
+        }
+        if output.record.k != record.k {
+            return Err(format(
+                number,
+                format!("step {:?} replayed as {:?}", record.k, output.record.k),
             ));
         }
-        report.steps += 1;
-        let replayed = array(&output.velocity_m_s);
-        if replayed != recorded {
+        let (recorded, replayed) = (as_json(&record.sent), as_json(&output.sends));
+        if recorded != replayed {
             report.mismatches += 1;
-            report.first_mismatch.get_or_insert((k, recorded, replayed));
+            report
+                .first_mismatch
+                .get_or_insert((record.t_s, recorded, replayed));
         }
     }
     Ok(report)

@@ -473,20 +473,34 @@ fn run_service(path: &std::path::Path, overrides: &[String]) -> ExitCode {
             return ExitCode::from(EXIT_RUNTIME);
         }
     };
+    let endpoints = match rangedock::service::Endpoints::from_mission(&mission) {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
     let outcome = runtime.block_on(async move {
-        let (shutdown_tx, shutdown_rx) = tokio::sync::watch::channel(false);
+        let cancel = tokio_util::sync::CancellationToken::new();
+        let on_signal = cancel.clone();
         tokio::spawn(async move {
             use tokio::signal::unix::{SignalKind, signal};
-            let Ok(mut term) = signal(SignalKind::terminate()) else {
-                return;
-            };
-            tokio::select! {
-                _ = term.recv() => {}
-                _ = tokio::signal::ctrl_c() => {}
+            match signal(SignalKind::terminate()) {
+                Ok(mut term) => {
+                    tokio::select! {
+                        _ = term.recv() => {}
+                        _ = tokio::signal::ctrl_c() => {}
+                    }
+                }
+                Err(e) => {
+                    // Still stop on Ctrl-C; systemd's SIGKILL after TimeoutStopSec remains.
+                    tracing::error!("cannot install the SIGTERM handler ({e}); only SIGINT stops the service cleanly");
+                    let _ = tokio::signal::ctrl_c().await;
+                }
             }
-            let _ = shutdown_tx.send(true);
+            on_signal.cancel();
         });
-        rangedock::service::run(mission, header, shutdown_rx).await
+        rangedock::service::run(mission, header, endpoints, cancel).await
     });
     match outcome {
         Ok(rangedock::service::ExitReason::Aborted(why)) => {
@@ -505,12 +519,13 @@ fn replay(path: &std::path::Path) -> ExitCode {
     match rangedock::flightlog::replay(path) {
         Ok(report) => {
             println!(
-                "{} steps replayed, {} setpoints differ{}",
-                report.steps,
+                "{} periods replayed ({} core steps), {} differ in what was sent{}",
+                report.ticks,
+                report.core_steps,
                 report.mismatches,
                 report
                     .first_mismatch
-                    .map(|(k, a, b)| format!(" (first at k = {k}: recorded {a:?}, replayed {b:?})"))
+                    .map(|(t, a, b)| format!(" (first at t = {t} s: recorded {a}, replayed {b})"))
                     .unwrap_or_default()
             );
             if report.mismatches == 0 {

@@ -129,6 +129,10 @@ pub struct ServiceSection {
     /// Abort if not docked this long after engaging (s); default 600.
     #[serde(default)]
     pub mission_timeout_s: Option<f64>,
+    /// engage = "auto": abort if the vehicle is not engaged (armed, airborne, OFFBOARD/GUIDED)
+    /// this long after the first engage command (s); default 60.
+    #[serde(default)]
+    pub engage_timeout_s: Option<f64>,
     /// Docked when ξ stays below this (m) …; default 0.15.
     #[serde(default)]
     pub docked_threshold_m: Option<f64>,
@@ -183,6 +187,7 @@ pub struct ServiceSettings {
     pub link_timeout_s: f64,
     pub max_distance_m: f64,
     pub mission_timeout_s: f64,
+    pub engage_timeout_s: f64,
     pub docked_threshold_m: f64,
     pub docked_hold_s: f64,
     pub log_dir: Option<std::path::PathBuf>,
@@ -218,6 +223,48 @@ fn end_action(
     }
 }
 
+/// A take-off to a few metres takes PX4 and ArduCopter 5–15 s; a minute covers slow climbs and
+/// retried commands, and bounds an engage that cannot succeed.
+const DEFAULT_ENGAGE_TIMEOUT_S: f64 = 60.0;
+
+/// `autopilot.url` parsed fully at load, so a typo is an error now rather than a link that
+/// retries forever: `udpin:`/`udpout:`/`udpbcast:`/`tcpin:`/`tcpout:` need `host:port` with a
+/// port in 1..=65535 (0 for `udpin:`/`tcpin:` is refused too: the autopilot must know where to
+/// send), `serial:` needs `device:baud`.
+pub fn check_link_url(url: &str) -> Result<(), MissionError> {
+    let fail = |why: &str| Err(invalid("autopilot.url", url, why));
+    let Some((scheme, rest)) = url.split_once(':') else {
+        return fail(
+            "must be SCHEME:ADDRESS, e.g. udpin:0.0.0.0:14540 or serial:/dev/ttyAMA0:921600",
+        );
+    };
+    match scheme {
+        "udpin" | "udpout" | "udpbcast" | "tcpin" | "tcpout" => {
+            let Some((host, port)) = rest.rsplit_once(':') else {
+                return fail("needs HOST:PORT after the scheme");
+            };
+            let host = host.trim_start_matches('[').trim_end_matches(']');
+            if host.is_empty() || host.chars().any(char::is_whitespace) {
+                return fail("has an empty or malformed host");
+            }
+            match port.parse::<u16>() {
+                Ok(p) if p > 0 => Ok(()),
+                _ => fail("has a port that is not 1..=65535"),
+            }
+        }
+        "serial" => {
+            let Some((device, baud)) = rest.rsplit_once(':') else {
+                return fail("needs DEVICE:BAUD after serial:");
+            };
+            match baud.parse::<u32>() {
+                Ok(b) if b > 0 && !device.is_empty() => Ok(()),
+                _ => fail("needs a device and a baud rate > 0 (serial:/dev/ttyAMA0:921600)"),
+            }
+        }
+        _ => fail("must start with udpin:, udpout:, udpbcast:, tcpin:, tcpout: or serial:"),
+    }
+}
+
 fn service_settings(file: &MissionFile) -> Result<ServiceSettings, MissionError> {
     let a = &file.autopilot;
     let s = &file.service;
@@ -225,23 +272,7 @@ fn service_settings(file: &MissionFile) -> Result<ServiceSettings, MissionError>
         .url
         .clone()
         .unwrap_or_else(|| "udpin:0.0.0.0:14540".to_owned());
-    let scheme_ok = [
-        "udpin:",
-        "udpout:",
-        "udpbcast:",
-        "tcpin:",
-        "tcpout:",
-        "serial:",
-    ]
-    .iter()
-    .any(|p| url.starts_with(p));
-    if !scheme_ok {
-        return Err(invalid(
-            "autopilot.url",
-            &url,
-            "must start with udpin:, udpout:, udpbcast:, tcpin:, tcpout: or serial:",
-        ));
-    }
+    check_link_url(&url)?;
     let autopilot = match a.kind.as_deref() {
         None | Some("auto") => AutopilotChoice::Detect,
         Some("px4") => AutopilotChoice::Px4,
@@ -318,6 +349,10 @@ fn service_settings(file: &MissionFile) -> Result<ServiceSettings, MissionError>
         mission_timeout_s: positive(
             "service.mission_timeout_s",
             s.mission_timeout_s.unwrap_or(600.0),
+        )?,
+        engage_timeout_s: positive(
+            "service.engage_timeout_s",
+            s.engage_timeout_s.unwrap_or(DEFAULT_ENGAGE_TIMEOUT_S),
         )?,
         docked_threshold_m: positive(
             "service.docked_threshold_m",

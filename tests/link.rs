@@ -13,6 +13,7 @@ use mavlink::dialects::common::{
 use mavlink::{MavHeader, MavlinkVersion};
 use rangedock::autopilot::link::{self, LinkConfig, LinkEvent};
 use rangedock::autopilot::{AutopilotKind, FlightMode, VehicleEvent};
+use rangedock::service::records::Recorder;
 
 fn frame(version: MavlinkVersion, message: &MavMessage) -> Vec<u8> {
     let header = MavHeader {
@@ -52,14 +53,14 @@ async fn next_vehicle_event(events: &mut tokio::sync::mpsc::Receiver<LinkEvent>)
 async fn heartbeats_as_companion_and_accepts_mavlink_1_and_2() {
     let peer = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
     let port = peer.local_addr().unwrap().port();
-    let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let tracker = tokio_util::task::TaskTracker::new();
     let mut handle = link::spawn(
         LinkConfig {
             url: format!("udpout:127.0.0.1:{port}"),
             system_id: 1,
         },
-        None,
-        stop_rx,
+        Recorder::disabled(),
+        &tracker,
     );
     // The companion's HEARTBEAT arrives first: MAVLink 2, component 191, onboard controller.
     let mut buf = [0u8; 512];
@@ -87,6 +88,7 @@ async fn heartbeats_as_companion_and_accepts_mavlink_1_and_2() {
             system_id: 1,
             kind: AutopilotKind::Px4,
             armed: true,
+            custom_mode: 393_216,
             mode: FlightMode::External
         }
     );
@@ -110,10 +112,7 @@ async fn heartbeats_as_companion_and_accepts_mavlink_1_and_2() {
             ..
         } => {
             assert_eq!(time_boot_ms, 1234);
-            assert_eq!(
-                (position_m.x, position_m.y, position_m.z),
-                (1.5, -2.0, -3.0)
-            );
+            assert_eq!(position_m, [1.5, -2.0, -3.0]);
         }
         other => panic!("{other:?}"),
     }
@@ -128,4 +127,52 @@ async fn heartbeats_as_companion_and_accepts_mavlink_1_and_2() {
         next_vehicle_event(&mut handle.events).await,
         VehicleEvent::Heartbeat { .. }
     ));
+}
+
+/// When the service drops its sender, the link sends what is still queued (the final zero
+/// setpoint) and ends: the shutdown path relies on this ordering.
+#[tokio::test]
+async fn sends_what_is_queued_then_ends_when_the_service_lets_go() {
+    let peer = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let port = peer.local_addr().unwrap().port();
+    let tracker = tokio_util::task::TaskTracker::new();
+    let handle = link::spawn(
+        LinkConfig {
+            url: format!("udpout:127.0.0.1:{port}"),
+            system_id: 1,
+        },
+        Recorder::disabled(),
+        &tracker,
+    );
+    let mut buf = [0u8; 512];
+    // Connected once its first heartbeat arrives.
+    tokio::time::timeout(Duration::from_secs(3), peer.recv_from(&mut buf))
+        .await
+        .unwrap()
+        .unwrap();
+    let last = rangedock::autopilot::translate::velocity_setpoint(
+        1,
+        0,
+        &rangedock::geometry::Ned::zeros(),
+        0.0,
+    );
+    handle.send(last);
+    let rangedock::autopilot::link::LinkHandle {
+        outgoing, events, ..
+    } = handle;
+    drop(outgoing);
+    tracker.close();
+    let mut got_setpoint = false;
+    while !got_setpoint {
+        let (n, _) = tokio::time::timeout(Duration::from_secs(3), peer.recv_from(&mut buf))
+            .await
+            .expect("the queued setpoint was never sent")
+            .unwrap();
+        // SET_POSITION_TARGET_LOCAL_NED is message 84.
+        got_setpoint = n > 10 && buf[7] == 84 && buf[8] == 0 && buf[9] == 0;
+    }
+    tokio::time::timeout(Duration::from_secs(3), tracker.wait())
+        .await
+        .expect("the link did not end after its sender was dropped");
+    drop(events);
 }

@@ -1,17 +1,23 @@
 //! The MAVLink link to the autopilot: one tokio task that owns the connection, receives and
 //! translates messages, sends what the service queues, emits the companion's 1 Hz HEARTBEAT
 //! (component 191) and reconnects with backoff when the transport fails. Every frame in and out
-//! can be recorded to a telemetry log.
+//! goes to the flight recorder (which never blocks), and every received frame, parse error and
+//! dropped send is counted.
+//!
+//! The link lives as long as the service's sender: when the service drops
+//! [`LinkHandle::outgoing`], the task sends what is still queued (the final zero setpoint) and
+//! ends.
 
-use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, SystemTime};
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion};
-use tokio::sync::{mpsc, watch};
+use tokio::sync::mpsc;
 
 use super::translate::{self, VehicleEvent};
-use crate::flightlog::TelemetryLog;
+use crate::service::records::{Record, Recorder};
 
 /// MAV_COMP_ID_ONBOARD_COMPUTER.
 pub const COMPANION_COMPONENT_ID: u8 = 191;
@@ -20,7 +26,7 @@ pub const COMPANION_COMPONENT_ID: u8 = 191;
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinkConfig {
     /// rust-mavlink / MAVSDK style: `udpin:0.0.0.0:14540`, `tcpout:127.0.0.1:5760`,
-    /// `serial:/dev/ttyAMA0:921600`.
+    /// `serial:/dev/ttyAMA0:921600` (checked at load by `mission::check_link_url`).
     pub url: String,
     /// Our MAVLink system id (the vehicle's, by convention).
     pub system_id: u8,
@@ -34,41 +40,87 @@ pub enum LinkEvent {
     Vehicle(VehicleEvent),
 }
 
+/// Counters of the link, read by the service every period.
+#[derive(Debug, Default)]
+pub struct LinkCounters {
+    pub received: AtomicU64,
+    pub parse_errors: AtomicU64,
+    pub send_dropped: AtomicU64,
+}
+
+impl LinkCounters {
+    fn bump(counter: &AtomicU64) {
+        counter.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 /// The service's side of the link.
 pub struct LinkHandle {
     pub events: mpsc::Receiver<LinkEvent>,
     pub outgoing: mpsc::Sender<MavMessage>,
-    pub task: tokio::task::JoinHandle<()>,
+    pub counters: Arc<LinkCounters>,
 }
 
-/// Starts the link task. It runs until `shutdown` turns true (after sending what is queued).
-pub fn spawn(
-    config: LinkConfig,
-    tlog: Option<Arc<Mutex<TelemetryLog>>>,
-    shutdown: watch::Receiver<bool>,
-) -> LinkHandle {
-    let (event_tx, events) = mpsc::channel(1024);
-    let (outgoing, out_rx) = mpsc::channel(256);
-    let task = tokio::spawn(run(config, tlog, shutdown, event_tx, out_rx));
-    LinkHandle {
-        events,
-        outgoing,
-        task,
+impl LinkHandle {
+    /// Queues `message` without waiting; a full queue drops it (counted): a dropped setpoint is
+    /// replaced next period.
+    pub fn send(&self, message: MavMessage) {
+        if self.outgoing.try_send(message).is_err() {
+            LinkCounters::bump(&self.counters.send_dropped);
+        }
     }
 }
 
-fn record(tlog: &Option<Arc<Mutex<TelemetryLog>>>, header: MavHeader, message: &MavMessage) {
-    if let Some(log) = tlog
-        && let Ok(mut log) = log.lock()
-    {
-        log.record(header, message);
+/// Starts the link task on `tracker`.
+pub fn spawn(
+    config: LinkConfig,
+    recorder: Recorder,
+    tracker: &tokio_util::task::TaskTracker,
+) -> LinkHandle {
+    let (event_tx, events) = mpsc::channel(1024);
+    let (outgoing, out_rx) = mpsc::channel(256);
+    let counters = Arc::new(LinkCounters::default());
+    tracker.spawn(run(
+        config,
+        recorder,
+        Arc::clone(&counters),
+        event_tx,
+        out_rx,
+    ));
+    LinkHandle {
+        events,
+        outgoing,
+        counters,
+    }
+}
+
+fn record(recorder: &Recorder, header: MavHeader, message: &MavMessage) {
+    if recorder.is_enabled() {
+        recorder.record(Record::Frame {
+            at: SystemTime::now(),
+            header,
+            message: Box::new(message.clone()),
+        });
+    }
+}
+
+/// Waits `delay`, or returns false when the service has dropped its sender (then the link ends;
+/// anything queued meanwhile has nowhere to go).
+async fn pause(delay: Duration, outgoing: &mut mpsc::Receiver<MavMessage>) -> bool {
+    let sleep = tokio::time::sleep(delay);
+    tokio::pin!(sleep);
+    loop {
+        tokio::select! {
+            _ = &mut sleep => return true,
+            queued = outgoing.recv() => if queued.is_none() { return false },
+        }
     }
 }
 
 async fn run(
     config: LinkConfig,
-    tlog: Option<Arc<Mutex<TelemetryLog>>>,
-    mut shutdown: watch::Receiver<bool>,
+    recorder: Recorder,
+    counters: Arc<LinkCounters>,
     events: mpsc::Sender<LinkEvent>,
     mut outgoing: mpsc::Receiver<MavMessage>,
 ) {
@@ -79,12 +131,14 @@ async fn run(
     };
     let mut backoff = Duration::from_millis(200);
     loop {
-        if *shutdown.borrow() {
-            return;
-        }
-        let connection = tokio::select! {
-            c = mavlink::connect_async::<MavMessage>(&config.url) => c,
-            _ = shutdown.changed() => return,
+        let connect = mavlink::connect_async::<MavMessage>(&config.url);
+        tokio::pin!(connect);
+        let connection = loop {
+            tokio::select! {
+                c = &mut connect => break c,
+                // Nothing to send it on yet: a setpoint is stale by the time we connect.
+                queued = outgoing.recv() => if queued.is_none() { return },
+            }
         };
         let mut connection = match connection {
             Ok(c) => c,
@@ -94,9 +148,8 @@ async fn run(
                         reason: format!("connect {}: {e}", config.url),
                     })
                     .await;
-                tokio::select! {
-                    _ = tokio::time::sleep(backoff) => {}
-                    _ = shutdown.changed() => return,
+                if !pause(backoff, &mut outgoing).await {
+                    return;
                 }
                 backoff = (backoff * 2).min(Duration::from_secs(5));
                 continue;
@@ -114,7 +167,8 @@ async fn run(
                 // Cancel-safe: the async reader keeps partial frames buffered.
                 received = connection.recv() => match received {
                     Ok((h, message)) => {
-                        record(&tlog, h, &message);
+                        LinkCounters::bump(&counters.received);
+                        record(&recorder, h, &message);
                         if let Some(event) = translate::translate(h.system_id, h.component_id, &message)
                             && events.send(LinkEvent::Vehicle(event)).await.is_err()
                         {
@@ -127,39 +181,31 @@ async fn run(
                         | std::io::ErrorKind::Interrupted => {}
                         _ => break format!("receive: {e}"),
                     },
-                    // Malformed content is skipped, never fatal.
-                    Err(_) => {}
+                    // Malformed content is skipped and counted, never fatal.
+                    Err(_) => LinkCounters::bump(&counters.parse_errors),
                 },
                 queued = outgoing.recv() => match queued {
                     Some(message) => {
-                        record(&tlog, header, &message);
+                        record(&recorder, header, &message);
                         if let Err(e) = connection.send(&header, &message).await {
                             break format!("send: {e}");
                         }
                     }
+                    // The service is done and everything it queued has been sent.
                     None => return,
                 },
                 _ = heartbeat.tick() => {
                     let message = translate::companion_heartbeat();
-                    record(&tlog, header, &message);
+                    record(&recorder, header, &message);
                     if let Err(e) = connection.send(&header, &message).await {
                         break format!("send: {e}");
                     }
                 }
-                _ = shutdown.changed() => {
-                    // Flush what the service queued last (its final zero setpoint).
-                    while let Ok(message) = outgoing.try_recv() {
-                        record(&tlog, header, &message);
-                        let _ = connection.send(&header, &message).await;
-                    }
-                    return;
-                }
             }
         };
         let _ = events.send(LinkEvent::Disconnected { reason }).await;
-        tokio::select! {
-            _ = tokio::time::sleep(backoff) => {}
-            _ = shutdown.changed() => return,
+        if !pause(backoff, &mut outgoing).await {
+            return;
         }
     }
 }

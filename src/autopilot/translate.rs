@@ -3,21 +3,24 @@
 
 use mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavComponent, MavFrame, MavMessage,
-    MavModeFlag, MavSeverity, MavState, MavType, PositionTargetTypemask,
+    MavModeFlag, MavResult, MavSeverity, MavState, MavType, PositionTargetTypemask,
     SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
 };
+use serde::{Deserialize, Serialize};
 
 use crate::geometry::Ned;
+use crate::service::control::{Outgoing, Severity, VehicleCommand};
 
 /// Which autopilot firmware the vehicle runs (from HEARTBEAT.autopilot, or forced in config).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum AutopilotKind {
     Px4,
     ArduPilot,
 }
 
 /// The flight modes the service cares about, decoded from HEARTBEAT.custom_mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum FlightMode {
     /// PX4 OFFBOARD or ArduPilot GUIDED: external setpoints fly the vehicle.
     External,
@@ -91,32 +94,170 @@ impl FlightMode {
     }
 }
 
-/// What a received message tells the service.
-#[derive(Debug, Clone, PartialEq)]
+/// PX4 main mode names (px4_custom_mode.h: `PX4_CUSTOM_MAIN_MODE_*`), index = main mode.
+const PX4_MAIN_NAMES: [&str; 11] = [
+    "",
+    "MANUAL",
+    "ALTCTL",
+    "POSCTL",
+    "AUTO",
+    "ACRO",
+    "OFFBOARD",
+    "STABILIZED",
+    "RATTITUDE",
+    "SIMPLE",
+    "TERMINATION",
+];
+/// PX4 AUTO sub-mode names (`PX4_CUSTOM_SUB_MODE_AUTO_*`), index = sub mode.
+const PX4_AUTO_NAMES: [&str; 11] = [
+    "",
+    "READY",
+    "TAKEOFF",
+    "LOITER",
+    "MISSION",
+    "RTL",
+    "LAND",
+    "",
+    "FOLLOW_TARGET",
+    "PRECLAND",
+    "VTOL_TAKEOFF",
+];
+/// ArduCopter flight mode names (Copter's `Mode::Number`), index = custom_mode.
+const COPTER_NAMES: [&str; 29] = [
+    "STABILIZE",
+    "ACRO",
+    "ALT_HOLD",
+    "AUTO",
+    "GUIDED",
+    "LOITER",
+    "RTL",
+    "CIRCLE",
+    "",
+    "LAND",
+    "",
+    "DRIFT",
+    "",
+    "SPORT",
+    "FLIP",
+    "AUTOTUNE",
+    "POSHOLD",
+    "BRAKE",
+    "THROW",
+    "AVOID_ADSB",
+    "GUIDED_NOGPS",
+    "SMART_RTL",
+    "FLOWHOLD",
+    "FOLLOW",
+    "ZIGZAG",
+    "SYSTEMID",
+    "AUTOROTATE",
+    "AUTO_RTL",
+    "TURTLE",
+];
+
+/// The documented name of a HEARTBEAT custom_mode (`PX4 AUTO.LOITER`, `GUIDED`, …), for logs
+/// and STATUSTEXT; unknown numbers are shown as such.
+pub fn mode_name(kind: AutopilotKind, custom_mode: u32) -> String {
+    let named = |names: &[&'static str], index: u32| {
+        names
+            .get(index as usize)
+            .copied()
+            .filter(|name| !name.is_empty())
+    };
+    match kind {
+        AutopilotKind::Px4 => {
+            let main = (custom_mode >> 16) & 0xFF;
+            let sub = (custom_mode >> 24) & 0xFF;
+            match (named(&PX4_MAIN_NAMES, main), main) {
+                (Some(m), PX4_MAIN_AUTO) => match named(&PX4_AUTO_NAMES, sub) {
+                    Some(s) => format!("{m}.{s}"),
+                    None => format!("{m}.{sub}"),
+                },
+                (Some(m), _) => m.to_owned(),
+                (None, _) => format!("PX4 mode {custom_mode:#x}"),
+            }
+        }
+        AutopilotKind::ArduPilot => named(&COPTER_NAMES, custom_mode)
+            .map_or_else(|| format!("Copter mode {custom_mode}"), str::to_owned),
+    }
+}
+
+/// COMMAND_ACK.result, as the service reasons about it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum AckResult {
+    Accepted,
+    TemporarilyRejected,
+    Denied,
+    Unsupported,
+    Failed,
+    InProgress,
+    Cancelled,
+    /// Any other MAV_RESULT, by number.
+    Other(u8),
+}
+
+impl AckResult {
+    fn from_mav(result: MavResult) -> Self {
+        match result {
+            MavResult::MAV_RESULT_ACCEPTED => AckResult::Accepted,
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED => AckResult::TemporarilyRejected,
+            MavResult::MAV_RESULT_DENIED => AckResult::Denied,
+            MavResult::MAV_RESULT_UNSUPPORTED => AckResult::Unsupported,
+            MavResult::MAV_RESULT_FAILED => AckResult::Failed,
+            MavResult::MAV_RESULT_IN_PROGRESS => AckResult::InProgress,
+            MavResult::MAV_RESULT_CANCELLED => AckResult::Cancelled,
+            other => AckResult::Other(other as u8),
+        }
+    }
+
+    /// The MAV_RESULT name, for operators.
+    pub fn name(self) -> String {
+        match self {
+            AckResult::Accepted => "MAV_RESULT_ACCEPTED".to_owned(),
+            AckResult::TemporarilyRejected => "MAV_RESULT_TEMPORARILY_REJECTED".to_owned(),
+            AckResult::Denied => "MAV_RESULT_DENIED".to_owned(),
+            AckResult::Unsupported => "MAV_RESULT_UNSUPPORTED".to_owned(),
+            AckResult::Failed => "MAV_RESULT_FAILED".to_owned(),
+            AckResult::InProgress => "MAV_RESULT_IN_PROGRESS".to_owned(),
+            AckResult::Cancelled => "MAV_RESULT_CANCELLED".to_owned(),
+            AckResult::Other(n) => format!("MAV_RESULT {n}"),
+        }
+    }
+}
+
+/// What a received message tells the service. Serialisable: the step log records every event
+/// the mission controller consumed, so `rangedock replay` can feed them again.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum VehicleEvent {
     Heartbeat {
         system_id: u8,
         kind: AutopilotKind,
         armed: bool,
+        custom_mode: u32,
         mode: FlightMode,
     },
-    /// LOCAL_POSITION_NED.
+    /// LOCAL_POSITION_NED (m, m/s).
     Position {
         system_id: u8,
         time_boot_ms: u32,
-        position_m: Ned,
-        velocity_m_s: Ned,
+        position_m: [f64; 3],
+        velocity_m_s: [f64; 3],
     },
     /// ATTITUDE yaw (rad), used to hold the heading.
     Yaw {
         system_id: u8,
         yaw_rad: f64,
     },
+    /// HOME_POSITION altitude (m AMSL): PX4 reads NAV_TAKEOFF's altitude as AMSL.
+    Home {
+        system_id: u8,
+        altitude_amsl_m: f64,
+    },
     CommandAck {
         system_id: u8,
-        command: MavCmd,
-        accepted: bool,
-        result: String,
+        /// MAV_CMD number.
+        command: u16,
+        result: AckResult,
     },
     StatusText {
         system_id: u8,
@@ -124,26 +265,27 @@ pub enum VehicleEvent {
     },
 }
 
-/// Translates one received message; `None` for messages the service ignores, and for
-/// heartbeats of non-autopilot components (GCS, other companions) and non-finite positions.
+/// Translates one received message; `None` for messages the service ignores, for heartbeats
+/// that are not an autopilot component's (GCS, other companions) and for non-finite values.
 pub fn translate(system_id: u32, component_id: u8, message: &MavMessage) -> Option<VehicleEvent> {
     let system_id = u8::try_from(system_id).ok()?;
     match message {
         MavMessage::HEARTBEAT(h) => {
+            if component_id != MavComponent::MAV_COMP_ID_AUTOPILOT1 as u8 {
+                return None;
+            }
             let kind = match h.autopilot {
                 MavAutopilot::MAV_AUTOPILOT_PX4 => AutopilotKind::Px4,
                 MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => AutopilotKind::ArduPilot,
                 _ => return None,
             };
-            if component_id != MavComponent::MAV_COMP_ID_AUTOPILOT1 as u8 {
-                return None;
-            }
             Some(VehicleEvent::Heartbeat {
                 system_id,
                 kind,
                 armed: h
                     .base_mode
                     .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
+                custom_mode: h.custom_mode,
                 mode: FlightMode::decode(kind, h.custom_mode),
             })
         }
@@ -155,19 +297,22 @@ pub fn translate(system_id: u32, component_id: u8, message: &MavMessage) -> Opti
             Some(VehicleEvent::Position {
                 system_id,
                 time_boot_ms: p.time_boot_ms,
-                position_m: Ned::new(f64::from(p.x), f64::from(p.y), f64::from(p.z)),
-                velocity_m_s: Ned::new(f64::from(p.vx), f64::from(p.vy), f64::from(p.vz)),
+                position_m: [f64::from(p.x), f64::from(p.y), f64::from(p.z)],
+                velocity_m_s: [f64::from(p.vx), f64::from(p.vy), f64::from(p.vz)],
             })
         }
         MavMessage::ATTITUDE(a) if a.yaw.is_finite() => Some(VehicleEvent::Yaw {
             system_id,
             yaw_rad: f64::from(a.yaw),
         }),
+        MavMessage::HOME_POSITION(h) => Some(VehicleEvent::Home {
+            system_id,
+            altitude_amsl_m: f64::from(h.altitude) / 1000.0,
+        }),
         MavMessage::COMMAND_ACK(a) => Some(VehicleEvent::CommandAck {
             system_id,
-            command: a.command,
-            accepted: a.result == mavlink::dialects::common::MavResult::MAV_RESULT_ACCEPTED,
-            result: format!("{:?}", a.result),
+            command: a.command as u16,
+            result: AckResult::from_mav(a.result),
         }),
         MavMessage::STATUSTEXT(t) => Some(VehicleEvent::StatusText {
             system_id,
@@ -267,13 +412,23 @@ pub fn arm(target_system: u8, arm: bool) -> MavMessage {
     )
 }
 
-/// NAV_TAKEOFF (22) to `altitude_m` above home.
-pub fn takeoff(kind: AutopilotKind, target_system: u8, altitude_m: f64) -> MavMessage {
+/// NAV_TAKEOFF (22) with `param7_m` as the firmware reads it: metres AMSL on PX4, metres
+/// above home on ArduPilot (the caller decides which; see the mission controller).
+pub fn takeoff(kind: AutopilotKind, target_system: u8, param7_m: f64) -> MavMessage {
     let unused = unused_param(kind);
     command(
         target_system,
         MavCmd::MAV_CMD_NAV_TAKEOFF,
-        [0.0, 0.0, 0.0, unused, unused, unused, altitude_m as f32],
+        [0.0, 0.0, 0.0, unused, unused, unused, param7_m as f32],
+    )
+}
+
+/// REQUEST_MESSAGE (512): ask for one message now (HOME_POSITION before a PX4 take-off).
+pub fn request_message(target_system: u8, message_id: u32) -> MavMessage {
+    command(
+        target_system,
+        MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        [message_id as f32, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     )
 }
 
@@ -302,6 +457,47 @@ pub fn message_interval(target_system: u8, message_id: u32, rate_hz: f64) -> Mav
             0.0,
         ],
     )
+}
+
+/// Encodes what the mission controller decided to send.
+pub fn encode(outgoing: &Outgoing) -> MavMessage {
+    match *outgoing {
+        Outgoing::Setpoint {
+            target_system,
+            time_boot_ms,
+            velocity_m_s: [n, e, d],
+            yaw_rad,
+        } => velocity_setpoint(target_system, time_boot_ms, &Ned::new(n, e, d), yaw_rad),
+        Outgoing::Command {
+            target_system,
+            kind,
+            command,
+        } => match command {
+            VehicleCommand::SetMode { mode, armed } => set_mode(kind, target_system, mode, armed)
+                // A mode without DO_SET_MODE numbers is never requested by the controller;
+                // should it be, the vehicle gets a harmless zero setpoint instead.
+                .unwrap_or_else(|| velocity_setpoint(target_system, 0, &Ned::zeros(), f64::NAN)),
+            VehicleCommand::Arm => arm(target_system, true),
+            VehicleCommand::Takeoff { param7_m } => takeoff(kind, target_system, param7_m),
+            VehicleCommand::Land => land(kind, target_system),
+            VehicleCommand::MessageInterval {
+                message_id,
+                rate_hz,
+            } => message_interval(target_system, message_id, rate_hz),
+            VehicleCommand::RequestMessage { message_id } => {
+                request_message(target_system, message_id)
+            }
+        },
+        Outgoing::StatusText { severity, ref text } => status_text(
+            match severity {
+                Severity::Info => MavSeverity::MAV_SEVERITY_INFO,
+                Severity::Notice => MavSeverity::MAV_SEVERITY_NOTICE,
+                Severity::Warning => MavSeverity::MAV_SEVERITY_WARNING,
+                Severity::Error => MavSeverity::MAV_SEVERITY_ERROR,
+            },
+            text,
+        ),
+    }
 }
 
 /// The companion's own HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER, autopilot INVALID).
@@ -403,10 +599,82 @@ mod tests {
         assert_eq!((s.vx, s.vy, s.vz, s.yaw), (0.5, -0.25, 0.1, 1.0));
     }
 
+    fn px4_heartbeat() -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 393_216,
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    #[test]
+    fn accepts_the_autopilot_components_heartbeat() {
+        assert_eq!(
+            translate(1, 1, &px4_heartbeat()),
+            Some(VehicleEvent::Heartbeat {
+                system_id: 1,
+                kind: AutopilotKind::Px4,
+                armed: true,
+                custom_mode: 393_216,
+                mode: FlightMode::External,
+            })
+        );
+    }
+
+    #[test]
+    fn ignores_autopilot_heartbeats_from_other_components() {
+        // An autopilot-typed heartbeat relayed by another component (a camera, a second
+        // companion): only the component check rejects it.
+        assert_eq!(translate(1, 191, &px4_heartbeat()), None);
+        assert_eq!(translate(1, 100, &px4_heartbeat()), None);
+    }
+
     #[test]
     fn ignores_heartbeats_of_non_autopilots() {
-        let hb = companion_heartbeat();
-        assert_eq!(translate(1, 191, &hb), None);
+        assert_eq!(translate(1, 1, &companion_heartbeat()), None);
+    }
+
+    #[test]
+    fn names_the_documented_modes() {
+        assert_eq!(mode_name(AutopilotKind::ArduPilot, 4), "GUIDED");
+        assert_eq!(mode_name(AutopilotKind::ArduPilot, 0), "STABILIZE");
+        assert_eq!(mode_name(AutopilotKind::ArduPilot, 17), "BRAKE");
+        assert_eq!(mode_name(AutopilotKind::ArduPilot, 8), "Copter mode 8");
+        assert_eq!(mode_name(AutopilotKind::Px4, 393_216), "OFFBOARD");
+        assert_eq!(mode_name(AutopilotKind::Px4, 50_593_792), "AUTO.LOITER");
+        assert_eq!(mode_name(AutopilotKind::Px4, 33_816_576), "AUTO.TAKEOFF");
+        assert_eq!(mode_name(AutopilotKind::Px4, 196_608), "POSCTL");
+    }
+
+    #[test]
+    fn decodes_home_altitude_and_acks() {
+        let home = MavMessage::HOME_POSITION(mavlink::dialects::common::HOME_POSITION_DATA {
+            altitude: 488_250,
+            ..Default::default()
+        });
+        assert_eq!(
+            translate(1, 1, &home),
+            Some(VehicleEvent::Home {
+                system_id: 1,
+                altitude_amsl_m: 488.25
+            })
+        );
+        let ack = MavMessage::COMMAND_ACK(mavlink::dialects::common::COMMAND_ACK_DATA {
+            command: MavCmd::MAV_CMD_NAV_TAKEOFF,
+            result: MavResult::MAV_RESULT_DENIED,
+            ..Default::default()
+        });
+        assert_eq!(
+            translate(1, 1, &ack),
+            Some(VehicleEvent::CommandAck {
+                system_id: 1,
+                command: 22,
+                result: AckResult::Denied
+            })
+        );
     }
 
     #[test]

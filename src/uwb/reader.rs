@@ -15,15 +15,53 @@
 use std::io::{self, Read, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{SyncSender, TrySendError};
+
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
+use tokio::sync::watch;
 
 use super::UwbError;
 use super::decoder::{Protocol, RangeDecoder, UwbCounters};
 use super::dwm1001::{Dwm1001Link, Dwm1001Mode, StartupPhase};
 use super::limits::RangeLimits;
 use super::sample::{PeerId, RangeSample};
+
+/// Where the reader delivers samples: a bounded channel (every sample, the newest dropped when
+/// full) or a `watch` (latest wins: what a control loop that samples once per period needs).
+pub trait SampleSink: Send {
+    /// Offers one sample.
+    fn offer(&mut self, sample: RangeSample) -> Offer;
+}
+
+/// What became of an offered sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Offer {
+    Taken,
+    /// The consumer lags; the sample was dropped.
+    Full,
+    /// Every consumer is gone: the reader stops.
+    Closed,
+}
+
+impl SampleSink for SyncSender<RangeSample> {
+    fn offer(&mut self, sample: RangeSample) -> Offer {
+        match self.try_send(sample) {
+            Ok(()) => Offer::Taken,
+            Err(TrySendError::Full(_)) => Offer::Full,
+            Err(TrySendError::Disconnected(_)) => Offer::Closed,
+        }
+    }
+}
+
+impl SampleSink for watch::Sender<Option<RangeSample>> {
+    fn offer(&mut self, sample: RangeSample) -> Offer {
+        match self.send(Some(sample)) {
+            Ok(()) => Offer::Taken,
+            Err(_) => Offer::Closed,
+        }
+    }
+}
 
 /// What to do with samples from peers that are neither the anchor nor a listed neighbour.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -265,7 +303,7 @@ impl ReaderHandle {
 /// `epoch`. Stops when `stop` is set or every receiver is dropped.
 pub fn spawn_reader(
     config: UwbPortConfig,
-    samples: SyncSender<RangeSample>,
+    samples: impl SampleSink + 'static,
     on_event: impl FnMut(ReaderEvent) + Send + 'static,
     stop: Arc<AtomicBool>,
     epoch: Instant,
@@ -278,7 +316,7 @@ pub fn spawn_reader(
 pub fn spawn_reader_with<O: PortOpener + 'static>(
     mut opener: O,
     config: UwbPortConfig,
-    samples: SyncSender<RangeSample>,
+    mut samples: impl SampleSink + 'static,
     mut on_event: impl FnMut(ReaderEvent) + Send + 'static,
     stop: Arc<AtomicBool>,
     epoch: Instant,
@@ -292,7 +330,7 @@ pub fn spawn_reader_with<O: PortOpener + 'static>(
             run_reader(
                 &mut opener,
                 &config,
-                &samples,
+                &mut samples,
                 &mut on_event,
                 &shared,
                 &stop,
@@ -340,7 +378,7 @@ fn io_reason(e: &io::Error) -> DisconnectReason {
 pub fn run_reader<O: PortOpener>(
     opener: &mut O,
     config: &UwbPortConfig,
-    samples: &SyncSender<RangeSample>,
+    samples: &mut dyn SampleSink,
     on_event: &mut dyn FnMut(ReaderEvent),
     stats: &Mutex<ReaderStats>,
     stop: &AtomicBool,
@@ -384,7 +422,7 @@ pub fn run_reader<O: PortOpener>(
         let mut ctx = Serve {
             config,
             decoder: &mut decoder,
-            samples,
+            samples: &mut *samples,
             on_event: &mut *on_event,
             stats,
             stop,
@@ -429,7 +467,7 @@ pub fn run_reader<O: PortOpener>(
 struct Serve<'a> {
     config: &'a UwbPortConfig,
     decoder: &'a mut RangeDecoder,
-    samples: &'a SyncSender<RangeSample>,
+    samples: &'a mut dyn SampleSink,
     on_event: &'a mut dyn FnMut(ReaderEvent),
     stats: &'a Mutex<ReaderStats>,
     stop: &'a AtomicBool,
@@ -510,12 +548,12 @@ impl Serve<'_> {
                 s.unlisted_peer_samples = s.unlisted_peer_samples.saturating_add(1);
                 continue;
             }
-            match self.samples.try_send(sample) {
-                Ok(()) => {
+            match self.samples.offer(sample) {
+                Offer::Taken => {
                     s.samples_sent = s.samples_sent.saturating_add(1);
                     *self.dropping = false;
                 }
-                Err(TrySendError::Full(_)) => {
+                Offer::Full => {
                     s.samples_dropped = s.samples_dropped.saturating_add(1);
                     if !*self.dropping {
                         *self.dropping = true;
@@ -523,7 +561,7 @@ impl Serve<'_> {
                         (self.on_event)(ReaderEvent::SamplesDropped { total });
                     }
                 }
-                Err(TrySendError::Disconnected(_)) => gone = true,
+                Offer::Closed => gone = true,
             }
         }
         gone

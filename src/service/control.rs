@@ -1,0 +1,1097 @@
+//! The mission controller: every decision `rangedock run` makes, pure and step-driven.
+//!
+//! [`MissionControl::tick`] takes what happened since the last control period (the time, the
+//! latest range, the vehicle's messages in arrival order, operator signals, the shell's
+//! counters) and returns what to do: MAVLink setpoints and commands, log lines, the step record
+//! and whether the mission ended. No clock, no I/O, no runtime: the async shell
+//! ([`super::shell`]) moves bytes, this decides. The same controller runs in the service and in
+//! `rangedock replay`, which feeds it the recorded inputs and checks every output bit for bit.
+//!
+//! Phases: wait for vehicle → wait for ranges → ready → [engage = "auto": engaging] → docking
+//! ⇄ paused → docked → finishing → exit. The safety gate ([`crate::safety`]) runs every period
+//! while docking.
+
+use serde::{Deserialize, Serialize};
+
+use crate::autopilot::translate::{AckResult, AutopilotKind, FlightMode, VehicleEvent, mode_name};
+use crate::docking::{Docking, StepInput};
+use crate::geometry::{Dimension, Ned};
+use crate::mission::{AutopilotChoice, EndAction, Engage, Mission, ServiceSettings};
+use crate::safety::{self, Failsafe, GateInputs, GateLimits, Verdict};
+
+/// MAVLink message ids the controller asks for.
+const LOCAL_POSITION_NED_ID: u32 = 32;
+const ATTITUDE_ID: u32 = 30;
+const HOME_POSITION_ID: u32 = 242;
+
+/// Stream requests are repeated this often while the position is not arriving (s).
+const STREAM_REQUEST_EVERY_S: f64 = 2.0;
+/// A COMMAND_ACK is expected within this long of the first send (s); doubled per retry up to
+/// [`ACK_TIMEOUT_MAX_S`]. Autopilots ack in milliseconds; a lossy radio may drop either way.
+const ACK_TIMEOUT_S: f64 = 1.0;
+const ACK_TIMEOUT_MAX_S: f64 = 4.0;
+/// After an ACCEPTED ack, the vehicle's telemetry must show the change within this long (s),
+/// or the command is sent again.
+const CONFIRM_TIMEOUT_S: f64 = 3.0;
+/// IN_PROGRESS: wait this long for the final ack before sending again (s).
+const IN_PROGRESS_TIMEOUT_S: f64 = 10.0;
+/// A refused command is retried after this back-off (s), doubled per attempt up to the max.
+const REFUSED_BACKOFF_S: f64 = 1.0;
+const REFUSED_BACKOFF_MAX_S: f64 = 8.0;
+/// ArduPilot accepts NAV_TAKEOFF only from the ground: below this altitude (m) it is "on the
+/// ground" for the engage sequence.
+const ON_GROUND_ALTITUDE_M: f64 = 0.3;
+/// Airborne for engaging when above this fraction of the take-off altitude.
+const AIRBORNE_FRACTION: f64 = 0.8;
+/// The end action must be confirmed by telemetry within this long (s).
+const FINISH_TIMEOUT_S: f64 = 10.0;
+/// Counters are logged this often when they changed (s), and at exit.
+const COUNTERS_LOG_EVERY_S: f64 = 30.0;
+/// 2-D altitude hold: proportional gain (1/s) and its share of the speed bound U.
+const ALTITUDE_HOLD_GAIN: f64 = 1.0;
+const ALTITUDE_HOLD_SHARE_OF_U: f64 = 0.5;
+
+/// How the service ended.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ExitReason {
+    /// SIGTERM/SIGINT.
+    Shutdown,
+    /// Docked and finished with `on_docked`.
+    Finished,
+    /// Aborted with `on_abort`; the reason's name.
+    Aborted(String),
+}
+
+/// The mission phase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    WaitVehicle,
+    WaitRanges,
+    Ready,
+    Engaging,
+    Docking,
+    Paused,
+    Docked,
+    Finishing,
+}
+
+impl Phase {
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::WaitVehicle => "wait_vehicle",
+            Phase::WaitRanges => "wait_ranges",
+            Phase::Ready => "ready",
+            Phase::Engaging => "engaging",
+            Phase::Docking => "docking",
+            Phase::Paused => "paused",
+            Phase::Docked => "docked",
+            Phase::Finishing => "finishing",
+        }
+    }
+}
+
+/// The latest range, on the shell's clock (seconds since the service started).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RangeReading {
+    pub range_m: f64,
+    pub rx_s: f64,
+}
+
+/// A vehicle event with its arrival time (s since the service started).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TimedEvent {
+    pub at_s: f64,
+    pub event: VehicleEvent,
+}
+
+/// The shell's counters, reported to the operator and recorded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Counters {
+    /// MAVLink frames received and decoded.
+    pub mavlink_rx: u64,
+    /// MAVLink frames that failed to parse (bad CRC, unknown id, truncated).
+    pub mavlink_parse_errors: u64,
+    /// Outgoing MAVLink messages dropped because the link's queue was full.
+    pub mavlink_tx_dropped: u64,
+    /// UWB frames decoded.
+    pub uwb_frames: u64,
+    /// UWB bytes or frames rejected (checksum, length, syntax, overflow, limits).
+    pub uwb_errors: u64,
+    /// UWB samples dropped because the consumer lagged.
+    pub uwb_dropped: u64,
+    /// UWB port disconnects.
+    pub uwb_disconnects: u64,
+    /// Step-log and tlog records dropped because the writer lagged.
+    pub records_dropped: u64,
+}
+
+/// One control period's inputs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TickInput {
+    /// Seconds since the service started.
+    pub t_s: f64,
+    /// The latest range sample (the same sample may come again: then it is not new).
+    pub range: Option<RangeReading>,
+    /// Vehicle events since the last period, in arrival order.
+    pub events: Vec<TimedEvent>,
+    /// SIGTERM/SIGINT arrived.
+    pub shutdown: bool,
+    pub counters: Counters,
+}
+
+/// A command the controller sends to the autopilot (the shell encodes it as COMMAND_LONG).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum VehicleCommand {
+    SetMode {
+        mode: FlightMode,
+        armed: bool,
+    },
+    Arm,
+    /// NAV_TAKEOFF; `param7_m` as the firmware reads it (PX4: AMSL; ArduPilot: above home).
+    Takeoff {
+        param7_m: f64,
+    },
+    Land,
+    MessageInterval {
+        message_id: u32,
+        rate_hz: f64,
+    },
+    RequestMessage {
+        message_id: u32,
+    },
+}
+
+impl VehicleCommand {
+    /// The MAV_CMD number, to match COMMAND_ACK.
+    pub fn mav_cmd(self) -> u16 {
+        match self {
+            VehicleCommand::SetMode { .. } => 176,
+            VehicleCommand::Arm => 400,
+            VehicleCommand::Takeoff { .. } => 22,
+            VehicleCommand::Land => 21,
+            VehicleCommand::MessageInterval { .. } => 511,
+            VehicleCommand::RequestMessage { .. } => 512,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            VehicleCommand::SetMode { .. } => "DO_SET_MODE",
+            VehicleCommand::Arm => "COMPONENT_ARM_DISARM",
+            VehicleCommand::Takeoff { .. } => "NAV_TAKEOFF",
+            VehicleCommand::Land => "NAV_LAND",
+            VehicleCommand::MessageInterval { .. } => "SET_MESSAGE_INTERVAL",
+            VehicleCommand::RequestMessage { .. } => "REQUEST_MESSAGE",
+        }
+    }
+}
+
+/// STATUSTEXT severity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Severity {
+    Info,
+    Notice,
+    Warning,
+    Error,
+}
+
+/// What the shell sends on the MAVLink link.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Outgoing {
+    /// SET_POSITION_TARGET_LOCAL_NED, velocity and heading only.
+    Setpoint {
+        target_system: u8,
+        time_boot_ms: u32,
+        velocity_m_s: [f64; 3],
+        yaw_rad: f64,
+    },
+    Command {
+        target_system: u8,
+        kind: AutopilotKind,
+        command: VehicleCommand,
+    },
+    StatusText {
+        severity: Severity,
+        text: String,
+    },
+}
+
+/// A line for the operator's log.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogLine {
+    pub level: Severity,
+    pub text: String,
+}
+
+/// One line of the step log: the period's inputs, what the controller decided, and the core's
+/// internals for analysis.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct StepRecord {
+    /// Seconds since the service started.
+    pub t_s: f64,
+    /// Core step index k, when the core was stepped this period.
+    pub k: Option<u64>,
+    /// Range fed to the core (m, after removing the vertical separation in 2-D).
+    pub d_m: Option<f64>,
+    /// Whether that range was a new sample.
+    pub range_is_new: Option<bool>,
+    /// Local position estimate (m, NED).
+    pub p_m: Option<[f64; 3]>,
+    /// φ fed to the core (m, NED).
+    pub phi_m: Option<[f64; 3]>,
+    /// q̂ (m).
+    pub q_hat_m: Option<[f64; 3]>,
+    /// The core's ū (m/s).
+    pub u_bar_m_s: Option<[f64; 3]>,
+    /// The velocity setpoint sent this period (m/s), if any.
+    pub sent_m_s: Option<[f64; 3]>,
+    pub xi_m: Option<f64>,
+    pub phase: String,
+    pub failsafe: Option<String>,
+    /// Everything the controller consumed this period (replay feeds it again).
+    #[serde(default)]
+    pub input: Option<TickInput>,
+    /// Everything it sent this period (replay checks it bit for bit).
+    #[serde(default)]
+    pub sent: Vec<Outgoing>,
+}
+
+/// One period's decisions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickOutput {
+    pub sends: Vec<Outgoing>,
+    pub logs: Vec<LogLine>,
+    pub record: StepRecord,
+    pub exit: Option<ExitReason>,
+}
+
+/// What the controller knows about the vehicle.
+#[derive(Debug, Clone, Default)]
+struct Vehicle {
+    system_id: Option<u8>,
+    kind: Option<AutopilotKind>,
+    armed: bool,
+    mode: Option<FlightMode>,
+    custom_mode: u32,
+    heartbeat_at_s: Option<f64>,
+    position_m: Option<Ned>,
+    position_at_s: Option<f64>,
+    time_boot_ms: u32,
+    yaw_rad: Option<f64>,
+    home_amsl_m: Option<f64>,
+}
+
+impl Vehicle {
+    fn is_engaged(&self) -> bool {
+        self.armed && self.mode == Some(FlightMode::External)
+    }
+
+    fn altitude_m(&self) -> f64 {
+        self.position_m.map_or(0.0, |p| -p.z)
+    }
+
+    fn mode_name(&self) -> String {
+        match self.kind {
+            Some(kind) => mode_name(kind, self.custom_mode),
+            None => "unknown".to_owned(),
+        }
+    }
+}
+
+/// A command in flight: sent, waiting for its COMMAND_ACK, then for telemetry to show it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Pending {
+    command: VehicleCommand,
+    sent_at_s: f64,
+    attempts: u32,
+    ack: Option<(AckResult, f64)>,
+}
+
+/// Sends one command at a time, waits on its ACK with retry and back-off, and re-sends an
+/// accepted command whose effect the telemetry does not show.
+#[derive(Debug, Clone, Default)]
+struct CommandTracker {
+    pending: Option<Pending>,
+}
+
+fn doubled(base: f64, attempts: u32, max: f64) -> f64 {
+    (base * f64::from(1u32 << attempts.saturating_sub(1).min(8))).min(max)
+}
+
+impl CommandTracker {
+    /// Wants `command` to take effect (the caller checks the telemetry and stops calling once it
+    /// shows). Returns the command when it is to be sent now, with a log line when it is a
+    /// retry.
+    fn drive(
+        &mut self,
+        now_s: f64,
+        command: VehicleCommand,
+    ) -> Option<(VehicleCommand, Option<LogLine>)> {
+        let Some(p) = self.pending.filter(|p| p.command == command) else {
+            self.pending = Some(Pending {
+                command,
+                sent_at_s: now_s,
+                attempts: 1,
+                ack: None,
+            });
+            return Some((command, None));
+        };
+        let retry_why = match p.ack {
+            None => (now_s - p.sent_at_s >= doubled(ACK_TIMEOUT_S, p.attempts, ACK_TIMEOUT_MAX_S))
+                .then(|| format!("no COMMAND_ACK after {:.1} s", now_s - p.sent_at_s)),
+            Some((AckResult::Accepted, at)) => (now_s - at >= CONFIRM_TIMEOUT_S).then(|| {
+                format!("accepted, but the vehicle's telemetry does not show it after {CONFIRM_TIMEOUT_S} s")
+            }),
+            Some((AckResult::InProgress, at)) => (now_s - at >= IN_PROGRESS_TIMEOUT_S)
+                .then(|| format!("still in progress after {IN_PROGRESS_TIMEOUT_S} s")),
+            Some((refused, at)) => (now_s - at
+                >= doubled(REFUSED_BACKOFF_S, p.attempts, REFUSED_BACKOFF_MAX_S))
+            .then(|| format!("refused ({})", refused.name())),
+        }?;
+        let attempts = p.attempts.saturating_add(1);
+        self.pending = Some(Pending {
+            command,
+            sent_at_s: now_s,
+            attempts,
+            ack: None,
+        });
+        Some((
+            command,
+            Some(LogLine {
+                level: Severity::Warning,
+                text: format!(
+                    "{}: {retry_why}; sending again (attempt {attempts})",
+                    command.name()
+                ),
+            }),
+        ))
+    }
+
+    /// Takes a COMMAND_ACK; returns a log line for the operator.
+    fn on_ack(&mut self, at_s: f64, command_id: u16, result: AckResult) -> Option<LogLine> {
+        match &mut self.pending {
+            Some(p) if p.command.mav_cmd() == command_id => {
+                p.ack = Some((result, at_s));
+                Some(match result {
+                    AckResult::Accepted => LogLine {
+                        level: Severity::Info,
+                        text: format!("{} accepted", p.command.name()),
+                    },
+                    AckResult::InProgress => LogLine {
+                        level: Severity::Info,
+                        text: format!("{} in progress", p.command.name()),
+                    },
+                    refused => LogLine {
+                        level: Severity::Warning,
+                        text: format!(
+                            "{} refused by the vehicle: {} (attempt {})",
+                            p.command.name(),
+                            refused.name(),
+                            p.attempts
+                        ),
+                    },
+                })
+            }
+            _ if result != AckResult::Accepted => Some(LogLine {
+                level: Severity::Warning,
+                text: format!(
+                    "command {command_id} refused by the vehicle: {}",
+                    result.name()
+                ),
+            }),
+            _ => None,
+        }
+    }
+
+    fn clear(&mut self) {
+        self.pending = None;
+    }
+}
+
+/// The 2-D law needs the horizontal range: remove the vertical separation to the anchor. When
+/// the vehicle is about as high above the anchor as the range itself, the horizontal part is
+/// ill-determined (an altitude error of δ shifts it by δ·Δz/d_h); it is clamped at 0.
+pub fn horizontal_range(range_m: f64, vertical_separation_m: f64) -> f64 {
+    (range_m * range_m - vertical_separation_m * vertical_separation_m)
+        .max(0.0)
+        .sqrt()
+}
+
+/// Saturate to the speed bound U (11), so no setpoint ever exceeds it.
+pub fn clamp_speed(v: Ned, max_speed_m_s: f64) -> Ned {
+    let norm = v.norm();
+    if norm > max_speed_m_s {
+        v * (max_speed_m_s / norm)
+    } else {
+        v
+    }
+}
+
+fn ned(a: [f64; 3]) -> Ned {
+    Ned::new(a[0], a[1], a[2])
+}
+
+fn array(v: &Ned) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+/// The autopilot mode an end action hands the vehicle to.
+fn end_mode(action: EndAction) -> FlightMode {
+    match action {
+        EndAction::Hold => FlightMode::Hold,
+        EndAction::Land => FlightMode::Land,
+        EndAction::ReturnToLaunch => FlightMode::ReturnToLaunch,
+    }
+}
+
+/// The per-period output being assembled.
+struct Out {
+    sends: Vec<Outgoing>,
+    logs: Vec<LogLine>,
+    record: StepRecord,
+    exit: Option<ExitReason>,
+}
+
+impl Out {
+    fn log(&mut self, level: Severity, text: impl Into<String>) {
+        self.logs.push(LogLine {
+            level,
+            text: text.into(),
+        });
+    }
+
+    /// A log line that also goes to the ground station as STATUSTEXT.
+    fn announce(&mut self, level: Severity, text: String) {
+        self.sends.push(Outgoing::StatusText {
+            severity: level,
+            text: format!("rangedock: {text}"),
+        });
+        self.log(level, text);
+    }
+}
+
+/// The service's decisions: phases, failsafes, engage sequences, setpoint shaping.
+pub struct MissionControl {
+    settings: ServiceSettings,
+    dimension: Dimension,
+    max_speed_m_s: f64,
+    law: Docking,
+    phase: Phase,
+    vehicle: Vehicle,
+    last_range_rx_s: Option<f64>,
+    last_step_position: Option<Ned>,
+    engage_point: Option<Ned>,
+    engaged_at_s: Option<f64>,
+    engage_started_s: Option<f64>,
+    hold_yaw_rad: f64,
+    docked_since_s: Option<f64>,
+    last_stream_request_s: Option<f64>,
+    finishing_since_s: Option<f64>,
+    end_reason: Option<ExitReason>,
+    last_failsafe: Option<Failsafe>,
+    commands: CommandTracker,
+    last_counters: Counters,
+    last_counters_log_s: f64,
+}
+
+impl MissionControl {
+    pub fn new(mission: &Mission) -> Self {
+        Self {
+            settings: mission.service.clone(),
+            dimension: mission.docking.dimension,
+            max_speed_m_s: mission.docking.gains.max_speed_m_s,
+            law: Docking::new(mission.docking.clone(), mission.estimator.clone()),
+            phase: Phase::WaitVehicle,
+            vehicle: Vehicle::default(),
+            last_range_rx_s: None,
+            last_step_position: None,
+            engage_point: None,
+            engaged_at_s: None,
+            engage_started_s: None,
+            hold_yaw_rad: 0.0,
+            docked_since_s: None,
+            last_stream_request_s: None,
+            finishing_since_s: None,
+            end_reason: None,
+            last_failsafe: None,
+            commands: CommandTracker::default(),
+            last_counters: Counters::default(),
+            last_counters_log_s: 0.0,
+        }
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// One control period.
+    pub fn tick(&mut self, input: TickInput) -> TickOutput {
+        let now = input.t_s;
+        let mut out = Out {
+            sends: Vec::new(),
+            logs: Vec::new(),
+            record: StepRecord {
+                t_s: now,
+                k: None,
+                d_m: None,
+                range_is_new: None,
+                p_m: None,
+                phi_m: None,
+                q_hat_m: None,
+                u_bar_m_s: None,
+                sent_m_s: None,
+                xi_m: None,
+                phase: String::new(),
+                failsafe: None,
+                input: None,
+                sent: Vec::new(),
+            },
+            exit: None,
+        };
+        for timed in &input.events {
+            self.on_event(timed, &mut out);
+        }
+        out.record.p_m = self.vehicle.position_m.as_ref().map(array);
+        if input.shutdown {
+            self.shut_down(&mut out);
+        } else {
+            self.request_streams(now, &mut out);
+            self.step_phase(now, input.range, &mut out);
+        }
+        self.report_counters(now, input.counters, out.exit.is_some(), &mut out);
+        out.record.phase = self.phase.name().to_owned();
+        out.record.sent_m_s = out.sends.iter().rev().find_map(|s| match s {
+            Outgoing::Setpoint { velocity_m_s, .. } => Some(*velocity_m_s),
+            _ => None,
+        });
+        out.record.sent = out.sends.clone();
+        out.record.input = Some(input);
+        TickOutput {
+            sends: out.sends,
+            logs: out.logs,
+            record: out.record,
+            exit: out.exit,
+        }
+    }
+
+    fn on_event(&mut self, timed: &TimedEvent, out: &mut Out) {
+        let at = timed.at_s;
+        let pinned = |sys: u8, vehicle: &Vehicle| vehicle.system_id == Some(sys);
+        match &timed.event {
+            &VehicleEvent::Heartbeat {
+                system_id,
+                kind,
+                armed,
+                custom_mode,
+                mode,
+            } => {
+                if self.vehicle.system_id.is_some_and(|s| s != system_id) {
+                    return;
+                }
+                let kind = match self.settings.autopilot {
+                    AutopilotChoice::Detect => kind,
+                    AutopilotChoice::Px4 => AutopilotKind::Px4,
+                    AutopilotChoice::ArduPilot => AutopilotKind::ArduPilot,
+                };
+                if self.vehicle.kind.is_none() {
+                    out.log(
+                        Severity::Info,
+                        format!("vehicle {system_id} found: {kind:?}"),
+                    );
+                }
+                let changed = self.vehicle.custom_mode != custom_mode
+                    || self.vehicle.mode.is_none()
+                    || self.vehicle.armed != armed;
+                self.vehicle.system_id = Some(system_id);
+                self.vehicle.kind = Some(kind);
+                self.vehicle.armed = armed;
+                self.vehicle.mode = Some(mode);
+                self.vehicle.custom_mode = custom_mode;
+                self.vehicle.heartbeat_at_s = Some(at);
+                if changed {
+                    out.log(
+                        Severity::Info,
+                        format!(
+                            "vehicle mode {}, {}",
+                            self.vehicle.mode_name(),
+                            if armed { "armed" } else { "disarmed" }
+                        ),
+                    );
+                }
+            }
+            &VehicleEvent::Position {
+                system_id,
+                time_boot_ms,
+                position_m,
+                ..
+            } if pinned(system_id, &self.vehicle) => {
+                self.vehicle.position_m = Some(ned(position_m));
+                self.vehicle.position_at_s = Some(at);
+                self.vehicle.time_boot_ms = time_boot_ms;
+            }
+            &VehicleEvent::Yaw { system_id, yaw_rad } if pinned(system_id, &self.vehicle) => {
+                self.vehicle.yaw_rad = Some(yaw_rad);
+            }
+            &VehicleEvent::Home {
+                system_id,
+                altitude_amsl_m,
+            } if pinned(system_id, &self.vehicle) && altitude_amsl_m.is_finite() => {
+                if self.vehicle.home_amsl_m.is_none() {
+                    out.log(
+                        Severity::Info,
+                        format!("home altitude {altitude_amsl_m:.2} m AMSL"),
+                    );
+                }
+                self.vehicle.home_amsl_m = Some(altitude_amsl_m);
+            }
+            &VehicleEvent::CommandAck {
+                system_id,
+                command,
+                result,
+            } if pinned(system_id, &self.vehicle) => {
+                if let Some(line) = self.commands.on_ack(at, command, result) {
+                    out.logs.push(line);
+                }
+            }
+            VehicleEvent::StatusText { system_id, text } if pinned(*system_id, &self.vehicle) => {
+                out.log(Severity::Info, format!("vehicle says: {text}"));
+            }
+            _ => {}
+        }
+    }
+
+    fn set_phase(&mut self, phase: Phase, out: &mut Out) {
+        if phase != self.phase {
+            out.announce(
+                Severity::Info,
+                format!("{} -> {}", self.phase.name(), phase.name()),
+            );
+            self.phase = phase;
+        }
+    }
+
+    fn send_command(&mut self, command: VehicleCommand, out: &mut Out) {
+        let (Some(target_system), Some(kind)) = (self.vehicle.system_id, self.vehicle.kind) else {
+            return;
+        };
+        out.sends.push(Outgoing::Command {
+            target_system,
+            kind,
+            command,
+        });
+    }
+
+    /// Sends `command` through the tracker (first time, or a due retry).
+    fn drive_command(&mut self, now: f64, command: VehicleCommand, out: &mut Out) {
+        if let Some((command, retry)) = self.commands.drive(now, command) {
+            if let Some(line) = retry {
+                out.logs.push(line);
+            }
+            self.send_command(command, out);
+        }
+    }
+
+    fn setpoint(&self, velocity: Ned, yaw_rad: f64, out: &mut Out) {
+        if let Some(target_system) = self.vehicle.system_id {
+            out.sends.push(Outgoing::Setpoint {
+                target_system,
+                time_boot_ms: self.vehicle.time_boot_ms,
+                velocity_m_s: array(&velocity),
+                yaw_rad,
+            });
+        }
+    }
+
+    fn zero_setpoint(&self, out: &mut Out) {
+        let yaw = self.vehicle.yaw_rad.unwrap_or(self.hold_yaw_rad);
+        self.setpoint(Ned::zeros(), yaw, out);
+    }
+
+    fn shut_down(&mut self, out: &mut Out) {
+        out.log(Severity::Info, "shutdown requested");
+        // A zero setpoint, then hand the vehicle to its own hold if we were flying it.
+        self.zero_setpoint(out);
+        if self.vehicle.is_engaged() {
+            self.send_command(
+                VehicleCommand::SetMode {
+                    mode: FlightMode::Hold,
+                    armed: true,
+                },
+                out,
+            );
+        }
+        out.exit = Some(ExitReason::Shutdown);
+    }
+
+    fn request_streams(&mut self, now: f64, out: &mut Out) {
+        if self.vehicle.kind.is_none() {
+            return;
+        }
+        let due = self
+            .last_stream_request_s
+            .is_none_or(|t| now - t > STREAM_REQUEST_EVERY_S);
+        let position_fresh = self.vehicle.position_at_s.is_some_and(|t| now - t < 1.0);
+        if due && !position_fresh {
+            // LOCAL_POSITION_NED at 30 Hz, ATTITUDE at 10 Hz; fire and forget, repeated.
+            for (message_id, rate_hz) in [(LOCAL_POSITION_NED_ID, 30.0), (ATTITUDE_ID, 10.0)] {
+                self.send_command(
+                    VehicleCommand::MessageInterval {
+                        message_id,
+                        rate_hz,
+                    },
+                    out,
+                );
+            }
+            self.last_stream_request_s = Some(now);
+        }
+    }
+
+    fn age(now: f64, at: Option<f64>) -> Option<f64> {
+        at.map(|t| (now - t).max(0.0))
+    }
+
+    fn step_phase(&mut self, now: f64, range: Option<RangeReading>, out: &mut Out) {
+        let range_age = range.map(|r| (now - r.rx_s).max(0.0));
+        let position_age = Self::age(now, self.vehicle.position_at_s);
+        let heartbeat_age = Self::age(now, self.vehicle.heartbeat_at_s);
+        match self.phase {
+            Phase::WaitVehicle => {
+                if heartbeat_age.is_some_and(|a| a < self.settings.link_timeout_s) {
+                    self.set_phase(Phase::WaitRanges, out);
+                }
+            }
+            Phase::WaitRanges => {
+                if range_age.is_some_and(|a| a < self.settings.uwb_timeout_s)
+                    && position_age.is_some_and(|a| a < self.settings.position_timeout_s)
+                {
+                    self.set_phase(Phase::Ready, out);
+                }
+            }
+            Phase::Ready | Phase::Engaging => self.engage(now, out),
+            Phase::Docking | Phase::Paused => {
+                self.dock(now, range, range_age, position_age, heartbeat_age, out);
+            }
+            Phase::Docked => {
+                self.zero_setpoint(out);
+                self.finish(now, ExitReason::Finished, out);
+            }
+            Phase::Finishing => self.finishing(now, out),
+        }
+    }
+
+    fn is_airborne_enough(&self) -> bool {
+        match self.settings.engage {
+            Engage::Pilot => true,
+            Engage::Auto => {
+                self.vehicle.altitude_m() > AIRBORNE_FRACTION * self.settings.takeoff_alt_m
+            }
+        }
+    }
+
+    fn engage(&mut self, now: f64, out: &mut Out) {
+        // PX4 accepts OFFBOARD only after setpoints have streamed; stream zero velocity.
+        // Not to ArduPilot: a velocity target in GUIDED would cut its take-off short.
+        if self.vehicle.kind == Some(AutopilotKind::Px4) {
+            self.zero_setpoint(out);
+        }
+        if self.vehicle.is_engaged() && self.is_airborne_enough() {
+            self.commands.clear();
+            self.engage_point = self.vehicle.position_m;
+            self.engaged_at_s = Some(now);
+            self.hold_yaw_rad = self.vehicle.yaw_rad.unwrap_or(0.0);
+            self.set_phase(Phase::Docking, out);
+            return;
+        }
+        if self.settings.engage != Engage::Auto {
+            return;
+        }
+        let started = *self.engage_started_s.get_or_insert(now);
+        self.set_phase(Phase::Engaging, out);
+        if now - started > self.settings.engage_timeout_s {
+            out.announce(
+                Severity::Error,
+                format!(
+                    "engage timed out after {:.0} s: mode {}, {}, altitude {:.2} m of {:.2} m",
+                    self.settings.engage_timeout_s,
+                    self.vehicle.mode_name(),
+                    if self.vehicle.armed {
+                        "armed"
+                    } else {
+                        "disarmed"
+                    },
+                    self.vehicle.altitude_m(),
+                    self.settings.takeoff_alt_m
+                ),
+            );
+            self.finish(now, ExitReason::Aborted("engage_timeout".to_owned()), out);
+            return;
+        }
+        if let Some(command) = self.next_engage_command() {
+            self.drive_command(now, command, out);
+        }
+    }
+
+    /// engage = "auto": the next command of each autopilot's documented sequence, or `None`
+    /// while waiting (climbing).
+    fn next_engage_command(&self) -> Option<VehicleCommand> {
+        let kind = self.vehicle.kind?;
+        let v = &self.vehicle;
+        let altitude = v.altitude_m();
+        let guided = VehicleCommand::SetMode {
+            mode: FlightMode::External,
+            armed: v.armed,
+        };
+        match kind {
+            // ArduCopter: GUIDED, arm, NAV_TAKEOFF (param7 m above home), then fly.
+            AutopilotKind::ArduPilot => {
+                if v.mode != Some(FlightMode::External) {
+                    Some(guided)
+                } else if !v.armed {
+                    Some(VehicleCommand::Arm)
+                } else if altitude < ON_GROUND_ALTITUDE_M {
+                    // Only from the ground: a second take-off while climbing is refused.
+                    Some(VehicleCommand::Takeoff {
+                        param7_m: self.settings.takeoff_alt_m,
+                    })
+                } else {
+                    None
+                }
+            }
+            // PX4: arm, NAV_TAKEOFF (param7 m AMSL = home + altitude), then OFFBOARD.
+            AutopilotKind::Px4 => {
+                if !v.armed {
+                    Some(VehicleCommand::Arm)
+                } else if !self.is_airborne_enough() {
+                    if v.mode == Some(FlightMode::Takeoff) {
+                        None
+                    } else {
+                        Some(match v.home_amsl_m {
+                            Some(home) => VehicleCommand::Takeoff {
+                                param7_m: home + self.settings.takeoff_alt_m,
+                            },
+                            None => VehicleCommand::RequestMessage {
+                                message_id: HOME_POSITION_ID,
+                            },
+                        })
+                    }
+                } else if v.mode != Some(FlightMode::External) {
+                    Some(guided)
+                } else {
+                    None
+                }
+            }
+        }
+    }
+
+    fn finish(&mut self, now: f64, reason: ExitReason, out: &mut Out) {
+        self.commands.clear();
+        self.end_reason = Some(reason);
+        self.finishing_since_s = Some(now);
+        self.set_phase(Phase::Finishing, out);
+    }
+
+    fn end_action(&self) -> EndAction {
+        if self.end_reason == Some(ExitReason::Finished) {
+            self.settings.on_docked
+        } else {
+            self.settings.on_abort
+        }
+    }
+
+    fn finishing(&mut self, now: f64, out: &mut Out) {
+        let action = self.end_action();
+        // Done when the vehicle shows the mode; a disarmed vehicle needs no hand-over (a landed
+        // vehicle disarms, which also completes a landing).
+        let done = self.vehicle.mode == Some(end_mode(action)) || !self.vehicle.armed;
+        let waited = self
+            .finishing_since_s
+            .is_some_and(|t| now - t > FINISH_TIMEOUT_S);
+        if done || waited {
+            if waited && !done {
+                out.log(
+                    Severity::Warning,
+                    format!(
+                        "the end action was not confirmed by the vehicle within {FINISH_TIMEOUT_S} s (mode {})",
+                        self.vehicle.mode_name()
+                    ),
+                );
+            }
+            out.exit = self.end_reason.clone();
+            if let Some(reason) = &out.exit {
+                out.log(Severity::Info, format!("mission ended: {reason:?}"));
+            }
+            return;
+        }
+        let command = match action {
+            EndAction::Land => VehicleCommand::Land,
+            _ => VehicleCommand::SetMode {
+                mode: end_mode(action),
+                armed: self.vehicle.armed,
+            },
+        };
+        self.drive_command(now, command, out);
+    }
+
+    fn dock(
+        &mut self,
+        now: f64,
+        range: Option<RangeReading>,
+        range_age: Option<f64>,
+        position_age: Option<f64>,
+        heartbeat_age: Option<f64>,
+        out: &mut Out,
+    ) {
+        let position = self.vehicle.position_m.unwrap_or(Ned::repeat(f64::NAN));
+        let distance = self
+            .engage_point
+            .map_or(0.0, |p| self.dimension.project(position - p).norm());
+        let range_m = range.map_or(f64::NAN, |r| r.range_m);
+        let inputs = GateInputs {
+            heartbeat_age_s: heartbeat_age,
+            position_age_s: position_age,
+            range_age_s: range_age,
+            is_engaged: self.vehicle.is_engaged(),
+            distance_from_engage_m: distance,
+            seconds_since_engage: self.engaged_at_s.map_or(0.0, |t| now - t),
+            inputs_are_finite: position.iter().all(|v| v.is_finite()) && range_m.is_finite(),
+        };
+        let limits = GateLimits {
+            link_timeout_s: self.settings.link_timeout_s,
+            position_timeout_s: self.settings.position_timeout_s,
+            uwb_timeout_s: self.settings.uwb_timeout_s,
+            max_distance_m: self.settings.max_distance_m,
+            mission_timeout_s: self.settings.mission_timeout_s,
+        };
+        let verdict = safety::assess(&inputs, &limits);
+        let failsafe = match verdict {
+            Verdict::Fly => None,
+            Verdict::Stop(f) | Verdict::Release(f) | Verdict::Abort(f) => Some(f),
+        };
+        if failsafe != self.last_failsafe {
+            match failsafe {
+                Some(f) => out.announce(Severity::Warning, format!("failsafe {}", f.name())),
+                None => out.announce(Severity::Info, "failsafe cleared".to_owned()),
+            }
+            self.last_failsafe = failsafe;
+        }
+        out.record.failsafe = failsafe.map(|f| f.name().to_owned());
+        match verdict {
+            Verdict::Release(_) => {
+                // Never fight the pilot: no docking setpoints. PX4 needs a live stream to accept
+                // OFFBOARD again, and zero velocity is inert outside OFFBOARD, so keep that.
+                if self.vehicle.kind == Some(AutopilotKind::Px4) {
+                    self.zero_setpoint(out);
+                }
+                self.set_phase(Phase::Paused, out);
+            }
+            Verdict::Stop(_) => {
+                self.zero_setpoint(out);
+                if self.phase == Phase::Paused && self.vehicle.is_engaged() {
+                    self.set_phase(Phase::Docking, out);
+                }
+            }
+            Verdict::Abort(f) => {
+                self.zero_setpoint(out);
+                self.finish(now, ExitReason::Aborted(f.name().to_owned()), out);
+            }
+            Verdict::Fly => {
+                if self.phase == Phase::Paused {
+                    out.announce(Severity::Info, "re-engaged".to_owned());
+                    self.engage_point = self.engage_point.or(Some(position));
+                    self.set_phase(Phase::Docking, out);
+                }
+                if let Some(range) = range {
+                    self.fly(now, range, position, out);
+                }
+            }
+        }
+    }
+
+    fn fly(&mut self, now: f64, range: RangeReading, position: Ned, out: &mut Out) {
+        let u_max = self.max_speed_m_s;
+        let range_is_new = self.last_range_rx_s != Some(range.rx_s);
+        self.last_range_rx_s = Some(range.rx_s);
+        let anchor_down_m = -self.settings.anchor_altitude_m;
+        let range_m = match self.dimension {
+            Dimension::Two => horizontal_range(range.range_m, position.z - anchor_down_m),
+            Dimension::Three => range.range_m,
+        };
+        let phi = match self.last_step_position {
+            Some(previous) => position - previous,
+            None => Ned::zeros(),
+        };
+        let output = match self.law.step(StepInput {
+            range_m,
+            displacement_m: phi,
+            range_is_new,
+        }) {
+            Ok(o) => o,
+            Err(e) => {
+                out.log(Severity::Warning, format!("core refused the step: {e}"));
+                self.zero_setpoint(out);
+                return;
+            }
+        };
+        self.last_step_position = Some(position);
+        let mut command = output.velocity_m_s;
+        if self.dimension == Dimension::Two {
+            // Hold the configured altitude with a P-controller, inside the same bound U.
+            let target_down = -self.settings.altitude_m;
+            let limit = ALTITUDE_HOLD_SHARE_OF_U * u_max;
+            command.z = (ALTITUDE_HOLD_GAIN * (target_down - position.z)).clamp(-limit, limit);
+        }
+        let command = clamp_speed(command, u_max);
+        self.setpoint(command, self.hold_yaw_rad, out);
+        out.record.k = Some(output.step);
+        out.record.d_m = Some(range_m);
+        out.record.range_is_new = Some(range_is_new);
+        out.record.phi_m = Some(array(&phi));
+        out.record.q_hat_m = Some(array(&output.q_hat_m));
+        out.record.u_bar_m_s = Some(array(&output.velocity_m_s));
+        out.record.xi_m = Some(output.xi_m);
+        if output.xi_m < self.settings.docked_threshold_m {
+            let since = *self.docked_since_s.get_or_insert(now);
+            if now - since >= self.settings.docked_hold_s {
+                out.announce(Severity::Notice, format!("docked: xi {:.3} m", output.xi_m));
+                self.set_phase(Phase::Docked, out);
+            }
+        } else {
+            self.docked_since_s = None;
+        }
+    }
+
+    fn report_counters(&mut self, now: f64, counters: Counters, exiting: bool, out: &mut Out) {
+        let due = now - self.last_counters_log_s >= COUNTERS_LOG_EVERY_S
+            && counters != self.last_counters;
+        if due || exiting {
+            let c = counters;
+            let level = if c.mavlink_parse_errors
+                + c.uwb_errors
+                + c.uwb_dropped
+                + c.records_dropped
+                + c.mavlink_tx_dropped
+                > 0
+            {
+                Severity::Warning
+            } else {
+                Severity::Info
+            };
+            out.log(
+                level,
+                format!(
+                    "counters: mavlink rx {} parse_errors {} tx_dropped {}; uwb frames {} errors {} dropped {} disconnects {}; records dropped {}",
+                    c.mavlink_rx,
+                    c.mavlink_parse_errors,
+                    c.mavlink_tx_dropped,
+                    c.uwb_frames,
+                    c.uwb_errors,
+                    c.uwb_dropped,
+                    c.uwb_disconnects,
+                    c.records_dropped
+                ),
+            );
+            self.last_counters = counters;
+            self.last_counters_log_s = now;
+        }
+    }
+}

@@ -1,0 +1,14 @@
+//! `rangedock run`: the companion-computer service.
+//!
+//! - [`control`]: the mission controller, pure and step-driven: every decision (phases,
+//!   failsafes, engage sequences, command retries, setpoint shaping, records).
+//! - [`shell`]: the async shell around it: MAVLink link, UWB reader, ticker, records writer,
+//!   systemd notifications, one cancellation path. It only moves bytes.
+//! - [`records`]: the flight-record writer thread (never blocks the loop).
+
+pub mod control;
+pub mod records;
+pub mod shell;
+
+pub use control::{ExitReason, MissionControl, Phase, horizontal_range};
+pub use shell::{Endpoints, ServiceError, UwbEndpoint, run};

@@ -1,0 +1,320 @@
+//! The async shell of `rangedock run`: wires the injected endpoints (the MAVLink link, the UWB
+//! port) to the [`MissionControl`], ticks it every period, and carries out what it decides.
+//! This is the only place with `select!`; it makes no decision of its own.
+//!
+//! Shutdown has one path: the caller's [`CancellationToken`] makes the next tick a shutdown tick
+//! (zero setpoint, hand the vehicle to its hold); then the link sends what is queued and ends,
+//! the UWB reader thread and the records writer are joined, all under one deadline.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use tokio::sync::watch;
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
+use tracing::{error, info, warn};
+
+use super::control::{
+    Counters, ExitReason, LogLine, MissionControl, RangeReading, Severity, TickInput, TimedEvent,
+};
+use super::records::{self, Record, RecordWriter, Recorder};
+use crate::autopilot::link::{self, LinkConfig, LinkEvent};
+use crate::autopilot::translate;
+use crate::flightlog::StepLogHeader;
+use crate::mission::Mission;
+use crate::uwb::reader::{ReaderEvent, ReaderHandle, ReaderStats, UwbPortConfig, spawn_reader};
+use crate::uwb::{PeerId, RangeSample};
+
+/// Every task and thread must be joined within this long of the end of the mission.
+const SHUTDOWN_DEADLINE: Duration = Duration::from_secs(3);
+/// systemd's watchdog is pinged at most this often (from the tick, so a stuck loop stops it).
+const WATCHDOG_EVERY: Duration = Duration::from_secs(1);
+
+/// Errors that stop the service before or outside the mission.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    #[error("the mission has no [uwb] section: rangedock run needs uwb.port")]
+    NoUwb,
+    #[error("UWB reader: {0}")]
+    Uwb(#[from] crate::uwb::UwbError),
+    #[error("flight log: {0}")]
+    Log(#[from] crate::flightlog::FlightLogError),
+    #[error("the MAVLink link task ended unexpectedly")]
+    LinkEnded,
+}
+
+/// Where the ranges come from.
+pub enum UwbEndpoint {
+    /// A serial device or pty, read by the UWB reader thread.
+    Serial(UwbPortConfig),
+    /// Samples handed in by the caller; the latest wins. Their `rx_time` counts from `epoch`,
+    /// which then becomes the service's own epoch.
+    Samples {
+        samples: watch::Receiver<Option<RangeSample>>,
+        epoch: Instant,
+    },
+}
+
+/// The service's endpoints, injected so tests can hand it loopback sockets, ptys or in-memory
+/// samples.
+pub struct Endpoints {
+    pub mavlink: LinkConfig,
+    pub uwb: UwbEndpoint,
+    /// Where the step log and tlog go; `None` records nothing.
+    pub log_dir: Option<PathBuf>,
+}
+
+impl Endpoints {
+    /// The endpoints a mission file names.
+    pub fn from_mission(mission: &Mission) -> Result<Self, ServiceError> {
+        let uwb = mission.service.uwb.as_ref().ok_or(ServiceError::NoUwb)?;
+        let mut port = UwbPortConfig::new(uwb.port.clone(), uwb.protocol, PeerId(uwb.anchor_id));
+        if let Some(baud) = uwb.baud {
+            port.baud = baud;
+        }
+        Ok(Self {
+            mavlink: LinkConfig {
+                url: mission.service.url.clone(),
+                system_id: mission.service.system_id,
+            },
+            uwb: UwbEndpoint::Serial(port),
+            log_dir: mission.service.log_dir.clone(),
+        })
+    }
+}
+
+/// sd_notify without a C library: one datagram to $NOTIFY_SOCKET.
+fn notify_systemd(state: &str) {
+    let Ok(path) = std::env::var("NOTIFY_SOCKET") else {
+        return;
+    };
+    if path.starts_with('@') {
+        // Abstract sockets need a Linux-specific address type; systemd uses a path by default.
+        return;
+    }
+    if let Ok(socket) = std::os::unix::net::UnixDatagram::unbound() {
+        let _ = socket.send_to(state.as_bytes(), &path);
+    }
+}
+
+fn emit(line: &LogLine) {
+    match line.level {
+        Severity::Info | Severity::Notice => info!("{}", line.text),
+        Severity::Warning => warn!("{}", line.text),
+        Severity::Error => error!("{}", line.text),
+    }
+}
+
+fn on_reader_event(event: ReaderEvent) {
+    match event {
+        ReaderEvent::Connected { port } => info!("UWB tag connected on {port}"),
+        ReaderEvent::Disconnected { port, reason } => warn!("UWB tag on {port} lost: {reason:?}"),
+        ReaderEvent::OpenFailed {
+            port,
+            error,
+            retry_in,
+        } => warn!("UWB tag {port}: {error}; retrying in {retry_in:?}"),
+        other => info!("UWB: {other:?}"),
+    }
+}
+
+/// The UWB side while running.
+struct Ranges {
+    latest: watch::Receiver<Option<RangeSample>>,
+    reader: Option<(ReaderHandle, Arc<AtomicBool>)>,
+}
+
+impl Ranges {
+    fn stats(&self) -> ReaderStats {
+        self.reader
+            .as_ref()
+            .map(|(handle, _)| handle.stats())
+            .unwrap_or_default()
+    }
+}
+
+fn counters(link: &link::LinkHandle, uwb: &ReaderStats, recorder: &Recorder) -> Counters {
+    let c = &link.counters;
+    let d = &uwb.decoder;
+    Counters {
+        mavlink_rx: c.received.load(Ordering::Relaxed),
+        mavlink_parse_errors: c.parse_errors.load(Ordering::Relaxed),
+        mavlink_tx_dropped: c.send_dropped.load(Ordering::Relaxed),
+        uwb_frames: d.frames_ok,
+        uwb_errors: d.checksum_errors
+            + d.length_errors
+            + d.syntax_errors
+            + d.overflow_errors
+            + d.corrupted_entries
+            + d.device_errors
+            + d.limits.rejected(),
+        uwb_dropped: uwb.samples_dropped,
+        uwb_disconnects: uwb.disconnects,
+        records_dropped: recorder.dropped(),
+    }
+}
+
+/// Runs the service until the mission ends or `cancel` is cancelled.
+pub async fn run(
+    mission: Mission,
+    header: StepLogHeader,
+    endpoints: Endpoints,
+    cancel: CancellationToken,
+) -> Result<ExitReason, ServiceError> {
+    let (epoch, ranges_from) = match endpoints.uwb {
+        UwbEndpoint::Samples { samples, epoch } => (epoch, Err(samples)),
+        UwbEndpoint::Serial(config) => (Instant::now(), Ok(config)),
+    };
+    let (recorder, writer): (Recorder, Option<RecordWriter>) = match &endpoints.log_dir {
+        None => (Recorder::disabled(), None),
+        Some(dir) => {
+            let (recorder, writer) = records::start(dir, &header)?;
+            info!("recording to {}.*", writer.prefix.display());
+            (recorder, Some(writer))
+        }
+    };
+    let ranges = match ranges_from {
+        Err(samples) => Ranges {
+            latest: samples,
+            reader: None,
+        },
+        Ok(config) => {
+            let (tx, latest) = watch::channel(None);
+            let stop = Arc::new(AtomicBool::new(false));
+            info!("UWB {} ({})", config.port, config.protocol);
+            let handle = spawn_reader(config, tx, on_reader_event, Arc::clone(&stop), epoch)?;
+            Ranges {
+                latest,
+                reader: Some((handle, stop)),
+            }
+        }
+    };
+    let tracker = TaskTracker::new();
+    info!(
+        "rangedock run: MAVLink {}, T = {} s, engage = {:?}",
+        endpoints.mavlink.url, mission.docking.gains.period_s, mission.service.engage
+    );
+    let mut link = link::spawn(endpoints.mavlink, recorder.clone(), &tracker);
+    let period = Duration::from_secs_f64(mission.docking.gains.period_s);
+    let mut control = MissionControl::new(&mission);
+    notify_systemd("READY=1");
+    let mut ticker = tokio::time::interval(period);
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut events: Vec<TimedEvent> = Vec::new();
+    let mut shutdown = false;
+    let mut last_watchdog: Option<Instant> = None;
+    let outcome = loop {
+        let tick_now = tokio::select! {
+            // A shutdown is handled at once, in a tick of its own.
+            () = cancel.cancelled(), if !shutdown => {
+                notify_systemd("STOPPING=1");
+                shutdown = true;
+                true
+            }
+            event = link.events.recv() => match event {
+                Some(LinkEvent::Vehicle(event)) => {
+                    events.push(TimedEvent { at_s: epoch.elapsed().as_secs_f64(), event });
+                    false
+                }
+                Some(LinkEvent::Connected) => { info!("MAVLink link up"); false }
+                Some(LinkEvent::Disconnected { reason }) => {
+                    warn!("MAVLink link down: {reason}");
+                    false
+                }
+                None => break Err(ServiceError::LinkEnded),
+            },
+            _ = ticker.tick() => true,
+        };
+        if !tick_now {
+            continue;
+        }
+        let range = ranges.latest.borrow().as_ref().map(|s| RangeReading {
+            range_m: s.range_m,
+            rx_s: s.rx_time.as_secs_f64(),
+        });
+        let input = TickInput {
+            t_s: epoch.elapsed().as_secs_f64(),
+            range,
+            events: std::mem::take(&mut events),
+            shutdown,
+            counters: counters(&link, &ranges.stats(), &recorder),
+        };
+        let output = control.tick(input);
+        for message in &output.sends {
+            link.send(translate::encode(message));
+        }
+        output.logs.iter().for_each(emit);
+        recorder.record(Record::Step(Box::new(output.record)));
+        if last_watchdog.is_none_or(|t| t.elapsed() >= WATCHDOG_EVERY) {
+            notify_systemd("WATCHDOG=1");
+            last_watchdog = Some(Instant::now());
+        }
+        if let Some(reason) = output.exit {
+            break Ok(reason);
+        }
+    };
+    join_all(link, tracker, ranges, recorder, writer).await;
+    outcome
+}
+
+/// Ends the link (after it has sent what is queued), the UWB reader and the records writer,
+/// under [`SHUTDOWN_DEADLINE`].
+async fn join_all(
+    link: link::LinkHandle,
+    tracker: TaskTracker,
+    ranges: Ranges,
+    recorder: Recorder,
+    writer: Option<RecordWriter>,
+) {
+    let link::LinkHandle {
+        mut events,
+        outgoing,
+        ..
+    } = link;
+    drop(outgoing);
+    tracker.close();
+    let all = async {
+        // Keep taking the link's events so it is never stuck on a full channel while it
+        // flushes the last setpoint.
+        let link_done = tracker.wait();
+        tokio::pin!(link_done);
+        loop {
+            tokio::select! {
+                () = &mut link_done => break,
+                event = events.recv() => if event.is_none() {
+                    (&mut link_done).await;
+                    break;
+                },
+            }
+        }
+        if let Some((handle, stop)) = ranges.reader {
+            stop.store(true, Ordering::Relaxed);
+            match tokio::task::spawn_blocking(move || handle.join()).await {
+                Ok(Ok(stats)) => info!(
+                    "UWB reader stopped: {} samples, {} dropped, {} disconnects",
+                    stats.samples_sent, stats.samples_dropped, stats.disconnects
+                ),
+                Ok(Err(e)) => warn!("UWB reader: {e}"),
+                Err(e) => warn!("UWB reader join: {e}"),
+            }
+        }
+        drop(recorder);
+        if let Some(writer) = writer {
+            match tokio::task::spawn_blocking(move || writer.join()).await {
+                Ok(Some(stats)) => info!(
+                    "records closed: {} steps, {} frames, {} write errors",
+                    stats.steps, stats.frames, stats.write_errors
+                ),
+                _ => warn!("the records writer did not end cleanly"),
+            }
+        }
+    };
+    if tokio::time::timeout(SHUTDOWN_DEADLINE, all).await.is_err() {
+        warn!(
+            "shutdown: not every task ended within {} s",
+            SHUTDOWN_DEADLINE.as_secs()
+        );
+    }
+}
