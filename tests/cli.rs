@@ -142,3 +142,50 @@ fn simulate_writes_csv_and_svg() {
         assert!(picture.starts_with("<svg") && picture.contains("landmark p*"));
     }
 }
+
+/// A malformed `autopilot.url` is an error at load (exit 2, naming the key), never a link that
+/// retries forever.
+#[test]
+fn malformed_link_url_is_refused_at_load() {
+    let dir = temp_dir("bad-url");
+    let base = std::fs::read_to_string(config("sitl-px4.toml")).unwrap();
+    let good = base
+        .lines()
+        .find(|l| l.trim_start().starts_with("url"))
+        .expect("sitl-px4.toml names autopilot.url")
+        .to_owned();
+    for bad in [
+        "udpin:0.0.0.0",
+        "udpin:127.0.0.1:14540x",
+        "tcpout:localhost:99999",
+        "udpout::14540",
+        "serial:/dev/ttyAMA0",
+        "serial:/dev/ttyAMA0:fast",
+        "http:example:80",
+    ] {
+        let path = dir.join("bad-url.toml");
+        std::fs::write(&path, base.replace(&good, &format!("url = \"{bad}\""))).unwrap();
+        let mut child = rangedock()
+            .args(["run", "--config"])
+            .arg(&path)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        let status = loop {
+            if let Some(status) = child.try_wait().unwrap() {
+                break status;
+            }
+            if std::time::Instant::now() > deadline {
+                let _ = child.kill();
+                panic!("`{bad}` was not refused: rangedock kept running");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        };
+        let mut stderr = String::new();
+        std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+        assert_eq!(status.code(), Some(2), "{bad}: {stderr}");
+        assert!(stderr.contains("autopilot.url"), "{bad}: {stderr}");
+    }
+}

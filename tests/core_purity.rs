@@ -1,4 +1,5 @@
-//! The core (`src/docking`, and `src/formation` once it exists) must stay pure: no async runtime,
+//! The core (`src/docking`, `src/formation`, the service's mission controller and its safety
+//! gate) must stay pure: no async runtime,
 //! no MAVLink, no clock, no I/O, no logging. This fails the build when someone reaches for one.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
@@ -46,9 +47,17 @@ fn core_modules_use_no_io_clock_runtime_or_logging() {
     for core in ["docking", "formation"] {
         rust_files(&root.join(core), &mut files);
     }
+    // The service's decisions: the mission controller and the safety gate it runs.
+    for file in ["service/control.rs", "safety.rs"] {
+        files.push(root.join(file));
+    }
     assert!(
         files.iter().any(|f| f.ends_with("docking/mod.rs")),
         "the docking core was not found"
+    );
+    assert!(
+        files.iter().all(|f| f.is_file()),
+        "a core file was moved: update this list"
     );
     let mut violations = Vec::new();
     for file in &files {

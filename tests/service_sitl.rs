@@ -27,22 +27,15 @@ fn sitl_binary() -> PathBuf {
 }
 
 fn temp_dir(name: &str) -> PathBuf {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let dir = std::env::temp_dir().join(format!(
         "rangedock-e2e-{name}-{}-{}",
         std::process::id(),
-        Instant::now().elapsed().as_nanos()
+        NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
     ));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
 }
 
 /// A running SITL.
@@ -54,6 +47,9 @@ struct Sitl {
     local: String,
     uwb_link: PathBuf,
     truth: PathBuf,
+    /// PX4: the SITL's first remote, a socket held open (so no port is ever reused) until the
+    /// service's first datagram makes the SITL latch onto the service, as PX4 does.
+    _first_remote: Option<std::net::UdpSocket>,
 }
 
 impl Drop for Sitl {
@@ -78,14 +74,16 @@ fn start_sitl(dir: &Path, autopilot: &str, extra: &[&str]) -> Sitl {
         .stderr(Stdio::from(
             std::fs::File::create(dir.join("sitl.log")).unwrap(),
         ));
-    let service_port = free_udp_port();
+    let mut first_remote = None;
     if autopilot == "px4" {
+        let sink = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
         command.args([
             "--udp-remote",
-            &format!("127.0.0.1:{service_port}"),
+            &sink.local_addr().unwrap().to_string(),
             "--udp-bind",
             "127.0.0.1:0",
         ]);
+        first_remote = Some(sink);
     } else {
         command.args(["--tcp-listen", "127.0.0.1:0"]);
     }
@@ -109,7 +107,7 @@ fn start_sitl(dir: &Path, autopilot: &str, extra: &[&str]) -> Sitl {
         match words.as_slice() {
             ["MAVLINK", "1", "udp", bound, _remote] => {
                 local = (*bound).to_owned();
-                url = format!("udpin:127.0.0.1:{service_port}");
+                url = format!("udpout:{bound}");
             }
             ["MAVLINK", "1", "tcp", listen] => {
                 local = (*listen).to_owned();
@@ -126,8 +124,25 @@ fn start_sitl(dir: &Path, autopilot: &str, extra: &[&str]) -> Sitl {
         local,
         uwb_link,
         truth,
+        _first_remote: first_remote,
     }
 }
+
+/// Every true position the SITL wrote (m, true NED).
+fn truth_rows(path: &Path) -> Vec<[f64; 3]> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('t') && !l.trim().is_empty())
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.trim().parse().unwrap()).collect();
+            [v[2], v[3], v[4]]
+        })
+        .collect()
+}
+
+/// Differs from the mission default and the SITL's MIS_TAKEOFF_ALT (both 2.5 m).
+const TAKEOFF_ALT_M: f64 = 4.0;
 
 /// The last true position the SITL wrote (m, true NED).
 fn last_truth(path: &Path) -> [f64; 3] {
@@ -278,7 +293,17 @@ fn assert_replays_exactly(dir: &Path) {
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "replay: {text}");
-    assert!(text.contains(" 0 setpoints differ"), "{text}");
+    assert!(text.contains(" 0 differ in what was sent"), "{text}");
+    let core_steps: u64 = text
+        .split(" core steps")
+        .next()
+        .and_then(|head| head.rsplit('(').next())
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or(0);
+    assert!(
+        core_steps > 50,
+        "replay stepped the core {core_steps} times: {text}"
+    );
 }
 
 fn docking_error(truth: [f64; 3], offset: [f64; 3], dimension: usize) -> f64 {
@@ -292,6 +317,13 @@ fn dock_and_land(autopilot: &str) {
     let dir = temp_dir(&format!("dock-{autopilot}"));
     let sitl = start_sitl(&dir, autopilot, &[]);
     let config = mission(&dir, &sitl, MISSION_2D);
+    // A take-off altitude that differs from every default (the mission's and the SITL's
+    // 2.5 m): PX4 reads NAV_TAKEOFF's altitude as AMSL, ArduPilot as above home.
+    let text = std::fs::read_to_string(&config).unwrap().replace(
+        "takeoff_alt_m = 2.5",
+        &format!("takeoff_alt_m = {TAKEOFF_ALT_M}"),
+    );
+    std::fs::write(&config, text).unwrap();
     let mut run = start_service(&dir, &config);
     // WHEN the service engages on its own and docks
     let status = run.wait_exit(Duration::from_secs(120));
@@ -301,6 +333,15 @@ fn dock_and_land(autopilot: &str) {
     assert!(log.contains("docking -> docked"), "{log}");
     let error = docking_error(last_truth(&sitl.truth), [6.0, -3.0, 0.0], 2);
     assert!(error < 0.3, "true docking error {error} m\n{log}");
+    // It climbed to the mission's take-off altitude (the 2-D law then holds it).
+    let highest = truth_rows(&sitl.truth)
+        .iter()
+        .map(|p| -p[2])
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(
+        (highest - TAKEOFF_ALT_M).abs() < 0.4,
+        "highest true altitude {highest} m, take-off altitude {TAKEOFF_ALT_M} m"
+    );
     // and its setpoints never exceeded U, and replay reproduces them
     for r in records(&dir) {
         if let Some(v) = r["sent_m_s"].as_array() {
@@ -331,22 +372,17 @@ fn docks_a_3d_mission_on_px4() {
     let sitl = start_sitl(&dir, "px4", &[]);
     // The docking point is 4 m above the ground-level anchor (down = −4).
     let config = mission(&dir, &sitl, "dimension = 3\noffset_m = [6.0, -3.0, -4.0]");
+    // Hold (not land) after docking, so the vehicle stays where it docked and the last true
+    // position judges the docking point: a fly-through would not pass.
+    let text = std::fs::read_to_string(&config)
+        .unwrap()
+        .replace("on_docked = \"land\"", "on_docked = \"hold\"");
+    std::fs::write(&config, text).unwrap();
     let mut run = start_service(&dir, &config);
     let status = run.wait_exit(Duration::from_secs(150));
     assert!(status.success(), "{status}:\n{}", run.log());
-    let truth_text = std::fs::read_to_string(&sitl.truth).unwrap();
-    // The vehicle lands after docking: judge the docking point at the moment it docked, i.e.
-    // the truth sample closest to the "docked" time is not available; use the minimum error
-    // over the last docking phase instead, which lands can only increase.
-    let best = truth_text
-        .lines()
-        .filter(|l| !l.starts_with('t') && !l.trim().is_empty())
-        .map(|l| {
-            let v: Vec<f64> = l.split(',').map(|x| x.trim().parse().unwrap()).collect();
-            docking_error([v[2], v[3], v[4]], [6.0, -3.0, -4.0], 3)
-        })
-        .fold(f64::INFINITY, f64::min);
-    assert!(best < 0.5, "closest true approach {best} m\n{}", run.log());
+    let error = docking_error(last_truth(&sitl.truth), [6.0, -3.0, -4.0], 3);
+    assert!(error < 0.5, "true docking error {error} m\n{}", run.log());
     assert!(run.log().contains("docking -> docked"));
     assert_replays_exactly(&dir);
 }
@@ -418,11 +454,12 @@ fn pilot_override_stops_commanding_and_resumes_on_re_engage() {
         .into_iter()
         .filter(|r| r["phase"] == "paused")
         .collect();
-    assert!(paused.len() >= 10);
+    assert!(paused.len() >= 20);
+    // PX4 keeps a zero stream (so OFFBOARD can be re-engaged); no docking step, no motion.
     assert!(
         paused
             .iter()
-            .all(|r| r["k"].is_null() && r["sent_m_s"].is_null())
+            .all(|r| r["k"].is_null() && r["sent_m_s"] == serde_json::json!([0.0, 0.0, 0.0]))
     );
     // WHEN the pilot re-engages OFFBOARD, THEN docking resumes and completes
     pilot_command(&sitl, px4_set_mode(6.0, 0.0));
@@ -657,7 +694,7 @@ fn geofence_aborts_the_mission_with_on_abort() {
     assert_eq!(status.code(), Some(3), "{}", run.log());
     let log = run.log();
     assert!(log.contains("failsafe geofence"), "{log}");
-    assert!(log.contains("vehicle mode Hold"), "{log}");
+    assert!(log.contains("vehicle mode AUTO.LOITER"), "{log}");
     let records = records(&dir);
     let first_abort = records
         .iter()

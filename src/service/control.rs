@@ -108,11 +108,11 @@ pub struct TimedEvent {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct Counters {
     /// MAVLink frames received and decoded.
-    pub mavlink_rx: u64,
+    pub link_rx: u64,
     /// MAVLink frames that failed to parse (bad CRC, unknown id, truncated).
-    pub mavlink_parse_errors: u64,
+    pub link_parse_errors: u64,
     /// Outgoing MAVLink messages dropped because the link's queue was full.
-    pub mavlink_tx_dropped: u64,
+    pub link_tx_dropped: u64,
     /// UWB frames decoded.
     pub uwb_frames: u64,
     /// UWB bytes or frames rejected (checksum, length, syntax, overflow, limits).
@@ -1065,11 +1065,11 @@ impl MissionControl {
             && counters != self.last_counters;
         if due || exiting {
             let c = counters;
-            let level = if c.mavlink_parse_errors
+            let level = if c.link_parse_errors
                 + c.uwb_errors
                 + c.uwb_dropped
                 + c.records_dropped
-                + c.mavlink_tx_dropped
+                + c.link_tx_dropped
                 > 0
             {
                 Severity::Warning
@@ -1079,10 +1079,10 @@ impl MissionControl {
             out.log(
                 level,
                 format!(
-                    "counters: mavlink rx {} parse_errors {} tx_dropped {}; uwb frames {} errors {} dropped {} disconnects {}; records dropped {}",
-                    c.mavlink_rx,
-                    c.mavlink_parse_errors,
-                    c.mavlink_tx_dropped,
+                    "counters: MAVLink rx {} parse_errors {} tx_dropped {}; uwb frames {} errors {} dropped {} disconnects {}; records dropped {}",
+                    c.link_rx,
+                    c.link_parse_errors,
+                    c.link_tx_dropped,
                     c.uwb_frames,
                     c.uwb_errors,
                     c.uwb_dropped,

@@ -10,5 +10,8 @@ pub mod control;
 pub mod records;
 pub mod shell;
 
+#[cfg(test)]
+mod control_tests;
+
 pub use control::{ExitReason, MissionControl, Phase, horizontal_range};
 pub use shell::{Endpoints, ServiceError, UwbEndpoint, run};

@@ -139,9 +139,9 @@ fn counters(link: &link::LinkHandle, uwb: &ReaderStats, recorder: &Recorder) -> 
     let c = &link.counters;
     let d = &uwb.decoder;
     Counters {
-        mavlink_rx: c.received.load(Ordering::Relaxed),
-        mavlink_parse_errors: c.parse_errors.load(Ordering::Relaxed),
-        mavlink_tx_dropped: c.send_dropped.load(Ordering::Relaxed),
+        link_rx: c.received.load(Ordering::Relaxed),
+        link_parse_errors: c.parse_errors.load(Ordering::Relaxed),
+        link_tx_dropped: c.send_dropped.load(Ordering::Relaxed),
         uwb_frames: d.frames_ok,
         uwb_errors: d.checksum_errors
             + d.length_errors

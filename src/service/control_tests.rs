@@ -1,0 +1,711 @@
+//! The mission controller on a fake clock: every phase transition, failsafe, engage sequence
+//! and command retry, through its public `tick` only.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
+use super::control::*;
+use crate::autopilot::translate::{AckResult, AutopilotKind, FlightMode, VehicleEvent};
+use crate::mission::Mission;
+
+const PERIOD_S: f64 = 0.1;
+/// PX4 custom modes (main << 16 | sub << 24).
+const PX4_OFFBOARD: u32 = 6 << 16;
+const PX4_POSCTL: u32 = 3 << 16;
+const PX4_TAKEOFF: u32 = (4 << 16) | (2 << 24);
+const PX4_LOITER: u32 = (4 << 16) | (3 << 24);
+/// ArduCopter modes.
+const APM_STABILIZE: u32 = 0;
+const APM_GUIDED: u32 = 4;
+const APM_LOITER: u32 = 5;
+const APM_RTL: u32 = 6;
+
+fn mission(dimension: u8, service: &str) -> Mission {
+    let offset = if dimension == 2 {
+        "[6.0, -3.0]"
+    } else {
+        "[6.0, -3.0, -1.0]"
+    };
+    let text = format!(
+        "[mission]\ndimension = {dimension}\noffset_m = {offset}\nperiod_s = {PERIOD_S}\n\
+         max_speed_m_s = 0.75\n[estimator]\nkind = \"robust\"\nrange_std_m = 0.05\n\
+         [gains]\ngamma = 10.0\nbeta = 2.0\nc = 1.0\n[excitation]\nperiod_steps = 36\n\
+         [autopilot]\nurl = \"udpin:127.0.0.1:14540\"\n[uwb]\nport = \"/dev/null\"\n\
+         [service]\n{service}\n"
+    );
+    Mission::from_toml_str(&text).unwrap()
+}
+
+/// The controller and a scripted world on a fake clock.
+struct Bench {
+    control: MissionControl,
+    kind: AutopilotKind,
+    t: f64,
+    events: Vec<TimedEvent>,
+    range: Option<RangeReading>,
+    position: [f64; 3],
+}
+
+impl Bench {
+    fn new(kind: AutopilotKind, mission: &Mission) -> Self {
+        Self {
+            control: MissionControl::new(mission),
+            kind,
+            t: 0.0,
+            events: Vec::new(),
+            range: None,
+            position: [0.0, 0.0, -2.5],
+        }
+    }
+
+    fn event(&mut self, event: VehicleEvent) {
+        self.events.push(TimedEvent {
+            at_s: self.t,
+            event,
+        });
+    }
+
+    fn heartbeat(&mut self, custom_mode: u32, armed: bool) {
+        let mode = FlightMode::decode(self.kind, custom_mode);
+        self.event(VehicleEvent::Heartbeat {
+            system_id: 1,
+            kind: self.kind,
+            armed,
+            custom_mode,
+            mode,
+        });
+    }
+
+    fn position_at(&mut self, position: [f64; 3]) {
+        self.position = position;
+        self.event(VehicleEvent::Position {
+            system_id: 1,
+            time_boot_ms: (self.t * 1000.0) as u32,
+            position_m: position,
+            velocity_m_s: [0.0; 3],
+        });
+    }
+
+    fn fresh_range(&mut self, range_m: f64) {
+        self.range = Some(RangeReading {
+            range_m,
+            rx_s: self.t,
+        });
+    }
+
+    fn ack(&mut self, command: u16, result: AckResult) {
+        self.event(VehicleEvent::CommandAck {
+            system_id: 1,
+            command,
+            result,
+        });
+    }
+
+    fn tick_with(&mut self, shutdown: bool) -> TickOutput {
+        let out = self.control.tick(TickInput {
+            t_s: self.t,
+            range: self.range,
+            events: std::mem::take(&mut self.events),
+            shutdown,
+            counters: Counters::default(),
+        });
+        self.t += PERIOD_S;
+        out
+    }
+
+    fn tick(&mut self) -> TickOutput {
+        self.tick_with(false)
+    }
+
+    /// One period of a healthy vehicle in `custom_mode`: heartbeat, position, fresh range.
+    fn healthy(&mut self, custom_mode: u32, armed: bool) -> TickOutput {
+        self.heartbeat(custom_mode, armed);
+        let p = self.position;
+        self.position_at(p);
+        self.fresh_range(7.0);
+        self.tick()
+    }
+
+    /// Healthy periods until `phase`, at most `limit` of them.
+    fn healthy_until(&mut self, custom_mode: u32, armed: bool, phase: Phase, limit: usize) {
+        for _ in 0..limit {
+            self.healthy(custom_mode, armed);
+            if self.control.phase() == phase {
+                return;
+            }
+        }
+        panic!(
+            "not in {phase:?} after {limit} periods (in {:?})",
+            self.control.phase()
+        );
+    }
+}
+
+fn setpoints(out: &TickOutput) -> Vec<[f64; 3]> {
+    out.sends
+        .iter()
+        .filter_map(|s| match s {
+            Outgoing::Setpoint { velocity_m_s, .. } => Some(*velocity_m_s),
+            _ => None,
+        })
+        .collect()
+}
+
+fn commands(out: &TickOutput) -> Vec<VehicleCommand> {
+    out.sends
+        .iter()
+        .filter_map(|s| match s {
+            Outgoing::Command { command, .. } => match command {
+                VehicleCommand::MessageInterval { .. } => None,
+                other => Some(*other),
+            },
+            _ => None,
+        })
+        .collect()
+}
+
+fn logged(out: &TickOutput, needle: &str) -> bool {
+    out.logs.iter().any(|l| l.text.contains(needle))
+}
+
+fn pilot_px4() -> Bench {
+    Bench::new(AutopilotKind::Px4, &mission(2, "engage = \"pilot\""))
+}
+
+#[test]
+fn waits_for_the_vehicle_then_for_fresh_ranges_and_position() {
+    let mut b = pilot_px4();
+    b.tick();
+    assert_eq!(b.control.phase(), Phase::WaitVehicle);
+    b.heartbeat(PX4_POSCTL, false);
+    b.tick();
+    assert_eq!(b.control.phase(), Phase::WaitRanges);
+    // A position alone is not enough; a range that is already too old is not either.
+    b.position_at([0.0, 0.0, -2.5]);
+    b.range = Some(RangeReading {
+        range_m: 7.0,
+        rx_s: b.t - 0.6,
+    });
+    b.tick();
+    assert_eq!(b.control.phase(), Phase::WaitRanges);
+    b.position_at([0.0, 0.0, -2.5]);
+    b.fresh_range(7.0);
+    b.tick();
+    assert_eq!(b.control.phase(), Phase::Ready);
+}
+
+#[test]
+fn pilot_engage_starts_docking_with_saturated_setpoints_and_altitude_hold() {
+    let mut b = pilot_px4();
+    b.healthy_until(PX4_POSCTL, true, Phase::Ready, 5);
+    // PX4 in Ready: zero setpoints stream so that OFFBOARD can be accepted.
+    let out = b.healthy(PX4_POSCTL, true);
+    assert_eq!(setpoints(&out), vec![[0.0; 3]]);
+    assert!(commands(&out).is_empty(), "pilot engage never commands");
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 3);
+    // 1.5 m below the 2.5 m flight altitude: the hold climbs at its share of U.
+    b.position = [0.0, 0.0, -1.0];
+    let mut seen = 0;
+    for _ in 0..50 {
+        let out = b.healthy(PX4_OFFBOARD, true);
+        for v in setpoints(&out) {
+            let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            assert!(norm <= 0.75 + 1e-12, "|v| = {norm} exceeds U");
+            // Climbing, at most at its share of U (0.375 m/s) before the joint clamp to U.
+            assert!(
+                v[2] < -0.2 && v[2] >= -0.375 - 1e-12,
+                "altitude hold vz = {}",
+                v[2]
+            );
+            seen += 1;
+        }
+        assert_eq!(out.record.sent_m_s, setpoints(&out).last().copied());
+    }
+    assert_eq!(seen, 50, "one setpoint per period");
+    // At the flight altitude the hold commands no vertical speed at all.
+    b.position = [b.position[0], b.position[1], -2.5];
+    let out = b.healthy(PX4_OFFBOARD, true);
+    assert_eq!(setpoints(&out).first().map(|v| v[2]), Some(0.0));
+}
+
+#[test]
+fn pilot_override_pauses_without_docking_setpoints_and_reengage_resumes() {
+    let mut b = Bench::new(AutopilotKind::ArduPilot, &mission(2, "engage = \"pilot\""));
+    b.healthy_until(APM_GUIDED, true, Phase::Docking, 5);
+    let out = b.healthy(APM_GUIDED, true);
+    assert_eq!(setpoints(&out).len(), 1);
+    // The pilot switches to LOITER: ArduPilot gets nothing at all.
+    let out = b.healthy(APM_LOITER, true);
+    assert_eq!(b.control.phase(), Phase::Paused);
+    assert_eq!(out.record.failsafe.as_deref(), Some("pilot_override"));
+    assert!(setpoints(&out).is_empty());
+    assert!(commands(&out).is_empty(), "never fight the pilot");
+    for _ in 0..20 {
+        assert!(setpoints(&b.healthy(APM_LOITER, true)).is_empty());
+    }
+    let out = b.healthy(APM_GUIDED, true);
+    assert_eq!(b.control.phase(), Phase::Docking);
+    assert!(logged(&out, "re-engaged"));
+    assert_eq!(setpoints(&out).len(), 1);
+}
+
+#[test]
+fn px4_pilot_override_keeps_a_zero_stream_so_offboard_can_resume() {
+    let mut b = pilot_px4();
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    let out = b.healthy(PX4_POSCTL, true);
+    assert_eq!(b.control.phase(), Phase::Paused);
+    assert_eq!(setpoints(&out), vec![[0.0; 3]]);
+    assert_eq!(out.record.sent_m_s, Some([0.0; 3]));
+}
+
+#[test]
+fn stale_range_stale_position_lost_link_and_non_finite_range_stop_with_zero_velocity() {
+    let mut b = pilot_px4();
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    // Range stale: heartbeat and position keep coming, the range does not.
+    for _ in 0..6 {
+        b.heartbeat(PX4_OFFBOARD, true);
+        let p = b.position;
+        b.position_at(p);
+        b.tick();
+    }
+    let out = b.tick();
+    assert_eq!(out.record.failsafe.as_deref(), Some("range_stale"));
+    assert_eq!(setpoints(&out), vec![[0.0; 3]]);
+    assert_eq!(out.record.k, None, "the core is not stepped");
+    // Position stale.
+    for _ in 0..6 {
+        b.heartbeat(PX4_OFFBOARD, true);
+        b.fresh_range(7.0);
+        b.tick();
+    }
+    let out = b.tick();
+    assert_eq!(out.record.failsafe.as_deref(), Some("position_stale"));
+    assert_eq!(setpoints(&out), vec![[0.0; 3]]);
+    // Healthy again: it flies.
+    let out = b.healthy(PX4_OFFBOARD, true);
+    assert_eq!(out.record.failsafe, None);
+    assert!(out.record.k.is_some());
+    // A NaN range.
+    b.heartbeat(PX4_OFFBOARD, true);
+    let p = b.position;
+    b.position_at(p);
+    b.fresh_range(f64::NAN);
+    let out = b.tick();
+    assert_eq!(out.record.failsafe.as_deref(), Some("non_finite"));
+    assert_eq!(setpoints(&out), vec![[0.0; 3]]);
+    // Link lost: no heartbeat for longer than link_timeout_s (3 s).
+    for _ in 0..32 {
+        let p = b.position;
+        b.position_at(p);
+        b.fresh_range(7.0);
+        b.tick();
+    }
+    let out = b.tick();
+    assert_eq!(out.record.failsafe.as_deref(), Some("link_lost"));
+    assert_eq!(setpoints(&out), vec![[0.0; 3]]);
+    assert_eq!(
+        b.control.phase(),
+        Phase::Docking,
+        "link loss holds, it does not abort"
+    );
+}
+
+#[test]
+fn geofence_aborts_with_on_abort_and_ends_when_the_vehicle_shows_the_mode() {
+    let mut b = Bench::new(
+        AutopilotKind::ArduPilot,
+        &mission(
+            2,
+            "engage = \"pilot\"\nmax_distance_m = 5.0\non_abort = \"rtl\"",
+        ),
+    );
+    b.healthy_until(APM_GUIDED, true, Phase::Docking, 5);
+    b.position = [5.5, 0.0, -2.5];
+    let out = b.healthy(APM_GUIDED, true);
+    assert_eq!(out.record.failsafe.as_deref(), Some("geofence"));
+    assert_eq!(b.control.phase(), Phase::Finishing);
+    let out = b.healthy(APM_GUIDED, true);
+    assert_eq!(
+        commands(&out),
+        vec![VehicleCommand::SetMode {
+            mode: FlightMode::ReturnToLaunch,
+            armed: true
+        }]
+    );
+    assert_eq!(out.exit, None);
+    let out = b.healthy(APM_RTL, true);
+    assert_eq!(out.exit, Some(ExitReason::Aborted("geofence".to_owned())));
+}
+
+#[test]
+fn mission_timeout_aborts() {
+    let mut b = pilot_px4_with("engage = \"pilot\"\nmission_timeout_s = 2.0");
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    let engaged_at = b.t - PERIOD_S;
+    let mut abort = None;
+    for _ in 0..40 {
+        let t = b.t;
+        let out = b.healthy(PX4_OFFBOARD, true);
+        if b.control.phase() == Phase::Finishing {
+            abort = Some((t, out));
+            break;
+        }
+    }
+    let (t, out) = abort.expect("no mission timeout");
+    assert_eq!(out.record.failsafe.as_deref(), Some("mission_timeout"));
+    assert!((t - engaged_at - 2.0).abs() <= PERIOD_S + 1e-9, "at {t}");
+    let out = b.healthy(PX4_OFFBOARD, true);
+    assert_eq!(
+        commands(&out),
+        vec![VehicleCommand::SetMode {
+            mode: FlightMode::Hold,
+            armed: true
+        }]
+    );
+    let out = b.healthy(PX4_LOITER, true);
+    assert_eq!(
+        out.exit,
+        Some(ExitReason::Aborted("mission_timeout".to_owned()))
+    );
+}
+
+fn pilot_px4_with(service: &str) -> Bench {
+    Bench::new(AutopilotKind::Px4, &mission(2, service))
+}
+
+#[test]
+fn docked_lands_and_finishes_when_the_vehicle_disarms() {
+    // A threshold no estimate misses and no hold: docked at the first step.
+    let mut b = pilot_px4_with(
+        "engage = \"pilot\"\ndocked_threshold_m = 1000.0\ndocked_hold_s = 0.05\non_docked = \"land\"",
+    );
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    b.healthy(PX4_OFFBOARD, true);
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docked, 3);
+    let out = b.healthy(PX4_OFFBOARD, true);
+    assert_eq!(b.control.phase(), Phase::Finishing);
+    assert_eq!(setpoints(&out), vec![[0.0; 3]]);
+    let out = b.healthy(PX4_OFFBOARD, true);
+    assert_eq!(commands(&out), vec![VehicleCommand::Land]);
+    let out = b.healthy(PX4_OFFBOARD, false);
+    assert_eq!(out.exit, Some(ExitReason::Finished));
+}
+
+/// Defect: NAV_TAKEOFF param7 carried the altitude above home, which PX4 reads as AMSL.
+#[test]
+fn px4_auto_engage_takes_off_to_home_amsl_plus_the_mission_altitude() {
+    let mut b = Bench::new(
+        AutopilotKind::Px4,
+        &mission(2, "engage = \"auto\"\ntakeoff_alt_m = 5.0"),
+    );
+    b.position = [0.0, 0.0, 0.0];
+    b.healthy_until(PX4_POSCTL, false, Phase::Ready, 5);
+    let out = b.healthy(PX4_POSCTL, false);
+    assert_eq!(b.control.phase(), Phase::Engaging);
+    assert_eq!(commands(&out), vec![VehicleCommand::Arm]);
+    b.ack(400, AckResult::Accepted);
+    // Armed, home not yet known: ask for it rather than guess.
+    let out = b.healthy(PX4_POSCTL, true);
+    assert_eq!(
+        commands(&out),
+        vec![VehicleCommand::RequestMessage { message_id: 242 }]
+    );
+    b.event(VehicleEvent::Home {
+        system_id: 1,
+        altitude_amsl_m: 488.0,
+    });
+    let out = b.healthy(PX4_POSCTL, true);
+    assert_eq!(
+        commands(&out),
+        vec![VehicleCommand::Takeoff { param7_m: 493.0 }]
+    );
+    b.ack(22, AckResult::Accepted);
+    // Climbing in AUTO.TAKEOFF: nothing more is sent.
+    b.position = [0.0, 0.0, -2.0];
+    for _ in 0..40 {
+        assert!(commands(&b.healthy(PX4_TAKEOFF, true)).is_empty());
+    }
+    // Above 80 % of 5 m: OFFBOARD.
+    b.position = [0.0, 0.0, -4.2];
+    let out = b.healthy(PX4_LOITER, true);
+    assert_eq!(
+        commands(&out),
+        vec![VehicleCommand::SetMode {
+            mode: FlightMode::External,
+            armed: true
+        }]
+    );
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 2);
+}
+
+#[test]
+fn ardupilot_auto_engage_is_guided_arm_takeoff_relative_to_home() {
+    let mut b = Bench::new(
+        AutopilotKind::ArduPilot,
+        &mission(2, "engage = \"auto\"\ntakeoff_alt_m = 5.0"),
+    );
+    b.position = [0.0, 0.0, 0.0];
+    b.healthy_until(APM_STABILIZE, false, Phase::Ready, 5);
+    let out = b.healthy(APM_STABILIZE, false);
+    assert!(
+        setpoints(&out).is_empty(),
+        "no velocity target to ArduPilot"
+    );
+    assert_eq!(
+        commands(&out),
+        vec![VehicleCommand::SetMode {
+            mode: FlightMode::External,
+            armed: false
+        }]
+    );
+    let out = b.healthy(APM_GUIDED, false);
+    assert_eq!(commands(&out), vec![VehicleCommand::Arm]);
+    let out = b.healthy(APM_GUIDED, true);
+    assert_eq!(
+        commands(&out),
+        vec![VehicleCommand::Takeoff { param7_m: 5.0 }]
+    );
+    b.ack(22, AckResult::Accepted);
+    // Climbing: never a second take-off (ArduCopter refuses it in the air).
+    b.position = [0.0, 0.0, -1.0];
+    for _ in 0..50 {
+        let out = b.healthy(APM_GUIDED, true);
+        assert!(commands(&out).is_empty());
+        assert!(setpoints(&out).is_empty());
+    }
+    b.position = [0.0, 0.0, -4.5];
+    b.healthy_until(APM_GUIDED, true, Phase::Docking, 2);
+}
+
+/// Defect: the Engaging phase had no timeout; a take-off that never completes looped forever.
+#[test]
+fn engaging_times_out_with_a_clear_abort() {
+    let mut b = Bench::new(
+        AutopilotKind::Px4,
+        &mission(2, "engage = \"auto\"\nengage_timeout_s = 5.0"),
+    );
+    b.position = [0.0, 0.0, 0.0];
+    b.healthy_until(PX4_POSCTL, false, Phase::Ready, 5);
+    // The vehicle refuses to arm, for ever.
+    let mut started = None;
+    let mut aborted = None;
+    for _ in 0..80 {
+        b.ack(400, AckResult::Denied);
+        let t = b.t;
+        let out = b.healthy(PX4_POSCTL, false);
+        match b.control.phase() {
+            Phase::Engaging => {
+                started.get_or_insert(t);
+            }
+            Phase::Finishing => {
+                aborted = Some((t, out));
+                break;
+            }
+            _ => {}
+        }
+    }
+    let started = started.expect("never engaging");
+    let (t, out) = aborted.expect("engaging never timed out");
+    let after = t - started;
+    assert!(
+        after > 5.0 && after <= 5.0 + PERIOD_S + 1e-9,
+        "aborted {after} s after engaging"
+    );
+    assert!(logged(&out, "engage timed out after 5 s"), "{:?}", out.logs);
+    // A disarmed vehicle needs no hand-over: the mission ends at once.
+    let out = b.healthy(PX4_POSCTL, false);
+    assert_eq!(
+        out.exit,
+        Some(ExitReason::Aborted("engage_timeout".to_owned()))
+    );
+}
+
+/// Defect: commands were re-sent every second whatever the vehicle answered.
+#[test]
+fn commands_wait_on_the_ack_retry_with_backoff_and_report_refusals() {
+    let mut b = Bench::new(
+        AutopilotKind::ArduPilot,
+        &mission(2, "engage = \"auto\"\nengage_timeout_s = 100.0"),
+    );
+    b.position = [0.0, 0.0, 0.0];
+    b.healthy_until(APM_STABILIZE, false, Phase::Ready, 5);
+    let mut sent_at = Vec::new();
+    // No ACK at all: sent at once, then after 1 s, 2 s, 4 s, 4 s.
+    for _ in 0..130 {
+        let t = b.t;
+        let out = b.healthy(APM_STABILIZE, false);
+        if !commands(&out).is_empty() {
+            sent_at.push(t);
+        }
+    }
+    let gaps: Vec<f64> = sent_at.windows(2).map(|w| w[1] - w[0]).collect();
+    assert!(gaps.len() >= 4, "sent at {sent_at:?}");
+    for (gap, want) in gaps.iter().zip([1.0, 2.0, 4.0, 4.0]) {
+        assert!((gap - want).abs() < PERIOD_S + 1e-9, "gaps {gaps:?}");
+    }
+    // A refusal is reported with its MAV_RESULT and retried only after a back-off.
+    let mut b = Bench::new(
+        AutopilotKind::ArduPilot,
+        &mission(2, "engage = \"auto\"\nengage_timeout_s = 100.0"),
+    );
+    b.position = [0.0, 0.0, 0.0];
+    b.healthy_until(APM_STABILIZE, false, Phase::Ready, 5);
+    let out = b.healthy(APM_STABILIZE, false);
+    assert_eq!(commands(&out).len(), 1);
+    b.ack(176, AckResult::Denied);
+    let out = b.healthy(APM_STABILIZE, false);
+    assert!(
+        out.logs
+            .iter()
+            .any(|l| l.level == Severity::Warning && l.text.contains("MAV_RESULT_DENIED")),
+        "{:?}",
+        out.logs
+    );
+    assert!(commands(&out).is_empty());
+    let mut retried = None;
+    for i in 0..30 {
+        if !commands(&b.healthy(APM_STABILIZE, false)).is_empty() {
+            retried = Some(i);
+            break;
+        }
+    }
+    assert!(
+        retried.is_some_and(|i| i >= 8),
+        "retried after {retried:?} periods"
+    );
+    // Accepted, but the heartbeat never shows GUIDED: sent again after the confirm timeout.
+    b.ack(176, AckResult::Accepted);
+    let mut periods = 0;
+    while commands(&b.healthy(APM_STABILIZE, false)).is_empty() {
+        periods += 1;
+        assert!(periods < 60, "never re-sent an unconfirmed command");
+    }
+    assert!(periods >= 28, "re-sent after {periods} periods");
+}
+
+#[test]
+fn shutdown_sends_zero_then_hands_the_vehicle_to_its_hold() {
+    let mut b = pilot_px4();
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    b.healthy(PX4_OFFBOARD, true);
+    let out = b.tick_with(true);
+    assert_eq!(setpoints(&out), vec![[0.0; 3]]);
+    assert_eq!(
+        commands(&out),
+        vec![VehicleCommand::SetMode {
+            mode: FlightMode::Hold,
+            armed: true
+        }]
+    );
+    let zero_first = matches!(out.sends.first(), Some(Outgoing::Setpoint { .. }));
+    assert!(zero_first, "the zero setpoint goes first");
+    assert_eq!(out.exit, Some(ExitReason::Shutdown));
+}
+
+#[test]
+fn logs_modes_by_their_documented_names() {
+    let mut b = Bench::new(AutopilotKind::ArduPilot, &mission(2, "engage = \"pilot\""));
+    b.heartbeat(APM_GUIDED, false);
+    let out = b.tick();
+    assert!(
+        logged(&out, "vehicle mode GUIDED, disarmed"),
+        "{:?}",
+        out.logs
+    );
+    b.heartbeat(APM_STABILIZE, true);
+    let out = b.tick();
+    assert!(
+        logged(&out, "vehicle mode STABILIZE, armed"),
+        "{:?}",
+        out.logs
+    );
+}
+
+#[test]
+fn a_second_vehicle_is_ignored_once_the_first_is_pinned() {
+    let mut b = pilot_px4();
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    // System 2 claims POSCTL and a far-away position: neither changes anything.
+    b.event(VehicleEvent::Heartbeat {
+        system_id: 2,
+        kind: AutopilotKind::Px4,
+        armed: false,
+        custom_mode: PX4_POSCTL,
+        mode: FlightMode::Other(PX4_POSCTL),
+    });
+    b.event(VehicleEvent::Position {
+        system_id: 2,
+        time_boot_ms: 0,
+        position_m: [100.0, 100.0, 0.0],
+        velocity_m_s: [0.0; 3],
+    });
+    let out = b.tick();
+    assert_eq!(b.control.phase(), Phase::Docking);
+    assert_eq!(out.record.p_m, Some(b.position));
+}
+
+#[test]
+fn records_carry_the_inputs_and_exactly_what_was_sent() {
+    let mut b = pilot_px4();
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    b.heartbeat(PX4_OFFBOARD, true);
+    b.fresh_range(6.5);
+    let input_events = b.events.clone();
+    let out = b.tick();
+    let input = out.record.input.as_ref().expect("input recorded");
+    assert_eq!(input.events, input_events);
+    assert_eq!(input.range.map(|r| r.range_m), Some(6.5));
+    assert_eq!(out.record.sent, out.sends);
+    // Two controllers fed the same inputs decide the same, bit for bit (what replay relies on).
+    let m = mission(2, "engage = \"pilot\"");
+    let mut a = Bench::new(AutopilotKind::Px4, &m);
+    let mut c = Bench::new(AutopilotKind::Px4, &m);
+    for i in 0..60 {
+        let mode = if i < 3 { PX4_POSCTL } else { PX4_OFFBOARD };
+        let oa = a.healthy(mode, true);
+        let oc = c.healthy(mode, true);
+        assert_eq!(
+            serde_json::to_string(&oa.sends).unwrap(),
+            serde_json::to_string(&oc.sends).unwrap()
+        );
+    }
+}
+
+#[test]
+fn counters_are_logged_at_exit() {
+    let mut b = pilot_px4();
+    b.healthy(PX4_POSCTL, false);
+    let out = b.control.tick(TickInput {
+        t_s: b.t,
+        range: None,
+        events: Vec::new(),
+        shutdown: true,
+        counters: Counters {
+            link_parse_errors: 3,
+            ..Counters::default()
+        },
+    });
+    let line = out
+        .logs
+        .iter()
+        .find(|l| l.text.starts_with("counters:"))
+        .expect("no counters line at exit");
+    assert!(line.text.contains("parse_errors 3"), "{}", line.text);
+    assert_eq!(line.level, Severity::Warning);
+}
+
+#[test]
+fn horizontal_range_removes_the_vertical_separation() {
+    assert!((horizontal_range(5.0, 3.0) - 4.0).abs() < 1e-12);
+    assert_eq!(horizontal_range(2.0, 3.0), 0.0);
+    assert_eq!(horizontal_range(7.0, 0.0), 7.0);
+}
+
+#[test]
+fn clamp_speed_never_exceeds_the_bound() {
+    let v = clamp_speed(crate::geometry::Ned::new(3.0, 4.0, 0.0), 0.75);
+    assert!((v.norm() - 0.75).abs() < 1e-12);
+    let small = crate::geometry::Ned::new(0.1, 0.0, 0.0);
+    assert_eq!(clamp_speed(small, 0.75), small);
+}
