@@ -500,7 +500,7 @@ impl MissionControl {
             settings: mission.service.clone(),
             dimension: mission.docking.dimension,
             max_speed_m_s: mission.docking.gains.max_speed_m_s,
-            law: Docking::new(mission.docking.clone(), mission.estimator.clone()),
+            law: Docking::new(mission.docking, mission.estimator),
             phase: Phase::WaitVehicle,
             vehicle: Vehicle::default(),
             last_range_rx_s: None,
