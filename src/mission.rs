@@ -67,10 +67,10 @@ pub struct AutopilotSection {
     pub url: Option<String>,
     /// "auto" (from HEARTBEAT, default), "px4" or "ardupilot".
     #[serde(default)]
-    pub kind: Option<String>,
+    pub kind: Option<AutopilotChoice>,
     /// Our MAVLink system id; default 1.
     #[serde(default)]
-    pub system_id: Option<u8>,
+    pub system_id: Option<SystemId>,
 }
 
 /// `[uwb]`: the tag.
@@ -84,7 +84,7 @@ pub struct UwbSection {
     pub baud: Option<u32>,
     /// "nlink" (default), "dwm1001-shell", "dwm1001-tlv" or "text".
     #[serde(default)]
-    pub protocol: Option<String>,
+    pub protocol: Option<ProtocolName>,
     /// The landmark's anchor id as the tag reports it; default 0.
     #[serde(default)]
     pub anchor_id: Option<u32>,
@@ -96,7 +96,7 @@ pub struct UwbSection {
 pub struct ServiceSection {
     /// "pilot" (default: the pilot engages OFFBOARD/GUIDED; never arm on our own) or "auto".
     #[serde(default)]
-    pub engage: Option<String>,
+    pub engage: Option<Engage>,
     /// Take-off altitude for engage = "auto" (m above home); default 2.5.
     #[serde(default)]
     pub takeoff_alt_m: Option<f64>,
@@ -110,10 +110,10 @@ pub struct ServiceSection {
     pub anchor_altitude_m: Option<f64>,
     /// "hold" (default) or "land".
     #[serde(default)]
-    pub on_docked: Option<String>,
+    pub on_docked: Option<EndAction>,
     /// "hold" (default), "land" or "rtl".
     #[serde(default)]
-    pub on_abort: Option<String>,
+    pub on_abort: Option<EndAction>,
     /// A range older than this stops the vehicle (s); default 0.5.
     #[serde(default)]
     pub uwb_timeout_s: Option<f64>,
@@ -144,29 +144,94 @@ pub struct ServiceSection {
     pub log_dir: Option<String>,
 }
 
+/// Parses the closed set of names of a mission enum, with a message listing them.
+macro_rules! named_choice {
+    ($type:ident { $($name:literal => $variant:ident),+ $(,)? }) => {
+        impl TryFrom<String> for $type {
+            type Error = String;
+
+            fn try_from(name: String) -> Result<Self, String> {
+                match name.as_str() {
+                    $($name => Ok($type::$variant),)+
+                    other => Err(format!(
+                        "\"{other}\" is not one of {}",
+                        [$(concat!("\"", $name, "\"")),+].join(", ")
+                    )),
+                }
+            }
+        }
+    };
+}
+
 /// What to do when the mission ends or aborts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(try_from = "String")]
 pub enum EndAction {
     Hold,
     Land,
     ReturnToLaunch,
 }
+named_choice!(EndAction { "hold" => Hold, "land" => Land, "rtl" => ReturnToLaunch });
 
 /// How the mission is engaged.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(try_from = "String")]
 pub enum Engage {
     /// The pilot switches to OFFBOARD/GUIDED; the service never arms.
     Pilot,
     /// The service sets the mode, arms and takes off (SITL and tests).
     Auto,
 }
+named_choice!(Engage { "pilot" => Pilot, "auto" => Auto });
 
 /// Forced or detected autopilot.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(try_from = "String")]
 pub enum AutopilotChoice {
     Detect,
     Px4,
     ArduPilot,
+}
+named_choice!(AutopilotChoice { "auto" => Detect, "px4" => Px4, "ardupilot" => ArduPilot });
+
+/// A MAVLink system id: 1..=255 (0 is the broadcast address, never a sender's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize)]
+#[serde(try_from = "i64")]
+pub struct SystemId(u8);
+
+impl SystemId {
+    /// By convention the companion uses the vehicle's system id, and vehicles default to 1.
+    pub const DEFAULT: Self = Self(1);
+
+    pub fn get(self) -> u8 {
+        self.0
+    }
+}
+
+impl TryFrom<i64> for SystemId {
+    type Error = String;
+
+    fn try_from(value: i64) -> Result<Self, String> {
+        match u8::try_from(value) {
+            Ok(id) if id > 0 => Ok(Self(id)),
+            _ => Err(format!("system id {value} must be 1..=255")),
+        }
+    }
+}
+
+/// A UWB protocol name, checked by the decoder's own parser.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(try_from = "String")]
+pub struct ProtocolName(pub crate::uwb::Protocol);
+
+impl TryFrom<String> for ProtocolName {
+    type Error = String;
+
+    fn try_from(name: String) -> Result<Self, String> {
+        name.parse()
+            .map(Self)
+            .map_err(|e: crate::uwb::UwbError| e.to_string())
+    }
 }
 
 /// The validated `[autopilot]`, `[uwb]` and `[service]` sections.
@@ -174,7 +239,7 @@ pub enum AutopilotChoice {
 pub struct ServiceSettings {
     pub url: String,
     pub autopilot: AutopilotChoice,
-    pub system_id: u8,
+    pub system_id: SystemId,
     pub uwb: Option<UwbSettings>,
     pub engage: Engage,
     pub takeoff_alt_m: f64,
@@ -199,27 +264,18 @@ pub struct UwbSettings {
     pub port: String,
     pub baud: Option<u32>,
     pub protocol: crate::uwb::Protocol,
-    pub anchor_id: u32,
+    pub anchor_id: crate::uwb::PeerId,
 }
 
-fn end_action(
-    key: &str,
-    value: Option<&String>,
-    allow_rtl: bool,
-) -> Result<EndAction, MissionError> {
-    match value.map(String::as_str) {
-        None | Some("hold") => Ok(EndAction::Hold),
-        Some("land") => Ok(EndAction::Land),
-        Some("rtl") if allow_rtl => Ok(EndAction::ReturnToLaunch),
-        Some(other) => Err(invalid(
-            key,
-            other,
-            if allow_rtl {
-                "must be \"hold\", \"land\" or \"rtl\""
-            } else {
-                "must be \"hold\" or \"land\""
-            },
+/// `on_docked` may not be "rtl": the vehicle is where it was sent, next to the beacon.
+fn docked_action(value: Option<EndAction>) -> Result<EndAction, MissionError> {
+    match value.unwrap_or(EndAction::Hold) {
+        EndAction::ReturnToLaunch => Err(invalid(
+            "service.on_docked",
+            "rtl",
+            "must be \"hold\" or \"land\"",
         )),
+        action => Ok(action),
     }
 }
 
@@ -273,29 +329,12 @@ fn service_settings(file: &MissionFile) -> Result<ServiceSettings, MissionError>
         .clone()
         .unwrap_or_else(|| "udpin:0.0.0.0:14540".to_owned());
     check_link_url(&url)?;
-    let autopilot = match a.kind.as_deref() {
-        None | Some("auto") => AutopilotChoice::Detect,
-        Some("px4") => AutopilotChoice::Px4,
-        Some("ardupilot") => AutopilotChoice::ArduPilot,
-        Some(other) => {
-            return Err(invalid(
-                "autopilot.kind",
-                other,
-                "must be \"auto\", \"px4\" or \"ardupilot\"",
-            ));
-        }
-    };
-    let system_id = a.system_id.unwrap_or(1);
-    if system_id == 0 {
-        return Err(invalid("autopilot.system_id", 0, "must be 1..=255"));
-    }
+    let autopilot = a.kind.unwrap_or(AutopilotChoice::Detect);
+    let system_id = a.system_id.unwrap_or(SystemId::DEFAULT);
     let uwb = match &file.uwb {
         None => None,
         Some(u) => {
-            let name = u.protocol.clone().unwrap_or_else(|| "nlink".to_owned());
-            let protocol = name
-                .parse()
-                .map_err(|e: crate::uwb::UwbError| invalid("uwb.protocol", &name, e.to_string()))?;
+            let protocol = u.protocol.map_or(crate::uwb::Protocol::Nlink, |p| p.0);
             if u.port.trim().is_empty() {
                 return Err(invalid("uwb.port", "\"\"", "must name a serial device"));
             }
@@ -303,21 +342,11 @@ fn service_settings(file: &MissionFile) -> Result<ServiceSettings, MissionError>
                 port: u.port.clone(),
                 baud: u.baud,
                 protocol,
-                anchor_id: u.anchor_id.unwrap_or(0),
+                anchor_id: crate::uwb::PeerId(u.anchor_id.unwrap_or(0)),
             })
         }
     };
-    let engage = match s.engage.as_deref() {
-        None | Some("pilot") => Engage::Pilot,
-        Some("auto") => Engage::Auto,
-        Some(other) => {
-            return Err(invalid(
-                "service.engage",
-                other,
-                "must be \"pilot\" or \"auto\"",
-            ));
-        }
-    };
+    let engage = s.engage.unwrap_or(Engage::Pilot);
     let takeoff_alt_m = positive("service.takeoff_alt_m", s.takeoff_alt_m.unwrap_or(2.5))?;
     let altitude_m = positive("service.altitude_m", s.altitude_m.unwrap_or(takeoff_alt_m))?;
     let anchor_altitude_m = s.anchor_altitude_m.unwrap_or(0.0);
@@ -337,8 +366,8 @@ fn service_settings(file: &MissionFile) -> Result<ServiceSettings, MissionError>
         takeoff_alt_m,
         altitude_m,
         anchor_altitude_m,
-        on_docked: end_action("service.on_docked", s.on_docked.as_ref(), false)?,
-        on_abort: end_action("service.on_abort", s.on_abort.as_ref(), true)?,
+        on_docked: docked_action(s.on_docked)?,
+        on_abort: s.on_abort.unwrap_or(EndAction::Hold),
         uwb_timeout_s: positive("service.uwb_timeout_s", s.uwb_timeout_s.unwrap_or(0.5))?,
         position_timeout_s: positive(
             "service.position_timeout_s",

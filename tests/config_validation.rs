@@ -235,3 +235,50 @@ fn every_shipped_config_is_valid() {
     }
     assert!(checked >= 2);
 }
+
+const SITL_PX4: &str = include_str!("../config/sitl-px4.toml");
+
+#[test]
+fn service_choices_are_closed_sets_named_with_their_key() {
+    assert_rejected(
+        &with(SITL_PX4, "engage", "\"sometimes\""),
+        &["service.engage", "\"sometimes\"", "\"pilot\", \"auto\""],
+    );
+    assert_rejected(
+        &with(SITL_PX4, "on_abort", "\"explode\""),
+        &["service.on_abort", "\"hold\", \"land\", \"rtl\""],
+    );
+    // A docked vehicle is where it was sent: returning to launch is not a docked action.
+    assert_rejected(
+        &with(SITL_PX4, "on_docked", "\"rtl\""),
+        &["service.on_docked", "\"hold\" or \"land\""],
+    );
+    assert_rejected(
+        &with(SITL_PX4, "protocol", "\"morse\""),
+        &["uwb.protocol", "morse", "nlink"],
+    );
+    assert_rejected(
+        &SITL_PX4.replace("[autopilot]\n", "[autopilot]\nsystem_id = 0\n"),
+        &["autopilot.system_id", "1..=255"],
+    );
+    assert_rejected(
+        &SITL_PX4.replacen("kind = \"auto\"", "kind = \"betaflight\"", 1),
+        &["autopilot.kind", "\"px4\""],
+    );
+}
+
+#[test]
+fn service_choices_parse_to_their_variants() {
+    use rangedock::mission::{AutopilotChoice, EndAction, Engage};
+    let m = Mission::from_toml_str(&with(
+        &with(SITL_PX4, "on_abort", "\"rtl\""),
+        "engage",
+        "\"pilot\"",
+    ))
+    .unwrap();
+    assert_eq!(m.service.on_abort, EndAction::ReturnToLaunch);
+    assert_eq!(m.service.on_docked, EndAction::Land);
+    assert_eq!(m.service.engage, Engage::Pilot);
+    assert_eq!(m.service.autopilot, AutopilotChoice::Detect);
+    assert_eq!(m.service.system_id.get(), 1);
+}

@@ -24,8 +24,8 @@ use crate::autopilot::link::{self, LinkConfig, LinkEvent};
 use crate::autopilot::translate;
 use crate::flightlog::StepLogHeader;
 use crate::mission::Mission;
+use crate::uwb::RangeSample;
 use crate::uwb::reader::{ReaderEvent, ReaderHandle, ReaderStats, UwbPortConfig, spawn_reader};
-use crate::uwb::{PeerId, RangeSample};
 
 /// Every task and thread must be joined within this long of the end of the mission.
 const SHUTDOWN_DEADLINE: Duration = Duration::from_secs(3);
@@ -70,14 +70,14 @@ impl Endpoints {
     /// The endpoints a mission file names.
     pub fn from_mission(mission: &Mission) -> Result<Self, ServiceError> {
         let uwb = mission.service.uwb.as_ref().ok_or(ServiceError::NoUwb)?;
-        let mut port = UwbPortConfig::new(uwb.port.clone(), uwb.protocol, PeerId(uwb.anchor_id));
+        let mut port = UwbPortConfig::new(uwb.port.clone(), uwb.protocol, uwb.anchor_id);
         if let Some(baud) = uwb.baud {
             port.baud = baud;
         }
         Ok(Self {
             mavlink: LinkConfig {
                 url: mission.service.url.clone(),
-                system_id: mission.service.system_id,
+                system_id: mission.service.system_id.get(),
             },
             uwb: UwbEndpoint::Serial(port),
             log_dir: mission.service.log_dir.clone(),
