@@ -5,8 +5,14 @@
 //! [`Autopilot::handle`] takes one received message, [`Autopilot::tick`] runs once per simulation
 //! step (timeouts, streams, behaviours) and both append the messages to send to an outbox. The
 //! transport (UDP/TCP, packet loss) lives in [`crate::link`].
+//!
+//! Both personalities are one skeleton ([`common::Personality`]: heartbeat, telemetry streams,
+//! command dispatch, arming, mode entry, the return descent) with per-firmware hooks for what
+//! differs: mode numbers, take-off semantics, stream-rate rules, OFFBOARD/GUIDED setpoints,
+//! failsafes and auto-disarm.
 
 pub mod ardupilot;
+pub mod common;
 pub mod messages;
 pub mod px4;
 pub mod setpoint;
@@ -17,6 +23,7 @@ use mavlink::dialects::common::{
 };
 
 use crate::world::{SimVehicle, VehicleEvent};
+use common::{Now, Personality};
 
 /// Which flight stack to imitate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Deserialize)]
@@ -161,9 +168,10 @@ impl Autopilot {
         now_s: f64,
         out: &mut Outbox,
     ) {
+        let now = &mut Now::new(vehicle, now_s, out);
         match self {
-            Autopilot::Px4(a) => a.handle(header, msg, vehicle, now_s, out),
-            Autopilot::ArduPilot(a) => a.handle(header, msg, vehicle, now_s, out),
+            Autopilot::Px4(a) => a.handle(header, msg, now),
+            Autopilot::ArduPilot(a) => a.handle(header, msg, now),
         }
     }
 
@@ -175,17 +183,19 @@ impl Autopilot {
         now_s: f64,
         out: &mut Outbox,
     ) {
+        let now = &mut Now::new(vehicle, now_s, out);
         match self {
-            Autopilot::Px4(a) => a.on_event(event, vehicle, now_s, out),
-            Autopilot::ArduPilot(a) => a.on_event(event, vehicle, now_s, out),
+            Autopilot::Px4(a) => a.on_event(event, now),
+            Autopilot::ArduPilot(a) => a.on_event(event, now),
         }
     }
 
     /// Runs timeouts, behaviours and due streams at simulation time `now_s`.
     pub fn tick(&mut self, vehicle: &mut SimVehicle, now_s: f64, out: &mut Outbox) {
+        let now = &mut Now::new(vehicle, now_s, out);
         match self {
-            Autopilot::Px4(a) => a.tick(vehicle, now_s, out),
-            Autopilot::ArduPilot(a) => a.tick(vehicle, now_s, out),
+            Autopilot::Px4(a) => a.tick(now),
+            Autopilot::ArduPilot(a) => a.tick(now),
         }
     }
 
