@@ -1,0 +1,704 @@
+//! TLV (generic) mode: the binary `dwm_loc_get` response (PANS R2 and the LEAPS RTLS variant),
+//! its decoder and its encoder.
+//!
+//! TLV responses carry no checksum and no overall length, so a `loc_get` response is only
+//! accepted when its complete TLV sequence (`40 01 00`, `41 0d …`, `49|48 L …`) is present and
+//! every length agrees with its entry count.
+
+use super::{Dwm1001Error, TLV_BUFFER_CAPACITY};
+use crate::uwb::sample::{PeerId, RawRange, RawRangeSample, SignalQuality};
+use crate::uwb::wire::{ByteBuffer, Cursor};
+use crate::uwb::{DecodeError, FrameDecoder};
+
+const TLV_RET: u8 = 0x40;
+const TLV_POS: u8 = 0x41;
+const TLV_ANCHOR_DIST: u8 = 0x48;
+const TLV_TAG_DIST: u8 = 0x49;
+/// Highest documented TLV error code (5 = operation not permitted).
+const MAX_ERR_CODE: u8 = 5;
+
+/// Position TLV value (13 B).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TlvPosition {
+    /// x, mm.
+    pub x_mm: i32,
+    /// y, mm.
+    pub y_mm: i32,
+    /// z, mm.
+    pub z_mm: i32,
+    /// Quality factor, percent (0 = no fix).
+    pub qf_pct: u8,
+}
+
+/// One anchor entry of a tag's `0x49` TLV.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TlvAnchorRange {
+    /// Anchor short address.
+    pub addr: u16,
+    /// Distance, mm.
+    pub distance_mm: u32,
+    /// Distance quality factor, percent.
+    pub dist_qf_pct: u8,
+    /// Anchor position.
+    pub anchor_pos: TlvPosition,
+}
+
+/// Address width of `0x48` (anchor-side) entries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TagAddrWidth {
+    /// 2-byte short address (7-byte entries).
+    Short,
+    /// 8-byte address, as in Decawave's host API (13-byte entries).
+    Long,
+}
+
+/// One tag entry of an anchor's `0x48` TLV.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TlvTagRange {
+    /// Tag address (2 or 8 bytes on the wire).
+    pub addr: u64,
+    /// Distance, mm.
+    pub distance_mm: u32,
+    /// Quality factor, percent.
+    pub qf_pct: u8,
+}
+
+/// The ranging TLV of a `loc_get` response.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TlvRanging {
+    /// PANS R2 tag: `49`, L = 1 + 20·n.
+    Tag(Vec<TlvAnchorRange>),
+    /// LEAPS RTLS tag: `49`, L = 6 + 20·n, entries {anchor position, addr, distance, qf}.
+    Leaps {
+        /// Module timestamp (ms or µs: the vendor documentation contradicts itself).
+        timestamp: u32,
+        /// Flags, bit 0 = is moving.
+        flags: u8,
+        /// Anchor entries.
+        anchors: Vec<TlvAnchorRange>,
+    },
+    /// Anchor: `48`, L = 1 + 13·n or 1 + 7·n.
+    Anchor {
+        /// Entry address width.
+        width: TagAddrWidth,
+        /// Tag entries.
+        tags: Vec<TlvTagRange>,
+    },
+}
+
+/// A complete `dwm_loc_get` response.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LocGet {
+    /// Module's own position.
+    pub position: TlvPosition,
+    /// Ranges.
+    pub ranging: TlvRanging,
+}
+
+/// A TLV-mode response.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TlvFrame {
+    /// `loc_get` response.
+    LocGet(LocGet),
+    /// `40 01 <code>` with a non-zero code: the module refused a request (1 = unknown command,
+    /// e.g. text sent in TLV mode; 2 internal; 3 invalid parameter; 4 busy; 5 not permitted).
+    Refused {
+        /// Error code.
+        code: u8,
+    },
+}
+
+impl TlvFrame {
+    /// Appends this frame's ranges (before limits).
+    pub fn raw_ranges(&self, out: &mut Vec<RawRangeSample>) {
+        let sample = |peer: u32, distance_mm: u32, qf: u8| RawRangeSample {
+            peer: PeerId(peer),
+            peer_role: None,
+            range: RawRange::Mm(i64::from(distance_mm)),
+            module_time_ms: None,
+            signal: Some(SignalQuality {
+                quality_pct: Some(qf),
+                ..SignalQuality::default()
+            }),
+        };
+        let Self::LocGet(l) = self else { return };
+        match &l.ranging {
+            TlvRanging::Tag(a) | TlvRanging::Leaps { anchors: a, .. } => out.extend(
+                a.iter()
+                    .map(|a| sample(u32::from(a.addr), a.distance_mm, a.dist_qf_pct)),
+            ),
+            // PeerId keeps the low 32 bits of a long address.
+            TlvRanging::Anchor { tags, .. } => out.extend(
+                tags.iter()
+                    .map(|t| sample(t.addr as u32, t.distance_mm, t.qf_pct)),
+            ),
+        }
+    }
+}
+
+enum TlvCandidate {
+    NotCandidate,
+    NeedMore,
+    Reject(Dwm1001Error),
+    Complete(TlvFrame, usize),
+}
+
+fn tlv_position(c: &mut Cursor<'_>) -> Option<TlvPosition> {
+    Some(TlvPosition {
+        x_mm: c.i32()?,
+        y_mm: c.i32()?,
+        z_mm: c.i32()?,
+        qf_pct: c.u8()?,
+    })
+}
+
+/// Layout of the ranging TLV, decided from its length and count byte.
+enum RangingLayout {
+    Tag,
+    Leaps,
+    Anchor(TagAddrWidth),
+}
+
+fn ranging_layout(
+    t: u8,
+    len: u8,
+    value: &[u8],
+) -> Result<Option<(RangingLayout, u8)>, Dwm1001Error> {
+    let l = usize::from(len);
+    let bad = Dwm1001Error::BadTlvLength { tlv_type: t, len };
+    let mismatch = |count| Dwm1001Error::CountMismatch {
+        tlv_type: t,
+        len,
+        count,
+    };
+    if t == TLV_TAG_DIST {
+        if l >= 1 && (l - 1) % 20 == 0 {
+            let Some(&n) = value.first() else {
+                return Ok(None);
+            };
+            return if usize::from(n) == (l - 1) / 20 {
+                Ok(Some((RangingLayout::Tag, n)))
+            } else {
+                Err(mismatch(n))
+            };
+        }
+        if l >= 6 && (l - 6) % 20 == 0 {
+            let Some(&n) = value.get(5) else {
+                return Ok(None);
+            };
+            return if usize::from(n) == (l - 6) / 20 {
+                Ok(Some((RangingLayout::Leaps, n)))
+            } else {
+                Err(mismatch(n))
+            };
+        }
+        return Err(bad);
+    }
+    // 0x48: per-entry size from (L − 1) / n, accepting 13 (8-byte address) or 7 (2-byte).
+    if l == 0 {
+        return Err(bad);
+    }
+    let Some(&n) = value.first() else {
+        return Ok(None);
+    };
+    if n == 0 {
+        return if l == 1 {
+            Ok(Some((RangingLayout::Anchor(TagAddrWidth::Short), 0)))
+        } else {
+            Err(mismatch(0))
+        };
+    }
+    let body = l - 1;
+    let n_us = usize::from(n);
+    if body % n_us != 0 {
+        return Err(mismatch(n));
+    }
+    match body / n_us {
+        13 => Ok(Some((RangingLayout::Anchor(TagAddrWidth::Long), n))),
+        7 => Ok(Some((RangingLayout::Anchor(TagAddrWidth::Short), n))),
+        _ => Err(mismatch(n)),
+    }
+}
+
+fn anchor_range_r2(c: &mut Cursor<'_>) -> Option<TlvAnchorRange> {
+    Some(TlvAnchorRange {
+        addr: c.u16()?,
+        distance_mm: c.u32()?,
+        dist_qf_pct: c.u8()?,
+        anchor_pos: tlv_position(c)?,
+    })
+}
+
+fn anchor_range_leaps(c: &mut Cursor<'_>) -> Option<TlvAnchorRange> {
+    let anchor_pos = tlv_position(c)?;
+    Some(TlvAnchorRange {
+        addr: c.u16()?,
+        distance_mm: c.u32()?,
+        dist_qf_pct: c.u8()?,
+        anchor_pos,
+    })
+}
+
+fn decode_ranging(layout: &RangingLayout, n: u8, value: &[u8]) -> Option<TlvRanging> {
+    let mut c = Cursor::new(value);
+    Some(match layout {
+        RangingLayout::Tag => {
+            c.u8()?;
+            TlvRanging::Tag(
+                (0..n)
+                    .map(|_| anchor_range_r2(&mut c))
+                    .collect::<Option<_>>()?,
+            )
+        }
+        RangingLayout::Leaps => {
+            let timestamp = c.u32()?;
+            let flags = c.u8()?;
+            c.u8()?;
+            let anchors = (0..n)
+                .map(|_| anchor_range_leaps(&mut c))
+                .collect::<Option<_>>()?;
+            TlvRanging::Leaps {
+                timestamp,
+                flags,
+                anchors,
+            }
+        }
+        RangingLayout::Anchor(width) => {
+            c.u8()?;
+            let tags = (0..n)
+                .map(|_| {
+                    Some(TlvTagRange {
+                        addr: match width {
+                            TagAddrWidth::Long => c.u64()?,
+                            TagAddrWidth::Short => u64::from(c.u16()?),
+                        },
+                        distance_mm: c.u32()?,
+                        qf_pct: c.u8()?,
+                    })
+                })
+                .collect::<Option<_>>()?;
+            TlvRanging::Anchor {
+                width: *width,
+                tags,
+            }
+        }
+    })
+}
+
+fn inspect_tlv(d: &[u8]) -> TlvCandidate {
+    use TlvCandidate::*;
+    let at = |i: usize| d.get(i).copied();
+    match (at(0), at(1), at(2)) {
+        (Some(TLV_RET), None, _) | (Some(TLV_RET), Some(1), None) => return NeedMore,
+        (Some(TLV_RET), Some(1), Some(code)) if code <= MAX_ERR_CODE => {
+            if code != 0 {
+                return Complete(TlvFrame::Refused { code }, 3);
+            }
+        }
+        _ => return NotCandidate,
+    }
+    let expect = |i: usize, expected: u8| match at(i) {
+        None => Some(NeedMore),
+        Some(found) if found != expected => {
+            Some(Reject(Dwm1001Error::UnexpectedTlv { expected, found }))
+        }
+        Some(_) => None,
+    };
+    if let Some(r) = expect(3, TLV_POS) {
+        return r;
+    }
+    match at(4) {
+        None => return NeedMore,
+        Some(13) => {}
+        Some(len) => {
+            return Reject(Dwm1001Error::BadTlvLength {
+                tlv_type: TLV_POS,
+                len,
+            });
+        }
+    }
+    let (t, len) = match (at(18), at(19)) {
+        (None, _) => return NeedMore,
+        (Some(t), _) if t != TLV_TAG_DIST && t != TLV_ANCHOR_DIST => {
+            return Reject(Dwm1001Error::UnexpectedTlv {
+                expected: TLV_TAG_DIST,
+                found: t,
+            });
+        }
+        (Some(_), None) => return NeedMore,
+        (Some(t), Some(len)) => (t, len),
+    };
+    let value_end = 20usize.saturating_add(usize::from(len));
+    let value_so_far = d.get(20..value_end.min(d.len())).unwrap_or(&[]);
+    let (layout, n) = match ranging_layout(t, len, value_so_far) {
+        Err(e) => return Reject(e),
+        Ok(None) => return NeedMore,
+        Ok(Some(x)) => x,
+    };
+    let Some(value) = d.get(20..value_end) else {
+        return NeedMore;
+    };
+    let position = d.get(5..18).and_then(|p| tlv_position(&mut Cursor::new(p)));
+    match (position, decode_ranging(&layout, n, value)) {
+        (Some(position), Some(ranging)) => {
+            Complete(TlvFrame::LocGet(LocGet { position, ranging }), value_end)
+        }
+        _ => Reject(Dwm1001Error::BadTlvLength { tlv_type: t, len }),
+    }
+}
+
+/// Streaming decoder for TLV-mode responses.
+#[derive(Debug, Clone)]
+pub struct TlvDecoder {
+    buf: ByteBuffer,
+    skipped: u64,
+}
+
+impl Default for TlvDecoder {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl TlvDecoder {
+    /// Decoder with a [`TLV_BUFFER_CAPACITY`] buffer.
+    pub fn new() -> Self {
+        Self {
+            buf: ByteBuffer::new(TLV_BUFFER_CAPACITY),
+            skipped: 0,
+        }
+    }
+
+    fn skip(&mut self, n: usize) {
+        self.buf.consume(n);
+        self.skipped = self.skipped.saturating_add(n as u64);
+    }
+}
+
+impl FrameDecoder for TlvDecoder {
+    type Frame = TlvFrame;
+
+    fn push(&mut self, bytes: &[u8]) -> usize {
+        self.buf.push(bytes)
+    }
+
+    fn next_frame(&mut self) -> Option<Result<TlvFrame, DecodeError>> {
+        loop {
+            let data = self.buf.data();
+            match data.iter().position(|b| *b == TLV_RET) {
+                None => {
+                    let n = data.len();
+                    self.skip(n);
+                    return None;
+                }
+                Some(0) => {}
+                Some(n) => {
+                    self.skip(n);
+                    continue;
+                }
+            }
+            match inspect_tlv(data) {
+                TlvCandidate::NotCandidate => self.skip(1),
+                TlvCandidate::NeedMore => return None,
+                TlvCandidate::Reject(e) => {
+                    self.buf.consume(1);
+                    return Some(Err(e.into()));
+                }
+                TlvCandidate::Complete(frame, len) => {
+                    self.buf.consume(len);
+                    return Some(Ok(frame));
+                }
+            }
+        }
+    }
+
+    fn buffered_len(&self) -> usize {
+        self.buf.len()
+    }
+
+    fn buffer_capacity(&self) -> usize {
+        self.buf.cap()
+    }
+
+    fn bytes_skipped(&self) -> u64 {
+        self.skipped
+    }
+}
+
+fn put_tlv_position(out: &mut Vec<u8>, p: &TlvPosition) {
+    for v in [p.x_mm, p.y_mm, p.z_mm] {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out.push(p.qf_pct);
+}
+
+/// Encodes a TLV response byte-exactly. Entry lists longer than fit a 255-byte TLV are cut.
+pub fn encode_tlv(frame: &TlvFrame) -> Vec<u8> {
+    let l = match frame {
+        TlvFrame::Refused { code } => return vec![TLV_RET, 1, *code],
+        TlvFrame::LocGet(l) => l,
+    };
+    let mut out = vec![TLV_RET, 1, 0, TLV_POS, 13];
+    put_tlv_position(&mut out, &l.position);
+    let mut value = Vec::new();
+    let t = match &l.ranging {
+        TlvRanging::Tag(a) => {
+            let a = a.get(..a.len().min(12)).unwrap_or(&[]);
+            value.push(a.len() as u8);
+            for e in a {
+                value.extend_from_slice(&e.addr.to_le_bytes());
+                value.extend_from_slice(&e.distance_mm.to_le_bytes());
+                value.push(e.dist_qf_pct);
+                put_tlv_position(&mut value, &e.anchor_pos);
+            }
+            TLV_TAG_DIST
+        }
+        TlvRanging::Leaps {
+            timestamp,
+            flags,
+            anchors,
+        } => {
+            let a = anchors.get(..anchors.len().min(12)).unwrap_or(&[]);
+            value.extend_from_slice(&timestamp.to_le_bytes());
+            value.push(*flags);
+            value.push(a.len() as u8);
+            for e in a {
+                put_tlv_position(&mut value, &e.anchor_pos);
+                value.extend_from_slice(&e.addr.to_le_bytes());
+                value.extend_from_slice(&e.distance_mm.to_le_bytes());
+                value.push(e.dist_qf_pct);
+            }
+            TLV_TAG_DIST
+        }
+        TlvRanging::Anchor { width, tags } => {
+            let max = match width {
+                TagAddrWidth::Long => 19,
+                TagAddrWidth::Short => 36,
+            };
+            let tags = tags.get(..tags.len().min(max)).unwrap_or(&[]);
+            value.push(tags.len() as u8);
+            for e in tags {
+                match width {
+                    TagAddrWidth::Long => value.extend_from_slice(&e.addr.to_le_bytes()),
+                    TagAddrWidth::Short => value.extend_from_slice(&(e.addr as u16).to_le_bytes()),
+                }
+                value.extend_from_slice(&e.distance_mm.to_le_bytes());
+                value.push(e.qf_pct);
+            }
+            TLV_ANCHOR_DIST
+        }
+    };
+    out.push(t);
+    out.push(u8::try_from(value.len()).unwrap_or(u8::MAX));
+    out.extend(value);
+    out
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use crate::uwb::dwm1001::fixtures::loc_get_example;
+    use crate::uwb::test_support::{
+        Rng, assert_same_at_every_chunk_size, decode_bytes, hex, mutate,
+    };
+    use proptest::prelude::*;
+
+    fn tlv(b: &[u8]) -> Vec<Result<TlvFrame, DecodeError>> {
+        decode_bytes(&mut TlvDecoder::new(), b)
+    }
+
+    #[test]
+    fn loc_get_example_decodes_to_documented_values() {
+        let out = tlv(&loc_get_example());
+        let [Ok(TlvFrame::LocGet(l))] = out.as_slice() else {
+            panic!("{out:?}")
+        };
+        assert_eq!(
+            l.position,
+            TlvPosition {
+                x_mm: 1234,
+                y_mm: 2345,
+                z_mm: 567,
+                qf_pct: 85
+            }
+        );
+        let TlvRanging::Tag(a) = &l.ranging else {
+            panic!("{l:?}")
+        };
+        assert_eq!(
+            a,
+            &vec![
+                TlvAnchorRange {
+                    addr: 0x1151,
+                    distance_mm: 2345,
+                    dist_qf_pct: 100,
+                    anchor_pos: TlvPosition {
+                        x_mm: 0,
+                        y_mm: 0,
+                        z_mm: 2000,
+                        qf_pct: 100
+                    },
+                },
+                TlvAnchorRange {
+                    addr: 0x0CA8,
+                    distance_mm: 4012,
+                    dist_qf_pct: 97,
+                    anchor_pos: TlvPosition {
+                        x_mm: 5000,
+                        y_mm: 0,
+                        z_mm: 2000,
+                        qf_pct: 100
+                    },
+                },
+            ]
+        );
+        assert_eq!(encode_tlv(&TlvFrame::LocGet(l.clone())), loc_get_example());
+    }
+
+    #[test]
+    fn four_anchor_response_is_101_bytes() {
+        let a = TlvAnchorRange {
+            addr: 1,
+            distance_mm: 1000,
+            dist_qf_pct: 90,
+            anchor_pos: TlvPosition::default(),
+        };
+        let f = TlvFrame::LocGet(LocGet {
+            position: TlvPosition::default(),
+            ranging: TlvRanging::Tag(vec![a; 4]),
+        });
+        assert_eq!(encode_tlv(&f).len(), 101);
+    }
+
+    #[test]
+    fn text_answered_in_tlv_mode_is_a_refusal() {
+        let out = tlv(&hex("40 01 01"));
+        assert_eq!(out, vec![Ok(TlvFrame::Refused { code: 1 })]);
+    }
+
+    #[test]
+    fn leaps_and_anchor_side_layouts_round_trip() {
+        let a = TlvAnchorRange {
+            addr: 0xBEEF,
+            distance_mm: 7_000,
+            dist_qf_pct: 80,
+            anchor_pos: TlvPosition {
+                x_mm: 1,
+                y_mm: -2,
+                z_mm: 3,
+                qf_pct: 4,
+            },
+        };
+        let frames = vec![
+            TlvFrame::LocGet(LocGet {
+                position: TlvPosition::default(),
+                ranging: TlvRanging::Leaps {
+                    timestamp: 99,
+                    flags: 1,
+                    anchors: vec![a; 4],
+                },
+            }),
+            TlvFrame::LocGet(LocGet {
+                position: TlvPosition::default(),
+                ranging: TlvRanging::Anchor {
+                    width: TagAddrWidth::Long,
+                    tags: vec![
+                        TlvTagRange {
+                            addr: 0x0102_0304_0506_0708,
+                            distance_mm: 5,
+                            qf_pct: 6
+                        };
+                        3
+                    ],
+                },
+            }),
+            TlvFrame::LocGet(LocGet {
+                position: TlvPosition::default(),
+                ranging: TlvRanging::Anchor {
+                    width: TagAddrWidth::Short,
+                    tags: vec![
+                        TlvTagRange {
+                            addr: 0x0708,
+                            distance_mm: 5,
+                            qf_pct: 6
+                        };
+                        2
+                    ],
+                },
+            }),
+            TlvFrame::LocGet(LocGet {
+                position: TlvPosition::default(),
+                ranging: TlvRanging::Tag(vec![]),
+            }),
+        ];
+        let bytes: Vec<u8> = frames.iter().flat_map(encode_tlv).collect();
+        assert_eq!(bytes[18..20], [0x49, 0x56]); // LEAPS example: 4 anchors → L = 0x56
+        let out: Vec<_> = tlv(&bytes).into_iter().map(Result::unwrap).collect();
+        assert_eq!(out, frames);
+    }
+
+    #[test]
+    fn tlv_garbage_truncation_and_bad_lengths_recover() {
+        let good = loc_get_example();
+        let mut s = hex("40 40 01 07 00 ff 40 01 00 41 0c 40 01 00 41 0d 00");
+        s.extend(&good[..40]); // truncated response
+        s.extend(&good);
+        let mut bad_count = good.clone();
+        bad_count[20] = 3; // count says 3, length says 2
+        s.extend(&bad_count);
+        s.extend(&good);
+        let out = tlv(&s);
+        let oks: Vec<_> = out.iter().filter(|r| r.is_ok()).collect();
+        assert_eq!(oks.len(), 2, "{out:?}");
+        assert!(out.iter().any(|r| matches!(
+            r,
+            Err(DecodeError::Dwm1001(Dwm1001Error::CountMismatch { .. }))
+        )));
+        assert!(out.iter().any(|r| matches!(
+            r,
+            Err(DecodeError::Dwm1001(Dwm1001Error::BadTlvLength {
+                tlv_type: 0x41,
+                len: 12
+            }))
+        )));
+    }
+
+    #[test]
+    fn tlv_stream_decodes_identically_at_every_chunk_size() {
+        let mut s = loc_get_example();
+        s.extend(hex("40 01 01 00 ff"));
+        s.extend(loc_get_example());
+        assert_same_at_every_chunk_size(TlvDecoder::new, &s);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 50_000, max_shrink_iters: 200, ..ProptestConfig::default() })]
+
+        #[test]
+        fn tlv_random_and_mutated_input_never_panics(seed in any::<u64>()) {
+            let mut rng = Rng::new(seed);
+            let random = rng.bytes(300, &[0x40, 0x01, 0x00, 0x41, 0x0d, 0x49, 0x48, 0x15]);
+            let muts = rng.mutations(6);
+            let mut d = TlvDecoder::new();
+            let _ = decode_bytes(&mut d, &random);
+            let _ = decode_bytes(&mut d, &mutate(&loc_get_example(), &muts));
+            prop_assert!(d.buffered_len() <= d.buffer_capacity());
+        }
+
+        #[test]
+        fn mutated_tlv_is_followed_by_a_recovered_response(seed in any::<u64>()) {
+            let muts = Rng::new(seed).mutations(6);
+            let good = loc_get_example();
+            let mut s = mutate(&good, &muts);
+            s.extend(&good);
+            s.extend([0u8; TLV_BUFFER_CAPACITY]);
+            let out = tlv(&s);
+            let want = tlv(&good).remove(0).unwrap();
+            // No checksum: a mutated prefix may be accepted as a different response, and may
+            // then overlap the good one; otherwise the good response must come out last.
+            let other_accepted = out.iter().any(|r| matches!(r, Ok(f) if *f != want));
+            prop_assert!(other_accepted || out.last() == Some(&Ok(want)), "{:?}", out);
+        }
+    }
+}
