@@ -16,6 +16,7 @@
 //! - [`nlink`]: Nooploop LinkTrack NodeFrame2 / NodeFrame3 / TagFrame0 (others skipped).
 //! - [`dwm1001`]: Qorvo DWM1001 shell `lec`/`lep`/`les` lines, TLV `dwm_loc_get`, start-up.
 //! - [`text`]: DW1000-Arduino `from: … Range: … m` lines and TREK1000 `mc` lines.
+//! - [`scan`]: the binary and line scanning skeletons the decoders share.
 //! - [`sample`]: the protocol-independent [`RangeSample`].
 //! - [`limits`]: [`RangeLimits`] and their counters.
 //! - [`decoder`]: [`Protocol`], [`RangeDecoder`] and [`UwbCounters`].
@@ -37,6 +38,7 @@ pub mod monitor;
 pub mod nlink;
 pub mod reader;
 pub mod sample;
+pub mod scan;
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod test_support;

@@ -8,9 +8,10 @@
 //! count byte) as soon as those bytes are in, and any rejection restarts the search at the
 //! byte after the rejected header, never after the claimed length.
 
+use super::ErrorClass;
 use super::sample::{NodeRole, PeerId, RawRange, RawRangeSample, SignalQuality};
-use super::wire::{ByteBuffer, Cursor, put_i24, sum8};
-use super::{DecodeError, ErrorClass, FrameDecoder};
+use super::scan::{BinaryDecoder, BinaryFormat, Candidate};
+use super::wire::{Cursor, put_i24, sum8};
 
 /// First byte of every LinkTrack frame except Setting Frame0.
 pub const HEADER: u8 = 0x55;
@@ -406,27 +407,16 @@ fn rssi_signal(fp: Rssi, rx: Rssi) -> SignalQuality {
     }
 }
 
-/// Result of inspecting the bytes at a candidate header.
-enum Candidate {
-    /// Not a LinkTrack header: skip one byte.
-    NotHeader,
-    /// Plausible so far; wait for more bytes.
-    NeedMore,
-    /// Rejected; resynchronise from the next byte.
-    Reject(NlinkError),
-    /// A complete frame that passed all checks.
-    Complete { kind: NlinkFrameKind, len: usize },
-}
-
-fn inspect(data: &[u8]) -> Candidate {
+/// Decides on the candidate frame at the start of `data`.
+fn inspect(data: &[u8]) -> Candidate<NlinkFrame> {
     let (Some(&header), Some(&mark)) = (data.first(), data.get(1)) else {
         return match data.first() {
             Some(&HEADER | &SETTING_HEADER) => Candidate::NeedMore,
-            _ => Candidate::NotHeader,
+            _ => Candidate::NotCandidate,
         };
     };
     let Some(kind) = NlinkFrameKind::from_header(header, mark) else {
-        return Candidate::NotHeader;
+        return Candidate::NotCandidate;
     };
     let len = match kind.framing() {
         Framing::Fixed(len) => len,
@@ -436,7 +426,7 @@ fn inspect(data: &[u8]) -> Candidate {
             };
             let len = usize::from(u16::from_le_bytes(len));
             if let Err(e) = check_length(kind, &framing, len, data) {
-                return Candidate::Reject(e);
+                return Candidate::Reject(e.into());
             }
             len
         }
@@ -447,26 +437,44 @@ fn inspect(data: &[u8]) -> Candidate {
     if kind == NlinkFrameKind::AnchorFrame0 {
         let found = frame.last().copied().unwrap_or(0);
         if found != ANCHOR_FRAME0_TAIL {
-            return Candidate::Reject(NlinkError::BadTail { found });
+            return Candidate::Reject(NlinkError::BadTail { found }.into());
         }
-        return Candidate::Complete { kind, len };
+        return complete(kind, frame);
     }
     if kind == NlinkFrameKind::NodeFrame4 && !walk_node_frame4(frame) {
-        return Candidate::Reject(NlinkError::BadLength { kind, len });
+        return Candidate::Reject(NlinkError::BadLength { kind, len }.into());
     }
     let (body, found) = match frame.split_last() {
         Some((found, body)) => (body, *found),
-        None => return Candidate::Reject(NlinkError::BadLength { kind, len }),
+        None => return Candidate::Reject(NlinkError::BadLength { kind, len }.into()),
     };
     let computed = sum8(body);
     if computed != found {
-        return Candidate::Reject(NlinkError::Checksum {
-            kind,
-            found,
-            computed,
-        });
+        return Candidate::Reject(
+            NlinkError::Checksum {
+                kind,
+                found,
+                computed,
+            }
+            .into(),
+        );
     }
-    Candidate::Complete { kind, len }
+    complete(kind, frame)
+}
+
+/// A frame that passed every check, decoded.
+fn complete(kind: NlinkFrameKind, frame: &[u8]) -> Candidate<NlinkFrame> {
+    match decode_frame(kind, frame) {
+        Some(decoded) => Candidate::Complete(decoded, frame.len()),
+        // Unreachable after `inspect`'s checks, but never trust that with a panic.
+        None => Candidate::Reject(
+            NlinkError::BadLength {
+                kind,
+                len: frame.len(),
+            }
+            .into(),
+        ),
+    }
 }
 
 /// Length checks that can be made before the whole frame is in (so a false header claiming
@@ -631,96 +639,20 @@ fn decode_tag_frame0(frame: &[u8]) -> Option<TagFrame0> {
     })
 }
 
-/// Streaming NLink decoder.
-#[derive(Debug, Clone)]
-pub struct NlinkDecoder {
-    buf: ByteBuffer,
-    skipped: u64,
-}
+impl BinaryFormat for NlinkFrame {
+    const BUFFER_CAPACITY: usize = BUFFER_CAPACITY;
 
-impl Default for NlinkDecoder {
-    fn default() -> Self {
-        Self::new()
+    fn is_start(byte: u8) -> bool {
+        byte == HEADER || byte == SETTING_HEADER
+    }
+
+    fn inspect(data: &[u8]) -> Candidate<Self> {
+        inspect(data)
     }
 }
 
-impl NlinkDecoder {
-    /// Decoder with a [`BUFFER_CAPACITY`] buffer.
-    pub fn new() -> Self {
-        Self {
-            buf: ByteBuffer::new(BUFFER_CAPACITY),
-            skipped: 0,
-        }
-    }
-
-    fn skip(&mut self, n: usize) {
-        self.buf.consume(n);
-        self.skipped = self.skipped.saturating_add(n as u64);
-    }
-}
-
-impl FrameDecoder for NlinkDecoder {
-    type Frame = NlinkFrame;
-
-    fn push(&mut self, bytes: &[u8]) -> usize {
-        self.buf.push(bytes)
-    }
-
-    fn next_frame(&mut self) -> Option<Result<NlinkFrame, DecodeError>> {
-        loop {
-            let data = self.buf.data();
-            match data
-                .iter()
-                .position(|b| *b == HEADER || *b == SETTING_HEADER)
-            {
-                None => {
-                    let n = data.len();
-                    self.skip(n);
-                    return None;
-                }
-                Some(0) => {}
-                Some(n) => {
-                    self.skip(n);
-                    continue;
-                }
-            }
-            match inspect(data) {
-                Candidate::NotHeader => self.skip(1),
-                Candidate::NeedMore => return None,
-                Candidate::Reject(e) => {
-                    self.buf.consume(1);
-                    return Some(Err(e.into()));
-                }
-                Candidate::Complete { kind, len } => {
-                    let frame = data.get(..len).and_then(|f| decode_frame(kind, f));
-                    return Some(match frame {
-                        Some(frame) => {
-                            self.buf.consume(len);
-                            Ok(frame)
-                        }
-                        None => {
-                            // Unreachable after `inspect`, but never trust that with a panic.
-                            self.buf.consume(1);
-                            Err(NlinkError::BadLength { kind, len }.into())
-                        }
-                    });
-                }
-            }
-        }
-    }
-
-    fn buffered_len(&self) -> usize {
-        self.buf.len()
-    }
-
-    fn buffer_capacity(&self) -> usize {
-        self.buf.cap()
-    }
-
-    fn bytes_skipped(&self) -> u64 {
-        self.skipped
-    }
-}
+/// Streaming NLink decoder with a [`BUFFER_CAPACITY`] buffer.
+pub type NlinkDecoder = BinaryDecoder<NlinkFrame>;
 
 fn put_f32s(out: &mut Vec<u8>, v: &[f32]) {
     for x in v {
@@ -835,6 +767,7 @@ pub(crate) mod tests {
     use crate::uwb::test_support::{
         Rng, assert_same_at_every_chunk_size, decode_bytes, hex, mutate,
     };
+    use crate::uwb::{DecodeError, FrameDecoder};
     use proptest::prelude::*;
 
     /// §1.6 (a): vendor NodeFrame2 test vector, tag 1 with four anchors, 172 B.

@@ -144,3 +144,21 @@ impl Rng {
             .collect()
     }
 }
+
+/// Feeds a fresh decoder random bytes (favouring `favoured`, at most `max_len`), then a copy of
+/// `good` with random mutations, all drawn from `seed`; returns whether the buffer stayed
+/// within its bound. A panic fails the calling test.
+pub(crate) fn random_then_mutated_stays_bounded<D: FrameDecoder>(
+    mut d: D,
+    seed: u64,
+    max_len: usize,
+    favoured: &[u8],
+    good: &[u8],
+) -> bool {
+    let mut rng = Rng::new(seed);
+    let random = rng.bytes(max_len, favoured);
+    let muts = rng.mutations(6);
+    let _ = decode_bytes(&mut d, &random);
+    let _ = decode_bytes(&mut d, &mutate(good, &muts));
+    d.buffered_len() <= d.buffer_capacity()
+}

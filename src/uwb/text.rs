@@ -7,8 +7,8 @@
 use std::fmt::Write as _;
 
 use super::sample::{PeerId, RawRange, RawRangeSample, SignalQuality};
-use super::wire::{Line, LineBuffer};
-use super::{DecodeError, ErrorClass, FrameDecoder};
+use super::scan::{LineDecoder, LineFormat};
+use super::{DecodeError, ErrorClass};
 
 /// Longest line kept, bytes.
 pub const LINE_CAPACITY: usize = 512;
@@ -253,86 +253,40 @@ fn parse_trek(tokens: &[&str]) -> Option<TrekLine> {
     })
 }
 
-fn parse_text_line(bytes: &[u8]) -> Option<Result<TextFrame, DecodeError>> {
-    let Ok(line) = std::str::from_utf8(bytes) else {
-        return Some(Err(TextError::NotUtf8 { len: bytes.len() }.into()));
-    };
-    let line = line.trim();
-    let tokens: Vec<&str> = line.split_whitespace().collect();
-    if matches!(tokens.first(), Some(&("mc" | "mr" | "ma"))) {
-        return Some(
-            parse_trek(&tokens)
-                .map(TextFrame::Trek)
-                .ok_or_else(|| malformed(line)),
-        );
-    }
-    if tokens.contains(&"Range:") {
-        return Some(
-            parse_dw1000(line)
-                .map(TextFrame::Dw1000)
-                .ok_or_else(|| malformed(line)),
-        );
-    }
-    None
-}
+impl LineFormat for TextFrame {
+    const LINE_CAPACITY: usize = LINE_CAPACITY;
 
-/// Streaming decoder for text range lines.
-#[derive(Debug, Clone)]
-pub struct TextDecoder {
-    lines: LineBuffer,
-    ignored_lines: u64,
-}
-
-impl Default for TextDecoder {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-impl TextDecoder {
-    /// Decoder with a [`LINE_CAPACITY`] line bound.
-    pub fn new() -> Self {
-        Self {
-            lines: LineBuffer::new(LINE_CAPACITY),
-            ignored_lines: 0,
+    fn parse(bytes: &[u8]) -> Option<Result<Self, DecodeError>> {
+        let Ok(line) = std::str::from_utf8(bytes) else {
+            return Some(Err(TextError::NotUtf8 { len: bytes.len() }.into()));
+        };
+        let line = line.trim();
+        let tokens: Vec<&str> = line.split_whitespace().collect();
+        if matches!(tokens.first(), Some(&("mc" | "mr" | "ma"))) {
+            return Some(
+                parse_trek(&tokens)
+                    .map(TextFrame::Trek)
+                    .ok_or_else(|| malformed(line)),
+            );
         }
-    }
-
-    /// Lines that carried no range (status messages, blank lines).
-    pub fn ignored_lines(&self) -> u64 {
-        self.ignored_lines
-    }
-}
-
-impl FrameDecoder for TextDecoder {
-    type Frame = TextFrame;
-
-    fn push(&mut self, bytes: &[u8]) -> usize {
-        self.lines.push(bytes)
-    }
-
-    fn next_frame(&mut self) -> Option<Result<TextFrame, DecodeError>> {
-        loop {
-            match self.lines.next_line(parse_text_line)? {
-                Line::Parsed(Some(r)) => return Some(r),
-                Line::Parsed(None) => self.ignored_lines = self.ignored_lines.saturating_add(1),
-                Line::TooLong { len } => return Some(Err(TextError::LineTooLong { len }.into())),
-            }
+        if tokens.contains(&"Range:") {
+            return Some(
+                parse_dw1000(line)
+                    .map(TextFrame::Dw1000)
+                    .ok_or_else(|| malformed(line)),
+            );
         }
+        None
     }
 
-    fn buffered_len(&self) -> usize {
-        self.lines.len()
-    }
-
-    fn buffer_capacity(&self) -> usize {
-        self.lines.cap()
-    }
-
-    fn bytes_skipped(&self) -> u64 {
-        0
+    fn too_long(len: usize) -> DecodeError {
+        TextError::LineTooLong { len }.into()
     }
 }
+
+/// Streaming decoder for text range lines, with a [`LINE_CAPACITY`] line bound; lines that
+/// carry no range (status messages, blank lines) are counted as ignored.
+pub type TextDecoder = LineDecoder<TextFrame>;
 
 /// Encodes a DW1000-Arduino line as the library examples print it (CRLF).
 pub fn encode_dw1000_line(r: &Dw1000Range) -> String {
@@ -378,7 +332,11 @@ pub fn encode(frame: &TextFrame) -> String {
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
-    use crate::uwb::test_support::{Rng, assert_same_at_every_chunk_size, decode_bytes, mutate};
+    use crate::uwb::DecodeError;
+    use crate::uwb::test_support::{
+        Rng, assert_same_at_every_chunk_size, decode_bytes, mutate,
+        random_then_mutated_stays_bounded,
+    };
     use proptest::prelude::*;
 
     const FROM: &str = "from: 1786\t Range: 2.47 m\t RX power: -80.50 dBm";
@@ -500,13 +458,11 @@ mod tests {
 
         #[test]
         fn random_and_mutated_lines_never_panic(seed in any::<u64>()) {
-            let mut rng = Rng::new(seed);
-            let random = rng.bytes(700, b"\n\r :mcfromRange0f.-");
-            let muts = rng.mutations(6);
-            let mut d = TextDecoder::new();
-            let _ = decode_bytes(&mut d, &random);
-            let _ = decode_bytes(&mut d, &mutate(format!("{FROM}\n{MC}\n").as_bytes(), &muts));
-            prop_assert!(d.buffered_len() <= d.buffer_capacity());
+            let good = format!("{FROM}\n{MC}\n");
+            let favoured = b"\n\r :mcfromRange0f.-";
+            prop_assert!(random_then_mutated_stays_bounded(
+                TextDecoder::new(), seed, 700, favoured, good.as_bytes()
+            ));
         }
 
         #[test]

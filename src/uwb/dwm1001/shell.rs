@@ -3,9 +3,9 @@
 use std::fmt::Write as _;
 
 use super::{Dwm1001Error, LINE_CAPACITY, malformed};
+use crate::uwb::DecodeError;
 use crate::uwb::sample::{PeerId, RawRange, RawRangeSample};
-use crate::uwb::wire::{Line, LineBuffer};
-use crate::uwb::{DecodeError, FrameDecoder};
+use crate::uwb::scan::{LineDecoder, LineFormat};
 
 /// Position printed by the shell.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -258,86 +258,38 @@ fn parse_les(line: &str) -> Result<LesLine, DecodeError> {
     Ok(l)
 }
 
-/// `None` for lines that are not location output (prompt, echo, `si` output…).
-fn parse_shell_line(bytes: &[u8]) -> Option<Result<ShellRecord, DecodeError>> {
-    let Ok(line) = std::str::from_utf8(bytes) else {
-        return Some(Err(Dwm1001Error::NotUtf8 { len: bytes.len() }.into()));
-    };
-    let mut line = line.trim();
-    // The prompt is not newline-terminated, so it prefixes the next line.
-    while let Some(rest) = line.strip_prefix("dwm>") {
-        line = rest.trim_start();
-    }
-    let tokens: Vec<&str> = line.split(',').map(str::trim).collect();
-    match tokens.first() {
-        Some(&"DIST") => Some(parse_dist(line, &tokens).map(ShellRecord::Dist)),
-        Some(&"POS") => Some(parse_pos(line, &tokens)),
-        _ if line.contains("le_us=") || line.contains("]=") => {
-            Some(parse_les(line).map(ShellRecord::Les))
+impl LineFormat for ShellRecord {
+    const LINE_CAPACITY: usize = LINE_CAPACITY;
+
+    /// `None` for lines that are not location output (prompt, echo, `si` output…).
+    fn parse(bytes: &[u8]) -> Option<Result<Self, DecodeError>> {
+        let Ok(line) = std::str::from_utf8(bytes) else {
+            return Some(Err(Dwm1001Error::NotUtf8 { len: bytes.len() }.into()));
+        };
+        let mut line = line.trim();
+        // The prompt is not newline-terminated, so it prefixes the next line.
+        while let Some(rest) = line.strip_prefix("dwm>") {
+            line = rest.trim_start();
         }
-        _ => None,
-    }
-}
-
-/// Streaming decoder for shell output.
-#[derive(Debug, Clone)]
-pub struct ShellDecoder {
-    lines: LineBuffer,
-    ignored_lines: u64,
-}
-
-impl Default for ShellDecoder {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-impl ShellDecoder {
-    /// Decoder with a [`LINE_CAPACITY`] line bound.
-    pub fn new() -> Self {
-        Self {
-            lines: LineBuffer::new(LINE_CAPACITY),
-            ignored_lines: 0,
-        }
-    }
-
-    /// Lines that were not location output (echo, prompt, other commands).
-    pub fn ignored_lines(&self) -> u64 {
-        self.ignored_lines
-    }
-}
-
-impl FrameDecoder for ShellDecoder {
-    type Frame = ShellRecord;
-
-    fn push(&mut self, bytes: &[u8]) -> usize {
-        self.lines.push(bytes)
-    }
-
-    fn next_frame(&mut self) -> Option<Result<ShellRecord, DecodeError>> {
-        loop {
-            match self.lines.next_line(parse_shell_line)? {
-                Line::Parsed(Some(r)) => return Some(r),
-                Line::Parsed(None) => self.ignored_lines = self.ignored_lines.saturating_add(1),
-                Line::TooLong { len } => {
-                    return Some(Err(Dwm1001Error::LineTooLong { len }.into()));
-                }
+        let tokens: Vec<&str> = line.split(',').map(str::trim).collect();
+        match tokens.first() {
+            Some(&"DIST") => Some(parse_dist(line, &tokens).map(ShellRecord::Dist)),
+            Some(&"POS") => Some(parse_pos(line, &tokens)),
+            _ if line.contains("le_us=") || line.contains("]=") => {
+                Some(parse_les(line).map(ShellRecord::Les))
             }
+            _ => None,
         }
     }
 
-    fn buffered_len(&self) -> usize {
-        self.lines.len()
-    }
-
-    fn buffer_capacity(&self) -> usize {
-        self.lines.cap()
-    }
-
-    fn bytes_skipped(&self) -> u64 {
-        0
+    fn too_long(len: usize) -> DecodeError {
+        Dwm1001Error::LineTooLong { len }.into()
     }
 }
+
+/// Streaming decoder for shell output, with a [`LINE_CAPACITY`] line bound; lines that are not
+/// location output (echo, prompt, other commands) are counted as ignored.
+pub type ShellDecoder = LineDecoder<ShellRecord>;
 
 fn put_xyz(s: &mut String, p: &[f64; 3]) {
     let _ = write!(s, "{:.2},{:.2},{:.2}", p[0], p[1], p[2]);
@@ -398,8 +350,11 @@ pub fn encode_les_line(l: &LesLine) -> String {
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
+    use crate::uwb::DecodeError;
     use crate::uwb::dwm1001::fixtures::LEC;
-    use crate::uwb::test_support::{Rng, assert_same_at_every_chunk_size, decode_bytes, mutate};
+    use crate::uwb::test_support::{
+        assert_same_at_every_chunk_size, decode_bytes, random_then_mutated_stays_bounded,
+    };
     use proptest::prelude::*;
 
     const LES: &str =
@@ -542,14 +497,11 @@ mod tests {
 
         #[test]
         fn shell_random_and_mutated_input_never_panics(seed in any::<u64>()) {
-            let mut rng = Rng::new(seed);
-            let random = rng.bytes(700, b"\n\r,DIST[]=AN.-0");
-            let muts = rng.mutations(6);
-            let mut d = ShellDecoder::new();
-            let _ = decode_bytes(&mut d, &random);
-            let line = format!("{LEC}\r\n{LES}\n");
-            let _ = decode_bytes(&mut d, &mutate(line.as_bytes(), &muts));
-            prop_assert!(d.buffered_len() <= d.buffer_capacity());
+            let good = format!("{LEC}\r\n{LES}\n");
+            let favoured = b"\n\r,DIST[]=AN.-0";
+            prop_assert!(random_then_mutated_stays_bounded(
+                ShellDecoder::new(), seed, 700, favoured, good.as_bytes()
+            ));
         }
     }
 

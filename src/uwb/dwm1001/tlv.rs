@@ -7,8 +7,8 @@
 
 use super::{Dwm1001Error, TLV_BUFFER_CAPACITY};
 use crate::uwb::sample::{PeerId, RawRange, RawRangeSample, SignalQuality};
-use crate::uwb::wire::{ByteBuffer, Cursor};
-use crate::uwb::{DecodeError, FrameDecoder};
+use crate::uwb::scan::{BinaryDecoder, BinaryFormat, Candidate};
+use crate::uwb::wire::Cursor;
 
 const TLV_RET: u8 = 0x40;
 const TLV_POS: u8 = 0x41;
@@ -134,13 +134,6 @@ impl TlvFrame {
             ),
         }
     }
-}
-
-enum TlvCandidate {
-    NotCandidate,
-    NeedMore,
-    Reject(Dwm1001Error),
-    Complete(TlvFrame, usize),
 }
 
 fn tlv_position(c: &mut Cursor<'_>) -> Option<TlvPosition> {
@@ -285,8 +278,9 @@ fn decode_ranging(layout: &RangingLayout, n: u8, value: &[u8]) -> Option<TlvRang
     })
 }
 
-fn inspect_tlv(d: &[u8]) -> TlvCandidate {
-    use TlvCandidate::*;
+/// Decides on the candidate response at the start of `d` (`d[0]` is `0x40`).
+fn inspect_tlv(d: &[u8]) -> Candidate<TlvFrame> {
+    use Candidate::*;
     let at = |i: usize| d.get(i).copied();
     match (at(0), at(1), at(2)) {
         (Some(TLV_RET), None, _) | (Some(TLV_RET), Some(1), None) => return NeedMore,
@@ -299,9 +293,9 @@ fn inspect_tlv(d: &[u8]) -> TlvCandidate {
     }
     let expect = |i: usize, expected: u8| match at(i) {
         None => Some(NeedMore),
-        Some(found) if found != expected => {
-            Some(Reject(Dwm1001Error::UnexpectedTlv { expected, found }))
-        }
+        Some(found) if found != expected => Some(Reject(
+            Dwm1001Error::UnexpectedTlv { expected, found }.into(),
+        )),
         Some(_) => None,
     };
     if let Some(r) = expect(3, TLV_POS) {
@@ -311,19 +305,25 @@ fn inspect_tlv(d: &[u8]) -> TlvCandidate {
         None => return NeedMore,
         Some(13) => {}
         Some(len) => {
-            return Reject(Dwm1001Error::BadTlvLength {
-                tlv_type: TLV_POS,
-                len,
-            });
+            return Reject(
+                Dwm1001Error::BadTlvLength {
+                    tlv_type: TLV_POS,
+                    len,
+                }
+                .into(),
+            );
         }
     }
     let (t, len) = match (at(18), at(19)) {
         (None, _) => return NeedMore,
         (Some(t), _) if t != TLV_TAG_DIST && t != TLV_ANCHOR_DIST => {
-            return Reject(Dwm1001Error::UnexpectedTlv {
-                expected: TLV_TAG_DIST,
-                found: t,
-            });
+            return Reject(
+                Dwm1001Error::UnexpectedTlv {
+                    expected: TLV_TAG_DIST,
+                    found: t,
+                }
+                .into(),
+            );
         }
         (Some(_), None) => return NeedMore,
         (Some(t), Some(len)) => (t, len),
@@ -331,7 +331,7 @@ fn inspect_tlv(d: &[u8]) -> TlvCandidate {
     let value_end = 20usize.saturating_add(usize::from(len));
     let value_so_far = d.get(20..value_end.min(d.len())).unwrap_or(&[]);
     let (layout, n) = match ranging_layout(t, len, value_so_far) {
-        Err(e) => return Reject(e),
+        Err(e) => return Reject(e.into()),
         Ok(None) => return NeedMore,
         Ok(Some(x)) => x,
     };
@@ -343,87 +343,24 @@ fn inspect_tlv(d: &[u8]) -> TlvCandidate {
         (Some(position), Some(ranging)) => {
             Complete(TlvFrame::LocGet(LocGet { position, ranging }), value_end)
         }
-        _ => Reject(Dwm1001Error::BadTlvLength { tlv_type: t, len }),
+        _ => Reject(Dwm1001Error::BadTlvLength { tlv_type: t, len }.into()),
     }
 }
 
-/// Streaming decoder for TLV-mode responses.
-#[derive(Debug, Clone)]
-pub struct TlvDecoder {
-    buf: ByteBuffer,
-    skipped: u64,
-}
+impl BinaryFormat for TlvFrame {
+    const BUFFER_CAPACITY: usize = TLV_BUFFER_CAPACITY;
 
-impl Default for TlvDecoder {
-    fn default() -> Self {
-        Self::new()
+    fn is_start(byte: u8) -> bool {
+        byte == TLV_RET
+    }
+
+    fn inspect(data: &[u8]) -> Candidate<Self> {
+        inspect_tlv(data)
     }
 }
 
-impl TlvDecoder {
-    /// Decoder with a [`TLV_BUFFER_CAPACITY`] buffer.
-    pub fn new() -> Self {
-        Self {
-            buf: ByteBuffer::new(TLV_BUFFER_CAPACITY),
-            skipped: 0,
-        }
-    }
-
-    fn skip(&mut self, n: usize) {
-        self.buf.consume(n);
-        self.skipped = self.skipped.saturating_add(n as u64);
-    }
-}
-
-impl FrameDecoder for TlvDecoder {
-    type Frame = TlvFrame;
-
-    fn push(&mut self, bytes: &[u8]) -> usize {
-        self.buf.push(bytes)
-    }
-
-    fn next_frame(&mut self) -> Option<Result<TlvFrame, DecodeError>> {
-        loop {
-            let data = self.buf.data();
-            match data.iter().position(|b| *b == TLV_RET) {
-                None => {
-                    let n = data.len();
-                    self.skip(n);
-                    return None;
-                }
-                Some(0) => {}
-                Some(n) => {
-                    self.skip(n);
-                    continue;
-                }
-            }
-            match inspect_tlv(data) {
-                TlvCandidate::NotCandidate => self.skip(1),
-                TlvCandidate::NeedMore => return None,
-                TlvCandidate::Reject(e) => {
-                    self.buf.consume(1);
-                    return Some(Err(e.into()));
-                }
-                TlvCandidate::Complete(frame, len) => {
-                    self.buf.consume(len);
-                    return Some(Ok(frame));
-                }
-            }
-        }
-    }
-
-    fn buffered_len(&self) -> usize {
-        self.buf.len()
-    }
-
-    fn buffer_capacity(&self) -> usize {
-        self.buf.cap()
-    }
-
-    fn bytes_skipped(&self) -> u64 {
-        self.skipped
-    }
-}
+/// Streaming decoder for TLV-mode responses, with a [`TLV_BUFFER_CAPACITY`] buffer.
+pub type TlvDecoder = BinaryDecoder<TlvFrame>;
 
 fn put_tlv_position(out: &mut Vec<u8>, p: &TlvPosition) {
     for v in [p.x_mm, p.y_mm, p.z_mm] {
@@ -498,9 +435,11 @@ pub fn encode_tlv(frame: &TlvFrame) -> Vec<u8> {
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
+    use crate::uwb::DecodeError;
     use crate::uwb::dwm1001::fixtures::loc_get_example;
     use crate::uwb::test_support::{
         Rng, assert_same_at_every_chunk_size, decode_bytes, hex, mutate,
+        random_then_mutated_stays_bounded,
     };
     use proptest::prelude::*;
 
@@ -677,13 +616,10 @@ mod tests {
 
         #[test]
         fn tlv_random_and_mutated_input_never_panics(seed in any::<u64>()) {
-            let mut rng = Rng::new(seed);
-            let random = rng.bytes(300, &[0x40, 0x01, 0x00, 0x41, 0x0d, 0x49, 0x48, 0x15]);
-            let muts = rng.mutations(6);
-            let mut d = TlvDecoder::new();
-            let _ = decode_bytes(&mut d, &random);
-            let _ = decode_bytes(&mut d, &mutate(&loc_get_example(), &muts));
-            prop_assert!(d.buffered_len() <= d.buffer_capacity());
+            let favoured = [0x40, 0x01, 0x00, 0x41, 0x0d, 0x49, 0x48, 0x15];
+            prop_assert!(random_then_mutated_stays_bounded(
+                TlvDecoder::new(), seed, 300, &favoured, &loc_get_example()
+            ));
         }
 
         #[test]
