@@ -282,32 +282,61 @@ mod tests {
         assert!((sums[1] - Ned::new(0.0, 0.2, 0.0)).norm() < 1e-12);
     }
 
-    #[test]
-    fn conditioning_is_one_for_orthogonal_vectors_and_zero_for_parallel_ones() {
-        // With q̂ = 0 and x* = 0, v̂_χ = −Σφ: make them orthogonal, then parallel.
+    /// Conditioning after triggers at steps 0, 1, …, with `phis[i]` accumulated after trigger
+    /// i. With q̂ = 0 and x* = 0, v̂_χ = −Σ_{t ≥ k_χ} φ_t.
+    fn conditioning_after(dimension: Dimension, phis: &[Ned]) -> TriggerStatus {
         let mut set = TriggerSet::new(
-            Dimension::Two,
-            params(TriggerPolicy::Initial, RankFailureAction::Report),
+            dimension,
+            TriggerParams {
+                count: phis.len(),
+                ..params(TriggerPolicy::Initial, RankFailureAction::Report)
+            },
         );
         let zero = Ned::zeros();
-        set.update(0, 1.0, &zero, &zero);
-        set.accumulate(&Ned::new(1.0, 0.0, 0.0));
-        set.update(1, 1.0, &zero, &zero);
-        set.accumulate(&Ned::new(0.0, 1.0, 0.0));
-        // v̂_1 = −(1, 1), v̂_2 = −(0, 1): 45° apart.
-        let status = set.update(2, 1.0, &zero, &zero);
-        let c = status.conditioning.unwrap();
-        assert!(c > 0.3 && c < 1.0, "{c}");
+        for (k, phi) in phis.iter().enumerate() {
+            set.update(k as u64, 1.0, &zero, &zero);
+            set.accumulate(phi);
+        }
+        set.update(phis.len() as u64, 1.0, &zero, &zero)
+    }
 
-        let mut parallel = TriggerSet::new(
-            Dimension::Two,
-            params(TriggerPolicy::Initial, RankFailureAction::Report),
-        );
-        parallel.update(0, 1.0, &zero, &zero);
-        parallel.accumulate(&Ned::new(1.0, 0.0, 0.0));
-        parallel.update(1, 1.0, &zero, &zero);
-        parallel.accumulate(&Ned::new(1.0, 0.0, 0.0));
-        let status = parallel.update(2, 1.0, &zero, &zero);
+    #[test]
+    fn conditioning_is_one_for_orthogonal_vectors_of_any_length() {
+        // v̂_1 = −(2, 0), v̂_2 = −(0, 1): orthogonal, lengths 2 and 1.
+        let phis = [Ned::new(2.0, -1.0, 0.0), Ned::new(0.0, 1.0, 0.0)];
+        let status = conditioning_after(Dimension::Two, &phis);
+        let c = status.conditioning.unwrap();
+        assert!((c - 1.0).abs() < 1e-12, "{c}");
+        assert_eq!(status.is_rank_ok, Some(true));
+
+        // 3-D: v̂ = −(3, 0, 0), −(0, 1, 0), −(0, 0, 0.5).
+        let phis = [
+            Ned::new(3.0, -1.0, 0.0),
+            Ned::new(0.0, 1.0, -0.5),
+            Ned::new(0.0, 0.0, 0.5),
+        ];
+        let c = conditioning_after(Dimension::Three, &phis)
+            .conditioning
+            .unwrap();
+        assert!((c - 1.0).abs() < 1e-12, "{c}");
+    }
+
+    #[test]
+    fn conditioning_of_two_directions_is_the_tangent_of_half_their_angle() {
+        // Unit vectors at angle θ: Gram eigenvalues 1 ± cos θ, so √((1 − cos θ)/(1 + cos θ))
+        // = tan(θ/2). v̂_1 = −(1, 1) (length √2), v̂_2 = −(0, 1): θ = 45°.
+        let phis = [Ned::new(1.0, 0.0, 0.0), Ned::new(0.0, 1.0, 0.0)];
+        let c = conditioning_after(Dimension::Two, &phis)
+            .conditioning
+            .unwrap();
+        let want = std::f64::consts::FRAC_PI_8.tan();
+        assert!((c - want).abs() < 1e-12, "{c} vs tan 22.5° = {want}");
+    }
+
+    #[test]
+    fn conditioning_is_zero_for_parallel_vectors() {
+        let phis = [Ned::new(1.0, 0.0, 0.0), Ned::new(1.0, 0.0, 0.0)];
+        let status = conditioning_after(Dimension::Two, &phis);
         assert!(status.conditioning.unwrap() < 1e-6);
         assert_eq!(status.is_rank_ok, Some(false));
     }
