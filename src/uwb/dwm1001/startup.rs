@@ -333,7 +333,15 @@ mod tests {
     fn tlv_startup_gives_up_on_a_silent_port() {
         let (w, phase) = run_startup(Dwm1001Mode::TlvPolling, |_| Vec::new(), b"");
         assert_eq!(phase, StartupPhase::Failed);
-        assert!(w.len() <= 4 * 3);
+        // The first probe, then per retry (max_attempts − 1 = 3) a lone Enter to clear the
+        // line, `quit` in case it was a shell, and a probe again; never `\r\r` nor `lec`.
+        let probe = LOC_GET_REQUEST.to_vec();
+        let retry = [b"\r".to_vec(), SHELL_QUIT.to_vec(), probe.clone()];
+        let mut want = vec![probe];
+        for _ in 0..StartupTimings::default().max_attempts - 1 {
+            want.extend(retry.iter().cloned());
+        }
+        assert_eq!(w, want);
     }
 
     #[test]

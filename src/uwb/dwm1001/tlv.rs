@@ -577,6 +577,124 @@ mod tests {
         assert_eq!(out, frames);
     }
 
+    /// §2.3 vendor `pos_get` response bytes (LEAPS docs): ok, (2.635, 1.055, 3.740) m, qf 100.
+    const VENDOR_POS_GET: &str = "40 01 00 41 0D 4B 0A 00 00 1F 04 00 00 9C 0E 00 00 64";
+
+    fn pos(x_mm: i32, y_mm: i32, z_mm: i32, qf_pct: u8) -> TlvPosition {
+        TlvPosition {
+            x_mm,
+            y_mm,
+            z_mm,
+            qf_pct,
+        }
+    }
+
+    /// Decodes `bytes` as exactly one `loc_get` response.
+    fn only_loc_get(bytes: &[u8]) -> LocGet {
+        let out = tlv(bytes);
+        let [Ok(TlvFrame::LocGet(l))] = out.as_slice() else {
+            panic!("{out:?}")
+        };
+        l.clone()
+    }
+
+    #[test]
+    fn vendor_position_bytes_decode_to_the_documented_position() {
+        // The vendor's position TLV, followed by an empty tag ranging TLV (n = 0).
+        let mut bytes = hex(VENDOR_POS_GET);
+        bytes.extend(hex("49 01 00"));
+        let l = only_loc_get(&bytes);
+        assert_eq!(l.position, pos(2635, 1055, 3740, 100));
+        assert_eq!(l.ranging, TlvRanging::Tag(vec![]));
+    }
+
+    #[test]
+    fn leaps_response_written_from_the_layout_decodes_to_its_fields() {
+        // LEAPS RTLS `0x49`: timestamp u32, flags u8, count u8, then per anchor {position 13 B,
+        // addr u16, distance u32 mm, pqf u8}; four anchors give L = 6 + 80 = 0x56 (as in the
+        // LEAPS example `49 56`).
+        let bytes = hex(&format!(
+            "{VENDOR_POS_GET} | 49 56 | 10 27 00 00 | 01 | 04
+             00 00 00 00 00 00 00 00 d0 07 00 00 64 | 51 11 | 29 09 00 00 | 64
+             88 13 00 00 00 00 00 00 d0 07 00 00 64 | a8 0c | ac 0f 00 00 | 61
+             88 13 00 00 88 13 00 00 d0 07 00 00 64 | 01 20 | e8 03 00 00 | 50
+             00 00 00 00 88 13 00 00 00 00 00 00 5a | ff 7f | 00 00 01 00 | 0a"
+        ));
+        assert_eq!(bytes.len(), 3 + 15 + 2 + 86);
+        let l = only_loc_get(&bytes);
+        assert_eq!(l.position, pos(2635, 1055, 3740, 100));
+        let TlvRanging::Leaps {
+            timestamp,
+            flags,
+            anchors,
+        } = &l.ranging
+        else {
+            panic!("{l:?}")
+        };
+        assert_eq!((*timestamp, *flags), (10_000, 1));
+        let got: Vec<_> = anchors
+            .iter()
+            .map(|a| (a.addr, a.distance_mm, a.dist_qf_pct, a.anchor_pos))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                (0x1151, 2345, 100, pos(0, 0, 2000, 100)),
+                (0x0CA8, 4012, 97, pos(5000, 0, 2000, 100)),
+                (0x2001, 1000, 80, pos(5000, 5000, 2000, 100)),
+                (0x7FFF, 65_536, 10, pos(0, 5000, 0, 90)),
+            ]
+        );
+        assert_eq!(encode_tlv(&TlvFrame::LocGet(l)), bytes);
+    }
+
+    #[test]
+    fn anchor_side_responses_written_from_the_layout_decode_with_either_address_width() {
+        // `0x48` on an anchor at (5, 0, 2) m: n × {tag address, distance u32 mm, qf u8}, the
+        // address 8 B (Decawave host API, L = 1 + 13n) or 2 B (some parsers, L = 1 + 7n).
+        let anchor = "40 01 00 | 41 0d 88 13 00 00 00 00 00 00 d0 07 00 00 64";
+        let long = hex(&format!(
+            "{anchor} | 48 1b 02
+             08 07 06 05 04 03 02 01 | dc 05 00 00 | 5f
+             34 12 00 00 00 00 ca de | 2c 01 00 00 | 32"
+        ));
+        let short = hex(&format!(
+            "{anchor} | 48 16 03
+             34 12 | dc 05 00 00 | 5f
+             78 56 | 2c 01 00 00 | 32
+             bc 9a | 10 27 00 00 | 00"
+        ));
+        let tag = |addr, distance_mm, qf_pct| TlvTagRange {
+            addr,
+            distance_mm,
+            qf_pct,
+        };
+        for (bytes, width, tags) in [
+            (
+                &long,
+                TagAddrWidth::Long,
+                vec![
+                    tag(0x0102_0304_0506_0708, 1500, 95),
+                    tag(0xDECA_0000_0000_1234, 300, 50),
+                ],
+            ),
+            (
+                &short,
+                TagAddrWidth::Short,
+                vec![
+                    tag(0x1234, 1500, 95),
+                    tag(0x5678, 300, 50),
+                    tag(0x9ABC, 10_000, 0),
+                ],
+            ),
+        ] {
+            let l = only_loc_get(bytes);
+            assert_eq!(l.position, pos(5000, 0, 2000, 100));
+            assert_eq!(l.ranging, TlvRanging::Anchor { width, tags });
+            assert_eq!(&encode_tlv(&TlvFrame::LocGet(l)), bytes);
+        }
+    }
+
     #[test]
     fn tlv_garbage_truncation_and_bad_lengths_recover() {
         let good = loc_get_example();
@@ -626,15 +744,17 @@ mod tests {
         fn mutated_tlv_is_followed_by_a_recovered_response(seed in any::<u64>()) {
             let muts = Rng::new(seed).mutations(6);
             let good = loc_get_example();
-            let mut s = mutate(&good, &muts);
+            // No checksum: a mutated response may decode to anything, and a candidate in it may
+            // claim up to the longest response (20 + 255 B). Past that many bytes of padding it
+            // can no longer reach the good response, which must then come out once, and last.
+            let mut junk = mutate(&good, &muts);
+            junk.extend([0u8; 20 + 255]);
+            let mut s = junk.clone();
             s.extend(&good);
             s.extend([0u8; TLV_BUFFER_CAPACITY]);
-            let out = tlv(&s);
-            let want = tlv(&good).remove(0).unwrap();
-            // No checksum: a mutated prefix may be accepted as a different response, and may
-            // then overlap the good one; otherwise the good response must come out last.
-            let other_accepted = out.iter().any(|r| matches!(r, Ok(f) if *f != want));
-            prop_assert!(other_accepted || out.last() == Some(&Ok(want)), "{:?}", out);
+            let mut want = tlv(&junk);
+            want.push(Ok(tlv(&good).remove(0).unwrap()));
+            prop_assert_eq!(tlv(&s), want);
         }
     }
 }
