@@ -60,14 +60,6 @@ fn mavsdk_flies_ardupilot_guided_velocity_ned() {
     // ArduPilot user would (SR0_EXT_STAT etc.) so that health is reported.
     let sitl = ardupilot("ardupilot-mavsdk", &["--ardupilot-sr-hz", "4"]);
     let url = format!("tcpout://127.0.0.1:{}", sitl.tcp_port());
-    let grpc = support::free_tcp_port().to_string();
-    let args = [
-        "--connect",
-        url.as_str(),
-        "--autopilot",
-        "ardupilot",
-        "--grpc-port",
-        &grpc,
-    ];
+    let args = ["--connect", url.as_str(), "--autopilot", "ardupilot"];
     run_peer(&py, "mavsdk_flow.py", &args, Duration::from_secs(150));
 }

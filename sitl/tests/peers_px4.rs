@@ -6,12 +6,17 @@
 mod support;
 
 use std::time::Duration;
-use support::{Sitl, free_udp_port, python, run_peer};
+use support::{Peer, Sitl, python, udp_sink};
 
-fn px4(name: &str, extra: &[&str]) -> (Sitl, u16) {
-    let port = free_udp_port();
+/// Starts `script` listening on a UDP port it binds itself (`udpin:…:0`), then a PX4 SITL that
+/// sends there, and waits for the script to pass.
+fn px4_to_listening_peer(py: &str, name: &str, args: &[&str], extra: &[&str]) {
+    let mut peer_args = vec!["--connect", "udpin:127.0.0.1:0"];
+    peer_args.extend_from_slice(args);
+    let peer = Peer::spawn(py, "pymavlink_px4.py", &peer_args);
+    let port = peer.wait_line("LISTENING ", Duration::from_secs(30));
     let remote = format!("127.0.0.1:{port}");
-    let mut args = vec![
+    let mut sitl_args = vec![
         "--autopilot",
         "px4",
         "--udp-remote",
@@ -20,8 +25,9 @@ fn px4(name: &str, extra: &[&str]) -> (Sitl, u16) {
         "127.0.0.1:0",
         "--no-uwb",
     ];
-    args.extend_from_slice(extra);
-    (Sitl::start(name, &args), port)
+    sitl_args.extend_from_slice(extra);
+    let _sitl = Sitl::start(name, &sitl_args);
+    peer.finish(Duration::from_secs(90));
 }
 
 #[test]
@@ -29,14 +35,7 @@ fn pymavlink_flies_px4_offboard_and_sees_offboard_loss_hold() {
     let Some(py) = python(&["pymavlink"]) else {
         return;
     };
-    let (_sitl, port) = px4("px4-pymavlink-flow", &[]);
-    let url = format!("udpin:127.0.0.1:{port}");
-    run_peer(
-        &py,
-        "pymavlink_px4.py",
-        &["--connect", &url],
-        Duration::from_secs(90),
-    );
+    px4_to_listening_peer(&py, "px4-pymavlink-flow", &[], &[]);
 }
 
 #[test]
@@ -44,10 +43,13 @@ fn px4_refuses_to_arm_without_a_position_estimate() {
     let Some(py) = python(&["pymavlink"]) else {
         return;
     };
-    let (_sitl, port) = px4("px4-no-position", &["--no-position-until-s", "1000"]);
-    let url = format!("udpin:127.0.0.1:{port}");
-    let args = ["--connect", url.as_str(), "--scenario", "no-position"];
-    run_peer(&py, "pymavlink_px4.py", &args, Duration::from_secs(60));
+    let extra = ["--no-position-until-s", "1000"];
+    px4_to_listening_peer(
+        &py,
+        "px4-no-position",
+        &["--scenario", "no-position"],
+        &extra,
+    );
 }
 
 #[test]
@@ -55,10 +57,8 @@ fn px4_disarms_when_not_taking_off_within_ten_seconds() {
     let Some(py) = python(&["pymavlink"]) else {
         return;
     };
-    let (_sitl, port) = px4("px4-preflight-disarm", &["--speedup", "4"]);
-    let url = format!("udpin:127.0.0.1:{port}");
-    let args = ["--connect", url.as_str(), "--scenario", "preflight-disarm"];
-    run_peer(&py, "pymavlink_px4.py", &args, Duration::from_secs(60));
+    let args = ["--scenario", "preflight-disarm"];
+    px4_to_listening_peer(&py, "px4-preflight-disarm", &args, &["--speedup", "4"]);
 }
 
 #[test]
@@ -66,16 +66,22 @@ fn mavsdk_flies_px4_offboard_velocity_ned() {
     let Some(py) = python(&["mavsdk", "pymavlink"]) else {
         return;
     };
-    let (_sitl, port) = px4("px4-mavsdk", &[]);
-    let url = format!("udpin://127.0.0.1:{port}");
-    let grpc = support::free_tcp_port().to_string();
-    let args = [
-        "--connect",
-        url.as_str(),
-        "--autopilot",
-        "px4",
-        "--grpc-port",
-        &grpc,
-    ];
-    run_peer(&py, "mavsdk_flow.py", &args, Duration::from_secs(150));
+    // MAVSDK connects out to the port the simulator bound (PX4 latches onto the first peer
+    // that talks to it); until then the simulator sends to a sink this test holds.
+    let (_sink, sink_addr) = udp_sink();
+    let sitl = Sitl::start(
+        "px4-mavsdk",
+        &[
+            "--autopilot",
+            "px4",
+            "--udp-remote",
+            &sink_addr,
+            "--udp-bind",
+            "127.0.0.1:0",
+            "--no-uwb",
+        ],
+    );
+    let url = format!("udpout://{}", sitl.mavlink[0].2);
+    let args = ["--connect", url.as_str(), "--autopilot", "px4"];
+    support::run_peer(&py, "mavsdk_flow.py", &args, Duration::from_secs(150));
 }

@@ -6,13 +6,15 @@
 mod support;
 
 use std::time::Duration;
-use support::{Sitl, python, run_peer};
+use support::{Sitl, python, run_peer, udp_sink};
 
 #[test]
 fn python_decodes_nodeframe2_ranges_that_match_truth_within_noise() {
     let Some(py) = python(&["serial"]) else {
         return;
     };
+    // The MAVLink side is unused here; it sends to a socket this test holds.
+    let (_sink_socket, sink) = udp_sink();
     let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
     let link = dir.join(format!("uwb-{}", std::process::id()));
     let link_s = link.to_str().unwrap();
@@ -20,7 +22,7 @@ fn python_decodes_nodeframe2_ranges_that_match_truth_within_noise() {
         "uwb-nodeframe2",
         &[
             "--udp-remote",
-            "127.0.0.1:9",
+            &sink,
             "--udp-bind",
             "127.0.0.1:0",
             "--landmark-m",
@@ -59,11 +61,13 @@ fn uwb_dropout_window_silences_the_tag() {
     let Some(py) = python(&["serial"]) else {
         return;
     };
+    // The MAVLink side is unused here; it sends to a socket this test holds.
+    let (_sink_socket, sink) = udp_sink();
     let sitl = Sitl::start(
         "uwb-dropout",
         &[
             "--udp-remote",
-            "127.0.0.1:9",
+            &sink,
             "--udp-bind",
             "127.0.0.1:0",
             "--uwb-dropout",

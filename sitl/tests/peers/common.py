@@ -31,7 +31,12 @@ def check(condition, message):
 
 
 def connect(url):
+    """A pymavlink connection. For `udpin:HOST:0` the OS picks the port, which is printed as
+    `LISTENING <port>` so that the test can point the simulator at it (no port is ever chosen
+    free, released and bound again)."""
     m = mavutil.mavlink_connection(url, source_system=255, source_component=190, autoreconnect=False)
+    if url.startswith("udpin:"):
+        print(f"LISTENING {m.port.getsockname()[1]}", flush=True)
     return m
 
 

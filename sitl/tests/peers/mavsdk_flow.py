@@ -2,10 +2,18 @@
 offboard (PX4) / guided (ArduPilot) velocity NED for a few seconds, check that
 telemetry.position_velocity_ned moved as commanded, land, disarm.
 
-usage: mavsdk_flow.py --connect URL --autopilot px4|ardupilot --grpc-port PORT
+usage: mavsdk_flow.py --connect URL --autopilot px4|ardupilot
+
+mavsdk_server is started here with `-p 0`, so that it binds a free gRPC port itself; the port
+is read from its log once it has discovered the vehicle.
 """
 import asyncio
+import os
+import re
+import subprocess
 import sys
+import threading
+import time
 import warnings
 
 warnings.filterwarnings("ignore", category=FutureWarning)
@@ -38,9 +46,45 @@ async def position(drone):
     return await first(drone.telemetry.position_velocity_ned(), lambda p: True, 5, "position")
 
 
-async def main(url, autopilot, grpc_port):
-    drone = System(port=grpc_port)
-    await drone.connect(system_address=url)
+def start_server(url, timeout):
+    """Runs mavsdk_server on `url` with a gRPC port of its choosing; returns it and the port."""
+    import mavsdk
+    binary = os.path.join(os.path.dirname(mavsdk.__file__), "bin", "mavsdk_server")
+    server = subprocess.Popen([binary, "-p", "0", url], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    found = []
+
+    def read():
+        for line in server.stdout:
+            print(f"mavsdk_server: {line.rstrip()}", flush=True)
+            m = re.search(r"Server set to listen on [^\s]*:(\d+)", line)
+            if m and not found:
+                found.append(int(m.group(1)))
+
+    threading.Thread(target=read, daemon=True).start()
+    return server, found, time.monotonic() + timeout
+
+
+async def grpc_port(found, deadline):
+    while not found:
+        if time.monotonic() > deadline:
+            raise Failure("mavsdk_server never reported its gRPC port")
+        await asyncio.sleep(0.05)
+    return found[0]
+
+
+async def main(url, autopilot):
+    server, found, deadline = start_server(url, 20)
+    try:
+        await fly(await grpc_port(found, deadline), autopilot)
+    finally:
+        server.kill()
+        server.wait()
+
+
+async def fly(port, autopilot):
+    drone = System(mavsdk_server_address="127.0.0.1", port=port)
+    await drone.connect()
     await first(drone.core.connection_state(), lambda s: s.is_connected, 20, "connection")
     print("connected", flush=True)
     if autopilot == "ardupilot":
@@ -96,7 +140,7 @@ def arg(name):
 if __name__ == "__main__":
     try:
         asyncio.run(asyncio.wait_for(
-            main(arg("connect"), arg("autopilot"), int(arg("grpc-port"))), 120))
+            main(arg("connect"), arg("autopilot")), 120))
     except Failure as e:
         print(f"FAIL: {e}", file=sys.stderr, flush=True)
         sys.exit(1)

@@ -1,7 +1,9 @@
 """pymavlink against the PX4 personality, by hand: arm, takeoff, offboard velocity, offboard
 loss → Hold, land, auto-disarm; or (`--scenario no-position`) arming refused without position.
 
-usage: pymavlink_px4.py --connect udpin:127.0.0.1:PORT [--scenario flow|no-position]
+usage: pymavlink_px4.py --connect udpin:127.0.0.1:0 [--scenario flow|no-position]
+
+With port 0 the script prints `LISTENING <port>` once bound; start the simulator sending there.
 """
 import time
 
