@@ -22,21 +22,23 @@ fn listener() -> (UdpSocket, String) {
     (socket, addr)
 }
 
-/// Receives messages until `deadline`, calling `f` on each; stops early when `f` is true.
+/// Receives messages, calling `f` on each, until `f` returns true (→ true) or `timeout` of wall
+/// time passes (→ false). The timeout only bounds the test; every assertion is made on
+/// simulated time carried by the messages, or on the order in which they arrive.
 fn receive_until(
     socket: &UdpSocket,
-    deadline: Duration,
-    mut f: impl FnMut(&MavHeader, &MavMessage, Duration) -> bool,
+    timeout: Duration,
+    mut f: impl FnMut(&MavHeader, &MavMessage) -> bool,
 ) -> bool {
-    let start = Instant::now();
+    let deadline = Instant::now() + timeout;
     let mut buf = [0u8; 2048];
-    while start.elapsed() < deadline {
+    while Instant::now() < deadline {
         let Ok(n) = socket.recv(&mut buf) else {
             continue;
         };
         let mut reader = MavlinkReader::new(&buf[..n]);
         while let Ok((h, m)) = reader.read_any_message::<MavMessage>() {
-            if f(&h, &m, start.elapsed()) {
+            if f(&h, &m) {
                 return true;
             }
         }
@@ -59,37 +61,57 @@ fn start(name: &str, remote: &str, extra: &[&str]) -> Sitl {
 #[test]
 fn reboot_goes_silent_then_boots_fresh() {
     let (socket, remote) = listener();
+    // At 4× speed: nothing below depends on how fast the simulation runs.
     let _sitl = start(
         "fault-reboot",
         &remote,
-        &["--reboot-at-s", "1.5", "--reboot-silence-s", "1.5"],
+        &[
+            "--reboot-at-s",
+            "1.5",
+            "--reboot-silence-s",
+            "1.5",
+            "--speedup",
+            "4",
+        ],
     );
-    // WHEN the reboot fault fires THEN heartbeats stop for about the silence …
-    let mut last_heartbeat: Option<Duration> = None;
-    let mut longest_gap = Duration::ZERO;
-    let mut boot_ms_after_gap = None;
-    receive_until(&socket, Duration::from_secs(6), |_, m, t| {
-        if let MavMessage::HEARTBEAT(_) = m {
-            if let Some(prev) = last_heartbeat {
-                longest_gap = longest_gap.max(t - prev);
+    // ATTITUDE (100 Hz) carries time since boot; HOME_POSITION.time_usec the simulation clock.
+    let mut last_before_ms = None;
+    let mut first_after_ms = None;
+    let mut heartbeat_after = false;
+    let mut home_after_us = None;
+    let rebooted = receive_until(&socket, Duration::from_secs(10), |_, m| {
+        match m {
+            MavMessage::ATTITUDE(a) if first_after_ms.is_none() => match last_before_ms {
+                Some(last) if a.time_boot_ms < last => first_after_ms = Some(a.time_boot_ms),
+                _ => last_before_ms = Some(a.time_boot_ms),
+            },
+            MavMessage::HEARTBEAT(_) if first_after_ms.is_some() => heartbeat_after = true,
+            MavMessage::HOME_POSITION(h) if first_after_ms.is_some() => {
+                home_after_us = Some(h.time_usec);
             }
-            last_heartbeat = Some(t);
+            _ => {}
         }
-        if let MavMessage::ATTITUDE(a) = m
-            && longest_gap > Duration::from_secs(1)
-            && boot_ms_after_gap.is_none()
-        {
-            boot_ms_after_gap = Some(a.time_boot_ms);
-        }
-        false
+        heartbeat_after && home_after_us.is_some()
     });
     assert!(
-        longest_gap >= Duration::from_millis(1400) && longest_gap <= Duration::from_millis(3200),
-        "heartbeat gap {longest_gap:?}"
+        rebooted,
+        "no fresh boot seen: last {last_before_ms:?}, first {first_after_ms:?}"
     );
-    // … and the fresh boot restarts time_boot_ms.
-    let boot_ms = boot_ms_after_gap.expect("telemetry after the reboot");
-    assert!(boot_ms < 1500, "time_boot_ms {boot_ms} after reboot");
+    // WHEN the fault fires at 1.5 s THEN telemetry stops there …
+    let last = last_before_ms.unwrap();
+    assert!(
+        (1450..=1500).contains(&last),
+        "last time_boot_ms {last} before the reboot"
+    );
+    // … the fresh boot restarts time_boot_ms and heartbeats …
+    let first = first_after_ms.unwrap();
+    assert!(first <= 20, "first time_boot_ms {first} after the reboot");
+    // … and it comes after 1.5 s of simulated silence (booted at 1.5 + 1.5 = 3 s).
+    let home_us = home_after_us.unwrap();
+    assert!(
+        (3_000_000..3_050_000).contains(&home_us),
+        "fresh boot at simulated {home_us} µs"
+    );
 }
 
 #[test]
@@ -98,19 +120,24 @@ fn packet_loss_drops_about_the_configured_share_of_frames() {
     let _sitl = start(
         "fault-loss",
         &remote,
-        &["--mavlink-loss-pct", "50", "--seed", "4"],
+        &["--mavlink-loss-pct", "50", "--seed", "4", "--speedup", "4"],
     );
+    // Count the positions stamped within simulated seconds 1 to 3, until one stamped later.
     let mut count = 0u32;
-    receive_until(&socket, Duration::from_secs(3), |_, m, t| {
-        if matches!(m, MavMessage::LOCAL_POSITION_NED(_)) && t > Duration::from_secs(1) {
+    let done = receive_until(&socket, Duration::from_secs(10), |_, m| {
+        let MavMessage::LOCAL_POSITION_NED(p) = m else {
+            return false;
+        };
+        if (1000..3000).contains(&p.time_boot_ms) {
             count += 1;
         }
-        false
+        p.time_boot_ms >= 3000
     });
+    assert!(done, "no position after simulated 3 s");
     // 30 Hz for 2 s = 60 frames; half of them lost.
     assert!(
         (18..=42).contains(&count),
-        "{count} LOCAL_POSITION_NED in 2 s"
+        "{count} LOCAL_POSITION_NED in 2 simulated s"
     );
 }
 
@@ -132,7 +159,7 @@ fn estimate_jump_shifts_the_reported_local_position() {
         ],
     );
     let mut before = None;
-    let jumped = receive_until(&socket, Duration::from_secs(4), |_, m, _| {
+    let jumped = receive_until(&socket, Duration::from_secs(10), |_, m| {
         if let MavMessage::LOCAL_POSITION_NED(p) = m {
             if p.time_boot_ms < 900 {
                 before = Some((p.x, p.y));
