@@ -5,7 +5,7 @@
 //! What a flight stack does differently is a [`Personality`] hook: its mode numbers
 //! ([`FlightMode`]), take-off semantics, stream-rate rules, setpoint handling (PX4 OFFBOARD,
 //! ArduPilot GUIDED), failsafes and auto-disarm rules, and the MAV_RESULTs it answers with
-//! ([`Refusals`]).
+//! ([`Refusal`]).
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{

@@ -9,10 +9,10 @@
 //! every length agrees with its entry count.
 //!
 //! One file per concern:
-//! - [`shell`]: `lec`/`lep`/`les` records, [`ShellDecoder`], the line encoders;
-//! - [`tlv`]: `loc_get` responses, [`TlvDecoder`], [`encode_tlv`];
-//! - [`startup`]: [`Dwm1001Startup`], the mode-finding start-up routine;
-//! - [`link`]: [`Dwm1001Link`], start-up plus `loc_get` polling for the reader.
+//! - `shell.rs`: `lec`/`lep`/`les` records, [`ShellDecoder`], the line encoders;
+//! - `tlv.rs`: `loc_get` responses, [`TlvDecoder`], [`encode_tlv`];
+//! - `startup.rs`: [`Dwm1001Startup`], the mode-finding start-up routine;
+//! - `link.rs`: [`Dwm1001Link`], start-up plus `loc_get` polling for the reader.
 //!
 //! The request bytes, buffer bounds and [`Dwm1001Error`] live here, shared by all four.
 
