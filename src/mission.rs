@@ -133,6 +133,13 @@ pub struct ServiceSection {
     /// this long after the first engage command (s); default 60.
     #[serde(default)]
     pub engage_timeout_s: Option<f64>,
+    /// Airborne, for engaging, needs at least this altitude (m above the EKF origin) when the
+    /// autopilot sends no landed state; default 1.
+    #[serde(default)]
+    pub min_engage_altitude_m: Option<f64>,
+    /// … and to be airborne and settled (not climbing) this long (s); default 1.
+    #[serde(default)]
+    pub airborne_hold_s: Option<f64>,
     /// Docked when ξ stays below this (m) …; default 0.15.
     #[serde(default)]
     pub docked_threshold_m: Option<f64>,
@@ -253,6 +260,8 @@ pub struct ServiceSettings {
     pub max_distance_m: f64,
     pub mission_timeout_s: f64,
     pub engage_timeout_s: f64,
+    pub min_engage_altitude_m: f64,
+    pub airborne_hold_s: f64,
     pub docked_threshold_m: f64,
     pub docked_hold_s: f64,
     pub log_dir: Option<std::path::PathBuf>,
@@ -282,6 +291,11 @@ fn docked_action(value: Option<EndAction>) -> Result<EndAction, MissionError> {
 /// A take-off to a few metres takes PX4 and ArduCopter 5–15 s; a minute covers slow climbs and
 /// retried commands, and bounds an engage that cannot succeed.
 const DEFAULT_ENGAGE_TIMEOUT_S: f64 = 60.0;
+/// Well above the few decimetres an altitude estimate drifts on the ground with motors spinning,
+/// well below any docking altitude.
+const DEFAULT_MIN_ENGAGE_ALTITUDE_M: f64 = 1.0;
+/// Long enough to see a take-off climb end, short against a mission.
+const DEFAULT_AIRBORNE_HOLD_S: f64 = 1.0;
 
 /// `autopilot.url` parsed fully at load, so a typo is an error now rather than a link that
 /// retries forever: `udpin:`/`udpout:`/`udpbcast:`/`tcpin:`/`tcpout:` need `host:port` with a
@@ -382,6 +396,15 @@ fn service_settings(file: &MissionFile) -> Result<ServiceSettings, MissionError>
         engage_timeout_s: positive(
             "service.engage_timeout_s",
             s.engage_timeout_s.unwrap_or(DEFAULT_ENGAGE_TIMEOUT_S),
+        )?,
+        min_engage_altitude_m: positive(
+            "service.min_engage_altitude_m",
+            s.min_engage_altitude_m
+                .unwrap_or(DEFAULT_MIN_ENGAGE_ALTITUDE_M),
+        )?,
+        airborne_hold_s: positive(
+            "service.airborne_hold_s",
+            s.airborne_hold_s.unwrap_or(DEFAULT_AIRBORNE_HOLD_S),
         )?,
         docked_threshold_m: positive(
             "service.docked_threshold_m",

@@ -564,8 +564,14 @@ fn autopilot_reboot_stops_the_vehicle_and_the_link_recovers() {
     run.wait_for("engaging -> docking", Duration::from_secs(60));
     // THEN the silence is a lost link: zero velocity, the law not stepped …
     run.wait_for("failsafe link_lost", Duration::from_secs(30));
-    // … and after the reboot the vehicle talks again (disarmed: the pilot must re-engage).
-    run.wait_for("failsafe pilot_override", Duration::from_secs(30));
+    // … and after the reboot the vehicle talks again, disarmed: that ends the mission with its
+    // own reason (not a pilot override that waits until the mission timeout).
+    run.wait_for(
+        "the vehicle disarmed during the mission",
+        Duration::from_secs(30),
+    );
+    assert_eq!(run.wait_exit(Duration::from_secs(10)).code(), Some(3));
+    assert!(run.log().contains("vehicle_disarmed"), "{}", run.log());
     let records = records(&dir);
     let lost: Vec<&serde_json::Value> = records
         .iter()
@@ -573,12 +579,6 @@ fn autopilot_reboot_stops_the_vehicle_and_the_link_recovers() {
         .collect();
     assert!(!lost.is_empty());
     assert!(lost.iter().all(|r| r["k"].is_null()));
-    let kill = Command::new("kill")
-        .args(["-TERM", &run.child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(kill.success());
-    assert_eq!(run.wait_exit(Duration::from_secs(10)).code(), Some(0));
 }
 
 /// Walks a tlog (big-endian u64 µs timestamp + one MAVLink 2 frame, repeated) and returns the

@@ -2,9 +2,9 @@
 //! No I/O: the link task feeds received messages in and sends what these functions build.
 
 use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavComponent, MavFrame, MavMessage,
-    MavModeFlag, MavResult, MavSeverity, MavState, MavType, PositionTargetTypemask,
-    SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavComponent, MavFrame,
+    MavLandedState, MavMessage, MavModeFlag, MavResult, MavSeverity, MavState, MavType,
+    PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
 };
 use serde::{Deserialize, Serialize};
 
@@ -182,6 +182,16 @@ pub fn mode_name(kind: AutopilotKind, custom_mode: u32) -> String {
     }
 }
 
+/// MAV_LANDED_STATE, from EXTENDED_SYS_STATE.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LandedState {
+    Undefined,
+    OnGround,
+    InAir,
+    Takeoff,
+    Landing,
+}
+
 /// COMMAND_ACK.result, as the service reasons about it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum AckResult {
@@ -248,6 +258,11 @@ pub enum VehicleEvent {
         system_id: u8,
         yaw_rad: f64,
     },
+    /// EXTENDED_SYS_STATE.landed_state: the autopilot's own landing detector.
+    Landed {
+        system_id: u8,
+        state: LandedState,
+    },
     /// HOME_POSITION altitude (m AMSL): PX4 reads NAV_TAKEOFF's altitude as AMSL.
     Home {
         system_id: u8,
@@ -304,6 +319,16 @@ pub fn translate(system_id: u32, component_id: u8, message: &MavMessage) -> Opti
         MavMessage::ATTITUDE(a) if a.yaw.is_finite() => Some(VehicleEvent::Yaw {
             system_id,
             yaw_rad: f64::from(a.yaw),
+        }),
+        MavMessage::EXTENDED_SYS_STATE(e) => Some(VehicleEvent::Landed {
+            system_id,
+            state: match e.landed_state {
+                MavLandedState::MAV_LANDED_STATE_ON_GROUND => LandedState::OnGround,
+                MavLandedState::MAV_LANDED_STATE_IN_AIR => LandedState::InAir,
+                MavLandedState::MAV_LANDED_STATE_TAKEOFF => LandedState::Takeoff,
+                MavLandedState::MAV_LANDED_STATE_LANDING => LandedState::Landing,
+                _ => LandedState::Undefined,
+            },
         }),
         MavMessage::HOME_POSITION(h) => Some(VehicleEvent::Home {
             system_id,

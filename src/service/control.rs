@@ -13,7 +13,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::autopilot::translate::{AckResult, AutopilotKind, FlightMode, VehicleEvent, mode_name};
+use crate::autopilot::translate::{
+    AckResult, AutopilotKind, FlightMode, LandedState, VehicleEvent, mode_name,
+};
 use crate::docking::{Docking, StepInput};
 use crate::geometry::{Dimension, Ned};
 use crate::mission::{AutopilotChoice, EndAction, Engage, Mission, ServiceSettings};
@@ -23,6 +25,18 @@ use crate::safety::{self, Failsafe, GateInputs, GateLimits, Verdict};
 const LOCAL_POSITION_NED_ID: u32 = 32;
 const ATTITUDE_ID: u32 = 30;
 const HOME_POSITION_ID: u32 = 242;
+const EXTENDED_SYS_STATE_ID: u32 = 245;
+/// EXTENDED_SYS_STATE (the landing detector) is asked for at this rate when it is missing …
+const LANDED_STATE_RATE_HZ: f64 = 2.0;
+/// … at most this many times; an autopilot that never sends it is judged by altitude alone.
+const LANDED_STATE_REQUESTS_MAX: u32 = 5;
+/// A landed state older than this counts as missing (s).
+const LANDED_STATE_STALE_S: f64 = 3.0;
+/// Climbing or sinking faster than this (m/s) is not yet "airborne and settled": a velocity
+/// target sent to ArduCopter during its take-off climb replaces the take-off.
+const SETTLED_VERTICAL_SPEED_M_S: f64 = 0.3;
+/// engage = "auto": NAV_TAKEOFF is sent at most this many times before the engage aborts.
+const TAKEOFF_ATTEMPTS_MAX: u32 = 3;
 
 /// Stream requests are repeated this often while the position is not arriving (s).
 const STREAM_REQUEST_EVERY_S: f64 = 2.0;
@@ -279,6 +293,10 @@ struct Vehicle {
     time_boot_ms: u32,
     yaw_rad: Option<f64>,
     home_amsl_m: Option<f64>,
+    /// Down velocity (m/s) from LOCAL_POSITION_NED.
+    down_speed_m_s: f64,
+    landed: Option<LandedState>,
+    landed_at_s: Option<f64>,
 }
 
 impl Vehicle {
@@ -288,6 +306,16 @@ impl Vehicle {
 
     fn altitude_m(&self) -> f64 {
         self.position_m.map_or(0.0, |p| -p.z)
+    }
+
+    /// The autopilot's landing detector, when it reports one recently.
+    fn landed_state(&self, now: f64) -> Option<LandedState> {
+        self.landed
+            .filter(|_| {
+                self.landed_at_s
+                    .is_some_and(|t| now - t < LANDED_STATE_STALE_S)
+            })
+            .filter(|s| *s != LandedState::Undefined)
     }
 
     fn mode_name(&self) -> String {
@@ -403,6 +431,11 @@ impl CommandTracker {
         }
     }
 
+    /// Whether [`Self::drive`] would send `command` now (without changing anything).
+    fn would_send(&self, now_s: f64, command: VehicleCommand) -> bool {
+        self.clone().drive(now_s, command).is_some()
+    }
+
     fn clear(&mut self) {
         self.pending = None;
     }
@@ -492,6 +525,12 @@ pub struct MissionControl {
     commands: CommandTracker,
     last_counters: Counters,
     last_counters_log_s: f64,
+    /// Since when the vehicle has been airborne and settled (see [`Self::update_airborne`]).
+    airborne_since_s: Option<f64>,
+    told_waiting_for_takeoff: bool,
+    seen_armed_while_engaging: bool,
+    takeoff_attempts: u32,
+    landed_state_requests: u32,
 }
 
 impl MissionControl {
@@ -517,6 +556,11 @@ impl MissionControl {
             commands: CommandTracker::default(),
             last_counters: Counters::default(),
             last_counters_log_s: 0.0,
+            airborne_since_s: None,
+            told_waiting_for_takeoff: false,
+            seen_armed_while_engaging: false,
+            takeoff_attempts: 0,
+            landed_state_requests: 0,
         }
     }
 
@@ -623,11 +667,19 @@ impl MissionControl {
                 system_id,
                 time_boot_ms,
                 position_m,
-                ..
+                velocity_m_s,
             } if pinned(system_id, &self.vehicle) => {
+                self.vehicle.down_speed_m_s = velocity_m_s[2];
                 self.vehicle.position_m = Some(ned(position_m));
                 self.vehicle.position_at_s = Some(at);
                 self.vehicle.time_boot_ms = time_boot_ms;
+            }
+            &VehicleEvent::Landed { system_id, state } if pinned(system_id, &self.vehicle) => {
+                if self.vehicle.landed != Some(state) {
+                    out.log(Severity::Info, format!("vehicle landed state {state:?}"));
+                }
+                self.vehicle.landed = Some(state);
+                self.vehicle.landed_at_s = Some(at);
             }
             &VehicleEvent::Yaw { system_id, yaw_rad } if pinned(system_id, &self.vehicle) => {
                 self.vehicle.yaw_rad = Some(yaw_rad);
@@ -730,20 +782,40 @@ impl MissionControl {
         let due = self
             .last_stream_request_s
             .is_none_or(|t| now - t > STREAM_REQUEST_EVERY_S);
+        if !due {
+            return;
+        }
         let position_fresh = self.vehicle.position_at_s.is_some_and(|t| now - t < 1.0);
-        if due && !position_fresh {
+        let landed_missing = self.vehicle.landed_state(now).is_none()
+            && self.landed_state_requests < LANDED_STATE_REQUESTS_MAX;
+        let mut wanted = Vec::new();
+        if !position_fresh {
             // LOCAL_POSITION_NED at 30 Hz, ATTITUDE at 10 Hz; fire and forget, repeated.
-            for (message_id, rate_hz) in [(LOCAL_POSITION_NED_ID, 30.0), (ATTITUDE_ID, 10.0)] {
-                self.send_command(
-                    VehicleCommand::MessageInterval {
-                        message_id,
-                        rate_hz,
-                    },
-                    out,
+            wanted.extend([(LOCAL_POSITION_NED_ID, 30.0), (ATTITUDE_ID, 10.0)]);
+        }
+        if landed_missing {
+            self.landed_state_requests += 1;
+            if self.landed_state_requests == LANDED_STATE_REQUESTS_MAX {
+                out.log(
+                    Severity::Info,
+                    "the vehicle sends no EXTENDED_SYS_STATE: airborne is judged by altitude alone",
                 );
             }
-            self.last_stream_request_s = Some(now);
+            wanted.push((EXTENDED_SYS_STATE_ID, LANDED_STATE_RATE_HZ));
         }
+        if wanted.is_empty() {
+            return;
+        }
+        for (message_id, rate_hz) in wanted {
+            self.send_command(
+                VehicleCommand::MessageInterval {
+                    message_id,
+                    rate_hz,
+                },
+                out,
+            );
+        }
+        self.last_stream_request_s = Some(now);
     }
 
     fn age(now: f64, at: Option<f64>) -> Option<f64> {
@@ -754,6 +826,7 @@ impl MissionControl {
         let range_age = range.map(|r| (now - r.rx_s).max(0.0));
         let position_age = Self::age(now, self.vehicle.position_at_s);
         let heartbeat_age = Self::age(now, self.vehicle.heartbeat_at_s);
+        self.update_airborne(now);
         match self.phase {
             Phase::WaitVehicle => {
                 if heartbeat_age.is_some_and(|a| a < self.settings.link_timeout_s) {
@@ -779,13 +852,37 @@ impl MissionControl {
         }
     }
 
-    fn is_airborne_enough(&self) -> bool {
-        match self.settings.engage {
-            Engage::Pilot => true,
-            Engage::Auto => {
-                self.vehicle.altitude_m() > AIRBORNE_FRACTION * self.settings.takeoff_alt_m
-            }
+    /// Airborne and settled: the autopilot's landing detector says IN_AIR (or, where it sends
+    /// none, the altitude is above `min_engage_altitude_m`), and the vehicle has stopped
+    /// climbing, for `airborne_hold_s`. Until then nothing is sent that could change a guided
+    /// sub-mode (ArduCopter replaces its take-off with the first velocity target).
+    fn update_airborne(&mut self, now: f64) {
+        let v = &self.vehicle;
+        let up = match v.landed_state(now) {
+            Some(state) => state == LandedState::InAir,
+            None => v.altitude_m() >= self.settings.min_engage_altitude_m,
+        };
+        let settled = v.down_speed_m_s.abs() < SETTLED_VERTICAL_SPEED_M_S;
+        if up && settled && v.armed {
+            self.airborne_since_s.get_or_insert(now);
+        } else {
+            self.airborne_since_s = None;
         }
+    }
+
+    fn is_airborne(&self, now: f64) -> bool {
+        self.airborne_since_s
+            .is_some_and(|t| now - t >= self.settings.airborne_hold_s)
+    }
+
+    fn is_airborne_enough(&self, now: f64) -> bool {
+        self.is_airborne(now)
+            && match self.settings.engage {
+                Engage::Pilot => true,
+                Engage::Auto => {
+                    self.vehicle.altitude_m() > AIRBORNE_FRACTION * self.settings.takeoff_alt_m
+                }
+            }
     }
 
     fn engage(&mut self, now: f64, out: &mut Out) {
@@ -794,7 +891,7 @@ impl MissionControl {
         if self.vehicle.kind == Some(AutopilotKind::Px4) {
             self.zero_setpoint(out);
         }
-        if self.vehicle.is_engaged() && self.is_airborne_enough() {
+        if self.vehicle.is_engaged() && self.is_airborne_enough(now) {
             self.commands.clear();
             self.engage_point = self.vehicle.position_m;
             self.engaged_at_s = Some(now);
@@ -803,6 +900,16 @@ impl MissionControl {
             return;
         }
         if self.settings.engage != Engage::Auto {
+            if self.vehicle.is_engaged() && !self.told_waiting_for_takeoff {
+                self.told_waiting_for_takeoff = true;
+                out.announce(
+                    Severity::Info,
+                    format!(
+                        "armed in {} but not airborne yet: waiting for take-off",
+                        self.vehicle.mode_name()
+                    ),
+                );
+            }
             return;
         }
         let started = *self.engage_started_s.get_or_insert(now);
@@ -826,17 +933,56 @@ impl MissionControl {
             self.finish(now, ExitReason::Aborted("engage_timeout".to_owned()), out);
             return;
         }
-        if let Some(command) = self.next_engage_command() {
-            self.drive_command(now, command, out);
+        if self.seen_armed_while_engaging && !self.vehicle.armed {
+            // Re-arming a vehicle that disarmed itself would hide why it did (a failed
+            // take-off, an auto-disarm on the ground, a pre-arm failure).
+            out.announce(
+                Severity::Error,
+                format!(
+                    "the vehicle disarmed itself while engaging (mode {}): not re-arming",
+                    self.vehicle.mode_name()
+                ),
+            );
+            self.finish(
+                now,
+                ExitReason::Aborted("disarmed_while_engaging".to_owned()),
+                out,
+            );
+            return;
         }
+        self.seen_armed_while_engaging |= self.vehicle.armed;
+        let Some(command) = self.next_engage_command(now) else {
+            return;
+        };
+        if matches!(command, VehicleCommand::Takeoff { .. })
+            && self.commands.would_send(now, command)
+        {
+            if self.takeoff_attempts >= TAKEOFF_ATTEMPTS_MAX {
+                out.announce(
+                    Severity::Error,
+                    format!(
+                        "take-off failed after {TAKEOFF_ATTEMPTS_MAX} attempts: altitude {:.2} m, mode {}",
+                        self.vehicle.altitude_m(),
+                        self.vehicle.mode_name()
+                    ),
+                );
+                self.finish(now, ExitReason::Aborted("takeoff_failed".to_owned()), out);
+                return;
+            }
+            self.takeoff_attempts += 1;
+        }
+        self.drive_command(now, command, out);
     }
 
     /// engage = "auto": the next command of each autopilot's documented sequence, or `None`
     /// while waiting (climbing).
-    fn next_engage_command(&self) -> Option<VehicleCommand> {
+    fn next_engage_command(&self, now: f64) -> Option<VehicleCommand> {
         let kind = self.vehicle.kind?;
         let v = &self.vehicle;
-        let altitude = v.altitude_m();
+        let on_ground = match v.landed_state(now) {
+            Some(state) => state == LandedState::OnGround,
+            None => v.altitude_m() < ON_GROUND_ALTITUDE_M,
+        };
         let guided = VehicleCommand::SetMode {
             mode: FlightMode::External,
             armed: v.armed,
@@ -848,7 +994,7 @@ impl MissionControl {
                     Some(guided)
                 } else if !v.armed {
                     Some(VehicleCommand::Arm)
-                } else if altitude < ON_GROUND_ALTITUDE_M {
+                } else if on_ground {
                     // Only from the ground: a second take-off while climbing is refused.
                     Some(VehicleCommand::Takeoff {
                         param7_m: self.settings.takeoff_alt_m,
@@ -861,7 +1007,7 @@ impl MissionControl {
             AutopilotKind::Px4 => {
                 if !v.armed {
                     Some(VehicleCommand::Arm)
-                } else if !self.is_airborne_enough() {
+                } else if !self.is_airborne_enough(now) {
                     if v.mode == Some(FlightMode::Takeoff) {
                         None
                     } else {
@@ -941,6 +1087,25 @@ impl MissionControl {
         heartbeat_age: Option<f64>,
         out: &mut Out,
     ) {
+        // A vehicle that disarmed or landed is not "overridden by the pilot": the mission is over
+        // (no end action is needed for a disarmed vehicle).
+        let ended = if !self.vehicle.armed {
+            Some((
+                "vehicle_disarmed",
+                "the vehicle disarmed during the mission",
+            ))
+        } else if self.vehicle.landed_state(now) == Some(LandedState::OnGround) {
+            Some(("vehicle_landed", "the vehicle landed during the mission"))
+        } else {
+            None
+        };
+        if let Some((reason, text)) = ended {
+            if heartbeat_age.is_some_and(|a| a <= self.settings.link_timeout_s) {
+                out.announce(Severity::Warning, format!("{text}: ending it"));
+                self.finish(now, ExitReason::Aborted(reason.to_owned()), out);
+                return;
+            }
+        }
         let position = self.vehicle.position_m.unwrap_or(Ned::repeat(f64::NAN));
         let distance = self
             .engage_point

@@ -4,7 +4,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
 use super::control::*;
-use crate::autopilot::translate::{AckResult, AutopilotKind, FlightMode, VehicleEvent};
+use crate::autopilot::translate::{
+    AckResult, AutopilotKind, FlightMode, LandedState, VehicleEvent,
+};
 use crate::mission::Mission;
 
 const PERIOD_S: f64 = 0.1;
@@ -43,6 +45,8 @@ struct Bench {
     events: Vec<TimedEvent>,
     range: Option<RangeReading>,
     position: [f64; 3],
+    down_speed: f64,
+    landed: Option<LandedState>,
 }
 
 impl Bench {
@@ -54,6 +58,8 @@ impl Bench {
             events: Vec::new(),
             range: None,
             position: [0.0, 0.0, -2.5],
+            down_speed: 0.0,
+            landed: None,
         }
     }
 
@@ -81,8 +87,14 @@ impl Bench {
             system_id: 1,
             time_boot_ms: (self.t * 1000.0) as u32,
             position_m: position,
-            velocity_m_s: [0.0; 3],
+            velocity_m_s: [0.0, 0.0, self.down_speed],
         });
+        if let Some(state) = self.landed {
+            self.event(VehicleEvent::Landed {
+                system_id: 1,
+                state,
+            });
+        }
     }
 
     fn fresh_range(&mut self, range_m: f64) {
@@ -201,7 +213,7 @@ fn pilot_engage_starts_docking_with_saturated_setpoints_and_altitude_hold() {
     let out = b.healthy(PX4_POSCTL, true);
     assert_eq!(setpoints(&out), vec![[0.0; 3]]);
     assert!(commands(&out).is_empty(), "pilot engage never commands");
-    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 3);
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
     // 1.5 m below the 2.5 m flight altitude: the hold climbs at its share of U.
     b.position = [0.0, 0.0, -1.0];
     let mut seen = 0;
@@ -230,7 +242,7 @@ fn pilot_engage_starts_docking_with_saturated_setpoints_and_altitude_hold() {
 #[test]
 fn pilot_override_pauses_without_docking_setpoints_and_reengage_resumes() {
     let mut b = Bench::new(AutopilotKind::ArduPilot, &mission(2, "engage = \"pilot\""));
-    b.healthy_until(APM_GUIDED, true, Phase::Docking, 5);
+    b.healthy_until(APM_GUIDED, true, Phase::Docking, 20);
     let out = b.healthy(APM_GUIDED, true);
     assert_eq!(setpoints(&out).len(), 1);
     // The pilot switches to LOITER: ArduPilot gets nothing at all.
@@ -251,7 +263,7 @@ fn pilot_override_pauses_without_docking_setpoints_and_reengage_resumes() {
 #[test]
 fn px4_pilot_override_keeps_a_zero_stream_so_offboard_can_resume() {
     let mut b = pilot_px4();
-    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
     let out = b.healthy(PX4_POSCTL, true);
     assert_eq!(b.control.phase(), Phase::Paused);
     assert_eq!(setpoints(&out), vec![[0.0; 3]]);
@@ -261,7 +273,7 @@ fn px4_pilot_override_keeps_a_zero_stream_so_offboard_can_resume() {
 #[test]
 fn stale_range_stale_position_lost_link_and_non_finite_range_stop_with_zero_velocity() {
     let mut b = pilot_px4();
-    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
     // Range stale: heartbeat and position keep coming, the range does not.
     for _ in 0..6 {
         b.heartbeat(PX4_OFFBOARD, true);
@@ -320,7 +332,7 @@ fn geofence_aborts_with_on_abort_and_ends_when_the_vehicle_shows_the_mode() {
             "engage = \"pilot\"\nmax_distance_m = 5.0\non_abort = \"rtl\"",
         ),
     );
-    b.healthy_until(APM_GUIDED, true, Phase::Docking, 5);
+    b.healthy_until(APM_GUIDED, true, Phase::Docking, 20);
     b.position = [5.5, 0.0, -2.5];
     let out = b.healthy(APM_GUIDED, true);
     assert_eq!(out.record.failsafe.as_deref(), Some("geofence"));
@@ -341,7 +353,7 @@ fn geofence_aborts_with_on_abort_and_ends_when_the_vehicle_shows_the_mode() {
 #[test]
 fn mission_timeout_aborts() {
     let mut b = pilot_px4_with("engage = \"pilot\"\nmission_timeout_s = 2.0");
-    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
     let engaged_at = b.t - PERIOD_S;
     let mut abort = None;
     for _ in 0..40 {
@@ -380,7 +392,7 @@ fn docked_lands_and_finishes_when_the_vehicle_disarms() {
     let mut b = pilot_px4_with(
         "engage = \"pilot\"\ndocked_threshold_m = 1000.0\ndocked_hold_s = 0.05\non_docked = \"land\"",
     );
-    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
     b.healthy(PX4_OFFBOARD, true);
     b.healthy_until(PX4_OFFBOARD, true, Phase::Docked, 3);
     let out = b.healthy(PX4_OFFBOARD, true);
@@ -426,17 +438,23 @@ fn px4_auto_engage_takes_off_to_home_amsl_plus_the_mission_altitude() {
     for _ in 0..40 {
         assert!(commands(&b.healthy(PX4_TAKEOFF, true)).is_empty());
     }
-    // Above 80 % of 5 m: OFFBOARD.
+    // Above 80 % of 5 m and settled for the hold time: OFFBOARD.
     b.position = [0.0, 0.0, -4.2];
-    let out = b.healthy(PX4_LOITER, true);
+    let mut sent = Vec::new();
+    for _ in 0..15 {
+        sent = commands(&b.healthy(PX4_LOITER, true));
+        if !sent.is_empty() {
+            break;
+        }
+    }
     assert_eq!(
-        commands(&out),
+        sent,
         vec![VehicleCommand::SetMode {
             mode: FlightMode::External,
             armed: true
         }]
     );
-    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 2);
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
 }
 
 #[test]
@@ -475,7 +493,7 @@ fn ardupilot_auto_engage_is_guided_arm_takeoff_relative_to_home() {
         assert!(setpoints(&out).is_empty());
     }
     b.position = [0.0, 0.0, -4.5];
-    b.healthy_until(APM_GUIDED, true, Phase::Docking, 2);
+    b.healthy_until(APM_GUIDED, true, Phase::Docking, 20);
 }
 
 /// Defect: the Engaging phase had no timeout; a take-off that never completes looped forever.
@@ -587,7 +605,7 @@ fn commands_wait_on_the_ack_retry_with_backoff_and_report_refusals() {
 #[test]
 fn shutdown_sends_zero_then_hands_the_vehicle_to_its_hold() {
     let mut b = pilot_px4();
-    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
     b.healthy(PX4_OFFBOARD, true);
     let out = b.tick_with(true);
     assert_eq!(setpoints(&out), vec![[0.0; 3]]);
@@ -625,7 +643,7 @@ fn logs_modes_by_their_documented_names() {
 #[test]
 fn a_second_vehicle_is_ignored_once_the_first_is_pinned() {
     let mut b = pilot_px4();
-    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
     // System 2 claims POSCTL and a far-away position: neither changes anything.
     b.event(VehicleEvent::Heartbeat {
         system_id: 2,
@@ -648,7 +666,7 @@ fn a_second_vehicle_is_ignored_once_the_first_is_pinned() {
 #[test]
 fn records_carry_the_inputs_and_exactly_what_was_sent() {
     let mut b = pilot_px4();
-    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 5);
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
     b.heartbeat(PX4_OFFBOARD, true);
     b.fresh_range(6.5);
     let input_events = b.events.clone();
@@ -708,4 +726,168 @@ fn clamp_speed_never_exceeds_the_bound() {
     assert!((v.norm() - 0.75).abs() < 1e-12);
     let small = crate::geometry::Ned::new(0.1, 0.0, 0.0);
     assert_eq!(clamp_speed(small, 0.75), small);
+}
+
+/// Issue: on ArduCopter a velocity target during the pilot's take-off replaces it, and the
+/// landed vehicle disarms itself. Nothing is sent until the vehicle is airborne and settled.
+#[test]
+fn pilot_engage_waits_for_an_airborne_settled_vehicle() {
+    let mut b = Bench::new(AutopilotKind::ArduPilot, &mission(2, "engage = \"pilot\""));
+    b.position = [0.0, 0.0, 0.0];
+    b.landed = Some(LandedState::OnGround);
+    b.healthy_until(APM_GUIDED, false, Phase::Ready, 5);
+    // GUIDED and armed, on the ground: wait, say why once, send nothing.
+    let mut waiting_lines = 0;
+    for _ in 0..30 {
+        let out = b.healthy(APM_GUIDED, true);
+        assert!(
+            out.sends
+                .iter()
+                .all(|s| !matches!(s, Outgoing::Setpoint { .. }))
+        );
+        assert!(commands(&out).is_empty());
+        waiting_lines += out
+            .logs
+            .iter()
+            .filter(|l| l.text.contains("waiting for take-off"))
+            .count();
+    }
+    assert_eq!(waiting_lines, 1);
+    assert_eq!(b.control.phase(), Phase::Ready);
+    // The pilot's take-off climbs through 2 m, in the air: still nothing.
+    b.landed = Some(LandedState::InAir);
+    b.position = [0.0, 0.0, -2.0];
+    b.down_speed = -1.0;
+    for _ in 0..30 {
+        assert!(setpoints(&b.healthy(APM_GUIDED, true)).is_empty());
+    }
+    // Settled at the pilot's 3 m: docking starts after the hold time (1 s).
+    b.position = [0.0, 0.0, -3.0];
+    b.down_speed = 0.0;
+    let mut periods = 0;
+    while b.control.phase() != Phase::Docking {
+        b.healthy(APM_GUIDED, true);
+        periods += 1;
+        assert!(periods < 30, "never started docking");
+    }
+    assert!(periods >= 10, "started after {periods} periods");
+}
+
+/// Issue: PX4's altitude estimate climbs while the motors spin on the ground; the landing
+/// detector, not the estimate, decides.
+#[test]
+fn a_drifting_altitude_estimate_on_the_ground_is_not_airborne() {
+    let mut b = Bench::new(
+        AutopilotKind::Px4,
+        &mission(2, "engage = \"auto\"\nengage_timeout_s = 100.0"),
+    );
+    b.position = [0.0, 0.0, 0.0];
+    b.landed = Some(LandedState::OnGround);
+    b.healthy_until(PX4_POSCTL, false, Phase::Ready, 5);
+    b.event(VehicleEvent::Home {
+        system_id: 1,
+        altitude_amsl_m: 100.0,
+    });
+    b.position = [0.0, 0.0, -2.2];
+    for _ in 0..100 {
+        let out = b.healthy(PX4_LOITER, true);
+        assert!(
+            !commands(&out).iter().any(|c| matches!(
+                c,
+                VehicleCommand::SetMode {
+                    mode: FlightMode::External,
+                    ..
+                }
+            )),
+            "OFFBOARD requested for a vehicle on the ground"
+        );
+        assert_ne!(b.control.phase(), Phase::Docking);
+    }
+}
+
+#[test]
+fn take_off_attempts_are_bounded() {
+    let mut b = Bench::new(
+        AutopilotKind::Px4,
+        &mission(2, "engage = \"auto\"\nengage_timeout_s = 100.0"),
+    );
+    b.position = [0.0, 0.0, 0.0];
+    b.landed = Some(LandedState::OnGround);
+    b.healthy_until(PX4_POSCTL, false, Phase::Ready, 5);
+    b.event(VehicleEvent::Home {
+        system_id: 1,
+        altitude_amsl_m: 100.0,
+    });
+    // Armed; every NAV_TAKEOFF is accepted and nothing happens (PX4: "Already higher than
+    // takeoff altitude").
+    let mut takeoffs = 0;
+    for _ in 0..300 {
+        let out = b.healthy(PX4_LOITER, true);
+        let sent = commands(&out)
+            .iter()
+            .filter(|c| matches!(c, VehicleCommand::Takeoff { .. }))
+            .count();
+        if sent > 0 {
+            b.ack(22, AckResult::Accepted);
+        }
+        takeoffs += sent;
+        if out.exit.is_some() || b.control.phase() == Phase::Finishing {
+            break;
+        }
+    }
+    assert_eq!(takeoffs, 3);
+    assert_eq!(b.control.phase(), Phase::Finishing);
+    // Hand-over to Hold, then the mission ends with its own reason.
+    b.healthy(PX4_LOITER, true);
+    let out = b.healthy(PX4_LOITER, true);
+    assert_eq!(
+        out.exit,
+        Some(ExitReason::Aborted("takeoff_failed".to_owned()))
+    );
+}
+
+#[test]
+fn a_vehicle_that_disarms_itself_while_engaging_is_not_re_armed() {
+    let mut b = Bench::new(AutopilotKind::ArduPilot, &mission(2, "engage = \"auto\""));
+    b.position = [0.0, 0.0, 0.0];
+    b.healthy_until(APM_GUIDED, false, Phase::Ready, 5);
+    b.healthy(APM_GUIDED, false);
+    b.healthy(APM_GUIDED, true);
+    // DISARM_DELAY: the vehicle disarms itself on the ground.
+    let out = b.healthy(APM_GUIDED, false);
+    assert!(
+        logged(&out, "disarmed itself while engaging"),
+        "{:?}",
+        out.logs
+    );
+    assert!(!commands(&out).contains(&VehicleCommand::Arm));
+    let out = b.healthy(APM_GUIDED, false);
+    assert!(!commands(&out).contains(&VehicleCommand::Arm));
+    assert_eq!(
+        out.exit,
+        Some(ExitReason::Aborted("disarmed_while_engaging".to_owned()))
+    );
+}
+
+/// Issue: a disarm mid-mission was a "pilot override" that stayed paused until the mission
+/// timeout.
+#[test]
+fn disarm_or_landing_during_the_mission_ends_it_with_its_own_reason() {
+    let mut b = pilot_px4();
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
+    let out = b.healthy(PX4_OFFBOARD, false);
+    assert!(logged(&out, "the vehicle disarmed during the mission"));
+    assert_ne!(out.record.failsafe.as_deref(), Some("pilot_override"));
+    let out = b.healthy(PX4_OFFBOARD, false);
+    assert_eq!(
+        out.exit,
+        Some(ExitReason::Aborted("vehicle_disarmed".to_owned()))
+    );
+
+    let mut b = pilot_px4();
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
+    b.landed = Some(LandedState::OnGround);
+    let out = b.healthy(PX4_OFFBOARD, true);
+    assert!(logged(&out, "the vehicle landed during the mission"));
+    assert_eq!(b.control.phase(), Phase::Finishing);
 }
