@@ -7,7 +7,10 @@
 //!   through the mission controller: every message it sent must come out again, bit for bit.
 //!
 //! To re-bless after an intended change: `RANGEDOCK_BLESS=1 cargo test --test golden`, then
-//! review the diff of `tests/golden/` and say why in the commit.
+//! review the diff of `tests/golden/` and say why in the commit. The flight is re-blessed from a
+//! fresh step log of the PX4 end-to-end test (`cargo test --test service_sitl`, logs under the
+//! temp dir `rangedock-e2e-dock-px4-*`): `RANGEDOCK_BLESS_STEPLOG=PATH RANGEDOCK_BLESS=1 cargo
+//! test --test golden` copies it, with the machine's paths in its header made neutral.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
@@ -106,9 +109,36 @@ fn seeded_simulations_match_their_blessed_summaries() {
     );
 }
 
+/// Copies a fresh step log as the blessed flight, with its header's paths made neutral.
+fn bless_flight(from: &std::path::Path, to: &std::path::Path) {
+    let text = std::fs::read_to_string(from).unwrap();
+    let (first, rest) = text.split_once('\n').unwrap();
+    let mut header: serde_json::Value = serde_json::from_str(first).unwrap();
+    let mission = header["header"]["mission_toml"]
+        .as_str()
+        .unwrap()
+        .to_owned();
+    let neutral: Vec<String> = mission
+        .lines()
+        .map(|line| match line.split_once('=') {
+            Some((key, _)) if key.trim() == "log_dir" => "log_dir = \"logs\"".to_owned(),
+            Some((key, _)) if key.trim() == "port" => "port = \"/dev/ttyUWB0\"".to_owned(),
+            _ => line.to_owned(),
+        })
+        .collect();
+    header["header"]["mission_toml"] = serde_json::Value::String(neutral.join("\n") + "\n");
+    header["header"]["rangedock_version"] = serde_json::Value::String("golden".to_owned());
+    std::fs::write(to, format!("{header}\n{rest}")).unwrap();
+}
+
 #[test]
 fn a_recorded_sitl_flight_replays_bit_for_bit() {
     let log = root().join("tests/golden/sitl-px4-dock.steps.jsonl");
+    if blessing()
+        && let Some(fresh) = std::env::var_os("RANGEDOCK_BLESS_STEPLOG")
+    {
+        bless_flight(std::path::Path::new(&fresh), &log);
+    }
     let report = rangedock::flightlog::replay(&log).unwrap();
     assert_eq!(
         report.mismatches, 0,
