@@ -486,7 +486,10 @@ impl<'a> Now<'a> {
 #[allow(clippy::unwrap_used)]
 pub(crate) mod test_support {
     use mavlink::MavHeader;
-    use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavMessage, MavResult};
+    use mavlink::dialects::common::{
+        COMMAND_LONG_DATA, MavCmd, MavFrame, MavLandedState, MavMessage, MavResult,
+        PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    };
     use rangedock::geometry::Ned;
     use rangedock::plant::{PlantParams, PositionErrorParams};
 
@@ -547,6 +550,21 @@ pub(crate) mod test_support {
         })
     }
 
+    /// SET_POSITION_TARGET_LOCAL_NED, LOCAL_NED, velocity only without yaw (mask 3527), as a
+    /// companion streams it.
+    pub(crate) fn velocity_target(north_m_s: f32, east_m_s: f32, down_m_s: f32) -> MavMessage {
+        MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+            vx: north_m_s,
+            vy: east_m_s,
+            vz: down_m_s,
+            type_mask: PositionTargetTypemask::from_bits_retain(3527),
+            target_system: 1,
+            target_component: 1,
+            coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            ..Default::default()
+        })
+    }
+
     /// One personality flying in [`world`], with its outbox.
     pub(crate) struct Bench<P> {
         pub(crate) ap: P,
@@ -583,6 +601,38 @@ pub(crate) mod test_support {
                 }
                 self.ap.tick(now);
             }
+        }
+
+        /// Like [`Bench::step`], handing `msg` to the autopilot every `period_s`.
+        pub(crate) fn step_sending(&mut self, seconds: f64, msg: &MavMessage, period_s: f64) {
+            for _ in 0..(seconds / period_s).round() as usize {
+                self.send(msg);
+                self.step(period_s);
+            }
+        }
+
+        /// The STATUSTEXTs sent so far (the outbox is emptied).
+        pub(crate) fn texts(&mut self) -> Vec<String> {
+            self.out
+                .take()
+                .into_iter()
+                .filter_map(|m| match m {
+                    MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap_or("").to_owned()),
+                    _ => None,
+                })
+                .collect()
+        }
+
+        /// The landed states of the EXTENDED_SYS_STATEs sent so far (the outbox is emptied).
+        pub(crate) fn landed_states(&mut self) -> Vec<MavLandedState> {
+            self.out
+                .take()
+                .into_iter()
+                .filter_map(|m| match m {
+                    MavMessage::EXTENDED_SYS_STATE(s) => Some(s.landed_state),
+                    _ => None,
+                })
+                .collect()
         }
 
         pub(crate) fn vehicle(&self) -> &SimVehicle {

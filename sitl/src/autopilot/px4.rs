@@ -2,6 +2,22 @@
 //! modes, the commands MAVSDK and pymavlink scripts use, OFFBOARD entry that needs a live
 //! setpoint stream, offboard loss → Hold after `COM_OF_LOSS_T`, auto-disarm when not taking off
 //! within `COM_DISARM_PRFLT`, and the onboard link's default streams.
+//!
+//! On the ground it behaves as PX4 does there:
+//! - MAV_CMD_NAV_TAKEOFF param7 is an altitude AMSL, taken as is; NaN means the current altitude
+//!   plus `MIS_TAKEOFF_ALT`. A target below the current AMSL altitude is raised to it with the
+//!   critical log "Already higher than takeoff altitude": the command is ACCEPTED, the take-off
+//!   is complete at once, the mode goes to Hold and a landed vehicle stays on the ground
+//!   ([PX4/PX4-Autopilot src/modules/navigator/takeoff.cpp `Takeoff::set_takeoff_position`,
+//!   `Takeoff::on_active` @0020112]).
+//! - An armed vehicle that has not taken off since arming disarms `COM_DISARM_PRFLT` (10 s)
+//!   after arming ("Disarmed by auto preflight disarming"); after a flight, `COM_DISARM_LAND`
+//!   (2 s) after touchdown ("Disarmed by landing")
+//!   ([PX4/PX4-Autopilot src/modules/commander/commander_params.yaml @02a7934], `mavlink.md`
+//!   §1.1; the texts are Commander's "Disarmed by %s" with its disarm-reason names).
+//! - EXTENDED_SYS_STATE streams at 5 Hz from boot (onboard link default, `mavlink.md` §1.5) with
+//!   landed_state ON_GROUND / TAKEOFF / IN_AIR / LANDING; SET_MESSAGE_INTERVAL and
+//!   REQUEST_MESSAGE work on it like on every stream.
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
@@ -21,10 +37,14 @@ use crate::world::{Guidance, SimVehicle, VehicleEvent};
 pub const OFFBOARD_LOSS_TIMEOUT_S: f64 = 1.0;
 /// A setpoint stream counts as present while setpoints arrive faster than 2 Hz (s).
 pub const OFFBOARD_SIGNAL_MAX_GAP_S: f64 = 0.5;
-/// `COM_DISARM_PRFLT` default (s).
+/// `COM_DISARM_PRFLT` default (s): disarm if no take-off within this long of arming
+/// ([PX4/PX4-Autopilot src/modules/commander/commander_params.yaml @02a7934]).
 pub const PREFLIGHT_DISARM_S: f64 = 10.0;
-/// `COM_DISARM_LAND` default (s).
+/// `COM_DISARM_LAND` default (s): disarm this long after landing (same file).
 pub const LAND_DISARM_S: f64 = 2.0;
+/// What PX4's navigator logs when a take-off target is below the current altitude
+/// ([PX4/PX4-Autopilot src/modules/navigator/takeoff.cpp @0020112]).
+pub const ALREADY_HIGHER_TEXT: &str = "Already higher than takeoff altitude";
 /// PX4 `configure_streams_to_default`, MAVLINK_MODE_ONBOARD (the subset we can produce): the
 /// streams at boot, and what SET_MESSAGE_INTERVAL with interval 0 restores (Hz).
 const ONBOARD_DEFAULT_RATES_HZ: [(u32, f64); 6] = [
@@ -154,6 +174,9 @@ pub struct Px4 {
     setpoints: SetpointStream,
     last_setpoint: Option<Guidance>,
     unsupported_frame_reported: bool,
+    /// Height above the local origin that the next AUTO.TAKEOFF climbs to (m), as set by
+    /// MAV_CMD_NAV_TAKEOFF; `None`: `MIS_TAKEOFF_ALT` above the current altitude.
+    takeoff_height_m: Option<f64>,
 }
 
 impl Px4 {
@@ -169,6 +192,7 @@ impl Px4 {
             setpoints: SetpointStream::default(),
             last_setpoint: None,
             unsupported_frame_reported: false,
+            takeoff_height_m: None,
         }
     }
 
@@ -189,6 +213,10 @@ impl Px4 {
         }
         if mode == Px4Mode::Takeoff && !now.v.is_on_ground() {
             return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+        }
+        if mode == Px4Mode::Takeoff {
+            // Selected as a mode, not commanded: MIS_TAKEOFF_ALT.
+            self.takeoff_height_m = None;
         }
         if !self.core.armed && matches!(mode, Px4Mode::Land | Px4Mode::ReturnToLaunch) {
             // PX4 accepts these while disarmed; nothing moves.
@@ -256,7 +284,9 @@ impl Personality for Px4 {
             Px4Mode::Position | Px4Mode::Hold if v.is_on_ground() => Guidance::Idle,
             Px4Mode::Position | Px4Mode::Hold => Guidance::HoldAt(here),
             Px4Mode::Takeoff => Guidance::Climb {
-                altitude_m: self.core.params.takeoff_altitude_m,
+                altitude_m: self
+                    .takeoff_height_m
+                    .unwrap_or(-here.z + self.core.params.takeoff_altitude_m),
                 hold_ne_m: [here.x, here.y],
             },
             Px4Mode::Land => Guidance::Land {
@@ -303,25 +333,36 @@ impl Personality for Px4 {
 
     fn takeoff(&mut self, altitude_param: f32, now: &mut Now<'_>) -> MavResult {
         if !now.v.has_position_estimate(now.t_s) {
-            MavResult::MAV_RESULT_TEMPORARILY_REJECTED
-        } else if !now.v.is_on_ground() {
+            return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+        }
+        if !now.v.is_on_ground() {
             // Already flying: PX4 accepts and holds; we do the same.
             self.enter_mode(Px4Mode::Hold, now);
-            MavResult::MAV_RESULT_ACCEPTED
-        } else {
-            // param7 is an AMSL altitude in PX4; NaN means MIS_TAKEOFF_ALT.
-            if let Some(amsl) = finite(altitude_param) {
-                let above_home = amsl - self.core.params.origin_alt_amsl_m;
-                if above_home > 0.5 {
-                    self.core.params.takeoff_altitude_m = above_home;
-                }
-            }
-            self.enter_mode(Px4Mode::Takeoff, now);
-            if !self.core.armed {
-                now.v.set_guidance(Guidance::Idle);
-            }
-            MavResult::MAV_RESULT_ACCEPTED
+            return MavResult::MAV_RESULT_ACCEPTED;
         }
+        // takeoff.cpp: param7 is an AMSL altitude taken as is; NaN: the current altitude plus
+        // MIS_TAKEOFF_ALT; below the current altitude: the current altitude, and a critical log.
+        let height_now_m = -common::here(now.v, now.t_s).z;
+        let origin_amsl_m = self.core.params.origin_alt_amsl_m;
+        let requested_m = finite(altitude_param)
+            .map_or(height_now_m + self.core.params.takeoff_altitude_m, |amsl| {
+                amsl - origin_amsl_m
+            });
+        let already_higher = requested_m < height_now_m;
+        if already_higher {
+            now.out
+                .statustext(MavSeverity::MAV_SEVERITY_CRITICAL, ALREADY_HIGHER_TEXT);
+        }
+        self.takeoff_height_m = Some(requested_m.max(height_now_m));
+        self.enter_mode(Px4Mode::Takeoff, now);
+        if !self.core.armed {
+            now.v.set_guidance(Guidance::Idle);
+        } else if already_higher {
+            // The take-off item is reached at once (on_active: mode completed, idle while
+            // landed); Commander then switches to Hold. Nothing climbs.
+            self.enter_mode(Px4Mode::Hold, now);
+        }
+        MavResult::MAV_RESULT_ACCEPTED
     }
 
     /// 0 restores the onboard default rate, negative stops the stream.
@@ -452,9 +493,155 @@ mod tests {
 #[cfg(test)]
 mod flight_tests {
     use super::*;
-    use crate::autopilot::common::test_support::{ARM, Bench, long};
+    use crate::autopilot::common::test_support::{ARM, Bench, long, params};
+    use mavlink::dialects::common::MavLandedState;
 
     const ACCEPTED: MavResult = MavResult::MAV_RESULT_ACCEPTED;
+
+    /// MAV_CMD_NAV_TAKEOFF with only param7 set, as rangedock and pymavlink send it.
+    fn takeoff_amsl(altitude_amsl_m: f32) -> MavMessage {
+        long(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            [
+                f32::NAN,
+                0.,
+                0.,
+                f32::NAN,
+                f32::NAN,
+                f32::NAN,
+                altitude_amsl_m,
+            ],
+        )
+    }
+
+    #[test]
+    fn takeoff_below_the_current_amsl_altitude_is_accepted_and_the_vehicle_stays_down() {
+        let mut b = Bench::new(Px4::boot);
+        b.step(0.5);
+        b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
+        b.out.take();
+        // 2.5 read as AMSL: 485.5 m below the ground at 488 m.
+        b.send(&takeoff_amsl(2.5));
+        let sent = b.out.take();
+        assert!(
+            sent.iter().any(|m| matches!(m, MavMessage::COMMAND_ACK(a)
+                if a.command == MavCmd::MAV_CMD_NAV_TAKEOFF && a.result == ACCEPTED)),
+            "{sent:?}"
+        );
+        assert!(
+            sent.iter().any(|m| matches!(m, MavMessage::STATUSTEXT(t)
+                if t.text.to_str() == Ok(ALREADY_HIGHER_TEXT)
+                    && t.severity == MavSeverity::MAV_SEVERITY_CRITICAL)),
+            "{sent:?}"
+        );
+        assert_eq!(
+            b.ap.mode(),
+            Px4Mode::Hold,
+            "the take-off is complete at once"
+        );
+        b.step(9.0);
+        assert!(b.vehicle().is_on_ground());
+        assert!(b.vehicle().height_m().abs() < 1e-9);
+        assert!(b.ap.is_armed(), "9.5 s after arming: still armed");
+        b.out.take();
+        b.step(1.0);
+        assert!(!b.ap.is_armed(), "COM_DISARM_PRFLT: 10 s after arming");
+        let texts = b.texts();
+        assert!(
+            texts
+                .iter()
+                .any(|t| t == "Disarmed by auto preflight disarming"),
+            "{texts:?}"
+        );
+    }
+
+    #[test]
+    fn takeoff_param7_is_an_amsl_target_and_does_not_change_the_default() {
+        let mut b = Bench::new(Px4::boot);
+        b.step(0.5);
+        b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
+        let ground_amsl = params().origin_alt_amsl_m as f32;
+        b.send(&takeoff_amsl(ground_amsl + 4.0));
+        b.step(8.0);
+        let height_m = b.vehicle().height_m();
+        assert!((height_m - 4.0).abs() < 0.15, "{height_m}");
+        assert!(!b.texts().iter().any(|t| t == ALREADY_HIGHER_TEXT));
+        // Selecting AUTO.TAKEOFF as a mode later climbs MIS_TAKEOFF_ALT, not the last param7.
+        b.send(&long(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]));
+        b.step(8.0);
+        assert!(b.vehicle().is_on_ground());
+        b.step(3.0);
+        b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
+        let (main, sub) = Px4Mode::Takeoff.main_sub();
+        let set_mode = [1.0, f32::from(main), f32::from(sub), 0., 0., 0., 0.];
+        b.send(&long(MavCmd::MAV_CMD_DO_SET_MODE, set_mode));
+        b.step(8.0);
+        let height_m = b.vehicle().height_m();
+        assert!((height_m - 2.5).abs() < 0.15, "{height_m}");
+    }
+
+    #[test]
+    fn a_landed_vehicle_disarms_com_disarm_land_after_touchdown() {
+        let mut b = Bench::new(Px4::boot);
+        b.step(0.5);
+        b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
+        b.send(&takeoff_amsl(f32::NAN));
+        b.step(6.0);
+        b.send(&long(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]));
+        let mut waited_s = 0.0;
+        while !b.vehicle().is_on_ground() && waited_s < 10.0 {
+            b.step(0.05);
+            waited_s += 0.05;
+        }
+        assert!(b.vehicle().is_on_ground());
+        b.out.take();
+        b.step(1.8);
+        assert!(b.ap.is_armed(), "1.8 s after touchdown");
+        b.step(0.4);
+        assert!(!b.ap.is_armed(), "COM_DISARM_LAND 2 s");
+        let texts = b.texts();
+        assert!(
+            texts.iter().any(|t| t == "Disarmed by landing"),
+            "{texts:?}"
+        );
+    }
+
+    #[test]
+    fn extended_sys_state_streams_at_5_hz_with_the_landed_state_and_can_be_requested() {
+        use MavLandedState::*;
+        let mut b = Bench::new(Px4::boot);
+        b.step(1.0);
+        let states = b.landed_states();
+        assert!((5..=6).contains(&states.len()), "{states:?}");
+        assert!(states.iter().all(|s| *s == MAV_LANDED_STATE_ON_GROUND));
+        b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
+        b.send(&takeoff_amsl(f32::NAN));
+        b.step(1.0);
+        assert!(b.landed_states().contains(&MAV_LANDED_STATE_TAKEOFF));
+        b.step(6.0);
+        assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_IN_AIR));
+        // 20 Hz on request; REQUEST_MESSAGE answers with an ACK and one message.
+        let interval = [id::EXTENDED_SYS_STATE as f32, 50_000.0, 0., 0., 0., 0., 0.];
+        b.send(&long(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, interval));
+        assert_eq!(b.acks(), [(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, ACCEPTED)]);
+        b.step(1.0);
+        let n = b.landed_states().len();
+        assert!((20..=21).contains(&n), "{n}");
+        let request = [id::EXTENDED_SYS_STATE as f32, 0., 0., 0., 0., 0., 0.];
+        b.send(&long(MavCmd::MAV_CMD_REQUEST_MESSAGE, request));
+        let sent = b.out.take();
+        assert!(
+            matches!(sent.as_slice(),
+                [MavMessage::COMMAND_ACK(a), MavMessage::EXTENDED_SYS_STATE(s)]
+                    if a.result == ACCEPTED && s.landed_state == MAV_LANDED_STATE_IN_AIR),
+            "{sent:?}"
+        );
+        b.send(&long(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]));
+        b.step(1.0);
+        assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_LANDING));
+        b.step(10.0);
+        assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_ON_GROUND));
+    }
 
     #[test]
     fn takeoff_climbs_to_the_default_altitude_then_holds() {
