@@ -2,6 +2,24 @@
 //! with Copter mode numbers, GUIDED that ignores velocity targets until airborne (takeoff
 //! first), `GUID_TIMEOUT` → stop, type_mask group semantics, and no telemetry streams until a
 //! GCS asks for them (SET_MESSAGE_INTERVAL or REQUEST_DATA_STREAM).
+//!
+//! On the ground it behaves as ArduCopter does there:
+//! - A GUIDED MAV_CMD_NAV_TAKEOFF first spools the motors up for `MOT_SPOOL_TIME` (0.5 s);
+//!   the copter stays landed until the spool-up is complete, then climbs
+//!   ([ArduPilot/ardupilot ArduCopter/takeoff.cpp `Mode::auto_takeoff_run` @5eb5720]: "aircraft
+//!   stays in landed state until rotor speed run up has finished";
+//!   libraries/AP_Motors/AP_MotorsMulticopter.h `AP_MOTORS_SPOOL_UP_TIME_DEFAULT` 0.5 s).
+//! - A SET_POSITION_TARGET_LOCAL_NED or SET_POSITION_TARGET_GLOBAL_INT in GUIDED switches the
+//!   guided sub-mode away from the take-off: a take-off in progress is replaced. While landed the
+//!   new sub-mode does nothing (`is_disarmed_or_landed()`, [ArduPilot/ardupilot
+//!   ArduCopter/mode_guided.cpp @0013253], `mavlink.md` §2.2), so the copter stays on the ground;
+//!   in the air the target is flown (LOCAL_NED only: GLOBAL_INT targets are not flown here).
+//! - Armed and landed with no take-off in progress for `DISARM_DELAY` (10 s), it disarms with
+//!   "Disarming motors" ([ArduPilot/ardupilot ArduCopter/motors.cpp `Copter::auto_disarm_check`
+//!   @015b4d9]: the timer restarts while not landed).
+//! - EXTENDED_SYS_STATE is in the EXTENDED_STATUS stream group and is sent on
+//!   SET_MESSAGE_INTERVAL / REQUEST_MESSAGE, landed_state ON_GROUND (also during the spool-up)
+//!   / TAKEOFF / IN_AIR / LANDING as `GCS_MAVLINK_Copter::landed_state` reports it.
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
@@ -21,6 +39,8 @@ use crate::world::{Guidance, SimVehicle, VehicleEvent};
 pub const GUIDED_TIMEOUT_S: f64 = 3.0;
 /// `DISARM_DELAY` default (s): auto-disarm after this long armed on the ground.
 pub const DISARM_DELAY_S: f64 = 10.0;
+/// `MOT_SPOOL_TIME` default (s): spool-up before a take-off leaves the ground.
+pub const SPOOL_UP_S: f64 = 0.5;
 /// Time from touchdown in LAND to disarm (s).
 pub const LAND_DISARM_S: f64 = 1.0;
 
@@ -104,6 +124,8 @@ pub struct ArduPilot {
     /// Time of the last accepted velocity target, while one is active (s).
     velocity_target_s: Option<f64>,
     on_ground_since_s: f64,
+    /// A GUIDED take-off whose motors are spooling up: (climb starts at, climb).
+    spooling_takeoff: Option<(f64, Guidance)>,
 }
 
 impl ArduPilot {
@@ -112,6 +134,7 @@ impl ArduPilot {
             core: Core::boot(system_id, params, now_s, CopterMode::Stabilize),
             velocity_target_s: None,
             on_ground_since_s: now_s,
+            spooling_takeoff: None,
         };
         let hz = params.stream_group_rate_hz;
         if hz > 0.0 {
@@ -173,6 +196,7 @@ impl ArduPilot {
         {
             return;
         }
+        self.leave_takeoff(v);
         // `is_disarmed_or_landed()`: targets do nothing on the ground (take off first).
         if !self.core.armed || v.is_on_ground() {
             return;
@@ -194,6 +218,20 @@ impl ArduPilot {
                 v.set_guidance(Guidance::HoldAt(pose.position_m));
                 self.velocity_target_s = None;
             }
+        }
+    }
+
+    /// A guided target switches the sub-mode away from the take-off: a spooling take-off is
+    /// dropped, and a landed copter idles.
+    fn leave_takeoff(&mut self, v: &mut SimVehicle) {
+        if self.spooling_takeoff.take().is_some() {
+            tracing::info!(
+                system = self.core.system_id,
+                "guided target replaces the take-off"
+            );
+        }
+        if v.is_on_ground() {
+            v.set_guidance(Guidance::Idle);
         }
     }
 }
@@ -230,6 +268,7 @@ impl Personality for ArduPilot {
 
     fn mode_guidance(&mut self, mode: CopterMode, v: &SimVehicle, now_s: f64) -> Guidance {
         self.velocity_target_s = None;
+        self.spooling_takeoff = None;
         let here = common::here(v, now_s);
         if !self.core.armed || (v.is_on_ground() && mode != CopterMode::Land) {
             return Guidance::Idle;
@@ -270,6 +309,7 @@ impl Personality for ArduPilot {
             ));
         } else {
             self.velocity_target_s = None;
+            self.spooling_takeoff = None;
         }
     }
 
@@ -310,10 +350,14 @@ impl Personality for ArduPilot {
             .filter(|a| *a > 0.0)
             .unwrap_or(self.core.params.takeoff_altitude_m);
         let here = common::here(now.v, now.t_s);
-        now.v.set_guidance(Guidance::Climb {
+        let climb = Guidance::Climb {
             altitude_m,
             hold_ne_m: [here.x, here.y],
-        });
+        };
+        // Landed until the motors have spooled up (takeoff.cpp); the climb starts in `failsafes`.
+        self.velocity_target_s = None;
+        self.spooling_takeoff = Some((now.t_s + SPOOL_UP_S, climb));
+        now.v.set_guidance(Guidance::Idle);
         MavResult::MAV_RESULT_ACCEPTED
     }
 
@@ -325,6 +369,13 @@ impl Personality for ArduPilot {
     fn on_message(&mut self, _header: &MavHeader, msg: &MavMessage, now: &mut Now<'_>) {
         match msg {
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) => self.guided_target(sp, now.v, now.t_s),
+            // Not flown here, but it leaves the take-off sub-mode all the same.
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(sp)
+                if self.core.mode == CopterMode::Guided
+                    && self.is_for_me(sp.target_system, sp.target_component) =>
+            {
+                self.leave_takeoff(now.v);
+            }
             MavMessage::REQUEST_DATA_STREAM(r)
                 if self.is_for_me(r.target_system, r.target_component) =>
             {
@@ -354,8 +405,15 @@ impl Personality for ArduPilot {
         }
     }
 
-    /// GUID_TIMEOUT: velocity and acceleration targets zeroed; the copter stops.
+    /// GUID_TIMEOUT: velocity and acceleration targets zeroed; the copter stops. Also starts the
+    /// climb of a take-off once its motors have spooled up.
     fn failsafes(&mut self, now: &mut Now<'_>) {
+        if let Some((climb_at_s, climb)) = self.spooling_takeoff
+            && now.t_s >= climb_at_s - 1e-9
+        {
+            self.spooling_takeoff = None;
+            now.v.set_guidance(climb);
+        }
         if let Some(t) = self.velocity_target_s
             && now.t_s - t > GUIDED_TIMEOUT_S
         {
@@ -366,8 +424,12 @@ impl Personality for ArduPilot {
         }
     }
 
-    /// Disarm after touching down in LAND/RTL, or after `DISARM_DELAY` on the ground.
+    /// Disarm after touching down in LAND/RTL, or after `DISARM_DELAY` landed with no take-off
+    /// spooling up (motors.cpp `auto_disarm_check`).
     fn auto_disarm(&mut self, now: &mut Now<'_>) {
+        if self.spooling_takeoff.is_some() {
+            self.on_ground_since_s = now.t_s;
+        }
         if let Some(landed) = self.core.landed_at_s
             && matches!(self.core.mode, CopterMode::Land | CopterMode::Rtl)
             && now.t_s - landed > LAND_DISARM_S
@@ -416,8 +478,133 @@ mod tests {
 #[cfg(test)]
 mod flight_tests {
     use super::*;
-    use crate::autopilot::common::test_support::{ARM, Bench, long};
-    use mavlink::dialects::common::MavCmd;
+    use crate::autopilot::common::test_support::{ARM, Bench, long, velocity_target};
+    use mavlink::dialects::common::{
+        MavCmd, MavFrame, MavLandedState, PositionTargetTypemask,
+        SET_POSITION_TARGET_GLOBAL_INT_DATA,
+    };
+
+    const ACCEPTED: MavResult = MavResult::MAV_RESULT_ACCEPTED;
+
+    /// GUIDED, armed, NAV_TAKEOFF to `altitude_m`: the pilot's sequence (all accepted).
+    fn guided_takeoff(altitude_m: f32) -> Bench<ArduPilot> {
+        let mut b = Bench::new(ArduPilot::boot);
+        b.step(0.5);
+        b.send(&set_mode(CopterMode::Guided));
+        b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
+        b.send(&long(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            [0., 0., 0., 0., 0., 0., altitude_m],
+        ));
+        let acks = b.acks();
+        assert!(
+            acks.len() == 3 && acks.iter().all(|(_, r)| *r == ACCEPTED),
+            "{acks:?}"
+        );
+        b
+    }
+
+    #[test]
+    fn velocity_targets_during_the_spool_up_replace_the_takeoff_and_the_copter_disarms() {
+        let mut b = guided_takeoff(3.0);
+        // A companion streaming zero velocity at 20 Hz from the take-off on.
+        b.step_sending(2.0, &velocity_target(0.0, 0.0, 0.0), 0.05);
+        assert!(b.vehicle().is_on_ground());
+        assert!(b.vehicle().height_m().abs() < 1e-9);
+        // It keeps streaming; velocity control does nothing while landed.
+        b.step_sending(5.0, &velocity_target(1.0, 0.0, -1.0), 0.05);
+        assert!(b.vehicle().is_on_ground(), "landed: targets do nothing");
+        assert!(b.ap.is_armed());
+        b.out.take();
+        // DISARM_DELAY counts from the end of the take-off (the first target, 0.5 s after
+        // arming): still armed 9.9 s later, disarmed at 10 s.
+        b.step(2.85);
+        assert!(b.ap.is_armed());
+        b.step(0.2);
+        assert!(!b.ap.is_armed(), "DISARM_DELAY");
+        assert!(b.texts().iter().any(|t| t == "Disarming motors"));
+    }
+
+    #[test]
+    fn a_global_int_target_also_replaces_a_spooling_takeoff() {
+        let mut b = guided_takeoff(3.0);
+        b.step(0.2);
+        b.send(&MavMessage::SET_POSITION_TARGET_GLOBAL_INT(
+            SET_POSITION_TARGET_GLOBAL_INT_DATA {
+                type_mask: PositionTargetTypemask::from_bits_retain(3527),
+                target_system: 1,
+                target_component: 1,
+                coordinate_frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                ..Default::default()
+            },
+        ));
+        b.step(3.0);
+        assert!(b.vehicle().is_on_ground());
+    }
+
+    #[test]
+    fn without_targets_the_takeoff_waits_for_the_spool_up_then_climbs() {
+        let mut b = guided_takeoff(3.0);
+        b.step(SPOOL_UP_S - 0.1);
+        assert!(b.vehicle().is_on_ground(), "landed while spooling up");
+        b.step(0.2);
+        assert!(!b.vehicle().is_on_ground());
+        b.step(8.0);
+        let height_m = b.vehicle().height_m();
+        assert!((height_m - 3.0).abs() < 0.15, "{height_m}");
+    }
+
+    #[test]
+    fn a_target_after_lift_off_replaces_the_climb() {
+        let mut b = guided_takeoff(3.0);
+        b.step(SPOOL_UP_S + 1.0);
+        let lifted_m = b.vehicle().height_m();
+        assert!(lifted_m > 0.3 && lifted_m < 2.0, "{lifted_m}");
+        b.step_sending(5.0, &velocity_target(0.0, 0.0, 0.0), 0.05);
+        let height_m = b.vehicle().height_m();
+        assert!(height_m < lifted_m + 0.5, "{height_m} vs {lifted_m}");
+    }
+
+    #[test]
+    fn extended_sys_state_is_sent_on_request_with_the_landed_state() {
+        use MavLandedState::*;
+        let mut b = Bench::new(ArduPilot::boot);
+        b.step(1.0);
+        assert!(b.landed_states().is_empty(), "nothing streamed until asked");
+        let interval = [id::EXTENDED_SYS_STATE as f32, 100_000.0, 0., 0., 0., 0., 0.];
+        b.send(&long(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, interval));
+        assert_eq!(b.acks(), [(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, ACCEPTED)]);
+        b.step(1.0);
+        let states = b.landed_states();
+        assert!((10..=11).contains(&states.len()), "{states:?}");
+        assert!(states.iter().all(|s| *s == MAV_LANDED_STATE_ON_GROUND));
+        b.send(&set_mode(CopterMode::Guided));
+        b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
+        b.send(&long(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            [0., 0., 0., 0., 0., 0., 3.0],
+        ));
+        b.step(0.4);
+        assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_ON_GROUND));
+        b.step(1.0);
+        assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_TAKEOFF));
+        b.step(8.0);
+        assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_IN_AIR));
+        let request = [id::EXTENDED_SYS_STATE as f32, 0., 0., 0., 0., 0., 0.];
+        b.send(&long(MavCmd::MAV_CMD_REQUEST_MESSAGE, request));
+        let sent = b.out.take();
+        assert!(
+            matches!(sent.as_slice(),
+                [MavMessage::COMMAND_ACK(a), MavMessage::EXTENDED_SYS_STATE(s)]
+                    if a.result == ACCEPTED && s.landed_state == MAV_LANDED_STATE_IN_AIR),
+            "{sent:?}"
+        );
+        b.send(&long(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]));
+        b.step(1.0);
+        assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_LANDING));
+        b.step(10.0);
+        assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_ON_GROUND));
+    }
 
     fn set_mode(mode: CopterMode) -> MavMessage {
         let custom = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;
@@ -473,7 +660,11 @@ mod flight_tests {
                 MavResult::MAV_RESULT_FAILED
             ]
         );
-        b.step(11.0);
+        b.out.take();
+        b.step(9.9);
+        assert!(b.ap.is_armed(), "9.9 s after arming");
+        b.step(0.2);
         assert!(!b.ap.is_armed(), "DISARM_DELAY on the ground");
+        assert!(b.texts().iter().any(|t| t == "Disarming motors"));
     }
 }
