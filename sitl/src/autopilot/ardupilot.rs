@@ -516,8 +516,8 @@ mod flight_tests {
         assert!(b.vehicle().is_on_ground(), "landed: targets do nothing");
         assert!(b.ap.is_armed());
         b.out.take();
-        // DISARM_DELAY counts from the end of the take-off (the first target, 0.5 s after
-        // arming): still armed 9.9 s later, disarmed at 10 s.
+        // DISARM_DELAY counts from arming here (the first target came with the take-off, before
+        // any spool-up): still armed 9.85 s after arming, disarmed 10.05 s after.
         b.step(2.85);
         assert!(b.ap.is_armed());
         b.step(0.2);
