@@ -545,9 +545,10 @@ mod flight_tests {
     #[test]
     fn without_targets_the_takeoff_waits_for_the_spool_up_then_climbs() {
         let mut b = guided_takeoff(3.0);
-        b.step(SPOOL_UP_S - 0.1);
+        // MOT_SPOOL_TIME 0.5 s.
+        b.step(0.45);
         assert!(b.vehicle().is_on_ground(), "landed while spooling up");
-        b.step(0.2);
+        b.step(0.1);
         assert!(!b.vehicle().is_on_ground());
         b.step(8.0);
         let height_m = b.vehicle().height_m();
