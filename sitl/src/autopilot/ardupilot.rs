@@ -7,7 +7,7 @@
 //! - A GUIDED MAV_CMD_NAV_TAKEOFF first spools the motors up for `MOT_SPOOL_TIME` (0.5 s);
 //!   the copter stays landed until the spool-up is complete, then climbs
 //!   ([ArduPilot/ardupilot ArduCopter/takeoff.cpp `Mode::auto_takeoff_run` @5eb5720]: "aircraft
-//!   stays in landed state until rotor speed run up has finished";
+//!   stays in landed state until rotor speed runup has finished";
 //!   libraries/AP_Motors/AP_MotorsMulticopter.h `AP_MOTORS_SPOOL_UP_TIME_DEFAULT` 0.5 s).
 //! - A SET_POSITION_TARGET_LOCAL_NED or SET_POSITION_TARGET_GLOBAL_INT in GUIDED switches the
 //!   guided sub-mode away from the take-off: a take-off in progress is replaced. While landed the
