@@ -19,7 +19,9 @@
 //!   @015b4d9]: the timer restarts while not landed).
 //! - EXTENDED_SYS_STATE is in the EXTENDED_STATUS stream group and is sent on
 //!   SET_MESSAGE_INTERVAL / REQUEST_MESSAGE, landed_state ON_GROUND (also during the spool-up)
-//!   / TAKEOFF / IN_AIR / LANDING as `GCS_MAVLINK_Copter::landed_state` reports it.
+//!   / TAKEOFF / IN_AIR / LANDING as `GCS_MAVLINK_Copter::landed_state` reports it
+//!   ([ArduPilot/ardupilot ArduCopter/GCS_Mavlink.cpp]: land_complete first, then landing, then
+//!   taking off).
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
