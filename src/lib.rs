@@ -27,6 +27,7 @@ pub mod autopilot;
 pub mod demo;
 pub mod docking;
 pub mod flightlog;
+pub mod formation;
 pub mod geometry;
 pub mod mission;
 pub mod plant;

@@ -171,6 +171,9 @@ fn fmt_vec(v: &Ned, n: usize) -> String {
 }
 
 fn check(path: &std::path::Path, overrides: &[String]) -> ExitCode {
+    if rangedock::formation::offline::is_formation_file(path) {
+        return rangedock::formation::offline::check(path, overrides);
+    }
     let mission = match load(path, overrides) {
         Ok(m) => m,
         Err(code) => return code,
@@ -285,6 +288,20 @@ fn simulate(
         runs,
         progress,
     } = outputs;
+    if rangedock::formation::offline::is_formation_file(path) {
+        let args = rangedock::formation::offline::SimulateArgs {
+            seed: overrides.seed,
+            duration_s: overrides.duration_s,
+            range_noise_std_m: overrides.range_noise_std_m,
+            odometry_noise_std_m: overrides.odometry_noise_std_m,
+            json,
+            csv,
+            plot,
+            runs,
+            progress,
+        };
+        return rangedock::formation::offline::simulate(path, key_overrides, &args);
+    }
     let mission = match load(path, key_overrides) {
         Ok(m) => m,
         Err(code) => return code,

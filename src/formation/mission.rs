@@ -1,0 +1,514 @@
+//! Formation mission files (`[mission] mode = "formation"`): TOML text → [`FormationMission`],
+//! validated once. Pure: the caller reads the file.
+//!
+//! ```toml
+//! [mission]
+//! mode = "formation"
+//! dimension = 2                 # n
+//! period_s = 0.1                # T
+//! max_speed_m_s = 0.75          # U
+//! neighbor_timeout_s = 1.0      # an in-neighbour state older than this is missing (hold)
+//! [estimator]                   # as for docking: kind = "robust" (default) or "paper"
+//! [gains]                       # γ, β, C, shaping, as for docking; (25) and (15) are checked
+//! [excitation]                  # ρ₀, b₁, b₂ shared by all agents (a_i is per agent)
+//! [triggers]                    # policy of (24); count = default n̄_ij of every edge (default n)
+//! [[agents]]
+//! id = 1
+//! offset_m = [0.0, 10.0]        # x_i*
+//! excitation_period_steps = 24  # a_i
+//! neighbors = [{ id = 0, weight = 0.25 }]   # id 0 = the landmark; optional `triggers` = n̄_ij
+//! [sim]                         # the docking [sim] keys, plus:
+//! start_m = { 1 = [0.0, 0.0] }  # each agent's start p^i_0
+//! message_delay_s = 0.0         # neighbour messages arrive this late …
+//! message_loss_probability = 0.0  # … or not at all
+//! ```
+//!
+//! The shared sections are checked by the docking mission's own validation (once per agent,
+//! with that agent's x_i*, a_i and start), so a key means the same and is refused the same way
+//! in both kinds of mission; errors on per-agent values name `agents[id=I].KEY`.
+
+use serde::Deserialize;
+
+use super::graph::{AgentEdges, Graph, GraphError};
+use super::{AgentParams, FormationEstimator, NeighborParams, NodeId};
+use crate::docking::{EstimatorParams, Gains};
+use crate::geometry::{Dimension, Ned};
+use crate::mission::{
+    EstimatorSection, ExcitationSection, GainsSection, Mission, MissionError, MissionFile,
+    MissionMode, MissionSection, SimSection, SimWorld, TriggersSection,
+};
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FormationFile {
+    mission: FormationSection,
+    #[serde(default)]
+    estimator: EstimatorSection,
+    gains: GainsSection,
+    #[serde(default)]
+    excitation: SharedExcitationSection,
+    #[serde(default)]
+    triggers: TriggersSection,
+    agents: Vec<AgentSection>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FormationSection {
+    mode: String,
+    dimension: u8,
+    period_s: f64,
+    max_speed_m_s: f64,
+    #[serde(default)]
+    neighbor_timeout_s: Option<f64>,
+}
+
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct SharedExcitationSection {
+    #[serde(default)]
+    rho0: Option<Vec<f64>>,
+    #[serde(default)]
+    b1: Option<f64>,
+    #[serde(default)]
+    b2: Option<f64>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AgentSection {
+    id: u32,
+    offset_m: Vec<f64>,
+    excitation_period_steps: u32,
+    neighbors: Vec<NeighborSection>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NeighborSection {
+    id: u32,
+    weight: f64,
+    #[serde(default)]
+    triggers: Option<u32>,
+}
+
+/// The simulated world of a formation mission.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FormationWorld {
+    /// Landmark, noise, plant, seed and duration as for docking (`start_m` unused).
+    pub world: SimWorld,
+    /// p^i_0 per agent, in mission order (m, NED).
+    pub starts_m: Vec<Ned>,
+    /// Delay of every neighbour message (s).
+    pub message_delay_s: f64,
+    /// Probability that one neighbour message is lost.
+    pub message_loss_probability: f64,
+}
+
+/// A validated formation mission.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FormationMission {
+    pub dimension: Dimension,
+    pub estimator: FormationEstimator,
+    /// Per agent, in mission order.
+    pub agents: Vec<AgentParams>,
+    pub graph: Graph,
+    pub sim: Option<FormationWorld>,
+    /// Conditions that may fail but are not refused (Assumption IV.2).
+    pub warnings: Vec<String>,
+}
+
+impl FormationMission {
+    pub fn gains(&self) -> &Gains {
+        &self.agents[0].gains
+    }
+
+    /// ‖p^i_0 − (p* + x_i*)‖ / U for agent `index` (s): a vehicle that knew its target.
+    pub fn lower_bound_s(&self, index: usize) -> Option<f64> {
+        let sim = self.sim.as_ref()?;
+        let target = sim.world.landmark_m + self.agents[index].offset_m;
+        Some((sim.starts_m[index] - target).norm() / self.gains().max_speed_m_s)
+    }
+}
+
+fn invalid(
+    key: impl Into<String>,
+    value: impl std::fmt::Display,
+    reason: impl Into<String>,
+) -> MissionError {
+    MissionError::Invalid {
+        key: key.into(),
+        value: value.to_string(),
+        reason: reason.into(),
+    }
+}
+
+fn load_error(message: impl Into<String>) -> MissionError {
+    MissionError::Load {
+        path: "<formation mission>".to_owned(),
+        message: message.into(),
+    }
+}
+
+/// Whether TOML text is a formation mission (`[mission] mode = "formation"`).
+pub fn is_formation(text: &str) -> bool {
+    toml::from_str::<toml::Table>(text).is_ok_and(|t| {
+        t.get("mission")
+            .and_then(|m| m.get("mode"))
+            .and_then(|m| m.as_str())
+            == Some("formation")
+    })
+}
+
+/// Keys of `[sim]` that only formation missions have.
+const FORMATION_SIM_KEYS: [&str; 3] = ["start_m", "message_delay_s", "message_loss_probability"];
+
+impl FormationMission {
+    /// Parses and validates a formation mission from TOML text.
+    pub fn from_toml_str(text: &str) -> Result<Self, MissionError> {
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| load_error(e.to_string()))?;
+        let sim_table = match table.remove("sim") {
+            None => None,
+            Some(toml::Value::Table(t)) => Some(t),
+            Some(_) => return Err(load_error("[sim] must be a table")),
+        };
+        let file: FormationFile = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| load_error(e.to_string()))?;
+        build(file, sim_table)
+    }
+}
+
+fn label(id: u32) -> String {
+    format!("agents[id={id}]")
+}
+
+/// Renames the docking validation's keys to the formation file's, for agent `id`.
+fn rename_key(e: MissionError, id: u32) -> MissionError {
+    match e {
+        MissionError::Invalid { key, value, reason } => {
+            let key = match key.as_str() {
+                "mission.offset_m" => format!("{}.offset_m", label(id)),
+                "excitation.period_steps" => format!("{}.excitation_period_steps", label(id)),
+                "sim.start_m" => format!("sim.start_m.{id}"),
+                _ => key,
+            };
+            MissionError::Invalid { key, value, reason }
+        }
+        other => other,
+    }
+}
+
+fn graph_error(e: GraphError, file: &FormationFile) -> MissionError {
+    let reason = e.to_string();
+    let agent_id = |i: usize| file.agents[i].id;
+    let neighbor_key =
+        |i: usize, j: usize, field: &str| format!("{}.neighbors[{j}].{field}", label(agent_id(i)));
+    match e {
+        GraphError::Empty => invalid("agents", "[]", "a formation needs at least one [[agents]]"),
+        GraphError::LandmarkId { agent } | GraphError::DuplicateId { agent, .. } => {
+            invalid(format!("agents[{agent}].id"), agent_id(agent), reason)
+        }
+        GraphError::NoNeighbors { agent, .. } => invalid(
+            format!("{}.neighbors", label(agent_id(agent))),
+            "[]",
+            reason,
+        ),
+        GraphError::SelfLoop {
+            agent,
+            neighbor,
+            id,
+            ..
+        } => invalid(neighbor_key(agent, neighbor, "id"), id, reason),
+        GraphError::UnknownNeighbor {
+            agent,
+            neighbor,
+            neighbor_id,
+        }
+        | GraphError::DuplicateNeighbor {
+            agent,
+            neighbor,
+            neighbor_id,
+        } => invalid(neighbor_key(agent, neighbor, "id"), neighbor_id, reason),
+        GraphError::NonPositiveWeight {
+            agent,
+            neighbor,
+            weight,
+        } => invalid(neighbor_key(agent, neighbor, "weight"), weight, reason),
+        GraphError::Condition5 { agent, sum } => invalid(
+            format!("{}.neighbors", label(agent_id(agent))),
+            format!("Σ weight = {sum}"),
+            reason,
+        ),
+        GraphError::Cycle { agent, .. } => {
+            invalid(format!("{}.neighbors", label(agent_id(agent))), "…", reason)
+        }
+    }
+}
+
+fn build(
+    file: FormationFile,
+    sim_table: Option<toml::Table>,
+) -> Result<FormationMission, MissionError> {
+    let m = &file.mission;
+    if m.mode != "formation" {
+        return Err(invalid(
+            "mission.mode",
+            &m.mode,
+            "a formation mission has mode = \"formation\"",
+        ));
+    }
+    let dimension = Dimension::try_from(m.dimension)
+        .map_err(|_| invalid("mission.dimension", m.dimension, "must be 2 or 3"))?;
+    let n = dimension.n();
+    let neighbor_timeout_s = m.neighbor_timeout_s.unwrap_or(1.0);
+    if !(neighbor_timeout_s.is_finite() && neighbor_timeout_s > 0.0) {
+        return Err(invalid(
+            "mission.neighbor_timeout_s",
+            neighbor_timeout_s,
+            "must be finite and > 0",
+        ));
+    }
+    if file.agents.is_empty() {
+        return Err(invalid(
+            "agents",
+            "[]",
+            "a formation needs at least one [[agents]]",
+        ));
+    }
+    // The graph first: per-agent checks below look up neighbours by id.
+    let graph = Graph::new(
+        file.agents
+            .iter()
+            .map(|a| AgentEdges {
+                id: NodeId(a.id),
+                neighbors: a
+                    .neighbors
+                    .iter()
+                    .map(|nb| (NodeId(nb.id), nb.weight))
+                    .collect(),
+            })
+            .collect(),
+    )
+    .map_err(|e| graph_error(e, &file))?;
+
+    let (shared_sim, starts, message_delay_s, message_loss_probability) = match &sim_table {
+        None => (None, None, 0.0, 0.0),
+        Some(t) => {
+            let mut shared = t.clone();
+            for key in FORMATION_SIM_KEYS {
+                shared.remove(key);
+            }
+            let starts = match t.get("start_m") {
+                None => toml::Table::new(),
+                Some(toml::Value::Table(s)) => s.clone(),
+                Some(other) => {
+                    return Err(invalid(
+                        "sim.start_m",
+                        other,
+                        "must be a table of agent id = start position",
+                    ));
+                }
+            };
+            for key in starts.keys() {
+                if !file.agents.iter().any(|a| a.id.to_string() == *key) {
+                    return Err(invalid(
+                        format!("sim.start_m.{key}"),
+                        key,
+                        "no agent has this id",
+                    ));
+                }
+            }
+            let number = |key: &str| -> Result<f64, MissionError> {
+                match t.get(key) {
+                    None => Ok(0.0),
+                    Some(v) => v
+                        .as_float()
+                        .or_else(|| v.as_integer().map(|i| i as f64))
+                        .ok_or_else(|| invalid(format!("sim.{key}"), v, "must be a number")),
+                }
+            };
+            let delay = number("message_delay_s")?;
+            if !(delay.is_finite() && delay >= 0.0) {
+                return Err(invalid(
+                    "sim.message_delay_s",
+                    delay,
+                    "must be finite and ≥ 0",
+                ));
+            }
+            let loss = number("message_loss_probability")?;
+            if !(0.0..1.0).contains(&loss) {
+                return Err(invalid(
+                    "sim.message_loss_probability",
+                    loss,
+                    "must lie in [0, 1)",
+                ));
+            }
+            (Some(shared), Some(starts), delay, loss)
+        }
+    };
+
+    let mut agents = Vec::with_capacity(file.agents.len());
+    let mut estimator = None;
+    let mut world = None;
+    let mut starts_m = Vec::new();
+    for a in &file.agents {
+        let sim = match (&shared_sim, &starts) {
+            (Some(shared), Some(starts)) => {
+                let mut t = shared.clone();
+                let start = starts.get(&a.id.to_string()).cloned().ok_or_else(|| {
+                    invalid(
+                        format!("sim.start_m.{}", a.id),
+                        "missing",
+                        "every agent needs a start",
+                    )
+                })?;
+                t.insert("start_m".to_owned(), start);
+                let section: SimSection = toml::Value::Table(t)
+                    .try_into()
+                    .map_err(|e: toml::de::Error| load_error(format!("[sim]: {e}")))?;
+                Some(section)
+            }
+            _ => None,
+        };
+        let docking_file = MissionFile {
+            mission: MissionSection {
+                mode: MissionMode::Docking,
+                dimension: m.dimension,
+                offset_m: a.offset_m.clone(),
+                period_s: m.period_s,
+                max_speed_m_s: m.max_speed_m_s,
+            },
+            estimator: file.estimator.clone(),
+            gains: file.gains.clone(),
+            excitation: ExcitationSection {
+                period_steps: a.excitation_period_steps,
+                rho0: file.excitation.rho0.clone(),
+                b1: file.excitation.b1,
+                b2: file.excitation.b2,
+            },
+            triggers: TriggersSection {
+                count: None,
+                ..file.triggers.clone()
+            },
+            sim,
+            autopilot: Default::default(),
+            uwb: None,
+            service: Default::default(),
+        };
+        let docking = Mission::try_from(docking_file).map_err(|e| rename_key(e, a.id))?;
+        if let Some(w) = docking.sim {
+            starts_m.push(w.start_m);
+            world.get_or_insert(w);
+        }
+        estimator = Some(match docking.estimator {
+            EstimatorParams::Paper => FormationEstimator::Paper,
+            EstimatorParams::Robust(r) => FormationEstimator::Robust(r),
+            EstimatorParams::Survey(_) => {
+                return Err(invalid(
+                    "estimator.kind",
+                    "survey",
+                    "formation missions fly kind = \"paper\" or \"robust\"",
+                ));
+            }
+        });
+        let p = docking.docking;
+        agents.push(AgentParams {
+            id: NodeId(a.id),
+            dimension,
+            offset_m: p.offset_m,
+            gains: p.gains,
+            excitation: p.excitation,
+            triggers: p.triggers,
+            shaping: p.shaping,
+            neighbors: Vec::new(),
+            neighbor_timeout_s,
+        });
+    }
+    let Some(estimator) = estimator else {
+        return Err(invalid(
+            "agents",
+            "[]",
+            "a formation needs at least one [[agents]]",
+        ));
+    };
+
+    let gains = agents[0].gains;
+    let value_25 = gains.gamma * (2.0 * gains.period_s * gains.max_speed_m_s).powi(2);
+    if value_25 >= 2.0 {
+        return Err(invalid(
+            "gains.gamma",
+            gains.gamma,
+            format!("violates (25) γ(2TU)² < 2: γ(2TU)² = {value_25:.6}"),
+        ));
+    }
+
+    let default_triggers = file.triggers.count.unwrap_or(n as u32) as usize;
+    let offsets: Vec<(NodeId, Ned)> = agents.iter().map(|a| (a.id, a.offset_m)).collect();
+    let offset_of = |id: NodeId| {
+        offsets
+            .iter()
+            .find(|(i, _)| *i == id)
+            .map_or(Ned::zeros(), |(_, o)| *o)
+    };
+    let mut warnings = Vec::new();
+    for (agent, section) in agents.iter_mut().zip(&file.agents) {
+        agent.neighbors = section
+            .neighbors
+            .iter()
+            .map(|nb| NeighborParams {
+                id: NodeId(nb.id),
+                weight: nb.weight,
+                offset_m: offset_of(NodeId(nb.id)),
+                triggers: nb.triggers.map_or(default_triggers, |t| t as usize),
+            })
+            .collect();
+        if let Some(w) = assumption_iv2_warning(agent) {
+            warnings.push(w);
+        }
+    }
+
+    let sim = world.map(|world| FormationWorld {
+        world,
+        starts_m,
+        message_delay_s,
+        message_loss_probability,
+    });
+    Ok(FormationMission {
+        dimension,
+        estimator,
+        agents,
+        graph,
+        sim,
+        warnings,
+    })
+}
+
+/// Assumption IV.2 needs Rank[x_jm*, …, p^ij_kχ + x_im*, …] = n. The x_jm* (j, m ∈ N̄_i) are
+/// known; each trigger adds at most one direction. If even their sum falls short of n, the
+/// assumption cannot hold.
+fn assumption_iv2_warning(agent: &AgentParams) -> Option<String> {
+    let n = agent.dimension.n();
+    let mut gram = nalgebra::Matrix3::<f64>::zeros();
+    for (a, j) in agent.neighbors.iter().enumerate() {
+        for m in &agent.neighbors[a + 1..] {
+            let v = agent.dimension.project(j.offset_m - m.offset_m);
+            if v.norm() > 1e-9 {
+                let u = v / v.norm();
+                gram += u * u.transpose();
+            }
+        }
+    }
+    let rank = gram
+        .symmetric_eigenvalues()
+        .iter()
+        .filter(|&&e| e > 1e-9)
+        .count();
+    let triggers: usize = agent.neighbors.iter().map(|nb| nb.triggers).sum();
+    (rank + triggers < n).then(|| {
+        format!(
+            "{}.neighbors: Assumption IV.2 cannot hold: the neighbours' offsets span {rank} of n = {n} directions and the edges have {triggers} triggers in all; set `triggers` on a neighbour or [triggers].count",
+            label(agent.id.0)
+        )
+    })
+}

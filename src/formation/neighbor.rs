@@ -1,0 +1,118 @@
+//! What an agent keeps of one in-neighbour's broadcasts: a short, time-ordered history, from
+//! which positions at the agent's own step times are formed (the robots are not in lockstep).
+
+use std::collections::VecDeque;
+
+use super::{AgentState, NodeId};
+use crate::geometry::Ned;
+
+/// States kept per in-neighbour: a few seconds at the usual 10 Hz, enough to bracket a range
+/// that waits for a delayed message.
+const HISTORY: usize = 64;
+
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct NeighborTrack {
+    pub id: NodeId,
+    history: VecDeque<AgentState>,
+}
+
+impl NeighborTrack {
+    pub fn new(id: NodeId) -> Self {
+        Self {
+            id,
+            history: VecDeque::with_capacity(HISTORY),
+        }
+    }
+
+    /// Keeps `state` if it is newer than every state already kept (repeats and reordered
+    /// late arrivals are dropped).
+    pub fn offer(&mut self, state: &AgentState) {
+        if self.latest().is_some_and(|l| state.time_s <= l.time_s) {
+            return;
+        }
+        if self.history.len() == HISTORY {
+            self.history.pop_front();
+        }
+        self.history.push_back(*state);
+    }
+
+    pub fn latest(&self) -> Option<&AgentState> {
+        self.history.back()
+    }
+
+    /// Whether the newest state is at most `timeout_s` old at `now_s`.
+    pub fn is_fresh(&self, now_s: f64, timeout_s: f64) -> bool {
+        self.latest()
+            .is_some_and(|l| now_s - l.time_s <= timeout_s + 1e-9)
+    }
+
+    /// s^j(t): linear between the two states around t, or the newest state extrapolated with
+    /// its velocity when t is after it. `None` before the oldest kept state.
+    pub fn position_at(&self, t_s: f64) -> Option<Ned> {
+        let latest = self.latest()?;
+        if t_s >= latest.time_s {
+            return Some(latest.position_m + latest.velocity_m_s * (t_s - latest.time_s));
+        }
+        self.interpolated(t_s)
+    }
+
+    /// s^j(t) only when some kept state is at or after t (no extrapolation).
+    pub fn bracketed_position_at(&self, t_s: f64) -> Option<Ned> {
+        let latest = self.latest()?;
+        if t_s > latest.time_s {
+            return None;
+        }
+        if t_s == latest.time_s {
+            return Some(latest.position_m);
+        }
+        self.interpolated(t_s)
+    }
+
+    fn interpolated(&self, t_s: f64) -> Option<Ned> {
+        let after = self.history.iter().position(|s| s.time_s >= t_s)?;
+        let b = &self.history[after];
+        if after == 0 {
+            return (b.time_s == t_s).then_some(b.position_m);
+        }
+        let a = &self.history[after - 1];
+        let w = (t_s - a.time_s) / (b.time_s - a.time_s);
+        Some(a.position_m + (b.position_m - a.position_m) * w)
+    }
+
+    /// Oldest kept timestamp (s).
+    pub fn oldest_time_s(&self) -> Option<f64> {
+        self.history.front().map(|s| s.time_s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(t: f64, x: f64, v: f64) -> AgentState {
+        AgentState {
+            id: NodeId(1),
+            time_s: t,
+            position_m: Ned::new(x, 0.0, 0.0),
+            velocity_m_s: Ned::new(v, 0.0, 0.0),
+            q_hat_m: None,
+            q_std_m: None,
+        }
+    }
+
+    #[test]
+    fn interpolates_between_and_extrapolates_past_the_newest_state() {
+        let mut track = NeighborTrack::new(NodeId(1));
+        assert_eq!(track.position_at(0.0), None);
+        track.offer(&state(1.0, 10.0, 0.0));
+        track.offer(&state(2.0, 12.0, 4.0));
+        track.offer(&state(1.5, 99.0, 0.0)); // late and out of order: dropped
+        assert_eq!(track.position_at(1.25).map(|p| p.x), Some(10.5));
+        assert_eq!(track.position_at(2.5).map(|p| p.x), Some(14.0));
+        assert_eq!(track.bracketed_position_at(2.5), None);
+        assert_eq!(track.bracketed_position_at(2.0).map(|p| p.x), Some(12.0));
+        assert_eq!(track.position_at(0.5), None);
+        assert!(track.is_fresh(2.4, 0.5));
+        assert!(!track.is_fresh(2.6, 0.5));
+    }
+}

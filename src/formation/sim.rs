@@ -1,0 +1,343 @@
+//! The offline formation loop: every agent of a mission in one process, each flying its own
+//! simulated vehicle (the plant, position-estimate and range models of [`crate::plant`]), their
+//! broadcasts passed with a configurable delay and loss. Deterministic for a given seed; no I/O.
+//!
+//! Within one period the agents step in topological order at the same t_k, so with no delay a
+//! follower receives its leaders' states of the same instant — the lockstep of the paper. Every
+//! broadcast reaches every other agent (as on a shared radio); agents ignore the ones that are
+//! not from in-neighbours. Loss is drawn per message and receiver.
+
+use super::mission::{FormationMission, FormationWorld};
+use super::{AgentInput, AgentOutput, AgentState, FormationAgent, FormationStepError, NodeId};
+use crate::geometry::Ned;
+use crate::plant::{PositionEstimate, RangeModel, RangeModelParams, Vehicle};
+use crate::sim::rng::SimRng;
+
+/// Longest plant integration step (s), as in [`crate::sim`].
+const MAX_PLANT_STEP_S: f64 = 0.02;
+const RANGE_STREAM: u64 = 1000;
+const ODOMETRY_STREAM: u64 = 2000;
+const POSITION_STREAM: u64 = 3000;
+const MESSAGE_STREAM: u64 = 4000;
+
+/// One agent's run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentTrace {
+    pub id: NodeId,
+    /// p* + x_i* (m).
+    pub target_m: Ned,
+    /// True position at each t_k (m).
+    pub positions_m: Vec<Ned>,
+    /// ‖p^i_k − (p* + x_i*)‖ (m).
+    pub errors_m: Vec<f64>,
+    /// Steps at which the agent held for a missing neighbour.
+    pub held_steps: u64,
+    /// The last step's output.
+    pub last_output: Option<AgentOutput>,
+}
+
+/// Outcome of one formation run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FormationOutcome {
+    pub period_s: f64,
+    pub max_speed_m_s: f64,
+    pub landmark_m: Ned,
+    pub seed: u64,
+    pub agents: Vec<AgentTrace>,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FormationSimError {
+    #[error("the mission has no [sim] section: simulation needs sim.landmark_m and sim.start_m")]
+    NoWorld,
+    #[error("agent {agent} rejected step {step}: {source}")]
+    Core {
+        agent: NodeId,
+        step: u64,
+        #[source]
+        source: FormationStepError,
+    },
+}
+
+struct InFlight {
+    deliver_at_s: f64,
+    to: usize,
+    state: AgentState,
+}
+
+struct SimAgent {
+    agent: FormationAgent,
+    vehicle: Vehicle,
+    estimate: PositionEstimate,
+    odometry_rng: SimRng,
+    /// One range model per in-neighbour, with the time of its last sample.
+    ranges: Vec<(NodeId, RangeModel, Option<f64>)>,
+    previous_estimate: Option<Ned>,
+    /// Newest delivered state per sender.
+    inbox: Vec<AgentState>,
+    trace: AgentTrace,
+}
+
+/// Runs all agents for `world.world.duration_s`.
+pub fn run(
+    mission: &FormationMission,
+    world: &FormationWorld,
+) -> Result<FormationOutcome, FormationSimError> {
+    let dimension = mission.dimension;
+    let gains = *mission.gains();
+    let period_s = gains.period_s;
+    let w = &world.world;
+    let steps = (w.duration_s / period_s).round().max(1.0) as usize;
+    let substeps = (period_s / MAX_PLANT_STEP_S).ceil().max(1.0) as u32;
+    let dt = period_s / f64::from(substeps);
+    let range_params = RangeModelParams {
+        noise_std_m: w.range_noise_std_m,
+        outlier_probability: w.outlier_probability,
+        outlier_min_m: w.outlier_min_m,
+        outlier_max_m: w.outlier_max_m,
+        dropout_probability: 0.0,
+        rate_hz: w.range_rate_hz,
+    };
+    let mut agents: Vec<SimAgent> = mission
+        .agents
+        .iter()
+        .enumerate()
+        .map(|(i, params)| {
+            let stream = |base: u64| SimRng::derive(w.seed, base + 64 * i as u64);
+            SimAgent {
+                agent: FormationAgent::new(params.clone(), mission.estimator),
+                vehicle: Vehicle::new(w.plant, dimension.project(world.starts_m[i])),
+                estimate: PositionEstimate::new(
+                    w.position_error,
+                    dimension,
+                    stream(POSITION_STREAM),
+                ),
+                odometry_rng: stream(ODOMETRY_STREAM),
+                ranges: params
+                    .neighbors
+                    .iter()
+                    .enumerate()
+                    .map(|(e, nb)| {
+                        let rng = SimRng::derive(w.seed, RANGE_STREAM + 64 * i as u64 + e as u64);
+                        (nb.id, RangeModel::new(range_params, rng), None)
+                    })
+                    .collect(),
+                previous_estimate: None,
+                inbox: Vec::new(),
+                trace: AgentTrace {
+                    id: params.id,
+                    target_m: w.landmark_m + params.offset_m,
+                    positions_m: Vec::with_capacity(steps),
+                    errors_m: Vec::with_capacity(steps),
+                    held_steps: 0,
+                    last_output: None,
+                },
+            }
+        })
+        .collect();
+    let ids: Vec<NodeId> = mission.agents.iter().map(|a| a.id).collect();
+    let order = mission.graph.topological_order();
+    let mut message_rng = SimRng::derive(w.seed, MESSAGE_STREAM);
+    let mut in_flight: Vec<InFlight> = Vec::new();
+
+    for k in 0..steps {
+        let t = k as f64 * period_s;
+        let truths: Vec<Ned> = agents.iter().map(|a| a.vehicle.position_m).collect();
+        let position_of = |id: NodeId| {
+            if id.is_landmark() {
+                w.landmark_m
+            } else {
+                ids.iter()
+                    .position(|&i| i == id)
+                    .map_or(w.landmark_m, |j| truths[j])
+            }
+        };
+        let mut commands = vec![Ned::zeros(); agents.len()];
+        for &i in &order {
+            // Deliver what has arrived by now (with no delay: this instant's leaders' states).
+            in_flight.retain(|m| {
+                if m.deliver_at_s <= t + 1e-9 {
+                    let inbox = &mut agents[m.to].inbox;
+                    match inbox.iter_mut().find(|s| s.id == m.state.id) {
+                        Some(s) if s.time_s < m.state.time_s => *s = m.state,
+                        Some(_) => {}
+                        None => inbox.push(m.state),
+                    }
+                    false
+                } else {
+                    true
+                }
+            });
+            let a = &mut agents[i];
+            let truth = truths[i];
+            let estimate = a.estimate.read(&truth);
+            let displacement = match a.previous_estimate {
+                None => Ned::zeros(),
+                Some(previous) => {
+                    let noise = Ned::from_fn(|_, _| a.odometry_rng.normal(w.odometry_noise_std_m));
+                    estimate - previous + dimension.project(noise)
+                }
+            };
+            a.previous_estimate = Some(estimate);
+            let mut ranges = Vec::with_capacity(a.ranges.len());
+            for (peer, model, last) in &mut a.ranges {
+                let true_range = (truth - position_of(*peer)).norm();
+                if let Some(r) = model.latest_at(true_range, t)
+                    && *last != Some(r.measured_at_s)
+                {
+                    *last = Some(r.measured_at_s);
+                    ranges.push(super::RangeSample {
+                        peer: *peer,
+                        range_m: r.range_m,
+                    });
+                }
+            }
+            let output = a
+                .agent
+                .step(&AgentInput {
+                    time_s: t,
+                    displacement_m: displacement,
+                    ranges: &ranges,
+                    neighbors: &a.inbox,
+                })
+                .map_err(|source| FormationSimError::Core {
+                    agent: a.trace.id,
+                    step: k as u64,
+                    source,
+                })?;
+            if output.hold.is_some() {
+                a.trace.held_steps += 1;
+            }
+            a.trace.positions_m.push(truth);
+            a.trace.errors_m.push((truth - a.trace.target_m).norm());
+            a.trace.last_output = Some(output);
+            commands[i] = output.velocity_m_s;
+            for to in (0..ids.len()).filter(|&to| to != i) {
+                if world.message_loss_probability > 0.0
+                    && message_rng.bernoulli(world.message_loss_probability)
+                {
+                    continue;
+                }
+                in_flight.push(InFlight {
+                    deliver_at_s: t + world.message_delay_s,
+                    to,
+                    state: output.broadcast,
+                });
+            }
+        }
+        for (a, command) in agents.iter_mut().zip(&commands) {
+            for _ in 0..substeps {
+                a.vehicle.step(command, dt);
+                a.estimate.advance(dt);
+            }
+        }
+    }
+
+    Ok(FormationOutcome {
+        period_s,
+        max_speed_m_s: gains.max_speed_m_s,
+        landmark_m: w.landmark_m,
+        seed: w.seed,
+        agents: agents.into_iter().map(|a| a.trace).collect(),
+    })
+}
+
+/// The per-agent figures of issue #9's JSON.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AgentMetrics {
+    pub id: NodeId,
+    pub final_error_m: f64,
+    pub settle_time_0_5m_s: Option<f64>,
+    pub settle_time_0_1m_s: Option<f64>,
+    /// ‖p^i_0 − (p* + x_i*)‖ / U (s).
+    pub lower_bound_s: f64,
+    pub rms_error_last_60s_m: f64,
+}
+
+impl AgentMetrics {
+    /// settle < 0.1 m ÷ lower bound; `None` if never settled.
+    pub fn settle_ratio_0_1m(&self) -> Option<f64> {
+        self.settle_time_0_1m_s.map(|t| t / self.lower_bound_s)
+    }
+}
+
+impl AgentTrace {
+    /// The time after which the error stays below `threshold_m` to the end; `None` if it is
+    /// not below at the end.
+    pub fn settle_time_s(&self, threshold_m: f64, period_s: f64) -> Option<f64> {
+        match self.errors_m.iter().rposition(|&e| e >= threshold_m) {
+            None => Some(0.0),
+            Some(i) if i + 1 == self.errors_m.len() => None,
+            Some(i) => Some((i + 1) as f64 * period_s),
+        }
+    }
+
+    /// RMS error over the last `window_s` (m).
+    pub fn rms_error_last_s(&self, window_s: f64, period_s: f64) -> f64 {
+        let count = ((window_s / period_s).round() as usize).clamp(1, self.errors_m.len().max(1));
+        let tail = &self.errors_m[self.errors_m.len().saturating_sub(count)..];
+        (tail.iter().map(|e| e * e).sum::<f64>() / tail.len().max(1) as f64).sqrt()
+    }
+
+    pub fn metrics(&self, period_s: f64, max_speed_m_s: f64) -> AgentMetrics {
+        AgentMetrics {
+            id: self.id,
+            final_error_m: self.errors_m.last().copied().unwrap_or(f64::NAN),
+            settle_time_0_5m_s: self.settle_time_s(0.5, period_s),
+            settle_time_0_1m_s: self.settle_time_s(0.1, period_s),
+            lower_bound_s: self.errors_m.first().copied().unwrap_or(f64::NAN) / max_speed_m_s,
+            rms_error_last_60s_m: self.rms_error_last_s(60.0, period_s),
+        }
+    }
+}
+
+/// The worst agent for each key (never settled is worst).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorstMetrics {
+    pub final_error_m: f64,
+    pub settle_time_0_5m_s: Option<f64>,
+    pub settle_time_0_1m_s: Option<f64>,
+    /// The largest lower bound.
+    pub lower_bound_s: f64,
+    pub rms_error_last_60s_m: f64,
+    /// The largest settle < 0.1 m ÷ own lower bound.
+    pub settle_ratio_0_1m: Option<f64>,
+}
+
+fn worst_option(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
+    let mut worst = Some(f64::NEG_INFINITY);
+    for v in values {
+        worst = match (worst, v) {
+            (Some(w), Some(x)) => Some(w.max(x)),
+            _ => None,
+        };
+    }
+    worst.filter(|w| w.is_finite())
+}
+
+impl WorstMetrics {
+    pub fn of(agents: &[AgentMetrics]) -> Self {
+        let max = |f: fn(&AgentMetrics) -> f64| agents.iter().map(f).fold(f64::NAN, f64::max);
+        Self {
+            final_error_m: max(|m| m.final_error_m),
+            settle_time_0_5m_s: worst_option(agents.iter().map(|m| m.settle_time_0_5m_s)),
+            settle_time_0_1m_s: worst_option(agents.iter().map(|m| m.settle_time_0_1m_s)),
+            lower_bound_s: max(|m| m.lower_bound_s),
+            rms_error_last_60s_m: max(|m| m.rms_error_last_60s_m),
+            settle_ratio_0_1m: worst_option(agents.iter().map(AgentMetrics::settle_ratio_0_1m)),
+        }
+    }
+}
+
+impl FormationOutcome {
+    pub fn metrics(&self) -> Vec<AgentMetrics> {
+        self.agents
+            .iter()
+            .map(|a| a.metrics(self.period_s, self.max_speed_m_s))
+            .collect()
+    }
+
+    pub fn worst(&self) -> WorstMetrics {
+        WorstMetrics::of(&self.metrics())
+    }
+}

@@ -1,0 +1,207 @@
+//! Formation control (Sec. IV) in closed loop: the paper's two formations, the robust kind
+//! against the paper's law under realistic sensors, asynchrony, and what an agent does when a
+//! leader goes silent. Figures are printed (`cargo test --test formation -- --nocapture`).
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
+use rangedock::formation::mission::FormationMission;
+use rangedock::formation::sim::{self, FormationOutcome, WorstMetrics};
+use rangedock::formation::{
+    AgentInput, AgentState, FormationAgent, HoldReason, NodeId, RangeSample,
+};
+use rangedock::geometry::Ned;
+
+const PAPER_2D: &str = include_str!("../config/paper-formation-2d.toml");
+const PAPER_3D: &str = include_str!("../config/paper-formation-3d.toml");
+const REALISTIC_2D: &str = include_str!("../config/realistic-formation-2d.toml");
+const REALISTIC_3D: &str = include_str!("../config/realistic-formation-3d.toml");
+
+fn mission(text: &str, kind: &str) -> FormationMission {
+    let text = text
+        .replacen("kind = \"paper\"", &format!("kind = \"{kind}\""), 1)
+        .replacen("kind = \"robust\"", &format!("kind = \"{kind}\""), 1);
+    FormationMission::from_toml_str(&text).unwrap()
+}
+
+fn run(m: &FormationMission) -> FormationOutcome {
+    sim::run(m, m.sim.as_ref().unwrap()).unwrap()
+}
+
+fn show(label: &str, o: &FormationOutcome) -> WorstMetrics {
+    for m in o.metrics() {
+        println!(
+            "{label} agent {}: final {:.3} m, settle<0.5 {:?} s, settle<0.1 {:?} s, lower bound {:.1} s, RMS last 60 s {:.3} m",
+            m.id,
+            m.final_error_m,
+            m.settle_time_0_5m_s,
+            m.settle_time_0_1m_s,
+            m.lower_bound_s,
+            m.rms_error_last_60s_m
+        );
+    }
+    let w = o.worst();
+    println!("{label} worst: {w:?}");
+    w
+}
+
+#[test]
+fn the_papers_formations_converge_noise_free() {
+    for (label, text, tolerance_m) in [("paper 2-D", PAPER_2D, 0.3), ("paper 3-D", PAPER_3D, 0.6)] {
+        let o = run(&mission(text, "paper"));
+        show(label, &o);
+        for a in &o.agents {
+            let first = a.errors_m[0];
+            let last = *a.errors_m.last().unwrap();
+            // Slow (the reference needs ≈ 1430 s to settle within 0.1 m in 2-D) but converging.
+            assert!(last < tolerance_m, "{label} agent {}: {last} m", a.id);
+            assert!(
+                last < 0.03 * first,
+                "{label} agent {}: {first} → {last} m",
+                a.id
+            );
+        }
+    }
+}
+
+#[test]
+fn robust_settles_within_twice_the_lower_bound_on_the_papers_formations() {
+    for (label, text) in [("robust 2-D", PAPER_2D), ("robust 3-D", PAPER_3D)] {
+        let o = run(&mission(text, "robust"));
+        let w = show(label, &o);
+        let ratio = w
+            .settle_ratio_0_1m
+            .expect("every agent settles within 0.1 m");
+        assert!(ratio <= 2.0, "{label}: settle/lower bound = {ratio}");
+        assert!(w.final_error_m < 0.05, "{label}: {w:?}");
+    }
+}
+
+#[test]
+fn robust_beats_the_paper_by_a_wide_margin_on_realistic_sensors() {
+    for (label, text, target_m) in [("2-D", REALISTIC_2D, 0.25), ("3-D", REALISTIC_3D, 0.40)] {
+        let robust = show(
+            &format!("realistic {label} robust"),
+            &run(&mission(text, "robust")),
+        );
+        let paper = show(
+            &format!("realistic {label} paper"),
+            &run(&mission(text, "paper")),
+        );
+        assert!(
+            robust.rms_error_last_60s_m <= target_m,
+            "{label}: robust RMS {} m",
+            robust.rms_error_last_60s_m
+        );
+        assert!(
+            paper.rms_error_last_60s_m > 5.0 * robust.rms_error_last_60s_m,
+            "{label}: paper {} m vs robust {} m",
+            paper.rms_error_last_60s_m,
+            robust.rms_error_last_60s_m
+        );
+    }
+}
+
+#[test]
+fn robust_survives_late_and_lost_messages() {
+    let mut m = mission(REALISTIC_2D, "robust");
+    let world = m.sim.as_mut().unwrap();
+    world.message_delay_s = 0.3;
+    world.message_loss_probability = 0.3;
+    let o = run(&m);
+    let w = show("realistic 2-D robust, 0.3 s delay, 30 % loss", &o);
+    assert!(w.rms_error_last_60s_m < 0.25, "{w:?}");
+    assert!(o.agents.iter().all(|a| a.held_steps < 100), "held too long");
+}
+
+/// Agent 3 of the paper's 2-D formation, at its target, with its leaders at theirs.
+fn follower_at_target(kind: &str) -> (FormationAgent, [AgentState; 2], [RangeSample; 2]) {
+    let m = mission(PAPER_2D, kind);
+    let agent = FormationAgent::new(m.agents[2].clone(), m.estimator);
+    let landmark = Ned::new(5.0, 5.0, 0.0);
+    let place = |i: usize| landmark + m.agents[i].offset_m;
+    let leader = |i: usize| AgentState {
+        id: m.agents[i].id,
+        time_s: 0.0,
+        position_m: Ned::zeros(),
+        velocity_m_s: Ned::zeros(),
+        q_hat_m: Some(Ned::zeros()),
+        q_std_m: Some(0.01),
+    };
+    let ranges = [0, 1].map(|i| RangeSample {
+        peer: m.agents[i].id,
+        range_m: (place(2) - place(i)).norm(),
+    });
+    (agent, [leader(0), leader(1)], ranges)
+}
+
+#[test]
+fn a_silent_leader_makes_its_follower_hold() {
+    for kind in ["paper", "robust"] {
+        let (mut agent, mut leaders, ranges) = follower_at_target(kind);
+        let step = |agent: &mut FormationAgent, k: usize, leaders: &[AgentState]| {
+            agent
+                .step(&AgentInput {
+                    time_s: 0.1 * k as f64,
+                    displacement_m: Ned::zeros(),
+                    ranges: &ranges,
+                    neighbors: leaders,
+                })
+                .unwrap()
+        };
+        for k in 0..50 {
+            leaders.iter_mut().for_each(|l| l.time_s = 0.1 * k as f64);
+            assert_eq!(step(&mut agent, k, &leaders).hold, None, "{kind}");
+        }
+        // Leader 1 stops broadcasting; leader 2 goes on. After the 1 s timeout: hold, zero.
+        let mut held = 0;
+        for k in 50..80 {
+            leaders[1].time_s = 0.1 * k as f64;
+            let out = step(&mut agent, k, &leaders);
+            if out.hold.is_some() {
+                assert_eq!(out.hold, Some(HoldReason::NeighborMissing(NodeId(1))));
+                assert_eq!(
+                    out.velocity_m_s,
+                    Ned::zeros(),
+                    "{kind}: drifts while holding"
+                );
+                assert_eq!(out.broadcast.velocity_m_s, Ned::zeros());
+                held += 1;
+            }
+        }
+        assert!((19..=21).contains(&held), "{kind}: held {held} of 30 steps");
+    }
+}
+
+#[test]
+fn states_from_strangers_are_ignored_and_counted() {
+    let (mut agent, leaders, ranges) = follower_at_target("robust");
+    let mut stranger = leaders[0];
+    stranger.id = NodeId(9);
+    let states = [leaders[0], leaders[1], stranger];
+    let out = agent
+        .step(&AgentInput {
+            time_s: 0.0,
+            displacement_m: Ned::zeros(),
+            ranges: &ranges,
+            neighbors: &states,
+        })
+        .unwrap();
+    assert_eq!(out.ignored_states, 1);
+    assert_eq!(out.hold, None);
+}
+
+#[test]
+fn the_core_refuses_time_going_backwards() {
+    let (mut agent, leaders, ranges) = follower_at_target("paper");
+    let input = |t: f64| AgentInput {
+        time_s: t,
+        displacement_m: Ned::zeros(),
+        ranges: &ranges,
+        neighbors: &leaders,
+    };
+    agent.step(&input(1.0)).unwrap();
+    let before = agent.clone();
+    assert!(agent.step(&input(1.0)).is_err());
+    assert!(agent.step(&input(f64::NAN)).is_err());
+    assert_eq!(agent, before);
+}
