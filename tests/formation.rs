@@ -205,3 +205,97 @@ fn the_core_refuses_time_going_backwards() {
     assert!(agent.step(&input(f64::NAN)).is_err());
     assert_eq!(agent, before);
 }
+
+#[test]
+fn a_stopped_leader_makes_its_follower_hold_in_closed_loop() {
+    for kind in ["paper", "robust"] {
+        let m = mission(PAPER_2D, kind);
+        // Leader 1 stops at 15 s, while follower 3 is still on its way.
+        let faults = sim::Faults {
+            stopped_from_s: vec![(NodeId(1), 15.0)],
+        };
+        let o = sim::run_with_faults(&m, m.sim.as_ref().unwrap(), &faults).unwrap();
+        let follower = &o.agents[2];
+        // Timeout 1 s after the last state (14.9 s): from 16.0 s on the follower holds.
+        let from = 160;
+        let held_at = follower.positions_m[from];
+        assert!(
+            (follower.positions_m[from - 20] - held_at).norm() > 0.1,
+            "{kind}: the follower was not moving before the stop"
+        );
+        for (k, p) in follower.positions_m.iter().enumerate().skip(from) {
+            assert_eq!(*p, held_at, "{kind}: follower moved at step {k}");
+        }
+        assert_eq!(
+            follower.held_steps as usize,
+            follower.positions_m.len() - from
+        );
+        // The other leader does not depend on agent 1 and finishes.
+        assert!(o.agents[1].errors_m.last().unwrap() < &0.2, "{kind}");
+    }
+}
+
+#[test]
+fn a_moving_leaders_late_states_are_time_aligned() {
+    // Follower 2 of a two-agent chain hears leader 1 only, 0.35 s late; the leader circles
+    // forever. Noise-free, the follower's estimate must match the truth to the millimetre: a
+    // range paired with the leader's newest (instead of its simultaneous) position would be off
+    // by up to U·0.1 s and more with lost messages.
+    let text = PAPER_2D
+        .replacen("kind = \"paper\"", "kind = \"robust\"", 1)
+        .replacen(
+            "neighbors = [{ id = 0, weight = 0.25 }]     # a_20",
+            "neighbors = [{ id = 1, weight = 0.25 }]     # a_20",
+            1,
+        );
+    let m = FormationMission::from_toml_str(&text).unwrap();
+    let params = m.agents[1].clone();
+    let mut follower = FormationAgent::new(params.clone(), m.estimator);
+    let landmark = Ned::new(5.0, 5.0, 0.0);
+    let (period, delay_steps) = (0.1, 4usize);
+    let leader_start = Ned::new(3.0, 0.0, 0.0);
+    let leader_at = |k: usize| {
+        let angle = 0.25 * k as f64 * period; // 0.75 m/s on a 3 m circle
+        Ned::new(3.0 * angle.cos(), 3.0 * angle.sin(), 0.0)
+    };
+    let leader_target = landmark + m.agents[0].offset_m;
+    let leader_state = |k: usize| AgentState {
+        id: NodeId(1),
+        time_s: k as f64 * period,
+        position_m: leader_at(k) - leader_start,
+        velocity_m_s: (leader_at(k + 1) - leader_at(k)) / period,
+        q_hat_m: Some(leader_at(k) - leader_target),
+        q_std_m: Some(0.0),
+    };
+    let mut position = Ned::new(-2.0, -3.0, 0.0);
+    let mut displacement = Ned::zeros();
+    let target = landmark + params.offset_m;
+    let mut error = f64::NAN;
+    for k in 0..900usize {
+        // Every third message is lost: the newest state is 0.4–0.6 s old.
+        let newest = (0..=k.saturating_sub(delay_steps))
+            .rev()
+            .find(|j| j % 3 != 2)
+            .unwrap_or(0);
+        let states = [leader_state(newest)];
+        let ranges = [RangeSample {
+            peer: NodeId(1),
+            range_m: (position - leader_at(k)).norm(),
+        }];
+        let out = follower
+            .step(&AgentInput {
+                time_s: k as f64 * period,
+                displacement_m: displacement,
+                ranges: &ranges,
+                neighbors: if k >= delay_steps { &states } else { &[] },
+            })
+            .unwrap();
+        if let Some(q_hat) = out.q_hat_m {
+            error = (q_hat - (position - target)).norm();
+        }
+        displacement = out.velocity_m_s * period;
+        position += displacement;
+    }
+    assert!(error < 1e-3, "estimate off by {error} m");
+    assert!((position - target).norm() < 0.05, "{position:?}");
+}

@@ -78,10 +78,26 @@ struct SimAgent {
     trace: AgentTrace,
 }
 
+/// Faults injected into a run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Faults {
+    /// (agent, t): the agent's service stops at t — it neither broadcasts nor moves after it.
+    pub stopped_from_s: Vec<(NodeId, f64)>,
+}
+
 /// Runs all agents for `world.world.duration_s`.
 pub fn run(
     mission: &FormationMission,
     world: &FormationWorld,
+) -> Result<FormationOutcome, FormationSimError> {
+    run_with_faults(mission, world, &Faults::default())
+}
+
+/// [`run`] with faults.
+pub fn run_with_faults(
+    mission: &FormationMission,
+    world: &FormationWorld,
+    faults: &Faults,
 ) -> Result<FormationOutcome, FormationSimError> {
     let dimension = mission.dimension;
     let gains = *mission.gains();
@@ -170,6 +186,16 @@ pub fn run(
             });
             let a = &mut agents[i];
             let truth = truths[i];
+            let stopped = faults
+                .stopped_from_s
+                .iter()
+                .any(|&(id, from)| id == a.trace.id && t >= from - 1e-9);
+            if stopped {
+                // A stopped service: no step, no broadcast, the vehicle hovers.
+                a.trace.positions_m.push(truth);
+                a.trace.errors_m.push((truth - a.trace.target_m).norm());
+                continue;
+            }
             let estimate = a.estimate.read(&truth);
             let displacement = match a.previous_estimate {
                 None => Ned::zeros(),
