@@ -299,3 +299,59 @@ fn a_moving_leaders_late_states_are_time_aligned() {
     assert!(error < 1e-3, "estimate off by {error} m");
     assert!((position - target).norm() < 0.05, "{position:?}");
 }
+
+#[test]
+fn the_formation_is_an_equilibrium_of_the_papers_law() {
+    // Every agent at p* + x_i* with exact ranges and its leaders at theirs: with q̂₀ = 0 and
+    // p̂^ij₀ = x_ij*, (21) sees ε = 0, (22) no disagreement, (24) ξ = 0, so (23) commands 0.
+    let m = mission(PAPER_2D, "paper");
+    let landmark = Ned::new(5.0, 5.0, 0.0);
+    let place = |id: NodeId| {
+        m.agents
+            .iter()
+            .find(|a| a.id == id)
+            .map_or(landmark, |a| landmark + a.offset_m)
+    };
+    for params in &m.agents {
+        let mut agent = FormationAgent::new(params.clone(), m.estimator);
+        let ranges: Vec<RangeSample> = params
+            .neighbors
+            .iter()
+            .map(|nb| RangeSample {
+                peer: nb.id,
+                range_m: (place(params.id) - place(nb.id)).norm(),
+            })
+            .collect();
+        for k in 0..100 {
+            let t = 0.1 * k as f64;
+            let leaders: Vec<AgentState> = params
+                .neighbors
+                .iter()
+                .filter(|nb| !nb.id.is_landmark())
+                .map(|nb| AgentState {
+                    id: nb.id,
+                    time_s: t,
+                    position_m: Ned::zeros(),
+                    velocity_m_s: Ned::zeros(),
+                    q_hat_m: Some(Ned::zeros()),
+                    q_std_m: None,
+                })
+                .collect();
+            let out = agent
+                .step(&AgentInput {
+                    time_s: t,
+                    displacement_m: Ned::zeros(),
+                    ranges: &ranges,
+                    neighbors: &leaders,
+                })
+                .unwrap();
+            assert!(
+                out.velocity_m_s.norm() < 1e-12,
+                "agent {} k = {k}: {out:?}",
+                params.id
+            );
+            assert!(out.xi_m.unwrap() < 1e-12);
+            assert!(out.q_hat_m.unwrap().norm() < 1e-12);
+        }
+    }
+}

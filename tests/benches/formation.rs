@@ -11,6 +11,7 @@ use std::time::Instant;
 use rangedock::formation::mission::FormationMission;
 use rangedock::formation::offline::{FormationSummary, run_many};
 use rangedock::sim::monte_carlo::Spread;
+use rangedock::sim::rng::SimRng;
 
 fn runs() -> usize {
     std::env::var("RANGEDOCK_BENCH_RUNS")
@@ -63,6 +64,48 @@ fn pair(s: &Spread, digits: usize, unit: &str) -> String {
     format!("{} / {}{unit}", show(s.median, digits), show(s.p90, digits))
 }
 
+/// An oracle's floor for one agent (m, RMS over the last 60 s of 600 s): it knows its target
+/// exactly on arrival at 20 s and keeps the ranged direction exact afterwards, so only its
+/// position estimate's error remains: the random-walk drift (5 mm/√s) across the n − 1
+/// unobserved axes and the Gauss–Markov error (3 cm, τ = 2 s) on all n. The docking table's
+/// floor, per agent; a follower also inherits its leaders' errors, so the worst of N such
+/// independent agents is a lower bound for the formation's worst agent.
+fn agent_floor_m(n: usize, rng: &mut SimRng) -> f64 {
+    let (dt, duration, arrival, tau, markov_std) = (0.1, 600.0, 20.0, 2.0, 0.03);
+    let decay = f64::exp(-dt / tau);
+    let innovation = markov_std * (1.0 - decay * decay).sqrt();
+    let mut drift = vec![0.0; n - 1];
+    let mut markov: Vec<f64> = (0..n).map(|_| rng.normal(markov_std)).collect();
+    let (mut sum, mut count) = (0.0, 0usize);
+    for k in 1..=(duration / dt) as usize {
+        let t = k as f64 * dt;
+        if t > arrival {
+            for d in &mut drift {
+                *d += rng.normal(0.005 * dt.sqrt());
+            }
+        }
+        for m in &mut markov {
+            *m = *m * decay + rng.normal(innovation);
+        }
+        if t >= duration - 60.0 {
+            sum += drift.iter().chain(&markov).map(|e| e * e).sum::<f64>();
+            count += 1;
+        }
+    }
+    (sum / count as f64).sqrt()
+}
+
+fn worst_agent_floor(n: usize, agents: usize, runs: usize) -> Spread {
+    Spread::of((0..runs as u64).map(|seed| {
+        let mut rng = SimRng::seed_from(seed);
+        Some(
+            (0..agents)
+                .map(|_| agent_floor_m(n, &mut rng))
+                .fold(0.0, f64::max),
+        )
+    }))
+}
+
 fn main() {
     println!(
         "formation table, {} runs per cell (worst agent per run; median / p90 over runs)\n",
@@ -104,6 +147,11 @@ fn main() {
             "| {config} | worst RMS error last 60 s | {} | {} | {target} |",
             rms(&paper),
             rms(&robust)
+        );
+        let n = if config.ends_with("2d") { 2 } else { 3 };
+        println!(
+            "| {config} | floor: worst of 3 oracle agents (400 draws) | — | {} | — |",
+            pair(&worst_agent_floor(n, 3, 400), 3, " m")
         );
         let settle = |s: &FormationSummary| pair(&s.spread(|w| w.settle_time_0_5m_s), 1, " s");
         println!(
