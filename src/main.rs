@@ -171,8 +171,8 @@ fn fmt_vec(v: &Ned, n: usize) -> String {
 }
 
 fn check(path: &std::path::Path, overrides: &[String]) -> ExitCode {
-    if rangedock::formation::offline::is_formation_file(path) {
-        return rangedock::formation::offline::check(path, overrides);
+    if rangedock::report::formation::is_formation_file(path) {
+        return rangedock::report::formation::check(path, overrides);
     }
     let mission = match load(path, overrides) {
         Ok(m) => m,
@@ -288,8 +288,8 @@ fn simulate(
         runs,
         progress,
     } = outputs;
-    if rangedock::formation::offline::is_formation_file(path) {
-        let args = rangedock::formation::offline::SimulateArgs {
+    if rangedock::report::formation::is_formation_file(path) {
+        let args = rangedock::report::formation::SimulateArgs {
             seed: overrides.seed,
             duration_s: overrides.duration_s,
             range_noise_std_m: overrides.range_noise_std_m,
@@ -300,7 +300,7 @@ fn simulate(
             runs,
             progress,
         };
-        return rangedock::formation::offline::simulate(path, key_overrides, &args);
+        return rangedock::report::formation::simulate(path, key_overrides, &args);
     }
     let mission = match load(path, key_overrides) {
         Ok(m) => m,

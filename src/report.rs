@@ -1,6 +1,8 @@
 //! Reports of a simulated run: the JSON summary, the trajectory CSV and an SVG plot in the style
 //! of the paper's Figs. 4–6 (landmark, docking target, path).
 
+pub mod formation;
+
 use std::io::Write;
 use std::path::Path;
 

@@ -1,7 +1,5 @@
 //! The cores (`src/docking`, `src/formation`) must stay pure: no async runtime, no MAVLink, no
-//! clock, no I/O, no logging. This fails the build when someone reaches for one. The formation
-//! core's offline tooling (`src/formation/offline/`: file reading, reports, Monte-Carlo threads)
-//! is the one exception, and nothing in the core may use it.
+//! clock, no I/O, no logging. This fails the build when someone reaches for one.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
@@ -48,8 +46,6 @@ fn core_modules_use_no_io_clock_runtime_or_logging() {
     for core in ["docking", "formation"] {
         rust_files(&root.join(core), &mut files);
     }
-    let offline = root.join("formation").join("offline");
-    files.retain(|f| !f.starts_with(&offline));
     for core in [
         "docking/mod.rs",
         "formation/mod.rs",
@@ -65,9 +61,6 @@ fn core_modules_use_no_io_clock_runtime_or_logging() {
     for file in &files {
         let text = std::fs::read_to_string(file).unwrap();
         for (number, line) in text.lines().enumerate() {
-            if line.contains("offline::") && !file.ends_with("formation/mod.rs") {
-                violations.push(format!("{}:{}: offline::", file.display(), number + 1));
-            }
             for word in FORBIDDEN {
                 if line.contains(word) {
                     violations.push(format!("{}:{}: {word}", file.display(), number + 1));

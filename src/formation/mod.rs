@@ -32,14 +32,19 @@
 //! an in-neighbour whose newest state is older than `neighbor_timeout_s` — or that was never
 //! heard — counts as missing and the agent holds (zero velocity), as for a stale range.
 //! States from ids that are not in-neighbours are ignored and counted.
+//!
+//! Besides the agents: [`mission`] (formation mission files, from text), [`sim`] (all agents in
+//! one process with delayed and lost messages), [`summary`] and [`plot`] (what a run reports).
+//! Reading files and printing is [`crate::report::formation`]'s.
 
 pub mod graph;
 pub mod mission;
 mod neighbor;
-pub mod offline;
 pub mod paper;
+pub mod plot;
 pub mod robust;
 pub mod sim;
+pub mod summary;
 
 use crate::docking::{ExcitationParams, Gains, RobustParams, Shaping, TriggerParams};
 use crate::geometry::{Dimension, Ned};

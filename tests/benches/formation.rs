@@ -9,7 +9,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use rangedock::formation::mission::FormationMission;
-use rangedock::formation::offline::{FormationSummary, run_many};
+use rangedock::formation::summary::FormationSummary;
+use rangedock::report::formation::run_many;
 use rangedock::sim::monte_carlo::Spread;
 use rangedock::sim::rng::SimRng;
 

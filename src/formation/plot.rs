@@ -1,13 +1,11 @@
 //! The formation drawn like the paper's Figs. 7–8: each robot's path, its desired position
-//! p* + x_i* (circle), where it ended (filled triangle) and the landmark (cross).
-
-use std::path::Path;
+//! p* + x_i* (circle), where it ended (filled triangle) and the landmark (cross). Renders to an
+//! SVG string; the caller writes it.
 
 use plotters::prelude::*;
 
-use crate::formation::sim::FormationOutcome;
+use super::sim::FormationOutcome;
 use crate::geometry::{Dimension, Ned};
-use crate::report::ReportError;
 
 const COLOURS: [RGBColor; 6] = [
     RGBColor(0, 128, 0),
@@ -26,18 +24,17 @@ fn padded(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     (lo - pad)..(hi + pad)
 }
 
-/// Writes the SVG. In 3-D the axes are (north, down, east) with down drawn upwards, as in the
-/// docking plot.
-pub fn write_plot(
-    outcome: &FormationOutcome,
-    dimension: Dimension,
-    path: &Path,
-) -> Result<(), ReportError> {
-    let err = |message: String| ReportError::Plot {
-        path: path.display().to_string(),
-        message,
-    };
-    let root = SVGBackend::new(path, (900, 800)).into_drawing_area();
+/// The SVG document. In 3-D the axes are (north, down, east) with down drawn upwards, as in
+/// the docking plot. Errors are plotters' messages.
+pub fn render_svg(outcome: &FormationOutcome, dimension: Dimension) -> Result<String, String> {
+    let mut svg = String::new();
+    draw(outcome, dimension, &mut svg)?;
+    Ok(svg)
+}
+
+fn draw(outcome: &FormationOutcome, dimension: Dimension, svg: &mut String) -> Result<(), String> {
+    let err = |message: String| message;
+    let root = SVGBackend::with_string(svg, (900, 800)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let landmark = outcome.landmark_m;
     let mut all: Vec<Ned> = vec![landmark];
