@@ -171,8 +171,8 @@ fn fmt_vec(v: &Ned, n: usize) -> String {
 }
 
 fn check(path: &std::path::Path, overrides: &[String]) -> ExitCode {
-    if rangedock::report::formation::is_formation_file(path) {
-        return rangedock::report::formation::check(path, overrides);
+    if let Some(file) = rangedock::report::formation::FormationFile::read_if_formation(path) {
+        return rangedock::report::formation::check(&file, overrides);
     }
     let mission = match load(path, overrides) {
         Ok(m) => m,
@@ -288,7 +288,7 @@ fn simulate(
         runs,
         progress,
     } = outputs;
-    if rangedock::report::formation::is_formation_file(path) {
+    if let Some(file) = rangedock::report::formation::FormationFile::read_if_formation(path) {
         let args = rangedock::report::formation::SimulateArgs {
             seed: overrides.seed,
             duration_s: overrides.duration_s,
@@ -300,7 +300,7 @@ fn simulate(
             runs,
             progress,
         };
-        return rangedock::report::formation::simulate(path, key_overrides, &args);
+        return rangedock::report::formation::simulate(&file, key_overrides, &args);
     }
     let mission = match load(path, key_overrides) {
         Ok(m) => m,

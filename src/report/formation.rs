@@ -16,33 +16,41 @@ use crate::mission::MissionError;
 const EXIT_RUNTIME: u8 = 1;
 const EXIT_INVALID: u8 = 2;
 
-/// Whether the file at `path` is a formation mission (unreadable files are not: the caller's
-/// own loader reports them).
-pub fn is_formation_file(path: &Path) -> bool {
-    std::fs::read_to_string(path).is_ok_and(|t| crate::formation::mission::is_formation(&t))
+/// A formation mission file as read from disk.
+#[derive(Debug, Clone)]
+pub struct FormationFile {
+    pub path: PathBuf,
+    pub text: String,
 }
 
-/// Reads and validates a formation mission file.
-pub fn load(path: &Path) -> Result<FormationMission, MissionError> {
-    let label = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| MissionError::Load {
-        path: label.clone(),
-        message: e.to_string(),
-    })?;
-    FormationMission::from_toml_str(&text).map_err(|e| match e {
-        MissionError::Load { message, .. } => MissionError::Load {
-            path: label,
-            message,
-        },
-        other => other,
-    })
-}
+impl FormationFile {
+    /// The file at `path` if it is a formation mission (`[mission] mode = "formation"`);
+    /// `None` otherwise, also when it cannot be read (the docking loader reports that).
+    pub fn read_if_formation(path: &Path) -> Option<Self> {
+        let text = std::fs::read_to_string(path).ok()?;
+        crate::formation::mission::is_formation(&text).then(|| Self {
+            path: path.to_owned(),
+            text,
+        })
+    }
 
-fn load_or_exit(path: &Path) -> Result<FormationMission, ExitCode> {
-    load(path).map_err(|e| {
-        eprintln!("error: {e}");
-        ExitCode::from(EXIT_INVALID)
-    })
+    /// Validates the mission; load errors name the file.
+    pub fn mission(&self) -> Result<FormationMission, MissionError> {
+        FormationMission::from_toml_str(&self.text).map_err(|e| match e {
+            MissionError::Load { message, .. } => MissionError::Load {
+                path: self.path.display().to_string(),
+                message,
+            },
+            other => other,
+        })
+    }
+
+    fn mission_or_exit(&self) -> Result<FormationMission, ExitCode> {
+        self.mission().map_err(|e| {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_INVALID)
+        })
+    }
 }
 
 /// `--set` is not implemented for formation missions: refuse it rather than ignore it.
@@ -59,15 +67,15 @@ fn refuse_overrides(overrides: &[String]) -> Result<(), ExitCode> {
 }
 
 /// `rangedock check` on a formation mission.
-pub fn check(path: &Path, overrides: &[String]) -> ExitCode {
+pub fn check(file: &FormationFile, overrides: &[String]) -> ExitCode {
     if let Err(code) = refuse_overrides(overrides) {
         return code;
     }
-    let mission = match load_or_exit(path) {
+    let mission = match file.mission_or_exit() {
         Ok(m) => m,
         Err(code) => return code,
     };
-    println!("formation mission OK: {}", path.display());
+    println!("formation mission OK: {}", file.path.display());
     for line in check_report(&mission) {
         println!("{line}");
     }
@@ -133,7 +141,7 @@ pub fn run_many(
 }
 
 /// `rangedock simulate` on a formation mission.
-pub fn simulate(path: &Path, overrides: &[String], args: &SimulateArgs) -> ExitCode {
+pub fn simulate(file: &FormationFile, overrides: &[String], args: &SimulateArgs) -> ExitCode {
     if let Err(code) = refuse_overrides(overrides) {
         return code;
     }
@@ -141,12 +149,16 @@ pub fn simulate(path: &Path, overrides: &[String], args: &SimulateArgs) -> ExitC
         eprintln!("error: --csv is not supported for formation missions; use --json or --plot");
         return ExitCode::from(EXIT_INVALID);
     }
-    let mission = match load_or_exit(path) {
+    let mission = match file.mission_or_exit() {
         Ok(m) => m,
         Err(code) => return code,
     };
     let Some(mut world) = mission.sim.clone() else {
-        eprintln!("error: {}: {}", path.display(), FormationSimError::NoWorld);
+        eprintln!(
+            "error: {}: {}",
+            file.path.display(),
+            FormationSimError::NoWorld
+        );
         return ExitCode::from(EXIT_INVALID);
     };
     if let Some(seed) = args.seed {
