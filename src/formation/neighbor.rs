@@ -56,16 +56,30 @@ impl NeighborTrack {
         self.interpolated(t_s)
     }
 
-    /// s^j(t) only when some kept state is at or after t (no extrapolation).
-    pub fn bracketed_position_at(&self, t_s: f64) -> Option<Ned> {
-        let latest = self.latest()?;
+    /// s^j(t) between two kept states at most `max_gap_s` apart (no extrapolation): `Wait` if
+    /// no state at or after t has arrived yet, `Never` if t falls before the kept history or
+    /// in a longer gap (the neighbour's path there is unknown).
+    pub fn bracketed_position_at(&self, t_s: f64, max_gap_s: f64) -> Bracketed {
+        let Some(latest) = self.latest() else {
+            return Bracketed::Wait;
+        };
         if t_s > latest.time_s {
-            return None;
+            return Bracketed::Wait;
         }
-        if t_s == latest.time_s {
-            return Some(latest.position_m);
+        let Some(after) = self.history.iter().position(|s| s.time_s >= t_s) else {
+            return Bracketed::Wait;
+        };
+        let b = &self.history[after];
+        if b.time_s == t_s {
+            return Bracketed::At(b.position_m);
         }
-        self.interpolated(t_s)
+        match after.checked_sub(1).map(|i| &self.history[i]) {
+            Some(a) if b.time_s - a.time_s <= max_gap_s + 1e-9 => {
+                let w = (t_s - a.time_s) / (b.time_s - a.time_s);
+                Bracketed::At(a.position_m + (b.position_m - a.position_m) * w)
+            }
+            _ => Bracketed::Never,
+        }
     }
 
     fn interpolated(&self, t_s: f64) -> Option<Ned> {
@@ -78,11 +92,14 @@ impl NeighborTrack {
         let w = (t_s - a.time_s) / (b.time_s - a.time_s);
         Some(a.position_m + (b.position_m - a.position_m) * w)
     }
+}
 
-    /// Oldest kept timestamp (s).
-    pub fn oldest_time_s(&self) -> Option<f64> {
-        self.history.front().map(|s| s.time_s)
-    }
+/// A neighbour's position at a past instant, see [`NeighborTrack::bracketed_position_at`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Bracketed {
+    At(Ned),
+    Wait,
+    Never,
 }
 
 #[cfg(test)]
@@ -109,8 +126,18 @@ mod tests {
         track.offer(&state(1.5, 99.0, 0.0)); // late and out of order: dropped
         assert_eq!(track.position_at(1.25).map(|p| p.x), Some(10.5));
         assert_eq!(track.position_at(2.5).map(|p| p.x), Some(14.0));
-        assert_eq!(track.bracketed_position_at(2.5), None);
-        assert_eq!(track.bracketed_position_at(2.0).map(|p| p.x), Some(12.0));
+        assert_eq!(track.bracketed_position_at(2.5, 1.0), Bracketed::Wait);
+        assert_eq!(
+            track.bracketed_position_at(2.0, 1.0),
+            Bracketed::At(Ned::new(12.0, 0.0, 0.0))
+        );
+        assert_eq!(
+            track.bracketed_position_at(1.5, 1.0),
+            Bracketed::At(Ned::new(11.0, 0.0, 0.0))
+        );
+        // A gap longer than the timeout: the path inside it is unknown.
+        assert_eq!(track.bracketed_position_at(1.5, 0.5), Bracketed::Never);
+        assert_eq!(track.bracketed_position_at(0.5, 1.0), Bracketed::Never);
         assert_eq!(track.position_at(0.5), None);
         assert!(track.is_fresh(2.4, 0.5));
         assert!(!track.is_fresh(2.6, 0.5));

@@ -12,7 +12,8 @@
 //!
 //! **Time alignment.** A range to neighbour j taken at t waits until a state of j at or after t
 //! has arrived; s^j(t) is then interpolated between the two states around t. A delayed or lost
-//! message delays that edge's update, never misaligns it.
+//! message delays that edge's update, never misaligns it; a range taken while j was silent for
+//! longer than `neighbor_timeout_s` is dropped.
 //!
 //! **Combination.** With c^j = s^j − q̂^j (where j thinks its target is, in its frame; constant
 //! once j's estimate is), q^i = p^ij − x_ij* + q^j gives q̂^i = s^i + ô^ij − x_ij* − c^j: the
@@ -27,7 +28,7 @@
 
 use std::collections::VecDeque;
 
-use super::neighbor::NeighborTrack;
+use super::neighbor::{Bracketed, NeighborTrack};
 use super::{
     AgentInput, AgentOutput, AgentParams, AgentState, FormationStepError, HoldReason, NodeId,
 };
@@ -219,23 +220,23 @@ impl RobustAgent {
                 });
             }
         }
+        let max_gap_s = self.params.neighbor_timeout_s;
         for edge in self.edges.iter_mut().filter(|e| !e.peer.is_landmark()) {
             let Some(track) = self.tracks.iter().find(|tr| tr.id == edge.peer) else {
                 continue;
             };
             while let Some(obs) = edge.pending.front().copied() {
-                if track
-                    .oldest_time_s()
-                    .is_some_and(|oldest| obs.time_s < oldest)
-                {
-                    edge.pending.pop_front(); // too old to align: the history moved on
-                    continue;
+                match track.bracketed_position_at(obs.time_s, max_gap_s) {
+                    Bracketed::Wait => break,
+                    // Before the kept history, or inside a silence: cannot be aligned.
+                    Bracketed::Never => {
+                        edge.pending.pop_front();
+                    }
+                    Bracketed::At(position_j) => {
+                        edge.pending.pop_front();
+                        edge.feed(dimension.project(obs.position_m - position_j), obs.range_m);
+                    }
                 }
-                let Some(position_j) = track.bracketed_position_at(obs.time_s) else {
-                    break; // wait for a newer state of j
-                };
-                edge.pending.pop_front();
-                edge.feed(dimension.project(obs.position_m - position_j), obs.range_m);
             }
         }
 
