@@ -229,7 +229,13 @@ fn every_shipped_config_is_valid() {
     for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "toml") {
-            Mission::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            let text = std::fs::read_to_string(&path).unwrap();
+            if rangedock::formation::mission::is_formation(&text) {
+                rangedock::formation::mission::FormationMission::from_toml_str(&text)
+                    .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            } else {
+                Mission::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            }
             checked += 1;
         }
     }
