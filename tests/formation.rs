@@ -174,20 +174,30 @@ fn a_silent_leader_makes_its_follower_hold() {
 
 #[test]
 fn states_from_strangers_are_ignored_and_counted() {
-    let (mut agent, leaders, ranges) = follower_at_target("robust");
-    let mut stranger = leaders[0];
-    stranger.id = NodeId(9);
-    let states = [leaders[0], leaders[1], stranger];
-    let out = agent
-        .step(&AgentInput {
-            time_s: 0.0,
-            displacement_m: Ned::zeros(),
-            ranges: &ranges,
-            neighbors: &states,
-        })
-        .unwrap();
-    assert_eq!(out.ignored_states, 1);
-    assert_eq!(out.hold, None);
+    for kind in ["paper", "robust"] {
+        let (mut agent, leaders, ranges) = follower_at_target(kind);
+        let mut stranger = leaders[0];
+        stranger.id = NodeId(9);
+        let mut step = |t: f64, stranger_time_s: f64| {
+            let mut states = [leaders[0], leaders[1], stranger];
+            states.iter_mut().for_each(|s| s.time_s = t);
+            states[2].time_s = stranger_time_s;
+            agent
+                .step(&AgentInput {
+                    time_s: t,
+                    displacement_m: Ned::zeros(),
+                    ranges: &ranges,
+                    neighbors: &states,
+                })
+                .unwrap()
+        };
+        let out = step(0.0, 0.0);
+        assert_eq!(out.ignored_states, 1, "{kind}");
+        assert_eq!(out.hold, None, "{kind}");
+        // The same newest state handed over again is not a new one; a newer one is.
+        assert_eq!(step(0.1, 0.0).ignored_states, 1, "{kind}");
+        assert_eq!(step(0.2, 0.2).ignored_states, 2, "{kind}");
+    }
 }
 
 #[test]

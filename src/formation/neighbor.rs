@@ -3,7 +3,7 @@
 
 use std::collections::VecDeque;
 
-use super::{AgentState, NodeId};
+use super::{AgentState, NeighborParams, NodeId};
 use crate::geometry::Ned;
 
 /// States kept per in-neighbour: a few seconds at the usual 10 Hz, enough to bracket a range
@@ -91,6 +91,75 @@ impl NeighborTrack {
         let a = &self.history[after - 1];
         let w = (t_s - a.time_s) / (b.time_s - a.time_s);
         Some(a.position_m + (b.position_m - a.position_m) * w)
+    }
+}
+
+/// Senders that are not in-neighbours remembered, to count each of their states once.
+const MAX_STRANGERS: usize = 64;
+
+/// Everything an agent keeps of what it received: one track per in-neighbour (not the
+/// landmark), and a count of states from anyone else.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Inbox {
+    tracks: Vec<NeighborTrack>,
+    /// Newest timestamp seen per sender that is not an in-neighbour.
+    strangers: VecDeque<(NodeId, f64)>,
+    ignored: u64,
+}
+
+impl Inbox {
+    pub fn new(neighbors: &[NeighborParams]) -> Self {
+        Self {
+            tracks: neighbors
+                .iter()
+                .filter(|nb| !nb.id.is_landmark())
+                .map(|nb| NeighborTrack::new(nb.id))
+                .collect(),
+            strangers: VecDeque::new(),
+            ignored: 0,
+        }
+    }
+
+    /// Files each state under its sender; a state from a stranger is counted once (the same
+    /// newest state handed over again is not a new one).
+    pub fn receive(&mut self, states: &[AgentState]) {
+        for state in states {
+            if let Some(track) = self.tracks.iter_mut().find(|t| t.id == state.id) {
+                track.offer(state);
+                continue;
+            }
+            match self.strangers.iter_mut().find(|(id, _)| *id == state.id) {
+                Some((_, newest)) if state.time_s <= *newest => {}
+                Some((_, newest)) => {
+                    *newest = state.time_s;
+                    self.ignored += 1;
+                }
+                None => {
+                    if self.strangers.len() == MAX_STRANGERS {
+                        self.strangers.pop_front();
+                    }
+                    self.strangers.push_back((state.id, state.time_s));
+                    self.ignored += 1;
+                }
+            }
+        }
+    }
+
+    pub fn track(&self, id: NodeId) -> Option<&NeighborTrack> {
+        self.tracks.iter().find(|t| t.id == id)
+    }
+
+    /// The first in-neighbour never heard or silent for longer than `timeout_s` at `now_s`.
+    pub fn first_missing(&self, now_s: f64, timeout_s: f64) -> Option<NodeId> {
+        self.tracks
+            .iter()
+            .find(|t| !t.is_fresh(now_s, timeout_s))
+            .map(|t| t.id)
+    }
+
+    /// States received from senders that are not in-neighbours.
+    pub fn ignored(&self) -> u64 {
+        self.ignored
     }
 }
 

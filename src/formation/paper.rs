@@ -15,7 +15,7 @@
 //! accumulated while holding enters the next step as one.
 //! The initial edge estimates are p̂^ij₀ = x_ij*, the ones consistent with q̂^i₀ = q̂^j₀ = 0 in (22).
 
-use super::neighbor::NeighborTrack;
+use super::neighbor::Inbox;
 use super::{
     AgentInput, AgentOutput, AgentParams, AgentState, FormationStepError, HoldReason, NodeId,
 };
@@ -53,7 +53,7 @@ impl PaperEdge {
 pub struct PaperAgent {
     params: AgentParams,
     edges: Vec<PaperEdge>,
-    tracks: Vec<NeighborTrack>,
+    inbox: Inbox,
     q_hat_m: Ned,
     excitation: Excitation,
     /// s^i = Σφ^i (m).
@@ -62,7 +62,6 @@ pub struct PaperAgent {
     pending_m: Ned,
     last_time_s: Option<f64>,
     next_step: u64,
-    ignored: u64,
 }
 
 impl PaperAgent {
@@ -88,22 +87,16 @@ impl PaperAgent {
                 previous_neighbor: None,
             })
             .collect();
-        let tracks = params
-            .neighbors
-            .iter()
-            .filter(|n| !n.id.is_landmark())
-            .map(|n| NeighborTrack::new(n.id))
-            .collect();
+        let inbox = Inbox::new(&params.neighbors);
         Self {
             edges,
-            tracks,
+            inbox,
             q_hat_m: Ned::zeros(),
             excitation: Excitation::new(dimension, &params.excitation),
             position_m: Ned::zeros(),
             pending_m: Ned::zeros(),
             last_time_s: None,
             next_step: 0,
-            ignored: 0,
             params,
         }
     }
@@ -117,22 +110,13 @@ impl PaperAgent {
         self.q_hat_m
     }
 
-    fn track(&self, id: NodeId) -> Option<&NeighborTrack> {
-        self.tracks.iter().find(|t| t.id == id)
-    }
-
     /// One sampling instant; see the module doc for the order.
     pub fn step(&mut self, input: &AgentInput<'_>) -> Result<AgentOutput, FormationStepError> {
         super::validate_input(input, self.last_time_s)?;
         let dimension = self.params.dimension;
         let k = self.next_step;
         let t = input.time_s;
-        for s in input.neighbors {
-            match self.tracks.iter_mut().find(|tr| tr.id == s.id) {
-                Some(track) => track.offer(s),
-                None => self.ignored += 1,
-            }
-        }
+        self.inbox.receive(input.neighbors);
         let phi_i = if k == 0 {
             Ned::zeros()
         } else {
@@ -144,8 +128,8 @@ impl PaperAgent {
         self.next_step = k + 1;
 
         let timeout = self.params.neighbor_timeout_s;
-        if let Some(missing) = self.tracks.iter().find(|tr| !tr.is_fresh(t, timeout)) {
-            return Ok(self.output(k, t, Ned::zeros(), None, Some(missing.id)));
+        if let Some(missing) = self.inbox.first_missing(t, timeout) {
+            return Ok(self.output(k, t, Ned::zeros(), None, Some(missing)));
         }
         let phi_i = std::mem::take(&mut self.pending_m);
 
@@ -153,7 +137,7 @@ impl PaperAgent {
         let aligned: Vec<(Ned, Ned)> = self
             .edges
             .iter()
-            .map(|e| match self.track(e.peer) {
+            .map(|e| match self.inbox.track(e.peer) {
                 None => (Ned::zeros(), Ned::zeros()),
                 Some(track) => {
                     let latest = track.latest();
@@ -255,7 +239,7 @@ impl PaperAgent {
                 q_hat_m: Some(self.q_hat_m + self.pending_m),
                 q_std_m: None,
             },
-            ignored_states: self.ignored,
+            ignored_states: self.inbox.ignored(),
         }
     }
 }

@@ -28,7 +28,7 @@
 
 use std::collections::VecDeque;
 
-use super::neighbor::{Bracketed, NeighborTrack};
+use super::neighbor::{Bracketed, Inbox};
 use super::{
     AgentInput, AgentOutput, AgentParams, AgentState, FormationStepError, HoldReason, NodeId,
 };
@@ -96,13 +96,12 @@ pub struct RobustAgent {
     params: AgentParams,
     robust: RobustParams,
     edges: Vec<RobustEdge>,
-    tracks: Vec<NeighborTrack>,
+    inbox: Inbox,
     excitation: crate::docking::Excitation,
     position_m: Ned,
     acquisition_steps: u64,
     last_time_s: Option<f64>,
     next_step: u64,
-    ignored: u64,
 }
 
 impl RobustAgent {
@@ -148,21 +147,15 @@ impl RobustAgent {
                 }
             })
             .collect();
-        let tracks = params
-            .neighbors
-            .iter()
-            .filter(|nb| !nb.id.is_landmark())
-            .map(|nb| NeighborTrack::new(nb.id))
-            .collect();
+        let inbox = Inbox::new(&params.neighbors);
         Self {
             edges,
-            tracks,
+            inbox,
             excitation: crate::docking::Excitation::new(dimension, &params.excitation),
             position_m: Ned::zeros(),
             acquisition_steps: 0,
             last_time_s: None,
             next_step: 0,
-            ignored: 0,
             robust,
             params,
         }
@@ -190,12 +183,7 @@ impl RobustAgent {
         let dimension = self.params.dimension;
         let k = self.next_step;
         let t = input.time_s;
-        for s in input.neighbors {
-            match self.tracks.iter_mut().find(|tr| tr.id == s.id) {
-                Some(track) => track.offer(s),
-                None => self.ignored += 1,
-            }
-        }
+        self.inbox.receive(input.neighbors);
         if k > 0 {
             self.position_m += dimension.project(input.displacement_m);
         }
@@ -222,7 +210,7 @@ impl RobustAgent {
         }
         let max_gap_s = self.params.neighbor_timeout_s;
         for edge in self.edges.iter_mut().filter(|e| !e.peer.is_landmark()) {
-            let Some(track) = self.tracks.iter().find(|tr| tr.id == edge.peer) else {
+            let Some(track) = self.inbox.track(edge.peer) else {
                 continue;
             };
             while let Some(obs) = edge.pending.front().copied() {
@@ -241,11 +229,7 @@ impl RobustAgent {
         }
 
         let timeout = self.params.neighbor_timeout_s;
-        let missing = self
-            .tracks
-            .iter()
-            .find(|tr| !tr.is_fresh(t, timeout))
-            .map(|tr| tr.id);
+        let missing = self.inbox.first_missing(t, timeout);
         let estimate = self.combined_estimate();
         let g = &self.params.gains;
         let velocity = match (missing, estimate) {
@@ -296,7 +280,7 @@ impl RobustAgent {
                 q_hat_m: q_hat,
                 q_std_m: q_std,
             },
-            ignored_states: self.ignored,
+            ignored_states: self.inbox.ignored(),
         })
     }
 
@@ -311,12 +295,7 @@ impl RobustAgent {
             let (target_point, neighbor_var) = if edge.peer.is_landmark() {
                 (Ned::zeros(), 0.0)
             } else {
-                let Some(latest) = self
-                    .tracks
-                    .iter()
-                    .find(|tr| tr.id == edge.peer)
-                    .and_then(|tr| tr.latest())
-                else {
+                let Some(latest) = self.inbox.track(edge.peer).and_then(|tr| tr.latest()) else {
                     continue;
                 };
                 let Some(q_hat_j) = latest.q_hat_m else {
