@@ -171,6 +171,9 @@ fn fmt_vec(v: &Ned, n: usize) -> String {
 }
 
 fn check(path: &std::path::Path, overrides: &[String]) -> ExitCode {
+    if let Some(file) = rangedock::report::formation::FormationFile::read_if_formation(path) {
+        return rangedock::report::formation::check(&file, overrides);
+    }
     let mission = match load(path, overrides) {
         Ok(m) => m,
         Err(code) => return code,
@@ -285,6 +288,20 @@ fn simulate(
         runs,
         progress,
     } = outputs;
+    if let Some(file) = rangedock::report::formation::FormationFile::read_if_formation(path) {
+        let args = rangedock::report::formation::SimulateArgs {
+            seed: overrides.seed,
+            duration_s: overrides.duration_s,
+            range_noise_std_m: overrides.range_noise_std_m,
+            odometry_noise_std_m: overrides.odometry_noise_std_m,
+            json,
+            csv,
+            plot,
+            runs,
+            progress,
+        };
+        return rangedock::report::formation::simulate(&file, key_overrides, &args);
+    }
     let mission = match load(path, key_overrides) {
         Ok(m) => m,
         Err(code) => return code,

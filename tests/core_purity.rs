@@ -1,6 +1,6 @@
-//! The core (`src/docking`, `src/formation`, the service's mission controller and its safety
-//! gate) must stay pure: no async runtime,
-//! no MAVLink, no clock, no I/O, no logging. This fails the build when someone reaches for one.
+//! The cores (`src/docking`, `src/formation`, the service's mission controller and its safety
+//! gate) must stay pure: no async runtime, no MAVLink, no clock, no I/O, no logging. This fails
+//! the build when someone reaches for one.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
@@ -52,13 +52,20 @@ fn core_modules_use_no_io_clock_runtime_or_logging() {
         files.push(root.join(file));
     }
     assert!(
-        files.iter().any(|f| f.ends_with("docking/mod.rs")),
-        "the docking core was not found"
-    );
-    assert!(
         files.iter().all(|f| f.is_file()),
         "a core file was moved: update this list"
     );
+    for core in [
+        "docking/mod.rs",
+        "formation/mod.rs",
+        "formation/paper.rs",
+        "formation/robust.rs",
+    ] {
+        assert!(
+            files.iter().any(|f| f.ends_with(core)),
+            "{core} was not found"
+        );
+    }
     let mut violations = Vec::new();
     for file in &files {
         let text = std::fs::read_to_string(file).unwrap();
