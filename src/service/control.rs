@@ -1099,12 +1099,12 @@ impl MissionControl {
         } else {
             None
         };
-        if let Some((reason, text)) = ended {
-            if heartbeat_age.is_some_and(|a| a <= self.settings.link_timeout_s) {
-                out.announce(Severity::Warning, format!("{text}: ending it"));
-                self.finish(now, ExitReason::Aborted(reason.to_owned()), out);
-                return;
-            }
+        if let Some((reason, text)) = ended
+            && heartbeat_age.is_some_and(|a| a <= self.settings.link_timeout_s)
+        {
+            out.announce(Severity::Warning, format!("{text}: ending it"));
+            self.finish(now, ExitReason::Aborted(reason.to_owned()), out);
+            return;
         }
         let position = self.vehicle.position_m.unwrap_or(Ned::repeat(f64::NAN));
         let distance = self
