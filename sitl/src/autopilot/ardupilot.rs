@@ -6,21 +6,21 @@
 //! On the ground it behaves as ArduCopter does there:
 //! - A GUIDED MAV_CMD_NAV_TAKEOFF first spools the motors up for `MOT_SPOOL_TIME` (0.5 s);
 //!   the copter stays landed until the spool-up is complete, then climbs
-//!   ([ArduPilot/ardupilot ArduCopter/takeoff.cpp `Mode::auto_takeoff_run` @5eb5720]: "aircraft
+//!   (ArduPilot ArduCopter/takeoff.cpp `Mode::auto_takeoff_run` @5eb5720: "aircraft
 //!   stays in landed state until rotor speed runup has finished";
 //!   libraries/AP_Motors/AP_MotorsMulticopter.h `AP_MOTORS_SPOOL_UP_TIME_DEFAULT` 0.5 s).
 //! - A SET_POSITION_TARGET_LOCAL_NED or SET_POSITION_TARGET_GLOBAL_INT in GUIDED switches the
 //!   guided sub-mode away from the take-off: a take-off in progress is replaced. While landed the
-//!   new sub-mode does nothing (`is_disarmed_or_landed()`, [ArduPilot/ardupilot
-//!   ArduCopter/mode_guided.cpp @0013253], `mavlink.md` §2.2), so the copter stays on the ground;
+//!   new sub-mode does nothing (`is_disarmed_or_landed()`, ArduPilot
+//!   ArduCopter/mode_guided.cpp @0013253, `mavlink.md` §2.2), so the copter stays on the ground;
 //!   in the air the target is flown (LOCAL_NED only: GLOBAL_INT targets are not flown here).
 //! - Armed and landed with no take-off in progress for `DISARM_DELAY` (10 s), it disarms with
-//!   "Disarming motors" ([ArduPilot/ardupilot ArduCopter/motors.cpp `Copter::auto_disarm_check`
-//!   @015b4d9]: the timer restarts while not landed).
+//!   "Disarming motors" (ArduPilot ArduCopter/motors.cpp `Copter::auto_disarm_check`
+//!   @015b4d9: the timer restarts while not landed).
 //! - EXTENDED_SYS_STATE is in the EXTENDED_STATUS stream group and is sent on
 //!   SET_MESSAGE_INTERVAL / REQUEST_MESSAGE, landed_state ON_GROUND (also during the spool-up)
 //!   / TAKEOFF / IN_AIR / LANDING as `GCS_MAVLINK_Copter::landed_state` reports it
-//!   ([ArduPilot/ardupilot ArduCopter/GCS_Mavlink.cpp]: land_complete first, then landing, then
+//!   (ArduPilot ArduCopter/GCS_Mavlink.cpp: land_complete first, then landing, then
 //!   taking off).
 
 use mavlink::MavHeader;

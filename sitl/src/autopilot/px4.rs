@@ -8,12 +8,12 @@
 //!   plus `MIS_TAKEOFF_ALT`. A target below the current AMSL altitude is raised to it with the
 //!   critical log "Already higher than takeoff altitude": the command is ACCEPTED, the take-off
 //!   is complete at once, the mode goes to Hold and a landed vehicle stays on the ground
-//!   ([PX4/PX4-Autopilot src/modules/navigator/takeoff.cpp `Takeoff::set_takeoff_position`,
-//!   `Takeoff::on_active` @0020112]).
+//!   (PX4-Autopilot src/modules/navigator/takeoff.cpp `Takeoff::set_takeoff_position`,
+//!   `Takeoff::on_active` @0020112).
 //! - An armed vehicle that has not taken off since arming disarms `COM_DISARM_PRFLT` (10 s)
 //!   after arming ("Disarmed by auto preflight disarming"); after a flight, `COM_DISARM_LAND`
 //!   (2 s) after touchdown ("Disarmed by landing")
-//!   ([PX4/PX4-Autopilot src/modules/commander/commander_params.yaml @02a7934], `mavlink.md`
+//!   (PX4-Autopilot src/modules/commander/commander_params.yaml @02a7934, `mavlink.md`
 //!   §1.1; the texts are Commander's "Disarmed by %s" with its disarm-reason names).
 //! - EXTENDED_SYS_STATE streams at 5 Hz from boot (onboard link default, `mavlink.md` §1.5) with
 //!   landed_state ON_GROUND / TAKEOFF / IN_AIR / LANDING; SET_MESSAGE_INTERVAL and
@@ -38,12 +38,12 @@ pub const OFFBOARD_LOSS_TIMEOUT_S: f64 = 1.0;
 /// A setpoint stream counts as present while setpoints arrive faster than 2 Hz (s).
 pub const OFFBOARD_SIGNAL_MAX_GAP_S: f64 = 0.5;
 /// `COM_DISARM_PRFLT` default (s): disarm if no take-off within this long of arming
-/// ([PX4/PX4-Autopilot src/modules/commander/commander_params.yaml @02a7934]).
+/// (PX4-Autopilot `src/modules/commander/commander_params.yaml @02a7934`).
 pub const PREFLIGHT_DISARM_S: f64 = 10.0;
 /// `COM_DISARM_LAND` default (s): disarm this long after landing (same file).
 pub const LAND_DISARM_S: f64 = 2.0;
 /// What PX4's navigator logs when a take-off target is below the current altitude
-/// ([PX4/PX4-Autopilot src/modules/navigator/takeoff.cpp @0020112]).
+/// (PX4-Autopilot `src/modules/navigator/takeoff.cpp @0020112`).
 pub const ALREADY_HIGHER_TEXT: &str = "Already higher than takeoff altitude";
 /// PX4 `configure_streams_to_default`, MAVLINK_MODE_ONBOARD (the subset we can produce): the
 /// streams at boot, and what SET_MESSAGE_INTERVAL with interval 0 restores (Hz).
