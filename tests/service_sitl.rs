@@ -703,3 +703,73 @@ fn geofence_aborts_the_mission_with_on_abort() {
     // No docking setpoint after the fence was crossed.
     assert!(records[first_abort..].iter().all(|r| r["k"].is_null()));
 }
+
+/// The independent pilot (pymavlink) of `tests/peers/pilot.py`; required under CI.
+fn run_pilot(args: &[&str]) -> Option<std::process::Child> {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/peers/pilot.py");
+    match std::env::var("RANGEDOCK_PYTHON") {
+        Ok(python) => Some(
+            Command::new(python)
+                .arg(script)
+                .args(args)
+                .stdout(Stdio::null())
+                .spawn()
+                .unwrap(),
+        ),
+        Err(_) if std::env::var_os("CI").is_some() => {
+            panic!("RANGEDOCK_PYTHON is not set: run sitl/ci.sh (CI needs pymavlink)")
+        }
+        Err(_) => {
+            eprintln!("SKIPPED pilot-engage test: RANGEDOCK_PYTHON is not set (bash sitl/ci.sh)");
+            None
+        }
+    }
+}
+
+/// engage = "pilot": the pilot takes off, rangedock takes over only once the vehicle is
+/// airborne and settled, then docks. (The ArduPilot variant needs a second MAVLink port on the
+/// SITL's ArduPilot personality, whose one TCP port serves one client at a time; the pilot's
+/// wait on the ground there is covered by the mission controller's unit tests.)
+fn pilot_takes_off_then_rangedock_docks(autopilot: &str, pilot_alt_m: f64) {
+    let dir = temp_dir(&format!("pilot-{autopilot}"));
+    let sitl = start_sitl(&dir, autopilot, &[]);
+    let config = mission(&dir, &sitl, MISSION_2D);
+    let text = std::fs::read_to_string(&config)
+        .unwrap()
+        .replace("engage = \"auto\"", "engage = \"pilot\"");
+    std::fs::write(&config, text).unwrap();
+    let mut run = start_service(&dir, &config);
+    run.wait_for("wait_ranges -> ready", Duration::from_secs(30));
+    let url = if autopilot == "px4" {
+        format!("udpout:{}", sitl.local)
+    } else {
+        format!("tcp:{}", sitl.local)
+    };
+    let alt = pilot_alt_m.to_string();
+    let Some(mut pilot) = run_pilot(&["--url", &url, "--autopilot", autopilot, "--alt", &alt])
+    else {
+        return;
+    };
+    run.wait_for("ready -> docking", Duration::from_secs(60));
+    // When rangedock took over, the vehicle had climbed to the pilot's altitude.
+    let climbed = truth_rows(&sitl.truth)
+        .iter()
+        .map(|p| -p[2])
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(
+        (climbed - pilot_alt_m).abs() < 0.4,
+        "altitude {climbed} m when docking started, the pilot took off to {pilot_alt_m} m\n{}",
+        run.log()
+    );
+    let status = run.wait_exit(Duration::from_secs(150));
+    assert!(status.success(), "{status}:\n{}", run.log());
+    let _ = pilot.wait();
+    let error = docking_error(last_truth(&sitl.truth), [6.0, -3.0, 0.0], 2);
+    assert!(error < 0.3, "true docking error {error} m\n{}", run.log());
+}
+
+#[test]
+fn px4_pilot_take_off_then_offboard_docks() {
+    // PX4's NAV_TAKEOFF with NaN climbs to MIS_TAKEOFF_ALT (the SITL's 2.5 m).
+    pilot_takes_off_then_rangedock_docks("px4", 2.5);
+}
