@@ -773,10 +773,8 @@ fn pilot_engage_waits_for_an_airborne_settled_vehicle() {
     assert!(periods >= 10, "started after {periods} periods");
 }
 
-/// Issue: PX4's altitude estimate climbs while the motors spin on the ground; the landing
-/// detector, not the estimate, decides.
-#[test]
-fn a_drifting_altitude_estimate_on_the_ground_is_not_airborne() {
+/// A PX4 on the ground, landing detector saying so, home known, engage = "auto", Ready.
+fn px4_auto_on_the_ground_with_home() -> Bench {
     let mut b = Bench::new(
         AutopilotKind::Px4,
         &mission(2, "engage = \"auto\"\nengage_timeout_s = 100.0"),
@@ -788,6 +786,14 @@ fn a_drifting_altitude_estimate_on_the_ground_is_not_airborne() {
         system_id: 1,
         altitude_amsl_m: 100.0,
     });
+    b
+}
+
+/// Issue: PX4's altitude estimate climbs while the motors spin on the ground; the landing
+/// detector, not the estimate, decides.
+#[test]
+fn a_drifting_altitude_estimate_on_the_ground_is_not_airborne() {
+    let mut b = px4_auto_on_the_ground_with_home();
     b.position = [0.0, 0.0, -2.2];
     for _ in 0..100 {
         let out = b.healthy(PX4_LOITER, true);
@@ -807,17 +813,7 @@ fn a_drifting_altitude_estimate_on_the_ground_is_not_airborne() {
 
 #[test]
 fn take_off_attempts_are_bounded() {
-    let mut b = Bench::new(
-        AutopilotKind::Px4,
-        &mission(2, "engage = \"auto\"\nengage_timeout_s = 100.0"),
-    );
-    b.position = [0.0, 0.0, 0.0];
-    b.landed = Some(LandedState::OnGround);
-    b.healthy_until(PX4_POSCTL, false, Phase::Ready, 5);
-    b.event(VehicleEvent::Home {
-        system_id: 1,
-        altitude_amsl_m: 100.0,
-    });
+    let mut b = px4_auto_on_the_ground_with_home();
     // Armed; every NAV_TAKEOFF is accepted and nothing happens (PX4: "Already higher than
     // takeoff altitude").
     let mut takeoffs = 0;
