@@ -727,9 +727,8 @@ fn run_pilot(args: &[&str]) -> Option<std::process::Child> {
 }
 
 /// engage = "pilot": the pilot takes off, rangedock takes over only once the vehicle is
-/// airborne and settled, then docks. (The ArduPilot variant needs a second MAVLink port on the
-/// SITL's ArduPilot personality, whose one TCP port serves one client at a time; the pilot's
-/// wait on the ground there is covered by the mission controller's unit tests.)
+/// airborne and settled, then docks. On ArduCopter a setpoint stream that starts on the ground
+/// replaces the pilot's take-off and the vehicle disarms itself (issue #14).
 fn pilot_takes_off_then_rangedock_docks(autopilot: &str, pilot_alt_m: f64) {
     let dir = temp_dir(&format!("pilot-{autopilot}"));
     let sitl = start_sitl(&dir, autopilot, &[]);
@@ -766,6 +765,11 @@ fn pilot_takes_off_then_rangedock_docks(autopilot: &str, pilot_alt_m: f64) {
     let _ = pilot.wait();
     let error = docking_error(last_truth(&sitl.truth), [6.0, -3.0, 0.0], 2);
     assert!(error < 0.3, "true docking error {error} m\n{}", run.log());
+}
+
+#[test]
+fn ardupilot_pilot_take_off_then_docks() {
+    pilot_takes_off_then_rangedock_docks("ardupilot", 3.0);
 }
 
 #[test]

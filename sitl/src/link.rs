@@ -59,8 +59,11 @@ enum Transport {
         remote: SocketAddr,
         latched: bool,
     },
+    /// Every connected client gets every frame, as a flight controller's several MAVLink
+    /// ports (ArduPilot SITL: SERIAL0–2 on TCP 5760/5762/5763) each carry the full stream to a
+    /// ground station and a companion at once.
     Tcp {
-        client: Option<(SocketAddr, TcpStream)>,
+        clients: Vec<(SocketAddr, TcpStream)>,
     },
 }
 
@@ -213,7 +216,9 @@ impl Link {
             })?;
         Ok(Self {
             vehicle,
-            transport: Transport::Tcp { client: None },
+            transport: Transport::Tcp {
+                clients: Vec::new(),
+            },
             local,
         })
     }
@@ -250,25 +255,19 @@ impl Link {
         }
     }
 
-    /// Adopts a new TCP client (replacing any previous one).
+    /// Adopts a new TCP client, beside those already connected.
     pub fn adopt_tcp_client(&mut self, stream: TcpStream, peer: SocketAddr) {
-        if let Transport::Tcp { client } = &mut self.transport {
+        if let Transport::Tcp { clients } = &mut self.transport {
             let _ = stream.set_write_timeout(Some(Duration::from_millis(200)));
-            if let Some((old, s)) = client.take() {
-                tracing::info!(%old, "replacing TCP client");
-                let _ = s.shutdown(std::net::Shutdown::Both);
-            }
             tracing::info!(vehicle = self.vehicle, %peer, "TCP client connected");
-            *client = Some((peer, stream));
+            clients.push((peer, stream));
         }
     }
 
-    /// Forgets the TCP client `peer` if it is the current one.
+    /// Forgets the TCP client `peer`.
     pub fn drop_tcp_client(&mut self, peer: SocketAddr) {
-        if let Transport::Tcp { client } = &mut self.transport
-            && client.as_ref().is_some_and(|(p, _)| *p == peer)
-        {
-            *client = None;
+        if let Transport::Tcp { clients } = &mut self.transport {
+            clients.retain(|(p, _)| *p != peer);
         }
     }
 
@@ -287,14 +286,13 @@ impl Link {
                     tracing::trace!("UDP send to {remote} failed: {e}");
                 }
             }
-            Transport::Tcp { client } => {
-                if let Some((peer, stream)) = client
-                    && let Err(e) = stream.write_all(&frame)
-                {
+            Transport::Tcp { clients } => clients.retain_mut(|(peer, stream)| {
+                let sent = stream.write_all(&frame);
+                if let Err(e) = &sent {
                     tracing::info!(%peer, "TCP send failed, dropping client: {e}");
-                    *client = None;
                 }
-            }
+                sent.is_ok()
+            }),
         }
     }
 }
