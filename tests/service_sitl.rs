@@ -342,6 +342,19 @@ fn dock_and_land(autopilot: &str) {
         (highest - TAKEOFF_ALT_M).abs() < 0.4,
         "highest true altitude {highest} m, take-off altitude {TAKEOFF_ALT_M} m"
     );
+    // The take-off is vertical: where the vehicle first moves sideways, docking has begun, and
+    // by then it is at the take-off altitude (never docking from the ground).
+    let rows = truth_rows(&sitl.truth);
+    let start = rows[0];
+    let moved = rows
+        .iter()
+        .find(|p| ((p[0] - start[0]).powi(2) + (p[1] - start[1]).powi(2)).sqrt() > 0.3)
+        .expect("the vehicle never moved sideways");
+    assert!(
+        (-moved[2] - TAKEOFF_ALT_M).abs() < 0.4,
+        "at {} m when docking began",
+        -moved[2]
+    );
     // and its setpoints never exceeded U, and replay reproduces them
     for r in records(&dir) {
         if let Some(v) = r["sent_m_s"].as_array() {
