@@ -950,152 +950,22 @@ impl TryFrom<MissionFile> for Mission {
             .map_err(|_| invalid("mission.dimension", m.dimension, "must be 2 or 3"))?;
         let n = dimension.n();
         let offset_m = vector("mission.offset_m", dimension, &m.offset_m)?;
-        let gains = Gains::new(
-            file.gains.gamma,
-            file.gains.beta,
-            file.gains.c,
-            m.period_s,
-            m.max_speed_m_s,
-        )
+        let gains = Gains {
+            gamma: file.gains.gamma,
+            beta: file.gains.beta,
+            c: file.gains.c,
+            period_s: m.period_s,
+            max_speed_m_s: m.max_speed_m_s,
+        }
+        .checked()
         .map_err(|e| gain_error(e, &file))?;
 
-        let shaping = match file.gains.shaping {
-            ShapingKind::Identity => {
-                if let Some(scale) = file.gains.tanh_scale_m {
-                    return Err(invalid(
-                        "gains.tanh_scale_m",
-                        scale,
-                        "only applies with gains.shaping = \"tanh\"",
-                    ));
-                }
-                Shaping::Identity
-            }
-            ShapingKind::Tanh => {
-                let scale_m = file.gains.tanh_scale_m.unwrap_or(1.0);
-                if !(scale_m.is_finite() && scale_m > 0.0) {
-                    return Err(invalid(
-                        "gains.tanh_scale_m",
-                        scale_m,
-                        "must be finite and > 0 (Assumption III.1)",
-                    ));
-                }
-                Shaping::Tanh { scale_m }
-            }
-        };
+        let shaping = shaping(&file.gains)?;
 
-        let e = &file.excitation;
-        let a = e.period_steps;
-        let min_a = if dimension == Dimension::Three { 6 } else { 4 };
-        if a < min_a || !a.is_multiple_of(2) {
-            return Err(invalid(
-                "excitation.period_steps",
-                a,
-                format!(
-                    "a must be an even integer ≥ {min_a} (Remark III.3{})",
-                    if min_a == 6 {
-                        "; in 3-D a = 4 gives σ spanning only a plane, violating Assumption III.2"
-                    } else {
-                        ""
-                    }
-                ),
-            ));
-        }
-        let rho0_components = e.rho0.clone().unwrap_or_else(|| vec![1.0, 0.0]);
-        let rho0 = match rho0_components.as_slice() {
-            [r1, r2] if ((r1 * r1 + r2 * r2).sqrt() - 1.0).abs() < 1e-9 => [*r1, *r2],
-            _ => {
-                return Err(invalid(
-                    "excitation.rho0",
-                    format_vector(&rho0_components),
-                    "ρ₀ must have 2 components and ‖ρ₀‖ = 1 (Remark III.3)",
-                ));
-            }
-        };
-        let b1 = e.b1.unwrap_or(1.0);
-        let b2 = e.b2.unwrap_or(1.0);
-        if dimension == Dimension::Three {
-            for (key, value) in [("excitation.b1", b1), ("excitation.b2", b2)] {
-                if !(value.is_finite() && value != 0.0) {
-                    return Err(invalid(
-                        key,
-                        value,
-                        "must be finite and ≠ 0 so that σ spans ℝ³ (Assumption III.2)",
-                    ));
-                }
-            }
-            if b1 * b1 + b2 * b2 < 1.0 {
-                return Err(invalid(
-                    "excitation.b1",
-                    b1,
-                    format!(
-                        "b₁² + b₂² = {} < 1 lets ‖σ‖ exceed 1, violating Assumption III.2",
-                        b1 * b1 + b2 * b2
-                    ),
-                ));
-            }
-        } else if e.b1.is_some() || e.b2.is_some() {
-            return Err(invalid(
-                if e.b1.is_some() {
-                    "excitation.b1"
-                } else {
-                    "excitation.b2"
-                },
-                e.b1.or(e.b2).unwrap_or_default(),
-                "b₁, b₂ apply only to 3-D missions (Remark III.3)",
-            ));
-        }
+        let excitation = excitation(&file.excitation, dimension)?;
+        let a = excitation.period_steps;
 
-        let t = &file.triggers;
-        let count = t.count.unwrap_or(n as u32);
-        if (count as usize) < n {
-            return Err(invalid(
-                "triggers.count",
-                count,
-                format!("(12) requires n̄ ≥ n = {n}"),
-            ));
-        }
-        let policy = match t.policy {
-            PolicyKind::Initial => {
-                if let Some(s) = t.spacing_steps {
-                    return Err(invalid(
-                        "triggers.spacing_steps",
-                        s,
-                        "only applies with triggers.policy = \"spaced\"",
-                    ));
-                }
-                TriggerPolicy::Initial
-            }
-            PolicyKind::Spaced => {
-                let spacing_steps = t.spacing_steps.unwrap_or((a / 4).max(1));
-                if spacing_steps == 0 {
-                    return Err(invalid("triggers.spacing_steps", 0, "must be ≥ 1"));
-                }
-                TriggerPolicy::Spaced { spacing_steps }
-            }
-        };
-        let min_conditioning = t.min_conditioning.unwrap_or(1e-3);
-        if !(min_conditioning > 0.0 && min_conditioning < 1.0) {
-            return Err(invalid(
-                "triggers.min_conditioning",
-                min_conditioning,
-                "must lie in (0, 1)",
-            ));
-        }
-        let on_rank_failure = match t.on_rank_failure {
-            RankFailureKind::Report => {
-                if let Some(r) = t.max_retriggers {
-                    return Err(invalid(
-                        "triggers.max_retriggers",
-                        r,
-                        "only applies with triggers.on_rank_failure = \"retrigger\"",
-                    ));
-                }
-                RankFailureAction::Report
-            }
-            RankFailureKind::Retrigger => RankFailureAction::Retrigger {
-                max_retriggers: t.max_retriggers.unwrap_or(4),
-            },
-        };
+        let triggers = triggers(&file.triggers, n, a)?;
 
         let initial_q_hat_m = match &file.estimator.initial_q_hat_m {
             Some(v) => vector("estimator.initial_q_hat_m", dimension, v)?,
@@ -1104,60 +974,19 @@ impl TryFrom<MissionFile> for Mission {
         let estimator = estimator_params(&file.estimator)?;
         let service = service_settings(&file)?;
 
-        let sim = match &file.sim {
-            None => None,
-            Some(s) => {
-                let world = SimWorld {
-                    landmark_m: vector("sim.landmark_m", dimension, &s.landmark_m)?,
-                    start_m: match &s.start_m {
-                        Some(v) => vector("sim.start_m", dimension, v)?,
-                        None => Ned::zeros(),
-                    },
-                    range_noise_std_m: s.range_noise_std_m,
-                    odometry_noise_std_m: s.odometry_noise_std_m,
-                    seed: s.seed,
-                    duration_s: s.duration_s.unwrap_or(600.0),
-                    plant: match s.plant {
-                        PlantKind::Integrator => PlantParams::Integrator,
-                        PlantKind::Multicopter => PlantParams::Multicopter {
-                            velocity_lag_s: s.velocity_lag_s.unwrap_or(0.3),
-                            max_accel_m_s2: s.max_accel_m_s2.unwrap_or(3.0),
-                            max_speed_m_s: 12.0,
-                        },
-                    },
-                    outlier_probability: s.outlier_probability,
-                    outlier_min_m: s.outlier_min_m.unwrap_or(1.0),
-                    outlier_max_m: s.outlier_max_m.unwrap_or(5.0),
-                    range_rate_hz: s.range_rate_hz,
-                    position_error: PositionErrorParams {
-                        white_std_m: s.position_white_std_m,
-                        markov_std_m: s.position_markov_std_m,
-                        markov_tau_s: s.position_markov_tau_s.unwrap_or(2.0),
-                        drift_m_per_sqrt_s: s.position_drift_m_per_sqrt_s,
-                    },
-                };
-                world.validate()?;
-                Some(world)
-            }
-        };
+        let sim = file
+            .sim
+            .as_ref()
+            .map(|s| sim_world(s, dimension))
+            .transpose()?;
 
         Ok(Mission {
             docking: DockingParams {
                 dimension,
                 offset_m,
                 gains,
-                excitation: ExcitationParams {
-                    period_steps: a,
-                    rho0,
-                    b1,
-                    b2,
-                },
-                triggers: TriggerParams {
-                    count: count as usize,
-                    policy,
-                    min_conditioning,
-                    on_rank_failure,
-                },
+                excitation,
+                triggers,
                 shaping,
                 initial_q_hat_m,
             },
@@ -1166,4 +995,200 @@ impl TryFrom<MissionFile> for Mission {
             service,
         })
     }
+}
+
+/// `[gains] shaping` and its scale: f in (10), Assumption III.1.
+fn shaping(g: &GainsSection) -> Result<Shaping, MissionError> {
+    let shaping = match g.shaping {
+        ShapingKind::Identity => {
+            if let Some(scale) = g.tanh_scale_m {
+                return Err(invalid(
+                    "gains.tanh_scale_m",
+                    scale,
+                    "only applies with gains.shaping = \"tanh\"",
+                ));
+            }
+            Shaping::Identity
+        }
+        ShapingKind::Tanh => {
+            let scale_m = g.tanh_scale_m.unwrap_or(1.0);
+            if !(scale_m.is_finite() && scale_m > 0.0) {
+                return Err(invalid(
+                    "gains.tanh_scale_m",
+                    scale_m,
+                    "must be finite and > 0 (Assumption III.1)",
+                ));
+            }
+            Shaping::Tanh { scale_m }
+        }
+    };
+    Ok(shaping)
+}
+
+/// `[excitation]`: a, ρ₀, b₁, b₂ of (9) and Remark III.3.
+fn excitation(
+    e: &ExcitationSection,
+    dimension: Dimension,
+) -> Result<ExcitationParams, MissionError> {
+    let a = e.period_steps;
+    let min_a = if dimension == Dimension::Three { 6 } else { 4 };
+    if a < min_a || !a.is_multiple_of(2) {
+        return Err(invalid(
+            "excitation.period_steps",
+            a,
+            format!(
+                "a must be an even integer ≥ {min_a} (Remark III.3{})",
+                if min_a == 6 {
+                    "; in 3-D a = 4 gives σ spanning only a plane, violating Assumption III.2"
+                } else {
+                    ""
+                }
+            ),
+        ));
+    }
+    let rho0_components = e.rho0.clone().unwrap_or_else(|| vec![1.0, 0.0]);
+    let rho0 = match rho0_components.as_slice() {
+        [r1, r2] if ((r1 * r1 + r2 * r2).sqrt() - 1.0).abs() < 1e-9 => [*r1, *r2],
+        _ => {
+            return Err(invalid(
+                "excitation.rho0",
+                format_vector(&rho0_components),
+                "ρ₀ must have 2 components and ‖ρ₀‖ = 1 (Remark III.3)",
+            ));
+        }
+    };
+    let b1 = e.b1.unwrap_or(1.0);
+    let b2 = e.b2.unwrap_or(1.0);
+    if dimension == Dimension::Three {
+        for (key, value) in [("excitation.b1", b1), ("excitation.b2", b2)] {
+            if !(value.is_finite() && value != 0.0) {
+                return Err(invalid(
+                    key,
+                    value,
+                    "must be finite and ≠ 0 so that σ spans ℝ³ (Assumption III.2)",
+                ));
+            }
+        }
+        if b1 * b1 + b2 * b2 < 1.0 {
+            return Err(invalid(
+                "excitation.b1",
+                b1,
+                format!(
+                    "b₁² + b₂² = {} < 1 lets ‖σ‖ exceed 1, violating Assumption III.2",
+                    b1 * b1 + b2 * b2
+                ),
+            ));
+        }
+    } else if e.b1.is_some() || e.b2.is_some() {
+        return Err(invalid(
+            if e.b1.is_some() {
+                "excitation.b1"
+            } else {
+                "excitation.b2"
+            },
+            e.b1.or(e.b2).unwrap_or_default(),
+            "b₁, b₂ apply only to 3-D missions (Remark III.3)",
+        ));
+    }
+    Ok(ExcitationParams {
+        period_steps: a,
+        rho0,
+        b1,
+        b2,
+    })
+}
+
+/// `[triggers]`: n̄ of (12), the policy and the rank check.
+fn triggers(t: &TriggersSection, n: usize, a: u32) -> Result<TriggerParams, MissionError> {
+    let count = t.count.unwrap_or(n as u32);
+    if (count as usize) < n {
+        return Err(invalid(
+            "triggers.count",
+            count,
+            format!("(12) requires n̄ ≥ n = {n}"),
+        ));
+    }
+    let policy = match t.policy {
+        PolicyKind::Initial => {
+            if let Some(s) = t.spacing_steps {
+                return Err(invalid(
+                    "triggers.spacing_steps",
+                    s,
+                    "only applies with triggers.policy = \"spaced\"",
+                ));
+            }
+            TriggerPolicy::Initial
+        }
+        PolicyKind::Spaced => {
+            let spacing_steps = t.spacing_steps.unwrap_or((a / 4).max(1));
+            if spacing_steps == 0 {
+                return Err(invalid("triggers.spacing_steps", 0, "must be ≥ 1"));
+            }
+            TriggerPolicy::Spaced { spacing_steps }
+        }
+    };
+    let min_conditioning = t.min_conditioning.unwrap_or(1e-3);
+    if !(min_conditioning > 0.0 && min_conditioning < 1.0) {
+        return Err(invalid(
+            "triggers.min_conditioning",
+            min_conditioning,
+            "must lie in (0, 1)",
+        ));
+    }
+    let on_rank_failure = match t.on_rank_failure {
+        RankFailureKind::Report => {
+            if let Some(r) = t.max_retriggers {
+                return Err(invalid(
+                    "triggers.max_retriggers",
+                    r,
+                    "only applies with triggers.on_rank_failure = \"retrigger\"",
+                ));
+            }
+            RankFailureAction::Report
+        }
+        RankFailureKind::Retrigger => RankFailureAction::Retrigger {
+            max_retriggers: t.max_retriggers.unwrap_or(4),
+        },
+    };
+    Ok(TriggerParams {
+        count: count as usize,
+        policy,
+        min_conditioning,
+        on_rank_failure,
+    })
+}
+
+/// `[sim]`: the offline world.
+fn sim_world(s: &SimSection, dimension: Dimension) -> Result<SimWorld, MissionError> {
+    let world = SimWorld {
+        landmark_m: vector("sim.landmark_m", dimension, &s.landmark_m)?,
+        start_m: match &s.start_m {
+            Some(v) => vector("sim.start_m", dimension, v)?,
+            None => Ned::zeros(),
+        },
+        range_noise_std_m: s.range_noise_std_m,
+        odometry_noise_std_m: s.odometry_noise_std_m,
+        seed: s.seed,
+        duration_s: s.duration_s.unwrap_or(600.0),
+        plant: match s.plant {
+            PlantKind::Integrator => PlantParams::Integrator,
+            PlantKind::Multicopter => PlantParams::Multicopter {
+                velocity_lag_s: s.velocity_lag_s.unwrap_or(0.3),
+                max_accel_m_s2: s.max_accel_m_s2.unwrap_or(3.0),
+                max_speed_m_s: 12.0,
+            },
+        },
+        outlier_probability: s.outlier_probability,
+        outlier_min_m: s.outlier_min_m.unwrap_or(1.0),
+        outlier_max_m: s.outlier_max_m.unwrap_or(5.0),
+        range_rate_hz: s.range_rate_hz,
+        position_error: PositionErrorParams {
+            white_std_m: s.position_white_std_m,
+            markov_std_m: s.position_markov_std_m,
+            markov_tau_s: s.position_markov_tau_s.unwrap_or(2.0),
+            drift_m_per_sqrt_s: s.position_drift_m_per_sqrt_s,
+        },
+    };
+    world.validate()?;
+    Ok(world)
 }

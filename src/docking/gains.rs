@@ -1,8 +1,9 @@
 //! Controller and estimator gains, with the paper's conditions (14) and (15) checked on
 //! construction.
 
-/// Gains of the docking law. Construct with [`Gains::new`], which enforces the paper's
-/// sufficient conditions for boundedness and convergence.
+/// Gains of the docking law. Build one from its named fields and pass it through
+/// [`Gains::checked`], which enforces the paper's sufficient conditions for boundedness and
+/// convergence.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Gains {
     /// γ: estimator gain, Γ = γ·I in (8) (dimensionless per m²·s⁰; enters as γ‖φ‖²).
@@ -44,13 +45,14 @@ pub enum GainError {
 
 impl Gains {
     /// Validates (14) γ(TU)² < 2 and (15) C < β < 1/T, plus positivity of every gain.
-    pub fn new(
-        gamma: f64,
-        beta: f64,
-        c: f64,
-        period_s: f64,
-        max_speed_m_s: f64,
-    ) -> Result<Self, GainError> {
+    pub fn checked(self) -> Result<Self, GainError> {
+        let Gains {
+            gamma,
+            beta,
+            c,
+            period_s,
+            max_speed_m_s,
+        } = self;
         if !(period_s.is_finite() && period_s > 0.0) {
             return Err(GainError::NonPositivePeriod { period_s });
         }
@@ -105,9 +107,20 @@ fn condition_14_value(gamma: f64, period_s: f64, max_speed_m_s: f64) -> f64 {
 mod tests {
     use super::*;
 
+    /// Sec. V's gains, unchecked.
+    fn paper_gains() -> Gains {
+        Gains {
+            gamma: 10.0,
+            beta: 2.0,
+            c: 1.0,
+            period_s: 0.1,
+            max_speed_m_s: 0.75,
+        }
+    }
+
     #[test]
     fn accepts_the_papers_section_v_gains() {
-        let g = Gains::new(10.0, 2.0, 1.0, 0.1, 0.75).unwrap();
+        let g = paper_gains().checked().unwrap();
         assert!((g.condition_14() - 0.05625).abs() < 1e-12);
         assert!((g.inverse_period() - 10.0).abs() < 1e-12);
     }
@@ -115,29 +128,79 @@ mod tests {
     #[test]
     fn rejects_gamma_violating_condition_14() {
         // γ(TU)² = 400 · 0.075² = 2.25 ≥ 2
-        let err = Gains::new(400.0, 2.0, 1.0, 0.1, 0.75).unwrap_err();
+        let err = Gains {
+            gamma: 400.0,
+            ..paper_gains()
+        }
+        .checked()
+        .unwrap_err();
         assert!(matches!(err, GainError::Condition14 { .. }), "{err}");
         assert!(err.to_string().contains("(14)"));
     }
 
     #[test]
     fn rejects_beta_not_above_c() {
-        let err = Gains::new(10.0, 1.0, 1.0, 0.1, 0.75).unwrap_err();
+        let err = Gains {
+            beta: 1.0,
+            ..paper_gains()
+        }
+        .checked()
+        .unwrap_err();
         assert!(matches!(err, GainError::Condition15Lower { .. }), "{err}");
     }
 
     #[test]
     fn rejects_beta_not_below_inverse_period() {
-        let err = Gains::new(10.0, 10.0, 1.0, 0.1, 0.75).unwrap_err();
+        let err = Gains {
+            beta: 10.0,
+            ..paper_gains()
+        }
+        .checked()
+        .unwrap_err();
         assert!(matches!(err, GainError::Condition15Upper { .. }), "{err}");
     }
 
     #[test]
     fn rejects_non_positive_or_non_finite_values() {
-        assert!(Gains::new(10.0, 2.0, 1.0, 0.0, 0.75).is_err());
-        assert!(Gains::new(10.0, 2.0, 1.0, 0.1, -1.0).is_err());
-        assert!(Gains::new(f64::NAN, 2.0, 1.0, 0.1, 0.75).is_err());
-        assert!(Gains::new(10.0, 2.0, 0.0, 0.1, 0.75).is_err());
-        assert!(Gains::new(10.0, f64::INFINITY, 1.0, 0.1, 0.75).is_err());
+        assert!(
+            Gains {
+                period_s: 0.0,
+                ..paper_gains()
+            }
+            .checked()
+            .is_err()
+        );
+        assert!(
+            Gains {
+                max_speed_m_s: -1.0,
+                ..paper_gains()
+            }
+            .checked()
+            .is_err()
+        );
+        assert!(
+            Gains {
+                gamma: f64::NAN,
+                ..paper_gains()
+            }
+            .checked()
+            .is_err()
+        );
+        assert!(
+            Gains {
+                c: 0.0,
+                ..paper_gains()
+            }
+            .checked()
+            .is_err()
+        );
+        assert!(
+            Gains {
+                beta: f64::INFINITY,
+                ..paper_gains()
+            }
+            .checked()
+            .is_err()
+        );
     }
 }

@@ -275,7 +275,15 @@ mod tests {
         DockingParams {
             dimension: Dimension::Two,
             offset_m: Ned::new(5.0 * 3f64.sqrt(), -5.0, 0.0),
-            gains: Gains::new(10.0, 2.0, 1.0, 0.1, 0.75).unwrap(),
+            gains: Gains {
+                gamma: 10.0,
+                beta: 2.0,
+                c: 1.0,
+                period_s: 0.1,
+                max_speed_m_s: 0.75,
+            }
+            .checked()
+            .unwrap(),
             excitation: ExcitationParams {
                 period_steps: 36,
                 rho0: [1.0, 0.0],
