@@ -2,8 +2,9 @@
 //! - UDP like PX4 SITL's onboard link: bind a local port, send everything to a fixed remote
 //!   (14540 + i), and latch onto the first other peer that talks to us (PX4's behaviour,
 //!   `mavlink.md` §1.6), so `udpout:` clients work too.
-//! - TCP server like ArduPilot SITL's SERIAL0 (5760 + 10·i): one client at a time; a new
-//!   connection replaces the old one.
+//! - TCP server like ArduPilot SITL's MAVLink ports (5760 + 10·i): every connected client gets
+//!   the full stream, as a ground station and a companion on a flight controller's separate
+//!   MAVLink ports (SERIAL0–2 on 5760/5762/5763) both do; one listener stands for those ports.
 //!
 //! Reader threads parse frames (MAVLink 1 or 2; unknown ids, bad CRCs and undecodable payloads
 //! are skipped, never fatal) and hand them to the simulation loop over a channel; sending
@@ -293,6 +294,46 @@ impl Link {
                 }
                 sent.is_ok()
             }),
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use std::io::Read;
+
+    /// A ground station and a companion on the same vehicle both get every frame, and neither
+    /// pushes the other off.
+    #[test]
+    fn every_tcp_client_gets_every_frame() {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let mut link = Link::tcp_server(0, "127.0.0.1:0".parse().unwrap(), tx).unwrap();
+        let address = link.local_addr();
+        let mut clients = Vec::new();
+        for _ in 0..2 {
+            let client = TcpStream::connect(address).unwrap();
+            client
+                .set_read_timeout(Some(Duration::from_secs(5)))
+                .unwrap();
+            match rx.recv_timeout(Duration::from_secs(5)).unwrap() {
+                Inbound::TcpConnected { stream, peer, .. } => link.adopt_tcp_client(stream, peer),
+                other => panic!("{other:?}"),
+            }
+            clients.push(client);
+        }
+        let header = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
+        let heartbeat = MavMessage::HEARTBEAT(mavlink::dialects::common::HEARTBEAT_DATA::default());
+        link.send(header, &heartbeat);
+        for client in &mut clients {
+            let mut first = [0u8; 1];
+            client.read_exact(&mut first).unwrap();
+            assert_eq!(first[0], 0xFD, "a MAVLink 2 frame");
         }
     }
 }
