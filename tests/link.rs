@@ -49,12 +49,16 @@ async fn next_vehicle_event(events: &mut tokio::sync::mpsc::Receiver<LinkEvent>)
     }
 }
 
-#[tokio::test]
-async fn heartbeats_as_companion_and_accepts_mavlink_1_and_2() {
+/// A link task sending to a peer socket the test holds on loopback.
+async fn link_to_a_peer() -> (
+    tokio::net::UdpSocket,
+    tokio_util::task::TaskTracker,
+    rangedock::autopilot::link::LinkHandle,
+) {
     let peer = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
     let port = peer.local_addr().unwrap().port();
     let tracker = tokio_util::task::TaskTracker::new();
-    let mut handle = link::spawn(
+    let handle = link::spawn(
         LinkConfig {
             url: format!("udpout:127.0.0.1:{port}"),
             system_id: 1,
@@ -62,6 +66,12 @@ async fn heartbeats_as_companion_and_accepts_mavlink_1_and_2() {
         Recorder::disabled(),
         &tracker,
     );
+    (peer, tracker, handle)
+}
+
+#[tokio::test]
+async fn heartbeats_as_companion_and_accepts_mavlink_1_and_2() {
+    let (peer, _tracker, mut handle) = link_to_a_peer().await;
     // The companion's HEARTBEAT arrives first: MAVLink 2, component 191, onboard controller.
     let mut buf = [0u8; 512];
     let (n, from) = tokio::time::timeout(Duration::from_secs(3), peer.recv_from(&mut buf))
@@ -133,17 +143,7 @@ async fn heartbeats_as_companion_and_accepts_mavlink_1_and_2() {
 /// setpoint) and ends: the shutdown path relies on this ordering.
 #[tokio::test]
 async fn sends_what_is_queued_then_ends_when_the_service_lets_go() {
-    let peer = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
-    let port = peer.local_addr().unwrap().port();
-    let tracker = tokio_util::task::TaskTracker::new();
-    let handle = link::spawn(
-        LinkConfig {
-            url: format!("udpout:127.0.0.1:{port}"),
-            system_id: 1,
-        },
-        Recorder::disabled(),
-        &tracker,
-    );
+    let (peer, tracker, handle) = link_to_a_peer().await;
     let mut buf = [0u8; 512];
     // Connected once its first heartbeat arrives.
     tokio::time::timeout(Duration::from_secs(3), peer.recv_from(&mut buf))

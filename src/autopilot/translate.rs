@@ -484,9 +484,10 @@ pub fn message_interval(target_system: u8, message_id: u32, rate_hz: f64) -> Mav
     )
 }
 
-/// Encodes what the mission controller decided to send.
-pub fn encode(outgoing: &Outgoing) -> MavMessage {
-    match *outgoing {
+/// Encodes what the mission controller decided to send; `None` for a mode that cannot be
+/// requested.
+pub fn encode(outgoing: &Outgoing) -> Option<MavMessage> {
+    Some(match *outgoing {
         Outgoing::Setpoint {
             target_system,
             time_boot_ms,
@@ -498,10 +499,10 @@ pub fn encode(outgoing: &Outgoing) -> MavMessage {
             kind,
             command,
         } => match command {
-            VehicleCommand::SetMode { mode, armed } => set_mode(kind, target_system, mode, armed)
-                // A mode without DO_SET_MODE numbers is never requested by the controller;
-                // should it be, the vehicle gets a harmless zero setpoint instead.
-                .unwrap_or_else(|| velocity_setpoint(target_system, 0, &Ned::zeros(), f64::NAN)),
+            // `None` for a mode without DO_SET_MODE numbers (take-off, "other"): nothing is sent.
+            VehicleCommand::SetMode { mode, armed } => {
+                return set_mode(kind, target_system, mode, armed);
+            }
             VehicleCommand::Arm => arm(target_system, true),
             VehicleCommand::Takeoff { param7_m } => takeoff(kind, target_system, param7_m),
             VehicleCommand::Land => land(kind, target_system),
@@ -522,7 +523,7 @@ pub fn encode(outgoing: &Outgoing) -> MavMessage {
             },
             text,
         ),
-    }
+    })
 }
 
 /// The companion's own HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER, autopilot INVALID).

@@ -243,7 +243,10 @@ pub async fn run(
         };
         let output = control.tick(input);
         for message in &output.sends {
-            link.send(translate::encode(message));
+            match translate::encode(message) {
+                Some(encoded) => link.send(encoded),
+                None => warn!("cannot encode {message:?} for this autopilot; not sent"),
+            }
         }
         output.logs.iter().for_each(emit);
         recorder.record(Record::Step(Box::new(output.record)));
