@@ -25,7 +25,7 @@
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    MavAutopilot, MavDataStream, MavMessage, MavModeFlag, MavResult, MavSeverity,
+    HEARTBEAT_DATA, MavAutopilot, MavDataStream, MavMessage, MavModeFlag, MavResult, MavSeverity,
 };
 use rangedock::geometry::Ned;
 
@@ -33,8 +33,9 @@ use super::common::{
     self, Core, FlightMode, Identity, Now, Personality, Rearm, Recipient, Refusal, core_accessors,
 };
 use super::messages::{self, id};
+use super::params::{Changed, Encoding, Kind, ParamTable, spec};
 use super::setpoint::{ArduPilotTarget, ardupilot_target};
-use super::{AUTOPILOT_COMPONENT_ID, AutopilotParams, Command, Outbox, finite};
+use super::{AutopilotParams, Command, Outbox, finite};
 use crate::world::{Guidance, SimVehicle, VehicleEvent};
 
 /// `GUID_TIMEOUT` default (s).
@@ -73,7 +74,90 @@ const COPTER_MODES: [(CopterMode, &str); 7] = [
 const IDENTITY: Identity = Identity {
     autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
     flight_sw_version: (4 << 24) | (6 << 16) | 0xFF,
+    param_encoding: Encoding::CCast,
+    mission_has_home: true,
 };
+
+/// `FS_GCS_TIMEOUT` default (s): GCS heartbeat silence that triggers the GCS failsafe.
+pub const GCS_FAILSAFE_TIMEOUT_S: f64 = 5.0;
+/// `SYSID_MYGCS` default: the system id whose heartbeats count as the ground station's.
+pub const GCS_SYSTEM_ID: f64 = 255.0;
+/// Serial ports with stream-rate parameters (SITL's SERIAL0–2); the simulated link is port 0.
+const STREAM_PORTS: usize = 3;
+/// The stream groups of `SRn_<group>`, and the REQUEST_DATA_STREAM id each answers to.
+const STREAM_GROUPS: [(&str, Option<MavDataStream>); 10] = [
+    ("RAW_SENS", Some(MavDataStream::MAV_DATA_STREAM_RAW_SENSORS)),
+    (
+        "EXT_STAT",
+        Some(MavDataStream::MAV_DATA_STREAM_EXTENDED_STATUS),
+    ),
+    ("RC_CHAN", Some(MavDataStream::MAV_DATA_STREAM_RC_CHANNELS)),
+    (
+        "RAW_CTRL",
+        Some(MavDataStream::MAV_DATA_STREAM_RAW_CONTROLLER),
+    ),
+    ("POSITION", Some(MavDataStream::MAV_DATA_STREAM_POSITION)),
+    ("EXTRA1", Some(MavDataStream::MAV_DATA_STREAM_EXTRA1)),
+    ("EXTRA2", Some(MavDataStream::MAV_DATA_STREAM_EXTRA2)),
+    ("EXTRA3", Some(MavDataStream::MAV_DATA_STREAM_EXTRA3)),
+    ("PARAMS", None),
+    ("ADSB", None),
+];
+
+/// ArduCopter's parameters for what this stub models, and the ones ground stations and MAVSDK
+/// touch; names, types and defaults as in ArduCopter 4.6's parameter list (ArduCopter/
+/// Parameters.cpp, libraries/AC_WPNav, libraries/GCS_MAVLink/GCS_Common.cpp). The stream-rate
+/// parameters are listed under their 4.6 names `SRn_*` and also answer to the names 4.7 gave
+/// them, `MAV(n+1)_*`; `SYSID_MYGCS` also answers to `MAV_GCS_SYSID`.
+fn param_table(system_id: u8, params: &AutopilotParams) -> ParamTable {
+    let mut table = ParamTable::new(
+        Encoding::CCast,
+        [
+            // Modelled: read by the behaviour they name.
+            spec("GUID_TIMEOUT", Kind::Real32, GUIDED_TIMEOUT_S),
+            spec("FS_GCS_ENABLE", Kind::Int8, 0.0),
+            spec("FS_GCS_TIMEOUT", Kind::Real32, GCS_FAILSAFE_TIMEOUT_S),
+            spec("SYSID_MYGCS", Kind::Int16, GCS_SYSTEM_ID),
+            spec("DISARM_DELAY", Kind::Int8, DISARM_DELAY_S),
+            spec("MOT_SPOOL_TIME", Kind::Real32, SPOOL_UP_S),
+            // Listed for clients; their behaviour is not modelled.
+            spec("WPNAV_SPEED", Kind::Real32, 1000.0),
+            spec("WPNAV_SPEED_UP", Kind::Real32, 250.0),
+            spec("WPNAV_SPEED_DN", Kind::Real32, 150.0),
+            spec("PILOT_SPEED_UP", Kind::Int16, 250.0),
+            spec("PILOT_SPEED_DN", Kind::Int16, 0.0),
+            spec("LAND_SPEED", Kind::Int16, 50.0),
+            spec("RTL_ALT", Kind::Int32, 1500.0),
+            spec("FENCE_ENABLE", Kind::Int8, 0.0),
+            spec("FRAME_CLASS", Kind::Int8, 1.0),
+            spec("SYSID_THISMAV", Kind::Int16, f64::from(system_id)),
+        ],
+    );
+    table.alias("SYSID_MYGCS".into(), "MAV_GCS_SYSID".into());
+    let boot_rate = |group: &str| match group {
+        "EXT_STAT" | "POSITION" | "EXTRA1" => params.stream_group_rate_hz,
+        _ => 0.0,
+    };
+    for port in 0..STREAM_PORTS {
+        for (group, _) in STREAM_GROUPS {
+            let rate = if port == 0 { boot_rate(group) } else { 0.0 };
+            let name = format!("SR{port}_{group}");
+            table.push(name.clone(), Kind::Int16, rate);
+            table.alias(name, format!("MAV{}_{group}", port + 1));
+        }
+    }
+    table
+}
+
+/// The messages of a stream group that this stub can send.
+fn group_members(group: &str) -> &'static [u32] {
+    match group {
+        "EXT_STAT" => &[id::SYS_STATUS, id::EXTENDED_SYS_STATE],
+        "POSITION" => &[id::GLOBAL_POSITION_INT, id::LOCAL_POSITION_NED],
+        "EXTRA1" => &[id::ATTITUDE],
+        _ => &[],
+    }
+}
 
 impl CopterMode {
     pub fn from_number(n: u32) -> Option<Self> {
@@ -132,30 +216,49 @@ pub struct ArduPilot {
 
 impl ArduPilot {
     pub fn boot(system_id: u8, params: AutopilotParams, now_s: f64) -> Self {
+        let table = param_table(system_id, &params);
         let mut ap = Self {
-            core: Core::boot(system_id, params, now_s, CopterMode::Stabilize),
+            core: Core::boot(
+                system_id,
+                params,
+                now_s,
+                CopterMode::Stabilize,
+                &IDENTITY,
+                table,
+            ),
             velocity_target_s: None,
             on_ground_since_s: now_s,
             spooling_takeoff: None,
         };
-        let hz = params.stream_group_rate_hz;
-        if hz > 0.0 {
-            for group in [
-                MavDataStream::MAV_DATA_STREAM_EXTENDED_STATUS,
-                MavDataStream::MAV_DATA_STREAM_POSITION,
-                MavDataStream::MAV_DATA_STREAM_EXTRA1,
-            ] {
-                ap.request_data_stream(group, hz, true, now_s);
-            }
+        // The boot values of the port-0 stream rates start their streams.
+        for (group, _) in STREAM_GROUPS {
+            ap.apply_stream_rate(group, now_s);
         }
         ap
     }
 
-    fn is_for_me(&self, target_system: u8, target_component: u8) -> bool {
-        (target_system == 0 || target_system == self.core.system_id)
-            && (target_component == 0 || target_component == AUTOPILOT_COMPONENT_ID)
+    /// Streams the members of `group` at the rate its `SR0_` parameter holds (0: off).
+    fn apply_stream_rate(&mut self, group: &str, now_s: f64) {
+        let rate_hz = self.core.param(&format!("SR0_{group}"), 0.0);
+        let interval_s = (rate_hz > 0.0).then(|| 1.0 / rate_hz);
+        for m in group_members(group) {
+            self.core.streams.set(*m, interval_s, now_s);
+        }
     }
 
+    fn is_for_me(&self, target_system: u8, target_component: u8) -> bool {
+        common::addressed_to(self.core.system_id, target_system, target_component)
+    }
+
+    /// `DISARM_DELAY`; 0 disables the auto-disarm (ArduCopter motors.cpp).
+    fn disarm_delay_s(&self) -> Option<f64> {
+        let s = self.core.param("DISARM_DELAY", DISARM_DELAY_S);
+        (s > 0.0).then_some(s)
+    }
+
+    /// REQUEST_DATA_STREAM: like ArduPilot, it sets the port's stream-rate parameters of the
+    /// group (all groups for MAV_DATA_STREAM_ALL; stopping sets 0), and the streams follow them
+    /// (GCS_Common.cpp `handle_request_data_stream`).
     fn request_data_stream(
         &mut self,
         stream: MavDataStream,
@@ -163,26 +266,27 @@ impl ArduPilot {
         start: bool,
         now_s: f64,
     ) {
-        let members: &[u32] = match stream {
-            MavDataStream::MAV_DATA_STREAM_ALL => &[
-                id::SYS_STATUS,
-                id::EXTENDED_SYS_STATE,
-                id::GLOBAL_POSITION_INT,
-                id::LOCAL_POSITION_NED,
-                id::ATTITUDE,
-            ],
-            MavDataStream::MAV_DATA_STREAM_EXTENDED_STATUS => {
-                &[id::SYS_STATUS, id::EXTENDED_SYS_STATE]
+        let rate_hz = if start { rate_hz } else { 0.0 };
+        for (group, id) in STREAM_GROUPS {
+            let selected = match id {
+                Some(id) => stream == MavDataStream::MAV_DATA_STREAM_ALL || stream == id,
+                None => false,
+            };
+            if selected {
+                self.core.param_table.set(&format!("SR0_{group}"), rate_hz);
+                self.apply_stream_rate(group, now_s);
             }
-            MavDataStream::MAV_DATA_STREAM_POSITION => {
-                &[id::GLOBAL_POSITION_INT, id::LOCAL_POSITION_NED]
-            }
-            MavDataStream::MAV_DATA_STREAM_EXTRA1 => &[id::ATTITUDE],
-            _ => &[],
-        };
-        let interval_s = (start && rate_hz > 0.0).then(|| 1.0 / rate_hz);
-        for m in members {
-            self.core.streams.set(*m, interval_s, now_s);
+        }
+    }
+
+    /// The GCS failsafe action for `FS_GCS_ENABLE` (ArduCopter/events.cpp
+    /// `failsafe_gcs_on_event`): 1, 2 and 6 RTL; 3 SmartRTL, which falls back to RTL here
+    /// (SmartRTL is not modelled); 4 SmartRTL-or-Land and 5 Land: Land; 7 Brake.
+    fn gcs_failsafe_mode(action: i64) -> CopterMode {
+        match action {
+            4 | 5 => CopterMode::Land,
+            7 => CopterMode::Brake,
+            _ => CopterMode::Rtl,
         }
     }
 
@@ -358,7 +462,8 @@ impl Personality for ArduPilot {
         };
         // Landed until the motors have spooled up (takeoff.cpp); the climb starts in `failsafes`.
         self.velocity_target_s = None;
-        self.spooling_takeoff = Some((now.t_s + SPOOL_UP_S, climb));
+        let spool_up_s = self.core.param("MOT_SPOOL_TIME", SPOOL_UP_S).max(0.0);
+        self.spooling_takeoff = Some((now.t_s + spool_up_s, climb));
         now.v.set_guidance(Guidance::Idle);
         MavResult::MAV_RESULT_ACCEPTED
     }
@@ -416,13 +521,27 @@ impl Personality for ArduPilot {
             self.spooling_takeoff = None;
             now.v.set_guidance(climb);
         }
+        let guided_timeout_s = self.core.param("GUID_TIMEOUT", GUIDED_TIMEOUT_S);
         if let Some(t) = self.velocity_target_s
-            && now.t_s - t > GUIDED_TIMEOUT_S
+            && now.t_s - t > guided_timeout_s
         {
             tracing::info!(system = self.core.system_id, "GUID_TIMEOUT: stopping");
             now.v
                 .set_guidance(Guidance::HoldAt(common::here(now.v, now.t_s)));
             self.velocity_target_s = None;
+        }
+        let gcs_action = self.core.param("FS_GCS_ENABLE", 0.0) as i64;
+        let gcs_timeout_s = self.core.param("FS_GCS_TIMEOUT", GCS_FAILSAFE_TIMEOUT_S);
+        if gcs_action != 0 && self.core.gcs_link_lost(now.t_s, gcs_timeout_s) {
+            // Once per loss: a returning heartbeat re-arms it.
+            self.core.gcs_heartbeat_s = None;
+            now.out
+                .statustext(MavSeverity::MAV_SEVERITY_CRITICAL, "GCS Failsafe");
+            if now.v.is_on_ground() {
+                self.set_armed(false, now, "GCS failsafe");
+            } else {
+                self.enter_mode(Self::gcs_failsafe_mode(gcs_action), now);
+            }
         }
     }
 
@@ -437,11 +556,29 @@ impl Personality for ArduPilot {
             && now.t_s - landed > LAND_DISARM_S
         {
             self.set_armed(false, now, "landing");
-        } else if now.v.is_on_ground() && now.t_s - self.on_ground_since_s > DISARM_DELAY_S {
+        } else if now.v.is_on_ground()
+            && self
+                .disarm_delay_s()
+                .is_some_and(|delay| now.t_s - self.on_ground_since_s > delay)
+        {
             self.set_armed(false, now, "disarm delay");
         }
         if !now.v.is_on_ground() {
             self.on_ground_since_s = now.t_s;
+        }
+    }
+
+    /// ArduPilot's GCS is whoever sends with system id `SYSID_MYGCS` (GCS_Common.cpp
+    /// `handle_heartbeat`, `sysid_myggcs_seen`).
+    fn is_gcs_heartbeat(&self, header: &MavHeader, _heartbeat: &HEARTBEAT_DATA) -> bool {
+        f64::from(header.system_id) == self.core.param("SYSID_MYGCS", GCS_SYSTEM_ID)
+    }
+
+    /// A port-0 stream-rate parameter restarts its streams at the new rate.
+    fn on_param_changed(&mut self, changed: &Changed, now: &mut Now<'_>) {
+        if let Some(group) = changed.name.strip_prefix("SR0_") {
+            let group = group.to_owned();
+            self.apply_stream_rate(&group, now.t_s);
         }
     }
 
@@ -480,11 +617,14 @@ mod tests {
 #[cfg(test)]
 mod flight_tests {
     use super::*;
-    use crate::autopilot::common::test_support::{ARM, Bench, long, velocity_target};
+    use crate::autopilot::common::test_support::{
+        ARM, Bench, gcs_heartbeat, long, param_set, velocity_target,
+    };
     use mavlink::dialects::common::{
         MavCmd, MavFrame, MavLandedState, PositionTargetTypemask,
         SET_POSITION_TARGET_GLOBAL_INT_DATA,
     };
+    use mavlink::dialects::common::{MavParamType, REQUEST_DATA_STREAM_DATA};
 
     const ACCEPTED: MavResult = MavResult::MAV_RESULT_ACCEPTED;
 
@@ -669,5 +809,108 @@ mod flight_tests {
         b.step(0.2);
         assert!(!b.ap.is_armed(), "DISARM_DELAY on the ground");
         assert!(b.texts().iter().any(|t| t == "Disarming motors"));
+    }
+
+    fn set(b: &mut Bench<ArduPilot>, name: &str, value: f32, kind: MavParamType) {
+        b.send(&param_set(name, value, kind));
+        let echo = b.param_values();
+        assert_eq!(echo.len(), 1, "{echo:?}");
+        // ArduPilot casts integers to float: the field holds the value itself.
+        assert_eq!((echo[0].0.as_str(), echo[0].1), (name, value));
+    }
+
+    #[test]
+    fn stream_rate_parameters_start_and_stop_streams_under_both_names() {
+        let mut b = Bench::new(ArduPilot::boot);
+        b.step(1.0);
+        assert_eq!(
+            b.count_sent(id::LOCAL_POSITION_NED),
+            0,
+            "nothing streamed at boot"
+        );
+        set(
+            &mut b,
+            "SR0_POSITION",
+            10.0,
+            MavParamType::MAV_PARAM_TYPE_INT16,
+        );
+        b.step(2.0);
+        let n = b.count_sent(id::LOCAL_POSITION_NED);
+        assert!((19..=21).contains(&n), "10 Hz for 2 s: {n}");
+        // The 4.7 name reaches the same parameter.
+        set(
+            &mut b,
+            "MAV1_POSITION",
+            0.0,
+            MavParamType::MAV_PARAM_TYPE_INT16,
+        );
+        b.step(1.0);
+        assert_eq!(b.count_sent(id::LOCAL_POSITION_NED), 0);
+        // REQUEST_DATA_STREAM sets the parameter, as ArduPilot does.
+        b.send(&MavMessage::REQUEST_DATA_STREAM(REQUEST_DATA_STREAM_DATA {
+            req_message_rate: 4,
+            target_system: 1,
+            target_component: 1,
+            req_stream_id: MavDataStream::MAV_DATA_STREAM_EXTRA1,
+            start_stop: 1,
+        }));
+        assert_eq!(b.ap.core.param_table.get("SR0_EXTRA1"), Some(4.0));
+    }
+
+    #[test]
+    fn guid_timeout_set_by_a_client_is_when_the_copter_stops() {
+        for (timeout_s, moving_after_2_s) in [(1.0, false), (4.0, true)] {
+            let mut b = guided_takeoff(3.0);
+            set(
+                &mut b,
+                "GUID_TIMEOUT",
+                timeout_s,
+                MavParamType::MAV_PARAM_TYPE_REAL32,
+            );
+            b.step(6.0);
+            b.step_sending(2.0, &velocity_target(1.0, 0.0, 0.0), 0.1);
+            b.step(2.0);
+            let v = b.vehicle().velocity_m_s().x;
+            assert_eq!(v > 0.5, moving_after_2_s, "GUID_TIMEOUT {timeout_s}: {v}");
+        }
+    }
+
+    #[test]
+    fn fs_gcs_enable_returns_when_the_ground_station_goes_quiet() {
+        for (enable, expected) in [
+            (0.0, CopterMode::Guided),
+            (1.0, CopterMode::Rtl),
+            (5.0, CopterMode::Land),
+        ] {
+            let mut b = guided_takeoff(3.0);
+            set(
+                &mut b,
+                "FS_GCS_ENABLE",
+                enable,
+                MavParamType::MAV_PARAM_TYPE_INT8,
+            );
+            b.step(6.0);
+            b.send(&gcs_heartbeat());
+            b.step(4.0);
+            assert_eq!(b.ap.mode(), CopterMode::Guided, "within FS_GCS_TIMEOUT");
+            b.step(2.0);
+            assert_eq!(b.ap.mode(), expected, "FS_GCS_ENABLE {enable}");
+        }
+    }
+
+    #[test]
+    fn disarm_delay_zero_disables_the_auto_disarm() {
+        let mut b = Bench::new(ArduPilot::boot);
+        set(
+            &mut b,
+            "DISARM_DELAY",
+            0.0,
+            MavParamType::MAV_PARAM_TYPE_INT8,
+        );
+        b.step(0.5);
+        b.send(&set_mode(CopterMode::Guided));
+        b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
+        b.step(15.0);
+        assert!(b.ap.is_armed());
     }
 }

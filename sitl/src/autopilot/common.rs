@@ -15,8 +15,10 @@ use mavlink::dialects::common::{
 use rangedock::geometry::Ned;
 
 use super::messages::{self, StreamTable, TelemetryContext, id};
+use super::mission::{Home, MissionStore};
+use super::params::{Changed, Encoding, ParamTable};
 use super::setpoint::Pose;
-use super::{AutopilotParams, Command, FORCE_ARM_MAGIC, Outbox};
+use super::{AUTOPILOT_COMPONENT_ID, AutopilotParams, Command, FORCE_ARM_MAGIC, Outbox};
 use crate::world::{Guidance, SimVehicle, VehicleEvent};
 
 /// Flight-mode numbering of one stack.
@@ -65,6 +67,10 @@ pub struct Identity {
     pub autopilot: MavAutopilot,
     /// AUTOPILOT_VERSION.flight_sw_version: major, minor, patch, release type (0xFF official).
     pub flight_sw_version: u32,
+    /// How integer parameter values travel (announced in AUTOPILOT_VERSION).
+    pub param_encoding: Encoding,
+    /// Whether mission item 0 is home (ArduPilot).
+    pub mission_has_home: bool,
 }
 
 /// Whom a command is for.
@@ -92,11 +98,24 @@ pub struct Core<M> {
     /// Time of the last touchdown, until lift-off or an arming change (s).
     pub landed_at_s: Option<f64>,
     pub reboot_requested: bool,
+    /// The parameters, as the stack names and types them; the behaviours they name read
+    /// their values from here.
+    pub param_table: ParamTable,
+    pub missions: MissionStore,
+    /// Time of the last HEARTBEAT from the ground station (s), for the data-link failsafes.
+    pub gcs_heartbeat_s: Option<f64>,
 }
 
 impl<M> Core<M> {
     /// A freshly booted, disarmed autopilot in `mode` that streams only its 1 Hz HEARTBEAT.
-    pub fn boot(system_id: u8, params: AutopilotParams, now_s: f64, mode: M) -> Self {
+    pub fn boot(
+        system_id: u8,
+        params: AutopilotParams,
+        now_s: f64,
+        mode: M,
+        identity: &Identity,
+        param_table: ParamTable,
+    ) -> Self {
         let mut streams = StreamTable::default();
         streams.set(id::HEARTBEAT, Some(1.0), now_s);
         Self {
@@ -109,8 +128,29 @@ impl<M> Core<M> {
             home_local_m: Ned::zeros(),
             landed_at_s: None,
             reboot_requested: false,
+            param_table,
+            missions: MissionStore::new(identity.mission_has_home),
+            gcs_heartbeat_s: None,
         }
     }
+
+    /// Current value of parameter `name`; `fallback` if it is not declared.
+    pub fn param(&self, name: &str, fallback: f64) -> f64 {
+        self.param_table.get(name).unwrap_or(fallback)
+    }
+
+    /// Whether the ground station's heartbeat was seen and has been missing for longer than
+    /// `timeout_s`.
+    pub fn gcs_link_lost(&self, now_s: f64, timeout_s: f64) -> bool {
+        self.gcs_heartbeat_s.is_some_and(|t| now_s - t > timeout_s)
+    }
+}
+
+/// Whether a message addressed to (`target_system`, `target_component`) is for autopilot
+/// `system_id`; 0 is a broadcast.
+pub fn addressed_to(system_id: u8, target_system: u8, target_component: u8) -> bool {
+    (target_system == 0 || target_system == system_id)
+        && (target_component == 0 || target_component == AUTOPILOT_COMPONENT_ID)
 }
 
 /// Where the vehicle believes it is (origin when it has no estimate).
@@ -200,6 +240,13 @@ pub trait Personality {
     /// Automatic disarming, once per tick while armed (after the return descent).
     fn auto_disarm(&mut self, now: &mut Now<'_>);
 
+    /// Whether a HEARTBEAT with this header and body comes from the ground station whose loss
+    /// the data-link failsafe watches.
+    fn is_gcs_heartbeat(&self, header: &MavHeader, heartbeat: &HEARTBEAT_DATA) -> bool;
+
+    /// Reaction to a parameter a client just set (the table already holds the new value).
+    fn on_param_changed(&mut self, _changed: &Changed, _now: &mut Now<'_>) {}
+
     /// The message sent for a REQUEST_MESSAGE of `message_id`, if it can be produced now.
     fn requested_message(&self, message_id: u32, v: &SimVehicle, now_s: f64) -> Option<MavMessage> {
         self.message(message_id, v, now_s)
@@ -258,6 +305,7 @@ pub trait Personality {
             boot_s: core.boot_s,
             armable: self.arming_denial(v, now_s).is_none(),
             flight_sw_version: Self::IDENTITY.flight_sw_version,
+            capabilities: Self::IDENTITY.param_encoding.capability(),
             system_id: core.system_id,
         }
     }
@@ -316,6 +364,9 @@ pub trait Personality {
     }
 
     fn handle(&mut self, header: &MavHeader, msg: &MavMessage, now: &mut Now<'_>) {
+        if self.handle_service(header, msg, now) {
+            return;
+        }
         if let Some(cmd) = Command::from_message(msg) {
             self.handle_command(header, &cmd, now);
         } else if let MavMessage::SET_MODE(m) = msg {
@@ -325,6 +376,67 @@ pub trait Personality {
             }
         } else {
             self.on_message(header, msg, now);
+        }
+    }
+
+    /// The protocols that are the same on both stacks: heartbeats seen (for the data-link
+    /// failsafes), parameters and missions. Returns whether `msg` was one of theirs.
+    fn handle_service(&mut self, header: &MavHeader, msg: &MavMessage, now: &mut Now<'_>) -> bool {
+        let system_id = self.core().system_id;
+        let for_me = |s, c| addressed_to(system_id, s, c);
+        let from = (
+            u8::try_from(header.system_id).unwrap_or(0),
+            header.component_id,
+        );
+        match msg {
+            MavMessage::HEARTBEAT(hb) => {
+                if self.is_gcs_heartbeat(header, hb) {
+                    self.core_mut().gcs_heartbeat_s = Some(now.t_s);
+                }
+                true
+            }
+            MavMessage::PARAM_REQUEST_LIST(_)
+            | MavMessage::PARAM_REQUEST_READ(_)
+            | MavMessage::PARAM_SET(_) => {
+                let changed =
+                    self.core_mut()
+                        .param_table
+                        .handle(msg, for_me, &mut now.out.messages);
+                if let Some(changed) = changed {
+                    tracing::info!(
+                        system = system_id,
+                        "parameter {} set to {}",
+                        changed.name,
+                        changed.value
+                    );
+                    self.on_param_changed(&changed, now);
+                }
+                true
+            }
+            _ => {
+                let home = self.home_item();
+                let t_s = now.t_s;
+                self.core_mut().missions.handle(
+                    msg,
+                    from,
+                    for_me,
+                    &home,
+                    t_s,
+                    &mut now.out.messages,
+                )
+            }
+        }
+    }
+
+    /// Home as the mission protocol's item 0 (geodetic).
+    fn home_item(&self) -> Home {
+        let core = self.core();
+        let (lat_deg, lon_deg, alt_amsl_m) =
+            messages::to_geodetic(&core.params, &core.home_local_m);
+        Home {
+            lat_deg,
+            lon_deg,
+            alt_amsl_m,
         }
     }
 
@@ -444,6 +556,9 @@ pub trait Personality {
             self.descend_over_home(now.v, now.t_s);
             self.auto_disarm(now);
         }
+        self.core_mut()
+            .missions
+            .tick(now.t_s, &mut now.out.messages);
         let due = self.core_mut().streams.due(now.t_s);
         for message_id in due {
             if let Some(m) = self.message(message_id, now.v, now.t_s) {
@@ -487,7 +602,8 @@ impl<'a> Now<'a> {
 pub(crate) mod test_support {
     use mavlink::MavHeader;
     use mavlink::dialects::common::{
-        COMMAND_LONG_DATA, MavCmd, MavFrame, MavLandedState, MavMessage, MavResult,
+        COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState,
+        MavMessage, MavModeFlag, MavParamType, MavResult, MavState, MavType, PARAM_SET_DATA,
         PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
     };
     use rangedock::geometry::Ned;
@@ -532,6 +648,29 @@ pub(crate) mod test_support {
             origin_alt_amsl_m: 488.0,
             stream_group_rate_hz: 0.0,
         }
+    }
+
+    /// PARAM_SET of `name` with the float field `field` (already encoded for the stack).
+    pub(crate) fn param_set(name: &str, field: f32, kind: MavParamType) -> MavMessage {
+        MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: field,
+            target_system: 1,
+            target_component: 1,
+            param_id: name.into(),
+            param_type: kind,
+        })
+    }
+
+    /// A ground station's HEARTBEAT.
+    pub(crate) fn gcs_heartbeat() -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_GCS,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
     }
 
     pub(crate) fn long(command: MavCmd, params: [f32; 7]) -> MavMessage {
@@ -642,6 +781,33 @@ pub(crate) mod test_support {
         /// The COMMAND_ACKs sent so far (the outbox is emptied).
         pub(crate) fn acks(&mut self) -> Vec<(MavCmd, MavResult)> {
             acks(&mut self.out)
+        }
+
+        /// The PARAM_VALUEs sent so far as (name, field, index, count); the outbox is emptied.
+        pub(crate) fn param_values(&mut self) -> Vec<(String, f32, u16, u16)> {
+            self.out
+                .take()
+                .into_iter()
+                .filter_map(|m| match m {
+                    MavMessage::PARAM_VALUE(v) => Some((
+                        v.param_id.to_str().unwrap_or("").to_owned(),
+                        v.param_value,
+                        v.param_index,
+                        v.param_count,
+                    )),
+                    _ => None,
+                })
+                .collect()
+        }
+
+        /// How many messages with id `message_id` were sent so far (the outbox is emptied).
+        pub(crate) fn count_sent(&mut self, message_id: u32) -> usize {
+            use mavlink::Message;
+            self.out
+                .take()
+                .into_iter()
+                .filter(|m| m.message_id() == message_id)
+                .count()
         }
     }
 

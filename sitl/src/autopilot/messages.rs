@@ -216,12 +216,21 @@ pub fn home_position(params: &AutopilotParams, home_local_m: &Ned, now_s: f64) -
     })
 }
 
-/// AUTOPILOT_VERSION with the capabilities both stacks report for what we implement.
-pub fn autopilot_version(flight_sw_version: u32, system_id: u8) -> MavMessage {
+/// AUTOPILOT_VERSION with the capabilities both stacks report for what we implement, plus the
+/// stack's own (`extra`: its parameter encoding).
+pub fn autopilot_version(
+    flight_sw_version: u32,
+    system_id: u8,
+    extra: MavProtocolCapability,
+) -> MavMessage {
     let capabilities = MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET;
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+        | extra;
     MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
         capabilities,
         uid: 0x5175_0000 + u64::from(system_id),
@@ -250,6 +259,8 @@ pub struct TelemetryContext<'a> {
     pub armable: bool,
     /// AUTOPILOT_VERSION.flight_sw_version.
     pub flight_sw_version: u32,
+    /// Capabilities of this stack beyond the common ones (its parameter encoding).
+    pub capabilities: MavProtocolCapability,
     pub system_id: u8,
 }
 
@@ -266,7 +277,11 @@ pub fn build(message_id: u32, v: &SimVehicle, ctx: &TelemetryContext<'_>) -> Opt
             position_ok.then(|| home_position(ctx.params, &ctx.home_local_m, ctx.now_s))
         }
         id::EXTENDED_SYS_STATE => Some(extended_sys_state(v)),
-        id::AUTOPILOT_VERSION => Some(autopilot_version(ctx.flight_sw_version, ctx.system_id)),
+        id::AUTOPILOT_VERSION => Some(autopilot_version(
+            ctx.flight_sw_version,
+            ctx.system_id,
+            ctx.capabilities,
+        )),
         _ => None,
     }
 }

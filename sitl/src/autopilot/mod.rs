@@ -14,6 +14,8 @@
 pub mod ardupilot;
 pub mod common;
 pub mod messages;
+pub mod mission;
+pub mod params;
 pub mod px4;
 pub mod setpoint;
 

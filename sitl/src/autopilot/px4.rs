@@ -21,7 +21,7 @@
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity,
+    HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity, MavType,
 };
 use rangedock::geometry::Ned;
 
@@ -29,7 +29,8 @@ use super::common::{
     self, Core, FlightMode, Identity, Now, Personality, Rearm, Recipient, Refusal, core_accessors,
 };
 use super::messages::id;
-use super::setpoint::px4_guidance;
+use super::params::{Encoding, Kind, ParamTable, spec};
+use super::setpoint::{clamp_horizontal_speed, px4_guidance};
 use super::{AUTOPILOT_COMPONENT_ID, AutopilotParams, Command, Outbox, finite};
 use crate::world::{Guidance, SimVehicle, VehicleEvent};
 
@@ -88,7 +89,50 @@ const PX4_MODES: [(Px4Mode, u8, Option<u8>, &str); 6] = [
 const IDENTITY: Identity = Identity {
     autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
     flight_sw_version: (1 << 24) | (15 << 16) | 0xFF,
+    param_encoding: Encoding::Bytewise,
+    mission_has_home: false,
 };
+
+/// `MPC_XY_VEL_MAX` default (m/s): the horizontal speed limit of every controlled mode.
+pub const MAX_HORIZONTAL_SPEED_M_S: f64 = 12.0;
+/// `COM_DL_LOSS_T` default (s): GCS heartbeat silence that counts as data-link loss.
+pub const DATALINK_LOSS_TIMEOUT_S: f64 = 10.0;
+
+/// PX4's parameters for what this stub models, and the ones clients such as MAVSDK and QGC
+/// read or set on connecting; names, types and defaults as in PX4 v1.15's parameter reference
+/// (PX4-Autopilot src/modules/commander/commander_params.yaml, src/modules/navigator/
+/// navigator_params.c, mission_params.c, src/modules/mc_pos_control/multicopter_*_params.c).
+/// PX4 has only INT32 and REAL32 parameters.
+fn param_table(system_id: u8, params: &AutopilotParams) -> ParamTable {
+    ParamTable::new(
+        Encoding::Bytewise,
+        [
+            // Modelled: read by the behaviour they name.
+            spec("MIS_TAKEOFF_ALT", Kind::Real32, params.takeoff_altitude_m),
+            spec("COM_OF_LOSS_T", Kind::Real32, OFFBOARD_LOSS_TIMEOUT_S),
+            spec("COM_OBL_RC_ACT", Kind::Int32, 0.0),
+            spec("MPC_XY_VEL_MAX", Kind::Real32, MAX_HORIZONTAL_SPEED_M_S),
+            spec("NAV_DLL_ACT", Kind::Int32, 0.0),
+            spec("COM_DL_LOSS_T", Kind::Int32, DATALINK_LOSS_TIMEOUT_S),
+            spec("COM_DISARM_PRFLT", Kind::Real32, PREFLIGHT_DISARM_S),
+            spec("COM_DISARM_LAND", Kind::Real32, LAND_DISARM_S),
+            // Listed for clients; their behaviour is not modelled.
+            spec("MPC_XY_CRUISE", Kind::Real32, 5.0),
+            spec("MPC_Z_VEL_MAX_UP", Kind::Real32, 3.0),
+            spec("MPC_Z_VEL_MAX_DN", Kind::Real32, 1.5),
+            spec("RTL_RETURN_ALT", Kind::Real32, 60.0),
+            spec("COM_RC_IN_MODE", Kind::Int32, 3.0),
+            spec("NAV_RCL_ACT", Kind::Int32, 2.0),
+            spec("MAV_SYS_ID", Kind::Int32, f64::from(system_id)),
+            spec(
+                "MAV_COMP_ID",
+                Kind::Int32,
+                f64::from(AUTOPILOT_COMPONENT_ID),
+            ),
+            spec("SYS_AUTOSTART", Kind::Int32, 4001.0),
+        ],
+    )
+}
 
 impl Px4Mode {
     fn entry(self) -> (u8, Option<u8>, &'static str) {
@@ -181,7 +225,8 @@ pub struct Px4 {
 
 impl Px4 {
     pub fn boot(system_id: u8, params: AutopilotParams, now_s: f64) -> Self {
-        let mut core = Core::boot(system_id, params, now_s, Px4Mode::Hold);
+        let table = param_table(system_id, &params);
+        let mut core = Core::boot(system_id, params, now_s, Px4Mode::Hold, &IDENTITY, table);
         for (message_id, rate_hz) in ONBOARD_DEFAULT_RATES_HZ {
             core.streams.set(message_id, Some(1.0 / rate_hz), now_s);
         }
@@ -193,6 +238,60 @@ impl Px4 {
             last_setpoint: None,
             unsupported_frame_reported: false,
             takeoff_height_m: None,
+        }
+    }
+
+    /// `MIS_TAKEOFF_ALT` (m above the take-off point).
+    /// `COM_DISARM_PRFLT`; a negative value disables the preflight disarm.
+    fn preflight_disarm_s(&self) -> Option<f64> {
+        let s = self.core.param("COM_DISARM_PRFLT", PREFLIGHT_DISARM_S);
+        (s >= 0.0).then_some(s)
+    }
+
+    fn takeoff_altitude_m(&self) -> f64 {
+        self.core
+            .param("MIS_TAKEOFF_ALT", self.core.params.takeoff_altitude_m)
+    }
+
+    /// The failsafe action of `COM_OBL_RC_ACT` (offboard loss) or `NAV_DLL_ACT` (data-link
+    /// loss): the mode to switch to, or `None` to disarm.
+    fn failsafe_mode(action: i64, datalink: bool) -> Option<Px4Mode> {
+        if datalink {
+            // NAV_DLL_ACT: 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm.
+            match action {
+                2 => Some(Px4Mode::ReturnToLaunch),
+                3 => Some(Px4Mode::Land),
+                5 | 6 => None,
+                _ => Some(Px4Mode::Hold),
+            }
+        } else {
+            // COM_OBL_RC_ACT: 0 Position, 1 Altitude, 2 Manual (each needs RC: without RC they
+            // fall back to Hold here), 3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm.
+            match action {
+                3 => Some(Px4Mode::ReturnToLaunch),
+                4 => Some(Px4Mode::Land),
+                6 | 7 => None,
+                _ => Some(Px4Mode::Hold),
+            }
+        }
+    }
+
+    fn take_failsafe_action(&mut self, mode: Option<Px4Mode>, why: &str, now: &mut Now<'_>) {
+        match mode {
+            Some(mode) => {
+                now.out.statustext(
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    &format!("Failsafe: {why}, {}", mode.name()),
+                );
+                self.enter_mode(mode, now);
+            }
+            None => {
+                now.out.statustext(
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    &format!("Failsafe: {why}, disarming"),
+                );
+                self.set_armed(false, now, "failsafe");
+            }
         }
     }
 
@@ -286,7 +385,7 @@ impl Personality for Px4 {
             Px4Mode::Takeoff => Guidance::Climb {
                 altitude_m: self
                     .takeoff_height_m
-                    .unwrap_or(-here.z + self.core.params.takeoff_altitude_m),
+                    .unwrap_or(-here.z + self.takeoff_altitude_m()),
                 hold_ne_m: [here.x, here.y],
             },
             Px4Mode::Land => Guidance::Land {
@@ -345,7 +444,7 @@ impl Personality for Px4 {
         let height_now_m = -common::here(now.v, now.t_s).z;
         let origin_amsl_m = self.core.params.origin_alt_amsl_m;
         let requested_m = finite(altitude_param)
-            .map_or(height_now_m + self.core.params.takeoff_altitude_m, |amsl| {
+            .map_or(height_now_m + self.takeoff_altitude_m(), |amsl| {
                 amsl - origin_amsl_m
             });
         let already_higher = requested_m < height_now_m;
@@ -391,6 +490,8 @@ impl Personality for Px4 {
         }
         match px4_guidance(sp, &common::pose(now.v, now.t_s)) {
             Ok(guidance) => {
+                let max_speed = self.core.param("MPC_XY_VEL_MAX", MAX_HORIZONTAL_SPEED_M_S);
+                let guidance = clamp_horizontal_speed(guidance, max_speed);
                 self.setpoints.last_s = Some(now.t_s);
                 self.last_setpoint = Some(guidance);
                 if self.core.mode == Px4Mode::Offboard && self.core.armed {
@@ -406,6 +507,11 @@ impl Personality for Px4 {
                 }
             }
         }
+    }
+
+    /// PX4 watches the heartbeats of ground stations (MAV_TYPE_GCS) for NAV_DLL_ACT.
+    fn is_gcs_heartbeat(&self, _header: &MavHeader, heartbeat: &HEARTBEAT_DATA) -> bool {
+        heartbeat.mavtype == MavType::MAV_TYPE_GCS
     }
 
     fn on_vehicle_event(&mut self, event: VehicleEvent, now: &mut Now<'_>) {
@@ -427,17 +533,31 @@ impl Personality for Px4 {
         }
     }
 
-    /// COM_OF_LOSS_T: offboard loss → Hold (COM_OBL_RC_ACT Position falls back to Hold
-    /// without RC).
+    /// COM_OF_LOSS_T: offboard loss → the COM_OBL_RC_ACT action (the default, Position mode,
+    /// falls back to Hold without RC). NAV_DLL_ACT: once a GCS heartbeat was seen, its loss for
+    /// COM_DL_LOSS_T → that action (0, the default, disables it).
     fn failsafes(&mut self, now: &mut Now<'_>) {
+        let loss_timeout_s = self.core.param("COM_OF_LOSS_T", OFFBOARD_LOSS_TIMEOUT_S);
         if self.core.mode == Px4Mode::Offboard
-            && self.setpoints.silent_for_s(now.t_s) > OFFBOARD_LOSS_TIMEOUT_S
+            && self.setpoints.silent_for_s(now.t_s) > loss_timeout_s
         {
-            now.out.statustext(
-                MavSeverity::MAV_SEVERITY_CRITICAL,
-                "Failsafe: no offboard signal, Hold",
+            let action = self.core.param("COM_OBL_RC_ACT", 0.0) as i64;
+            self.take_failsafe_action(
+                Self::failsafe_mode(action, false),
+                "no offboard signal",
+                now,
             );
-            self.enter_mode(Px4Mode::Hold, now);
+        }
+        let dll_action = self.core.param("NAV_DLL_ACT", 0.0) as i64;
+        let dll_timeout_s = self.core.param("COM_DL_LOSS_T", DATALINK_LOSS_TIMEOUT_S);
+        if dll_action != 0 && self.core.armed && self.core.gcs_link_lost(now.t_s, dll_timeout_s) {
+            // Once per loss: a returning heartbeat re-arms it.
+            self.core.gcs_heartbeat_s = None;
+            self.take_failsafe_action(
+                Self::failsafe_mode(dll_action, true),
+                "no connection to ground station",
+                now,
+            );
         }
     }
 
@@ -445,13 +565,15 @@ impl Personality for Px4 {
     fn auto_disarm(&mut self, now: &mut Now<'_>) {
         if now.v.is_on_ground()
             && !self.took_off_since_arming
-            && now.t_s - self.armed_at_s > PREFLIGHT_DISARM_S
+            && self
+                .preflight_disarm_s()
+                .is_some_and(|s| now.t_s - self.armed_at_s > s)
         {
             self.set_armed(false, now, "auto preflight disarming");
         }
         if let Some(landed) = self.core.landed_at_s
             && now.v.is_on_ground()
-            && now.t_s - landed > LAND_DISARM_S
+            && now.t_s - landed > self.core.param("COM_DISARM_LAND", LAND_DISARM_S).max(0.0)
         {
             self.set_armed(false, now, "landing");
             if matches!(self.core.mode, Px4Mode::Land | Px4Mode::ReturnToLaunch) {
@@ -493,8 +615,11 @@ mod tests {
 #[cfg(test)]
 mod flight_tests {
     use super::*;
-    use crate::autopilot::common::test_support::{ARM, Bench, long, params};
+    use crate::autopilot::common::test_support::{
+        ARM, Bench, gcs_heartbeat, long, param_set, params, velocity_target,
+    };
     use mavlink::dialects::common::MavLandedState;
+    use mavlink::dialects::common::{MavParamType, PARAM_REQUEST_LIST_DATA};
 
     const ACCEPTED: MavResult = MavResult::MAV_RESULT_ACCEPTED;
 
@@ -692,5 +817,117 @@ mod flight_tests {
             ),
             "{sent:?}"
         );
+    }
+
+    fn set_real(b: &mut Bench<Px4>, name: &str, value: f32) {
+        b.send(&param_set(name, value, MavParamType::MAV_PARAM_TYPE_REAL32));
+        let echo = b.param_values();
+        assert_eq!(echo.len(), 1, "{echo:?}");
+        assert_eq!((echo[0].0.as_str(), echo[0].1), (name, value));
+    }
+
+    fn set_int(b: &mut Bench<Px4>, name: &str, value: i32) {
+        // PX4 packs INT32 values bytewise into the float field.
+        let field = f32::from_bits(value as u32);
+        b.send(&param_set(name, field, MavParamType::MAV_PARAM_TYPE_INT32));
+        let echo = b.param_values();
+        assert_eq!(echo[0].1.to_bits(), value as u32, "{echo:?}");
+    }
+
+    /// Armed, climbed by MAV_CMD_NAV_TAKEOFF, then in OFFBOARD with a 10 Hz stream of `vn`
+    /// m/s north for `seconds`.
+    fn offboard_north(b: &mut Bench<Px4>, vn: f32, seconds: f64) {
+        b.step(0.5);
+        b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
+        b.send(&takeoff_amsl(f32::NAN));
+        b.step(8.0);
+        let sp = velocity_target(vn, 0.0, 0.0);
+        b.step_sending(1.0, &sp, 0.1);
+        b.send(&long(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 6.0, 0., 0., 0., 0., 0.],
+        ));
+        b.step_sending(seconds, &sp, 0.1);
+        assert_eq!(b.ap.mode(), Px4Mode::Offboard);
+        b.out.take();
+    }
+
+    #[test]
+    fn the_parameter_list_has_px4_names_and_int32_values_bytewise() {
+        let mut b = Bench::new(Px4::boot);
+        b.send(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+        }));
+        let list = b.param_values();
+        let count = list.len();
+        assert!(count >= 10);
+        for name in [
+            "MIS_TAKEOFF_ALT",
+            "COM_OF_LOSS_T",
+            "COM_OBL_RC_ACT",
+            "MPC_XY_VEL_MAX",
+            "NAV_DLL_ACT",
+        ] {
+            assert!(list.iter().any(|p| p.0 == name), "{name} missing");
+        }
+        let sys_id = list.iter().find(|p| p.0 == "MAV_SYS_ID").unwrap();
+        assert_eq!(sys_id.1.to_bits(), 1, "INT32 1 bytewise");
+        assert!(
+            list.iter()
+                .enumerate()
+                .all(|(i, p)| p.2 as usize == i && p.3 as usize == count)
+        );
+    }
+
+    #[test]
+    fn mis_takeoff_alt_set_by_a_client_is_the_height_a_takeoff_without_altitude_climbs_to() {
+        let mut b = Bench::new(Px4::boot);
+        b.step(0.5);
+        set_real(&mut b, "MIS_TAKEOFF_ALT", 3.0);
+        b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
+        b.send(&takeoff_amsl(f32::NAN));
+        b.step(10.0);
+        let h = b.vehicle().height_m();
+        assert!((h - 3.0).abs() < 0.15, "{h}");
+    }
+
+    #[test]
+    fn com_of_loss_t_and_com_obl_rc_act_set_when_and_how_offboard_loss_is_handled() {
+        let mut b = Bench::new(Px4::boot);
+        set_real(&mut b, "COM_OF_LOSS_T", 3.0);
+        set_int(&mut b, "COM_OBL_RC_ACT", 4);
+        offboard_north(&mut b, 0.5, 1.0);
+        // Silent: still OFFBOARD after 2.5 s (the default would have acted after 1 s).
+        b.step(2.5);
+        assert_eq!(b.ap.mode(), Px4Mode::Offboard);
+        b.step(1.0);
+        assert_eq!(b.ap.mode(), Px4Mode::Land, "COM_OBL_RC_ACT 4: Land");
+    }
+
+    #[test]
+    fn mpc_xy_vel_max_limits_offboard_velocity() {
+        let mut b = Bench::new(Px4::boot);
+        set_real(&mut b, "MPC_XY_VEL_MAX", 1.0);
+        offboard_north(&mut b, 3.0, 4.0);
+        let v = b.vehicle().velocity_m_s();
+        assert!((v.x - 1.0).abs() < 0.1, "{v:?}");
+    }
+
+    #[test]
+    fn nav_dll_act_acts_once_the_ground_station_heartbeat_is_lost() {
+        for (action, expected) in [(0, Px4Mode::Offboard), (2, Px4Mode::ReturnToLaunch)] {
+            let mut b = Bench::new(Px4::boot);
+            set_int(&mut b, "NAV_DLL_ACT", action);
+            set_int(&mut b, "COM_DL_LOSS_T", 2);
+            offboard_north(&mut b, 0.2, 0.5);
+            // A GCS is seen, then goes quiet while offboard setpoints keep coming.
+            b.send(&gcs_heartbeat());
+            let sp = velocity_target(0.2, 0.0, 0.0);
+            b.step_sending(1.5, &sp, 0.1);
+            assert_eq!(b.ap.mode(), Px4Mode::Offboard, "within COM_DL_LOSS_T");
+            b.step_sending(1.0, &sp, 0.1);
+            assert_eq!(b.ap.mode(), expected, "NAV_DLL_ACT {action}");
+        }
     }
 }

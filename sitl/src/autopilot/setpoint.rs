@@ -55,6 +55,25 @@ pub struct Pose {
     pub yaw_rad: f64,
 }
 
+/// `guidance` with its horizontal velocity targets scaled down to at most `max_m_s` (PX4
+/// `MPC_XY_VEL_MAX`: the position controller limits the horizontal velocity setpoint of every
+/// mode, offboard included). Position targets and other guidance pass unchanged.
+pub fn clamp_horizontal_speed(guidance: Guidance, max_m_s: f64) -> Guidance {
+    let Guidance::Track { mut axes, yaw } = guidance else {
+        return guidance;
+    };
+    let (Some(vn), Some(ve)) = (axes[0].velocity_m_s, axes[1].velocity_m_s) else {
+        return guidance;
+    };
+    let speed = vn.hypot(ve);
+    if speed > max_m_s && max_m_s >= 0.0 {
+        let k = max_m_s / speed;
+        axes[0].velocity_m_s = Some(vn * k);
+        axes[1].velocity_m_s = Some(ve * k);
+    }
+    Guidance::Track { axes, yaw }
+}
+
 /// PX4: only LOCAL_NED and BODY_NED; each field is used unless its own bit is set; BODY_NED
 /// rotates by the heading (PX4 v1.12 rotated by the full attitude — level flight here).
 pub fn px4_guidance(
