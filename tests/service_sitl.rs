@@ -14,6 +14,10 @@ use std::time::{Duration, Instant};
 use mavlink::dialects::common::{MavCmd, MavMessage};
 use mavlink::{MavHeader, MavlinkVersion};
 
+#[path = "../sitl/tests/support/python.rs"]
+mod peers_python;
+use peers_python::python;
+
 /// The SITL binary sits next to ours when `cargo test --workspace` builds both.
 fn sitl_binary() -> PathBuf {
     let ours = PathBuf::from(env!("CARGO_BIN_EXE_rangedock"));
@@ -524,43 +528,36 @@ fn sigterm_sends_a_zero_setpoint_flushes_logs_and_exits_zero() {
     let last = last_setpoint(&bytes).expect("no setpoint in the tlog");
     assert_eq!(last, [0.0, 0.0, 0.0]);
     // An independent reader, pymavlink, opens the tlog too (required in CI).
-    match std::env::var("RANGEDOCK_PYTHON") {
-        Ok(python) => {
-            let script = r#"
+    let python = python(&["pymavlink"]);
+    let script = r#"
 import sys
 from pymavlink import mavutil
 m = mavutil.mavlink_connection(sys.argv[1])
 n = 0
 last = None
 while True:
-    msg = m.recv_match()
-    if msg is None:
-        break
-    n += 1
-    if msg.get_type() == 'SET_POSITION_TARGET_LOCAL_NED':
-        last = (msg.vx, msg.vy, msg.vz)
+msg = m.recv_match()
+if msg is None:
+    break
+n += 1
+if msg.get_type() == 'SET_POSITION_TARGET_LOCAL_NED':
+    last = (msg.vx, msg.vy, msg.vz)
 print(n, last)
 "#;
-            let out = Command::new(python)
-                .args(["-c", script])
-                .arg(&tlog)
-                .output()
-                .unwrap();
-            let text = String::from_utf8_lossy(&out.stdout);
-            assert!(
-                out.status.success(),
-                "{text}{}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-            let count: usize = text.split_whitespace().next().unwrap().parse().unwrap();
-            assert!(count > 100, "pymavlink read only {count} messages");
-            assert!(text.contains("(0.0, 0.0, 0.0)"), "{text}");
-        }
-        Err(_) if std::env::var_os("CI").is_some() => {
-            panic!("RANGEDOCK_PYTHON is not set: run sitl/ci.sh (CI needs pymavlink)")
-        }
-        Err(_) => eprintln!("SKIPPED pymavlink tlog check: RANGEDOCK_PYTHON is not set"),
-    }
+    let out = Command::new(python)
+        .args(["-c", script])
+        .arg(&tlog)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let count: usize = text.split_whitespace().next().unwrap().parse().unwrap();
+    assert!(count > 100, "pymavlink read only {count} messages");
+    assert!(text.contains("(0.0, 0.0, 0.0)"), "{text}");
 }
 
 #[test]
@@ -717,26 +714,15 @@ fn geofence_aborts_the_mission_with_on_abort() {
     assert!(records[first_abort..].iter().all(|r| r["k"].is_null()));
 }
 
-/// The independent pilot (pymavlink) of `tests/peers/pilot.py`; required under CI.
-fn run_pilot(args: &[&str]) -> Option<std::process::Child> {
+/// The independent pilot (pymavlink) of `tests/peers/pilot.py`.
+fn run_pilot(args: &[&str]) -> Child {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/peers/pilot.py");
-    match std::env::var("RANGEDOCK_PYTHON") {
-        Ok(python) => Some(
-            Command::new(python)
-                .arg(script)
-                .args(args)
-                .stdout(Stdio::null())
-                .spawn()
-                .unwrap(),
-        ),
-        Err(_) if std::env::var_os("CI").is_some() => {
-            panic!("RANGEDOCK_PYTHON is not set: run sitl/ci.sh (CI needs pymavlink)")
-        }
-        Err(_) => {
-            eprintln!("SKIPPED pilot-engage test: RANGEDOCK_PYTHON is not set (bash sitl/ci.sh)");
-            None
-        }
-    }
+    Command::new(python(&["pymavlink"]))
+        .arg(script)
+        .args(args)
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap()
 }
 
 /// engage = "pilot": the pilot takes off, rangedock takes over only once the vehicle is
@@ -758,10 +744,7 @@ fn pilot_takes_off_then_rangedock_docks(autopilot: &str, pilot_alt_m: f64) {
         format!("tcp:{}", sitl.local)
     };
     let alt = pilot_alt_m.to_string();
-    let Some(mut pilot) = run_pilot(&["--url", &url, "--autopilot", autopilot, "--alt", &alt])
-    else {
-        return;
-    };
+    let mut pilot = run_pilot(&["--url", &url, "--autopilot", autopilot, "--alt", &alt]);
     run.wait_for("ready -> docking", Duration::from_secs(60));
     // When rangedock took over, the vehicle had climbed to the pilot's altitude.
     let climbed = truth_rows(&sitl.truth)

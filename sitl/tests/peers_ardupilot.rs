@@ -22,9 +22,7 @@ fn ardupilot(name: &str, extra: &[&str]) -> Sitl {
 
 #[test]
 fn pymavlink_flies_ardupilot_guided_and_sees_guid_timeout_stop() {
-    let Some(py) = python(&["pymavlink"]) else {
-        return;
-    };
+    let py = python(&["pymavlink"]);
     let sitl = ardupilot("ardupilot-pymavlink-flow", &[]);
     let url = format!("tcp:127.0.0.1:{}", sitl.tcp_port());
     run_peer(
@@ -36,10 +34,31 @@ fn pymavlink_flies_ardupilot_guided_and_sees_guid_timeout_stop() {
 }
 
 #[test]
+fn pymavlink_sets_guid_timeout_and_the_copter_stops_after_the_new_timeout() {
+    let py = python(&["pymavlink"]);
+    let sitl = ardupilot("ardupilot-guid-timeout", &[]);
+    let url = format!("tcp:127.0.0.1:{}", sitl.tcp_port());
+    let args = ["--connect", url.as_str(), "--scenario", "guid-timeout"];
+    run_peer(
+        &py,
+        "pymavlink_ardupilot.py",
+        &args,
+        Duration::from_secs(60),
+    );
+}
+
+#[test]
+fn mavproxy_downloads_every_ardupilot_parameter_and_the_empty_mission() {
+    let py = python(&["MAVProxy"]);
+    let sitl = ardupilot("ardupilot-mavproxy", &[]);
+    let url = format!("tcp:127.0.0.1:{}", sitl.tcp_port());
+    let args = ["--master", url.as_str(), "--autopilot", "ardupilot"];
+    run_peer(&py, "mavproxy_gcs.py", &args, Duration::from_secs(90));
+}
+
+#[test]
 fn ardupilot_refuses_to_arm_without_a_position_estimate() {
-    let Some(py) = python(&["pymavlink"]) else {
-        return;
-    };
+    let py = python(&["pymavlink"]);
     let sitl = ardupilot("ardupilot-no-position", &["--no-position-until-s", "1000"]);
     let url = format!("tcp:127.0.0.1:{}", sitl.tcp_port());
     let args = ["--connect", url.as_str(), "--scenario", "no-position"];
@@ -53,9 +72,7 @@ fn ardupilot_refuses_to_arm_without_a_position_estimate() {
 
 #[test]
 fn mavsdk_flies_ardupilot_guided_velocity_ned() {
-    let Some(py) = python(&["mavsdk", "pymavlink"]) else {
-        return;
-    };
+    let py = python(&["mavsdk", "pymavlink"]);
     // MAVSDK asks for position rates but not SYS_STATUS; give the port SRn-like rates as an
     // ArduPilot user would (SR0_EXT_STAT etc.) so that health is reported.
     let sitl = ardupilot("ardupilot-mavsdk", &["--ardupilot-sr-hz", "4"]);

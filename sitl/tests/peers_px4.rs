@@ -32,17 +32,13 @@ fn px4_to_listening_peer(py: &str, name: &str, args: &[&str], extra: &[&str]) {
 
 #[test]
 fn pymavlink_flies_px4_offboard_and_sees_offboard_loss_hold() {
-    let Some(py) = python(&["pymavlink"]) else {
-        return;
-    };
+    let py = python(&["pymavlink"]);
     px4_to_listening_peer(&py, "px4-pymavlink-flow", &[], &[]);
 }
 
 #[test]
 fn px4_refuses_to_arm_without_a_position_estimate() {
-    let Some(py) = python(&["pymavlink"]) else {
-        return;
-    };
+    let py = python(&["pymavlink"]);
     let extra = ["--no-position-until-s", "1000"];
     px4_to_listening_peer(
         &py,
@@ -54,18 +50,14 @@ fn px4_refuses_to_arm_without_a_position_estimate() {
 
 #[test]
 fn px4_disarms_when_not_taking_off_within_ten_seconds() {
-    let Some(py) = python(&["pymavlink"]) else {
-        return;
-    };
+    let py = python(&["pymavlink"]);
     let args = ["--scenario", "preflight-disarm"];
     px4_to_listening_peer(&py, "px4-preflight-disarm", &args, &["--speedup", "4"]);
 }
 
 #[test]
 fn mavsdk_flies_px4_offboard_velocity_ned() {
-    let Some(py) = python(&["mavsdk", "pymavlink"]) else {
-        return;
-    };
+    let py = python(&["mavsdk", "pymavlink"]);
     // MAVSDK connects out to the port the simulator bound (PX4 latches onto the first peer
     // that talks to it); until then the simulator sends to a sink this test holds.
     let (_sink, sink_addr) = udp_sink();
@@ -84,4 +76,56 @@ fn mavsdk_flies_px4_offboard_velocity_ned() {
     let url = format!("udpout://{}", sitl.mavlink[0].2);
     let args = ["--connect", url.as_str(), "--autopilot", "px4"];
     support::run_peer(&py, "mavsdk_flow.py", &args, Duration::from_secs(150));
+}
+
+#[test]
+fn mavsdk_set_takeoff_altitude_is_the_altitude_px4_takes_off_to() {
+    let py = python(&["mavsdk", "pymavlink"]);
+    // MAVSDK connects out to the port the simulator bound (PX4 latches onto the first peer
+    // that talks to it); until then the simulator sends to a sink this test holds.
+    let (_sink, sink_addr) = udp_sink();
+    let sitl = Sitl::start(
+        "px4-mavsdk-takeoff-alt",
+        &[
+            "--autopilot",
+            "px4",
+            "--udp-remote",
+            &sink_addr,
+            "--udp-bind",
+            "127.0.0.1:0",
+            "--no-uwb",
+        ],
+    );
+    let url = format!("udpout://{}", sitl.mavlink[0].2);
+    let args = [
+        "--connect",
+        url.as_str(),
+        "--autopilot",
+        "px4",
+        "--takeoff-alt",
+        "3.0",
+    ];
+    support::run_peer(&py, "mavsdk_flow.py", &args, Duration::from_secs(150));
+}
+
+#[test]
+fn mavproxy_downloads_every_px4_parameter_and_the_empty_mission() {
+    let py = python(&["MAVProxy"]);
+    // MAVProxy connects out to the simulator's port; until then the simulator sends to a sink.
+    let (_sink, sink_addr) = udp_sink();
+    let sitl = Sitl::start(
+        "px4-mavproxy",
+        &[
+            "--autopilot",
+            "px4",
+            "--udp-remote",
+            &sink_addr,
+            "--udp-bind",
+            "127.0.0.1:0",
+            "--no-uwb",
+        ],
+    );
+    let url = format!("udpout:{}", sitl.mavlink[0].2);
+    let args = ["--master", url.as_str(), "--autopilot", "px4"];
+    support::run_peer(&py, "mavproxy_gcs.py", &args, Duration::from_secs(90));
 }

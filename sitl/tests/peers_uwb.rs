@@ -10,9 +10,7 @@ use support::{Sitl, python, run_peer, udp_sink};
 
 #[test]
 fn python_decodes_nodeframe2_ranges_that_match_truth_within_noise() {
-    let Some(py) = python(&["serial"]) else {
-        return;
-    };
+    let py = python(&["serial"]);
     // The MAVLink side is unused here; it sends to a socket this test holds.
     let (_sink_socket, sink) = udp_sink();
     let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
@@ -58,9 +56,7 @@ fn python_decodes_nodeframe2_ranges_that_match_truth_within_noise() {
 
 #[test]
 fn uwb_dropout_window_silences_the_tag() {
-    let Some(py) = python(&["serial"]) else {
-        return;
-    };
+    let py = python(&["serial"]);
     // The MAVLink side is unused here; it sends to a socket this test holds.
     let (_sink_socket, sink) = udp_sink();
     let sitl = Sitl::start(

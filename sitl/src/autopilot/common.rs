@@ -9,8 +9,8 @@
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity,
-    MavState, MavType,
+    FILE_TRANSFER_PROTOCOL_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag,
+    MavResult, MavSeverity, MavState, MavType,
 };
 use rangedock::geometry::Ned;
 
@@ -395,6 +395,12 @@ pub trait Personality {
                 }
                 true
             }
+            MavMessage::FILE_TRANSFER_PROTOCOL(ftp)
+                if for_me(ftp.target_system, ftp.target_component) =>
+            {
+                now.out.push(ftp_unsupported(ftp, from));
+                true
+            }
             MavMessage::PARAM_REQUEST_LIST(_)
             | MavMessage::PARAM_REQUEST_READ(_)
             | MavMessage::PARAM_SET(_) => {
@@ -579,6 +585,31 @@ pub trait Personality {
             });
         }
     }
+}
+
+/// The MAVLink FTP answer to every request: a NAK with error UnknownCommand, since this stub
+/// implements no FTP operation. Clients (MAVProxy's parameter download, for one) then fall back
+/// to the plain protocols at once instead of waiting for a timeout. Payload layout as the
+/// MAVLink FTP service defines it: seq (u16), session, opcode, size, req_opcode,
+/// burst_complete, padding, offset (u32), data.
+fn ftp_unsupported(request: &FILE_TRANSFER_PROTOCOL_DATA, to: (u8, u8)) -> MavMessage {
+    const NAK: u8 = 129;
+    const UNKNOWN_COMMAND: u8 = 7;
+    let p = &request.payload;
+    let mut payload = [0u8; 251];
+    let seq = u16::from_le_bytes([p[0], p[1]]).wrapping_add(1);
+    payload[0..2].copy_from_slice(&seq.to_le_bytes());
+    payload[2] = p[2];
+    payload[3] = NAK;
+    payload[4] = 1;
+    payload[5] = p[3];
+    payload[12] = UNKNOWN_COMMAND;
+    MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+        target_network: 0,
+        target_system: to.0,
+        target_component: to.1,
+        payload,
+    })
 }
 
 /// One simulation instant as a personality sees it: its vehicle, the time, and the outbox.

@@ -930,4 +930,31 @@ mod flight_tests {
             assert_eq!(b.ap.mode(), expected, "NAV_DLL_ACT {action}");
         }
     }
+
+    #[test]
+    fn commands_it_does_not_implement_are_answered_unsupported_on_both_stacks() {
+        use crate::autopilot::ardupilot::ArduPilot;
+        let unknown = long(
+            MavCmd::MAV_CMD_DO_SET_SERVO,
+            [9.0, 1500.0, 0., 0., 0., 0., 0.],
+        );
+        let mut px4 = Bench::new(Px4::boot);
+        px4.send(&unknown);
+        assert_eq!(
+            px4.acks(),
+            vec![(
+                MavCmd::MAV_CMD_DO_SET_SERVO,
+                MavResult::MAV_RESULT_UNSUPPORTED
+            )]
+        );
+        let mut ap = Bench::new(ArduPilot::boot);
+        ap.send(&unknown);
+        assert_eq!(
+            ap.acks(),
+            vec![(
+                MavCmd::MAV_CMD_DO_SET_SERVO,
+                MavResult::MAV_RESULT_UNSUPPORTED
+            )]
+        );
+    }
 }

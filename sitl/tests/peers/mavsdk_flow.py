@@ -2,7 +2,11 @@
 offboard (PX4) / guided (ArduPilot) velocity NED for a few seconds, check that
 telemetry.position_velocity_ned moved as commanded, land, disarm.
 
-usage: mavsdk_flow.py --connect URL --autopilot px4|ardupilot
+usage: mavsdk_flow.py --connect URL --autopilot px4|ardupilot [--takeoff-alt M]
+
+With --takeoff-alt, the script first calls action.set_takeoff_altitude(M) (on PX4 a PARAM_SET
+of MIS_TAKEOFF_ALT), reads it back with get_takeoff_altitude, and checks that the take-off
+climbs to M and stops there.
 
 mavsdk_server is started here with `-p 0`, so that it binds a free gRPC port itself; the port
 is read from its log once it has discovered the vehicle.
@@ -73,16 +77,16 @@ async def grpc_port(found, deadline):
     return found[0]
 
 
-async def main(url, autopilot):
+async def main(url, autopilot, takeoff_alt):
     server, found, deadline = start_server(url, 20)
     try:
-        await fly(await grpc_port(found, deadline), autopilot)
+        await fly(await grpc_port(found, deadline), autopilot, takeoff_alt)
     finally:
         server.kill()
         server.wait()
 
 
-async def fly(port, autopilot):
+async def fly(port, autopilot, takeoff_alt):
     drone = System(mavsdk_server_address="127.0.0.1", port=port)
     await drone.connect()
     await first(drone.core.connection_state(), lambda s: s.is_connected, 20, "connection")
@@ -97,15 +101,27 @@ async def fly(port, autopilot):
     print("healthy", flush=True)
     p0 = await position(drone)
 
+    if takeoff_alt is not None:
+        await drone.action.set_takeoff_altitude(takeoff_alt)
+        got = await drone.action.get_takeoff_altitude()
+        check(abs(got - takeoff_alt) < 1e-3, f"get_takeoff_altitude {got} after setting {takeoff_alt}")
+        print(f"takeoff altitude set to {got:.2f}", flush=True)
     await drone.action.arm()
     await first(drone.telemetry.armed(), lambda a: a, 5, "armed")
     # Default takeoff altitude: PX4 MIS_TAKEOFF_ALT 2.5 m; MAVSDK sends 2.0 m to ArduPilot.
-    # (set_takeoff_altitude would need the PARAM protocol, which the stub does not speak.)
     await drone.action.takeoff()
     p = await first(drone.telemetry.position_velocity_ned(),
                     lambda p: p.position.down_m < p0.position.down_m - 1.8, 15, "takeoff altitude")
     print(f"took off to {p.position.down_m:.2f}", flush=True)
     await asyncio.sleep(1.0)
+    if takeoff_alt is not None:
+        # Climb finished: the vehicle holds at the set altitude.
+        await asyncio.sleep(4.0)
+        p = await position(drone)
+        height = p0.position.down_m - p.position.down_m
+        print(f"holding at {height:.2f} m above the start", flush=True)
+        check(abs(height - takeoff_alt) < 0.2, f"held {height:.2f} m, set {takeoff_alt} m")
+        check(abs(p.velocity.down_m_s) < 0.1, f"still climbing: vd {p.velocity.down_m_s}")
 
     await drone.offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
     try:
@@ -133,14 +149,17 @@ async def fly(port, autopilot):
     check(abs(p.position.down_m - p0.position.down_m) < 0.2, f"landed at {p.position.down_m}")
 
 
-def arg(name):
+def arg(name, default=None):
+    if f"--{name}" not in sys.argv:
+        return default
     return sys.argv[sys.argv.index(f"--{name}") + 1]
 
 
 if __name__ == "__main__":
     try:
         asyncio.run(asyncio.wait_for(
-            main(arg("connect"), arg("autopilot")), 120))
+            main(arg("connect"), arg("autopilot"),
+                 None if arg("takeoff-alt") is None else float(arg("takeoff-alt"))), 120))
     except Failure as e:
         print(f"FAIL: {e}", file=sys.stderr, flush=True)
         sys.exit(1)

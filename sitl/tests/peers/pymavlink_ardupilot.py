@@ -2,8 +2,10 @@
 example: no streams until requested, GUIDED, arm, velocity targets ignored while landed,
 NAV_TAKEOFF, velocity targets, GUID_TIMEOUT (3 s) → stop, LAND, disarm.
 `--scenario no-position`: arming refused without a position estimate.
+`--scenario guid-timeout`: GUID_TIMEOUT set to 1 s over the parameter protocol, read back, and
+the copter stops 1 s (not 3 s) after the last velocity target.
 
-usage: pymavlink_ardupilot.py --connect tcp:127.0.0.1:PORT [--scenario flow|no-position]
+usage: pymavlink_ardupilot.py --connect tcp:127.0.0.1:PORT [--scenario flow|no-position|guid-timeout]
 """
 import time
 
@@ -66,6 +68,39 @@ def flow():
     check(close(p.z, p0.z, 0.15), f"landed at z={p.z}")
 
 
+def set_param(m, name, value, kind):
+    """PARAM_SET, then the PARAM_VALUE echo and a read back by name must both carry `value`."""
+    m.mav.param_set_send(m.target_system, 1, name.encode(), value, kind)
+    echo = recv(m, ["PARAM_VALUE"], 3.0, lambda p: p.param_id == name)
+    check(close(echo.param_value, value, 1e-6) and echo.param_type == kind,
+          f"echo {echo}")
+    m.mav.param_request_read_send(m.target_system, 1, name.encode(), -1)
+    read = recv(m, ["PARAM_VALUE"], 3.0, lambda p: p.param_id == name)
+    check(close(read.param_value, value, 1e-6), f"read back {read}")
+    check(read.param_count > 40 and read.param_index < read.param_count, f"index {read}")
+
+
+def guid_timeout():
+    m = connect(arg("connect"))
+    wait_heartbeat(m)
+    set_param(m, "GUID_TIMEOUT", 1.0, C.MAV_PARAM_TYPE_REAL32)
+    command(m, C.MAV_CMD_SET_MESSAGE_INTERVAL, [C.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50_000],
+            expect=C.MAV_RESULT_ACCEPTED)
+    p0 = local_position(m)
+    command(m, C.MAV_CMD_DO_SET_MODE, [1, 4], expect=C.MAV_RESULT_ACCEPTED)
+    command(m, C.MAV_CMD_COMPONENT_ARM_DISARM, [1], expect=C.MAV_RESULT_ACCEPTED)
+    command(m, C.MAV_CMD_NAV_TAKEOFF, [0, 0, 0, 0, 0, 0, 3.0], expect=C.MAV_RESULT_ACCEPTED)
+    recv(m, ["LOCAL_POSITION_NED"], 8.0, lambda p: p.z < p0.z - 2.85)
+    stream_velocity_for(m, 2.0, 1.0, 0.0, 0.0, rate_hz=10, mask=MASK_VELOCITY)
+    t_stop = time.monotonic()
+    p = recv(m, ["LOCAL_POSITION_NED"], 3.0, lambda p: time.monotonic() - t_stop > 0.6)
+    check(close(p.vx, 1.0, 0.15), f"vx {p.vx} 0.6 s after the last target")
+    recv(m, ["LOCAL_POSITION_NED"], 4.0, lambda p: abs(p.vx) < 0.05)
+    dt = time.monotonic() - t_stop
+    print(f"stopped {dt:.2f} s after the last target (GUID_TIMEOUT 1 s)", flush=True)
+    check(1.0 <= dt <= 2.5, f"stopped {dt:.2f} s after the last target, GUID_TIMEOUT is 1 s")
+
+
 def no_position():
     m = connect(arg("connect"))
     wait_heartbeat(m)
@@ -78,4 +113,5 @@ def no_position():
 
 
 if __name__ == "__main__":
-    run({"flow": flow, "no-position": no_position}[arg("scenario", "flow")])
+    run({"flow": flow, "no-position": no_position,
+         "guid-timeout": guid_timeout}[arg("scenario", "flow")])

@@ -7,6 +7,10 @@
 
 #![allow(dead_code)]
 
+mod python;
+#[allow(unused_imports)]
+pub use python::python;
+
 use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
@@ -97,31 +101,6 @@ impl Sitl {
     pub fn tcp_port(&self) -> u16 {
         self.mavlink[0].2.port()
     }
-}
-
-/// The Python interpreter with the peers installed, or `None` (test skipped) when absent
-/// outside CI. Under CI (`CI` set) a missing peer is a failure.
-pub fn python(modules: &[&str]) -> Option<String> {
-    let python = std::env::var("RANGEDOCK_PYTHON").unwrap_or_else(|_| "python3".to_owned());
-    let imports = modules.join(", ");
-    let ok = Command::new(&python)
-        .args(["-c", &format!("import {imports}")])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if ok {
-        return Some(python);
-    }
-    let message = format!(
-        "Python peers ({imports}) not importable with {python:?}; run `bash sitl/ci.sh` and set \
-         RANGEDOCK_PYTHON to the venv's python"
-    );
-    if std::env::var_os("CI").is_some() {
-        panic!("{message}");
-    }
-    eprintln!("SKIPPED: {message}");
-    None
 }
 
 /// A running peer script; its stdout and stderr lines are collected, and stdout lines can be
