@@ -13,8 +13,13 @@ use crate::mission::Mission;
 /// Errors of the demo.
 #[derive(Debug, thiserror::Error)]
 pub enum DemoError {
-    #[error("{0} not found: build the simulator first with `cargo build --release --workspace`")]
+    #[error(
+        "{0} not found: run the demo through cargo (`cargo run --release -- demo` builds the \
+         simulator itself), or build it with `cargo build --release -p rangedock-sitl`"
+    )]
     NoSitl(String),
+    #[error("building the simulator failed ({0}); try `cargo build --release -p rangedock-sitl`")]
+    SitlBuild(String),
     #[error("{0}")]
     Io(#[from] std::io::Error),
     #[error("the simulator did not start: {0}")]
@@ -57,12 +62,72 @@ fn free_port() -> Result<u16, DemoError> {
         .port())
 }
 
+/// The simulator binary's name.
+const SITL_BIN: &str = "rangedock-sitl";
+
+/// `cargo build` arguments that put the simulator beside `exe`, a binary in
+/// `<target dir>/<profile dir>/`: the same target directory and profile.
+fn sitl_build_args(exe: &Path, manifest: &Path) -> Option<Vec<String>> {
+    let profile_dir = exe.parent()?;
+    let target_dir = profile_dir.parent()?;
+    let mut args = vec![
+        "build".to_owned(),
+        "--manifest-path".to_owned(),
+        manifest.display().to_string(),
+        "-p".to_owned(),
+        SITL_BIN.to_owned(),
+        "--bin".to_owned(),
+        SITL_BIN.to_owned(),
+        "--target-dir".to_owned(),
+        target_dir.display().to_string(),
+    ];
+    match profile_dir.file_name()?.to_str()? {
+        "debug" => {}
+        "release" => args.push("--release".to_owned()),
+        other => args.extend(["--profile".to_owned(), other.to_owned()]),
+    }
+    Some(args)
+}
+
+/// The simulator beside this binary. When it is missing and the demo runs through cargo
+/// (`cargo run` sets `CARGO` and `CARGO_MANIFEST_DIR`), it is built first, with the same
+/// profile and target directory, so that `cargo run --release -- demo` works on a fresh clone.
+pub fn find_or_build_sitl() -> Result<PathBuf, DemoError> {
+    let exe = std::env::current_exe()?;
+    let sitl = exe.with_file_name(SITL_BIN);
+    if sitl.exists() {
+        return Ok(sitl);
+    }
+    let (Some(cargo), Some(manifest_dir)) = (
+        std::env::var_os("CARGO"),
+        std::env::var_os("CARGO_MANIFEST_DIR"),
+    ) else {
+        return Err(DemoError::NoSitl(sitl.display().to_string()));
+    };
+    let manifest = PathBuf::from(manifest_dir).join("Cargo.toml");
+    let args = sitl_build_args(&exe, &manifest)
+        .ok_or_else(|| DemoError::NoSitl(sitl.display().to_string()))?;
+    eprintln!(
+        "rangedock demo: the simulator is not built yet; building it once: cargo {}",
+        args.join(" ")
+    );
+    let status = Command::new(cargo)
+        .args(&args)
+        .status()
+        .map_err(|e| DemoError::SitlBuild(e.to_string()))?;
+    if !status.success() {
+        return Err(DemoError::SitlBuild(status.to_string()));
+    }
+    if sitl.exists() {
+        Ok(sitl)
+    } else {
+        Err(DemoError::NoSitl(sitl.display().to_string()))
+    }
+}
+
 /// Runs the demo in `dir` (created if needed).
 pub fn run(dir: &Path) -> Result<DemoResult, DemoError> {
-    let sitl = std::env::current_exe()?.with_file_name("rangedock-sitl");
-    if !sitl.exists() {
-        return Err(DemoError::NoSitl(sitl.display().to_string()));
-    }
+    let sitl = find_or_build_sitl()?;
     std::fs::create_dir_all(dir)?;
     let port = free_port()?;
     let tag = dir.join("tag");
@@ -211,4 +276,28 @@ fn judge(truth: &Path, logs: &Path) -> Result<(f64, f64), DemoError> {
     // Landing keeps the horizontal position, so the last truth row judges the docking point.
     let final_error = rows.last().map_or(f64::NAN, |r| error(*r));
     Ok((final_error, seconds))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_simulator_is_built_with_the_running_binary_s_profile_and_target_dir() {
+        let manifest = Path::new("/src/rangedock/Cargo.toml");
+        let args = |exe: &str| sitl_build_args(Path::new(exe), manifest).unwrap_or_default();
+        let release = args("/t/release/rangedock");
+        assert!(
+            release.ends_with(&["/t".to_owned(), "--release".to_owned()]),
+            "{release:?}"
+        );
+        assert!(release.contains(&"rangedock-sitl".to_owned()));
+        let debug = args("/t/debug/rangedock");
+        assert_eq!(debug.last().map(String::as_str), Some("/t"));
+        let custom = args("/x/target/bench/rangedock");
+        assert!(
+            custom.ends_with(&["--profile".to_owned(), "bench".to_owned()]),
+            "{custom:?}"
+        );
+    }
 }

@@ -1008,7 +1008,11 @@ impl MissionControl {
                 if !v.armed {
                     Some(VehicleCommand::Arm)
                 } else if !self.is_airborne_enough(now) {
-                    if v.mode == Some(FlightMode::Takeoff) {
+                    // Climbing, or up there and settling after the climb (PX4 holds once
+                    // AUTO.TAKEOFF is done): wait, this is not a failed take-off.
+                    let up = !on_ground
+                        && v.altitude_m() > AIRBORNE_FRACTION * self.settings.takeoff_alt_m;
+                    if v.mode == Some(FlightMode::Takeoff) || up {
                         None
                     } else {
                         Some(match v.home_amsl_m {

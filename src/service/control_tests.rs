@@ -458,6 +458,39 @@ fn px4_auto_engage_takes_off_to_home_amsl_plus_the_mission_altitude() {
 }
 
 #[test]
+fn px4_holding_after_a_short_climb_is_waited_for_not_sent_another_takeoff() {
+    // The default 2.5 m climb ends in under 3 s; PX4 then switches to Hold, and the vehicle
+    // needs the settle time before it counts as airborne. That wait is not a failed take-off.
+    let mut b = px4_auto_on_the_ground_with_home();
+    let out = b.healthy(PX4_POSCTL, true);
+    assert!(matches!(
+        commands(&out)[..],
+        [VehicleCommand::Takeoff { .. }]
+    ));
+    b.ack(22, AckResult::Accepted);
+    b.position = [0.0, 0.0, -2.0];
+    b.landed = Some(LandedState::InAir);
+    for _ in 0..25 {
+        assert!(commands(&b.healthy(PX4_TAKEOFF, true)).is_empty());
+    }
+    b.position = [0.0, 0.0, -2.5];
+    let mut sent = Vec::new();
+    for _ in 0..30 {
+        sent = commands(&b.healthy(PX4_LOITER, true));
+        if !sent.is_empty() {
+            break;
+        }
+    }
+    assert_eq!(
+        sent,
+        vec![VehicleCommand::SetMode {
+            mode: FlightMode::External,
+            armed: true
+        }]
+    );
+}
+
+#[test]
 fn ardupilot_auto_engage_is_guided_arm_takeoff_relative_to_home() {
     let mut b = Bench::new(
         AutopilotKind::ArduPilot,
