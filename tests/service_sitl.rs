@@ -661,13 +661,46 @@ fn bad_config_is_rejected_before_any_mavlink_traffic() {
     }
 }
 
+/// The demo run as `cargo run -- demo` runs it on a fresh clone: the binary in a target dir
+/// with no simulator beside it, `CARGO` and `CARGO_MANIFEST_DIR` set. Here `CARGO` is a
+/// stand-in that records its arguments and puts the built simulator where `--target-dir`
+/// says (building it for real would take minutes; CI runs the real `cargo run --release --
+/// demo` on its fresh clone).
 #[test]
-fn demo_docks_and_reports_the_true_error() {
+fn demo_builds_the_missing_simulator_through_cargo_docks_and_reports_the_true_error() {
     let dir = temp_dir("demo");
-    let _ = sitl_binary();
-    let out = Command::new(env!("CARGO_BIN_EXE_rangedock"))
+    let target = dir.join("target");
+    std::fs::create_dir_all(target.join("debug")).unwrap();
+    let ours = target.join("debug/rangedock");
+    std::fs::copy(env!("CARGO_BIN_EXE_rangedock"), &ours).unwrap();
+    let fake_cargo = dir.join("cargo");
+    std::fs::write(
+        &fake_cargo,
+        format!(
+            "#!/bin/sh\necho \"$@\" > '{args}'\nwhile [ $# -gt 0 ]; do\n  if [ \"$1\" = --target-dir ]; then out=\"$2\"; fi\n  shift\ndone\ncp '{sitl}' \"$out/debug/rangedock-sitl\"\n",
+            args = dir.join("cargo-args").display(),
+            sitl = sitl_binary().display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(&fake_cargo, std::os::unix::fs::PermissionsExt::from_mode(0o755))
+        .unwrap();
+    // Outside cargo, a missing simulator is a clear error.
+    let out = Command::new(&ours)
         .args(["demo", "--dir"])
-        .arg(&dir)
+        .arg(dir.join("no-cargo"))
+        .env_remove("CARGO")
+        .env_remove("CARGO_MANIFEST_DIR")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("cargo run --release -- demo"), "{stderr}");
+    let out = Command::new(&ours)
+        .args(["demo", "--dir"])
+        .arg(dir.join("run"))
+        .env("CARGO", &fake_cargo)
+        .env("CARGO_MANIFEST_DIR", env!("CARGO_MANIFEST_DIR"))
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
@@ -675,6 +708,13 @@ fn demo_docks_and_reports_the_true_error() {
         out.status.success(),
         "{text}{}",
         String::from_utf8_lossy(&out.stderr)
+    );
+    let args = std::fs::read_to_string(dir.join("cargo-args")).unwrap();
+    assert!(
+        args.starts_with("build --manifest-path")
+            && args.contains("-p rangedock-sitl")
+            && args.trim_end().ends_with(&format!("--target-dir {}", target.display())),
+        "{args}"
     );
     assert!(text.contains("outcome Finished"), "{text}");
     let error: f64 = text
