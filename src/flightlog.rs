@@ -170,12 +170,17 @@ pub struct ReplayReport {
 /// sent, setpoints and commands, bit for bit (floats are logged in their shortest exact form).
 pub fn replay(path: &Path) -> Result<ReplayReport, FlightLogError> {
     let file = File::open(path).map_err(io(path))?;
+    replay_from(BufReader::new(file), path)
+}
+
+/// [`replay`] of a step log read from `reader`; `path` names it in errors.
+pub fn replay_from(reader: impl BufRead, path: &Path) -> Result<ReplayReport, FlightLogError> {
     let format = |line: usize, message: String| FlightLogError::Format {
         path: path.display().to_string(),
         line,
         message,
     };
-    let mut lines = BufReader::new(file).lines();
+    let mut lines = reader.lines();
     let first = lines
         .next()
         .ok_or_else(|| format(1, "empty log".to_owned()))?

@@ -683,8 +683,11 @@ fn demo_builds_the_missing_simulator_through_cargo_docks_and_reports_the_true_er
         ),
     )
     .unwrap();
-    std::fs::set_permissions(&fake_cargo, std::os::unix::fs::PermissionsExt::from_mode(0o755))
-        .unwrap();
+    std::fs::set_permissions(
+        &fake_cargo,
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .unwrap();
     // Outside cargo, a missing simulator is a clear error.
     let out = Command::new(&ours)
         .args(["demo", "--dir"])
@@ -713,7 +716,9 @@ fn demo_builds_the_missing_simulator_through_cargo_docks_and_reports_the_true_er
     assert!(
         args.starts_with("build --manifest-path")
             && args.contains("-p rangedock-sitl")
-            && args.trim_end().ends_with(&format!("--target-dir {}", target.display())),
+            && args
+                .trim_end()
+                .ends_with(&format!("--target-dir {}", target.display())),
         "{args}"
     );
     assert!(text.contains("outcome Finished"), "{text}");
