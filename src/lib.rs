@@ -21,6 +21,8 @@
 //! - [`plant`]: vehicle, position-estimate and UWB range models (pure, seeded), shared with the SITL.
 //! - [`uwb`]: sans-IO decoders and encoders of real UWB modules' serial formats, and the
 //!   serial reader that survives unplugs.
+//! - [`init`]: the commented starting mission `rangedock init` writes.
+//! - [`report::flight`]: the summary and picture of a flown mission from its step log.
 //! - [`sim`]: the offline closed loop on the paper's plant (1), with seeded noise as in Sec. V.
 
 pub mod autopilot;
@@ -29,6 +31,7 @@ pub mod docking;
 pub mod flightlog;
 pub mod formation;
 pub mod geometry;
+pub mod init;
 pub mod mission;
 pub mod plant;
 pub mod report;

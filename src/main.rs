@@ -104,6 +104,40 @@ enum Command {
         /// Stop after this many seconds (default: run until interrupted).
         #[arg(long)]
         duration_s: Option<f64>,
+        /// One JSON object per line: each decoded sample, reader events and periodic counters.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Summarise a flight from its step log and, with --plot, draw it as SVG.
+    Report {
+        /// A `*.steps.jsonl` file written by `rangedock run`.
+        steplog: PathBuf,
+        /// Write the picture of the flight here.
+        #[arg(long, value_name = "PATH.svg")]
+        plot: Option<PathBuf>,
+        /// The SITL's --truth-out CSV of the same flight: adds the true errors.
+        #[arg(long, value_name = "CSV")]
+        truth: Option<PathBuf>,
+        /// The anchor's true position for --truth (the SITL's --landmark-m), e.g. 5,5,0.
+        #[arg(long, value_name = "N,E,D", requires = "truth", allow_hyphen_values = true)]
+        landmark_m: Option<String>,
+        /// Print the summary as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a commented starting mission for your autopilot and UWB tag.
+    Init {
+        /// px4 or ardupilot.
+        #[arg(long)]
+        autopilot: String,
+        /// Tag protocol: nlink, dwm1001-shell, dwm1001-tlv or text.
+        #[arg(long)]
+        uwb: String,
+        /// Where to write the mission file.
+        output: PathBuf,
+        /// Overwrite the file if it exists.
+        #[arg(long)]
+        force: bool,
     },
 }
 
@@ -123,7 +157,21 @@ fn main() -> ExitCode {
             protocol,
             baud,
             duration_s,
-        } => uwb_monitor(port, &protocol, baud, duration_s),
+            json,
+        } => uwb_monitor(port, &protocol, baud, duration_s, json),
+        Command::Report {
+            steplog,
+            plot,
+            truth,
+            landmark_m,
+            json,
+        } => rangedock::report::flight::cli(&steplog, plot.as_deref(), truth, landmark_m, json),
+        Command::Init {
+            autopilot,
+            uwb,
+            output,
+            force,
+        } => rangedock::init::cli(&autopilot, &uwb, &output, force),
         Command::Simulate {
             config,
             seed,
@@ -410,6 +458,7 @@ fn uwb_monitor(
     protocol: &str,
     baud: Option<u32>,
     duration_s: Option<f64>,
+    json: bool,
 ) -> ExitCode {
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
@@ -423,6 +472,7 @@ fn uwb_monitor(
     };
     let mut options = rangedock::uwb::monitor::MonitorOptions::new(port, protocol);
     options.baud = baud;
+    options.json = json;
     let stop = Arc::new(AtomicBool::new(false));
     if let Some(seconds) = duration_s {
         if !(seconds.is_finite() && seconds > 0.0) {

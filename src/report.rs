@@ -1,6 +1,8 @@
 //! Reports of a simulated run: the JSON summary, the trajectory CSV and an SVG plot in the style
-//! of the paper's Figs. 4–6 (landmark, docking target, path).
+//! of the paper's Figs. 4–6 (landmark, docking target, path); [`flight`] draws a flown mission
+//! from its step log.
 
+pub mod flight;
 pub mod formation;
 
 use std::io::Write;
@@ -46,7 +48,7 @@ pub fn summary_json(outcome: &SimOutcome) -> serde_json::Value {
     })
 }
 
-fn io_error(path: &Path) -> impl Fn(std::io::Error) -> ReportError + '_ {
+pub(crate) fn io_error(path: &Path) -> impl Fn(std::io::Error) -> ReportError + '_ {
     move |source| ReportError::Io {
         path: path.display().to_string(),
         source,
@@ -86,7 +88,7 @@ pub fn write_csv(
     out.flush().map_err(io_error(path))
 }
 
-fn plot_error(path: &Path) -> impl Fn(String) -> ReportError + '_ {
+pub(crate) fn plot_error(path: &Path) -> impl Fn(String) -> ReportError + '_ {
     move |message| ReportError::Plot {
         path: path.display().to_string(),
         message,
@@ -94,7 +96,7 @@ fn plot_error(path: &Path) -> impl Fn(String) -> ReportError + '_ {
 }
 
 /// Bounds of the points, padded by 10 % (and at least 1 m).
-fn padded_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
+pub(crate) fn padded_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
         (lo.min(v), hi.max(v))
     });

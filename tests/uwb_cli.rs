@@ -27,12 +27,15 @@ fn frame() -> Vec<u8> {
         .collect()
 }
 
-#[test]
-fn monitor_prints_live_ranges_per_peer_from_a_pty() {
+/// Runs `rangedock uwb ARGS --port PTY` for 3 s while the pty's other end sends garbage, then
+/// NodeFrame2 at ~20 Hz; returns whether it succeeded and its stdout.
+fn monitor_on_a_pty(args: &[&str]) -> (bool, String) {
     let (mut master, slave) = serialport::TTYPort::pair().unwrap();
     let slave_path = slave.name().unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_rangedock"))
-        .args(["uwb", "--protocol", "nlink", "--duration-s", "3", "--port"])
+        .args(["uwb", "--protocol", "nlink", "--duration-s", "3"])
+        .args(args)
+        .arg("--port")
         .arg(&slave_path)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -64,7 +67,13 @@ fn monitor_prints_live_ranges_per_peer_from_a_pty() {
     let status = child.wait().unwrap();
     done.store(true, Ordering::Relaxed);
     writer.join().unwrap();
-    assert!(status.success(), "{stdout}");
+    (status.success(), stdout)
+}
+
+#[test]
+fn monitor_prints_live_ranges_per_peer_from_a_pty() {
+    let (ok, stdout) = monitor_on_a_pty(&[]);
+    assert!(ok, "{stdout}");
     for range in ["3.179", "5.548", "6.728", "4.651"] {
         assert!(
             stdout.contains(range),
@@ -72,6 +81,54 @@ fn monitor_prints_live_ranges_per_peer_from_a_pty() {
         );
     }
     assert!(stdout.contains("rate_hz"), "{stdout}");
+}
+
+#[test]
+fn json_monitor_prints_one_object_per_sample_and_periodic_counters() {
+    let (ok, stdout) = monitor_on_a_pty(&["--json"]);
+    assert!(ok, "{stdout}");
+    let objects: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l:?}")))
+        .collect();
+    let of_type = |t: &str| {
+        objects
+            .iter()
+            .filter(|o| o["type"] == t)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(of_type("start").len(), 1, "{stdout}");
+    assert_eq!(objects[0]["protocol"], "nlink");
+    assert!(
+        of_type("event").iter().any(|e| e["event"] == "connected"),
+        "{stdout}"
+    );
+    let samples = of_type("sample");
+    // ~3 s at 20 Hz of four ranges each.
+    assert!(samples.len() >= 4 * 20, "{} samples", samples.len());
+    for (peer, range) in [(0, 3.179), (1, 5.548), (2, 6.728), (3, 4.651)] {
+        let s = samples
+            .iter()
+            .find(|s| s["peer"] == peer)
+            .unwrap_or_else(|| panic!("no sample of peer {peer}: {stdout}"));
+        assert_eq!(s["range_m"].as_f64(), Some(range), "{s}");
+        assert_eq!(s["role"], "anchor", "{s}");
+        assert!(s["fp_rssi_dbm"].as_f64().is_some(), "{s}");
+        assert!(s["t_s"].as_f64().unwrap() > 0.0, "{s}");
+    }
+    // Samples arrive in time order.
+    let times: Vec<f64> = samples.iter().map(|s| s["t_s"].as_f64().unwrap()).collect();
+    assert!(times.windows(2).all(|w| w[0] <= w[1]), "{times:?}");
+    // One counters object per second and one at the end.
+    let counters = of_type("counters");
+    assert!(counters.len() >= 3, "{stdout}");
+    let last = counters.last().unwrap();
+    assert!(last["frames"].as_u64().unwrap() >= 20, "{last}");
+    assert_eq!(last["peers"].as_array().unwrap().len(), 4, "{last}");
+    assert!(
+        last["bytes_skipped"].as_u64().unwrap() > 0,
+        "the leading garbage is counted: {last}"
+    );
 }
 
 #[test]

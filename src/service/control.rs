@@ -260,6 +260,10 @@ pub struct StepRecord {
     /// The velocity setpoint sent this period (m/s), if any.
     pub sent_m_s: Option<[f64; 3]>,
     pub xi_m: Option<f64>,
+    /// The estimator's own largest std of its landmark estimate (m), when it reports one
+    /// (`robust` and `survey`); absent from logs written before it was recorded.
+    #[serde(default)]
+    pub landmark_std_m: Option<f64>,
     pub phase: String,
     pub failsafe: Option<String>,
     /// Everything the controller consumed this period (replay feeds it again).
@@ -585,6 +589,7 @@ impl MissionControl {
                 u_bar_m_s: None,
                 sent_m_s: None,
                 xi_m: None,
+                landmark_std_m: None,
                 phase: String::new(),
                 failsafe: None,
                 input: None,
@@ -1214,6 +1219,7 @@ impl MissionControl {
         out.record.q_hat_m = Some(array(&output.q_hat_m));
         out.record.u_bar_m_s = Some(array(&output.velocity_m_s));
         out.record.xi_m = Some(output.xi_m);
+        out.record.landmark_std_m = output.landmark_std_m;
         if output.xi_m < self.settings.docked_threshold_m {
             let since = *self.docked_since_s.get_or_insert(now);
             if now - since >= self.settings.docked_hold_s {

@@ -2,6 +2,13 @@
 //! wiring a tag. Prints reader state changes as they happen and, every report interval, one line
 //! per peer (last range, rate, signal, age) plus the error counters. Argument parsing stays in
 //! the binary; this module only needs [`MonitorOptions`].
+//!
+//! With [`MonitorOptions::json`] (`rangedock uwb --json`) every line of the output is one JSON
+//! object with a `"type"`: `"start"` (port, baud, protocol), `"sample"` (one per decoded range:
+//! `t_s` host seconds since the monitor started, `peer`, `role`, `range_m`, `quality_pct`,
+//! `fp_rssi_dbm`, `rx_rssi_dbm`, `module_time_ms`; absent values are `null`), `"event"` (reader
+//! state changes, with the text line's wording in `"message"`) and `"counters"` (every report
+//! interval and at the end: the decoder's counters and per-peer rates).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -33,6 +40,8 @@ pub struct MonitorOptions {
     pub limits: RangeLimits,
     /// Time between reports.
     pub report_interval: Duration,
+    /// JSON lines instead of text (see the module documentation).
+    pub json: bool,
 }
 
 impl MonitorOptions {
@@ -44,6 +53,7 @@ impl MonitorOptions {
             baud: None,
             limits: RangeLimits::default(),
             report_interval: Duration::from_secs(1),
+            json: false,
         }
     }
 
@@ -179,6 +189,143 @@ impl PeerTable {
     }
 }
 
+impl PeerTable {
+    /// The `"counters"` object for the window of length `window` ending at `now`; resets the
+    /// per-window counts like [`Self::report`].
+    pub fn report_json(
+        &mut self,
+        now: Duration,
+        window: Duration,
+        stats: &ReaderStats,
+    ) -> serde_json::Value {
+        let secs = window.as_secs_f64();
+        let peers: Vec<serde_json::Value> = self
+            .peers
+            .iter_mut()
+            .map(|((role, peer), p)| {
+                let rate = if secs > 0.0 {
+                    p.in_window as f64 / secs
+                } else {
+                    0.0
+                };
+                p.in_window = 0;
+                serde_json::json!({
+                    "peer": peer.0,
+                    "role": role.map(|r| role_name(Some(NodeRole(r)))),
+                    "last_range_m": p.last_range_m,
+                    "rate_hz": rate,
+                    "samples": p.total,
+                    "age_ms": now.saturating_sub(p.last_rx).as_millis() as u64,
+                })
+            })
+            .collect();
+        let c = &stats.decoder;
+        let l = &c.limits;
+        serde_json::json!({
+            "type": "counters",
+            "t_s": now.as_secs_f64(),
+            "connected": stats.is_connected,
+            "peers": peers,
+            "frames": c.frames_ok,
+            "samples": c.samples_ok,
+            "bytes_in": c.bytes_in,
+            "bytes_skipped": c.bytes_skipped,
+            "errors": {
+                "checksum": c.checksum_errors,
+                "length": c.length_errors,
+                "syntax": c.syntax_errors,
+                "overflow": c.overflow_errors,
+                "device": c.device_errors,
+                "corrupt": c.corrupted_entries,
+            },
+            "rejected": {
+                "invalid_marker": l.invalid_marker,
+                "not_measured": l.not_measured,
+                "zero": l.zero,
+                "negative": l.negative,
+                "below_min": l.below_min,
+                "above_max": l.above_max,
+                "non_finite": l.non_finite,
+            },
+            "dropped": stats.samples_dropped,
+            "connects": stats.connects,
+            "disconnects": stats.disconnects,
+        })
+    }
+}
+
+/// The `"sample"` object of one decoded range.
+pub fn sample_json(s: &RangeSample) -> serde_json::Value {
+    let signal = s.signal.unwrap_or_default();
+    serde_json::json!({
+        "type": "sample",
+        "t_s": s.rx_time.as_secs_f64(),
+        "peer": s.peer.0,
+        "role": s.peer_role.map(|r| role_name(Some(r))),
+        "range_m": s.range_m,
+        "quality_pct": signal.quality_pct,
+        "fp_rssi_dbm": signal.fp_rssi_dbm,
+        "rx_rssi_dbm": signal.rx_rssi_dbm,
+        "module_time_ms": s.module_time_ms,
+    })
+}
+
+fn event_json(e: &ReaderEvent, now: Duration) -> serde_json::Value {
+    let kind = match e {
+        ReaderEvent::Connected { .. } => "connected",
+        ReaderEvent::OpenFailed { .. } => "open_failed",
+        ReaderEvent::Disconnected { .. } => "disconnected",
+        ReaderEvent::ModulePhase { .. } => "module_phase",
+        ReaderEvent::SamplesDropped { .. } => "samples_dropped",
+        ReaderEvent::Stopped => "stopped",
+    };
+    let message = describe(e);
+    serde_json::json!({
+        "type": "event",
+        "t_s": now.as_secs_f64(),
+        "event": kind,
+        "message": message.trim_start_matches("# "),
+    })
+}
+
+/// Writes the output lines of either format.
+struct Printer {
+    json: bool,
+}
+
+impl Printer {
+    fn event(&self, out: &mut impl Write, e: &ReaderEvent, now: Duration) -> std::io::Result<()> {
+        if self.json {
+            writeln!(out, "{}", event_json(e, now))
+        } else {
+            writeln!(out, "{}", describe(e))
+        }
+    }
+
+    fn sample(&self, out: &mut impl Write, s: &RangeSample) -> std::io::Result<()> {
+        if self.json {
+            writeln!(out, "{}", sample_json(s))?;
+        }
+        Ok(())
+    }
+
+    fn report(
+        &self,
+        out: &mut impl Write,
+        table: &mut PeerTable,
+        now: Duration,
+        window: Duration,
+        stats: &ReaderStats,
+    ) -> std::io::Result<()> {
+        if self.json {
+            writeln!(out, "{}", table.report_json(now, window, stats))?;
+        } else {
+            out.write_all(table.report(now, window, stats).as_bytes())?;
+        }
+        out.flush()
+    }
+}
+
 fn describe(e: &ReaderEvent) -> String {
     match e {
         ReaderEvent::Connected { port } => format!("# connected {port}"),
@@ -212,11 +359,22 @@ pub fn run_monitor_with<O: PortOpener + 'static>(
     stop: &AtomicBool,
 ) -> Result<ReaderStats, UwbError> {
     let config = opts.port_config();
-    writeln!(
-        out,
-        "# rangedock uwb: {} at {} bit/s, protocol {}",
-        config.port, config.baud, config.protocol
-    )?;
+    let printer = Printer { json: opts.json };
+    if opts.json {
+        let start = serde_json::json!({
+            "type": "start",
+            "port": config.port,
+            "baud": config.baud,
+            "protocol": config.protocol.to_string(),
+        });
+        writeln!(out, "{start}")?;
+    } else {
+        writeln!(
+            out,
+            "# rangedock uwb: {} at {} bit/s, protocol {}",
+            config.port, config.baud, config.protocol
+        )?;
+    }
     let (tx, rx) = sync_channel(1024);
     let (ev_tx, ev_rx) = std::sync::mpsc::channel();
     let reader_stop = Arc::new(AtomicBool::new(false));
@@ -238,18 +396,31 @@ pub fn run_monitor_with<O: PortOpener + 'static>(
             // Short waits keep the stop flag responsive.
             let wait = due.saturating_sub(now).min(Duration::from_millis(100));
             match rx.recv_timeout(wait) {
-                Ok(s) => table.record(&s),
+                Ok(s) => {
+                    table.record(&s);
+                    printer.sample(out, &s)?;
+                    // Everything already decoded, then one flush: live when piped.
+                    for s in rx.try_iter() {
+                        table.record(&s);
+                        printer.sample(out, &s)?;
+                    }
+                    out.flush()?;
+                }
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => break,
             }
             for e in ev_rx.try_iter() {
-                writeln!(out, "{}", describe(&e))?;
+                printer.event(out, &e, epoch.elapsed())?;
             }
             let now = epoch.elapsed();
             if now >= due {
-                let report = table.report(now, now.saturating_sub(window_start), &handle.stats());
-                out.write_all(report.as_bytes())?;
-                out.flush()?;
+                printer.report(
+                    out,
+                    &mut table,
+                    now,
+                    now.saturating_sub(window_start),
+                    &handle.stats(),
+                )?;
                 window_start = now;
             }
         }
@@ -259,17 +430,19 @@ pub fn run_monitor_with<O: PortOpener + 'static>(
     let stats = handle.join()?;
     for s in rx.try_iter() {
         table.record(&s);
+        printer.sample(out, &s)?;
     }
     for e in ev_rx.try_iter() {
-        writeln!(out, "{}", describe(&e))?;
+        printer.event(out, &e, epoch.elapsed())?;
     }
     let now = epoch.elapsed();
-    out.write_all(
-        table
-            .report(now, now.saturating_sub(window_start), &stats)
-            .as_bytes(),
+    printer.report(
+        out,
+        &mut table,
+        now,
+        now.saturating_sub(window_start),
+        &stats,
     )?;
-    out.flush()?;
     result.map(|()| stats)
 }
 
