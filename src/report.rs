@@ -95,6 +95,18 @@ pub(crate) fn plot_error(path: &Path) -> impl Fn(String) -> ReportError + '_ {
     }
 }
 
+/// Rewrites the SVG plotters wrote at `path` so that renderers other than browsers draw it as
+/// browsers do: plotters marks every polyline `opacity="1"` (the default anyway), and
+/// ImageMagick's own SVG renderer then fills the polyline's area black.
+pub(crate) fn tidy_svg(path: &Path) -> Result<(), ReportError> {
+    let text = std::fs::read_to_string(path).map_err(io_error(path))?;
+    let tidy = text.replace("<polyline fill=\"none\" opacity=\"1\" ", "<polyline fill=\"none\" ");
+    if tidy != text {
+        std::fs::write(path, tidy).map_err(io_error(path))?;
+    }
+    Ok(())
+}
+
 /// Bounds of the points, padded by 10 % (and at least 1 m).
 pub(crate) fn padded_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
@@ -233,5 +245,7 @@ pub fn write_plot(
                 .map_err(|e| err(e.to_string()))?;
         }
     }
-    root.present().map_err(|e| err(e.to_string()))
+    root.present().map_err(|e| err(e.to_string()))?;
+    drop(root);
+    tidy_svg(path)
 }

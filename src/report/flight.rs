@@ -628,6 +628,7 @@ pub fn report_flight(
                 .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
         );
         draw(&flight, &summary, &title, out).map_err(plot_error(out))?;
+        super::tidy_svg(out)?;
         summary.plot = Some(out.to_owned());
     }
     Ok(summary)
@@ -814,9 +815,11 @@ where
         .map_err(s)?;
     chart
         .configure_mesh()
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 15))
         .x_desc("east (m)")
         .y_desc("north (m)")
-        .light_line_style(RGBColor(235, 235, 235))
+        .light_line_style(RGBColor(244, 244, 244))
         .draw()
         .map_err(s)?;
     let inside = |p: &(f64, f64)| east.contains(&p.0) && north.contains(&p.1);
@@ -974,11 +977,16 @@ fn draw_side<DB: DrawingBackend>(
         (Some(d), None) => lines.push(format!("docked at {d:.1} s")),
         (None, _) => lines.push("not docked".to_owned()),
     }
-    lines.push(format!(
-        "ξ {} · estimator std {}",
-        opt_m(summary.docked_xi_m),
-        opt_m(summary.docked_std_m)
-    ));
+    lines.push(match summary.docked_std_m {
+        Some(std) => format!(
+            "ξ {} · estimator std {std:.3} m",
+            opt_m(summary.docked_xi_m)
+        ),
+        None => format!(
+            "ξ {} (no estimator std in this log)",
+            opt_m(summary.docked_xi_m)
+        ),
+    });
     if let Some(t) = &summary.truth {
         lines.push(format!(
             "true distance to docking point {}",
@@ -1081,16 +1089,17 @@ fn line<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>>(
 
 fn legend<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>>(
     chart: &mut TimeChart<'a, DB, Y>,
+    position: SeriesLabelPosition,
 ) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(position)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
-        .label_font((FONT, 13))
+        .label_font((FONT, 14))
         .draw()
         .map_err(s)
 }
@@ -1108,7 +1117,7 @@ where
         .caption(caption, (FONT, 18))
         .margin(12)
         .margin_right(25)
-        .x_label_area_size(38)
+        .x_label_area_size(48)
         .y_label_area_size(60)
         .build_cartesian_2d(t, y)
         .map_err(s)
@@ -1144,9 +1153,11 @@ where
     let mut chart = time_chart(area, "range to the anchor (m)", t.clone(), 0.0..hi)?;
     chart
         .configure_mesh()
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 15))
         .x_desc("time since the service started (s)")
         .y_desc("range (m)")
-        .light_line_style(RGBColor(235, 235, 235))
+        .light_line_style(RGBColor(244, 244, 244))
         .draw()
         .map_err(s)?;
     shade(&mut chart, flight, 0.0, hi)?;
@@ -1165,7 +1176,7 @@ where
             .label("‖x*‖: the range once docked")
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
     }
-    legend(&mut chart)
+    legend(&mut chart, SeriesLabelPosition::LowerRight)
 }
 
 fn draw_error<DB: DrawingBackend>(
@@ -1208,10 +1219,12 @@ where
     )?;
     chart
         .configure_mesh()
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 15))
         .x_desc("time since the service started (s)")
         .y_desc("error (m)")
         .y_label_formatter(&|v| format!("{v}"))
-        .light_line_style(RGBColor(235, 235, 235))
+        .light_line_style(RGBColor(244, 244, 244))
         .draw()
         .map_err(s)?;
     shade(&mut chart, flight, lo, hi)?;
@@ -1252,7 +1265,7 @@ where
             .label("docked threshold on ξ")
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
     }
-    legend(&mut chart)
+    legend(&mut chart, SeriesLabelPosition::LowerLeft)
 }
 
 fn draw_speed<DB: DrawingBackend>(
@@ -1286,9 +1299,11 @@ where
     let mut chart = time_chart(area, caption, t.clone(), 0.0..hi)?;
     chart
         .configure_mesh()
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 15))
         .x_desc("time since the service started (s)")
         .y_desc("speed (m/s)")
-        .light_line_style(RGBColor(235, 235, 235))
+        .light_line_style(RGBColor(244, 244, 244))
         .draw()
         .map_err(s)?;
     shade(&mut chart, flight, 0.0, hi)?;
@@ -1312,7 +1327,7 @@ where
             .label("U, the speed bound")
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
     }
-    legend(&mut chart)
+    legend(&mut chart, SeriesLabelPosition::LowerMiddle)
 }
 
 #[cfg(test)]
