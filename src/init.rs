@@ -92,8 +92,9 @@ fn uwb_section(protocol: Protocol) -> String {
     };
     format!(
         r#"[uwb]
-# The tag on the drone: {what}. Run `rangedock uwb --port {port} --protocol {name}` first to
-# see the ids and ranges it reports.
+# The tag on the drone: {what}.
+# Wire it, then run `rangedock uwb --port {port} --protocol {name}`
+# first: it shows the ids and ranges the tag reports.
 port = "{port}"                       # serial device of the tag (CHANGE ME to yours)
 protocol = "{name}"{pad}# nlink, dwm1001-shell, dwm1001-tlv or text
 baud = {baud}{bpad}# serial speed (bit/s); {baud} is this protocol's usual one
@@ -114,7 +115,8 @@ fn service_section(autopilot: Autopilot) -> String {
     format!(
         r#"[service]
 # How `rangedock run` flies. With engage = "pilot" the pilot takes off, then switches to
-# {mode}; rangedock never arms. Leaving {mode} or disarming hands control back at once.
+# {mode}; rangedock never arms. Switching out of {mode} or disarming stops rangedock at
+# once (failsafe pilot_override).
 engage = "pilot"                            # pilot (real vehicles) or auto (set mode, arm, take off: SITL only)
 takeoff_alt_m = 2.5                         # take-off altitude for engage = "auto" (m above home)
 altitude_m = 2.5                            # 2-D missions: altitude held while docking (m above the EKF origin)
@@ -158,9 +160,9 @@ drift_m_per_sqrt_s = 0.005                  # expected drift of the autopilot's 
 gate_sigma = 3.5                            # ranges off by more than this many std are rejected (NLOS)
 
 [gains]
-gamma = 10.0                                # γ, estimator gain; needs γ(TU)² < 2, condition (14)
-beta = 2.0                                  # β (1/s); needs C < β < 1/T, condition (15)
-c = 1.0                                     # C (1/s), the excitation's decay margin in (10)
+gamma = 10.0                                # γ, Γ = γI: the estimator gain in (8); needs γ(TU)² < 2, condition (14)
+beta = 2.0                                  # β in the controller (10) (1/s); needs C < β < 1/T, condition (15)
+c = 1.0                                     # C in the controller (10) (1/s)
 
 [excitation]
 period_steps = 36                           # a: the excitation turns once every a periods (a·T = 3.6 s)
