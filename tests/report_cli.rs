@@ -98,8 +98,20 @@ fn the_json_summary_has_the_phases_in_order_and_the_counters() {
     );
     assert!((v["docked_at_s"].as_f64().unwrap() - 28.0).abs() < 0.01, "{v}");
     assert_eq!(v["counters"]["uwb_frames"], 726);
-    // The estimated docking point when docked: next to the SITL's (5, 5) + (6, −3).
+    // The estimated docking point when docked is p − q̂ of the first "docked" record ...
+    let docked: serde_json::Value = std::fs::read_to_string(golden())
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .find(|r| r["phase"] == "docked")
+        .unwrap();
     let p = v["docking_point_m"].as_array().unwrap();
+    for k in 0..3 {
+        let expected = docked["p_m"][k].as_f64().unwrap() - docked["q_hat_m"][k].as_f64().unwrap();
+        assert!((p[k].as_f64().unwrap() - expected).abs() < 1e-9, "{v}");
+    }
+    // ... next to the SITL's (5, 5) + (6, −3).
     let (n, e) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
     assert!(((n - 11.0).powi(2) + (e - 2.0).powi(2)).sqrt() < 0.1, "{v}");
     assert!(v["plot"].is_null(), "no --plot, no plot: {v}");
