@@ -23,7 +23,9 @@ impl std::str::FromStr for Autopilot {
         match s.trim().to_ascii_lowercase().as_str() {
             "px4" => Ok(Self::Px4),
             "ardupilot" | "arducopter" => Ok(Self::ArduPilot),
-            other => Err(format!("unknown autopilot {other:?}: expected px4 or ardupilot")),
+            other => Err(format!(
+                "unknown autopilot {other:?}: expected px4 or ardupilot"
+            )),
         }
     }
 }

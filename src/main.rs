@@ -119,7 +119,12 @@ enum Command {
         #[arg(long, value_name = "CSV")]
         truth: Option<PathBuf>,
         /// The anchor's true position for --truth (the SITL's --landmark-m), e.g. 5,5,0.
-        #[arg(long, value_name = "N,E,D", requires = "truth", allow_hyphen_values = true)]
+        #[arg(
+            long,
+            value_name = "N,E,D",
+            requires = "truth",
+            allow_hyphen_values = true
+        )]
         landmark_m: Option<String>,
         /// Print the summary as one JSON object.
         #[arg(long)]

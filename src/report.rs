@@ -100,7 +100,10 @@ pub(crate) fn plot_error(path: &Path) -> impl Fn(String) -> ReportError + '_ {
 /// ImageMagick's own SVG renderer then fills the polyline's area black.
 pub(crate) fn tidy_svg(path: &Path) -> Result<(), ReportError> {
     let text = std::fs::read_to_string(path).map_err(io_error(path))?;
-    let tidy = text.replace("<polyline fill=\"none\" opacity=\"1\" ", "<polyline fill=\"none\" ");
+    let tidy = text.replace(
+        "<polyline fill=\"none\" opacity=\"1\" ",
+        "<polyline fill=\"none\" ",
+    );
     if tidy != text {
         std::fs::write(path, tidy).map_err(io_error(path))?;
     }

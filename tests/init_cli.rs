@@ -38,7 +38,11 @@ fn every_autopilot_and_protocol_gives_a_commented_mission_that_checks() {
                 uwb.as_ref(),
                 path.as_os_str(),
             ]);
-            assert!(out.status.success(), "{autopilot} {uwb}: {}", text(&out.stderr));
+            assert!(
+                out.status.success(),
+                "{autopilot} {uwb}: {}",
+                text(&out.stderr)
+            );
             let check = rangedock(&["check".as_ref(), "--config".as_ref(), path.as_os_str()]);
             let mission = std::fs::read_to_string(&path).unwrap();
             assert!(
@@ -95,14 +99,20 @@ fn an_existing_file_is_kept_unless_forced() {
     };
     let out = args(false);
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stdout));
-    assert!(text(&out.stderr).contains("--force"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("--force"),
+        "{}",
+        text(&out.stderr)
+    );
     assert_eq!(std::fs::read_to_string(&path).unwrap(), "# my mission\n");
 
     let out = args(true);
     assert!(out.status.success(), "{}", text(&out.stderr));
-    assert!(std::fs::read_to_string(&path)
-        .unwrap()
-        .contains("[autopilot]"));
+    assert!(
+        std::fs::read_to_string(&path)
+            .unwrap()
+            .contains("[autopilot]")
+    );
 }
 
 #[test]

@@ -10,8 +10,7 @@ fn golden() -> PathBuf {
 }
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("rangedock-report-{name}-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("rangedock-report-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
@@ -67,7 +66,11 @@ fn the_recorded_px4_flight_is_summarised_and_drawn() {
     let longest = drawing
         .split("<polyline")
         .skip(1)
-        .map(|p| p.split("points=\"").nth(1).map_or(0, |q| q.split(' ').count()))
+        .map(|p| {
+            p.split("points=\"")
+                .nth(1)
+                .map_or(0, |q| q.split(' ').count())
+        })
         .max()
         .unwrap_or(0);
     assert!(longest > 150, "longest polyline has {longest} points");
@@ -96,7 +99,10 @@ fn the_json_summary_has_the_phases_in_order_and_the_counters() {
             "finishing"
         ]
     );
-    assert!((v["docked_at_s"].as_f64().unwrap() - 28.0).abs() < 0.01, "{v}");
+    assert!(
+        (v["docked_at_s"].as_f64().unwrap() - 28.0).abs() < 0.01,
+        "{v}"
+    );
     assert_eq!(v["counters"]["uwb_frames"], 726);
     // The estimated docking point when docked is p − q̂ of the first "docked" record ...
     let docked: serde_json::Value = std::fs::read_to_string(golden())
@@ -129,7 +135,10 @@ fn a_last_line_cut_short_by_a_killed_service_is_skipped() {
     let out = report(&[log.as_os_str()]);
     let stdout = text(&out.stdout);
     assert!(out.status.success(), "{stdout}{}", text(&out.stderr));
-    assert!(stdout.contains("290 records (last line cut short: skipped)"), "{stdout}");
+    assert!(
+        stdout.contains("290 records (last line cut short: skipped)"),
+        "{stdout}"
+    );
 }
 
 #[test]
@@ -143,7 +152,10 @@ fn a_malformed_line_is_an_error_naming_its_line_never_a_panic() {
     let out = report(&[log.as_os_str()]);
     let stderr = text(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{stderr}");
-    assert!(stderr.contains("bad.steps.jsonl:50: not a step record"), "{stderr}");
+    assert!(
+        stderr.contains("bad.steps.jsonl:50: not a step record"),
+        "{stderr}"
+    );
     assert!(!stderr.contains("panicked"), "{stderr}");
 
     // A complete last line of the wrong shape is not a cut-short one: still an error.
@@ -224,7 +236,11 @@ fn with_the_sitl_truth_the_true_errors_are_reported_and_drawn() {
     // The golden mission has no [sim] landmark: without --landmark-m the truth cannot be used.
     let out = report(&[golden().as_os_str(), "--truth".as_ref(), truth.as_os_str()]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("--landmark-m"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("--landmark-m"),
+        "{}",
+        text(&out.stderr)
+    );
 }
 
 #[test]
@@ -235,7 +251,10 @@ fn the_library_call_for_the_demo_writes_the_plot_and_returns_the_summary() {
     assert_eq!(summary.plot.as_deref(), Some(svg.as_path()));
     assert!(std::fs::metadata(&svg).unwrap().len() > 10_000);
     assert_eq!(summary.records, 291);
-    assert!(summary.to_string().contains("docked at 28.0 s"), "{summary}");
+    assert!(
+        summary.to_string().contains("docked at 28.0 s"),
+        "{summary}"
+    );
     let missing = rangedock::report::flight::plot_flight(&dir.join("nope.jsonl"), &svg);
     assert!(matches!(
         missing,

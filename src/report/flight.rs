@@ -84,11 +84,7 @@ pub struct FlightLog {
 /// Splits a file into numbered lines, telling whether the last one ended with a newline.
 fn numbered_lines(text: &str) -> (Vec<(usize, &str)>, bool) {
     let complete = text.ends_with('\n');
-    let lines = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i + 1, l))
-        .collect();
+    let lines = text.lines().enumerate().map(|(i, l)| (i + 1, l)).collect();
     (lines, complete)
 }
 
@@ -307,7 +303,9 @@ impl fmt::Display for Summary {
             .collect();
         writeln!(f, "phases: {}", phases.join(", "))?;
         match (self.docked_at_s, self.engaged_at_s) {
-            (Some(d), Some(e)) => write!(f, "docked at {d:.1} s, {:.1} s after docking began", d - e)?,
+            (Some(d), Some(e)) => {
+                write!(f, "docked at {d:.1} s, {:.1} s after docking began", d - e)?
+            }
             (Some(d), None) => write!(f, "docked at {d:.1} s")?,
             (None, Some(e)) => write!(f, "not docked (docking began at {e:.1} s); last")?,
             (None, None) => write!(f, "never docked; last")?,
@@ -396,7 +394,10 @@ impl TruthFrame {
     /// True local position at SITL time `t` (linear between rows, held at the ends).
     fn at(&self, t: f64) -> Option<[f64; 3]> {
         let i = self.rows.partition_point(|(rt, _)| *rt < t);
-        match (i.checked_sub(1).and_then(|j| self.rows.get(j)), self.rows.get(i)) {
+        match (
+            i.checked_sub(1).and_then(|j| self.rows.get(j)),
+            self.rows.get(i),
+        ) {
             (Some(&(t0, a)), Some(&(t1, b))) if t1 > t0 => {
                 let w = (t - t0) / (t1 - t0);
                 Some([0, 1, 2].map(|k| a[k] + w * (b[k] - a[k])))
@@ -419,7 +420,10 @@ fn sub(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
 
 /// Consecutive records with the same label, as spans from the first record's time to the next
 /// span's first record (the last span ends at the last record).
-fn spans_of(records: &[StepRecord], label: impl Fn(&StepRecord) -> Option<String>) -> Vec<PhaseSpan> {
+fn spans_of(
+    records: &[StepRecord],
+    label: impl Fn(&StepRecord) -> Option<String>,
+) -> Vec<PhaseSpan> {
     let mut spans: Vec<PhaseSpan> = Vec::new();
     let mut open: Option<PhaseSpan> = None;
     for r in records {
@@ -445,7 +449,10 @@ fn spans_of(records: &[StepRecord], label: impl Fn(&StepRecord) -> Option<String
 
 impl Flight {
     fn new(log: FlightLog, options: &FlightOptions) -> Result<Self, FlightReportError> {
-        let dimension = log.mission.as_ref().map_or(Dimension::Two, |m| m.dimension());
+        let dimension = log
+            .mission
+            .as_ref()
+            .map_or(Dimension::Two, |m| m.dimension());
         let offset_m = log.mission.as_ref().map(|m| {
             let o = m.docking.offset_m;
             [o.x, o.y, o.z]
@@ -549,7 +556,10 @@ impl Flight {
     /// Distance between the estimated and the true docking point at record `i`.
     fn estimate_error(&self, i: usize) -> Option<f64> {
         let truth = self.truth.as_ref()?;
-        Some(norm(&sub(&self.docking_point(i)?, &truth.target_m), self.dimension))
+        Some(norm(
+            &sub(&self.docking_point(i)?, &truth.target_m),
+            self.dimension,
+        ))
     }
 
     fn summary(&self, steplog: &Path, truncated_tail: bool) -> Summary {
@@ -567,7 +577,10 @@ impl Flight {
         }
         let truth = self.truth.as_ref().map(|_| TruthSummary {
             docked_error_m: docked.and_then(|i| self.true_error(i)),
-            final_error_m: records.len().checked_sub(1).and_then(|i| self.true_error(i)),
+            final_error_m: records
+                .len()
+                .checked_sub(1)
+                .and_then(|i| self.true_error(i)),
             docked_estimate_error_m: docked.and_then(|i| self.estimate_error(i)),
         });
         Summary {
@@ -766,7 +779,10 @@ fn equal_scale(
     )
 }
 
-fn draw_map<DB: DrawingBackend>(flight: &Flight, area: &DrawingArea<DB, Shift>) -> Result<(), String>
+fn draw_map<DB: DrawingBackend>(
+    flight: &Flight,
+    area: &DrawingArea<DB, Shift>,
+) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
@@ -788,7 +804,12 @@ where
         .and_then(|r| r.p_m);
     // Axes: the path, the final estimates and the truth; early wild estimates may fall outside.
     let mut points: Vec<(f64, f64)> = path.clone();
-    points.extend(final_estimate.iter().chain(anchor_estimate.iter()).map(|p| (p[1], p[0])));
+    points.extend(
+        final_estimate
+            .iter()
+            .chain(anchor_estimate.iter())
+            .map(|p| (p[1], p[0])),
+    );
     if let Some(t) = &flight.truth {
         points.extend(t.rows.iter().map(|(_, p)| (p[1], p[0])));
         points.extend([t.target_m, t.anchor_m].iter().map(|p| (p[1], p[0])));
@@ -834,7 +855,10 @@ where
             .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], TRUTH_COLOR));
     }
     chart
-        .draw_series(LineSeries::new(path.iter().copied(), PATH_COLOR.stroke_width(2)))
+        .draw_series(LineSeries::new(
+            path.iter().copied(),
+            PATH_COLOR.stroke_width(2),
+        ))
         .map_err(s)?
         .label("flown path (autopilot estimate)")
         .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], PATH_COLOR.stroke_width(2)));
@@ -880,7 +904,11 @@ where
     }
     if let Some(t) = &flight.truth {
         chart
-            .draw_series([Cross::new((t.anchor_m[1], t.anchor_m[0]), 8, BLACK.stroke_width(2))])
+            .draw_series([Cross::new(
+                (t.anchor_m[1], t.anchor_m[0]),
+                8,
+                BLACK.stroke_width(2),
+            )])
             .map_err(s)?
             .label("true anchor (SITL)")
             .legend(|(x, y)| Cross::new((x + 10, y), 6, BLACK.stroke_width(2)));
@@ -894,7 +922,9 @@ where
             )])
             .map_err(s)?
             .label("true docking point (SITL)")
-            .legend(|(x, y)| Rectangle::new([(x + 5, y - 5), (x + 15, y + 5)], BLACK.stroke_width(2)));
+            .legend(|(x, y)| {
+                Rectangle::new([(x + 5, y - 5), (x + 15, y + 5)], BLACK.stroke_width(2))
+            });
     }
     chart
         .configure_series_labels()
@@ -973,7 +1003,9 @@ fn draw_side<DB: DrawingBackend>(
         }
     )];
     match (summary.docked_at_s, summary.engaged_at_s) {
-        (Some(d), Some(e)) => lines.push(format!("docked at {d:.1} s, {:.1} s after engaging", d - e)),
+        (Some(d), Some(e)) => {
+            lines.push(format!("docked at {d:.1} s, {:.1} s after engaging", d - e))
+        }
         (Some(d), None) => lines.push(format!("docked at {d:.1} s")),
         (None, _) => lines.push("not docked".to_owned()),
     }
@@ -1138,7 +1170,12 @@ where
     let records = &flight.records;
     let measured: Vec<(f64, Option<f64>)> = records
         .iter()
-        .map(|r| (r.t_s, r.input.as_ref().and_then(|i| i.range).map(|g| g.range_m)))
+        .map(|r| {
+            (
+                r.t_s,
+                r.input.as_ref().and_then(|i| i.range).map(|g| g.range_m),
+            )
+        })
         .collect();
     let fed: Vec<(f64, Option<f64>)> = records.iter().map(|r| (r.t_s, r.d_m)).collect();
     let target = flight.offset_m.map(|o| norm(&o, flight.dimension));
@@ -1161,7 +1198,12 @@ where
         .draw()
         .map_err(s)?;
     shade(&mut chart, flight, 0.0, hi)?;
-    line(&mut chart, measured, PATH_COLOR.stroke_width(1), "measured (tag)")?;
+    line(
+        &mut chart,
+        measured,
+        PATH_COLOR.stroke_width(1),
+        "measured (tag)",
+    )?;
     line(
         &mut chart,
         fed,
@@ -1171,7 +1213,12 @@ where
     if let Some(r) = target {
         let style = ESTIMATE_COLOR.stroke_width(1);
         chart
-            .draw_series(DashedLineSeries::new([(t.start, r), (t.end, r)], 8, 5, style))
+            .draw_series(DashedLineSeries::new(
+                [(t.start, r), (t.end, r)],
+                8,
+                5,
+                style,
+            ))
             .map_err(s)?
             .label("‖x*‖: the range once docked")
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
@@ -1260,7 +1307,12 @@ where
     if let Some(d) = flight.docked_threshold_m {
         let style = BLACK.stroke_width(1);
         chart
-            .draw_series(DashedLineSeries::new([(t.start, d), (t.end, d)], 8, 5, style))
+            .draw_series(DashedLineSeries::new(
+                [(t.start, d), (t.end, d)],
+                8,
+                5,
+                style,
+            ))
             .map_err(s)?
             .label("docked threshold on ξ")
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
@@ -1322,7 +1374,12 @@ where
     if let Some(u) = flight.max_speed_m_s {
         let style = BLACK.stroke_width(1);
         chart
-            .draw_series(DashedLineSeries::new([(t.start, u), (t.end, u)], 8, 5, style))
+            .draw_series(DashedLineSeries::new(
+                [(t.start, u), (t.end, u)],
+                8,
+                5,
+                style,
+            ))
             .map_err(s)?
             .label("U, the speed bound")
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
