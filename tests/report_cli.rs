@@ -261,3 +261,45 @@ fn the_library_call_for_the_demo_writes_the_plot_and_returns_the_summary() {
         Err(rangedock::report::flight::FlightReportError::Read { .. })
     ));
 }
+
+/// A demo flight (`rangedock demo`: PX4 SITL, anchor at (5, 5, 0), x* = (6, −3)) recorded with
+/// the SITL's own `--truth-out`, by a rangedock that logs the estimator's std.
+#[test]
+fn a_recorded_demo_flight_is_judged_against_its_own_truth() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+    let (log, truth) = (
+        root.join("sitl-px4-demo.steps.jsonl"),
+        root.join("sitl-px4-demo.truth.csv"),
+    );
+    let dir = temp_dir("demo");
+    let svg = dir.join("flight.svg");
+    let out = report(&[
+        log.as_os_str(),
+        "--truth".as_ref(),
+        truth.as_os_str(),
+        "--landmark-m".as_ref(),
+        "5,5,0".as_ref(),
+        "--plot".as_ref(),
+        svg.as_os_str(),
+        "--json".as_ref(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    // The demo judges docking by the last truth row against (5, 5) + (6, −3); so must we.
+    let last = std::fs::read_to_string(&truth).unwrap();
+    let last: Vec<f64> = last
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|x| x.parse().unwrap())
+        .collect();
+    let expected = ((last[2] - 11.0).powi(2) + (last[3] - 2.0).powi(2)).sqrt();
+    let final_error = v["truth"]["final_error_m"].as_f64().unwrap();
+    assert!((final_error - expected).abs() < 1e-6, "{final_error} vs {expected}");
+    assert!(v["truth"]["docked_estimate_error_m"].as_f64().unwrap() < 0.05, "{v}");
+    let std = v["docked_std_m"].as_f64().unwrap();
+    assert!(std > 0.0 && std < 0.1, "{v}");
+    let drawing = std::fs::read_to_string(&svg).unwrap();
+    assert!(drawing.contains("estimator std of the anchor estimate"));
+}

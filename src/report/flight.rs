@@ -736,6 +736,7 @@ const TRUTH_COLOR: RGBColor = RGBColor(120, 120, 120);
 const ESTIMATE_COLOR: RGBColor = RGBColor(200, 30, 30);
 const STD_COLOR: RGBColor = RGBColor(230, 130, 0);
 const XI_COLOR: RGBColor = RGBColor(120, 40, 170);
+const DISTANCE_COLOR: RGBColor = RGBColor(0, 150, 140);
 
 /// Colour of an estimate at fraction `w` of the flight: light early, dark late.
 fn estimate_shade(w: f64) -> RGBColor {
@@ -1290,7 +1291,7 @@ where
         &mut chart,
         positive(std),
         STD_COLOR.stroke_width(2),
-        "estimator's std of the anchor estimate",
+        "estimator std of the anchor estimate",
     )?;
     line(
         &mut chart,
@@ -1301,7 +1302,7 @@ where
     line(
         &mut chart,
         positive(truth),
-        TRUTH_COLOR.stroke_width(2),
+        DISTANCE_COLOR.stroke_width(2),
         "true distance to the docking point",
     )?;
     if let Some(d) = flight.docked_threshold_m {
