@@ -296,8 +296,14 @@ fn a_recorded_demo_flight_is_judged_against_its_own_truth() {
         .collect();
     let expected = ((last[2] - 11.0).powi(2) + (last[3] - 2.0).powi(2)).sqrt();
     let final_error = v["truth"]["final_error_m"].as_f64().unwrap();
-    assert!((final_error - expected).abs() < 1e-6, "{final_error} vs {expected}");
-    assert!(v["truth"]["docked_estimate_error_m"].as_f64().unwrap() < 0.05, "{v}");
+    assert!(
+        (final_error - expected).abs() < 1e-6,
+        "{final_error} vs {expected}"
+    );
+    assert!(
+        v["truth"]["docked_estimate_error_m"].as_f64().unwrap() < 0.05,
+        "{v}"
+    );
     let std = v["docked_std_m"].as_f64().unwrap();
     assert!(std > 0.0 && std < 0.1, "{v}");
     let drawing = std::fs::read_to_string(&svg).unwrap();
