@@ -310,12 +310,10 @@ impl fmt::Display for Summary {
             (None, Some(e)) => write!(f, "not docked (docking began at {e:.1} s); last")?,
             (None, None) => write!(f, "never docked; last")?,
         }
-        write!(
-            f,
-            ": ξ = {}, estimator std = {}",
-            opt_m(self.docked_xi_m),
-            opt_m(self.docked_std_m)
-        )?;
+        write!(f, ": ξ = {}", opt_m(self.docked_xi_m))?;
+        if let Some(std) = self.docked_std_m {
+            write!(f, ", estimator std = {std:.3} m")?;
+        }
         if let Some(p) = self.docking_point_m {
             write!(
                 f,
