@@ -28,6 +28,8 @@ pub enum DemoError {
     Mission(#[from] crate::mission::MissionError),
     #[error("service: {0}")]
     Service(#[from] crate::service::ServiceError),
+    #[error("flight report: {0}")]
+    Report(#[from] crate::report::flight::FlightReportError),
 }
 
 /// What the demo measured.
@@ -42,6 +44,8 @@ pub struct DemoResult {
     /// ‖start − target‖ / U (s).
     pub lower_bound_s: f64,
     pub log_dir: PathBuf,
+    /// The flight's picture (`rangedock report --plot`), judged against the SITL's truth.
+    pub plot: Option<PathBuf>,
 }
 
 const LANDMARK: [f64; 2] = [5.0, 5.0];
@@ -227,13 +231,34 @@ log_dir = "{}"
     drop(guard);
     let (docking_error_m, seconds) = judge(&truth, &logs)?;
     let target = [LANDMARK[0] + OFFSET[0], LANDMARK[1] + OFFSET[1]];
+    let plot = match step_log(&logs)? {
+        Some(steps) => {
+            let out = dir.join("flight.svg");
+            let options = crate::report::flight::FlightOptions {
+                truth: Some(truth.clone()),
+                landmark_m: Some([LANDMARK[0], LANDMARK[1], 0.0]),
+            };
+            crate::report::flight::report_flight(&steps, Some(&out), &options)?;
+            Some(out)
+        }
+        None => None,
+    };
     Ok(DemoResult {
         outcome,
         docking_error_m,
         seconds,
         lower_bound_s: (target[0].powi(2) + target[1].powi(2)).sqrt() / 0.75,
         log_dir: logs,
+        plot,
     })
+}
+
+/// The step log the service wrote in `logs`, if any.
+fn step_log(logs: &Path) -> Result<Option<PathBuf>, DemoError> {
+    Ok(std::fs::read_dir(logs)?
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.to_string_lossy().ends_with(".steps.jsonl")))
 }
 
 /// The true docking error at the moment the step log leaves the docking phase, and how long the
@@ -241,11 +266,7 @@ log_dir = "{}"
 fn judge(truth: &Path, logs: &Path) -> Result<(f64, f64), DemoError> {
     let mut engaged_at = None;
     let mut docked_at = None;
-    if let Some(log) = std::fs::read_dir(logs)?
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.to_string_lossy().ends_with(".steps.jsonl"))
-    {
+    if let Some(log) = step_log(logs)? {
         for line in std::fs::read_to_string(log)?.lines().skip(1) {
             let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
                 continue;

@@ -629,6 +629,9 @@ fn demo(dir: Option<PathBuf>) -> ExitCode {
                 result.outcome, result.seconds, result.lower_bound_s, result.docking_error_m
             );
             println!("step log and tlog: {}", result.log_dir.display());
+            if let Some(plot) = &result.plot {
+                println!("flight plot: {}", plot.display());
+            }
             if result.outcome == rangedock::service::ExitReason::Finished {
                 ExitCode::SUCCESS
             } else {

@@ -730,6 +730,17 @@ fn demo_builds_the_missing_simulator_through_cargo_docks_and_reports_the_true_er
         .parse()
         .unwrap();
     assert!(error < 0.3, "{text}");
+    // The flight's picture, next to the logs.
+    let plot = text
+        .lines()
+        .find_map(|l| l.strip_prefix("flight plot: "))
+        .unwrap_or_else(|| panic!("no plot path in:\n{text}"));
+    let svg = std::fs::read_to_string(plot).unwrap();
+    assert!(
+        svg.starts_with("<svg") && svg.contains("polyline"),
+        "{plot}"
+    );
+    assert!(Path::new(plot).starts_with(dir.join("run")));
 }
 
 #[test]
