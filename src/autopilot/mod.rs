@@ -1,6 +1,8 @@
-//! The autopilot side: pure MAVLink translation ([`translate`]) and the async link ([`link`]).
+//! The autopilot side: pure MAVLink translation ([`translate`]), the formation-state payload
+//! agents broadcast to each other ([`formation_wire`]) and the async link ([`link`]).
 //! (Named `autopilot`, not `mavlink`, so that `use mavlink::…` stays unambiguous.)
 
+pub mod formation_wire;
 pub mod link;
 pub mod translate;
 

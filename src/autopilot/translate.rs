@@ -4,10 +4,11 @@
 use mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavComponent, MavFrame,
     MavLandedState, MavMessage, MavModeFlag, MavResult, MavSeverity, MavState, MavType,
-    PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
+    PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA, V2_EXTENSION_DATA,
 };
 use serde::{Deserialize, Serialize};
 
+use super::formation_wire::{self, FormationState};
 use crate::geometry::Ned;
 use crate::service::control::{Outgoing, Severity, VehicleCommand};
 
@@ -278,6 +279,17 @@ pub enum VehicleEvent {
         system_id: u8,
         text: String,
     },
+    /// A formation agent's broadcast (`V2_EXTENSION`, [`formation_wire`]), from any system on
+    /// the network.
+    FormationState {
+        system_id: u8,
+        state: FormationState,
+    },
+    /// A formation payload that did not decode; the reason, for the operator.
+    FormationStateRefused {
+        system_id: u8,
+        reason: String,
+    },
 }
 
 /// Translates one received message; `None` for messages the service ignores, for heartbeats
@@ -339,6 +351,15 @@ pub fn translate(system_id: u32, component_id: u8, message: &MavMessage) -> Opti
             command: a.command as u16,
             result: AckResult::from_mav(a.result),
         }),
+        MavMessage::V2_EXTENSION(x) if x.message_type == formation_wire::MESSAGE_TYPE => {
+            Some(match formation_wire::decode(&x.payload) {
+                Ok(state) => VehicleEvent::FormationState { system_id, state },
+                Err(e) => VehicleEvent::FormationStateRefused {
+                    system_id,
+                    reason: e.to_string(),
+                },
+            })
+        }
         MavMessage::STATUSTEXT(t) => Some(VehicleEvent::StatusText {
             system_id,
             text: t
@@ -484,6 +505,18 @@ pub fn message_interval(target_system: u8, message_id: u32, rate_hz: f64) -> Mav
     )
 }
 
+/// A formation state broadcast to every system and component (`V2_EXTENSION`, see
+/// [`formation_wire`]).
+pub fn formation_state(state: &FormationState) -> MavMessage {
+    MavMessage::V2_EXTENSION(V2_EXTENSION_DATA {
+        message_type: formation_wire::MESSAGE_TYPE,
+        target_network: 0,
+        target_system: 0,
+        target_component: 0,
+        payload: formation_wire::encode(state),
+    })
+}
+
 /// Encodes what the mission controller decided to send; `None` for a mode that cannot be
 /// requested.
 pub fn encode(outgoing: &Outgoing) -> Option<MavMessage> {
@@ -523,6 +556,7 @@ pub fn encode(outgoing: &Outgoing) -> Option<MavMessage> {
             },
             text,
         ),
+        Outgoing::FormationState(ref state) => formation_state(state),
     })
 }
 
@@ -711,5 +745,65 @@ mod tests {
             panic!("wrong message");
         };
         assert_eq!(t.text.to_str().unwrap_or("").len(), 50);
+    }
+
+    fn formation_sample() -> FormationState {
+        FormationState {
+            agent_id: 2,
+            time_s: 31.4,
+            position_m: [3.0, -1.5, 0.0],
+            velocity_m_s: [0.5, 0.0, 0.0],
+            q_hat_m: None,
+            q_std_m: None,
+        }
+    }
+
+    #[test]
+    fn formation_state_survives_mavlink2_framing_with_trimmed_zeros() {
+        // WHEN the state is framed as MAVLink 2 (which trims the payload's trailing zeros) and
+        // parsed back from the bytes
+        let message = formation_state(&formation_sample());
+        let header = mavlink::MavHeader {
+            system_id: 2,
+            component_id: 191,
+            sequence: 9,
+        };
+        let mut bytes = Vec::new();
+        mavlink::write_v2_msg(&mut bytes, header, &message).unwrap();
+        assert!(bytes.len() < 12 + 5 + 249, "trailing zeros are trimmed");
+        let mut reader = mavlink::MavlinkReader::new(bytes.as_slice());
+        let (h, parsed) = reader.read_any_message::<MavMessage>().unwrap();
+        // THEN it is the same state, from the sender's system id
+        assert_eq!(
+            translate(h.system_id.into(), h.component_id, &parsed),
+            Some(VehicleEvent::FormationState {
+                system_id: 2,
+                state: formation_sample()
+            })
+        );
+    }
+
+    #[test]
+    fn a_malformed_formation_payload_is_reported_not_dropped_silently() {
+        let MavMessage::V2_EXTENSION(mut x) = formation_state(&formation_sample()) else {
+            panic!("wrong message");
+        };
+        x.payload[0] = 9;
+        assert_eq!(
+            translate(2, 191, &MavMessage::V2_EXTENSION(x)),
+            Some(VehicleEvent::FormationStateRefused {
+                system_id: 2,
+                reason: "unknown layout version 9 (this build reads version 1)".to_owned()
+            })
+        );
+    }
+
+    #[test]
+    fn other_v2_extension_types_are_ignored() {
+        let MavMessage::V2_EXTENSION(mut x) = formation_state(&formation_sample()) else {
+            panic!("wrong message");
+        };
+        x.message_type = 1;
+        assert_eq!(translate(2, 191, &MavMessage::V2_EXTENSION(x)), None);
     }
 }

@@ -13,6 +13,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::autopilot::formation_wire::FormationState;
 use crate::autopilot::translate::{
     AckResult, AutopilotKind, FlightMode, LandedState, VehicleEvent, mode_name,
 };
@@ -228,6 +229,8 @@ pub enum Outgoing {
         severity: Severity,
         text: String,
     },
+    /// This formation agent's state, broadcast to the other vehicles.
+    FormationState(FormationState),
 }
 
 /// A line for the operator's log.
