@@ -72,9 +72,13 @@ enum Command {
     Run {
         #[arg(long)]
         config: PathBuf,
-        /// Override a mission key before validation (repeatable).
+        /// Override a mission key before validation (repeatable). With `--agent`: keys
+        /// `autopilot.*`, `uwb.*` and `service.*`, for this vehicle only.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
+        /// Formation missions: fly the agent with this id (each vehicle's companion runs one).
+        #[arg(long, value_name = "ID")]
+        agent: Option<u32>,
     },
     /// Start the SITL stub autopilot and fly a 2-D docking mission against it with the real
     /// service; print how close to the true docking point the vehicle got.
@@ -115,7 +119,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Check { config, overrides } => check(&config, &overrides),
-        Command::Run { config, overrides } => run_service(&config, &overrides),
+        Command::Run {
+            config,
+            overrides,
+            agent,
+        } => run_service(&config, &overrides, agent),
         Command::Replay { steplog } => replay(&steplog),
         Command::Demo { dir } => demo(dir),
         Command::Uwb {
@@ -454,7 +462,115 @@ fn init_logging() {
         .try_init();
 }
 
-fn run_service(path: &std::path::Path, overrides: &[String]) -> ExitCode {
+/// Tokio's single-threaded runtime with a task that cancels `cancel` on SIGTERM or SIGINT.
+fn runtime_with_signals()
+-> Result<(tokio::runtime::Runtime, tokio_util::sync::CancellationToken), ExitCode> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| {
+            eprintln!("error: tokio runtime: {e}");
+            ExitCode::from(EXIT_RUNTIME)
+        })?;
+    let cancel = tokio_util::sync::CancellationToken::new();
+    let on_signal = cancel.clone();
+    runtime.spawn(async move {
+        use tokio::signal::unix::{SignalKind, signal};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = term.recv() => {}
+                    _ = tokio::signal::ctrl_c() => {}
+                }
+            }
+            Err(e) => {
+                // Still stop on Ctrl-C; systemd's SIGKILL after TimeoutStopSec remains.
+                tracing::error!("cannot install the SIGTERM handler ({e}); only SIGINT stops the service cleanly");
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+        on_signal.cancel();
+    });
+    Ok((runtime, cancel))
+}
+
+fn exit_code(
+    outcome: Result<rangedock::service::ExitReason, rangedock::service::ServiceError>,
+) -> ExitCode {
+    match outcome {
+        Ok(rangedock::service::ExitReason::Aborted(why)) => {
+            eprintln!("mission aborted: {why}");
+            ExitCode::from(3)
+        }
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_RUNTIME)
+        }
+    }
+}
+
+/// `rangedock run --agent ID` on a formation mission.
+fn run_agent(path: &std::path::Path, overrides: &[String], agent: Option<u32>) -> ExitCode {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: {}: {e}", path.display());
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    let Some(agent) = agent else {
+        eprintln!(
+            "error: {}: a formation mission is flown one vehicle per service: pass --agent ID",
+            path.display()
+        );
+        return ExitCode::from(EXIT_INVALID);
+    };
+    let mission = match rangedock::formation::mission::FormationMission::from_toml_for_agent(
+        &text, agent, overrides,
+    ) {
+        Ok((m, _)) => m,
+        Err(e) => {
+            eprintln!("error: {}: {e}", path.display());
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    let endpoints = match rangedock::service::Endpoints::for_agent(&mission, agent) {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("error: {}: {e}", path.display());
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    init_logging();
+    for warning in &mission.warnings {
+        tracing::warn!("{warning}");
+    }
+    let header = rangedock::flightlog::StepLogHeader {
+        rangedock_version: env!("CARGO_PKG_VERSION").to_owned(),
+        mission_toml: text,
+        overrides: overrides.to_vec(),
+    };
+    let (runtime, cancel) = match runtime_with_signals() {
+        Ok(r) => r,
+        Err(code) => return code,
+    };
+    exit_code(runtime.block_on(rangedock::service::run_agent(
+        &mission, agent, header, endpoints, cancel,
+    )))
+}
+
+fn run_service(path: &std::path::Path, overrides: &[String], agent: Option<u32>) -> ExitCode {
+    if rangedock::report::formation::FormationFile::read_if_formation(path).is_some() {
+        return run_agent(path, overrides, agent);
+    }
+    if agent.is_some() {
+        eprintln!(
+            "error: {}: --agent is for formation missions ([mission] mode = \"formation\")",
+            path.display()
+        );
+        return ExitCode::from(EXIT_INVALID);
+    }
     // Every config error is reported before any MAVLink traffic.
     let mission = match load(path, overrides) {
         Ok(m) => m,
@@ -480,16 +596,6 @@ fn run_service(path: &std::path::Path, overrides: &[String]) -> ExitCode {
         mission_toml,
         overrides: overrides.to_vec(),
     };
-    let runtime = match tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-    {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: tokio runtime: {e}");
-            return ExitCode::from(EXIT_RUNTIME);
-        }
-    };
     let endpoints = match rangedock::service::Endpoints::from_mission(&mission) {
         Ok(e) => e,
         Err(e) => {
@@ -497,39 +603,11 @@ fn run_service(path: &std::path::Path, overrides: &[String]) -> ExitCode {
             return ExitCode::from(EXIT_INVALID);
         }
     };
-    let outcome = runtime.block_on(async move {
-        let cancel = tokio_util::sync::CancellationToken::new();
-        let on_signal = cancel.clone();
-        tokio::spawn(async move {
-            use tokio::signal::unix::{SignalKind, signal};
-            match signal(SignalKind::terminate()) {
-                Ok(mut term) => {
-                    tokio::select! {
-                        _ = term.recv() => {}
-                        _ = tokio::signal::ctrl_c() => {}
-                    }
-                }
-                Err(e) => {
-                    // Still stop on Ctrl-C; systemd's SIGKILL after TimeoutStopSec remains.
-                    tracing::error!("cannot install the SIGTERM handler ({e}); only SIGINT stops the service cleanly");
-                    let _ = tokio::signal::ctrl_c().await;
-                }
-            }
-            on_signal.cancel();
-        });
-        rangedock::service::run(mission, header, endpoints, cancel).await
-    });
-    match outcome {
-        Ok(rangedock::service::ExitReason::Aborted(why)) => {
-            eprintln!("mission aborted: {why}");
-            ExitCode::from(3)
-        }
-        Ok(_) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_RUNTIME)
-        }
-    }
+    let (runtime, cancel) = match runtime_with_signals() {
+        Ok(r) => r,
+        Err(code) => return code,
+    };
+    exit_code(runtime.block_on(rangedock::service::run(mission, header, endpoints, cancel)))
 }
 
 fn replay(path: &std::path::Path) -> ExitCode {

@@ -336,8 +336,16 @@ pub fn check_link_url(url: &str) -> Result<(), MissionError> {
 }
 
 fn service_settings(file: &MissionFile) -> Result<ServiceSettings, MissionError> {
-    let a = &file.autopilot;
-    let s = &file.service;
+    service_settings_from(&file.autopilot, file.uwb.as_ref(), &file.service)
+}
+
+/// Validates the `[autopilot]`, `[uwb]` and `[service]` sections (formation missions build one
+/// set per agent from the shared sections and the agent's own).
+pub fn service_settings_from(
+    a: &AutopilotSection,
+    uwb: Option<&UwbSection>,
+    s: &ServiceSection,
+) -> Result<ServiceSettings, MissionError> {
     let url = a
         .url
         .clone()
@@ -345,7 +353,7 @@ fn service_settings(file: &MissionFile) -> Result<ServiceSettings, MissionError>
     check_link_url(&url)?;
     let autopilot = a.kind.unwrap_or(AutopilotChoice::Detect);
     let system_id = a.system_id.unwrap_or(SystemId::DEFAULT);
-    let uwb = match &file.uwb {
+    let uwb = match uwb {
         None => None,
         Some(u) => {
             let protocol = u.protocol.map_or(crate::uwb::Protocol::Nlink, |p| p.0);

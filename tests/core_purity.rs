@@ -48,7 +48,11 @@ fn core_modules_use_no_io_clock_runtime_or_logging() {
         rust_files(&root.join(core), &mut files);
     }
     // The service's decisions: the mission controller and the safety gate it runs.
-    for file in ["service/control.rs", "safety.rs"] {
+    for file in [
+        "service/control.rs",
+        "service/formation_law.rs",
+        "safety.rs",
+    ] {
         files.push(root.join(file));
     }
     assert!(

@@ -13,6 +13,8 @@
 //! - [`autopilot`]: pure personalities: message in → state change + messages out.
 //! - [`uwb`]: NLink NodeFrame2 / DWM1001 `lec` / text encoders and the pty tag emulator.
 //! - [`link`]: MAVLink transports (UDP like PX4 SITL, TCP server like ArduPilot SITL).
+//! - [`mesh`]: the radio network between the vehicles' companions (formation broadcasts are
+//!   relayed from each vehicle's link to every other's).
 //! - [`settings`]: CLI and config file → validated settings, including the fault schedule
 //!   (MAVLink loss, reboot, estimate jump, UWB dropout windows and stuck ranges).
 //! - [`run`]: the real-time (or `--speedup K`) loop that wires it all.
@@ -22,6 +24,7 @@
 #[allow(deprecated)]
 pub mod autopilot;
 pub mod link;
+pub mod mesh;
 pub mod run;
 pub mod settings;
 pub mod uwb;

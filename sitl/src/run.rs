@@ -1,6 +1,7 @@
 //! The simulation loop: advances the world with a fixed step on a simulation clock that runs
 //! at `speedup` × real time, feeds received MAVLink to the personalities, sends what they
-//! produce, streams the UWB tags, and applies the fault schedule.
+//! produce, relays the companions' formation broadcasts between the vehicles' links
+//! ([`crate::mesh`]), streams the UWB tags, and applies the fault schedule.
 
 use std::io::Write;
 use std::sync::mpsc::{self, RecvTimeoutError};
@@ -124,7 +125,7 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
         let tag = match &settings.uwb {
             None => None,
             Some(uwb) => {
-                let model = TagModel::new(
+                let mut model = TagModel::new(
                     i,
                     settings.endpoints.len(),
                     uwb.protocol,
@@ -132,6 +133,9 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
                     uwb.range,
                     settings.seed,
                 );
+                for peer in uwb.hidden_peers(i) {
+                    model.hide_peer(peer);
+                }
                 let port =
                     TagPort::open(uwb.links.get(i).map(|p| p.as_path())).map_err(|source| {
                         RunError::Tag {
@@ -310,6 +314,22 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
         while let Some(event) = first.take().or_else(|| rx.try_recv().ok()) {
             let now = world.time_s();
             match event {
+                Inbound::Message {
+                    vehicle,
+                    header,
+                    message,
+                    from,
+                } if crate::mesh::is_relayed(&message) => {
+                    if let Some(slot) = slots.get_mut(vehicle) {
+                        slot.link.observe_sender(from);
+                    }
+                    for (k, other) in slots.iter_mut().enumerate() {
+                        if k == vehicle || (loss > 0.0 && loss_rng.bernoulli(loss)) {
+                            continue;
+                        }
+                        other.link.send(header, &message);
+                    }
+                }
                 Inbound::Message {
                     vehicle,
                     header,

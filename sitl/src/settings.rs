@@ -141,9 +141,10 @@ pub struct Cli {
     /// MAVLink transport [default: udp for px4, tcp for ardupilot].
     #[arg(long, value_enum)]
     pub transport: Option<TransportKind>,
-    /// UDP: where vehicle 1 sends (vehicle i: port + i − 1) [default: 127.0.0.1:14540].
+    /// UDP: where vehicle 1 sends (vehicle i: port + i − 1); repeat to give each vehicle its
+    /// own [default: 127.0.0.1:14540].
     #[arg(long)]
-    pub udp_remote: Option<SocketAddr>,
+    pub udp_remote: Vec<SocketAddr>,
     /// UDP: local address of vehicle 1 (vehicle i: port + i − 1; port 0 = any)
     /// [default: 127.0.0.1:14580].
     #[arg(long)]
@@ -242,6 +243,10 @@ pub struct Cli {
     /// Fault: UWB ranges frozen at their value at START, during START:END (s).
     #[arg(long, value_parser = parse_window)]
     pub uwb_stuck: Option<Window>,
+    /// UWB: a pair of nodes out of each other's range, `A-B` with 0 = the anchor and k = the
+    /// tag of vehicle k (repeatable), e.g. `3-0`: vehicle 3 cannot range to the landmark.
+    #[arg(long, value_parser = parse_pair)]
+    pub uwb_blocked: Vec<Pair>,
 }
 
 /// The config-file form of [`Cli`].
@@ -292,6 +297,32 @@ struct SitlFile {
     #[serde(default)]
     uwb_dropout: Vec<Window>,
     uwb_stuck: Option<Window>,
+    #[serde(default)]
+    uwb_blocked: Vec<Pair>,
+}
+
+/// Two node numbers on the UWB network, `A-B` (0 = the anchor, k = vehicle k's tag).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(try_from = "String")]
+pub struct Pair(pub usize, pub usize);
+
+impl TryFrom<String> for Pair {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        parse_pair(&s)
+    }
+}
+
+fn parse_pair(s: &str) -> Result<Pair, String> {
+    let (a, b) = s
+        .split_once('-')
+        .ok_or_else(|| format!("expected A-B (0 = anchor, k = vehicle k), got {s:?}"))?;
+    let num = |x: &str| x.trim().parse::<usize>().map_err(|e| format!("{x:?}: {e}"));
+    let (a, b) = (num(a)?, num(b)?);
+    if a == b {
+        return Err(format!("{s:?} pairs a node with itself"));
+    }
+    Ok(Pair(a, b))
 }
 
 /// Errors in the settings; each names the offending key.
@@ -334,6 +365,31 @@ pub struct UwbSettings {
     pub range: RangeModelParams,
     /// Symlink per vehicle index (missing = none).
     pub links: Vec<PathBuf>,
+    /// Pairs out of each other's range.
+    pub blocked: Vec<Pair>,
+}
+
+impl UwbSettings {
+    /// The peers vehicle `vehicle` (0-based) cannot range to.
+    pub fn hidden_peers(&self, vehicle: usize) -> Vec<crate::world::Node> {
+        let me = vehicle + 1;
+        let node = |k: usize| match k {
+            0 => crate::world::Node::Anchor,
+            k => crate::world::Node::Tag(k - 1),
+        };
+        self.blocked
+            .iter()
+            .filter_map(|&Pair(a, b)| {
+                if a == me {
+                    Some(node(b))
+                } else if b == me {
+                    Some(node(a))
+                } else {
+                    None
+                }
+            })
+            .collect()
+    }
 }
 
 /// Where vehicle i's MAVLink link lives.
@@ -470,14 +526,21 @@ impl Settings {
             AutopilotKind::Ardupilot => TransportKind::Tcp,
         });
         let local = |port: u16| SocketAddr::from(([127, 0, 0, 1], port));
-        let udp_remote = cli.udp_remote.or(file.udp_remote).unwrap_or(local(14540));
+        let udp_remotes = if cli.udp_remote.is_empty() {
+            vec![file.udp_remote.unwrap_or(local(14540))]
+        } else {
+            cli.udp_remote
+        };
         let udp_bind = cli.udp_bind.or(file.udp_bind).unwrap_or(local(14580));
         let tcp_listen = cli.tcp_listen.or(file.tcp_listen).unwrap_or(local(5760));
         let endpoints = (0..vehicles)
             .map(|i| match transport {
                 TransportKind::Udp => Endpoint::Udp {
                     bind: offset_port(udp_bind, i),
-                    remote: offset_port(udp_remote, i),
+                    remote: udp_remotes
+                        .get(i)
+                        .copied()
+                        .unwrap_or_else(|| offset_port(udp_remotes[0], i)),
                 },
                 TransportKind::Tcp => Endpoint::Tcp {
                     listen: offset_port(tcp_listen, 10 * i),
@@ -645,6 +708,11 @@ impl Settings {
                     file.uwb_link
                 } else {
                     cli.uwb_link
+                },
+                blocked: if cli.uwb_blocked.is_empty() {
+                    file.uwb_blocked
+                } else {
+                    cli.uwb_blocked
                 },
             })
         };

@@ -159,6 +159,11 @@ impl TagModel {
         self.vehicle
     }
 
+    /// Never reports `peer` (out of its UWB range: walls, distance, antenna pattern).
+    pub fn hide_peer(&mut self, peer: Node) {
+        self.pairs.retain(|(p, _)| *p != peer);
+    }
+
     /// Freezes every range of this tag at its current true value (`Some`) or releases it.
     pub fn set_stuck(&mut self, world: &World, stuck: bool) {
         let me = Node::Tag(self.vehicle);

@@ -17,6 +17,11 @@
 //! offset_m = [0.0, 10.0]        # x_i*
 //! excitation_period_steps = 24  # a_i
 //! neighbors = [{ id = 0, weight = 0.25 }]   # id 0 = the landmark; optional `triggers` = n̄_ij
+//! tag_id = 1                    # its UWB tag's id as the other tags report it (default: id)
+//! autopilot = { url = "udpout:127.0.0.1:14580", system_id = 1 }   # this vehicle's own …
+//! uwb = { port = "/dev/ttyUSB0" }                                   # … over the shared sections
+//! [autopilot] / [uwb] / [service] # as for docking, shared by every vehicle (`rangedock run
+//!                               # --agent ID` merges the agent's own tables over them)
 //! [sim]                         # the docking [sim] keys, plus:
 //! start_m = { 1 = [0.0, 0.0] }  # each agent's start p^i_0
 //! message_delay_s = 0.0         # neighbour messages arrive this late …
@@ -34,8 +39,9 @@ use super::{AgentParams, FormationEstimator, NeighborParams, NodeId};
 use crate::docking::{EstimatorParams, Gains};
 use crate::geometry::{Dimension, Ned};
 use crate::mission::{
-    EstimatorSection, ExcitationSection, GainsSection, Mission, MissionError, MissionFile,
-    MissionMode, MissionSection, SimSection, SimWorld, TriggersSection,
+    AutopilotSection, EstimatorSection, ExcitationSection, GainsSection, Mission, MissionError,
+    MissionFile, MissionMode, MissionSection, ServiceSection, ServiceSettings, SimSection,
+    SimWorld, SystemId, TriggersSection, UwbSection, service_settings_from,
 };
 
 #[derive(Debug, Clone, Deserialize)]
@@ -50,6 +56,12 @@ struct FormationFile {
     #[serde(default)]
     triggers: TriggersSection,
     agents: Vec<AgentSection>,
+    #[serde(default)]
+    autopilot: Option<toml::Table>,
+    #[serde(default)]
+    uwb: Option<toml::Table>,
+    #[serde(default)]
+    service: Option<toml::Table>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -81,6 +93,14 @@ struct AgentSection {
     offset_m: Vec<f64>,
     excitation_period_steps: u32,
     neighbors: Vec<NeighborSection>,
+    #[serde(default)]
+    tag_id: Option<u32>,
+    #[serde(default)]
+    autopilot: Option<toml::Table>,
+    #[serde(default)]
+    uwb: Option<toml::Table>,
+    #[serde(default)]
+    service: Option<toml::Table>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -105,6 +125,16 @@ pub struct FormationWorld {
     pub message_loss_probability: f64,
 }
 
+/// What `rangedock run --agent ID` needs of one vehicle besides its law.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentVehicle {
+    /// The id its UWB tag has in the other tags' reports (`tag_id`, default the agent id).
+    pub tag_id: u32,
+    /// `[autopilot]`, `[uwb]`, `[service]` with the agent's own tables merged over the shared
+    /// ones; the MAVLink system id defaults to the agent id.
+    pub service: ServiceSettings,
+}
+
 /// A validated formation mission.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FormationMission {
@@ -112,6 +142,8 @@ pub struct FormationMission {
     pub estimator: FormationEstimator,
     /// Per agent, in mission order.
     pub agents: Vec<AgentParams>,
+    /// Per agent, in mission order.
+    pub vehicles: Vec<AgentVehicle>,
     pub graph: Graph,
     pub sim: Option<FormationWorld>,
     /// Conditions that may fail but are not refused (Assumption IV.2).
@@ -177,6 +209,184 @@ impl FormationMission {
             .map_err(|e: toml::de::Error| load_error(e.to_string()))?;
         build(file, sim_table)
     }
+
+    /// Parses a formation mission for `rangedock run --agent ID`: `overrides` (`KEY=VALUE`,
+    /// keys `autopilot.*`, `uwb.*` or `service.*`) are set in that agent's own tables, so they
+    /// win over the file for this vehicle only. Returns the mission and the agent's index.
+    pub fn from_toml_for_agent(
+        text: &str,
+        agent_id: u32,
+        overrides: &[String],
+    ) -> Result<(Self, usize), MissionError> {
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| load_error(e.to_string()))?;
+        let index = table
+            .get("agents")
+            .and_then(toml::Value::as_array)
+            .and_then(|agents| {
+                agents.iter().position(|a| {
+                    a.get("id").and_then(toml::Value::as_integer) == Some(i64::from(agent_id))
+                })
+            })
+            .ok_or_else(|| invalid("--agent", agent_id, "no [[agents]] has this id"))?;
+        for item in overrides {
+            let (key, value) = parse_override(item)?;
+            let Some((section, field)) = key.split_once('.') else {
+                return Err(invalid("--set", item, OVERRIDE_KEYS));
+            };
+            if !["autopilot", "uwb", "service"].contains(&section) || field.contains('.') {
+                return Err(invalid("--set", item, OVERRIDE_KEYS));
+            }
+            let agent = table
+                .get_mut("agents")
+                .and_then(toml::Value::as_array_mut)
+                .and_then(|a| a.get_mut(index))
+                .and_then(toml::Value::as_table_mut)
+                .ok_or_else(|| invalid("--agent", agent_id, "no [[agents]] has this id"))?;
+            let own = agent
+                .entry(section.to_owned())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            let Some(own) = own.as_table_mut() else {
+                return Err(invalid(
+                    format!("{}.{section}", label(agent_id)),
+                    "…",
+                    "must be a table",
+                ));
+            };
+            own.insert(field.to_owned(), value);
+        }
+        let text = toml::to_string(&table).map_err(|e| load_error(e.to_string()))?;
+        Ok((Self::from_toml_str(&text)?, index))
+    }
+}
+
+const OVERRIDE_KEYS: &str =
+    "formation missions take --set autopilot.KEY=…, uwb.KEY=… or service.KEY=… (for --agent)";
+
+/// `KEY=VALUE`, VALUE a TOML value (a bare word is a string).
+fn parse_override(item: &str) -> Result<(String, toml::Value), MissionError> {
+    let Some((key, raw)) = item.split_once('=') else {
+        return Err(invalid("--set", item, "expected KEY=VALUE"));
+    };
+    let raw = raw.trim();
+    let value = toml::from_str::<toml::Table>(&format!("v = {raw}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(raw.to_owned()));
+    Ok((key.trim().to_owned(), value))
+}
+
+/// The shared table with the agent's own keys over it.
+fn merged(shared: Option<&toml::Table>, own: Option<&toml::Table>) -> Option<toml::Table> {
+    match (shared, own) {
+        (None, None) => None,
+        _ => {
+            let mut t = shared.cloned().unwrap_or_default();
+            for (k, v) in own.into_iter().flatten() {
+                t.insert(k.clone(), v.clone());
+            }
+            Some(t)
+        }
+    }
+}
+
+fn section<T: serde::de::DeserializeOwned>(
+    table: Option<toml::Table>,
+    key: &str,
+) -> Result<Option<T>, MissionError> {
+    table
+        .map(|t| {
+            toml::Value::Table(t)
+                .try_into()
+                .map_err(|e: toml::de::Error| load_error(format!("[{key}]: {e}")))
+        })
+        .transpose()
+}
+
+/// Every agent's vehicle settings: tag ids unique and not the anchor's, system ids unique.
+fn vehicles(file: &FormationFile) -> Result<Vec<AgentVehicle>, MissionError> {
+    if file
+        .autopilot
+        .as_ref()
+        .is_some_and(|a| a.contains_key("system_id"))
+    {
+        return Err(invalid(
+            "autopilot.system_id",
+            "…",
+            "every vehicle has its own: set it per agent (agents.autopilot.system_id; default the agent id)",
+        ));
+    }
+    let mut out: Vec<AgentVehicle> = Vec::with_capacity(file.agents.len());
+    for a in &file.agents {
+        let key = |k: &str| format!("{}.{k}", label(a.id));
+        let rename = |e: MissionError| match e {
+            MissionError::Invalid {
+                key: k,
+                value,
+                reason,
+            } => MissionError::Invalid {
+                key: key(&k),
+                value,
+                reason,
+            },
+            other => other,
+        };
+        let autopilot_table = merged(file.autopilot.as_ref(), a.autopilot.as_ref());
+        let mut autopilot: AutopilotSection = section(autopilot_table, "autopilot")
+            .map_err(rename)?
+            .unwrap_or_default();
+        if autopilot.system_id.is_none() {
+            autopilot.system_id = Some(SystemId::try_from(i64::from(a.id)).map_err(|reason| {
+                invalid(
+                    key("autopilot.system_id"),
+                    a.id,
+                    format!("{reason}: the default is the agent id; set one"),
+                )
+            })?);
+        }
+        let uwb: Option<UwbSection> =
+            section(merged(file.uwb.as_ref(), a.uwb.as_ref()), "uwb").map_err(rename)?;
+        let service: ServiceSection =
+            section(merged(file.service.as_ref(), a.service.as_ref()), "service")
+                .map_err(rename)?
+                .unwrap_or_default();
+        let service = service_settings_from(&autopilot, uwb.as_ref(), &service).map_err(rename)?;
+        let tag_id = a.tag_id.unwrap_or(a.id);
+        if let Some(u) = &service.uwb
+            && u.anchor_id.0 == tag_id
+        {
+            return Err(invalid(
+                key("tag_id"),
+                tag_id,
+                "is the landmark's uwb.anchor_id",
+            ));
+        }
+        if let Some((other, _)) = file
+            .agents
+            .iter()
+            .zip(&out)
+            .find(|(_, v)| v.tag_id == tag_id)
+        {
+            return Err(invalid(
+                key("tag_id"),
+                tag_id,
+                format!("agent {} has this tag id too", other.id),
+            ));
+        }
+        if let Some((other, _)) = file
+            .agents
+            .iter()
+            .zip(&out)
+            .find(|(_, v)| v.service.system_id == service.system_id)
+        {
+            return Err(invalid(
+                key("autopilot.system_id"),
+                service.system_id.get(),
+                format!("agent {} has this system id too", other.id),
+            ));
+        }
+        out.push(AgentVehicle { tag_id, service });
+    }
+    Ok(out)
 }
 
 fn label(id: u32) -> String {
@@ -468,6 +678,7 @@ fn build(
         }
     }
 
+    let vehicles = vehicles(&file)?;
     let sim = world.map(|world| FormationWorld {
         world,
         starts_m,
@@ -478,6 +689,7 @@ fn build(
         dimension,
         estimator,
         agents,
+        vehicles,
         graph,
         sim,
         warnings,

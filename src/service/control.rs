@@ -10,14 +10,24 @@
 //! Phases: wait for vehicle → wait for ranges → ready → [engage = "auto": engaging] → docking
 //! ⇄ paused → docked → finishing → exit. The safety gate ([`crate::safety`]) runs every period
 //! while docking.
+//!
+//! Two laws fly inside the same phases, failsafes and engage sequences: the docking law
+//! ([`crate::docking`], [`MissionControl::new`]) and one formation agent
+//! ([`super::formation_law`], [`MissionControl::formation`]). A formation agent also
+//! broadcasts its state every step it flies, takes the in-neighbours' states from the vehicle
+//! events, and does not end the mission when it is in formation: it keeps station (the
+//! other agents need its broadcasts) until it is stopped; "docked" then means "in formation".
 
 use serde::{Deserialize, Serialize};
 
+use super::formation_law::{FormationLaw, PeerRange, wire_state};
 use crate::autopilot::formation_wire::FormationState;
 use crate::autopilot::translate::{
     AckResult, AutopilotKind, FlightMode, LandedState, VehicleEvent, mode_name,
 };
 use crate::docking::{Docking, StepInput};
+use crate::formation::HoldReason;
+use crate::formation::mission::FormationMission;
 use crate::geometry::{Dimension, Ned};
 use crate::mission::{AutopilotChoice, EndAction, Engage, Mission, ServiceSettings};
 use crate::safety::{self, Failsafe, GateInputs, GateLimits, Verdict};
@@ -152,6 +162,10 @@ pub struct TickInput {
     /// SIGTERM/SIGINT arrived.
     pub shutdown: bool,
     pub counters: Counters,
+    /// Formation missions: the tag's latest range to every peer it reports (docking missions
+    /// use `range`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub peer_ranges: Vec<PeerRange>,
 }
 
 /// A command the controller sends to the autopilot (the shell encodes it as COMMAND_LONG).
@@ -506,12 +520,26 @@ impl Out {
     }
 }
 
+/// Which law the controller flies.
+enum Law {
+    Docking(Docking),
+    Formation(Box<Agent>),
+}
+
+/// A formation agent and what the controller keeps for it.
+struct Agent {
+    law: FormationLaw,
+    peer_ranges: Vec<PeerRange>,
+    last_hold: Option<HoldReason>,
+    refused_states: u64,
+}
+
 /// The service's decisions: phases, failsafes, engage sequences, setpoint shaping.
 pub struct MissionControl {
     settings: ServiceSettings,
     dimension: Dimension,
     max_speed_m_s: f64,
-    law: Docking,
+    law: Law,
     phase: Phase,
     vehicle: Vehicle,
     last_range_rx_s: Option<f64>,
@@ -538,11 +566,42 @@ pub struct MissionControl {
 
 impl MissionControl {
     pub fn new(mission: &Mission) -> Self {
+        Self::with_law(
+            mission.service.clone(),
+            mission.docking.dimension,
+            mission.docking.gains.max_speed_m_s,
+            Law::Docking(Docking::new(mission.docking, mission.estimator)),
+        )
+    }
+
+    /// Agent `index` (mission order) of a formation mission; `None` if there is no such agent.
+    pub fn formation(mission: &FormationMission, index: usize) -> Option<Self> {
+        let law = FormationLaw::new(mission, index)?;
+        let vehicle = mission.vehicles.get(index)?;
+        Some(Self::with_law(
+            vehicle.service.clone(),
+            mission.dimension,
+            mission.gains().max_speed_m_s,
+            Law::Formation(Box::new(Agent {
+                law,
+                peer_ranges: Vec::new(),
+                last_hold: None,
+                refused_states: 0,
+            })),
+        ))
+    }
+
+    fn with_law(
+        settings: ServiceSettings,
+        dimension: Dimension,
+        max_speed_m_s: f64,
+        law: Law,
+    ) -> Self {
         Self {
-            settings: mission.service.clone(),
-            dimension: mission.docking.dimension,
-            max_speed_m_s: mission.docking.gains.max_speed_m_s,
-            law: Docking::new(mission.docking, mission.estimator),
+            settings,
+            dimension,
+            max_speed_m_s,
+            law,
             phase: Phase::WaitVehicle,
             vehicle: Vehicle::default(),
             last_range_rx_s: None,
@@ -569,6 +628,15 @@ impl MissionControl {
 
     pub fn phase(&self) -> Phase {
         self.phase
+    }
+
+    /// Formation agents: the tag ids of the in-neighbours (the anchor's for the landmark);
+    /// `None` for docking.
+    pub fn formation_peer_tags(&self) -> Option<Vec<u32>> {
+        match &self.law {
+            Law::Docking(_) => None,
+            Law::Formation(agent) => Some(agent.law.peers().iter().map(|(t, _)| *t).collect()),
+        }
     }
 
     /// One control period.
@@ -599,11 +667,24 @@ impl MissionControl {
             self.on_event(timed, &mut out);
         }
         out.record.p_m = self.vehicle.position_m.as_ref().map(array);
+        let range = match &mut self.law {
+            Law::Docking(_) => input.range,
+            Law::Formation(agent) => {
+                agent.peer_ranges.clone_from(&input.peer_ranges);
+                agent
+                    .law
+                    .newest_range(&agent.peer_ranges)
+                    .map(|r| RangeReading {
+                        range_m: r.range_m,
+                        rx_s: r.rx_s,
+                    })
+            }
+        };
         if input.shutdown {
             self.shut_down(&mut out);
         } else {
             self.request_streams(now, &mut out);
-            self.step_phase(now, input.range, &mut out);
+            self.step_phase(now, range, &mut out);
         }
         self.report_counters(now, input.counters, out.exit.is_some(), &mut out);
         out.record.phase = self.phase.name().to_owned();
@@ -633,6 +714,13 @@ impl MissionControl {
                 mode,
             } => {
                 if self.vehicle.system_id.is_some_and(|s| s != system_id) {
+                    return;
+                }
+                // On a formation's shared network every vehicle's autopilot is heard: ours is
+                // the one with our system id (the companion uses its vehicle's id).
+                if matches!(self.law, Law::Formation(_))
+                    && system_id != self.settings.system_id.get()
+                {
                     return;
                 }
                 let kind = match self.settings.autopilot {
@@ -710,6 +798,25 @@ impl MissionControl {
             }
             VehicleEvent::StatusText { system_id, text } if pinned(*system_id, &self.vehicle) => {
                 out.log(Severity::Info, format!("vehicle says: {text}"));
+            }
+            VehicleEvent::FormationState { state, .. } => {
+                if let Law::Formation(agent) = &mut self.law {
+                    agent.law.receive(at, state);
+                }
+            }
+            VehicleEvent::FormationStateRefused { system_id, reason } => {
+                if let Law::Formation(agent) = &mut self.law {
+                    agent.refused_states += 1;
+                    if agent.refused_states.is_power_of_two() {
+                        out.log(
+                            Severity::Warning,
+                            format!(
+                                "formation state from system {system_id} refused: {reason} ({} so far)",
+                                agent.refused_states
+                            ),
+                        );
+                    }
+                }
             }
             _ => {}
         }
@@ -845,6 +952,10 @@ impl MissionControl {
             }
             Phase::Ready | Phase::Engaging => self.engage(now, out),
             Phase::Docking | Phase::Paused => {
+                self.dock(now, range, range_age, position_age, heartbeat_age, out);
+            }
+            // A formation agent in formation keeps station: the others need its broadcasts.
+            Phase::Docked if matches!(self.law, Law::Formation(_)) => {
                 self.dock(now, range, range_age, position_age, heartbeat_age, out);
             }
             Phase::Docked => {
@@ -1176,6 +1287,10 @@ impl MissionControl {
     }
 
     fn fly(&mut self, now: f64, range: RangeReading, position: Ned, out: &mut Out) {
+        let law = match &mut self.law {
+            Law::Docking(law) => law,
+            Law::Formation(_) => return self.fly_formation(now, position, out),
+        };
         let u_max = self.max_speed_m_s;
         let range_is_new = self.last_range_rx_s != Some(range.rx_s);
         self.last_range_rx_s = Some(range.rx_s);
@@ -1188,7 +1303,7 @@ impl MissionControl {
             Some(previous) => position - previous,
             None => Ned::zeros(),
         };
-        let output = match self.law.step(StepInput {
+        let output = match law.step(StepInput {
             range_m,
             displacement_m: phi,
             range_is_new,
@@ -1225,6 +1340,86 @@ impl MissionControl {
             }
         } else {
             self.docked_since_s = None;
+        }
+    }
+
+    /// One formation step: (22)–(24) or the robust law per edge in [`crate::formation`], fed by
+    /// [`FormationLaw`]; the same altitude hold, bound U and records as docking, plus the
+    /// broadcast of this agent's state.
+    fn fly_formation(&mut self, now: f64, position: Ned, out: &mut Out) {
+        let Law::Formation(agent) = &mut self.law else {
+            return;
+        };
+        let phi = match self.last_step_position {
+            Some(previous) => position - previous,
+            None => Ned::zeros(),
+        };
+        let dimension = self.dimension;
+        let anchor_down_m = -self.settings.anchor_altitude_m;
+        let landmark_range = |d: f64| match dimension {
+            Dimension::Two => horizontal_range(d, position.z - anchor_down_m),
+            Dimension::Three => d,
+        };
+        let ranges = std::mem::take(&mut agent.peer_ranges);
+        let stepped = agent.law.step(now, phi, &ranges, landmark_range);
+        agent.peer_ranges = ranges;
+        let (output, landmark_m) = match stepped {
+            Ok(o) => o,
+            Err(e) => {
+                out.log(Severity::Warning, format!("core refused the step: {e}"));
+                self.zero_setpoint(out);
+                return;
+            }
+        };
+        if output.hold != agent.last_hold {
+            match output.hold {
+                Some(HoldReason::NeighborMissing(id)) => out.announce(
+                    Severity::Warning,
+                    format!("holding: no fresh state from in-neighbour {id}"),
+                ),
+                None => out.announce(Severity::Info, "all in-neighbours heard: flying".to_owned()),
+            }
+            agent.last_hold = output.hold;
+        }
+        out.sends
+            .push(Outgoing::FormationState(wire_state(&output.broadcast)));
+        self.last_step_position = Some(position);
+        let u_max = self.max_speed_m_s;
+        let mut command = output.velocity_m_s;
+        if self.dimension == Dimension::Two {
+            let target_down = -self.settings.altitude_m;
+            let limit = ALTITUDE_HOLD_SHARE_OF_U * u_max;
+            command.z = (ALTITUDE_HOLD_GAIN * (target_down - position.z)).clamp(-limit, limit);
+        }
+        let command = clamp_speed(command, u_max);
+        self.setpoint(command, self.hold_yaw_rad, out);
+        out.record.k = Some(output.step);
+        out.record.d_m = landmark_m;
+        out.record.phi_m = Some(array(&phi));
+        out.record.q_hat_m = output.q_hat_m.as_ref().map(array);
+        out.record.u_bar_m_s = Some(array(&output.velocity_m_s));
+        out.record.xi_m = output.xi_m;
+        // In formation: the estimated distance to the target, ξ (paper) or ‖q̂‖ (robust: the
+        // target is at −q̂), below the threshold for the hold time, and not holding.
+        let error_m = output.xi_m.or(output.q_hat_m.map(|q| q.norm()));
+        let formed =
+            output.hold.is_none() && error_m.is_some_and(|e| e < self.settings.docked_threshold_m);
+        if !formed {
+            self.docked_since_s = None;
+            return;
+        }
+        let since = *self.docked_since_s.get_or_insert(now);
+        if now - since >= self.settings.docked_hold_s && self.phase != Phase::Docked {
+            out.announce(
+                Severity::Notice,
+                format!(
+                    "in formation: estimated error {:.3} m",
+                    error_m.unwrap_or(f64::NAN)
+                ),
+            );
+            // Keeping station has no deadline: the mission timeout bounds reaching it.
+            self.engaged_at_s = None;
+            self.set_phase(Phase::Docked, out);
         }
     }
 

@@ -119,6 +119,7 @@ impl Bench {
             events: std::mem::take(&mut self.events),
             shutdown,
             counters: Counters::default(),
+            peer_ranges: Vec::new(),
         });
         self.t += PERIOD_S;
         out
@@ -703,6 +704,7 @@ fn counters_are_logged_at_exit() {
             link_parse_errors: 3,
             ..Counters::default()
         },
+        peer_ranges: Vec::new(),
     });
     let line = out
         .logs

@@ -2,11 +2,14 @@
 //!
 //! - [`control`]: the mission controller, pure and step-driven: every decision (phases,
 //!   failsafes, engage sequences, command retries, setpoint shaping, records).
+//! - [`formation_law`]: one formation agent inside the controller (tag ids → agents, neighbour
+//!   clocks), pure as well.
 //! - [`shell`]: the async shell around it: MAVLink link, UWB reader, ticker, records writer,
 //!   systemd notifications, one cancellation path. It only moves bytes.
 //! - [`records`]: the flight-record writer thread (never blocks the loop).
 
 pub mod control;
+pub mod formation_law;
 pub mod records;
 pub mod shell;
 
@@ -14,4 +17,4 @@ pub mod shell;
 mod control_tests;
 
 pub use control::{ExitReason, MissionControl, Phase, horizontal_range};
-pub use shell::{Endpoints, ServiceError, UwbEndpoint, run};
+pub use shell::{Endpoints, ServiceError, UwbEndpoint, run, run_agent};

@@ -6,6 +6,7 @@
 //! (zero setpoint, hand the vehicle to its hold); then the link sends what is queued and ends,
 //! the UWB reader thread and the records writer are joined, all under one deadline.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -19,13 +20,15 @@ use tracing::{error, info, warn};
 use super::control::{
     Counters, ExitReason, LogLine, MissionControl, RangeReading, Severity, TickInput, TimedEvent,
 };
+use super::formation_law::PeerRange;
 use super::records::{self, Record, RecordWriter, Recorder};
 use crate::autopilot::link::{self, LinkConfig, LinkEvent};
 use crate::autopilot::translate;
 use crate::flightlog::StepLogHeader;
-use crate::mission::Mission;
-use crate::uwb::RangeSample;
+use crate::formation::mission::FormationMission;
+use crate::mission::{Mission, ServiceSettings};
 use crate::uwb::reader::{ReaderEvent, ReaderHandle, ReaderStats, UwbPortConfig, spawn_reader};
+use crate::uwb::{PeerId, RangeSample};
 
 /// Every task and thread must be joined within this long of the end of the mission.
 const SHUTDOWN_DEADLINE: Duration = Duration::from_secs(3);
@@ -43,6 +46,8 @@ pub enum ServiceError {
     Log(#[from] crate::flightlog::FlightLogError),
     #[error("the MAVLink link task ended unexpectedly")]
     LinkEnded,
+    #[error("the formation mission has no agent {0}")]
+    NoAgent(u32),
 }
 
 /// Where the ranges come from.
@@ -69,18 +74,44 @@ pub struct Endpoints {
 impl Endpoints {
     /// The endpoints a mission file names.
     pub fn from_mission(mission: &Mission) -> Result<Self, ServiceError> {
-        let uwb = mission.service.uwb.as_ref().ok_or(ServiceError::NoUwb)?;
+        Self::from_settings(&mission.service, Vec::new())
+    }
+
+    /// The endpoints of agent `agent_id` of a formation mission: its own autopilot link and
+    /// tag, the tag listening to the in-neighbours' tags as well as the anchor.
+    pub fn for_agent(mission: &FormationMission, agent_id: u32) -> Result<Self, ServiceError> {
+        let index = mission
+            .agents
+            .iter()
+            .position(|a| a.id.0 == agent_id)
+            .ok_or(ServiceError::NoAgent(agent_id))?;
+        let control =
+            MissionControl::formation(mission, index).ok_or(ServiceError::NoAgent(agent_id))?;
+        let peers = control.formation_peer_tags().unwrap_or_default();
+        let vehicle = mission
+            .vehicles
+            .get(index)
+            .ok_or(ServiceError::NoAgent(agent_id))?;
+        Self::from_settings(&vehicle.service, peers.into_iter().map(PeerId).collect())
+    }
+
+    fn from_settings(
+        service: &ServiceSettings,
+        neighbours: Vec<PeerId>,
+    ) -> Result<Self, ServiceError> {
+        let uwb = service.uwb.as_ref().ok_or(ServiceError::NoUwb)?;
         let mut port = UwbPortConfig::new(uwb.port.clone(), uwb.protocol, uwb.anchor_id);
+        port.neighbour_ids = neighbours;
         if let Some(baud) = uwb.baud {
             port.baud = baud;
         }
         Ok(Self {
             mavlink: LinkConfig {
-                url: mission.service.url.clone(),
-                system_id: mission.service.system_id.get(),
+                url: service.url.clone(),
+                system_id: service.system_id.get(),
             },
             uwb: UwbEndpoint::Serial(port),
-            log_dir: mission.service.log_dir.clone(),
+            log_dir: service.log_dir.clone(),
         })
     }
 }
@@ -120,13 +151,42 @@ fn on_reader_event(event: ReaderEvent) {
     }
 }
 
+/// The latest range: one (docking: the anchor) or one per peer (formation).
+enum Latest {
+    One(watch::Receiver<Option<RangeSample>>),
+    PerPeer(watch::Receiver<BTreeMap<PeerId, RangeSample>>),
+}
+
 /// The UWB side while running.
 struct Ranges {
-    latest: watch::Receiver<Option<RangeSample>>,
+    latest: Latest,
     reader: Option<(ReaderHandle, Arc<AtomicBool>)>,
 }
 
 impl Ranges {
+    fn reading(&self) -> (Option<RangeReading>, Vec<PeerRange>) {
+        match &self.latest {
+            Latest::One(rx) => (
+                rx.borrow().as_ref().map(|s| RangeReading {
+                    range_m: s.range_m,
+                    rx_s: s.rx_time.as_secs_f64(),
+                }),
+                Vec::new(),
+            ),
+            Latest::PerPeer(rx) => (
+                None,
+                rx.borrow()
+                    .values()
+                    .map(|s| PeerRange {
+                        peer: s.peer.0,
+                        range_m: s.range_m,
+                        rx_s: s.rx_time.as_secs_f64(),
+                    })
+                    .collect(),
+            ),
+        }
+    }
+
     fn stats(&self) -> ReaderStats {
         self.reader
             .as_ref()
@@ -163,6 +223,55 @@ pub async fn run(
     endpoints: Endpoints,
     cancel: CancellationToken,
 ) -> Result<ExitReason, ServiceError> {
+    info!(
+        "rangedock run: MAVLink {}, T = {} s, engage = {:?}",
+        endpoints.mavlink.url, mission.docking.gains.period_s, mission.service.engage
+    );
+    let control = MissionControl::new(&mission);
+    run_control(
+        control,
+        mission.docking.gains.period_s,
+        header,
+        endpoints,
+        cancel,
+    )
+    .await
+}
+
+/// Runs agent `agent_id` of a formation mission (`rangedock run --agent ID`) until it is
+/// stopped or aborts.
+pub async fn run_agent(
+    mission: &FormationMission,
+    agent_id: u32,
+    header: StepLogHeader,
+    endpoints: Endpoints,
+    cancel: CancellationToken,
+) -> Result<ExitReason, ServiceError> {
+    let index = mission
+        .agents
+        .iter()
+        .position(|a| a.id.0 == agent_id)
+        .ok_or(ServiceError::NoAgent(agent_id))?;
+    let control =
+        MissionControl::formation(mission, index).ok_or(ServiceError::NoAgent(agent_id))?;
+    let period_s = mission.gains().period_s;
+    info!(
+        "rangedock run --agent {agent_id}: MAVLink {} (system {}), T = {period_s} s, in-neighbour tags {:?}",
+        endpoints.mavlink.url,
+        endpoints.mavlink.system_id,
+        control.formation_peer_tags().unwrap_or_default()
+    );
+    run_control(control, period_s, header, endpoints, cancel).await
+}
+
+async fn run_control(
+    mut control: MissionControl,
+    period_s: f64,
+    header: StepLogHeader,
+    endpoints: Endpoints,
+    cancel: CancellationToken,
+) -> Result<ExitReason, ServiceError> {
+    let per_peer = control.formation_peer_tags().is_some();
     let (epoch, ranges_from) = match endpoints.uwb {
         UwbEndpoint::Samples { samples, epoch } => (epoch, Err(samples)),
         UwbEndpoint::Serial(config) => (Instant::now(), Ok(config)),
@@ -177,14 +286,21 @@ pub async fn run(
     };
     let ranges = match ranges_from {
         Err(samples) => Ranges {
-            latest: samples,
+            latest: Latest::One(samples),
             reader: None,
         },
         Ok(config) => {
-            let (tx, latest) = watch::channel(None);
             let stop = Arc::new(AtomicBool::new(false));
             info!("UWB {} ({})", config.port, config.protocol);
-            let handle = spawn_reader(config, tx, on_reader_event, Arc::clone(&stop), epoch)?;
+            let (latest, handle) = if per_peer {
+                let (tx, latest) = watch::channel(BTreeMap::new());
+                let handle = spawn_reader(config, tx, on_reader_event, Arc::clone(&stop), epoch)?;
+                (Latest::PerPeer(latest), handle)
+            } else {
+                let (tx, latest) = watch::channel(None);
+                let handle = spawn_reader(config, tx, on_reader_event, Arc::clone(&stop), epoch)?;
+                (Latest::One(latest), handle)
+            };
             Ranges {
                 latest,
                 reader: Some((handle, stop)),
@@ -192,13 +308,8 @@ pub async fn run(
         }
     };
     let tracker = TaskTracker::new();
-    info!(
-        "rangedock run: MAVLink {}, T = {} s, engage = {:?}",
-        endpoints.mavlink.url, mission.docking.gains.period_s, mission.service.engage
-    );
     let mut link = link::spawn(endpoints.mavlink, recorder.clone(), &tracker);
-    let period = Duration::from_secs_f64(mission.docking.gains.period_s);
-    let mut control = MissionControl::new(&mission);
+    let period = Duration::from_secs_f64(period_s);
     notify_systemd("READY=1");
     let mut ticker = tokio::time::interval(period);
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
@@ -230,16 +341,14 @@ pub async fn run(
         if !tick_now {
             continue;
         }
-        let range = ranges.latest.borrow().as_ref().map(|s| RangeReading {
-            range_m: s.range_m,
-            rx_s: s.rx_time.as_secs_f64(),
-        });
+        let (range, peer_ranges) = ranges.reading();
         let input = TickInput {
             t_s: epoch.elapsed().as_secs_f64(),
             range,
             events: std::mem::take(&mut events),
             shutdown,
             counters: counters(&link, &ranges.stats(), &recorder),
+            peer_ranges,
         };
         let output = control.tick(input);
         for message in &output.sends {

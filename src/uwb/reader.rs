@@ -63,6 +63,19 @@ impl SampleSink for watch::Sender<Option<RangeSample>> {
     }
 }
 
+/// The latest sample per peer (a formation agent ranges several).
+impl SampleSink for watch::Sender<std::collections::BTreeMap<PeerId, RangeSample>> {
+    fn offer(&mut self, sample: RangeSample) -> Offer {
+        if self.is_closed() {
+            return Offer::Closed;
+        }
+        self.send_modify(|latest| {
+            latest.insert(sample.peer, sample);
+        });
+        Offer::Taken
+    }
+}
+
 /// What to do with samples from peers that are neither the anchor nor a listed neighbour.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum UnlistedPeers {
