@@ -343,8 +343,11 @@ fn vehicles(file: &FormationFile) -> Result<Vec<AgentVehicle>, MissionError> {
                 )
             })?);
         }
-        let uwb: Option<UwbSection> =
-            section(merged(file.uwb.as_ref(), a.uwb.as_ref()), "uwb").map_err(rename)?;
+        // A vehicle whose tag port is not in the file gets it from `--set uwb.port=…` on its
+        // own companion; `rangedock run --agent` refuses to start without one.
+        let uwb_table =
+            merged(file.uwb.as_ref(), a.uwb.as_ref()).filter(|t| t.contains_key("port"));
+        let uwb: Option<UwbSection> = section(uwb_table, "uwb").map_err(rename)?;
         let service: ServiceSection =
             section(merged(file.service.as_ref(), a.service.as_ref()), "service")
                 .map_err(rename)?

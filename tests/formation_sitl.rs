@@ -1,0 +1,420 @@
+//! Formation end to end: three `rangedock run --agent ID` processes, one per vehicle, against a
+//! 3-vehicle `rangedock-sitl` swarm (PX4 personality, MAVLink over loopback UDP per vehicle,
+//! each vehicle's UWB tag on its own pty, formation states relayed between the vehicles' links
+//! as a mesh radio would). The mission is `config/realistic-formation-2d.toml` (Sec. V's graph:
+//! agents 1 and 2 range to the landmark, agent 3 to agents 1 and 2 only — the SITL puts
+//! vehicle 3 out of the landmark's UWB range), flown with the SITL's realistic UWB noise and
+//! outliers; each vehicle's link and tag are given to its service with `--set`.
+//!
+//! Ports are picked free at run time; every wait is on an observable condition with a deadline.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
+use std::io::{BufRead, BufReader};
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+const LANDMARK: [f64; 2] = [5.0, 5.0];
+/// x_i* of agents 1, 2, 3 (config/realistic-formation-2d.toml).
+const OFFSETS: [[f64; 2]; 3] = [[0.0, 10.0], [-10.0, 0.0], [10.0, 0.0]];
+/// The worst true error allowed once every agent is in formation (m).
+const TOLERANCE_M: f64 = 0.3;
+
+fn sitl_binary() -> PathBuf {
+    let ours = PathBuf::from(env!("CARGO_BIN_EXE_rangedock"));
+    let sitl = ours.with_file_name("rangedock-sitl");
+    assert!(
+        sitl.exists(),
+        "{} not built: run the tests with `cargo test --workspace`",
+        sitl.display()
+    );
+    sitl
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("rangedock-formation-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A running 3-vehicle SITL.
+struct Swarm {
+    child: Child,
+    /// `udpout:` URL of each vehicle's MAVLink socket.
+    urls: Vec<String>,
+    tags: Vec<PathBuf>,
+    truth: PathBuf,
+    /// Each vehicle's first remote, held open until its service's first datagram makes the
+    /// SITL latch onto the service (PX4's behaviour), so no stray port is ever written to.
+    _sinks: Vec<UdpSocket>,
+}
+
+impl Drop for Swarm {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn start_swarm(dir: &Path) -> Swarm {
+    let tags: Vec<PathBuf> = (1..=3).map(|i| dir.join(format!("tag{i}"))).collect();
+    let truth = dir.join("truth.csv");
+    let sinks: Vec<UdpSocket> = (0..3)
+        .map(|_| UdpSocket::bind("127.0.0.1:0").unwrap())
+        .collect();
+    let mut command = Command::new(sitl_binary());
+    command
+        .args(["--autopilot", "px4", "--vehicles", "3", "--seed", "7"])
+        .args(["--landmark-m", "5,5,0"])
+        // The mission's [sim] starts: 2 m apart.
+        .args([
+            "--start-m",
+            "0,0,0",
+            "--start-m",
+            "0,-2,0",
+            "--start-m",
+            "-2,0,0",
+        ])
+        // Realistic UWB: σ = 0.1 m with 2 % NLOS outliers of +1…5 m on every pair.
+        .args(["--uwb-noise-std-m", "0.1", "--uwb-outlier-prob", "0.02"])
+        // Vehicle 3 cannot range to the landmark: it needs its neighbours.
+        .args(["--uwb-blocked", "3-0"])
+        .args(["--udp-bind", "127.0.0.1:0"])
+        .arg("--truth-out")
+        .arg(&truth)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::from(
+            std::fs::File::create(dir.join("sitl.log")).unwrap(),
+        ));
+    for tag in &tags {
+        command.arg("--uwb-link").arg(tag);
+    }
+    for sink in &sinks {
+        command
+            .arg("--udp-remote")
+            .arg(sink.local_addr().unwrap().to_string());
+    }
+    let mut child = command.spawn().unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut urls = vec![String::new(); 3];
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        let line = rx.recv_timeout(left).expect("SITL did not print READY");
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.as_slice() {
+            ["MAVLINK", id, "udp", bound, _remote] => {
+                let i: usize = id.parse().unwrap();
+                urls[i - 1] = format!("udpout:{bound}");
+            }
+            ["READY"] => break,
+            _ => {}
+        }
+    }
+    assert!(
+        urls.iter().all(|u| !u.is_empty()),
+        "MAVLINK lines: {urls:?}"
+    );
+    Swarm {
+        child,
+        urls,
+        tags,
+        truth,
+        _sinks: sinks,
+    }
+}
+
+/// The shipped realistic 2-D formation with the service sections every vehicle shares.
+fn mission(dir: &Path) -> PathBuf {
+    let shipped = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("config/realistic-formation-2d.toml"),
+    )
+    .unwrap();
+    let text = format!(
+        "{shipped}\n[uwb]\nprotocol = \"nlink\"\n\n[service]\nengage = \"auto\"\n\
+         takeoff_alt_m = 2.5\ndocked_threshold_m = 0.2\ndocked_hold_s = 3.0\n"
+    );
+    let path = dir.join("formation.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// One vehicle's service.
+struct Agent {
+    id: u32,
+    child: Child,
+    log: PathBuf,
+    logs_dir: PathBuf,
+}
+
+impl Agent {
+    fn start(dir: &Path, config: &Path, swarm: &Swarm, id: u32) -> Self {
+        let i = id as usize - 1;
+        let log = dir.join(format!("agent{id}.log"));
+        let logs_dir = dir.join(format!("logs{id}"));
+        let child = Command::new(env!("CARGO_BIN_EXE_rangedock"))
+            .args(["run", "--agent", &id.to_string(), "--config"])
+            .arg(config)
+            .arg("--set")
+            .arg(format!("autopilot.url={}", swarm.urls[i]))
+            .arg("--set")
+            .arg(format!("uwb.port={}", swarm.tags[i].display()))
+            .arg("--set")
+            .arg(format!("service.log_dir={}", logs_dir.display()))
+            .stdout(Stdio::null())
+            .stderr(Stdio::from(std::fs::File::create(&log).unwrap()))
+            .spawn()
+            .unwrap();
+        Self {
+            id,
+            child,
+            log,
+            logs_dir,
+        }
+    }
+
+    fn text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    fn has(&mut self, text: &str) -> bool {
+        if let Ok(Some(status)) = self.child.try_wait() {
+            panic!(
+                "agent {} exited ({status}) before `{text}`:\n{}",
+                self.id,
+                self.text()
+            );
+        }
+        self.text().contains(text)
+    }
+
+    fn stop(&mut self) {
+        let kill = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(kill.success());
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while self.child.try_wait().unwrap().is_none() {
+            assert!(Instant::now() < deadline, "agent {} did not stop", self.id);
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// The step records written so far (a half-written last line is skipped).
+    fn records(&self) -> Vec<serde_json::Value> {
+        let Some(path) = std::fs::read_dir(&self.logs_dir)
+            .into_iter()
+            .flatten()
+            .map(|e| e.unwrap().path())
+            .find(|p| p.to_string_lossy().ends_with(".steps.jsonl"))
+        else {
+            return Vec::new();
+        };
+        std::fs::read_to_string(path)
+            .unwrap_or_default()
+            .lines()
+            .skip(1)
+            .filter_map(|l| serde_json::from_str(l).ok())
+            .collect()
+    }
+}
+
+impl Drop for Agent {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Waits until every agent's log contains `text`.
+fn wait_all(agents: &mut [Agent], text: &str, timeout: Duration) {
+    let deadline = Instant::now() + timeout;
+    while !agents.iter_mut().all(|a| a.has(text)) {
+        if Instant::now() > deadline {
+            let logs: Vec<String> = agents
+                .iter()
+                .map(|a| format!("--- agent {}:\n{}", a.id, a.text()))
+                .collect();
+            panic!(
+                "not every agent logged `{text}` within {timeout:?}\n{}",
+                logs.join("\n")
+            );
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Every truth row: (t_s, vehicle, north, east).
+fn truth_rows(path: &Path) -> Vec<(f64, usize, f64, f64)> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter(|l| !l.starts_with('t') && !l.trim().is_empty())
+        .filter_map(|l| {
+            let v: Vec<f64> = l
+                .split(',')
+                .map(|x| x.trim().parse().ok())
+                .collect::<Option<_>>()?;
+            (v.len() == 5).then(|| (v[0], v[1] as usize, v[2], v[3]))
+        })
+        .collect()
+}
+
+/// The newest true horizontal position of `vehicle` (1-based) and its time.
+fn latest(path: &Path, vehicle: usize) -> (f64, [f64; 2]) {
+    truth_rows(path)
+        .into_iter()
+        .rev()
+        .find(|r| r.1 == vehicle)
+        .map(|(t, _, n, e)| (t, [n, e]))
+        .expect("no truth for this vehicle")
+}
+
+fn distance(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+fn target(vehicle: usize) -> [f64; 2] {
+    let x = OFFSETS[vehicle - 1];
+    [LANDMARK[0] + x[0], LANDMARK[1] + x[1]]
+}
+
+#[test]
+fn three_services_form_up_within_tolerance_of_the_true_formation() {
+    let dir = temp_dir("formup");
+    let swarm = start_swarm(&dir);
+    let config = mission(&dir);
+    let started = Instant::now();
+    // WHEN each vehicle's companion runs its own agent of the shared mission
+    let mut agents: Vec<Agent> = (1..=3)
+        .map(|id| Agent::start(&dir, &config, &swarm, id))
+        .collect();
+    // THEN every agent takes off, reaches its place and says so …
+    wait_all(&mut agents, "in formation", Duration::from_secs(150));
+    let formed_s = started.elapsed().as_secs_f64();
+    // … and, over the next 10 s of station keeping, every vehicle's true position is within
+    // the tolerance of landmark + x_i*.
+    let from = latest(&swarm.truth, 1).0;
+    std::thread::sleep(Duration::from_secs(10));
+    for a in &mut agents {
+        assert!(a.has("rangedock run --agent"), "agent {} still runs", a.id);
+    }
+    let rows: Vec<_> = truth_rows(&swarm.truth)
+        .into_iter()
+        .filter(|r| r.0 >= from)
+        .collect();
+    let mut worst = 0.0f64;
+    let mut report = Vec::new();
+    for v in 1..=3 {
+        let errors: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.1 == v)
+            .map(|r| distance([r.2, r.3], target(v)))
+            .collect();
+        assert!(
+            errors.len() > 50,
+            "vehicle {v}: {} truth rows",
+            errors.len()
+        );
+        let max = errors.iter().copied().fold(0.0, f64::max);
+        let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+        report.push(format!("vehicle {v}: max {max:.3} m, rms {rms:.3} m"));
+        worst = worst.max(max);
+    }
+    println!(
+        "formation e2e: all in formation {formed_s:.1} s after start; worst true error over the next 10 s {worst:.3} m ({})",
+        report.join("; ")
+    );
+    assert!(
+        worst <= TOLERANCE_M,
+        "worst true error {worst:.3} m > {TOLERANCE_M} m: {}",
+        report.join("; ")
+    );
+    // The followers heard their leaders over the relayed network: agent 3 has no landmark
+    // range at all, so its estimate comes from agents 1 and 2 only.
+    let steps = agents[2].records();
+    assert!(
+        steps
+            .iter()
+            .any(|r| r["d_m"].is_null() && r["q_hat_m"].is_array()),
+        "agent 3 flew without a landmark range"
+    );
+}
+
+#[test]
+fn stopping_a_leader_makes_its_follower_hold_not_drift() {
+    let dir = temp_dir("hold");
+    let swarm = start_swarm(&dir);
+    let config = mission(&dir);
+    let mut agents: Vec<Agent> = (1..=3)
+        .map(|id| Agent::start(&dir, &config, &swarm, id))
+        .collect();
+    wait_all(
+        &mut agents,
+        "all in-neighbours heard: flying",
+        Duration::from_secs(90),
+    );
+    // Agent 3 on its way: moving at speed towards its place.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut moving = false;
+    while Instant::now() < deadline && !moving {
+        let (t0, p0) = latest(&swarm.truth, 3);
+        std::thread::sleep(Duration::from_secs(1));
+        let (t1, p1) = latest(&swarm.truth, 3);
+        moving = t1 > t0 && distance(p0, p1) / (t1 - t0) > 0.3;
+    }
+    assert!(moving, "vehicle 3 never moved at > 0.3 m/s");
+    // WHEN agent 1's service stops (its vehicle goes to its own hold)
+    agents[0].stop();
+    // THEN agent 3, whose in-neighbour it was, holds within the neighbour timeout (1 s) …
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while !agents[2].has("holding: no fresh state from in-neighbour 1") {
+        assert!(
+            Instant::now() < deadline,
+            "agent 3 did not hold:\n{}",
+            agents[2].text()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // … and stays put: after the velocity lag has died out, it does not drift.
+    std::thread::sleep(Duration::from_millis(1500));
+    let (t0, p0) = latest(&swarm.truth, 3);
+    std::thread::sleep(Duration::from_secs(4));
+    let (t1, p1) = latest(&swarm.truth, 3);
+    let drift = distance(p0, p1);
+    println!(
+        "formation e2e: vehicle 3 moved {drift:.3} m in {:.1} s while holding",
+        t1 - t0
+    );
+    assert!(t1 - t0 > 3.0, "the truth stopped being written");
+    assert!(drift < 0.1, "vehicle 3 drifted {drift:.3} m while holding");
+    // Its setpoints are zero horizontal velocity (the 2-D altitude hold may still act).
+    let records = agents[2].records();
+    let last: Vec<&serde_json::Value> = records.iter().rev().take(20).collect();
+    assert_eq!(last.len(), 20);
+    for r in last {
+        let sent = r["sent_m_s"].as_array().expect("a setpoint every period");
+        let horizontal = sent[0].as_f64().unwrap().hypot(sent[1].as_f64().unwrap());
+        assert_eq!(horizontal, 0.0, "agent 3 commanded {sent:?} while holding");
+    }
+    // Agent 2 does not listen to agent 1 and keeps flying.
+    assert!(
+        !agents[1].text().contains("holding:"),
+        "agent 2 held:\n{}",
+        agents[1].text()
+    );
+}
