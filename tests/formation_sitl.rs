@@ -364,8 +364,8 @@ fn stopping_a_leader_makes_its_follower_hold_not_drift() {
         .map(|id| Agent::start(&dir, &config, &swarm, id))
         .collect();
     wait_all(
-        &mut agents,
-        "all in-neighbours heard: flying",
+        &mut agents[2..],
+        "engaging -> docking",
         Duration::from_secs(90),
     );
     // Agent 3 on its way: moving at speed towards its place.
@@ -391,7 +391,7 @@ fn stopping_a_leader_makes_its_follower_hold_not_drift() {
         std::thread::sleep(Duration::from_millis(50));
     }
     // … and stays put: after the velocity lag has died out, it does not drift.
-    std::thread::sleep(Duration::from_millis(1500));
+    std::thread::sleep(Duration::from_secs(2));
     let (t0, p0) = latest(&swarm.truth, 3);
     std::thread::sleep(Duration::from_secs(4));
     let (t1, p1) = latest(&swarm.truth, 3);

@@ -889,3 +889,247 @@ fn disarm_or_landing_during_the_mission_ends_it_with_its_own_reason() {
     assert!(logged(&out, "the vehicle landed during the mission"));
     assert_eq!(b.control.phase(), Phase::Finishing);
 }
+
+// ---- Formation agents: the same controller flying one agent of a formation mission. ----
+
+use super::formation_law::PeerRange;
+use crate::autopilot::formation_wire::FormationState;
+use crate::formation::mission::FormationMission;
+
+/// Agent 1 ranges to the landmark (anchor 0); agent 2 to agent 1 only, whose tag is 7.
+const FORMATION: &str = r#"
+[mission]
+mode = "formation"
+dimension = 2
+period_s = 0.1
+max_speed_m_s = 0.75
+neighbor_timeout_s = 1.0
+[estimator]
+kind = "paper"
+[gains]
+gamma = 10.0
+beta = 2.0
+c = 1.0
+[triggers]
+count = 2
+[[agents]]
+id = 1
+tag_id = 7
+offset_m = [0.0, 10.0]
+excitation_period_steps = 24
+neighbors = [{ id = 0, weight = 0.25 }]
+[[agents]]
+id = 2
+offset_m = [-10.0, 0.0]
+excitation_period_steps = 36
+neighbors = [{ id = 1, weight = 0.25 }]
+[autopilot]
+url = "udpin:127.0.0.1:14540"
+[uwb]
+port = "/dev/null"
+[service]
+engage = "pilot"
+"#;
+
+/// One formation agent and its scripted vehicle, tag and network on a fake clock.
+struct AgentBench {
+    control: MissionControl,
+    system_id: u8,
+    t: f64,
+    events: Vec<TimedEvent>,
+    peer_ranges: Vec<PeerRange>,
+}
+
+impl AgentBench {
+    fn new(index: usize) -> Self {
+        let mission = FormationMission::from_toml_str(FORMATION).unwrap();
+        Self {
+            control: MissionControl::formation(&mission, index).unwrap(),
+            system_id: mission.vehicles[index].service.system_id.get(),
+            t: 0.0,
+            events: Vec::new(),
+            peer_ranges: Vec::new(),
+        }
+    }
+
+    fn event(&mut self, event: VehicleEvent) {
+        self.events.push(TimedEvent {
+            at_s: self.t,
+            event,
+        });
+    }
+
+    fn heartbeat_from(&mut self, system_id: u8, custom_mode: u32, armed: bool) {
+        self.event(VehicleEvent::Heartbeat {
+            system_id,
+            kind: AutopilotKind::Px4,
+            armed,
+            custom_mode,
+            mode: FlightMode::decode(AutopilotKind::Px4, custom_mode),
+        });
+    }
+
+    fn range(&mut self, peer: u32, range_m: f64) {
+        self.peer_ranges.retain(|r| r.peer != peer);
+        self.peer_ranges.push(PeerRange {
+            peer,
+            range_m,
+            rx_s: self.t,
+        });
+    }
+
+    /// Agent 1's broadcast, stamped on a clock 100 s behind ours, heard now.
+    fn neighbour_state(&mut self) {
+        let state = FormationState {
+            agent_id: 1,
+            time_s: self.t - 100.0,
+            position_m: [0.0; 3],
+            velocity_m_s: [0.0; 3],
+            q_hat_m: Some([3.0, -4.0, 0.0]),
+            q_std_m: None,
+        };
+        self.event(VehicleEvent::FormationState {
+            system_id: 1,
+            state,
+        });
+    }
+
+    /// One period of our own healthy vehicle (heartbeat, position) with the tag's ranges.
+    fn tick(&mut self, custom_mode: u32, armed: bool) -> TickOutput {
+        self.heartbeat_from(self.system_id, custom_mode, armed);
+        self.event(VehicleEvent::Position {
+            system_id: self.system_id,
+            time_boot_ms: (self.t * 1000.0) as u32,
+            position_m: [0.0, 0.0, -2.5],
+            velocity_m_s: [0.0; 3],
+        });
+        let out = self.control.tick(TickInput {
+            t_s: self.t,
+            range: None,
+            events: std::mem::take(&mut self.events),
+            shutdown: false,
+            counters: Counters::default(),
+            peer_ranges: self.peer_ranges.clone(),
+        });
+        self.t += PERIOD_S;
+        out
+    }
+}
+
+fn broadcasts(out: &TickOutput) -> Vec<FormationState> {
+    out.sends
+        .iter()
+        .filter_map(|s| match s {
+            Outgoing::FormationState(state) => Some(*state),
+            _ => None,
+        })
+        .collect()
+}
+
+fn horizontal(v: [f64; 3]) -> f64 {
+    v[0].hypot(v[1])
+}
+
+#[test]
+fn a_formation_agent_broadcasts_its_state_every_step_it_flies_and_only_then() {
+    let mut b = AgentBench::new(0);
+    for _ in 0..5 {
+        b.range(0, 12.0);
+        let out = b.tick(PX4_POSCTL, true);
+        assert!(
+            broadcasts(&out).is_empty(),
+            "not flying yet: nothing to tell"
+        );
+    }
+    assert_eq!(b.control.phase(), Phase::Ready);
+    for k in 0..30 {
+        b.range(0, 12.0);
+        let t = b.t;
+        let out = b.tick(PX4_OFFBOARD, true);
+        if k == 0 {
+            continue;
+        }
+        assert_eq!(b.control.phase(), Phase::Docking);
+        let sent = broadcasts(&out);
+        assert_eq!(sent.len(), 1, "one broadcast per step");
+        assert_eq!(sent[0].agent_id, 1);
+        assert_eq!(sent[0].time_s, t, "stamped with the step's time");
+        assert_eq!(setpoints(&out).len(), 1);
+    }
+}
+
+#[test]
+fn a_follower_flies_on_fresh_neighbour_states_and_holds_when_they_stop() {
+    let mut b = AgentBench::new(1);
+    for _ in 0..60 {
+        b.range(7, 4.0);
+        b.neighbour_state();
+        b.tick(PX4_OFFBOARD, true);
+    }
+    assert_eq!(b.control.phase(), Phase::Docking);
+    // Flying: the law's velocity, the neighbour state 100 s "old" on its sender's clock
+    // notwithstanding (clocks are aligned by the smallest latency).
+    let mut flying = 0.0f64;
+    for _ in 0..10 {
+        b.range(7, 4.0);
+        b.neighbour_state();
+        let out = b.tick(PX4_OFFBOARD, true);
+        assert!(!logged(&out, "holding"));
+        flying = flying.max(horizontal(setpoints(&out)[0]));
+    }
+    assert!(flying > 0.1, "the follower flies: |v| = {flying}");
+    // WHEN agent 1 falls silent (its ranges still arrive)
+    let mut held_after = None;
+    for k in 0..30 {
+        b.range(7, 4.0);
+        let out = b.tick(PX4_OFFBOARD, true);
+        if logged(&out, "holding: no fresh state from in-neighbour 1") {
+            held_after = Some(k);
+        }
+        if held_after.is_some() {
+            // THEN zero horizontal velocity from then on
+            assert_eq!(horizontal(setpoints(&out)[0]), 0.0);
+        }
+    }
+    // … once its newest state is older than neighbor_timeout_s = 1 s (10 periods).
+    let k = held_after.expect("the follower never held");
+    assert!((9..=11).contains(&k), "held after {k} silent periods");
+    // Heard again: it flies on.
+    b.range(7, 4.0);
+    b.neighbour_state();
+    let out = b.tick(PX4_OFFBOARD, true);
+    assert!(logged(&out, "all in-neighbours heard: flying"));
+}
+
+#[test]
+fn a_formation_agent_listens_only_to_its_own_autopilot() {
+    let mut b = AgentBench::new(1);
+    // Agent 2's companion has system id 2; on the shared network vehicle 1 is heard too.
+    b.heartbeat_from(1, PX4_POSCTL, false);
+    b.control.tick(TickInput {
+        t_s: 0.0,
+        range: None,
+        events: std::mem::take(&mut b.events),
+        shutdown: false,
+        counters: Counters::default(),
+        peer_ranges: Vec::new(),
+    });
+    assert_eq!(b.control.phase(), Phase::WaitVehicle);
+    b.tick(PX4_POSCTL, false);
+    assert_eq!(b.control.phase(), Phase::WaitRanges);
+}
+
+#[test]
+fn only_ranges_to_in_neighbours_make_an_agent_ready() {
+    let mut b = AgentBench::new(1);
+    // Agent 2 ranges to agent 1 (tag 7); the anchor (0) and tag 3 are not its in-neighbours.
+    for _ in 0..5 {
+        b.range(0, 5.0);
+        b.range(3, 5.0);
+        b.tick(PX4_POSCTL, false);
+    }
+    assert_eq!(b.control.phase(), Phase::WaitRanges);
+    b.range(7, 5.0);
+    b.tick(PX4_POSCTL, false);
+    assert_eq!(b.control.phase(), Phase::Ready);
+}
