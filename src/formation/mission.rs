@@ -345,18 +345,21 @@ fn vehicles(file: &FormationFile) -> Result<Vec<AgentVehicle>, MissionError> {
         }
         // A vehicle whose tag port is not in the file gets it from `--set uwb.port=…` on its
         // own companion; `rangedock run --agent` refuses to start without one.
-        let uwb_table =
-            merged(file.uwb.as_ref(), a.uwb.as_ref()).filter(|t| t.contains_key("port"));
-        let uwb: Option<UwbSection> = section(uwb_table, "uwb").map_err(rename)?;
+        let uwb_table = merged(file.uwb.as_ref(), a.uwb.as_ref());
+        let anchor_id = uwb_table
+            .as_ref()
+            .and_then(|t| t.get("anchor_id"))
+            .and_then(toml::Value::as_integer)
+            .unwrap_or(0);
+        let uwb: Option<UwbSection> =
+            section(uwb_table.filter(|t| t.contains_key("port")), "uwb").map_err(rename)?;
         let service: ServiceSection =
             section(merged(file.service.as_ref(), a.service.as_ref()), "service")
                 .map_err(rename)?
                 .unwrap_or_default();
         let service = service_settings_from(&autopilot, uwb.as_ref(), &service).map_err(rename)?;
         let tag_id = a.tag_id.unwrap_or(a.id);
-        if let Some(u) = &service.uwb
-            && u.anchor_id.0 == tag_id
-        {
+        if i64::from(tag_id) == anchor_id {
             return Err(invalid(
                 key("tag_id"),
                 tag_id,

@@ -1042,13 +1042,23 @@ fn a_formation_agent_broadcasts_its_state_every_step_it_flies_and_only_then() {
         );
     }
     assert_eq!(b.control.phase(), Phase::Ready);
-    for k in 0..30 {
+    // Engaged; airborne and settled for airborne_hold_s = 1 s before docking starts.
+    for _ in 0..20 {
+        b.range(0, 12.0);
+        let out = b.tick(PX4_OFFBOARD, true);
+        if b.control.phase() == Phase::Docking {
+            break;
+        }
+        assert!(
+            broadcasts(&out).is_empty(),
+            "not flying yet: nothing to tell"
+        );
+    }
+    assert_eq!(b.control.phase(), Phase::Docking);
+    for _ in 0..30 {
         b.range(0, 12.0);
         let t = b.t;
         let out = b.tick(PX4_OFFBOARD, true);
-        if k == 0 {
-            continue;
-        }
         assert_eq!(b.control.phase(), Phase::Docking);
         let sent = broadcasts(&out);
         assert_eq!(sent.len(), 1, "one broadcast per step");

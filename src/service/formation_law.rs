@@ -256,8 +256,9 @@ mod tests {
         law.receive(100.105, &state(0.1));
         law.receive(100.220, &state(0.2));
         let s = &law.senders[0];
-        assert!((s.offset_s - 100.005).abs() < 1e-9, "{}", s.offset_s);
-        assert!((s.latest.time_s - 100.205).abs() < 1e-9);
+        // (it may have crept up by 100 ppm of the 0.115 s since the smallest sample)
+        assert!((s.offset_s - 100.005).abs() < 2e-5, "{}", s.offset_s);
+        assert!((s.latest.time_s - 100.205).abs() < 2e-5);
         // A sender clock that runs slow by 50 ppm: after 1000 s the offset has grown by 50 ms
         // and the estimate follows (within the smallest latency).
         for k in 1..=10_000 {
