@@ -379,15 +379,18 @@ fn stopping_a_leader_makes_its_follower_hold_not_drift() {
     }
     assert!(moving, "vehicle 3 never moved at > 0.3 m/s");
     // WHEN agent 1's service stops (its vehicle goes to its own hold)
+    let hold_line = "holding: no fresh state from in-neighbour 1";
+    let holds_before = agents[2].text().matches(hold_line).count();
     agents[0].stop();
     // THEN agent 3, whose in-neighbour it was, holds within the neighbour timeout (1 s) …
     let deadline = Instant::now() + Duration::from_secs(5);
-    while !agents[2].has("holding: no fresh state from in-neighbour 1") {
+    while agents[2].text().matches(hold_line).count() == holds_before {
         assert!(
             Instant::now() < deadline,
             "agent 3 did not hold:\n{}",
             agents[2].text()
         );
+        assert!(agents[2].has("rangedock run --agent"));
         std::thread::sleep(Duration::from_millis(50));
     }
     // … and stays put: after the velocity lag has died out, it does not drift.
