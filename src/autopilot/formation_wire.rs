@@ -320,14 +320,14 @@ mod tests {
     proptest! {
         #[test]
         fn arbitrary_bytes_decode_or_give_a_typed_error(bytes in proptest::collection::vec(any::<u8>(), 0..300)) {
-            match decode(&bytes) {
-                // Whatever decodes re-encodes to the same first LEN bytes (canonical layout),
-                // except absent fields, which are zeroed.
-                Ok(state) => {
-                    let again = encode(&state);
-                    prop_assert_eq!(decode(&again), Ok(state));
-                }
-                Err(_) => {}
+            // Never a panic; a payload shorter than the layout is always refused …
+            let decoded = decode(&bytes);
+            if bytes.len() < LEN {
+                prop_assert!(decoded.is_err());
+            }
+            // … and whatever decodes re-encodes canonically (absent fields zeroed) to itself.
+            if let Ok(state) = decoded {
+                prop_assert_eq!(decode(&encode(&state)), Ok(state));
             }
         }
 

@@ -775,7 +775,7 @@ mod tests {
         let (h, parsed) = reader.read_any_message::<MavMessage>().unwrap();
         // THEN it is the same state, from the sender's system id
         assert_eq!(
-            translate(h.system_id.into(), h.component_id, &parsed),
+            translate(h.system_id, h.component_id, &parsed),
             Some(VehicleEvent::FormationState {
                 system_id: 2,
                 state: formation_sample()

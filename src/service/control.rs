@@ -521,9 +521,11 @@ impl Out {
 }
 
 /// Which law the controller flies.
+// One per controller, built once and never moved in the loop: the size difference costs nothing.
+#[allow(clippy::large_enum_variant)]
 enum Law {
     Docking(Docking),
-    Formation(Box<Agent>),
+    Formation(Agent),
 }
 
 /// A formation agent and what the controller keeps for it.
@@ -582,12 +584,12 @@ impl MissionControl {
             vehicle.service.clone(),
             mission.dimension,
             mission.gains().max_speed_m_s,
-            Law::Formation(Box::new(Agent {
+            Law::Formation(Agent {
                 law,
                 peer_ranges: Vec::new(),
                 last_hold: None,
                 refused_states: 0,
-            })),
+            }),
         ))
     }
 
