@@ -3,8 +3,9 @@
 //! each vehicle's UWB tag on its own pty, formation states relayed between the vehicles' links
 //! as a mesh radio would). The mission is `config/realistic-formation-2d.toml` (Sec. V's graph:
 //! agents 1 and 2 range to the landmark, agent 3 to agents 1 and 2 only — the SITL puts
-//! vehicle 3 out of the landmark's UWB range), flown with the SITL's realistic UWB noise and
-//! outliers; each vehicle's link and tag are given to its service with `--set`.
+//! vehicle 3 out of the landmark's UWB range), flown with the mission's realistic sensor models
+//! in the SITL (UWB noise and NLOS outliers, drifting position estimates); each vehicle's link
+//! and tag are given to its service with `--set`.
 //!
 //! Ports are picked free at run time; every wait is on an observable condition with a deadline.
 
@@ -82,6 +83,15 @@ fn start_swarm(dir: &Path) -> Swarm {
         ])
         // Realistic UWB: σ = 0.1 m with 2 % NLOS outliers of +1…5 m on every pair.
         .args(["--uwb-noise-std-m", "0.1", "--uwb-outlier-prob", "0.02"])
+        // Each flight controller's position estimate as the mission assumes: 5 mm white,
+        // 3 cm Gauss–Markov (τ = 2 s), 5 mm/√s random walk.
+        .args(["--pos-white-std-m", "0.005", "--pos-markov-std-m", "0.03"])
+        .args([
+            "--pos-markov-tau-s",
+            "2",
+            "--pos-drift-m-per-sqrt-s",
+            "0.005",
+        ])
         // Vehicle 3 cannot range to the landmark: it needs its neighbours.
         .args(["--uwb-blocked", "3-0"])
         .args(["--udp-bind", "127.0.0.1:0"])
