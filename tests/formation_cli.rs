@@ -148,3 +148,55 @@ fn overrides_are_refused_not_ignored() {
     let stderr = String::from_utf8(out.stderr).unwrap();
     assert!(stderr.contains("not supported for formation"), "{stderr}");
 }
+
+#[test]
+fn run_on_a_formation_mission_needs_an_agent_that_exists_and_a_tag() {
+    // No --agent: one vehicle per service.
+    let out = rangedock()
+        .args(["run", "--config"])
+        .arg(config("realistic-formation-2d.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("pass --agent ID"));
+    // An id no [[agents]] has.
+    let out = rangedock()
+        .args(["run", "--agent", "9", "--config"])
+        .arg(config("realistic-formation-2d.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("--agent = 9: no [[agents]] has this id")
+    );
+    // The shipped file names no tag port: this vehicle's must come from the file or --set.
+    let out = rangedock()
+        .args(["run", "--agent", "1", "--config"])
+        .arg(config("realistic-formation-2d.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("uwb.port"),
+        "{out:?}"
+    );
+    // --set outside autopilot/uwb/service is refused, naming the allowed keys.
+    let out = rangedock()
+        .args(["run", "--agent", "1", "--set", "gains.gamma=5", "--config"])
+        .arg(config("realistic-formation-2d.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--set autopilot.KEY"));
+}
+
+#[test]
+fn agent_is_refused_on_a_docking_mission() {
+    let out = rangedock()
+        .args(["run", "--agent", "1", "--config"])
+        .arg(config("paper-2d.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--agent is for formation missions"));
+}
