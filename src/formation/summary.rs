@@ -60,6 +60,19 @@ pub fn check_report(mission: &FormationMission) -> Vec<String> {
             neighbors.join(", ")
         ));
     }
+    for (a, v) in mission.agents.iter().zip(&mission.vehicles) {
+        let s = &v.service;
+        lines.push(format!(
+            "  vehicle of agent {}: tag {}, system id {}, autopilot {}, tag port {}",
+            a.id,
+            v.tag_id,
+            s.system_id.get(),
+            s.url,
+            s.uwb
+                .as_ref()
+                .map_or("(none: --set uwb.port=…)", |u| u.port.as_str())
+        ));
+    }
     if let Some(sim) = &mission.sim {
         lines.push(format!(
             "  sim: p* = {}, message delay {} s, loss {}, {} s simulated",
