@@ -142,6 +142,7 @@ log_dir = "{}"
         rangedock_version: env!("CARGO_PKG_VERSION").to_owned(),
         mission_toml: text,
         overrides: Vec::new(),
+        agent: None,
     };
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -41,6 +41,9 @@ pub struct StepLogHeader {
     pub mission_toml: String,
     /// `--set` overrides applied to it.
     pub overrides: Vec<String>,
+    /// Formation missions: the agent this service flew (`--agent`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub agent: Option<u32>,
 }
 
 pub use crate::service::control::StepRecord;
@@ -184,8 +187,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport, FlightLogError> {
         serde_json::from_str(&first).map_err(|e| format(1, e.to_string()))?;
     let header: StepLogHeader = serde_json::from_value(header["header"].clone())
         .map_err(|e| format(1, format!("not a step-log header: {e}")))?;
-    let mission = mission_from_header(&header).map_err(|e| format(1, e))?;
-    let mut control = MissionControl::new(&mission);
+    let mut control = control_from_header(&header).map_err(|e| format(1, e))?;
     let mut report = ReplayReport {
         ticks: 0,
         core_steps: 0,
@@ -231,7 +233,20 @@ pub fn replay(path: &Path) -> Result<ReplayReport, FlightLogError> {
     Ok(report)
 }
 
-fn mission_from_header(header: &StepLogHeader) -> Result<Mission, String> {
+/// The controller the log was written by: a docking mission's, or the recorded agent's of a
+/// formation mission.
+fn control_from_header(header: &StepLogHeader) -> Result<MissionControl, String> {
+    if let Some(agent) = header.agent {
+        let (mission, index) = crate::formation::mission::FormationMission::from_toml_for_agent(
+            &header.mission_toml,
+            agent,
+            &header.overrides,
+        )
+        .map_err(|e| e.to_string())?;
+        return MissionControl::formation(&mission, index)
+            .ok_or_else(|| format!("the mission has no agent {agent}"));
+    }
     Mission::from_toml_with_overrides(&header.mission_toml, &header.overrides)
+        .map(|mission| MissionControl::new(&mission))
         .map_err(|e| e.to_string())
 }

@@ -550,6 +550,7 @@ fn run_agent(path: &std::path::Path, overrides: &[String], agent: Option<u32>) -
         rangedock_version: env!("CARGO_PKG_VERSION").to_owned(),
         mission_toml: text,
         overrides: overrides.to_vec(),
+        agent: Some(agent),
     };
     let (runtime, cancel) = match runtime_with_signals() {
         Ok(r) => r,
@@ -595,6 +596,7 @@ fn run_service(path: &std::path::Path, overrides: &[String], agent: Option<u32>)
         rangedock_version: env!("CARGO_PKG_VERSION").to_owned(),
         mission_toml,
         overrides: overrides.to_vec(),
+        agent: None,
     };
     let endpoints = match rangedock::service::Endpoints::from_mission(&mission) {
         Ok(e) => e,

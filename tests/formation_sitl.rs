@@ -363,6 +363,21 @@ fn three_services_form_up_within_tolerance_of_the_true_formation() {
             .any(|r| r["d_m"].is_null() && r["q_hat_m"].is_array()),
         "agent 3 flew without a landmark range"
     );
+    // AND agent 3's flight, stopped now, replays through the controller bit for bit.
+    agents[2].stop();
+    let log = std::fs::read_dir(&agents[2].logs_dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.to_string_lossy().ends_with(".steps.jsonl"))
+        .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_rangedock"))
+        .arg("replay")
+        .arg(&log)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "replay: {text} {out:?}");
+    assert!(text.contains(" 0 differ in what was sent"), "{text}");
 }
 
 #[test]

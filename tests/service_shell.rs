@@ -104,6 +104,7 @@ async fn injected_endpoints_carry_decisions_and_one_cancel_ends_everything() {
         rangedock_version: "test".to_owned(),
         mission_toml: MISSION.to_owned(),
         overrides: Vec::new(),
+        agent: None,
     };
     let cancel = CancellationToken::new();
     let service = tokio::spawn(service::run(mission, header, endpoints, cancel.clone()));
