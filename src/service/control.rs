@@ -534,6 +534,8 @@ struct Agent {
     peer_ranges: Vec<PeerRange>,
     last_hold: Option<HoldReason>,
     refused_states: u64,
+    /// States from senders that are not in-neighbours, as the core counted them.
+    ignored_states: u64,
 }
 
 /// The service's decisions: phases, failsafes, engage sequences, setpoint shaping.
@@ -589,6 +591,7 @@ impl MissionControl {
                 peer_ranges: Vec::new(),
                 last_hold: None,
                 refused_states: 0,
+                ignored_states: 0,
             }),
         ))
     }
@@ -1373,6 +1376,7 @@ impl MissionControl {
                 return;
             }
         };
+        agent.ignored_states = output.ignored_states;
         if output.hold != agent.last_hold {
             match output.hold {
                 Some(HoldReason::NeighborMissing(id)) => out.announce(
@@ -1455,6 +1459,15 @@ impl MissionControl {
                     c.records_dropped
                 ),
             );
+            if let Law::Formation(agent) = &self.law {
+                out.log(
+                    Severity::Info,
+                    format!(
+                        "formation states: {} ignored (not from in-neighbours), {} refused, {} own echoes",
+                        agent.ignored_states, agent.refused_states, agent.law.echoes
+                    ),
+                );
+            }
             self.last_counters = counters;
             self.last_counters_log_s = now;
         }
