@@ -776,6 +776,44 @@ mod tests {
     }
 
     #[test]
+    fn a_swarm_gets_one_remote_per_vehicle_and_blocked_uwb_pairs() {
+        let s = settings(&[
+            "--vehicles",
+            "3",
+            "--udp-bind",
+            "127.0.0.1:14580",
+            "--udp-remote",
+            "127.0.0.1:7001",
+            "--udp-remote",
+            "127.0.0.1:7002",
+            "--uwb-blocked",
+            "3-0",
+            "--uwb-blocked",
+            "1-2",
+        ])
+        .unwrap();
+        let remotes: Vec<String> = s
+            .endpoints
+            .iter()
+            .map(|e| match e {
+                Endpoint::Udp { remote, .. } => remote.to_string(),
+                Endpoint::Tcp { .. } => String::new(),
+            })
+            .collect();
+        // The third vehicle has no remote of its own: the first one's port + 2.
+        assert_eq!(
+            remotes,
+            ["127.0.0.1:7001", "127.0.0.1:7002", "127.0.0.1:7003"]
+        );
+        let uwb = s.uwb.unwrap();
+        use crate::world::Node;
+        assert_eq!(uwb.hidden_peers(2), vec![Node::Anchor]);
+        assert_eq!(uwb.hidden_peers(0), vec![Node::Tag(1)]);
+        assert_eq!(uwb.hidden_peers(1), vec![Node::Tag(0)]);
+        assert!(Cli::try_parse_from(["rangedock-sitl", "--uwb-blocked", "2-2"]).is_err());
+    }
+
+    #[test]
     fn defaults_match_px4_sitl() {
         let s = settings(&[]).unwrap();
         assert_eq!(s.autopilot, AutopilotKind::Px4);
