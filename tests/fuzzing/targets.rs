@@ -236,6 +236,7 @@ impl MessageFuzz {
             events,
             shutdown: rng.chance(0.001),
             counters: Default::default(),
+            peer_ranges: Vec::new(),
         });
         assert_setpoints_within(&out.sends, self.max_speed_m_s);
         if self.control.phase() == Phase::Docking {
