@@ -536,12 +536,12 @@ m = mavutil.mavlink_connection(sys.argv[1])
 n = 0
 last = None
 while True:
-msg = m.recv_match()
-if msg is None:
-    break
-n += 1
-if msg.get_type() == 'SET_POSITION_TARGET_LOCAL_NED':
-    last = (msg.vx, msg.vy, msg.vz)
+    msg = m.recv_match()
+    if msg is None:
+        break
+    n += 1
+    if msg.get_type() == 'SET_POSITION_TARGET_LOCAL_NED':
+        last = (msg.vx, msg.vy, msg.vz)
 print(n, last)
 "#;
     let out = Command::new(python)
