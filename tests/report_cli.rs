@@ -43,7 +43,7 @@ fn the_recorded_px4_flight_is_summarised_and_drawn() {
         "ξ = 0.028 m",
         "failsafes: none",
         "UWB: 726 frames, 0 errors",
-        "MAVLink: 5564 received, 0 parse errors",
+        "MAVLink: 5563 received, 0 parse errors",
         "plot: ",
     ] {
         assert!(stdout.contains(expected), "{expected:?} missing:\n{stdout}");

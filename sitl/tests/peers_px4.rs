@@ -55,14 +55,13 @@ fn px4_disarms_when_not_taking_off_within_ten_seconds() {
     px4_to_listening_peer(&py, "px4-preflight-disarm", &args, &["--speedup", "4"]);
 }
 
-#[test]
-fn mavsdk_flies_px4_offboard_velocity_ned() {
-    let py = python(&["mavsdk", "pymavlink"]);
-    // MAVSDK connects out to the port the simulator bound (PX4 latches onto the first peer
-    // that talks to it); until then the simulator sends to a sink this test holds.
-    let (_sink, sink_addr) = udp_sink();
+/// A PX4 SITL for a peer that connects out to it (PX4 latches onto the first peer that talks
+/// to it); until then the simulator sends to a sink held in the returned tuple. Returns the
+/// simulator's bound address.
+fn px4_for_connecting_peer(name: &str) -> (std::net::UdpSocket, Sitl, String) {
+    let (sink, sink_addr) = udp_sink();
     let sitl = Sitl::start(
-        "px4-mavsdk",
+        name,
         &[
             "--autopilot",
             "px4",
@@ -73,7 +72,15 @@ fn mavsdk_flies_px4_offboard_velocity_ned() {
             "--no-uwb",
         ],
     );
-    let url = format!("udpout://{}", sitl.mavlink[0].2);
+    let bound = sitl.mavlink[0].2.to_string();
+    (sink, sitl, bound)
+}
+
+#[test]
+fn mavsdk_flies_px4_offboard_velocity_ned() {
+    let py = python(&["mavsdk", "pymavlink"]);
+    let (_sink, _sitl, bound) = px4_for_connecting_peer("px4-mavsdk");
+    let url = format!("udpout://{bound}");
     let args = ["--connect", url.as_str(), "--autopilot", "px4"];
     support::run_peer(&py, "mavsdk_flow.py", &args, Duration::from_secs(150));
 }
@@ -81,25 +88,11 @@ fn mavsdk_flies_px4_offboard_velocity_ned() {
 #[test]
 fn mavsdk_set_takeoff_altitude_is_the_altitude_px4_takes_off_to() {
     let py = python(&["mavsdk", "pymavlink"]);
-    // MAVSDK connects out to the port the simulator bound (PX4 latches onto the first peer
-    // that talks to it); until then the simulator sends to a sink this test holds.
-    let (_sink, sink_addr) = udp_sink();
-    let sitl = Sitl::start(
-        "px4-mavsdk-takeoff-alt",
-        &[
-            "--autopilot",
-            "px4",
-            "--udp-remote",
-            &sink_addr,
-            "--udp-bind",
-            "127.0.0.1:0",
-            "--no-uwb",
-        ],
-    );
-    let url = format!("udpout://{}", sitl.mavlink[0].2);
+    let (_sink, _sitl, bound) = px4_for_connecting_peer("px4-mavsdk-takeoff-alt");
+    let url = format!("udpout://{bound}");
     let args = [
         "--connect",
-        url.as_str(),
+        &url,
         "--autopilot",
         "px4",
         "--takeoff-alt",
@@ -111,21 +104,8 @@ fn mavsdk_set_takeoff_altitude_is_the_altitude_px4_takes_off_to() {
 #[test]
 fn mavproxy_downloads_every_px4_parameter_and_the_empty_mission() {
     let py = python(&["MAVProxy"]);
-    // MAVProxy connects out to the simulator's port; until then the simulator sends to a sink.
-    let (_sink, sink_addr) = udp_sink();
-    let sitl = Sitl::start(
-        "px4-mavproxy",
-        &[
-            "--autopilot",
-            "px4",
-            "--udp-remote",
-            &sink_addr,
-            "--udp-bind",
-            "127.0.0.1:0",
-            "--no-uwb",
-        ],
-    );
-    let url = format!("udpout:{}", sitl.mavlink[0].2);
+    let (_sink, _sitl, bound) = px4_for_connecting_peer("px4-mavproxy");
+    let url = format!("udpout:{bound}");
     let args = ["--master", url.as_str(), "--autopilot", "px4"];
     support::run_peer(&py, "mavproxy_gcs.py", &args, Duration::from_secs(90));
 }

@@ -1118,6 +1118,27 @@ fn line<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>>(
     Ok(())
 }
 
+/// A dashed horizontal line at `value` across the time axis `t`, with its legend entry.
+fn level<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>>(
+    chart: &mut TimeChart<'a, DB, Y>,
+    t: &std::ops::Range<f64>,
+    value: f64,
+    style: ShapeStyle,
+    label: &str,
+) -> Result<(), String> {
+    chart
+        .draw_series(DashedLineSeries::new(
+            [(t.start, value), (t.end, value)],
+            8,
+            5,
+            style,
+        ))
+        .map_err(s)?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
+    Ok(())
+}
+
 fn legend<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>>(
     chart: &mut TimeChart<'a, DB, Y>,
     position: SeriesLabelPosition,
@@ -1210,17 +1231,13 @@ where
         "fed to the law (horizontal in 2-D)",
     )?;
     if let Some(r) = target {
-        let style = ESTIMATE_COLOR.stroke_width(1);
-        chart
-            .draw_series(DashedLineSeries::new(
-                [(t.start, r), (t.end, r)],
-                8,
-                5,
-                style,
-            ))
-            .map_err(s)?
-            .label("‖x*‖: the range once docked")
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
+        level(
+            &mut chart,
+            &t,
+            r,
+            ESTIMATE_COLOR.stroke_width(1),
+            "‖x*‖: the range once docked",
+        )?;
     }
     legend(&mut chart, SeriesLabelPosition::LowerRight)
 }
@@ -1304,17 +1321,13 @@ where
         "true distance to the docking point",
     )?;
     if let Some(d) = flight.docked_threshold_m {
-        let style = BLACK.stroke_width(1);
-        chart
-            .draw_series(DashedLineSeries::new(
-                [(t.start, d), (t.end, d)],
-                8,
-                5,
-                style,
-            ))
-            .map_err(s)?
-            .label("docked threshold on ξ")
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
+        level(
+            &mut chart,
+            &t,
+            d,
+            BLACK.stroke_width(1),
+            "docked threshold on ξ",
+        )?;
     }
     legend(&mut chart, SeriesLabelPosition::LowerLeft)
 }
@@ -1371,17 +1384,13 @@ where
         "commanded (setpoint sent)",
     )?;
     if let Some(u) = flight.max_speed_m_s {
-        let style = BLACK.stroke_width(1);
-        chart
-            .draw_series(DashedLineSeries::new(
-                [(t.start, u), (t.end, u)],
-                8,
-                5,
-                style,
-            ))
-            .map_err(s)?
-            .label("U, the speed bound")
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
+        level(
+            &mut chart,
+            &t,
+            u,
+            BLACK.stroke_width(1),
+            "U, the speed bound",
+        )?;
     }
     legend(&mut chart, SeriesLabelPosition::LowerMiddle)
 }
