@@ -9,12 +9,17 @@
 //! Reader threads parse frames (MAVLink 1 or 2; unknown ids, bad CRCs and undecodable payloads
 //! are skipped, never fatal) and hand them to the simulation loop over a channel; sending
 //! happens on the simulation thread. Outgoing frames are MAVLink 2.
+//!
+//! Optionally the reader threads stamp every setpoint they parse into a [`SetpointLog`], so a
+//! benchmark sees the rate and jitter of setpoints as they arrive.
 
 use std::io::Write;
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
+use std::path::Path;
 use std::sync::mpsc::Sender;
+use std::sync::{Arc, Mutex};
 use std::thread;
-use std::time::Duration;
+use std::time::{Duration, SystemTime};
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::error::MessageReadError;
@@ -76,6 +81,47 @@ pub struct Link {
     local: SocketAddr,
 }
 
+/// Arrival times of setpoints: one line `unix_time_s,vehicle` each, flushed per line (the
+/// simulator may be killed at any moment). Shared by every reader thread.
+#[derive(Debug, Clone)]
+pub struct SetpointLog {
+    out: Arc<Mutex<std::io::BufWriter<std::fs::File>>>,
+}
+
+impl SetpointLog {
+    pub fn create(path: &Path) -> std::io::Result<Self> {
+        let file = std::fs::File::create(path)?;
+        Ok(Self {
+            out: Arc::new(Mutex::new(std::io::BufWriter::new(file))),
+        })
+    }
+
+    /// Notes `message` if it is a setpoint (position/velocity or attitude target).
+    fn note(&self, vehicle: usize, message: &MavMessage) {
+        if !matches!(
+            message,
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)
+                | MavMessage::SET_POSITION_TARGET_GLOBAL_INT(_)
+                | MavMessage::SET_ATTITUDE_TARGET(_)
+        ) {
+            return;
+        }
+        let at = SystemTime::now()
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .map_or(0.0, |d| d.as_secs_f64());
+        if let Ok(mut out) = self.out.lock() {
+            let _ = writeln!(out, "{at:.6},{}", vehicle + 1);
+            let _ = out.flush();
+        }
+    }
+}
+
+fn note_setpoint(log: Option<&SetpointLog>, vehicle: usize, message: &MavMessage) {
+    if let Some(log) = log {
+        log.note(vehicle, message);
+    }
+}
+
 fn parse_datagram(datagram: &[u8], mut deliver: impl FnMut(MavHeader, MavMessage)) {
     let mut reader = MavlinkReader::new(datagram);
     loop {
@@ -96,6 +142,7 @@ impl Link {
         bind: SocketAddr,
         remote: SocketAddr,
         inbound: Sender<Inbound>,
+        setpoints: Option<SetpointLog>,
     ) -> Result<Self, LinkError> {
         let socket =
             UdpSocket::bind(bind).map_err(|source| LinkError::Bind { addr: bind, source })?;
@@ -110,6 +157,7 @@ impl Link {
                         Ok((n, from)) => {
                             let mut closed = false;
                             parse_datagram(&buf[..n], |header, message| {
+                                note_setpoint(setpoints.as_ref(), vehicle, &message);
                                 let event = Inbound::Message {
                                     vehicle,
                                     header,
@@ -146,6 +194,7 @@ impl Link {
         vehicle: usize,
         listen: SocketAddr,
         inbound: Sender<Inbound>,
+        setpoints: Option<SetpointLog>,
     ) -> Result<Self, LinkError> {
         let listener = TcpListener::bind(listen).map_err(|source| LinkError::Bind {
             addr: listen,
@@ -182,6 +231,7 @@ impl Link {
                         return;
                     }
                     let inbound = inbound.clone();
+                    let setpoints = setpoints.clone();
                     let spawned = thread::Builder::new()
                         .name(format!("mavlink-tcp-{vehicle}"))
                         .spawn(move || {
@@ -189,6 +239,7 @@ impl Link {
                             loop {
                                 match reader.read_any_message::<MavMessage>() {
                                     Ok((header, message)) => {
+                                        note_setpoint(setpoints.as_ref(), vehicle, &message);
                                         let event = Inbound::Message {
                                             vehicle,
                                             header,
@@ -309,7 +360,7 @@ mod tests {
     #[test]
     fn every_tcp_client_gets_every_frame() {
         let (tx, rx) = std::sync::mpsc::channel();
-        let mut link = Link::tcp_server(0, "127.0.0.1:0".parse().unwrap(), tx).unwrap();
+        let mut link = Link::tcp_server(0, "127.0.0.1:0".parse().unwrap(), tx, None).unwrap();
         let address = link.local_addr();
         let mut clients = Vec::new();
         for _ in 0..2 {

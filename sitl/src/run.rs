@@ -11,7 +11,7 @@ use rangedock::sim::rng::SimRng;
 
 use crate::autopilot::messages::to_geodetic;
 use crate::autopilot::{AUTOPILOT_COMPONENT_ID, Autopilot, AutopilotParams, Outbox};
-use crate::link::{Inbound, Link, LinkError};
+use crate::link::{Inbound, Link, LinkError, SetpointLog};
 use crate::settings::{Endpoint, Settings};
 use crate::uwb::{TagModel, TagPort, TagPortError};
 use crate::world::{FlightParams, VehicleSpec, World, WorldSpec};
@@ -92,6 +92,16 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
         stream_group_rate_hz: settings.ardupilot_sr_hz,
     };
     let stdout = std::io::stdout();
+    let setpoints = match &settings.setpoint_log {
+        None => None,
+        Some(path) => match SetpointLog::create(path) {
+            Ok(log) => Some(log),
+            Err(e) => {
+                tracing::warn!(path = %path.display(), error = %e, "cannot write the setpoint log");
+                None
+            }
+        },
+    };
     let mut slots = Vec::new();
     for (i, endpoint) in settings.endpoints.iter().enumerate() {
         let system_id = (i + 1) as u8;
@@ -103,8 +113,10 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
             ..world_origin
         };
         let link = match endpoint {
-            Endpoint::Udp { bind, remote } => Link::udp(i, *bind, *remote, tx.clone()),
-            Endpoint::Tcp { listen } => Link::tcp_server(i, *listen, tx.clone()),
+            Endpoint::Udp { bind, remote } => {
+                Link::udp(i, *bind, *remote, tx.clone(), setpoints.clone())
+            }
+            Endpoint::Tcp { listen } => Link::tcp_server(i, *listen, tx.clone(), setpoints.clone()),
         }
         .map_err(|source| RunError::Link {
             vehicle: i + 1,

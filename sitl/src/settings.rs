@@ -211,6 +211,11 @@ pub struct Cli {
     /// 10 Hz, flushed per line: the ground truth tests judge docking against.
     #[arg(long)]
     pub truth_out: Option<PathBuf>,
+    /// Write one line per setpoint received (SET_POSITION_TARGET_LOCAL_NED/GLOBAL_INT,
+    /// SET_ATTITUDE_TARGET): `unix_time_s,vehicle`, stamped by the reader thread as the frame
+    /// is parsed, flushed per line. For footprint benchmarks (rate and jitter as received).
+    #[arg(long)]
+    pub setpoint_log: Option<PathBuf>,
 
     /// Disable the UWB tag emulator.
     #[arg(long)]
@@ -280,6 +285,7 @@ struct SitlFile {
     reboot_at_s: Option<f64>,
     reboot_silence_s: Option<f64>,
     truth_out: Option<PathBuf>,
+    setpoint_log: Option<PathBuf>,
     #[serde(default)]
     no_uwb: bool,
     uwb_protocol: Option<UwbProtocol>,
@@ -371,6 +377,8 @@ pub struct Settings {
     pub faults: Faults,
     /// Ground-truth CSV, if requested.
     pub truth_out: Option<PathBuf>,
+    /// Setpoint arrival log, if requested.
+    pub setpoint_log: Option<PathBuf>,
     /// `None` when the emulator is disabled.
     pub uwb: Option<UwbSettings>,
 }
@@ -684,6 +692,7 @@ impl Settings {
             estimate_error,
             faults,
             truth_out: cli.truth_out.or(file.truth_out),
+            setpoint_log: cli.setpoint_log.or(file.setpoint_log),
             uwb,
         })
     }

@@ -1,0 +1,970 @@
+//! Footprint benchmark: `rangedock run` against the SITL (PX4 personality, MAVLink over loopback
+//! UDP, the UWB tag on a pty, step log + tlog on), side by side with the peers a user would run
+//! instead — a minimal pymavlink loop and `mavsdk_server` driven by a MAVSDK-Python client —
+//! at each docking rate. Prints tables; asserts nothing.
+//!
+//! ```text
+//! cargo build --release --workspace        # rangedock and rangedock-sitl
+//! RANGEDOCK_PYTHON=target/ci-venv/bin/python cargo bench --bench footprint
+//! cargo bench --bench footprint -- --duration-s 15 --rates 50 --no-trimmed   # a short run
+//! ```
+//!
+//! Per process, over a steady-state window (default 60 s, `--duration-s` or
+//! `FOOTPRINT_DURATION_S`) that starts `--settle-s` after the loop is running (rangedock: phase
+//! `docking`; the peers: they print `STEADY` after arming, take-off and OFFBOARD):
+//! - RSS median / max, sampling `/proc/PID/status` VmRSS every 250 ms;
+//! - CPU mean, % of one core: utime + stime from `/proc/PID/stat` over the window's wall time;
+//! - setpoints the SITL received per second, and the period between them (p50 / p99 / max), as
+//!   stamped by the SITL's reader thread (`rangedock-sitl --setpoint-log`);
+//! - for rangedock, from its step log: the period between ticks that sent a setpoint, and the
+//!   age of the newest position and range at that moment (p50 / p99 / max), against the bound
+//!   one period + the sensor's own interval; and which of its threads used the CPU, with their
+//!   wake-ups (context switches) per second.
+//!
+//! "rangedock, streams trimmed" is the same service with the bench asking the SITL (as a
+//! ground station would, on the side) to stop GLOBAL_POSITION_INT and SYS_STATUS and to send
+//! ATTITUDE at 10 Hz: the streams the controller does not read, or reads at 100 Hz for a
+//! heading it holds. It shows what requesting only what is needed would save.
+//!
+//! Every child is killed when the bench ends, also on a panic, and each one is bounded on its
+//! own (SITL `--duration-s`, the peers `--max-s`), so nothing outlives a killed bench for long.
+
+use std::collections::HashMap;
+use std::io::{BufRead, BufReader};
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::sync::mpsc::{self, Receiver};
+use std::time::{Duration, Instant, SystemTime};
+
+use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavMessage};
+use mavlink::{MavHeader, MavlinkVersion};
+use rangedock::autopilot::translate::VehicleEvent;
+use rangedock::flightlog::StepRecord;
+
+type Result<T> = std::result::Result<T, String>;
+
+/// What to run.
+struct Options {
+    duration_s: f64,
+    settle_s: f64,
+    rates_hz: Vec<f64>,
+    peers: bool,
+    trimmed: bool,
+    python: Option<String>,
+}
+
+fn options() -> Result<Options> {
+    let mut o = Options {
+        duration_s: std::env::var("FOOTPRINT_DURATION_S")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(60.0),
+        settle_s: 3.0,
+        rates_hz: vec![10.0, 50.0],
+        peers: true,
+        trimmed: true,
+        python: std::env::var("RANGEDOCK_PYTHON")
+            .ok()
+            .filter(|p| !p.is_empty()),
+    };
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        let mut value = |name: &str| args.next().ok_or(format!("{name} needs a value"));
+        match a.as_str() {
+            // cargo bench passes this to harness = false benches.
+            "--bench" => {}
+            "--duration-s" => {
+                o.duration_s = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?;
+            }
+            "--settle-s" => o.settle_s = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?,
+            "--rates" => {
+                o.rates_hz = value(&a)?
+                    .split(',')
+                    .map(|r| r.trim().parse::<f64>().map_err(|e| format!("{a}: {e}")))
+                    .collect::<Result<_>>()?;
+            }
+            "--no-peers" => o.peers = false,
+            "--no-trimmed" => o.trimmed = false,
+            other => {
+                return Err(format!(
+                    "unknown argument {other:?}; flags: --duration-s S, --settle-s S, \
+                     --rates 10,50, --no-peers, --no-trimmed"
+                ));
+            }
+        }
+    }
+    if !(o.duration_s > 0.0) || o.rates_hz.iter().any(|r| !(*r > 0.0 && *r <= 200.0)) {
+        return Err("--duration-s must be > 0 and every rate in (0, 200] Hz".to_owned());
+    }
+    Ok(o)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Processes
+
+/// Children killed (SIGKILL) and reaped on drop, in reverse start order: also on a panic.
+#[derive(Default)]
+struct Procs {
+    children: Vec<(String, Child)>,
+}
+
+impl Procs {
+    fn add(&mut self, name: &str, child: Child) -> u32 {
+        let pid = child.id();
+        self.children.push((name.to_owned(), child));
+        pid
+    }
+
+    /// Fails if a child has exited.
+    fn check_alive(&mut self) -> Result<()> {
+        for (name, child) in &mut self.children {
+            if let Ok(Some(status)) = child.try_wait() {
+                return Err(format!("{name} exited early ({status})"));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for (_, child) in self.children.iter_mut().rev() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// Lines of a child's stdout, read on a thread (which keeps draining it).
+fn lines_of(stdout: ChildStdout) -> Receiver<String> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(|l| l.ok()) {
+            if tx.send(line).is_err() {
+                // Nobody listens any more; keep draining so the child never blocks.
+                continue;
+            }
+        }
+    });
+    rx
+}
+
+/// The first line containing `needle`, with what follows it.
+fn wait_line(rx: &Receiver<String>, needle: &str, timeout: Duration) -> Result<String> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(left) {
+            Ok(line) => {
+                if let Some(i) = line.find(needle) {
+                    return Ok(line[i + needle.len()..].trim().to_owned());
+                }
+            }
+            Err(_) => return Err(format!("no `{needle}` within {timeout:?}")),
+        }
+    }
+}
+
+fn wait_file_contains(path: &Path, needle: &str, timeout: Duration, procs: &mut Procs) -> Result<()> {
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        if std::fs::read_to_string(path).is_ok_and(|t| t.contains(needle)) {
+            return Ok(());
+        }
+        procs.check_alive()?;
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    Err(format!("no `{needle}` in {} within {timeout:?}", path.display()))
+}
+
+fn unix_now() -> f64 {
+    SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+struct Binaries {
+    rangedock: PathBuf,
+    sitl: PathBuf,
+}
+
+/// `target/release/rangedock` is built by `cargo bench` itself; the SITL, another package of
+/// the workspace, is built here if it is missing.
+fn binaries() -> Result<Binaries> {
+    let rangedock = PathBuf::from(env!("CARGO_BIN_EXE_rangedock"));
+    let sitl = rangedock.with_file_name("rangedock-sitl");
+    if !sitl.exists() {
+        eprintln!("{} missing: building it", sitl.display());
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+        let status = Command::new(cargo)
+            .args(["build", "--release", "-p", "rangedock-sitl"])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .status()
+            .map_err(|e| format!("cargo build: {e}"))?;
+        if !status.success() || !sitl.exists() {
+            return Err(format!(
+                "cannot build {}: run `cargo build --release --workspace`",
+                sitl.display()
+            ));
+        }
+    }
+    Ok(Binaries { rangedock, sitl })
+}
+
+fn scratch_dir(name: &str) -> Result<PathBuf> {
+    let dir = std::env::temp_dir().join(format!("rangedock-footprint-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    Ok(dir)
+}
+
+/// A running SITL (PX4 personality over UDP).
+struct Sitl {
+    /// Its bound MAVLink address (`udpout:` clients send here; it latches onto the first).
+    local: String,
+    uwb_link: PathBuf,
+    setpoints: PathBuf,
+    /// Where it sends until a client talks to it; held so the port is never reused.
+    _sink: Option<UdpSocket>,
+}
+
+fn start_sitl(
+    bin: &Binaries,
+    dir: &Path,
+    remote: Option<&str>,
+    uwb: bool,
+    bound_s: f64,
+    procs: &mut Procs,
+) -> Result<Sitl> {
+    let uwb_link = dir.join("tag");
+    let setpoints = dir.join("setpoints.csv");
+    let (sink, remote) = match remote {
+        Some(r) => (None, r.to_owned()),
+        None => {
+            let sink = UdpSocket::bind("127.0.0.1:0").map_err(|e| e.to_string())?;
+            let addr = sink.local_addr().map_err(|e| e.to_string())?.to_string();
+            (Some(sink), addr)
+        }
+    };
+    let log = std::fs::File::create(dir.join("sitl.log")).map_err(|e| e.to_string())?;
+    let mut command = Command::new(&bin.sitl);
+    command
+        .args(["--autopilot", "px4", "--seed", "7", "--udp-bind", "127.0.0.1:0"])
+        .args(["--udp-remote", &remote])
+        .arg("--setpoint-log")
+        .arg(&setpoints)
+        .args(["--duration-s", &format!("{bound_s:.0}")])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::from(log));
+    if uwb {
+        command.arg("--uwb-link").arg(&uwb_link);
+    } else {
+        command.arg("--no-uwb");
+    }
+    let mut child = command
+        .spawn()
+        .map_err(|e| format!("{}: {e}", bin.sitl.display()))?;
+    let stdout = child.stdout.take().ok_or("no SITL stdout")?;
+    procs.add("rangedock-sitl", child);
+    let rx = lines_of(stdout);
+    let mut local = None;
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        let line = rx
+            .recv_timeout(left)
+            .map_err(|_| "the SITL did not print READY".to_owned())?;
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.as_slice() {
+            ["MAVLINK", "1", "udp", bound, _] => local = Some((*bound).to_owned()),
+            ["READY"] => break,
+            _ => {}
+        }
+    }
+    Ok(Sitl {
+        local: local.ok_or("the SITL printed no MAVLINK line")?,
+        uwb_link,
+        setpoints,
+        _sink: sink,
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// /proc sampling
+
+/// utime + stime (clock ticks) and the thread's name, from a `stat` file.
+fn stat_ticks(path: &Path) -> Option<(String, u64)> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let open = text.find('(')?;
+    let close = text.rfind(')')?;
+    let name = text[open + 1..close].to_owned();
+    // Fields after the name start at field 3 (state); utime and stime are fields 14 and 15.
+    let fields: Vec<&str> = text[close + 2..].split_whitespace().collect();
+    let utime: u64 = fields.get(11)?.parse().ok()?;
+    let stime: u64 = fields.get(12)?.parse().ok()?;
+    Some((name, utime + stime))
+}
+
+fn status_field(path: &Path, key: &str) -> Option<u64> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let line = text.lines().find(|l| l.starts_with(key))?;
+    line[key.len()..].split_whitespace().next()?.parse().ok()
+}
+
+/// Per thread of `pid`: name, CPU ticks, context switches (voluntary + not).
+fn threads(pid: u32) -> HashMap<u32, (String, u64, u64)> {
+    let mut out = HashMap::new();
+    let Ok(dir) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return out;
+    };
+    for entry in dir.flatten() {
+        let Some(tid) = entry.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else {
+            continue;
+        };
+        let path = entry.path();
+        if let Some((name, ticks)) = stat_ticks(&path.join("stat")) {
+            let status = path.join("status");
+            let switches = status_field(&status, "voluntary_ctxt_switches:").unwrap_or(0)
+                + status_field(&status, "nonvoluntary_ctxt_switches:").unwrap_or(0);
+            out.insert(tid, (name, ticks, switches));
+        }
+    }
+    out
+}
+
+fn clock_ticks_per_s() -> f64 {
+    Command::new("getconf")
+        .arg("CLK_TCK")
+        .output()
+        .ok()
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap_or(100.0)
+}
+
+/// One process over the window.
+#[derive(Default, Clone)]
+struct Usage {
+    rss_median_mib: f64,
+    rss_max_mib: f64,
+    cpu_pct: f64,
+    /// name → (CPU % of a core, wake-ups per second), per thread name.
+    threads: Vec<(String, f64, f64)>,
+}
+
+struct Window {
+    unix_start: f64,
+    unix_end: f64,
+    usage: Vec<Usage>,
+}
+
+/// Samples `pids` for `duration_s`.
+fn measure(pids: &[u32], duration_s: f64, procs: &mut Procs) -> Result<Window> {
+    let tck = clock_ticks_per_s();
+    let before: Vec<_> = pids.iter().map(|p| threads(*p)).collect();
+    let cpu0: Vec<u64> = pids
+        .iter()
+        .map(|p| stat_ticks(Path::new(&format!("/proc/{p}/stat"))).map_or(0, |s| s.1))
+        .collect();
+    let unix_start = unix_now();
+    let started = Instant::now();
+    let mut rss: Vec<Vec<f64>> = vec![Vec::new(); pids.len()];
+    while started.elapsed().as_secs_f64() < duration_s {
+        for (i, p) in pids.iter().enumerate() {
+            if let Some(kib) = status_field(Path::new(&format!("/proc/{p}/status")), "VmRSS:") {
+                rss[i].push(kib as f64 / 1024.0);
+            }
+        }
+        procs.check_alive()?;
+        std::thread::sleep(Duration::from_millis(250));
+    }
+    let cpu1: Vec<u64> = pids
+        .iter()
+        .map(|p| stat_ticks(Path::new(&format!("/proc/{p}/stat"))).map_or(0, |s| s.1))
+        .collect();
+    let after: Vec<_> = pids.iter().map(|p| threads(*p)).collect();
+    let wall = started.elapsed().as_secs_f64();
+    let unix_end = unix_now();
+    let usage = (0..pids.len())
+        .map(|i| {
+            let mut by_name: HashMap<String, (f64, f64)> = HashMap::new();
+            for (tid, (name, ticks, switches)) in &after[i] {
+                let (t0, s0) = before[i].get(tid).map_or((0, 0), |b| (b.1, b.2));
+                let e = by_name.entry(name.clone()).or_default();
+                e.0 += (ticks - t0.min(*ticks)) as f64 / tck / wall * 100.0;
+                e.1 += (switches - s0.min(*switches)) as f64 / wall;
+            }
+            let mut threads: Vec<_> = by_name.into_iter().map(|(n, (c, w))| (n, c, w)).collect();
+            threads.sort_by(|a, b| b.1.total_cmp(&a.1));
+            Usage {
+                rss_median_mib: percentile(&rss[i], 50.0),
+                rss_max_mib: rss[i].iter().copied().fold(0.0, f64::max),
+                cpu_pct: (cpu1[i].saturating_sub(cpu0[i])) as f64 / tck / wall * 100.0,
+                threads,
+            }
+        })
+        .collect();
+    Ok(Window {
+        unix_start,
+        unix_end,
+        usage,
+    })
+}
+
+fn percentile(values: &[f64], p: f64) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let rank = ((p / 100.0) * (v.len() - 1) as f64).round() as usize;
+    v[rank.min(v.len() - 1)]
+}
+
+/// p50 / p99 / max of `values`.
+#[derive(Clone, Copy)]
+struct Spread {
+    p50: f64,
+    p99: f64,
+    max: f64,
+}
+
+impl Spread {
+    fn of(values: &[f64]) -> Self {
+        Self {
+            p50: percentile(values, 50.0),
+            p99: percentile(values, 99.0),
+            max: values.iter().copied().fold(f64::NAN, f64::max),
+        }
+    }
+
+    fn ms(&self) -> String {
+        format!("{:.1} / {:.1} / {:.1}", self.p50, self.p99, self.max)
+    }
+}
+
+/// Setpoints the SITL stamped inside the window: (per second, periods in ms).
+fn received(path: &Path, window: &Window) -> (f64, Spread) {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let times: Vec<f64> = text
+        .lines()
+        .filter_map(|l| l.split(',').next()?.parse::<f64>().ok())
+        .filter(|t| *t >= window.unix_start && *t <= window.unix_end)
+        .collect();
+    let periods: Vec<f64> = times.windows(2).map(|w| (w[1] - w[0]) * 1e3).collect();
+    let rate = times.len() as f64 / (window.unix_end - window.unix_start);
+    (rate, Spread::of(&periods))
+}
+
+// ---------------------------------------------------------------------------------------------
+// The step log
+
+/// What rangedock's step log says about the window.
+struct Ages {
+    /// Period between ticks that sent a setpoint (ms).
+    send_period: Spread,
+    position_age: Spread,
+    range_age: Spread,
+    /// Median interval of the sensor's own samples (ms).
+    position_interval_ms: f64,
+    range_interval_ms: f64,
+    /// Setpoints whose position / range was older than the bound.
+    position_late: usize,
+    range_late: usize,
+    setpoints: usize,
+}
+
+fn step_log(dir: &Path) -> Result<PathBuf> {
+    let entries = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    entries
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.to_string_lossy().ends_with(".steps.jsonl"))
+        .ok_or_else(|| format!("no step log in {}", dir.display()))
+}
+
+/// `epoch_unix`: the wall time the service started (its `t_s` = 0), near enough for choosing the
+/// window's records.
+fn ages(path: &Path, epoch_unix: f64, window: &Window, period_ms: f64) -> Result<Ages> {
+    let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut last_position_s: Option<f64> = None;
+    let mut position_times = Vec::new();
+    let mut range_times: Vec<f64> = Vec::new();
+    let (mut send_t, mut position_age, mut range_age) = (Vec::new(), Vec::new(), Vec::new());
+    for line in BufReader::new(file).lines().skip(1).map_while(|l| l.ok()) {
+        // The last line may be cut short by the kill.
+        let Ok(record) = serde_json::from_str::<StepRecord>(&line) else {
+            continue;
+        };
+        let Some(input) = &record.input else {
+            continue;
+        };
+        let inside = {
+            let at = epoch_unix + record.t_s;
+            at >= window.unix_start && at <= window.unix_end
+        };
+        for event in &input.events {
+            if let VehicleEvent::Position { .. } = event.event {
+                last_position_s = Some(event.at_s);
+                if inside {
+                    position_times.push(event.at_s);
+                }
+            }
+        }
+        if !inside {
+            continue;
+        }
+        if let Some(range) = input.range
+            && range_times.last() != Some(&range.rx_s)
+        {
+            range_times.push(range.rx_s);
+        }
+        if record.sent_m_s.is_none() {
+            continue;
+        }
+        send_t.push(record.t_s);
+        if let Some(p) = last_position_s {
+            position_age.push((record.t_s - p) * 1e3);
+        }
+        if let Some(r) = input.range {
+            range_age.push((record.t_s - r.rx_s) * 1e3);
+        }
+    }
+    let intervals =
+        |t: &[f64]| percentile(&t.windows(2).map(|w| (w[1] - w[0]) * 1e3).collect::<Vec<_>>(), 50.0);
+    let position_interval_ms = intervals(&position_times);
+    let range_interval_ms = intervals(&range_times);
+    let late = |ages: &[f64], interval: f64| {
+        ages.iter().filter(|a| **a > period_ms + interval).count()
+    };
+    Ok(Ages {
+        send_period: Spread::of(&send_t.windows(2).map(|w| (w[1] - w[0]) * 1e3).collect::<Vec<_>>()),
+        position_late: late(&position_age, position_interval_ms),
+        range_late: late(&range_age, range_interval_ms),
+        position_age: Spread::of(&position_age),
+        range_age: Spread::of(&range_age),
+        position_interval_ms,
+        range_interval_ms,
+        setpoints: send_t.len(),
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Scenarios
+
+/// One row of the table.
+struct Row {
+    process: String,
+    rate_hz: f64,
+    usage: Usage,
+    /// Setpoints received by the SITL per second and their periods; `None` for a row that sends
+    /// nothing itself (the MAVSDK client's setpoints are counted on the server's row).
+    received: Option<(f64, Spread)>,
+    ages: Option<Ages>,
+}
+
+fn mission_text(sitl: &Sitl, period_s: f64, logs: &Path) -> String {
+    format!(
+        r#"[mission]
+dimension = 2
+offset_m = [6.0, -3.0]
+period_s = {period_s}
+max_speed_m_s = 0.75
+[estimator]
+kind = "robust"
+range_std_m = 0.05
+[gains]
+gamma = 10.0
+beta = 2.0
+c = 1.0
+[excitation]
+period_steps = 36
+[autopilot]
+url = "udpout:{url}"
+[uwb]
+port = "{uwb}"
+protocol = "nlink"
+[service]
+engage = "auto"
+takeoff_alt_m = 2.5
+on_docked = "hold"
+# Never "docked": the loop stays in its steady state for the whole window.
+docked_hold_s = 3600.0
+log_dir = "{logs}"
+"#,
+        url = sitl.local,
+        uwb = sitl.uwb_link.display(),
+        logs = logs.display(),
+    )
+}
+
+/// Asks the SITL, from a socket of our own, to stop the streams rangedock never reads and to
+/// send ATTITUDE at 10 Hz (the replies go to rangedock, which ignores them).
+fn trim_streams(sitl: &Sitl) -> Result<()> {
+    let socket = UdpSocket::bind("127.0.0.1:0").map_err(|e| e.to_string())?;
+    let header = MavHeader {
+        system_id: 254,
+        component_id: 190,
+        sequence: 0,
+    };
+    // (message id, interval µs; −1 = off)
+    let wanted: [(u32, f32); 3] = [(33, -1.0), (1, -1.0), (30, 100_000.0)];
+    for (id, interval_us) in wanted {
+        let message = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            target_system: 1,
+            target_component: 1,
+            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            confirmation: 0,
+            param1: id as f32,
+            param2: interval_us,
+            ..Default::default()
+        });
+        let mut frame = Vec::new();
+        mavlink::write_versioned_msg(&mut frame, MavlinkVersion::V2, header, &message)
+            .map_err(|e| e.to_string())?;
+        socket
+            .send_to(&frame, &sitl.local)
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, trimmed: bool) -> Result<Row> {
+    let mut procs = Procs::default();
+    let dir = scratch_dir(&format!("rangedock-{rate_hz}-{trimmed}"))?;
+    let bound_s = o.duration_s + o.settle_s + 120.0;
+    let sitl = start_sitl(bin, &dir, None, true, bound_s, &mut procs)?;
+    let logs = dir.join("logs");
+    let mission = dir.join("mission.toml");
+    std::fs::write(&mission, mission_text(&sitl, 1.0 / rate_hz, &logs)).map_err(|e| e.to_string())?;
+    let stderr_path = dir.join("rangedock.log");
+    let stderr = std::fs::File::create(&stderr_path).map_err(|e| e.to_string())?;
+    let epoch_unix = unix_now();
+    let child = Command::new(&bin.rangedock)
+        .args(["run", "--config"])
+        .arg(&mission)
+        .stdout(Stdio::null())
+        .stderr(Stdio::from(stderr))
+        .spawn()
+        .map_err(|e| format!("{}: {e}", bin.rangedock.display()))?;
+    let pid = procs.add("rangedock", child);
+    wait_file_contains(&stderr_path, "-> docking", Duration::from_secs(90), &mut procs)
+        .map_err(|e| format!("{e}; see {}", stderr_path.display()))?;
+    if trimmed {
+        trim_streams(&sitl)?;
+    }
+    std::thread::sleep(Duration::from_secs_f64(o.settle_s));
+    let window = measure(&[pid], o.duration_s, &mut procs)?;
+    drop(procs);
+    let ages = ages(&step_log(&logs)?, epoch_unix, &window, 1e3 / rate_hz)?;
+    let received = received(&sitl.setpoints, &window);
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(Row {
+        process: if trimmed {
+            "`rangedock run`, streams trimmed".to_owned()
+        } else {
+            "`rangedock run`".to_owned()
+        },
+        rate_hz,
+        usage: window.usage[0].clone(),
+        received: Some(received),
+        ages: Some(ages),
+    })
+}
+
+fn peer_script(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/benches/peers")
+        .join(name)
+}
+
+fn run_pymavlink(bin: &Binaries, o: &Options, python: &str, rate_hz: f64) -> Result<Row> {
+    let mut procs = Procs::default();
+    let dir = scratch_dir(&format!("pymavlink-{rate_hz}"))?;
+    let bound_s = o.duration_s + o.settle_s + 120.0;
+    let stderr = std::fs::File::create(dir.join("peer.log")).map_err(|e| e.to_string())?;
+    let mut child = Command::new(python)
+        .arg(peer_script("pymavlink_loop.py"))
+        .args(["--connect", "udpin:127.0.0.1:0", "--rate-hz", &rate_hz.to_string()])
+        .args(["--max-s", &format!("{bound_s:.0}")])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::from(stderr))
+        .spawn()
+        .map_err(|e| format!("{python}: {e}"))?;
+    let stdout = child.stdout.take().ok_or("no stdout")?;
+    let pid = procs.add("pymavlink loop", child);
+    let lines = lines_of(stdout);
+    let port = wait_line(&lines, "LISTENING ", Duration::from_secs(30))?;
+    let sitl = start_sitl(bin, &dir, Some(&format!("127.0.0.1:{port}")), false, bound_s, &mut procs)?;
+    wait_line(&lines, "STEADY", Duration::from_secs(90))
+        .map_err(|e| format!("pymavlink loop: {e}; see {}", dir.join("peer.log").display()))?;
+    std::thread::sleep(Duration::from_secs_f64(o.settle_s));
+    let window = measure(&[pid], o.duration_s, &mut procs)?;
+    drop(procs);
+    let received = received(&sitl.setpoints, &window);
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(Row {
+        process: "pymavlink loop".to_owned(),
+        rate_hz,
+        usage: window.usage[0].clone(),
+        received: Some(received),
+        ages: None,
+    })
+}
+
+fn run_mavsdk(bin: &Binaries, o: &Options, python: &str, rate_hz: f64) -> Result<Vec<Row>> {
+    let mut procs = Procs::default();
+    let dir = scratch_dir(&format!("mavsdk-{rate_hz}"))?;
+    let bound_s = o.duration_s + o.settle_s + 120.0;
+    let sitl = start_sitl(bin, &dir, None, false, bound_s, &mut procs)?;
+    let server_bin = Command::new(python)
+        .args([
+            "-c",
+            "import os, mavsdk; print(os.path.join(os.path.dirname(mavsdk.__file__), 'bin', 'mavsdk_server'))",
+        ])
+        .output()
+        .map_err(|e| format!("{python}: {e}"))?;
+    let server_bin = String::from_utf8_lossy(&server_bin.stdout).trim().to_owned();
+    if !Path::new(&server_bin).exists() {
+        return Err(format!("no mavsdk_server in the venv of {python}"));
+    }
+    let mut server = Command::new(&server_bin)
+        .args(["-p", "0", &format!("udpout://{}", sitl.local)])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .map_err(|e| format!("{server_bin}: {e}"))?;
+    let server_out = server.stdout.take().ok_or("no stdout")?;
+    let server_pid = procs.add("mavsdk_server", server);
+    let server_lines = lines_of(server_out);
+    let port = wait_line(&server_lines, "Server set to listen on", Duration::from_secs(30))?;
+    let port = port
+        .rsplit(':')
+        .next()
+        .map(|p| p.chars().take_while(char::is_ascii_digit).collect::<String>())
+        .unwrap_or_default();
+    let stderr = std::fs::File::create(dir.join("client.log")).map_err(|e| e.to_string())?;
+    let mut client = Command::new(python)
+        .arg(peer_script("mavsdk_loop.py"))
+        .args(["--port", &port, "--rate-hz", &rate_hz.to_string()])
+        .args(["--max-s", &format!("{bound_s:.0}")])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::from(stderr))
+        .spawn()
+        .map_err(|e| format!("{python}: {e}"))?;
+    let client_out = client.stdout.take().ok_or("no stdout")?;
+    let client_pid = procs.add("MAVSDK-Python client", client);
+    wait_line(&lines_of(client_out), "STEADY", Duration::from_secs(120))
+        .map_err(|e| format!("MAVSDK client: {e}; see {}", dir.join("client.log").display()))?;
+    std::thread::sleep(Duration::from_secs_f64(o.settle_s));
+    let window = measure(&[server_pid, client_pid], o.duration_s, &mut procs)?;
+    drop(procs);
+    let received = received(&sitl.setpoints, &window);
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(vec![
+        Row {
+            process: "`mavsdk_server` (offboard velocity)".to_owned(),
+            rate_hz,
+            usage: window.usage[0].clone(),
+            received: Some(received),
+            ages: None,
+        },
+        Row {
+            process: "MAVSDK-Python client".to_owned(),
+            rate_hz,
+            usage: window.usage[1].clone(),
+            received: None,
+            ages: None,
+        },
+    ])
+}
+
+// ---------------------------------------------------------------------------------------------
+// Report
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_owned())
+        })
+        .unwrap_or_else(|| "unknown CPU".to_owned());
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let load: Vec<&str> = load.split_whitespace().take(3).collect();
+    format!("{cores} CPUs ({cpu}), load average {}", load.join(" "))
+}
+
+fn print_tables(rows: &[Row], o: &Options) {
+    println!();
+    println!(
+        "| process | rate | RSS median / max (MiB) | CPU (% of one core) | setpoints received /s | received period p50 / p99 / max (ms) |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for r in rows {
+        let (rate, period) = match &r.received {
+            Some((rate, p)) => (format!("{rate:.1}"), p.ms()),
+            None => ("(via the server)".to_owned(), "".to_owned()),
+        };
+        println!(
+            "| {} | {:.0} Hz | {:.1} / {:.1} | {:.2} | {} | {} |",
+            r.process, r.rate_hz, r.usage.rss_median_mib, r.usage.rss_max_mib, r.usage.cpu_pct, rate, period
+        );
+    }
+    println!();
+    println!(
+        "rangedock, from its step log: period between setpoints as sent, and the age of the newest position / range when each setpoint was sent (bound: one period + the sensor's median interval)"
+    );
+    println!();
+    println!(
+        "| process | rate | setpoints | sent period p50 / p99 / max (ms) | position age p50 / p99 / max (ms) | bound, older | range age p50 / p99 / max (ms) | bound, older |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for r in rows {
+        if let Some(a) = &r.ages {
+            let period = 1e3 / r.rate_hz;
+            println!(
+                "| {} | {:.0} Hz | {} | {} | {} | {:.1}, {} | {} | {:.1}, {} |",
+                r.process,
+                r.rate_hz,
+                a.setpoints,
+                a.send_period.ms(),
+                a.position_age.ms(),
+                period + a.position_interval_ms,
+                a.position_late,
+                a.range_age.ms(),
+                period + a.range_interval_ms,
+                a.range_late,
+            );
+        }
+    }
+    println!();
+    println!("rangedock's threads: CPU (% of one core) and wake-ups (context switches) per second");
+    println!();
+    for r in rows.iter().filter(|r| r.ages.is_some()) {
+        let threads: Vec<String> = r
+            .usage
+            .threads
+            .iter()
+            .map(|(name, cpu, wakes)| format!("{name} {cpu:.2} % / {wakes:.0}/s"))
+            .collect();
+        println!("- {} {:.0} Hz: {}", r.process, r.rate_hz, threads.join("; "));
+    }
+    targets(rows, o);
+}
+
+/// The issue's targets, each judged within this run.
+fn targets(rows: &[Row], o: &Options) {
+    println!();
+    println!("targets (this run):");
+    let find = |name: &str, rate: f64| {
+        rows.iter()
+            .find(|r| r.process.starts_with(name) && (r.rate_hz - rate).abs() < 1e-9)
+    };
+    let verdict = |ok: bool| if ok { "met" } else { "MISSED" };
+    for &rate in &o.rates_hz {
+        let Some(ours) = find("`rangedock run`", rate).filter(|r| !r.process.contains("trimmed"))
+        else {
+            continue;
+        };
+        let py = find("pymavlink", rate);
+        let cpu = ours.usage.cpu_pct;
+        let ratio = py.map(|p| p.usage.cpu_pct / cpu);
+        if (rate - 50.0).abs() < 1e-9 {
+            println!(
+                "- CPU at 50 Hz {cpu:.2} % ≤ 0.6 %: {}; {} lighter than the pymavlink loop (≥ 5×)",
+                verdict(cpu <= 0.6),
+                ratio.map_or("?".to_owned(), |r| format!("{r:.1}× ({})", verdict(r >= 5.0)))
+            );
+        }
+        println!(
+            "- {rate:.0} Hz: RSS max {:.1} MiB ≤ 6 MiB: {}",
+            ours.usage.rss_max_mib,
+            verdict(ours.usage.rss_max_mib <= 6.0)
+        );
+        if let Some(a) = &ours.ages {
+            println!(
+                "- {rate:.0} Hz: setpoints older than one period + the sensor's interval: position {} of {}, range {} of {}: {}",
+                a.position_late,
+                a.setpoints,
+                a.range_late,
+                a.setpoints,
+                verdict(a.position_late == 0 && a.range_late == 0)
+            );
+        }
+        if let (Some((_, ours_p)), Some((_, py_p))) =
+            (&ours.received, py.and_then(|p| p.received.as_ref()))
+        {
+            println!(
+                "- {rate:.0} Hz: p99 period as received {:.1} ms vs the pymavlink loop's {:.1} ms: {}",
+                ours_p.p99,
+                py_p.p99,
+                verdict(ours_p.p99 <= py_p.p99)
+            );
+        }
+    }
+}
+
+fn main() {
+    let o = match options() {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("footprint: {e}");
+            std::process::exit(2);
+        }
+    };
+    let bin = match binaries() {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("footprint: {e}");
+            std::process::exit(2);
+        }
+    };
+    println!(
+        "footprint: {} s of steady state per process (after {} s settling), rates {:?} Hz, SITL px4 over loopback UDP",
+        o.duration_s, o.settle_s, o.rates_hz
+    );
+    println!("machine: {}", machine());
+    let python = if o.peers {
+        if o.python.is_none() {
+            println!(
+                "peers skipped: set RANGEDOCK_PYTHON to a python with pymavlink and mavsdk (sitl/ci.sh installs one)"
+            );
+        }
+        o.python.clone()
+    } else {
+        None
+    };
+    let mut rows = Vec::new();
+    let mut push = |what: &str, rate: f64, result: Result<Vec<Row>>| match result {
+        Ok(r) => {
+            for row in &r {
+                eprintln!(
+                    "  {} {rate:.0} Hz: CPU {:.2} %, RSS {:.1} MiB",
+                    row.process, row.usage.cpu_pct, row.usage.rss_max_mib
+                );
+            }
+            rows.extend(r);
+        }
+        Err(e) => println!("{what} at {rate} Hz failed: {e}"),
+    };
+    for &rate in &o.rates_hz {
+        eprintln!("rangedock at {rate} Hz …");
+        push("rangedock", rate, run_rangedock(&bin, &o, rate, false).map(|r| vec![r]));
+        if o.trimmed {
+            eprintln!("rangedock (streams trimmed) at {rate} Hz …");
+            push("rangedock, streams trimmed", rate, run_rangedock(&bin, &o, rate, true).map(|r| vec![r]));
+        }
+        if let Some(py) = &python {
+            eprintln!("pymavlink loop at {rate} Hz …");
+            push("pymavlink loop", rate, run_pymavlink(&bin, &o, py, rate).map(|r| vec![r]));
+            eprintln!("mavsdk_server + client at {rate} Hz …");
+            push("mavsdk", rate, run_mavsdk(&bin, &o, py, rate));
+        }
+    }
+    print_tables(&rows, &o);
+}
