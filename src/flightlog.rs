@@ -1,6 +1,7 @@
-//! Flight records: the step log (JSON lines, one per control period, flushed every line) and the
-//! telemetry log in the `.tlog` format MAVProxy writes (each frame preceded by a big-endian u64
-//! of microseconds since the Unix epoch), readable by pymavlink's `mavlogdump.py`.
+//! Flight records: the step log (JSON lines, one per control period, flushed by the record writer
+//! every quarter second) and the telemetry log in the `.tlog` format MAVProxy writes (each frame
+//! preceded by a big-endian u64 of microseconds since the Unix epoch), readable by pymavlink's
+//! `mavlogdump.py`.
 //!
 //! The step log's first line is a header holding the mission text, so `rangedock replay` can
 //! rebuild the exact docking law and re-run it on the recorded inputs.
@@ -52,6 +53,10 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> FlightLogError + '_ {
     }
 }
 
+/// Buffer of each log file: holds what the record writer drains at once (a quarter of a second
+/// of 50 Hz step records with their inputs is some 20 KiB), so each drain is one `write(2)`.
+const WRITE_BUFFER_BYTES: usize = 64 * 1024;
+
 /// Writer of the step log.
 pub struct StepLog {
     path: PathBuf,
@@ -63,7 +68,7 @@ impl StepLog {
         let file = File::create(path).map_err(io(path))?;
         let mut log = Self {
             path: path.to_owned(),
-            out: BufWriter::new(file),
+            out: BufWriter::with_capacity(WRITE_BUFFER_BYTES, file),
         };
         log.write_json(&serde_json::json!({ "header": header }))?;
         Ok(log)
@@ -74,8 +79,8 @@ impl StepLog {
         self.flush()
     }
 
-    /// Appends one record (buffered: call [`Self::flush`]; the record writer flushes whenever it
-    /// has caught up, so a crash loses at most the records still queued).
+    /// Appends one record (buffered: call [`Self::flush`]; the record writer flushes after each
+    /// drain of its queue, so a crash loses at most the records of one drain interval).
     pub fn write(&mut self, record: &StepRecord) -> Result<(), FlightLogError> {
         serde_json::to_writer(&mut self.out, record).map_err(|e| FlightLogError::Format {
             path: self.path.display().to_string(),
@@ -104,7 +109,7 @@ impl TelemetryLog {
     pub fn create(path: &Path) -> Result<Self, FlightLogError> {
         let file = File::create(path).map_err(io(path))?;
         Ok(Self {
-            out: BufWriter::new(file),
+            out: BufWriter::with_capacity(WRITE_BUFFER_BYTES, file),
             epoch: std::time::SystemTime::now(),
             started: std::time::Instant::now(),
             scratch: Vec::with_capacity(300),

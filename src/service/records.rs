@@ -1,12 +1,17 @@
 //! The flight records, written off the control loop: the loop and the link hand records to a
 //! bounded channel and never wait; one writer thread owns the files. A full channel drops the
 //! record and counts it (a setpoint is never delayed for a log line).
+//!
+//! The writer wakes every [`DRAIN_EVERY`] and writes what has queued meanwhile, instead of
+//! blocking on the channel: a receiver blocked on the channel is woken by every record (a futex
+//! call on the sender's side, a context switch and a `write(2)` per file on the writer's, about
+//! 250 times a second at 50 Hz with PX4's streams). A crash loses at most that much more.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
-use std::time::SystemTime;
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
+use std::time::{Duration, SystemTime};
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::MavMessage;
@@ -15,6 +20,9 @@ use crate::flightlog::{FlightLogError, StepLog, StepLogHeader, StepRecord, Telem
 
 /// Records queued at most; at 50 Hz with ~200 frames/s that is several seconds of a stalled disk.
 const QUEUE_CAPACITY: usize = 4096;
+/// How often the writer drains the queue and flushes the files (≈ 60 records at 50 Hz with
+/// PX4's default streams, far below [`QUEUE_CAPACITY`]).
+pub const DRAIN_EVERY: Duration = Duration::from_millis(250);
 
 /// One record for the writer.
 pub enum Record {
@@ -148,16 +156,32 @@ fn write_one(
 
 fn write_all(rx: &Receiver<Record>, mut steps: StepLog, mut tlog: TelemetryLog) -> WriterStats {
     let mut stats = WriterStats::default();
-    while let Ok(first) = rx.recv() {
-        write_one(first, &mut steps, &mut tlog, &mut stats);
-        // Flush once caught up: one write(2) per burst instead of one per record.
-        while let Ok(next) = rx.try_recv() {
-            write_one(next, &mut steps, &mut tlog, &mut stats);
+    let mut open = true;
+    while open {
+        // Sleeping, not blocking on the channel: senders then never have a receiver to wake.
+        std::thread::sleep(DRAIN_EVERY);
+        let mut wrote = false;
+        loop {
+            match rx.try_recv() {
+                Ok(record) => {
+                    write_one(record, &mut steps, &mut tlog, &mut stats);
+                    wrote = true;
+                }
+                Err(TryRecvError::Empty) => break,
+                // Every sender is gone and the queue is empty: close the files.
+                Err(TryRecvError::Disconnected) => {
+                    open = false;
+                    break;
+                }
+            }
         }
-        if steps.flush().is_err() {
-            stats.write_errors += 1;
+        if wrote {
+            // One write(2) per file per drain.
+            if steps.flush().is_err() {
+                stats.write_errors += 1;
+            }
+            tlog.flush();
         }
-        tlog.flush();
     }
     stats.write_errors += tlog.errors;
     stats

@@ -166,7 +166,12 @@ fn wait_line(rx: &Receiver<String>, needle: &str, timeout: Duration) -> Result<S
     }
 }
 
-fn wait_file_contains(path: &Path, needle: &str, timeout: Duration, procs: &mut Procs) -> Result<()> {
+fn wait_file_contains(
+    path: &Path,
+    needle: &str,
+    timeout: Duration,
+    procs: &mut Procs,
+) -> Result<()> {
     let deadline = Instant::now() + timeout;
     while Instant::now() < deadline {
         if std::fs::read_to_string(path).is_ok_and(|t| t.contains(needle)) {
@@ -175,7 +180,10 @@ fn wait_file_contains(path: &Path, needle: &str, timeout: Duration, procs: &mut 
         procs.check_alive()?;
         std::thread::sleep(Duration::from_millis(100));
     }
-    Err(format!("no `{needle}` in {} within {timeout:?}", path.display()))
+    Err(format!(
+        "no `{needle}` in {} within {timeout:?}",
+        path.display()
+    ))
 }
 
 fn unix_now() -> f64 {
@@ -213,7 +221,8 @@ fn binaries() -> Result<Binaries> {
 }
 
 fn scratch_dir(name: &str) -> Result<PathBuf> {
-    let dir = std::env::temp_dir().join(format!("rangedock-footprint-{}-{name}", std::process::id()));
+    let dir =
+        std::env::temp_dir().join(format!("rangedock-footprint-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     Ok(dir)
@@ -250,7 +259,14 @@ fn start_sitl(
     let log = std::fs::File::create(dir.join("sitl.log")).map_err(|e| e.to_string())?;
     let mut command = Command::new(&bin.sitl);
     command
-        .args(["--autopilot", "px4", "--seed", "7", "--udp-bind", "127.0.0.1:0"])
+        .args([
+            "--autopilot",
+            "px4",
+            "--seed",
+            "7",
+            "--udp-bind",
+            "127.0.0.1:0",
+        ])
         .args(["--udp-remote", &remote])
         .arg("--setpoint-log")
         .arg(&setpoints)
@@ -319,7 +335,11 @@ fn threads(pid: u32) -> HashMap<u32, (String, u64, u64)> {
         return out;
     };
     for entry in dir.flatten() {
-        let Some(tid) = entry.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else {
+        let Some(tid) = entry
+            .file_name()
+            .to_str()
+            .and_then(|s| s.parse::<u32>().ok())
+        else {
             continue;
         };
         let path = entry.path();
@@ -531,15 +551,25 @@ fn ages(path: &Path, epoch_unix: f64, window: &Window, period_ms: f64) -> Result
             range_age.push((record.t_s - r.rx_s) * 1e3);
         }
     }
-    let intervals =
-        |t: &[f64]| percentile(&t.windows(2).map(|w| (w[1] - w[0]) * 1e3).collect::<Vec<_>>(), 50.0);
+    let intervals = |t: &[f64]| {
+        percentile(
+            &t.windows(2)
+                .map(|w| (w[1] - w[0]) * 1e3)
+                .collect::<Vec<_>>(),
+            50.0,
+        )
+    };
     let position_interval_ms = intervals(&position_times);
     let range_interval_ms = intervals(&range_times);
-    let late = |ages: &[f64], interval: f64| {
-        ages.iter().filter(|a| **a > period_ms + interval).count()
-    };
+    let late =
+        |ages: &[f64], interval: f64| ages.iter().filter(|a| **a > period_ms + interval).count();
     Ok(Ages {
-        send_period: Spread::of(&send_t.windows(2).map(|w| (w[1] - w[0]) * 1e3).collect::<Vec<_>>()),
+        send_period: Spread::of(
+            &send_t
+                .windows(2)
+                .map(|w| (w[1] - w[0]) * 1e3)
+                .collect::<Vec<_>>(),
+        ),
         position_late: late(&position_age, position_interval_ms),
         range_late: late(&range_age, range_interval_ms),
         position_age: Spread::of(&position_age),
@@ -637,7 +667,8 @@ fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, trimmed: bool) -> Re
     let sitl = start_sitl(bin, &dir, None, true, bound_s, &mut procs)?;
     let logs = dir.join("logs");
     let mission = dir.join("mission.toml");
-    std::fs::write(&mission, mission_text(&sitl, 1.0 / rate_hz, &logs)).map_err(|e| e.to_string())?;
+    std::fs::write(&mission, mission_text(&sitl, 1.0 / rate_hz, &logs))
+        .map_err(|e| e.to_string())?;
     let stderr_path = dir.join("rangedock.log");
     let stderr = std::fs::File::create(&stderr_path).map_err(|e| e.to_string())?;
     let epoch_unix = unix_now();
@@ -649,8 +680,13 @@ fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, trimmed: bool) -> Re
         .spawn()
         .map_err(|e| format!("{}: {e}", bin.rangedock.display()))?;
     let pid = procs.add("rangedock", child);
-    wait_file_contains(&stderr_path, "-> docking", Duration::from_secs(90), &mut procs)
-        .map_err(|e| format!("{e}; see {}", stderr_path.display()))?;
+    wait_file_contains(
+        &stderr_path,
+        "-> docking",
+        Duration::from_secs(90),
+        &mut procs,
+    )
+    .map_err(|e| format!("{e}; see {}", stderr_path.display()))?;
     if trimmed {
         trim_streams(&sitl)?;
     }
@@ -686,7 +722,12 @@ fn run_pymavlink(bin: &Binaries, o: &Options, python: &str, rate_hz: f64) -> Res
     let stderr = std::fs::File::create(dir.join("peer.log")).map_err(|e| e.to_string())?;
     let mut child = Command::new(python)
         .arg(peer_script("pymavlink_loop.py"))
-        .args(["--connect", "udpin:127.0.0.1:0", "--rate-hz", &rate_hz.to_string()])
+        .args([
+            "--connect",
+            "udpin:127.0.0.1:0",
+            "--rate-hz",
+            &rate_hz.to_string(),
+        ])
         .args(["--max-s", &format!("{bound_s:.0}")])
         .stdout(Stdio::piped())
         .stderr(Stdio::from(stderr))
@@ -696,9 +737,20 @@ fn run_pymavlink(bin: &Binaries, o: &Options, python: &str, rate_hz: f64) -> Res
     let pid = procs.add("pymavlink loop", child);
     let lines = lines_of(stdout);
     let port = wait_line(&lines, "LISTENING ", Duration::from_secs(30))?;
-    let sitl = start_sitl(bin, &dir, Some(&format!("127.0.0.1:{port}")), false, bound_s, &mut procs)?;
-    wait_line(&lines, "STEADY", Duration::from_secs(90))
-        .map_err(|e| format!("pymavlink loop: {e}; see {}", dir.join("peer.log").display()))?;
+    let sitl = start_sitl(
+        bin,
+        &dir,
+        Some(&format!("127.0.0.1:{port}")),
+        false,
+        bound_s,
+        &mut procs,
+    )?;
+    wait_line(&lines, "STEADY", Duration::from_secs(90)).map_err(|e| {
+        format!(
+            "pymavlink loop: {e}; see {}",
+            dir.join("peer.log").display()
+        )
+    })?;
     std::thread::sleep(Duration::from_secs_f64(o.settle_s));
     let window = measure(&[pid], o.duration_s, &mut procs)?;
     drop(procs);
@@ -725,7 +777,9 @@ fn run_mavsdk(bin: &Binaries, o: &Options, python: &str, rate_hz: f64) -> Result
         ])
         .output()
         .map_err(|e| format!("{python}: {e}"))?;
-    let server_bin = String::from_utf8_lossy(&server_bin.stdout).trim().to_owned();
+    let server_bin = String::from_utf8_lossy(&server_bin.stdout)
+        .trim()
+        .to_owned();
     if !Path::new(&server_bin).exists() {
         return Err(format!("no mavsdk_server in the venv of {python}"));
     }
@@ -738,11 +792,21 @@ fn run_mavsdk(bin: &Binaries, o: &Options, python: &str, rate_hz: f64) -> Result
     let server_out = server.stdout.take().ok_or("no stdout")?;
     let server_pid = procs.add("mavsdk_server", server);
     let server_lines = lines_of(server_out);
-    let port = wait_line(&server_lines, "Server set to listen on", Duration::from_secs(30))?;
+    let port = wait_line(
+        &server_lines,
+        "Server set to listen on",
+        Duration::from_secs(30),
+    )?;
+    // "Server set to listen on 0.0.0.0:PORT (grpc_server.cpp:…)"
     let port = port
-        .rsplit(':')
+        .split_whitespace()
         .next()
-        .map(|p| p.chars().take_while(char::is_ascii_digit).collect::<String>())
+        .and_then(|address| address.rsplit(':').next())
+        .map(|p| {
+            p.chars()
+                .take_while(char::is_ascii_digit)
+                .collect::<String>()
+        })
         .unwrap_or_default();
     let stderr = std::fs::File::create(dir.join("client.log")).map_err(|e| e.to_string())?;
     let mut client = Command::new(python)
@@ -755,8 +819,12 @@ fn run_mavsdk(bin: &Binaries, o: &Options, python: &str, rate_hz: f64) -> Result
         .map_err(|e| format!("{python}: {e}"))?;
     let client_out = client.stdout.take().ok_or("no stdout")?;
     let client_pid = procs.add("MAVSDK-Python client", client);
-    wait_line(&lines_of(client_out), "STEADY", Duration::from_secs(120))
-        .map_err(|e| format!("MAVSDK client: {e}; see {}", dir.join("client.log").display()))?;
+    wait_line(&lines_of(client_out), "STEADY", Duration::from_secs(120)).map_err(|e| {
+        format!(
+            "MAVSDK client: {e}; see {}",
+            dir.join("client.log").display()
+        )
+    })?;
     std::thread::sleep(Duration::from_secs_f64(o.settle_s));
     let window = measure(&[server_pid, client_pid], o.duration_s, &mut procs)?;
     drop(procs);
@@ -812,7 +880,13 @@ fn print_tables(rows: &[Row], o: &Options) {
         };
         println!(
             "| {} | {:.0} Hz | {:.1} / {:.1} | {:.2} | {} | {} |",
-            r.process, r.rate_hz, r.usage.rss_median_mib, r.usage.rss_max_mib, r.usage.cpu_pct, rate, period
+            r.process,
+            r.rate_hz,
+            r.usage.rss_median_mib,
+            r.usage.rss_max_mib,
+            r.usage.cpu_pct,
+            rate,
+            period
         );
     }
     println!();
@@ -852,7 +926,12 @@ fn print_tables(rows: &[Row], o: &Options) {
             .iter()
             .map(|(name, cpu, wakes)| format!("{name} {cpu:.2} % / {wakes:.0}/s"))
             .collect();
-        println!("- {} {:.0} Hz: {}", r.process, r.rate_hz, threads.join("; "));
+        println!(
+            "- {} {:.0} Hz: {}",
+            r.process,
+            r.rate_hz,
+            threads.join("; ")
+        );
     }
     targets(rows, o);
 }
@@ -878,7 +957,10 @@ fn targets(rows: &[Row], o: &Options) {
             println!(
                 "- CPU at 50 Hz {cpu:.2} % ≤ 0.6 %: {}; {} lighter than the pymavlink loop (≥ 5×)",
                 verdict(cpu <= 0.6),
-                ratio.map_or("?".to_owned(), |r| format!("{r:.1}× ({})", verdict(r >= 5.0)))
+                ratio.map_or("?".to_owned(), |r| format!(
+                    "{r:.1}× ({})",
+                    verdict(r >= 5.0)
+                ))
             );
         }
         println!(
@@ -954,14 +1036,26 @@ fn main() {
     };
     for &rate in &o.rates_hz {
         eprintln!("rangedock at {rate} Hz …");
-        push("rangedock", rate, run_rangedock(&bin, &o, rate, false).map(|r| vec![r]));
+        push(
+            "rangedock",
+            rate,
+            run_rangedock(&bin, &o, rate, false).map(|r| vec![r]),
+        );
         if o.trimmed {
             eprintln!("rangedock (streams trimmed) at {rate} Hz …");
-            push("rangedock, streams trimmed", rate, run_rangedock(&bin, &o, rate, true).map(|r| vec![r]));
+            push(
+                "rangedock, streams trimmed",
+                rate,
+                run_rangedock(&bin, &o, rate, true).map(|r| vec![r]),
+            );
         }
         if let Some(py) = &python {
             eprintln!("pymavlink loop at {rate} Hz …");
-            push("pymavlink loop", rate, run_pymavlink(&bin, &o, py, rate).map(|r| vec![r]));
+            push(
+                "pymavlink loop",
+                rate,
+                run_pymavlink(&bin, &o, py, rate).map(|r| vec![r]),
+            );
             eprintln!("mavsdk_server + client at {rate} Hz …");
             push("mavsdk", rate, run_mavsdk(&bin, &o, py, rate));
         }
