@@ -2,7 +2,7 @@
 //! bounded channel and never wait; one writer thread owns the files. A full channel drops the
 //! record and counts it (a setpoint is never delayed for a log line).
 //!
-//! The writer wakes every [`DRAIN_EVERY`] and writes what has queued meanwhile, instead of
+//! The writer wakes every `DRAIN_EVERY` (250 ms) and writes what has queued meanwhile, instead of
 //! blocking on the channel: a receiver blocked on the channel is woken by every record (a futex
 //! call on the sender's side, a context switch and a `write(2)` per file on the writer's, about
 //! 250 times a second at 50 Hz with PX4's streams). A crash loses at most that much more.
@@ -22,7 +22,7 @@ use crate::flightlog::{FlightLogError, StepLog, StepLogHeader, StepRecord, Telem
 const QUEUE_CAPACITY: usize = 4096;
 /// How often the writer drains the queue and flushes the files (≈ 60 records at 50 Hz with
 /// PX4's default streams, far below [`QUEUE_CAPACITY`]).
-pub const DRAIN_EVERY: Duration = Duration::from_millis(250);
+const DRAIN_EVERY: Duration = Duration::from_millis(250);
 
 /// One record for the writer.
 pub enum Record {

@@ -94,7 +94,8 @@ fn options() -> Result<Options> {
             }
         }
     }
-    if !(o.duration_s > 0.0) || o.rates_hz.iter().any(|r| !(*r > 0.0 && *r <= 200.0)) {
+    let rate_ok = |r: &f64| *r > 0.0 && *r <= 200.0;
+    if o.duration_s.is_nan() || o.duration_s <= 0.0 || !o.rates_hz.iter().all(rate_ok) {
         return Err("--duration-s must be > 0 and every rate in (0, 200] Hz".to_owned());
     }
     Ok(o)
