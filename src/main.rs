@@ -517,16 +517,7 @@ fn run_service(path: &std::path::Path, overrides: &[String]) -> ExitCode {
             }
             on_signal.cancel();
         });
-        // A task of its own, not block_on's future: on a current-thread runtime, waking
-        // block_on's future writes the runtime's eventfd (a syscall and one more epoll turn,
-        // ~50 a second at 50 Hz), while waking a task from the runtime's thread only queues it.
-        let service = tokio::spawn(rangedock::service::run(mission, header, endpoints, cancel));
-        match service.await {
-            Ok(outcome) => outcome,
-            // A panic stays a panic, as when the service ran as block_on's own future (the task
-            // is never cancelled: nothing aborts it and the runtime outlives it).
-            Err(e) => std::panic::resume_unwind(e.into_panic()),
-        }
+        rangedock::service::run(mission, header, endpoints, cancel).await
     });
     match outcome {
         Ok(rangedock::service::ExitReason::Aborted(why)) => {
