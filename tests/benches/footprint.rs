@@ -44,6 +44,11 @@ use rangedock::flightlog::StepRecord;
 
 type Result<T> = std::result::Result<T, String>;
 
+/// The SITL's UWB frame rate (Hz), passed explicitly: the range age bound is one period plus
+/// this interval (the step log only shows the samples a tick happened to see, too few at 10 Hz
+/// to give the tag's own interval).
+const UWB_RATE_HZ: f64 = 25.0;
+
 /// What to run.
 struct Options {
     duration_s: f64,
@@ -276,6 +281,7 @@ fn start_sitl(
         .stderr(Stdio::from(log));
     if uwb {
         command.arg("--uwb-link").arg(&uwb_link);
+        command.args(["--uwb-rate-hz", &UWB_RATE_HZ.to_string()]);
     } else {
         command.arg("--no-uwb");
     }
@@ -487,7 +493,8 @@ struct Ages {
     send_period: Spread,
     position_age: Spread,
     range_age: Spread,
-    /// Median interval of the sensor's own samples (ms).
+    /// The sensors' own intervals (ms): position from the step log's events (median), range
+    /// from the tag's configured rate.
     position_interval_ms: f64,
     range_interval_ms: f64,
     /// Setpoints whose position / range was older than the bound.
@@ -511,7 +518,6 @@ fn ages(path: &Path, epoch_unix: f64, window: &Window, period_ms: f64) -> Result
     let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut last_position_s: Option<f64> = None;
     let mut position_times = Vec::new();
-    let mut range_times: Vec<f64> = Vec::new();
     let (mut send_t, mut position_age, mut range_age) = (Vec::new(), Vec::new(), Vec::new());
     for line in BufReader::new(file).lines().skip(1).map_while(|l| l.ok()) {
         // The last line may be cut short by the kill.
@@ -536,11 +542,6 @@ fn ages(path: &Path, epoch_unix: f64, window: &Window, period_ms: f64) -> Result
         if !inside {
             continue;
         }
-        if let Some(range) = input.range
-            && range_times.last() != Some(&range.rx_s)
-        {
-            range_times.push(range.rx_s);
-        }
         if record.sent_m_s.is_none() {
             continue;
         }
@@ -561,7 +562,7 @@ fn ages(path: &Path, epoch_unix: f64, window: &Window, period_ms: f64) -> Result
         )
     };
     let position_interval_ms = intervals(&position_times);
-    let range_interval_ms = intervals(&range_times);
+    let range_interval_ms = 1e3 / UWB_RATE_HZ;
     let late =
         |ages: &[f64], interval: f64| ages.iter().filter(|a| **a > period_ms + interval).count();
     Ok(Ages {
@@ -892,7 +893,7 @@ fn print_tables(rows: &[Row], o: &Options) {
     }
     println!();
     println!(
-        "rangedock, from its step log: period between setpoints as sent, and the age of the newest position / range when each setpoint was sent (bound: one period + the sensor's median interval)"
+        "rangedock, from its step log: period between setpoints as sent, and the age of the newest position / range when each setpoint was sent (bound: one period + the sensor's own interval: position events' median, the tag's 25 Hz)"
     );
     println!();
     println!(
