@@ -577,8 +577,7 @@ impl Personality for ArduPilot {
     /// A port-0 stream-rate parameter restarts its streams at the new rate.
     fn on_param_changed(&mut self, changed: &Changed, now: &mut Now<'_>) {
         if let Some(group) = changed.name.strip_prefix("SR0_") {
-            let group = group.to_owned();
-            self.apply_stream_rate(&group, now.t_s);
+            self.apply_stream_rate(group, now.t_s);
         }
     }
 

@@ -419,7 +419,8 @@ pub trait Personality {
                 }
                 true
             }
-            _ => {
+            // Home is worked out only for the mission protocol, not for every setpoint.
+            _ if MissionStore::is_protocol(msg) => {
                 let home = self.home_item();
                 let t_s = now.t_s;
                 self.core_mut().missions.handle(
@@ -429,8 +430,10 @@ pub trait Personality {
                     &home,
                     t_s,
                     &mut now.out.messages,
-                )
+                );
+                true
             }
+            _ => false,
         }
     }
 

@@ -71,12 +71,18 @@ fn request(to: Partner, mission_type: MavMissionType, seq: u16) -> MavMessage {
     })
 }
 
+/// Whether x/y of an item in `frame` are latitude/longitude (degrees·1e7 in MISSION_ITEM_INT)
+/// rather than local metres (·1e4).
+fn is_global(frame: MavFrame) -> bool {
+    !matches!(
+        frame,
+        MavFrame::MAV_FRAME_LOCAL_NED | MavFrame::MAV_FRAME_LOCAL_ENU | MavFrame::MAV_FRAME_MISSION
+    )
+}
+
 /// MISSION_ITEM (float x/y) from a stored MISSION_ITEM_INT: degrees for global frames.
 fn float_item(item: &MISSION_ITEM_INT_DATA) -> MISSION_ITEM_DATA {
-    let global = !matches!(
-        item.frame,
-        MavFrame::MAV_FRAME_LOCAL_NED | MavFrame::MAV_FRAME_LOCAL_ENU | MavFrame::MAV_FRAME_MISSION
-    );
+    let global = is_global(item.frame);
     let scale = if global { 1e-7 } else { 1e-4 };
     MISSION_ITEM_DATA {
         param1: item.param1,
@@ -99,10 +105,7 @@ fn float_item(item: &MISSION_ITEM_INT_DATA) -> MISSION_ITEM_DATA {
 
 /// MISSION_ITEM_INT from an uploaded MISSION_ITEM.
 fn int_item(item: &MISSION_ITEM_DATA) -> MISSION_ITEM_INT_DATA {
-    let global = !matches!(
-        item.frame,
-        MavFrame::MAV_FRAME_LOCAL_NED | MavFrame::MAV_FRAME_LOCAL_ENU | MavFrame::MAV_FRAME_MISSION
-    );
+    let global = is_global(item.frame);
     let scale = if global { 1e7 } else { 1e4 };
     MISSION_ITEM_INT_DATA {
         param1: item.param1,
@@ -183,8 +186,23 @@ impl MissionStore {
         self.list(t)?.get(usize::from(seq)).cloned()
     }
 
-    /// Handles a mission-protocol message from `from` that is addressed by `is_for_me`; the
-    /// answers go to `out`. Returns whether the message belonged to this protocol.
+    /// Whether `msg` belongs to the mission protocol (whoever it is addressed to).
+    pub fn is_protocol(msg: &MavMessage) -> bool {
+        matches!(
+            msg,
+            MavMessage::MISSION_REQUEST_LIST(_)
+                | MavMessage::MISSION_REQUEST_INT(_)
+                | MavMessage::MISSION_REQUEST(_)
+                | MavMessage::MISSION_COUNT(_)
+                | MavMessage::MISSION_ITEM_INT(_)
+                | MavMessage::MISSION_ITEM(_)
+                | MavMessage::MISSION_CLEAR_ALL(_)
+                | MavMessage::MISSION_ACK(_)
+        )
+    }
+
+    /// Handles a mission-protocol message ([`Self::is_protocol`]) from `from`; one not
+    /// addressed by `is_for_me` is ignored. The answers go to `out`.
     pub fn handle(
         &mut self,
         msg: &MavMessage,
@@ -193,7 +211,7 @@ impl MissionStore {
         home: &Home,
         now_s: f64,
         out: &mut Vec<MavMessage>,
-    ) -> bool {
+    ) {
         match msg {
             MavMessage::MISSION_REQUEST_LIST(r)
                 if is_for_me(r.target_system, r.target_component) =>
@@ -250,11 +268,9 @@ impl MissionStore {
                 };
                 out.push(ack(from, c.mission_type, result));
             }
-            // The GCS's ACK that ends a download: nothing to answer.
-            MavMessage::MISSION_ACK(_) => {}
-            _ => return false,
+            // The GCS's ACK that ends a download, or a message for someone else: no answer.
+            _ => {}
         }
-        true
     }
 
     fn download(
@@ -427,7 +443,8 @@ mod tests {
 
     fn send(store: &mut MissionStore, msg: &MavMessage, now_s: f64) -> Vec<MavMessage> {
         let mut out = Vec::new();
-        assert!(store.handle(msg, GCS, me, &HOME, now_s, &mut out));
+        assert!(MissionStore::is_protocol(msg));
+        store.handle(msg, GCS, me, &HOME, now_s, &mut out);
         out
     }
 

@@ -253,26 +253,26 @@ impl Px4 {
             .param("MIS_TAKEOFF_ALT", self.core.params.takeoff_altitude_m)
     }
 
-    /// The failsafe action of `COM_OBL_RC_ACT` (offboard loss) or `NAV_DLL_ACT` (data-link
-    /// loss): the mode to switch to, or `None` to disarm.
-    fn failsafe_mode(action: i64, datalink: bool) -> Option<Px4Mode> {
-        if datalink {
-            // NAV_DLL_ACT: 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm.
-            match action {
-                2 => Some(Px4Mode::ReturnToLaunch),
-                3 => Some(Px4Mode::Land),
-                5 | 6 => None,
-                _ => Some(Px4Mode::Hold),
-            }
-        } else {
-            // COM_OBL_RC_ACT: 0 Position, 1 Altitude, 2 Manual (each needs RC: without RC they
-            // fall back to Hold here), 3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm.
-            match action {
-                3 => Some(Px4Mode::ReturnToLaunch),
-                4 => Some(Px4Mode::Land),
-                6 | 7 => None,
-                _ => Some(Px4Mode::Hold),
-            }
+    /// The mode `NAV_DLL_ACT` (data-link loss) switches to, or `None` to disarm:
+    /// 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm.
+    fn datalink_loss_mode(action: i64) -> Option<Px4Mode> {
+        match action {
+            2 => Some(Px4Mode::ReturnToLaunch),
+            3 => Some(Px4Mode::Land),
+            5 | 6 => None,
+            _ => Some(Px4Mode::Hold),
+        }
+    }
+
+    /// The mode `COM_OBL_RC_ACT` (offboard loss) switches to, or `None` to disarm: 0 Position,
+    /// 1 Altitude, 2 Manual (each needs RC: without RC they fall back to Hold here), 3 Return,
+    /// 4 Land, 5 Hold, 6 Terminate, 7 Disarm.
+    fn offboard_loss_mode(action: i64) -> Option<Px4Mode> {
+        match action {
+            3 => Some(Px4Mode::ReturnToLaunch),
+            4 => Some(Px4Mode::Land),
+            6 | 7 => None,
+            _ => Some(Px4Mode::Hold),
         }
     }
 
@@ -542,11 +542,7 @@ impl Personality for Px4 {
             && self.setpoints.silent_for_s(now.t_s) > loss_timeout_s
         {
             let action = self.core.param("COM_OBL_RC_ACT", 0.0) as i64;
-            self.take_failsafe_action(
-                Self::failsafe_mode(action, false),
-                "no offboard signal",
-                now,
-            );
+            self.take_failsafe_action(Self::offboard_loss_mode(action), "no offboard signal", now);
         }
         let dll_action = self.core.param("NAV_DLL_ACT", 0.0) as i64;
         let dll_timeout_s = self.core.param("COM_DL_LOSS_T", DATALINK_LOSS_TIMEOUT_S);
@@ -554,7 +550,7 @@ impl Personality for Px4 {
             // Once per loss: a returning heartbeat re-arms it.
             self.core.gcs_heartbeat_s = None;
             self.take_failsafe_action(
-                Self::failsafe_mode(dll_action, true),
+                Self::datalink_loss_mode(dll_action),
                 "no connection to ground station",
                 now,
             );
