@@ -527,6 +527,7 @@ fn runtime_with_signals()
             eprintln!("error: tokio runtime: {e}");
             ExitCode::from(EXIT_RUNTIME)
         })?;
+    ignore_file_size_signal(&runtime);
     let cancel = tokio_util::sync::CancellationToken::new();
     let on_signal = cancel.clone();
     runtime.spawn(async move {
@@ -547,6 +548,23 @@ fn runtime_with_signals()
         on_signal.cancel();
     });
     Ok((runtime, cancel))
+}
+
+/// SIGXFSZ, raised by a write past `RLIMIT_FSIZE` (e.g. systemd's `LimitFSIZE=`).
+#[cfg(any(target_arch = "mips", target_arch = "mips64"))]
+const SIGXFSZ: i32 = 31;
+#[cfg(not(any(target_arch = "mips", target_arch = "mips64")))]
+const SIGXFSZ: i32 = 25;
+
+/// A write past the file-size limit raises SIGXFSZ, whose default action kills the process:
+/// catch it (a handler, never unregistered), so the write fails with EFBIG instead, the records
+/// writer counts the lost records and the vehicle keeps being flown.
+fn ignore_file_size_signal(runtime: &tokio::runtime::Runtime) {
+    let _context = runtime.enter();
+    if let Err(e) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::from_raw(SIGXFSZ))
+    {
+        tracing::warn!("cannot catch SIGXFSZ ({e}): a file-size limit would kill the service");
+    }
 }
 
 fn exit_code(
@@ -671,14 +689,19 @@ fn replay(path: &std::path::Path) -> ExitCode {
     match rangedock::flightlog::replay(path) {
         Ok(report) => {
             println!(
-                "{} periods replayed ({} core steps), {} differ in what was sent{}",
+                "{} periods replayed ({} core steps), {} differ in what was sent{}{}",
                 report.ticks,
                 report.core_steps,
                 report.mismatches,
                 report
                     .first_mismatch
                     .map(|(t, a, b)| format!(" (first at t = {t} s: recorded {a}, replayed {b})"))
-                    .unwrap_or_default()
+                    .unwrap_or_default(),
+                if report.truncated_tail {
+                    "; the last record was cut short and skipped"
+                } else {
+                    ""
+                }
             );
             if report.mismatches == 0 {
                 ExitCode::SUCCESS

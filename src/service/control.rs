@@ -146,7 +146,7 @@ pub struct Counters {
     pub uwb_dropped: u64,
     /// UWB port disconnects.
     pub uwb_disconnects: u64,
-    /// Step-log and tlog records dropped because the writer lagged.
+    /// Step-log and tlog records lost: the writer lagged, or the disk refused them.
     pub records_dropped: u64,
 }
 

@@ -416,8 +416,12 @@ async fn join_all(
         if let Some(writer) = writer {
             match tokio::task::spawn_blocking(move || writer.join()).await {
                 Ok(Some(stats)) => info!(
-                    "records closed: {} steps, {} frames, {} write errors",
-                    stats.steps, stats.frames, stats.write_errors
+                    "records closed: {} steps ({} lost), {} frames ({} lost), {} write errors",
+                    stats.steps,
+                    stats.steps_lost,
+                    stats.frames,
+                    stats.frames_lost,
+                    stats.write_errors
                 ),
                 _ => warn!("the records writer did not end cleanly"),
             }
