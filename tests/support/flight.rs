@@ -320,8 +320,7 @@ pub fn check_step_log(path: &Path) -> Result<StepLogCheck> {
         String::from_utf8(bytes).map_err(|e| format!("{}: not UTF-8: {e}", path.display()))?;
     let mut records = Vec::new();
     let mut cut_short = false;
-    let mut pieces = text.split_inclusive('\n').enumerate().peekable();
-    while let Some((i, piece)) = pieces.next() {
+    for (i, piece) in text.split_inclusive('\n').enumerate() {
         let complete = piece.ends_with('\n');
         if !complete {
             // Only the last piece can lack its newline.
