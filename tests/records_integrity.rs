@@ -278,7 +278,7 @@ fn soak_two_minutes_with_faults_keeps_memory_flat_and_records_complete() {
         dir: dir.clone(),
         python: peers_python::python(&["pymavlink"]),
     };
-    let report = soak::run(&bin, &o).unwrap();
+    let report = soak::run(&bin, &o, &mut |_, _| {}).unwrap();
     report.print();
     let s = &report.segments[0];
     assert_eq!(s.panics, 0);

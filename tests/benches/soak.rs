@@ -86,9 +86,9 @@ fn main() {
         o.fault_every_s,
         o.dir.display()
     );
-    match soak::run(&bin, &o) {
+    match soak::run(&bin, &o, &mut soak::print_segment) {
         Ok(report) => {
-            report.print();
+            report.print_summary();
             let problems = report.problems();
             if problems.is_empty() {
                 let _ = std::fs::remove_dir_all(&o.dir);

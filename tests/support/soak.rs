@@ -15,6 +15,8 @@
 //! relay between the service and the SITL drops datagrams both ways), the segment's estimate
 //! jump (later: a longer UWB dropout), a heavier loss burst.
 
+#![allow(dead_code)] // the bench and the CI test each use a part
+
 use std::net::{SocketAddr, UdpSocket};
 use std::path::Path;
 use std::sync::Arc;
@@ -95,62 +97,15 @@ impl SoakReport {
             .collect()
     }
 
+    /// Every segment, then the summary.
     pub fn print(&self) {
         for (i, s) in self.segments.iter().enumerate() {
-            println!(
-                "segment {}: {:.0} s simulated, exit {}",
-                i + 1,
-                s.duration_s,
-                s.exit
-            );
-            println!(
-                "  RSS start {:.2} MiB, end {:.2} MiB, max {:.2} MiB, slope {:+.1} KiB/h ({} samples)",
-                s.rss_start_kib as f64 / 1024.0,
-                s.rss_end_kib as f64 / 1024.0,
-                s.rss_max_kib as f64 / 1024.0,
-                s.rss_slope_kib_per_h,
-                s.rss.len()
-            );
-            println!("  panics: {}", s.panics);
-            for f in &s.faults {
-                println!(
-                    "  fault at {:>6.0} s: {:<38} {} — {}",
-                    f.at_s,
-                    f.what,
-                    if f.handled { "handled" } else { "NOT HANDLED" },
-                    f.how
-                );
-            }
-            println!(
-                "  step log: {} records of {} periods ({:.2} %), every line parses{}; replay: {} periods, {} differ",
-                s.step_records,
-                s.expected_periods,
-                100.0 * s.step_records as f64 / s.expected_periods.max(1) as f64,
-                if s.step_log_cut_short {
-                    ", last one cut short"
-                } else {
-                    ""
-                },
-                s.replay_ticks,
-                s.replay_mismatches
-            );
-            if let Some((steps, steps_lost, frames, frames_lost)) = s.writer {
-                println!(
-                    "  writer: {steps} steps ({steps_lost} lost), {frames} frames ({frames_lost} lost)"
-                );
-            }
-            println!(
-                "  tlog: {} whole frames, {} trailing bytes; pymavlink read {} messages, {} BAD_DATA",
-                s.tlog_frames, s.tlog_tail_bytes, s.pymavlink_messages, s.pymavlink_bad
-            );
-            println!(
-                "  largest gap between setpoints received while docking: {:.0} ms",
-                s.max_setpoint_gap_s * 1e3
-            );
-            for p in &s.problems {
-                println!("  PROBLEM: {p}");
-            }
+            print_segment(i, s);
         }
+        self.print_summary();
+    }
+
+    pub fn print_summary(&self) {
         let all: Vec<&SegmentReport> = self.segments.iter().collect();
         if let (Some(first), Some(last)) = (all.first(), all.last()) {
             let max = all.iter().map(|s| s.rss_max_kib).max().unwrap_or(0);
@@ -170,6 +125,63 @@ impl SoakReport {
                 self.problems().len()
             );
         }
+    }
+}
+
+/// One segment's figures.
+pub fn print_segment(i: usize, s: &SegmentReport) {
+    println!(
+        "segment {}: {:.0} s simulated, exit {}",
+        i + 1,
+        s.duration_s,
+        s.exit
+    );
+    println!(
+        "  RSS start {:.2} MiB, end {:.2} MiB, max {:.2} MiB, slope {:+.1} KiB/h ({} samples)",
+        s.rss_start_kib as f64 / 1024.0,
+        s.rss_end_kib as f64 / 1024.0,
+        s.rss_max_kib as f64 / 1024.0,
+        s.rss_slope_kib_per_h,
+        s.rss.len()
+    );
+    println!("  panics: {}", s.panics);
+    for f in &s.faults {
+        println!(
+            "  fault at {:>6.0} s: {:<38} {} — {}",
+            f.at_s,
+            f.what,
+            if f.handled { "handled" } else { "NOT HANDLED" },
+            f.how
+        );
+    }
+    println!(
+        "  step log: {} records of {} periods ({:.2} %), every line parses{}; replay: {} periods, {} differ",
+        s.step_records,
+        s.expected_periods,
+        100.0 * s.step_records as f64 / s.expected_periods.max(1) as f64,
+        if s.step_log_cut_short {
+            ", last one cut short"
+        } else {
+            ""
+        },
+        s.replay_ticks,
+        s.replay_mismatches
+    );
+    if let Some((steps, steps_lost, frames, frames_lost)) = s.writer {
+        println!(
+            "  writer: {steps} steps ({steps_lost} lost), {frames} frames ({frames_lost} lost)"
+        );
+    }
+    println!(
+        "  tlog: {} whole frames, {} trailing bytes; pymavlink read {} messages, {} BAD_DATA",
+        s.tlog_frames, s.tlog_tail_bytes, s.pymavlink_messages, s.pymavlink_bad
+    );
+    println!(
+        "  largest gap between setpoints received while docking: {:.0} ms",
+        s.max_setpoint_gap_s * 1e3
+    );
+    for p in &s.problems {
+        println!("  PROBLEM: {p}");
     }
 }
 
@@ -343,8 +355,12 @@ fn slope_per_hour(samples: &[(f64, u64)]) -> f64 {
     if den == 0.0 { 0.0 } else { num / den * 3600.0 }
 }
 
-/// Runs the whole soak.
-pub fn run(bin: &Binaries, o: &SoakOptions) -> Result<SoakReport> {
+/// Runs the whole soak; `done` sees each segment as it ends.
+pub fn run(
+    bin: &Binaries,
+    o: &SoakOptions,
+    done: &mut dyn FnMut(usize, &SegmentReport),
+) -> Result<SoakReport> {
     let segments = o.segments.max(1);
     let length_s = o.duration_s / segments as f64;
     if length_s < 60.0 || o.fault_every_s < 15.0 {
@@ -359,7 +375,9 @@ pub fn run(bin: &Binaries, o: &SoakOptions) -> Result<SoakReport> {
         );
         let dir = o.dir.join(format!("segment-{}", i + 1));
         let _ = std::fs::create_dir_all(&dir);
-        report.segments.push(segment(bin, o, &dir, length_s)?);
+        let s = segment(bin, o, &dir, length_s)?;
+        done(i, &s);
+        report.segments.push(s);
     }
     Ok(report)
 }
