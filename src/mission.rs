@@ -68,9 +68,15 @@ pub struct AutopilotSection {
     /// "auto" (from HEARTBEAT, default), "px4" or "ardupilot".
     #[serde(default)]
     pub kind: Option<AutopilotChoice>,
-    /// Our MAVLink system id; default 1.
+    /// The vehicle's MAVLink system id, which rangedock also uses as its own (a companion
+    /// shares its vehicle's id). Set: only that system is obeyed from the start. Left out:
+    /// rangedock calls itself 1 and pins the first autopilot heartbeat's system.
     #[serde(default)]
     pub system_id: Option<SystemId>,
+    /// The autopilot's component id; default 1 (MAV_COMP_ID_AUTOPILOT1, both stacks' flight
+    /// controller). Vehicle state and acks from any other component are ignored.
+    #[serde(default)]
+    pub component_id: Option<SystemId>,
 }
 
 /// `[uwb]`: the tag.
@@ -133,6 +139,10 @@ pub struct ServiceSection {
     /// this long after the first engage command (s); default 60.
     #[serde(default)]
     pub engage_timeout_s: Option<f64>,
+    /// How long (s) the service may hold the vehicle on a stale or stuck input (range,
+    /// position, link) before it ends the mission with `on_abort`; default 5.
+    #[serde(default)]
+    pub hold_limit_s: Option<f64>,
     /// Airborne, for engaging, needs at least this altitude (m above the EKF origin) when the
     /// autopilot sends no landed state; default 1.
     #[serde(default)]
@@ -221,7 +231,7 @@ impl TryFrom<i64> for SystemId {
     fn try_from(value: i64) -> Result<Self, String> {
         match u8::try_from(value) {
             Ok(id) if id > 0 => Ok(Self(id)),
-            _ => Err(format!("system id {value} must be 1..=255")),
+            _ => Err(format!("MAVLink id {value} must be 1..=255")),
         }
     }
 }
@@ -247,6 +257,10 @@ pub struct ServiceSettings {
     pub url: String,
     pub autopilot: AutopilotChoice,
     pub system_id: SystemId,
+    /// The autopilot's system id when the mission names it (else the first heard is pinned).
+    pub vehicle_system_id: Option<SystemId>,
+    /// The autopilot's component id (default MAV_COMP_ID_AUTOPILOT1).
+    pub vehicle_component_id: SystemId,
     pub uwb: Option<UwbSettings>,
     pub engage: Engage,
     pub takeoff_alt_m: f64,
@@ -260,6 +274,7 @@ pub struct ServiceSettings {
     pub max_distance_m: f64,
     pub mission_timeout_s: f64,
     pub engage_timeout_s: f64,
+    pub hold_limit_s: f64,
     pub min_engage_altitude_m: f64,
     pub airborne_hold_s: f64,
     pub docked_threshold_m: f64,
@@ -383,6 +398,8 @@ pub fn service_settings_from(
         url,
         autopilot,
         system_id,
+        vehicle_system_id: a.system_id,
+        vehicle_component_id: a.component_id.unwrap_or(SystemId::DEFAULT),
         uwb,
         engage,
         takeoff_alt_m,
@@ -401,6 +418,7 @@ pub fn service_settings_from(
             "service.mission_timeout_s",
             s.mission_timeout_s.unwrap_or(600.0),
         )?,
+        hold_limit_s: positive("service.hold_limit_s", s.hold_limit_s.unwrap_or(5.0))?,
         engage_timeout_s: positive(
             "service.engage_timeout_s",
             s.engage_timeout_s.unwrap_or(DEFAULT_ENGAGE_TIMEOUT_S),

@@ -19,6 +19,9 @@ pub enum Failsafe {
     PositionStale,
     /// No range within `uwb_timeout_s`.
     RangeStale,
+    /// Fresh range samples that all carry the same value while the vehicle moves: a tag
+    /// repeating its last measurement.
+    RangeStuck,
 }
 
 impl Failsafe {
@@ -31,6 +34,7 @@ impl Failsafe {
             Failsafe::NonFinite => "non_finite",
             Failsafe::PositionStale => "position_stale",
             Failsafe::RangeStale => "range_stale",
+            Failsafe::RangeStuck => "range_stuck",
         }
     }
 }
@@ -59,6 +63,8 @@ pub struct GateInputs {
     pub distance_from_engage_m: f64,
     pub seconds_since_engage: f64,
     pub inputs_are_finite: bool,
+    /// The range is stuck (see [`Failsafe::RangeStuck`]).
+    pub range_is_stuck: bool,
 }
 
 /// The limits, from `[service]`.
@@ -99,6 +105,9 @@ pub fn assess(inputs: &GateInputs, limits: &GateLimits) -> Verdict {
     if is_stale(inputs.range_age_s, limits.uwb_timeout_s) {
         return Verdict::Stop(Failsafe::RangeStale);
     }
+    if inputs.range_is_stuck {
+        return Verdict::Stop(Failsafe::RangeStuck);
+    }
     Verdict::Fly
 }
 
@@ -123,7 +132,15 @@ mod tests {
             distance_from_engage_m: 3.0,
             seconds_since_engage: 20.0,
             inputs_are_finite: true,
+            range_is_stuck: false,
         }
+    }
+
+    #[test]
+    fn holds_when_the_range_is_stuck() {
+        let mut i = healthy();
+        i.range_is_stuck = true;
+        assert_eq!(assess(&i, &LIMITS), Verdict::Stop(Failsafe::RangeStuck));
     }
 
     #[test]

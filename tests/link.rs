@@ -12,6 +12,7 @@ use mavlink::dialects::common::{
 };
 use mavlink::{MavHeader, MavlinkVersion};
 use rangedock::autopilot::link::{self, LinkConfig, LinkEvent};
+use rangedock::autopilot::udp_peer::Identity;
 use rangedock::autopilot::{AutopilotKind, FlightMode, VehicleEvent};
 use rangedock::service::records::Recorder;
 
@@ -41,7 +42,7 @@ fn px4_heartbeat() -> MavMessage {
 async fn next_vehicle_event(events: &mut tokio::sync::mpsc::Receiver<LinkEvent>) -> VehicleEvent {
     loop {
         match tokio::time::timeout(Duration::from_secs(5), events.recv()).await {
-            Ok(Some(LinkEvent::Vehicle(e))) => return e,
+            Ok(Some(LinkEvent::Vehicle { event, .. })) => return event,
             Ok(Some(_)) => continue,
             Ok(None) => panic!("link ended"),
             Err(_) => panic!("no vehicle event within 5 s"),
@@ -62,6 +63,10 @@ async fn link_to_a_peer() -> (
         LinkConfig {
             url: format!("udpout:127.0.0.1:{port}"),
             system_id: 1,
+            autopilot: Identity {
+                system_id: None,
+                component_id: 1,
+            },
         },
         Recorder::disabled(),
         &tracker,
@@ -175,4 +180,113 @@ async fn sends_what_is_queued_then_ends_when_the_service_lets_go() {
         .await
         .expect("the link did not end after its sender was dropped");
     drop(events);
+}
+
+/// A `udpin` link (rust-mavlink's own replies to whoever sent last) answers only its
+/// autopilot: neither garbage nor another vehicle's heartbeat sent to our port, before or after
+/// the autopilot is heard, diverts what we send; the other vehicle's messages are not even
+/// received once the link is connected to the autopilot's address.
+#[tokio::test]
+async fn a_udpin_link_answers_its_autopilot_only_whoever_else_writes_to_the_port() {
+    let probe = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let port = probe.local_addr().unwrap().port();
+    drop(probe);
+    let tracker = tokio_util::task::TaskTracker::new();
+    let mut handle = link::spawn(
+        LinkConfig {
+            url: format!("udpin:127.0.0.1:{port}"),
+            system_id: 1,
+            autopilot: Identity {
+                system_id: None,
+                component_id: 1,
+            },
+        },
+        Recorder::disabled(),
+        &tracker,
+    );
+    let ours = format!("127.0.0.1:{port}");
+    let autopilot = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let spoofer = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let mut other_vehicle = px4_heartbeat();
+    if let MavMessage::HEARTBEAT(h) = &mut other_vehicle {
+        h.custom_mode = 0;
+    }
+    let other = |message: &MavMessage| {
+        let mut bytes = Vec::new();
+        let header = MavHeader {
+            system_id: 7,
+            component_id: 1,
+            sequence: 0,
+        };
+        mavlink::write_v2_msg(&mut bytes, header, message).unwrap();
+        bytes
+    };
+    // Before the autopilot: garbage, then another vehicle's heartbeat from a component that is
+    // not an autopilot's (component 191), then ours.
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    spoofer.send_to(b"\xfd\x01garbage", &ours).await.unwrap();
+    let mut not_autopilot = Vec::new();
+    mavlink::write_v2_msg(
+        &mut not_autopilot,
+        MavHeader {
+            system_id: 1,
+            component_id: 191,
+            sequence: 0,
+        },
+        &px4_heartbeat(),
+    )
+    .unwrap();
+    spoofer.send_to(&not_autopilot, &ours).await.unwrap();
+    autopilot
+        .send_to(&frame(MavlinkVersion::V2, &px4_heartbeat()), &ours)
+        .await
+        .unwrap();
+    assert!(matches!(
+        next_vehicle_event(&mut handle.events).await,
+        VehicleEvent::Heartbeat { system_id: 1, .. }
+    ));
+    // After it: the spoofer writes again, then we send.
+    for _ in 0..3 {
+        spoofer
+            .send_to(&other(&other_vehicle), &ours)
+            .await
+            .unwrap();
+        spoofer.send_to(b"more garbage", &ours).await.unwrap();
+    }
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    handle.send(rangedock::autopilot::translate::velocity_setpoint(
+        1,
+        0,
+        &rangedock::geometry::Ned::new(0.5, 0.0, 0.0),
+        0.0,
+    ));
+    let mut buf = [0u8; 512];
+    let mut setpoint_at_autopilot = false;
+    while !setpoint_at_autopilot {
+        let (n, _) = tokio::time::timeout(Duration::from_secs(3), autopilot.recv_from(&mut buf))
+            .await
+            .expect("the setpoint never reached the autopilot")
+            .unwrap();
+        setpoint_at_autopilot = n > 10 && buf[7] == 84;
+    }
+    // The spoofer got nothing at all, not even our heartbeat.
+    let heard =
+        tokio::time::timeout(Duration::from_millis(1500), spoofer.recv_from(&mut buf)).await;
+    assert!(heard.is_err(), "the spoofer received {:?}", heard);
+    // And nothing of the other vehicle reached the service.
+    autopilot
+        .send_to(&frame(MavlinkVersion::V2, &px4_heartbeat()), &ours)
+        .await
+        .unwrap();
+    assert!(matches!(
+        next_vehicle_event(&mut handle.events).await,
+        VehicleEvent::Heartbeat { system_id: 1, .. }
+    ));
+    assert!(
+        handle
+            .counters
+            .before_autopilot
+            .load(std::sync::atomic::Ordering::Relaxed)
+            >= 2
+    );
 }

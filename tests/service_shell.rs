@@ -13,6 +13,7 @@ use mavlink::dialects::common::{
 };
 use mavlink::{MavHeader, MavlinkVersion};
 use rangedock::autopilot::link::LinkConfig;
+use rangedock::autopilot::udp_peer::Identity;
 use rangedock::flightlog::StepLogHeader;
 use rangedock::mission::Mission;
 use rangedock::service::{self, Endpoints, ExitReason, UwbEndpoint};
@@ -96,6 +97,10 @@ async fn injected_endpoints_carry_decisions_and_one_cancel_ends_everything() {
         mavlink: LinkConfig {
             url: format!("udpout:{}", autopilot.local_addr().unwrap()),
             system_id: 1,
+            autopilot: Identity {
+                system_id: None,
+                component_id: 1,
+            },
         },
         uwb: UwbEndpoint::Samples { samples, epoch },
         log_dir: Some(logs.clone()),

@@ -23,6 +23,7 @@
 // BODY_NED, REQUEST_AUTOPILOT_CAPABILITIES), so the personalities must too.
 #[allow(deprecated)]
 pub mod autopilot;
+pub mod garbage;
 pub mod link;
 pub mod mesh;
 pub mod run;

@@ -332,14 +332,19 @@ impl Link {
             tracing::warn!("cannot encode {message:?}: {e}");
             return;
         }
+        self.send_bytes(&frame);
+    }
+
+    /// Sends bytes as they are (one datagram, or onto every TCP client's stream).
+    pub fn send_bytes(&mut self, frame: &[u8]) {
         match &mut self.transport {
             Transport::Udp { socket, remote, .. } => {
-                if let Err(e) = socket.send_to(&frame, *remote) {
+                if let Err(e) = socket.send_to(frame, *remote) {
                     tracing::trace!("UDP send to {remote} failed: {e}");
                 }
             }
             Transport::Tcp { clients } => clients.retain_mut(|(peer, stream)| {
-                let sent = stream.write_all(&frame);
+                let sent = stream.write_all(frame);
                 if let Err(e) = &sent {
                     tracing::info!(%peer, "TCP send failed, dropping client: {e}");
                 }

@@ -4,14 +4,16 @@
 //! ([`crate::mesh`]), streams the UWB tags, and applies the fault schedule.
 
 use std::io::Write;
+use std::path::PathBuf;
 use std::sync::mpsc::{self, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
 use mavlink::MavHeader;
 use rangedock::sim::rng::SimRng;
 
-use crate::autopilot::messages::to_geodetic;
+use crate::autopilot::messages::{time_boot_ms, to_geodetic};
 use crate::autopilot::{AUTOPILOT_COMPONENT_ID, Autopilot, AutopilotParams, Outbox};
+use crate::garbage;
 use crate::link::{Inbound, Link, LinkError, SetpointLog};
 use crate::settings::{Endpoint, Settings};
 use crate::uwb::{TagModel, TagPort, TagPortError};
@@ -33,6 +35,8 @@ pub enum RunError {
 
 /// RNG stream of the MAVLink packet-loss draws.
 const RNG_STREAM_LOSS: u64 = 0x300;
+/// RNG stream of the `--mavlink-garbage-hz` datagrams.
+const RNG_STREAM_GARBAGE: u64 = 0x301;
 
 /// Steps run back to back at most before the loop looks at the network again.
 const MAX_CATCH_UP_STEPS: usize = 200;
@@ -44,7 +48,10 @@ struct Slot {
     sequence: u8,
     /// While `Some(t)`, the autopilot is rebooting and silent until simulation time t.
     silent_until_s: Option<f64>,
-    tag: Option<(TagModel, TagPort)>,
+    /// The tag's model, its port (`None` while unplugged) and where its symlink goes.
+    tag: Option<(TagModel, Option<TagPort>, Option<PathBuf>)>,
+    /// When the autopilot last booted (simulation s).
+    booted_s: f64,
 }
 
 impl Slot {
@@ -163,7 +170,7 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
                 let line = format!("UWB {system_id} {}{link_text}", port.device_path());
                 tracing::info!(vehicle = system_id, "{line}");
                 let _ = writeln!(stdout.lock(), "{line}");
-                Some((model, port))
+                Some((model, Some(port), uwb.links.get(i).cloned()))
             }
         };
         slots.push(Slot {
@@ -173,6 +180,7 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
             sequence: 0,
             silent_until_s: None,
             tag,
+            booted_s: 0.0,
         });
     }
     drop(tx);
@@ -197,6 +205,10 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
     let mut jump_done = false;
     let mut reboot_done = false;
     let mut stuck_state = false;
+    let mut unplugged = false;
+    let mut next_garbage_s = 0.0;
+    let mut garbage_sent = 0u64;
+    let mut garbage_rng = SimRng::derive(settings.seed, RNG_STREAM_GARBAGE);
     let mut truth = match &settings.truth_out {
         None => None,
         Some(path) => match std::fs::File::create(path) {
@@ -252,11 +264,50 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
             if stuck_now != stuck_state {
                 stuck_state = stuck_now;
                 for slot in &mut slots {
-                    if let Some((model, _)) = &mut slot.tag {
+                    if let Some((model, _, _)) = &mut slot.tag {
                         model.set_stuck(&world, stuck_now);
                     }
                 }
                 tracing::warn!(stuck = stuck_now, "fault: UWB ranges stuck");
+            }
+            let unplugged_now = faults.uwb_unplug.is_some_and(|w| w.contains(now));
+            if unplugged_now != unplugged {
+                unplugged = unplugged_now;
+                for (i, slot) in slots.iter_mut().enumerate() {
+                    if let Some((_, port, link)) = &mut slot.tag {
+                        if unplugged {
+                            // Dropping the port closes the pty and removes the symlink.
+                            *port = None;
+                            tracing::warn!(vehicle = i + 1, "fault: UWB tag unplugged");
+                        } else {
+                            match TagPort::open(link.as_deref()) {
+                                Ok(new) => {
+                                    tracing::warn!(
+                                        vehicle = i + 1,
+                                        device = new.device_path(),
+                                        "fault: UWB tag plugged back in"
+                                    );
+                                    *port = Some(new);
+                                }
+                                Err(e) => tracing::error!("cannot re-create the tag's pty: {e}"),
+                            }
+                        }
+                    }
+                }
+            }
+            if faults.mavlink_garbage_hz > 0.0 && now >= next_garbage_s {
+                next_garbage_s = now + 1.0 / faults.mavlink_garbage_hz;
+                for slot in slots.iter_mut().filter(|s| s.silent_until_s.is_none()) {
+                    let time_boot_ms = time_boot_ms(now, slot.booted_s);
+                    let bytes = garbage::datagram(
+                        garbage_sent,
+                        &mut garbage_rng,
+                        slot.autopilot.system_id(),
+                        time_boot_ms,
+                    );
+                    slot.link.send_bytes(&bytes);
+                }
+                garbage_sent += 1;
             }
             let uwb_silent = faults.uwb_dropouts.iter().any(|w| w.contains(now));
             for (i, slot) in slots.iter_mut().enumerate() {
@@ -273,6 +324,7 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
                             now,
                         );
                         vehicle.set_motors(false);
+                        slot.booted_s = now;
                         tracing::info!(vehicle = i + 1, "autopilot booted");
                     } else {
                         continue;
@@ -292,8 +344,9 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
                 slot.send_all(&mut out, loss, &mut loss_rng);
             }
             for slot in &mut slots {
-                if let Some((model, port)) = &mut slot.tag
+                if let Some((model, port, _)) = &mut slot.tag
                     && let Some(bytes) = model.poll(&world, now, uwb_silent)
+                    && let Some(port) = port
                 {
                     port.write_frame(&bytes);
                 }

@@ -207,6 +207,11 @@ pub struct Cli {
     /// Silence of a reboot (s) [default: 3].
     #[arg(long)]
     pub reboot_silence_s: Option<f64>,
+    /// Fault: the link also carries this many bad datagrams per second (Hz), as a corrupted
+    /// radio or a confused autopilot would: random bytes, truncated frames, NaN local
+    /// positions, heartbeats of an unknown autopilot, positions from seconds ago [default: 0].
+    #[arg(long)]
+    pub mavlink_garbage_hz: Option<f64>,
 
     /// Write every vehicle's true position (t_s,vehicle,n_m,e_m,d_m, true frame) to this CSV at
     /// 10 Hz, flushed per line: the ground truth tests judge docking against.
@@ -248,6 +253,10 @@ pub struct Cli {
     /// Fault: UWB ranges frozen at their value at START, during START:END (s).
     #[arg(long, value_parser = parse_window)]
     pub uwb_stuck: Option<Window>,
+    /// Fault: the tag is unplugged at START (its pty closed, the `--uwb-link` symlink removed)
+    /// and plugged back at END (a new pty, the symlink re-created), START:END (s).
+    #[arg(long, value_parser = parse_window)]
+    pub uwb_unplug: Option<Window>,
     /// UWB: a pair of nodes out of each other's range, `A-B` with 0 = the anchor and k = the
     /// tag of vehicle k (repeatable), e.g. `3-0`: vehicle 3 cannot range to the landmark.
     #[arg(long, value_parser = parse_pair)]
@@ -303,6 +312,8 @@ struct SitlFile {
     #[serde(default)]
     uwb_dropout: Vec<Window>,
     uwb_stuck: Option<Window>,
+    uwb_unplug: Option<Window>,
+    mavlink_garbage_hz: Option<f64>,
     #[serde(default)]
     uwb_blocked: Vec<Pair>,
 }
@@ -361,6 +372,9 @@ pub struct Faults {
     pub reboot_silence_s: f64,
     pub uwb_dropouts: Vec<Window>,
     pub uwb_stuck: Option<Window>,
+    pub uwb_unplug: Option<Window>,
+    /// Bad datagrams per second on the link.
+    pub mavlink_garbage_hz: f64,
 }
 
 /// UWB tag emulator settings.
@@ -654,6 +668,15 @@ impl Settings {
                 cli.uwb_dropout
             },
             uwb_stuck: cli.uwb_stuck.or(file.uwb_stuck),
+            uwb_unplug: cli.uwb_unplug.or(file.uwb_unplug),
+            mavlink_garbage_hz: check(
+                "mavlink_garbage_hz",
+                cli.mavlink_garbage_hz
+                    .or(file.mavlink_garbage_hz)
+                    .unwrap_or(0.0),
+                non_negative,
+                "must be >= 0",
+            )?,
         };
         let uwb = if cli.no_uwb || file.no_uwb {
             None

@@ -5,5 +5,6 @@
 pub mod formation_wire;
 pub mod link;
 pub mod translate;
+pub mod udp_peer;
 
 pub use translate::{AutopilotKind, FlightMode, VehicleEvent};

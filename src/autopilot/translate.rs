@@ -292,21 +292,75 @@ pub enum VehicleEvent {
     },
 }
 
-/// Translates one received message; `None` for messages the service ignores, for heartbeats
-/// that are not an autopilot component's (GCS, other companions) and for non-finite values.
-pub fn translate(system_id: u32, component_id: u8, message: &MavMessage) -> Option<VehicleEvent> {
-    let system_id = u8::try_from(system_id).ok()?;
-    match message {
+impl VehicleEvent {
+    /// The sender's system id.
+    pub fn system_id(&self) -> u8 {
+        match self {
+            Self::Heartbeat { system_id, .. }
+            | Self::Position { system_id, .. }
+            | Self::Yaw { system_id, .. }
+            | Self::Landed { system_id, .. }
+            | Self::Home { system_id, .. }
+            | Self::CommandAck { system_id, .. }
+            | Self::StatusText { system_id, .. }
+            | Self::FormationState { system_id, .. }
+            | Self::FormationStateRefused { system_id, .. } => *system_id,
+        }
+    }
+}
+
+/// What one received message means to the service.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Translation {
+    Event(VehicleEvent),
+    /// A message the service does not read, or a heartbeat of a non-autopilot (GCS,
+    /// companion, camera): normal traffic on a shared link.
+    NotForUs,
+    /// A message the service reads whose content it refuses (non-finite values, an autopilot
+    /// heartbeat of a stack we do not fly, a system id beyond MAVLink's 8 bits): counted.
+    Refused(&'static str),
+}
+
+/// Translates one received message; `None` for everything that is not a [`VehicleEvent`].
+/// Which component sent it is the mission controller's business (it pins the autopilot's).
+pub fn translate(system_id: u32, message: &MavMessage) -> Option<VehicleEvent> {
+    match classify(system_id, message) {
+        Translation::Event(event) => Some(event),
+        Translation::NotForUs | Translation::Refused(_) => None,
+    }
+}
+
+/// [`translate`], telling ignored traffic from refused content.
+pub fn classify(system_id: u32, message: &MavMessage) -> Translation {
+    match event_of(system_id, message) {
+        Ok(Some(event)) => Translation::Event(event),
+        Ok(None) => Translation::NotForUs,
+        Err(reason) => Translation::Refused(reason),
+    }
+}
+
+fn finite(values: &[f32], reason: &'static str) -> Result<(), &'static str> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(reason)
+    }
+}
+
+fn event_of(system_id: u32, message: &MavMessage) -> Result<Option<VehicleEvent>, &'static str> {
+    let Ok(system_id) = u8::try_from(system_id) else {
+        return Err("system id beyond 255");
+    };
+    let event = match message {
         MavMessage::HEARTBEAT(h) => {
-            if component_id != MavComponent::MAV_COMP_ID_AUTOPILOT1 as u8 {
-                return None;
-            }
             let kind = match h.autopilot {
                 MavAutopilot::MAV_AUTOPILOT_PX4 => AutopilotKind::Px4,
                 MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => AutopilotKind::ArduPilot,
-                _ => return None,
+                // GCSs, companions and peripherals announce no autopilot.
+                MavAutopilot::MAV_AUTOPILOT_INVALID => return Ok(None),
+                _ => return Err("heartbeat of an autopilot stack rangedock does not fly"),
             };
-            Some(VehicleEvent::Heartbeat {
+            VehicleEvent::Heartbeat {
                 system_id,
                 kind,
                 armed: h
@@ -314,25 +368,28 @@ pub fn translate(system_id: u32, component_id: u8, message: &MavMessage) -> Opti
                     .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
                 custom_mode: h.custom_mode,
                 mode: FlightMode::decode(kind, h.custom_mode),
-            })
+            }
         }
         MavMessage::LOCAL_POSITION_NED(p) => {
-            let values = [p.x, p.y, p.z, p.vx, p.vy, p.vz];
-            if values.iter().any(|v| !v.is_finite()) {
-                return None;
-            }
-            Some(VehicleEvent::Position {
+            finite(
+                &[p.x, p.y, p.z, p.vx, p.vy, p.vz],
+                "non-finite local position",
+            )?;
+            VehicleEvent::Position {
                 system_id,
                 time_boot_ms: p.time_boot_ms,
                 position_m: [f64::from(p.x), f64::from(p.y), f64::from(p.z)],
                 velocity_m_s: [f64::from(p.vx), f64::from(p.vy), f64::from(p.vz)],
-            })
+            }
         }
-        MavMessage::ATTITUDE(a) if a.yaw.is_finite() => Some(VehicleEvent::Yaw {
-            system_id,
-            yaw_rad: f64::from(a.yaw),
-        }),
-        MavMessage::EXTENDED_SYS_STATE(e) => Some(VehicleEvent::Landed {
+        MavMessage::ATTITUDE(a) => {
+            finite(&[a.yaw], "non-finite yaw")?;
+            VehicleEvent::Yaw {
+                system_id,
+                yaw_rad: f64::from(a.yaw),
+            }
+        }
+        MavMessage::EXTENDED_SYS_STATE(e) => VehicleEvent::Landed {
             system_id,
             state: match e.landed_state {
                 MavLandedState::MAV_LANDED_STATE_ON_GROUND => LandedState::OnGround,
@@ -341,26 +398,26 @@ pub fn translate(system_id: u32, component_id: u8, message: &MavMessage) -> Opti
                 MavLandedState::MAV_LANDED_STATE_LANDING => LandedState::Landing,
                 _ => LandedState::Undefined,
             },
-        }),
-        MavMessage::HOME_POSITION(h) => Some(VehicleEvent::Home {
+        },
+        MavMessage::HOME_POSITION(h) => VehicleEvent::Home {
             system_id,
             altitude_amsl_m: f64::from(h.altitude) / 1000.0,
-        }),
-        MavMessage::COMMAND_ACK(a) => Some(VehicleEvent::CommandAck {
+        },
+        MavMessage::COMMAND_ACK(a) => VehicleEvent::CommandAck {
             system_id,
             command: a.command as u16,
             result: AckResult::from_mav(a.result),
-        }),
+        },
         MavMessage::V2_EXTENSION(x) if x.message_type == formation_wire::MESSAGE_TYPE => {
-            Some(match formation_wire::decode(&x.payload) {
+            match formation_wire::decode(&x.payload) {
                 Ok(state) => VehicleEvent::FormationState { system_id, state },
                 Err(e) => VehicleEvent::FormationStateRefused {
                     system_id,
                     reason: e.to_string(),
                 },
-            })
+            }
         }
-        MavMessage::STATUSTEXT(t) => Some(VehicleEvent::StatusText {
+        MavMessage::STATUSTEXT(t) => VehicleEvent::StatusText {
             system_id,
             text: t
                 .text
@@ -368,9 +425,10 @@ pub fn translate(system_id: u32, component_id: u8, message: &MavMessage) -> Opti
                 .unwrap_or("")
                 .trim_end_matches('\0')
                 .to_owned(),
-        }),
-        _ => None,
-    }
+        },
+        _ => return Ok(None),
+    };
+    Ok(Some(event))
 }
 
 /// Velocity + absolute yaw, everything else ignored: 455 + 2048 = 2503 (what MAVSDK
@@ -673,7 +731,7 @@ mod tests {
     #[test]
     fn accepts_the_autopilot_components_heartbeat() {
         assert_eq!(
-            translate(1, 1, &px4_heartbeat()),
+            translate(1, &px4_heartbeat()),
             Some(VehicleEvent::Heartbeat {
                 system_id: 1,
                 kind: AutopilotKind::Px4,
@@ -685,16 +743,28 @@ mod tests {
     }
 
     #[test]
-    fn ignores_autopilot_heartbeats_from_other_components() {
-        // An autopilot-typed heartbeat relayed by another component (a camera, a second
-        // companion): only the component check rejects it.
-        assert_eq!(translate(1, 191, &px4_heartbeat()), None);
-        assert_eq!(translate(1, 100, &px4_heartbeat()), None);
+    fn refuses_absurd_content_of_messages_it_reads() {
+        let mut generic = px4_heartbeat();
+        if let MavMessage::HEARTBEAT(h) = &mut generic {
+            h.autopilot = MavAutopilot::MAV_AUTOPILOT_GENERIC;
+        }
+        assert!(matches!(classify(1, &generic), Translation::Refused(_)));
+        let nan =
+            MavMessage::LOCAL_POSITION_NED(mavlink::dialects::common::LOCAL_POSITION_NED_DATA {
+                x: f32::NAN,
+                ..Default::default()
+            });
+        assert!(matches!(classify(1, &nan), Translation::Refused(_)));
+        assert!(matches!(
+            classify(256, &px4_heartbeat()),
+            Translation::Refused(_)
+        ));
+        assert_eq!(classify(1, &companion_heartbeat()), Translation::NotForUs);
     }
 
     #[test]
     fn ignores_heartbeats_of_non_autopilots() {
-        assert_eq!(translate(1, 1, &companion_heartbeat()), None);
+        assert_eq!(translate(1, &companion_heartbeat()), None);
     }
 
     #[test]
@@ -716,7 +786,7 @@ mod tests {
             ..Default::default()
         });
         assert_eq!(
-            translate(1, 1, &home),
+            translate(1, &home),
             Some(VehicleEvent::Home {
                 system_id: 1,
                 altitude_amsl_m: 488.25
@@ -728,7 +798,7 @@ mod tests {
             ..Default::default()
         });
         assert_eq!(
-            translate(1, 1, &ack),
+            translate(1, &ack),
             Some(VehicleEvent::CommandAck {
                 system_id: 1,
                 command: 22,
@@ -775,7 +845,7 @@ mod tests {
         let (h, parsed) = reader.read_any_message::<MavMessage>().unwrap();
         // THEN it is the same state, from the sender's system id
         assert_eq!(
-            translate(h.system_id, h.component_id, &parsed),
+            translate(h.system_id, &parsed),
             Some(VehicleEvent::FormationState {
                 system_id: 2,
                 state: formation_sample()
@@ -790,7 +860,7 @@ mod tests {
         };
         x.payload[0] = 9;
         assert_eq!(
-            translate(2, 191, &MavMessage::V2_EXTENSION(x)),
+            translate(2, &MavMessage::V2_EXTENSION(x)),
             Some(VehicleEvent::FormationStateRefused {
                 system_id: 2,
                 reason: "unknown layout version 9 (this build reads version 1)".to_owned()
@@ -804,6 +874,6 @@ mod tests {
             panic!("wrong message");
         };
         x.message_type = 1;
-        assert_eq!(translate(2, 191, &MavMessage::V2_EXTENSION(x)), None);
+        assert_eq!(translate(2, &MavMessage::V2_EXTENSION(x)), None);
     }
 }

@@ -29,7 +29,7 @@ use crate::docking::{Docking, StepInput};
 use crate::formation::HoldReason;
 use crate::formation::mission::FormationMission;
 use crate::geometry::{Dimension, Ned};
-use crate::mission::{AutopilotChoice, EndAction, Engage, Mission, ServiceSettings};
+use crate::mission::{AutopilotChoice, EndAction, Engage, Mission, ServiceSettings, SystemId};
 use crate::safety::{self, Failsafe, GateInputs, GateLimits, Verdict};
 
 /// MAVLink message ids the controller asks for.
@@ -126,7 +126,14 @@ pub struct RangeReading {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TimedEvent {
     pub at_s: f64,
+    /// The sending component (logs written before it was recorded: the autopilot's, 1).
+    #[serde(default = "autopilot_component")]
+    pub component_id: u8,
     pub event: VehicleEvent,
+}
+
+fn autopilot_component() -> u8 {
+    1
 }
 
 /// The shell's counters, reported to the operator and recorded.
@@ -148,6 +155,11 @@ pub struct Counters {
     pub uwb_disconnects: u64,
     /// Step-log and tlog records dropped because the writer lagged.
     pub records_dropped: u64,
+    /// MAVLink messages of a kind the service reads whose content it refused (NaN positions,
+    /// an autopilot stack it does not fly), and datagrams a `udpin` link dropped before it had
+    /// heard its autopilot.
+    #[serde(default)]
+    pub link_refused: u64,
 }
 
 /// One control period's inputs.
@@ -570,7 +582,72 @@ pub struct MissionControl {
     seen_armed_while_engaging: bool,
     takeoff_attempts: u32,
     landed_state_requests: u32,
+    /// Senders that are not our autopilot, each logged once (bounded).
+    foreign_sources: Vec<(u8, u8)>,
+    /// Since when the gate has stopped the law without a break.
+    stopped_since_s: Option<f64>,
+    stuck_range: StuckRange,
+    /// The sum of the local frame's resets (m), taken out of every position.
+    frame_shift_m: Ned,
+    frame_resets: u32,
+    late_positions: u64,
 }
+
+/// A LOCAL_POSITION_NED whose boot time is behind the last by less than this is late (or
+/// replayed); by more, the autopilot has rebooted and its clock restarted.
+const REBOOT_TIME_STEP_MS: u32 = 10_000;
+/// A position this far (m) from where the last one and the velocities put it is an estimator
+/// reset: at 0.75 m/s and 3 m/s² a real vehicle strays a few cm between 30 Hz samples.
+const FRAME_RESET_M: f64 = 0.25;
+/// Across a longer gap between positions (s) no jump is judged.
+const FRAME_RESET_MAX_GAP_S: f64 = 1.0;
+
+/// Fresh samples in a row with one value, and how far (m) the vehicle moved meanwhile, that
+/// make a range stuck: at 25 Hz, 0.4 s; a moving vehicle's true range changes by centimetres,
+/// more than a tag's millimetre resolution, so a real measurement never repeats that often.
+const STUCK_SAMPLES: u32 = 10;
+const STUCK_MOVED_M: f64 = 0.2;
+
+/// Watches fresh range samples for a tag that repeats its last value.
+#[derive(Debug, Clone, Default)]
+struct StuckRange {
+    rx_s: Option<f64>,
+    value_m: Option<f64>,
+    repeats: u32,
+    since_position: Option<Ned>,
+    moved_m: f64,
+}
+
+impl StuckRange {
+    fn on_reading(&mut self, reading: RangeReading, position: Option<Ned>) {
+        if self.rx_s == Some(reading.rx_s) {
+            return;
+        }
+        self.rx_s = Some(reading.rx_s);
+        let range_m = reading.range_m;
+        if self.value_m == Some(range_m) {
+            self.repeats += 1;
+            if let (Some(since), Some(now)) = (self.since_position, position) {
+                self.moved_m = self.moved_m.max((now - since).norm());
+            }
+        } else {
+            *self = Self {
+                rx_s: Some(reading.rx_s),
+                value_m: Some(range_m),
+                repeats: 0,
+                since_position: position,
+                moved_m: 0.0,
+            };
+        }
+    }
+
+    fn is_stuck(&self) -> bool {
+        self.repeats >= STUCK_SAMPLES && self.moved_m > STUCK_MOVED_M
+    }
+}
+
+/// How many foreign senders are named in the log; more are ignored silently.
+const FOREIGN_SOURCES_LOGGED: usize = 8;
 
 impl MissionControl {
     pub fn new(mission: &Mission) -> Self {
@@ -632,6 +709,12 @@ impl MissionControl {
             seen_armed_while_engaging: false,
             takeoff_attempts: 0,
             landed_state_requests: 0,
+            foreign_sources: Vec::new(),
+            stopped_since_s: None,
+            stuck_range: StuckRange::default(),
+            frame_shift_m: Ned::zeros(),
+            frame_resets: 0,
+            late_positions: 0,
         }
     }
 
@@ -690,6 +773,10 @@ impl MissionControl {
                     })
             }
         };
+        if let Some(reading) = range {
+            self.stuck_range
+                .on_reading(reading, self.vehicle.position_m);
+        }
         if input.shutdown {
             self.shut_down(&mut out);
         } else {
@@ -712,8 +799,62 @@ impl MissionControl {
         }
     }
 
+    /// Whether a sender may be our autopilot: its component is the configured one, its system
+    /// the configured one (when the mission names it, or in a formation, where every vehicle's
+    /// autopilot is heard and ours has our id) or else the one pinned at the first heartbeat.
+    fn may_be_our_autopilot(&self, system_id: u8, component_id: u8) -> bool {
+        if component_id != self.settings.vehicle_component_id.get() {
+            return false;
+        }
+        let named = match (&self.law, self.settings.vehicle_system_id) {
+            (Law::Formation(_), _) => Some(self.settings.system_id.get()),
+            (Law::Docking(_), named) => named.map(SystemId::get),
+        };
+        match (named, self.vehicle.system_id) {
+            (Some(named), _) => system_id == named,
+            (None, Some(pinned)) => system_id == pinned,
+            (None, None) => true,
+        }
+    }
+
+    /// Logs a sender that is not our autopilot, once per sender.
+    fn note_foreign(&mut self, system_id: u8, component_id: u8, out: &mut Out) {
+        let source = (system_id, component_id);
+        if self.foreign_sources.contains(&source)
+            || self.foreign_sources.len() >= FOREIGN_SOURCES_LOGGED
+        {
+            return;
+        }
+        self.foreign_sources.push(source);
+        let ours = match (self.settings.vehicle_system_id, self.vehicle.system_id) {
+            (Some(id), _) => id.get().to_string(),
+            (None, Some(id)) => id.to_string(),
+            (None, None) => "not yet pinned".to_owned(),
+        };
+        out.log(
+            Severity::Warning,
+            format!(
+                "ignoring vehicle state from system {system_id} component {component_id}: not \
+                 the autopilot rangedock flies (system {ours} component {})",
+                self.settings.vehicle_component_id.get()
+            ),
+        );
+    }
+
     fn on_event(&mut self, timed: &TimedEvent, out: &mut Out) {
         let at = timed.at_s;
+        let (system_id, component_id) = (timed.event.system_id(), timed.component_id);
+        let from_others = matches!(
+            timed.event,
+            VehicleEvent::FormationState { .. } | VehicleEvent::FormationStateRefused { .. }
+        );
+        if !from_others && !self.may_be_our_autopilot(system_id, component_id) {
+            // In a formation the other vehicles' autopilots are expected on the network.
+            if !matches!(self.law, Law::Formation(_)) {
+                self.note_foreign(system_id, component_id, out);
+            }
+            return;
+        }
         let pinned = |sys: u8, vehicle: &Vehicle| vehicle.system_id == Some(sys);
         match &timed.event {
             &VehicleEvent::Heartbeat {
@@ -723,16 +864,6 @@ impl MissionControl {
                 custom_mode,
                 mode,
             } => {
-                if self.vehicle.system_id.is_some_and(|s| s != system_id) {
-                    return;
-                }
-                // On a formation's shared network every vehicle's autopilot is heard: ours is
-                // the one with our system id (the companion uses its vehicle's id).
-                if matches!(self.law, Law::Formation(_))
-                    && system_id != self.settings.system_id.get()
-                {
-                    return;
-                }
                 let kind = match self.settings.autopilot {
                     AutopilotChoice::Detect => kind,
                     AutopilotChoice::Px4 => AutopilotKind::Px4,
@@ -770,10 +901,9 @@ impl MissionControl {
                 position_m,
                 velocity_m_s,
             } if pinned(system_id, &self.vehicle) => {
+                self.on_position(time_boot_ms, ned(position_m), ned(velocity_m_s), out);
                 self.vehicle.down_speed_m_s = velocity_m_s[2];
-                self.vehicle.position_m = Some(ned(position_m));
                 self.vehicle.position_at_s = Some(at);
-                self.vehicle.time_boot_ms = time_boot_ms;
             }
             &VehicleEvent::Landed { system_id, state } if pinned(system_id, &self.vehicle) => {
                 if self.vehicle.landed != Some(state) {
@@ -830,6 +960,56 @@ impl MissionControl {
             }
             _ => {}
         }
+    }
+
+    /// Takes one LOCAL_POSITION_NED: a late one (its boot time a little behind the last) is
+    /// dropped; a jump its velocity cannot explain (an estimator reset moves the local frame's
+    /// origin, not the vehicle) is taken out, so that the law and the gates go on in one
+    /// continuous frame: docking is relative, only displacements matter.
+    fn on_position(&mut self, time_boot_ms: u32, reported: Ned, velocity: Ned, out: &mut Out) {
+        let last_ms = self.vehicle.time_boot_ms;
+        if self.vehicle.position_m.is_some()
+            && time_boot_ms < last_ms
+            && last_ms - time_boot_ms < REBOOT_TIME_STEP_MS
+        {
+            self.late_positions += 1;
+            if self.late_positions.is_power_of_two() {
+                out.log(
+                    Severity::Warning,
+                    format!(
+                        "local position from {time_boot_ms} ms after one from {last_ms} ms: \
+                         dropped ({} so far)",
+                        self.late_positions
+                    ),
+                );
+            }
+            return;
+        }
+        let position = reported - self.frame_shift_m;
+        if let Some(previous) = self.vehicle.position_m {
+            let dt_s = f64::from(time_boot_ms.wrapping_sub(last_ms)) / 1000.0;
+            if time_boot_ms >= last_ms && dt_s <= FRAME_RESET_MAX_GAP_S {
+                // The velocity estimate is continuous across a reset, the position is not.
+                let predicted = previous + velocity * dt_s;
+                let jump = position - predicted;
+                if jump.norm() > FRAME_RESET_M {
+                    self.frame_shift_m += jump;
+                    self.frame_resets += 1;
+                    out.log(
+                        Severity::Warning,
+                        format!(
+                            "local position jumped {:.2} m in {:.0} ms (estimator reset): \
+                             taken out, the mission goes on in its own frame ({} so far)",
+                            jump.norm(),
+                            dt_s * 1000.0,
+                            self.frame_resets
+                        ),
+                    );
+                }
+            }
+        }
+        self.vehicle.position_m = Some(reported - self.frame_shift_m);
+        self.vehicle.time_boot_ms = time_boot_ms;
     }
 
     fn set_phase(&mut self, phase: Phase, out: &mut Out) {
@@ -1247,6 +1427,7 @@ impl MissionControl {
             distance_from_engage_m: distance,
             seconds_since_engage: self.engaged_at_s.map_or(0.0, |t| now - t),
             inputs_are_finite: position.iter().all(|v| v.is_finite()) && range_m.is_finite(),
+            range_is_stuck: self.stuck_range.is_stuck(),
         };
         let limits = GateLimits {
             link_timeout_s: self.settings.link_timeout_s,
@@ -1255,7 +1436,24 @@ impl MissionControl {
             max_distance_m: self.settings.max_distance_m,
             mission_timeout_s: self.settings.mission_timeout_s,
         };
-        let verdict = safety::assess(&inputs, &limits);
+        let verdict = match safety::assess(&inputs, &limits) {
+            // A stop that outlasts `hold_limit_s` ends the mission: holding forever on a dead
+            // sensor is not docking.
+            Verdict::Stop(f)
+                if self
+                    .stopped_since_s
+                    .is_some_and(|since| now - since > self.settings.hold_limit_s) =>
+            {
+                Verdict::Abort(f)
+            }
+            verdict => verdict,
+        };
+        match verdict {
+            Verdict::Stop(_) => {
+                self.stopped_since_s.get_or_insert(now);
+            }
+            _ => self.stopped_since_s = None,
+        }
         let failsafe = match verdict {
             Verdict::Fly => None,
             Verdict::Stop(f) | Verdict::Release(f) | Verdict::Abort(f) => Some(f),

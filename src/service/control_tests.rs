@@ -47,6 +47,7 @@ struct Bench {
     position: [f64; 3],
     down_speed: f64,
     landed: Option<LandedState>,
+    last_reported: Option<([f64; 3], f64)>,
 }
 
 impl Bench {
@@ -59,6 +60,7 @@ impl Bench {
             range: None,
             position: [0.0, 0.0, -2.5],
             down_speed: 0.0,
+            last_reported: None,
             landed: None,
         }
     }
@@ -66,6 +68,7 @@ impl Bench {
     fn event(&mut self, event: VehicleEvent) {
         self.events.push(TimedEvent {
             at_s: self.t,
+            component_id: 1,
             event,
         });
     }
@@ -81,13 +84,24 @@ impl Bench {
         });
     }
 
+    /// Reports `position` with the velocity that took the vehicle there since the last report
+    /// (a scripted move is a flight, not an estimator reset) plus `down_speed`.
     fn position_at(&mut self, position: [f64; 3]) {
         self.position = position;
+        let mut velocity = [0.0, 0.0, self.down_speed];
+        if let Some((last, at)) = self.last_reported
+            && self.t > at
+        {
+            for i in 0..3 {
+                velocity[i] += (position[i] - last[i]) / (self.t - at);
+            }
+        }
+        self.last_reported = Some((position, self.t));
         self.event(VehicleEvent::Position {
             system_id: 1,
             time_boot_ms: (self.t * 1000.0) as u32,
             position_m: position,
-            velocity_m_s: [0.0, 0.0, self.down_speed],
+            velocity_m_s: velocity,
         });
         if let Some(state) = self.landed {
             self.event(VehicleEvent::Landed {
@@ -134,7 +148,8 @@ impl Bench {
         self.heartbeat(custom_mode, armed);
         let p = self.position;
         self.position_at(p);
-        self.fresh_range(7.0);
+        // A real tag's range is never the same twice in a row (that is a stuck tag).
+        self.fresh_range(7.0 + 0.001 * (self.t * 10.0).sin());
         self.tick()
     }
 
@@ -988,6 +1003,7 @@ impl AgentBench {
     fn event(&mut self, event: VehicleEvent) {
         self.events.push(TimedEvent {
             at_s: self.t,
+            component_id: 1,
             event,
         });
     }
@@ -1175,4 +1191,193 @@ fn only_ranges_to_in_neighbours_make_an_agent_ready() {
     b.range(7, 5.0);
     b.tick(PX4_POSCTL, false);
     assert_eq!(b.control.phase(), Phase::Ready);
+}
+
+/// Vehicle state from anyone but the pinned autopilot: another vehicle (system 7), a second
+/// component of our own system claiming to be an autopilot (a spoofer, component 191), each
+/// with a different mode, arming state and position.
+fn spoof(b: &mut Bench) {
+    for (system_id, component_id) in [(7, 1), (1, 191)] {
+        let kind = b.kind;
+        let events = [
+            VehicleEvent::Heartbeat {
+                system_id,
+                kind,
+                armed: false,
+                custom_mode: PX4_LOITER,
+                mode: FlightMode::decode(kind, PX4_LOITER),
+            },
+            VehicleEvent::Position {
+                system_id,
+                time_boot_ms: 5,
+                position_m: [40.0, -30.0, -9.0],
+                velocity_m_s: [3.0, 0.0, 0.0],
+            },
+            VehicleEvent::Landed {
+                system_id,
+                state: LandedState::OnGround,
+            },
+            VehicleEvent::CommandAck {
+                system_id,
+                command: 400,
+                result: AckResult::Denied,
+            },
+        ];
+        for event in events {
+            b.events.push(TimedEvent {
+                at_s: b.t,
+                component_id,
+                event,
+            });
+        }
+    }
+}
+
+#[test]
+fn vehicle_state_from_another_system_or_component_changes_nothing_and_is_logged_once() {
+    let mission = mission(2, "engage = \"auto\"");
+    let mut clean = Bench::new(AutopilotKind::Px4, &mission);
+    let mut spoofed = Bench::new(AutopilotKind::Px4, &mission);
+    let mut warnings = Vec::new();
+    for period in 0..400 {
+        // The same vehicle, engaged after a while; the spoofer is there from the first period
+        // (before our autopilot's first heartbeat too).
+        let (mode, armed) = if period < 20 {
+            (PX4_POSCTL, false)
+        } else {
+            (PX4_OFFBOARD, true)
+        };
+        for b in [&mut clean, &mut spoofed] {
+            b.heartbeat(mode, armed);
+            let p = b.position;
+            b.position_at(p);
+            b.fresh_range(7.0 + (period as f64 * 0.05).sin());
+        }
+        spoof(&mut spoofed);
+        let expected = clean.tick();
+        let got = spoofed.tick();
+        assert_eq!(got.sends, expected.sends, "period {period}");
+        assert_eq!(spoofed.control.phase(), clean.control.phase());
+        warnings.extend(
+            got.logs
+                .iter()
+                .filter(|l| l.text.contains("ignoring vehicle state"))
+                .map(|l| l.text.clone()),
+        );
+    }
+    assert_eq!(clean.control.phase(), Phase::Docking);
+    assert_eq!(warnings.len(), 2, "{warnings:?}");
+    assert!(warnings[0].contains("system 7 component 1"), "{warnings:?}");
+    assert!(
+        warnings[1].contains("system 1 component 191"),
+        "{warnings:?}"
+    );
+}
+
+#[test]
+fn a_named_autopilot_is_obeyed_even_when_another_is_heard_first() {
+    let mut named = mission(2, "engage = \"auto\"");
+    named.service.vehicle_system_id = Some(crate::mission::SystemId::try_from(3).unwrap());
+    let b = &mut Bench::new(AutopilotKind::Px4, &named);
+    // System 1 speaks first: with system 3 named it is not pinned.
+    b.heartbeat(PX4_POSCTL, false);
+    let out = b.tick();
+    assert_eq!(b.control.phase(), Phase::WaitVehicle);
+    assert!(logged(&out, "system 1 component 1"));
+    b.events.push(TimedEvent {
+        at_s: b.t,
+        component_id: 1,
+        event: VehicleEvent::Heartbeat {
+            system_id: 3,
+            kind: AutopilotKind::Px4,
+            armed: false,
+            custom_mode: PX4_POSCTL,
+            mode: FlightMode::decode(AutopilotKind::Px4, PX4_POSCTL),
+        },
+    });
+    b.tick();
+    assert_eq!(b.control.phase(), Phase::WaitRanges);
+}
+
+/// The vehicle flies east at 0.5 m/s in OFFBOARD; each period it reports where it is.
+fn flying_east(b: &mut Bench, periods: usize, shift: [f64; 3]) -> Vec<TickOutput> {
+    (0..periods)
+        .map(|_| {
+            let p = [b.t * 0.5 + shift[0], shift[1], -2.5 + shift[2]];
+            b.heartbeat(PX4_OFFBOARD, true);
+            b.position = p;
+            b.events.push(TimedEvent {
+                at_s: b.t,
+                component_id: 1,
+                event: VehicleEvent::Position {
+                    system_id: 1,
+                    time_boot_ms: (b.t * 1000.0) as u32,
+                    position_m: p,
+                    velocity_m_s: [0.5, 0.0, 0.0],
+                },
+            });
+            b.fresh_range(7.0);
+            b.tick()
+        })
+        .collect()
+}
+
+#[test]
+fn an_estimator_reset_of_the_local_frame_is_taken_out_of_the_positions() {
+    let mission = mission(2, "engage = \"auto\"");
+    let mut b = Bench::new(AutopilotKind::Px4, &mission);
+    flying_east(&mut b, 60, [0.0; 3]);
+    let before = b.tick_with(false).record.p_m.unwrap();
+    // WHEN the autopilot's frame jumps 1 m north and 0.5 m up (an EKF reset)
+    let outs = flying_east(&mut b, 5, [1.0, 0.0, -0.5]);
+    // THEN it is logged once, and the positions the controller uses go on continuously
+    let logs: Vec<_> = outs
+        .iter()
+        .flat_map(|o| o.logs.iter())
+        .filter(|l| l.text.contains("estimator reset"))
+        .collect();
+    assert_eq!(logs.len(), 1, "{logs:?}");
+    let after = outs.last().unwrap().record.p_m.unwrap();
+    assert!(
+        (after[0] - before[0] - 0.5 * 0.6).abs() < 0.06,
+        "{before:?} → {after:?}"
+    );
+    assert!(
+        after[1].abs() < 1e-9 && (after[2] + 2.5).abs() < 1e-9,
+        "{after:?}"
+    );
+    // A slow drift of the same size is not a reset.
+    let mut drifting = Bench::new(AutopilotKind::Px4, &mission);
+    let resets = (0..100)
+        .flat_map(|i| flying_east(&mut drifting, 1, [0.01 * f64::from(i), 0.0, 0.0]))
+        .filter(|o| o.logs.iter().any(|l| l.text.contains("estimator reset")))
+        .count();
+    assert_eq!(resets, 0);
+}
+
+#[test]
+fn a_late_position_is_dropped_and_a_reboots_clock_is_not() {
+    let mission = mission(2, "engage = \"auto\"");
+    let mut b = Bench::new(AutopilotKind::Px4, &mission);
+    flying_east(&mut b, 150, [0.0; 3]);
+    let now = b.tick_with(false).record.p_m.unwrap();
+    // A position from 3 s ago, far from here, arrives late.
+    b.event(VehicleEvent::Position {
+        system_id: 1,
+        time_boot_ms: ((b.t - 3.0) * 1000.0) as u32,
+        position_m: [-20.0, 7.0, -2.5],
+        velocity_m_s: [0.0; 3],
+    });
+    let out = b.tick();
+    assert_eq!(out.record.p_m.unwrap(), now, "the late position was used");
+    assert!(logged(&out, "dropped (1 so far)"));
+    // After a reboot the clock restarts near 0: positions are taken again.
+    b.event(VehicleEvent::Position {
+        system_id: 1,
+        time_boot_ms: 200,
+        position_m: [-20.0, 7.0, -2.5],
+        velocity_m_s: [0.0; 3],
+    });
+    let out = b.tick();
+    assert_ne!(out.record.p_m.unwrap(), now);
 }

@@ -24,6 +24,7 @@ use super::formation_law::PeerRange;
 use super::records::{self, Record, RecordWriter, Recorder};
 use crate::autopilot::link::{self, LinkConfig, LinkEvent};
 use crate::autopilot::translate;
+use crate::autopilot::udp_peer::Identity;
 use crate::flightlog::StepLogHeader;
 use crate::formation::mission::FormationMission;
 use crate::mission::{Mission, ServiceSettings};
@@ -74,7 +75,8 @@ pub struct Endpoints {
 impl Endpoints {
     /// The endpoints a mission file names.
     pub fn from_mission(mission: &Mission) -> Result<Self, ServiceError> {
-        Self::from_settings(&mission.service, Vec::new())
+        let pinned = mission.service.vehicle_system_id.map(|id| id.get());
+        Self::from_settings(&mission.service, pinned, Vec::new())
     }
 
     /// The endpoints of agent `agent_id` of a formation mission: its own autopilot link and
@@ -92,11 +94,18 @@ impl Endpoints {
             .vehicles
             .get(index)
             .ok_or(ServiceError::NoAgent(agent_id))?;
-        Self::from_settings(&vehicle.service, peers.into_iter().map(PeerId).collect())
+        // Every vehicle's autopilot is on a formation's network: ours has our system id.
+        let ours = Some(vehicle.service.system_id.get());
+        Self::from_settings(
+            &vehicle.service,
+            ours,
+            peers.into_iter().map(PeerId).collect(),
+        )
     }
 
     fn from_settings(
         service: &ServiceSettings,
+        autopilot_system_id: Option<u8>,
         neighbours: Vec<PeerId>,
     ) -> Result<Self, ServiceError> {
         let uwb = service.uwb.as_ref().ok_or(ServiceError::NoUwb)?;
@@ -109,6 +118,10 @@ impl Endpoints {
             mavlink: LinkConfig {
                 url: service.url.clone(),
                 system_id: service.system_id.get(),
+                autopilot: Identity {
+                    system_id: autopilot_system_id,
+                    component_id: service.vehicle_component_id.get(),
+                },
             },
             uwb: UwbEndpoint::Serial(port),
             log_dir: service.log_dir.clone(),
@@ -202,6 +215,8 @@ fn counters(link: &link::LinkHandle, uwb: &ReaderStats, recorder: &Recorder) -> 
         link_rx: c.received.load(Ordering::Relaxed),
         link_parse_errors: c.parse_errors.load(Ordering::Relaxed),
         link_tx_dropped: c.send_dropped.load(Ordering::Relaxed),
+        link_refused: c.refused.load(Ordering::Relaxed)
+            + c.before_autopilot.load(Ordering::Relaxed),
         uwb_frames: d.frames_ok,
         uwb_errors: d.checksum_errors
             + d.length_errors
@@ -325,8 +340,8 @@ async fn run_control(
                 true
             }
             event = link.events.recv() => match event {
-                Some(LinkEvent::Vehicle(event)) => {
-                    events.push(TimedEvent { at_s: epoch.elapsed().as_secs_f64(), event });
+                Some(LinkEvent::Vehicle { component_id, event }) => {
+                    events.push(TimedEvent { at_s: epoch.elapsed().as_secs_f64(), component_id, event });
                     false
                 }
                 Some(LinkEvent::Connected) => { info!("MAVLink link up"); false }

@@ -173,9 +173,10 @@ impl MessageFuzz {
             // The vehicle drifts slowly; the garbage below may claim otherwise.
             let drift = (self.ticks % 600) as f32 / 100.0;
             for message in plausible_vehicle(rng, self.t_s, [drift, -drift / 2.0]) {
-                if let Some(event) = translate(1, 1, &message) {
+                if let Some(event) = translate(1, &message) {
                     events.push(TimedEvent {
                         at_s: self.t_s,
+                        component_id: 1,
                         event,
                     });
                 }
@@ -203,13 +204,17 @@ impl MessageFuzz {
             } else {
                 rng.next_u64() as u8
             };
-            if let Some(event) = translate(system_id, component_id, &message) {
+            if let Some(event) = translate(system_id, &message) {
                 let at_s = if rng.chance(0.9) {
                     self.t_s
                 } else {
                     rng.nasty_f64()
                 };
-                events.push(TimedEvent { at_s, event });
+                events.push(TimedEvent {
+                    at_s,
+                    component_id,
+                    event,
+                });
             }
         }
         let range = rng.chance(0.7).then(|| RangeReading {
@@ -303,7 +308,7 @@ pub fn mavlink_bytes(rng: &mut Rng, ids: &[u32]) -> usize {
         match reader.read_any_message::<MavMessage>() {
             Ok((header, message)) => {
                 decoded += 1;
-                let _ = translate(header.system_id, header.component_id, &message);
+                let _ = translate(header.system_id, &message);
                 let _ = message.message_id();
             }
             Err(mavlink::error::MessageReadError::Io(_)) => break,

@@ -1,0 +1,446 @@
+//! The fault matrix: one docking flight per fault, `rangedock run` against the SITL (real
+//! processes, MAVLink over loopback, the tag on a pty), each judged on the vehicle's true state
+//! (`--truth-out`) as well as on the service's own records. The flights run concurrently (they
+//! mostly wait on simulated time); the test prints the table scenario → expected → observed
+//! that README's "Safety and failure behaviour" shows, and fails naming every scenario that
+//! did not behave.
+//!
+//! Faults covered elsewhere, by tests of their own in `tests/service_sitl.rs`: a 3-s UWB
+//! dropout, pilot override, autopilot reboot, geofence, SIGTERM.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
+use std::time::{Duration, Instant};
+
+use mavlink::MavHeader;
+use mavlink::dialects::common::{
+    HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState,
+    MavType,
+};
+
+mod support;
+use support::sitl_flight::*;
+
+const OFFSET: [f64; 3] = [6.0, -3.0, 0.0];
+/// The tolerance every docking scenario is held to (m, true horizontal error).
+const TOLERANCE_M: f64 = 0.3;
+
+/// What a scenario's flight left behind.
+struct Flight {
+    dir: std::path::PathBuf,
+    sitl: Sitl,
+    run: Run,
+    exit_code: Option<i32>,
+}
+
+impl Flight {
+    fn log(&self) -> String {
+        self.run.log()
+    }
+
+    fn error_m(&self) -> f64 {
+        docking_error(last_truth(&self.sitl.truth), OFFSET, 2)
+    }
+
+    fn last_counters(&self) -> serde_json::Value {
+        records(&self.dir)
+            .last()
+            .map(|r| r["input"]["counters"].clone())
+            .unwrap_or_default()
+    }
+
+    fn failsafe_periods(&self, name: &str) -> usize {
+        records(&self.dir)
+            .iter()
+            .filter(|r| r["failsafe"] == name)
+            .count()
+    }
+
+    /// The largest true horizontal displacement between `from_s` and the last truth row.
+    fn moved_after(&self, from_s: f64) -> f64 {
+        let rows = truth_timed(&self.sitl.truth);
+        let Some(start) = rows.iter().find(|(t, _)| *t >= from_s) else {
+            return f64::NAN;
+        };
+        rows.iter()
+            .filter(|(t, _)| *t >= from_s)
+            .map(|(_, p)| ((p[0] - start.1[0]).powi(2) + (p[1] - start.1[1]).powi(2)).sqrt())
+            .fold(0.0, f64::max)
+    }
+
+    fn docked(&self) -> Result<String, String> {
+        let error = self.error_m();
+        if self.exit_code != Some(0) || !self.log().contains("docking -> docked") {
+            return Err(format!("exit {:?}, not docked", self.exit_code));
+        }
+        if error >= TOLERANCE_M {
+            return Err(format!("docked {error:.3} m from the true point"));
+        }
+        Ok(format!("docked, true error {error:.3} m"))
+    }
+}
+
+/// What a scenario does during its flight.
+enum During {
+    Nothing,
+    /// SIGKILL the service this long after docking began; then watch the vehicle 8 s.
+    KillAfterDockingS(f64),
+    /// A spoofer writes to the service's port from before the autopilot is up.
+    Spoofer,
+}
+
+struct Scenario {
+    name: &'static str,
+    expected: &'static str,
+    autopilot: &'static str,
+    sitl: &'static [&'static str],
+    /// Lines added to the mission's `[service]`.
+    service: &'static str,
+    during: During,
+    judge: fn(&Flight) -> Result<String, String>,
+}
+
+fn fly(scenario: &Scenario) -> Flight {
+    let dir = temp_dir(&format!("matrix-{}", scenario.name.replace(' ', "-")));
+    let udpin = matches!(scenario.during, During::Spoofer).then(free_udp_port);
+    let spoofer =
+        udpin.map(|port| std::thread::spawn(move || spoof(port, Duration::from_secs(70))));
+    if spoofer.is_some() {
+        // The spoofer is heard first.
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let sitl = start_sitl_for(&dir, scenario.autopilot, scenario.sitl, udpin);
+    let config = mission(&dir, &sitl, "dimension = 2\noffset_m = [6.0, -3.0]");
+    let mut text = std::fs::read_to_string(&config)
+        .unwrap()
+        .replace("[service]\n", &format!("[service]\n{}\n", scenario.service));
+    if udpin.is_some() {
+        // Named: the spoofer's system 7 heartbeat must not be taken for ours.
+        text = text.replace("[autopilot]\n", "[autopilot]\nsystem_id = 1\n");
+    }
+    std::fs::write(&config, text).unwrap();
+    let mut run = start_service(&dir, &config);
+    let exit_code = match scenario.during {
+        During::KillAfterDockingS(after) => {
+            run.wait_for("engaging -> docking", Duration::from_secs(60));
+            std::thread::sleep(Duration::from_secs_f64(after));
+            run.child.kill().unwrap();
+            let status = run.child.wait().unwrap();
+            std::thread::sleep(Duration::from_secs(8));
+            status.code()
+        }
+        During::Nothing | During::Spoofer => run.wait_exit(Duration::from_secs(150)).code(),
+    };
+    Flight {
+        dir,
+        sitl,
+        run,
+        exit_code,
+    }
+}
+
+/// Another vehicle's autopilot (system 7) and a second component of ours (191) claiming to
+/// be an autopilot, both reporting a position far away, at 20 Hz to the service's port.
+fn spoof(port: u16, for_how_long: Duration) {
+    let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_STANDBY,
+        mavlink_version: 3,
+    });
+    let started = Instant::now();
+    let mut frames = Vec::new();
+    for (system_id, component_id) in [(7, 1), (1, 191)] {
+        let header = MavHeader {
+            system_id,
+            component_id,
+            sequence: 0,
+        };
+        let position = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+            time_boot_ms: 1,
+            x: 30.0,
+            y: -40.0,
+            z: -9.0,
+            vx: 2.0,
+            vy: 0.0,
+            vz: 0.0,
+        });
+        for message in [&heartbeat, &position] {
+            let mut bytes = Vec::new();
+            mavlink::write_v2_msg(&mut bytes, header, message).unwrap();
+            frames.push(bytes);
+        }
+    }
+    while started.elapsed() < for_how_long {
+        for frame in &frames {
+            let _ = socket.send_to(frame, ("127.0.0.1", port));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// The SITL's simulation time when the service was killed: the newest truth row then.
+fn killed_at_s(flight: &Flight) -> f64 {
+    // Written after the 8-s watch: the kill was 8 s before the end, at 10 Hz truth.
+    truth_timed(&flight.sitl.truth)
+        .last()
+        .map_or(f64::NAN, |(t, _)| t - 8.0)
+}
+
+fn scenarios() -> Vec<Scenario> {
+    vec![
+        Scenario {
+            name: "MAVLink loss 20 % both ways (PX4)",
+            expected: "docks within 0.3 m",
+            autopilot: "px4",
+            sitl: &["--mavlink-loss-pct", "20"],
+            service: "",
+            during: During::Nothing,
+            judge: Flight::docked,
+        },
+        Scenario {
+            name: "MAVLink loss 20 % both ways (ArduPilot)",
+            expected: "docks within 0.3 m",
+            autopilot: "ardupilot",
+            sitl: &["--mavlink-loss-pct", "20"],
+            service: "",
+            during: During::Nothing,
+            judge: Flight::docked,
+        },
+        Scenario {
+            name: "UWB dropout 1 s",
+            expected: "holds (range_stale, zero velocity), resumes, docks",
+            autopilot: "px4",
+            sitl: &["--uwb-dropout", "16:17"],
+            service: "",
+            during: During::Nothing,
+            judge: |f| {
+                let held = f.failsafe_periods("range_stale");
+                if held < 5 {
+                    return Err(format!("held only {held} periods"));
+                }
+                f.docked().map(|d| format!("held {held} periods, {d}"))
+            },
+        },
+        Scenario {
+            name: "UWB dropout 10 s",
+            expected: "holds, aborts after hold_limit_s = 5 with on_abort = hold (exit 3), vehicle stays",
+            autopilot: "px4",
+            sitl: &["--uwb-dropout", "16:26"],
+            service: "hold_limit_s = 5.0\non_abort = \"hold\"",
+            during: During::Nothing,
+            judge: |f| aborted_and_held(f, "range_stale"),
+        },
+        Scenario {
+            name: "UWB range stuck 10 s",
+            expected: "range_stuck detected, holds, aborts after 5 s (exit 3), vehicle stays",
+            autopilot: "px4",
+            sitl: &["--uwb-stuck", "16:26"],
+            service: "hold_limit_s = 5.0\non_abort = \"hold\"",
+            during: During::Nothing,
+            judge: |f| aborted_and_held(f, "range_stuck"),
+        },
+        Scenario {
+            name: "10 % NLOS outliers (+1…5 m)",
+            expected: "docks within 0.3 m",
+            autopilot: "px4",
+            sitl: &["--uwb-outlier-prob", "0.1"],
+            service: "",
+            during: During::Nothing,
+            judge: Flight::docked,
+        },
+        Scenario {
+            name: "tag unplugged 3 s, plugged back",
+            expected: "holds, reopens the new device, docks",
+            autopilot: "px4",
+            sitl: &["--uwb-unplug", "16:19"],
+            service: "",
+            during: During::Nothing,
+            judge: |f| {
+                let disconnects = f.last_counters()["uwb_disconnects"].as_u64().unwrap_or(0);
+                if disconnects == 0 {
+                    return Err("no UWB disconnect counted".to_owned());
+                }
+                let held = f.failsafe_periods("range_stale");
+                f.docked()
+                    .map(|d| format!("{disconnects} disconnect, held {held} periods, {d}"))
+            },
+        },
+        Scenario {
+            name: "local position jumps 1 m (estimator reset)",
+            expected: "jump taken out of the positions, docks within 0.3 m",
+            autopilot: "ardupilot",
+            sitl: &["--estimate-jump-at-s", "22", "--estimate-jump-m", "1,0.5,0"],
+            service: "",
+            during: During::Nothing,
+            judge: |f| {
+                if !f.log().contains("estimator reset") {
+                    return Err("the jump was not noticed".to_owned());
+                }
+                f.docked().map(|d| format!("reset noticed, {d}"))
+            },
+        },
+        Scenario {
+            name: "mission timeout",
+            expected: "aborts as mission_timeout with on_abort = hold (exit 3), vehicle stays",
+            autopilot: "px4",
+            sitl: &[],
+            service: "mission_timeout_s = 12.0\non_abort = \"hold\"",
+            during: During::Nothing,
+            judge: |f| aborted_and_held(f, "mission_timeout"),
+        },
+        Scenario {
+            name: "garbage on the link, 20 datagrams/s",
+            expected: "refused and counted, docks within 0.3 m",
+            autopilot: "px4",
+            sitl: &["--mavlink-garbage-hz", "20"],
+            service: "",
+            during: During::Nothing,
+            judge: |f| {
+                let c = f.last_counters();
+                let refused = c["link_refused"].as_u64().unwrap_or(0);
+                let parse = c["link_parse_errors"].as_u64().unwrap_or(0);
+                if refused < 20 {
+                    return Err(format!("only {refused} refused messages counted"));
+                }
+                if !f.log().contains("local position from") {
+                    return Err("no late position was dropped".to_owned());
+                }
+                f.docked()
+                    .map(|d| format!("{refused} refused, {parse} parse errors, {d}"))
+            },
+        },
+        Scenario {
+            name: "spoofer on the service's port (udpin)",
+            expected: "never answered or obeyed, docks within 0.3 m",
+            autopilot: "px4",
+            sitl: &[],
+            service: "",
+            during: During::Spoofer,
+            judge: |f| {
+                let refused = f.last_counters()["link_refused"].as_u64().unwrap_or(0);
+                if refused == 0 {
+                    return Err("no spoofed datagram counted".to_owned());
+                }
+                let positions_far = records(&f.dir)
+                    .iter()
+                    .filter_map(|r| r["p_m"].as_array().map(|p| p[0].as_f64().unwrap()))
+                    .filter(|x| *x > 20.0)
+                    .count();
+                if positions_far > 0 {
+                    return Err(format!("{positions_far} spoofed positions used"));
+                }
+                f.docked()
+                    .map(|d| format!("{refused} datagrams dropped before the autopilot, {d}"))
+            },
+        },
+        Scenario {
+            name: "SIGKILL of the service (PX4)",
+            expected: "PX4's offboard-loss failsafe (COM_OF_LOSS_T) stops the vehicle",
+            autopilot: "px4",
+            sitl: &[],
+            service: "",
+            during: During::KillAfterDockingS(6.0),
+            judge: |f| killed_and_stopped(f, "COM_OF_LOSS_T 1 s"),
+        },
+        Scenario {
+            name: "SIGKILL of the service (ArduPilot)",
+            expected: "ArduPilot's GUID_TIMEOUT stops the vehicle",
+            autopilot: "ardupilot",
+            sitl: &[],
+            service: "",
+            during: During::KillAfterDockingS(6.0),
+            judge: |f| killed_and_stopped(f, "GUID_TIMEOUT 3 s"),
+        },
+    ]
+}
+
+/// The mission ended as aborted by `failsafe` (exit 3) and the vehicle then stayed put.
+fn aborted_and_held(f: &Flight, failsafe: &str) -> Result<String, String> {
+    if f.exit_code != Some(3) || !f.log().contains(&format!("failsafe {failsafe}")) {
+        return Err(format!("exit {:?}, no failsafe {failsafe}", f.exit_code));
+    }
+    if !f.log().contains("AUTO.LOITER") {
+        return Err("the vehicle was not put in Hold".to_owned());
+    }
+    // The vehicle brakes after the abort (velocity lag 0.3 s): judge the 3 s that follow 1 s
+    // of braking.
+    std::thread::sleep(Duration::from_secs(4));
+    let last_s = truth_timed(&f.sitl.truth)
+        .last()
+        .map_or(f64::NAN, |(t, _)| *t);
+    let moved = f.moved_after(last_s - 3.0);
+    if moved.is_nan() || moved > 0.15 {
+        return Err(format!("moved {moved:.2} m after the abort"));
+    }
+    Ok(format!(
+        "aborted ({failsafe}), then moved {moved:.3} m in 3 s"
+    ))
+}
+
+/// After the kill the vehicle comes to rest: in the last 3 s of the 8-s watch it moves less
+/// than 0.15 m, having flown the law before.
+fn killed_and_stopped(f: &Flight, by: &str) -> Result<String, String> {
+    let killed = killed_at_s(f);
+    let moved = f.moved_after(killed + 5.0);
+    if moved.is_nan() || moved > 0.15 {
+        return Err(format!("still moving after the kill: {moved:.2} m in 3 s"));
+    }
+    Ok(format!("stopped by {by}: {moved:.3} m in the last 3 s"))
+}
+
+#[test]
+fn every_fault_of_the_matrix_is_handled_as_documented() {
+    let scenarios = scenarios();
+    // Five flights at a time: they mostly wait on simulated time.
+    let mut results: Vec<(usize, Result<String, String>)> = Vec::new();
+    let indices: Vec<usize> = (0..scenarios.len()).collect();
+    for chunk in indices.chunks(5) {
+        std::thread::scope(|scope| {
+            let joins: Vec<_> = chunk
+                .iter()
+                .map(|&i| {
+                    let scenario = &scenarios[i];
+                    scope.spawn(move || {
+                        let flight = fly(scenario);
+                        let verdict = (scenario.judge)(&flight).map_err(|e| {
+                            format!("{e}\n--- rangedock log:\n{}", tail(&flight.log(), 25))
+                        });
+                        (i, verdict)
+                    })
+                })
+                .collect();
+            for join in joins {
+                results.push(
+                    join.join()
+                        .unwrap_or_else(|_| (usize::MAX, Err("panicked".to_owned()))),
+                );
+            }
+        });
+    }
+    results.sort_by_key(|(i, _)| *i);
+    println!("| scenario | expected | observed |\n|---|---|---|");
+    let mut failures = Vec::new();
+    for (i, result) in &results {
+        let Some(scenario) = scenarios.get(*i) else {
+            failures.push("a scenario thread panicked".to_owned());
+            continue;
+        };
+        match result {
+            Ok(observed) => println!("| {} | {} | {observed} |", scenario.name, scenario.expected),
+            Err(e) => {
+                println!("| {} | {} | FAILED |", scenario.name, scenario.expected);
+                failures.push(format!("{}: {e}", scenario.name));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+fn tail(text: &str, lines: usize) -> String {
+    let all: Vec<&str> = text.lines().collect();
+    all[all.len().saturating_sub(lines)..].join("\n")
+}

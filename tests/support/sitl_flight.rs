@@ -1,0 +1,377 @@
+//! What the end-to-end tests against the SITL share: starting the SITL and `rangedock run`
+//! as real processes, a mission for them, waiting on observable conditions, reading the step
+//! log and the SITL's ground truth.
+
+#![allow(dead_code)] // each test crate uses its own subset
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::common::{MavCmd, MavMessage};
+use mavlink::{MavHeader, MavlinkVersion};
+
+/// The SITL binary sits next to ours when `cargo test --workspace` builds both.
+pub fn sitl_binary() -> PathBuf {
+    let ours = PathBuf::from(env!("CARGO_BIN_EXE_rangedock"));
+    let sitl = ours.with_file_name("rangedock-sitl");
+    assert!(
+        sitl.exists(),
+        "{} not built: run the tests with `cargo test --workspace`",
+        sitl.display()
+    );
+    sitl
+}
+
+pub fn temp_dir(name: &str) -> PathBuf {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let dir = std::env::temp_dir().join(format!(
+        "rangedock-e2e-{name}-{}-{}",
+        std::process::id(),
+        NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A running SITL.
+pub struct Sitl {
+    pub child: Child,
+    /// What `rangedock run` connects to.
+    pub url: String,
+    /// Where the SITL's MAVLink socket is (UDP: its bound address, for a "pilot" to talk to).
+    pub local: String,
+    pub uwb_link: PathBuf,
+    pub truth: PathBuf,
+    /// PX4: the SITL's first remote, a socket held open (so no port is ever reused) until the
+    /// service's first datagram makes the SITL latch onto the service, as PX4 does.
+    _first_remote: Option<std::net::UdpSocket>,
+}
+
+impl Drop for Sitl {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+pub fn start_sitl(dir: &Path, autopilot: &str, extra: &[&str]) -> Sitl {
+    start_sitl_for(dir, autopilot, extra, None)
+}
+
+/// A free loopback UDP port (bound once and released).
+pub fn free_udp_port() -> u16 {
+    let probe = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    probe.local_addr().unwrap().port()
+}
+
+/// [`start_sitl`]; with `udpin_port` (PX4 only) the SITL sends to that port and the service
+/// listens there (`udpin:`), as on a real PX4 onboard link.
+pub fn start_sitl_for(
+    dir: &Path,
+    autopilot: &str,
+    extra: &[&str],
+    udpin_port: Option<u16>,
+) -> Sitl {
+    let uwb_link = dir.join("tag");
+    let truth = dir.join("truth.csv");
+    let mut command = Command::new(sitl_binary());
+    command
+        .args(["--autopilot", autopilot, "--seed", "7"])
+        .arg("--uwb-link")
+        .arg(&uwb_link)
+        .arg("--truth-out")
+        .arg(&truth)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::from(
+            std::fs::File::create(dir.join("sitl.log")).unwrap(),
+        ));
+    let mut first_remote = None;
+    if let Some(port) = udpin_port {
+        command.args([
+            "--udp-remote",
+            &format!("127.0.0.1:{port}"),
+            "--udp-bind",
+            "127.0.0.1:0",
+        ]);
+    } else if autopilot == "px4" {
+        let sink = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        command.args([
+            "--udp-remote",
+            &sink.local_addr().unwrap().to_string(),
+            "--udp-bind",
+            "127.0.0.1:0",
+        ]);
+        first_remote = Some(sink);
+    } else {
+        command.args(["--tcp-listen", "127.0.0.1:0"]);
+    }
+    let mut child = command.spawn().unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut local = String::new();
+    let mut url = String::new();
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        let line = rx.recv_timeout(left).expect("SITL did not print READY");
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.as_slice() {
+            ["MAVLINK", "1", "udp", bound, remote] => {
+                local = (*bound).to_owned();
+                url = match udpin_port {
+                    Some(_) => format!("udpin:{remote}"),
+                    None => format!("udpout:{bound}"),
+                };
+            }
+            ["MAVLINK", "1", "tcp", listen] => {
+                local = (*listen).to_owned();
+                url = format!("tcpout:{listen}");
+            }
+            ["READY"] => break,
+            _ => {}
+        }
+    }
+    assert!(!url.is_empty(), "SITL printed no MAVLINK line");
+    Sitl {
+        child,
+        url,
+        local,
+        uwb_link,
+        truth,
+        _first_remote: first_remote,
+    }
+}
+
+/// Every true position the SITL wrote with its simulation time: (t_s, [n, e, d] m).
+pub fn truth_timed(path: &Path) -> Vec<(f64, [f64; 3])> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('t') && !l.trim().is_empty())
+        .filter_map(|l| {
+            let v: Vec<f64> = l
+                .split(',')
+                .map(|x| x.trim().parse().ok())
+                .collect::<Option<_>>()?;
+            (v.len() == 5).then(|| (v[0], [v[2], v[3], v[4]]))
+        })
+        .collect()
+}
+
+/// Every true position the SITL wrote (m, true NED).
+pub fn truth_rows(path: &Path) -> Vec<[f64; 3]> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('t') && !l.trim().is_empty())
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.trim().parse().unwrap()).collect();
+            [v[2], v[3], v[4]]
+        })
+        .collect()
+}
+
+/// Differs from the mission default and the SITL's MIS_TAKEOFF_ALT (both 2.5 m).
+pub const TAKEOFF_ALT_M: f64 = 4.0;
+
+/// The last true position the SITL wrote (m, true NED).
+pub fn last_truth(path: &Path) -> [f64; 3] {
+    let text = std::fs::read_to_string(path).unwrap();
+    let line = text
+        .lines()
+        .rev()
+        .find(|l| !l.starts_with('t') && !l.trim().is_empty())
+        .expect("no truth written");
+    // t_s, vehicle, n_m, e_m, d_m
+    let v: Vec<f64> = line.split(',').map(|x| x.trim().parse().unwrap()).collect();
+    [v[2], v[3], v[4]]
+}
+
+pub const LANDMARK: [f64; 3] = [5.0, 5.0, 0.0];
+
+pub fn mission(dir: &Path, sitl: &Sitl, body: &str) -> PathBuf {
+    let text = format!(
+        r#"[mission]
+{body}
+period_s = 0.1
+max_speed_m_s = 0.75
+[estimator]
+kind = "robust"
+range_std_m = 0.05
+[gains]
+gamma = 10.0
+beta = 2.0
+c = 1.0
+[excitation]
+period_steps = 36
+[autopilot]
+url = "{url}"
+[uwb]
+port = "{uwb}"
+protocol = "nlink"
+[service]
+engage = "auto"
+takeoff_alt_m = 2.5
+on_docked = "land"
+log_dir = "{logs}"
+"#,
+        url = sitl.url,
+        uwb = sitl.uwb_link.display(),
+        logs = dir.join("logs").display(),
+    );
+    let path = dir.join("mission.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+pub const MISSION_2D: &str = "dimension = 2\noffset_m = [6.0, -3.0]";
+
+pub struct Run {
+    pub child: Child,
+    pub stderr_path: PathBuf,
+}
+
+pub fn start_service(dir: &Path, config: &Path) -> Run {
+    let stderr_path = dir.join("rangedock.log");
+    let child = Command::new(env!("CARGO_BIN_EXE_rangedock"))
+        .args(["run", "--config"])
+        .arg(config)
+        .stdout(Stdio::null())
+        .stderr(Stdio::from(std::fs::File::create(&stderr_path).unwrap()))
+        .spawn()
+        .unwrap();
+    Run { child, stderr_path }
+}
+
+impl Run {
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(&self.stderr_path).unwrap_or_default()
+    }
+
+    /// Waits until the log contains `text`.
+    pub fn wait_for(&mut self, text: &str, timeout: Duration) {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if self.log().contains(text) {
+                return;
+            }
+            if let Ok(Some(status)) = self.child.try_wait() {
+                panic!(
+                    "rangedock exited ({status}) before `{text}`:\n{}",
+                    self.log()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        panic!("no `{text}` within {timeout:?}:\n{}", self.log());
+    }
+
+    pub fn wait_exit(&mut self, timeout: Duration) -> ExitStatus {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return status;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let _ = self.child.kill();
+        panic!("rangedock did not exit within {timeout:?}:\n{}", self.log());
+    }
+}
+
+impl Drop for Run {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Polls `condition` until it holds, failing after `timeout`.
+pub fn wait_until(timeout: Duration, condition: impl Fn() -> bool) {
+    let deadline = Instant::now() + timeout;
+    while !condition() {
+        assert!(
+            Instant::now() < deadline,
+            "condition not met within {timeout:?}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+pub fn step_log(dir: &Path) -> PathBuf {
+    std::fs::read_dir(dir.join("logs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.to_string_lossy().ends_with(".steps.jsonl"))
+        .expect("no step log")
+}
+
+pub fn records(dir: &Path) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(step_log(dir)).unwrap();
+    // While the service runs, the last line may be half written: skip what does not parse yet.
+    text.lines()
+        .skip(1)
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+pub fn assert_replays_exactly(dir: &Path) {
+    let out = Command::new(env!("CARGO_BIN_EXE_rangedock"))
+        .arg("replay")
+        .arg(step_log(dir))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "replay: {text}");
+    assert!(text.contains(" 0 differ in what was sent"), "{text}");
+    let core_steps: u64 = text
+        .split(" core steps")
+        .next()
+        .and_then(|head| head.rsplit('(').next())
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or(0);
+    assert!(
+        core_steps > 50,
+        "replay stepped the core {core_steps} times: {text}"
+    );
+}
+
+pub fn docking_error(truth: [f64; 3], offset: [f64; 3], dimension: usize) -> f64 {
+    (0..dimension)
+        .map(|i| (truth[i] - (LANDMARK[i] + offset[i])).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Sends one COMMAND_LONG to the SITL as a ground station (system 255) would.
+pub fn pilot_command(sitl: &Sitl, command: MavMessage) {
+    let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let header = MavHeader {
+        system_id: 255,
+        component_id: 190,
+        sequence: 0,
+    };
+    let mut frame = Vec::new();
+    mavlink::write_versioned_msg(&mut frame, MavlinkVersion::V2, header, &command).unwrap();
+    socket.send_to(&frame, &sitl.local).unwrap();
+}
+
+pub fn px4_set_mode(main: f32, sub: f32) -> MavMessage {
+    rangedock::autopilot::translate::command(
+        1,
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [129.0, main, sub, 0.0, 0.0, 0.0, 0.0],
+    )
+}
