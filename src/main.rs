@@ -567,6 +567,10 @@ fn exit_code(
 
 /// `rangedock run --agent ID` on a formation mission.
 fn run_agent(path: &std::path::Path, overrides: &[String], agent: Option<u32>) -> ExitCode {
+    if let Err(e) = rangedock::mission::check_mission_file_mode(path) {
+        eprintln!("error: {e}");
+        return ExitCode::from(EXIT_INVALID);
+    }
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
         Err(e) => {

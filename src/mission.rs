@@ -71,6 +71,13 @@ pub struct AutopilotSection {
     /// Our MAVLink system id; default 1.
     #[serde(default)]
     pub system_id: Option<SystemId>,
+    /// MAVLink 2 signing: a file holding the 32-byte secret (32 raw bytes, or 64 hex digits
+    /// and at most one newline), mode 0600 or 0400. Unset: no signing.
+    #[serde(default)]
+    pub signing_key_file: Option<String>,
+    /// Where the signing timestamp is persisted; default `<signing_key_file>.timestamp`.
+    #[serde(default)]
+    pub signing_timestamp_file: Option<String>,
 }
 
 /// `[uwb]`: the tag.
@@ -247,6 +254,8 @@ pub struct ServiceSettings {
     pub url: String,
     pub autopilot: AutopilotChoice,
     pub system_id: SystemId,
+    /// MAVLink 2 signing on the autopilot link; the key was read and checked at load.
+    pub signing: Option<SigningSettings>,
     pub uwb: Option<UwbSettings>,
     pub engage: Engage,
     pub takeoff_alt_m: f64,
@@ -265,6 +274,72 @@ pub struct ServiceSettings {
     pub docked_threshold_m: f64,
     pub docked_hold_s: f64,
     pub log_dir: Option<std::path::PathBuf>,
+}
+
+/// The validated signing keys of `[autopilot]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SigningSettings {
+    pub key_file: std::path::PathBuf,
+    /// The key itself (Debug prints nothing of it).
+    pub key: crate::autopilot::signing::SigningKey,
+    pub timestamp_file: std::path::PathBuf,
+}
+
+/// Reads and checks `autopilot.signing_key_file` (permissions and format) at load, so a bad key
+/// is a config error before any traffic.
+fn signing_settings(a: &AutopilotSection) -> Result<Option<SigningSettings>, MissionError> {
+    use crate::autopilot::signing;
+    let Some(key_file) = &a.signing_key_file else {
+        if let Some(ts) = &a.signing_timestamp_file {
+            return Err(invalid(
+                "autopilot.signing_timestamp_file",
+                format!("{ts:?}"),
+                "needs autopilot.signing_key_file",
+            ));
+        }
+        return Ok(None);
+    };
+    if key_file.trim().is_empty() {
+        return Err(invalid(
+            "autopilot.signing_key_file",
+            "\"\"",
+            "must name a file",
+        ));
+    }
+    let key_file = std::path::PathBuf::from(key_file);
+    let key = signing::load_key(&key_file).map_err(|e| MissionError::Load {
+        path: "autopilot.signing_key_file".to_owned(),
+        message: e.to_string(),
+    })?;
+    let timestamp_file = a
+        .signing_timestamp_file
+        .as_ref()
+        .map_or_else(|| signing::default_timestamp_path(&key_file), Into::into);
+    Ok(Some(SigningSettings {
+        key_file,
+        key,
+        timestamp_file,
+    }))
+}
+
+/// A mission file that group or others may write could be edited into steering the vehicle
+/// elsewhere: refused, naming the file, its mode and the fix.
+pub fn check_mission_file_mode(path: &Path) -> Result<(), MissionError> {
+    use std::os::unix::fs::PermissionsExt;
+    let Ok(meta) = std::fs::metadata(path) else {
+        return Ok(()); // A missing file is reported by the loader.
+    };
+    let mode = meta.permissions().mode() & 0o7777;
+    if mode & 0o022 != 0 {
+        return Err(MissionError::Load {
+            path: path.display().to_string(),
+            message: format!(
+                "the mission file has mode {mode:04o}, writable by group or others; run `chmod go-w {}` (e.g. `chmod 644` or `chmod 600`)",
+                path.display()
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// The validated `[uwb]` section.
@@ -353,6 +428,7 @@ pub fn service_settings_from(
     check_link_url(&url)?;
     let autopilot = a.kind.unwrap_or(AutopilotChoice::Detect);
     let system_id = a.system_id.unwrap_or(SystemId::DEFAULT);
+    let signing = signing_settings(a)?;
     let uwb = match uwb {
         None => None,
         Some(u) => {
@@ -383,6 +459,7 @@ pub fn service_settings_from(
         url,
         autopilot,
         system_id,
+        signing,
         uwb,
         engage,
         takeoff_alt_m,
@@ -757,6 +834,7 @@ impl Mission {
                 message: "no such file".to_owned(),
             });
         }
+        check_mission_file_mode(path)?;
         let source = config::File::from(path).format(config::FileFormat::Toml);
         Self::build(source, overrides, label)
     }

@@ -62,10 +62,12 @@ async fn link_to_a_peer() -> (
         LinkConfig {
             url: format!("udpout:127.0.0.1:{port}"),
             system_id: 1,
+            signing: None,
         },
         Recorder::disabled(),
         &tracker,
-    );
+    )
+    .unwrap();
     (peer, tracker, handle)
 }
 

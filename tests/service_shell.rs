@@ -96,6 +96,7 @@ async fn injected_endpoints_carry_decisions_and_one_cancel_ends_everything() {
         mavlink: LinkConfig {
             url: format!("udpout:{}", autopilot.local_addr().unwrap()),
             system_id: 1,
+            signing: None,
         },
         uwb: UwbEndpoint::Samples { samples, epoch },
         log_dir: Some(logs.clone()),

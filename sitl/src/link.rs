@@ -10,6 +10,12 @@
 //! are skipped, never fatal) and hand them to the simulation loop over a channel; sending
 //! happens on the simulation thread. Outgoing frames are MAVLink 2.
 //!
+//! With a signing key (`--signing-key-file`) the links enforce MAVLink 2 signing like an
+//! autopilot with signing on (<https://mavlink.io/en/guide/message_signing.html>): every frame
+//! out is signed, and a reader thread drops every frame in that is unsigned, badly signed or
+//! replayed, except what the personality accepts unsigned ([`Signing::accepts_unsigned`]),
+//! and says so once in the log.
+//!
 //! Optionally the reader threads stamp every setpoint they parse into a [`SetpointLog`], so a
 //! benchmark sees the rate and jitter of setpoints as they arrive.
 
@@ -23,7 +29,107 @@ use std::time::{Duration, SystemTime};
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::error::MessageReadError;
-use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
+use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader, MavlinkVersion};
+use rangedock::autopilot::signing::{self, Signer, SigningKey};
+
+/// Signing shared by every link and reader thread of the simulator.
+#[derive(Debug)]
+pub struct Signing {
+    signer: Mutex<Signer>,
+    /// ArduPilot: RADIO_STATUS is accepted unsigned (the accept list of ArduPilot's
+    /// `GCS_Signing.cpp`: telemetry radios inject it and cannot sign). PX4 documents
+    /// "exceptions for safety-critical messages" (docs.px4.io, mavlink/message_signing)
+    /// without a list we model: none.
+    accept_radio_status: bool,
+    rejected: std::sync::atomic::AtomicU64,
+}
+
+/// MAVLink message id of RADIO_STATUS.
+const RADIO_STATUS_ID: u32 = 109;
+
+fn signing_now() -> u64 {
+    signing::timestamp_from_unix(
+        SystemTime::now()
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .unwrap_or_default(),
+    )
+}
+
+impl Signing {
+    /// `ardupilot`: accept RADIO_STATUS unsigned, as ArduPilot does.
+    pub fn new(key: SigningKey, ardupilot: bool) -> Arc<Self> {
+        let now = signing_now();
+        Arc::new(Self {
+            // Link id 0: the one link of each vehicle (a simulator needs no persisted
+            // timestamp: it starts from the wall clock).
+            signer: Mutex::new(Signer::new(key, 0, now)),
+            accept_radio_status: ardupilot,
+            rejected: std::sync::atomic::AtomicU64::new(0),
+        })
+    }
+
+    /// Whether this message may come in unsigned.
+    pub fn accepts_unsigned(&self, message_id: u32) -> bool {
+        self.accept_radio_status && message_id == RADIO_STATUS_ID
+    }
+
+    /// Frames dropped so far.
+    pub fn rejected(&self) -> u64 {
+        self.rejected.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// Whether `frame` may be handled; a drop is counted, the first one logged.
+    fn admit(&self, frame: &MAVLinkMessageRaw) -> bool {
+        let verdict = match self.signer.lock() {
+            Ok(mut signer) => signer.verify(frame, signing_now()),
+            Err(_) => return false,
+        };
+        match verdict {
+            Ok(()) => true,
+            Err(signing::Rejection::Unsigned) if self.accepts_unsigned(frame.message_id()) => true,
+            Err(why) => {
+                let before = self
+                    .rejected
+                    .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                if before == 0 {
+                    tracing::warn!(
+                        "MAVLink signing: ignoring a {} message (id {}) from system {} component {}; unsigned and badly signed input is ignored",
+                        why.describe(),
+                        frame.message_id(),
+                        frame.system_id(),
+                        frame.component_id()
+                    );
+                }
+                false
+            }
+        }
+    }
+
+    fn encode(&self, header: MavHeader, message: &MavMessage) -> Option<Vec<u8>> {
+        let mut signer = self.signer.lock().ok()?;
+        let frame = signer.encode(header, message, signing_now());
+        Some(frame.raw_bytes().to_vec())
+    }
+}
+
+/// Decodes one raw frame the signing policy admits (`None`: dropped or undecodable).
+fn admit_and_decode(
+    frame: &MAVLinkMessageRaw,
+    signing: Option<&Signing>,
+) -> Option<(MavHeader, MavMessage)> {
+    if let Some(signing) = signing
+        && !signing.admit(frame)
+    {
+        return None;
+    }
+    match signing::decode(frame) {
+        Ok(decoded) => Some(decoded),
+        Err(e) => {
+            tracing::debug!("skipping undecodable MAVLink payload: {e:?}");
+            None
+        }
+    }
+}
 
 /// Something a reader thread observed.
 #[derive(Debug)]
@@ -79,6 +185,7 @@ pub struct Link {
     vehicle: usize,
     transport: Transport,
     local: SocketAddr,
+    signing: Option<Arc<Signing>>,
 }
 
 /// Arrival times of setpoints: one line `unix_time_s,vehicle` each, flushed per line (the
@@ -122,11 +229,19 @@ fn note_setpoint(log: Option<&SetpointLog>, vehicle: usize, message: &MavMessage
     }
 }
 
-fn parse_datagram(datagram: &[u8], mut deliver: impl FnMut(MavHeader, MavMessage)) {
+fn parse_datagram(
+    datagram: &[u8],
+    signing: Option<&Signing>,
+    mut deliver: impl FnMut(MavHeader, MavMessage),
+) {
     let mut reader = MavlinkReader::new(datagram);
     loop {
-        match reader.read_any_message::<MavMessage>() {
-            Ok((header, message)) => deliver(header, message),
+        match reader.read_any_raw_message::<MavMessage>() {
+            Ok(frame) => {
+                if let Some((header, message)) = admit_and_decode(&frame, signing) {
+                    deliver(header, message);
+                }
+            }
             Err(MessageReadError::Parse(e)) => {
                 tracing::debug!("skipping undecodable MAVLink payload: {e:?}");
             }
@@ -143,7 +258,9 @@ impl Link {
         remote: SocketAddr,
         inbound: Sender<Inbound>,
         setpoints: Option<SetpointLog>,
+        signing: Option<Arc<Signing>>,
     ) -> Result<Self, LinkError> {
+        let reader_signing = signing.clone();
         let socket =
             UdpSocket::bind(bind).map_err(|source| LinkError::Bind { addr: bind, source })?;
         let local = socket.local_addr()?;
@@ -156,16 +273,20 @@ impl Link {
                     match reader.recv_from(&mut buf) {
                         Ok((n, from)) => {
                             let mut closed = false;
-                            parse_datagram(&buf[..n], |header, message| {
-                                note_setpoint(setpoints.as_ref(), vehicle, &message);
-                                let event = Inbound::Message {
-                                    vehicle,
-                                    header,
-                                    message: Box::new(message),
-                                    from,
-                                };
-                                closed |= inbound.send(event).is_err();
-                            });
+                            parse_datagram(
+                                &buf[..n],
+                                reader_signing.as_deref(),
+                                |header, message| {
+                                    note_setpoint(setpoints.as_ref(), vehicle, &message);
+                                    let event = Inbound::Message {
+                                        vehicle,
+                                        header,
+                                        message: Box::new(message),
+                                        from,
+                                    };
+                                    closed |= inbound.send(event).is_err();
+                                },
+                            );
                             if closed {
                                 return;
                             }
@@ -186,6 +307,7 @@ impl Link {
                 latched: false,
             },
             local,
+            signing,
         })
     }
 
@@ -195,7 +317,9 @@ impl Link {
         listen: SocketAddr,
         inbound: Sender<Inbound>,
         setpoints: Option<SetpointLog>,
+        signing: Option<Arc<Signing>>,
     ) -> Result<Self, LinkError> {
+        let reader_signing = signing.clone();
         let listener = TcpListener::bind(listen).map_err(|source| LinkError::Bind {
             addr: listen,
             source,
@@ -232,13 +356,19 @@ impl Link {
                     }
                     let inbound = inbound.clone();
                     let setpoints = setpoints.clone();
+                    let signing = reader_signing.clone();
                     let spawned = thread::Builder::new()
                         .name(format!("mavlink-tcp-{vehicle}"))
                         .spawn(move || {
                             let mut reader = MavlinkReader::new(reader);
                             loop {
-                                match reader.read_any_message::<MavMessage>() {
-                                    Ok((header, message)) => {
+                                match reader.read_any_raw_message::<MavMessage>() {
+                                    Ok(frame) => {
+                                        let Some((header, message)) =
+                                            admit_and_decode(&frame, signing.as_deref())
+                                        else {
+                                            continue;
+                                        };
                                         note_setpoint(setpoints.as_ref(), vehicle, &message);
                                         let event = Inbound::Message {
                                             vehicle,
@@ -272,6 +402,7 @@ impl Link {
                 clients: Vec::new(),
             },
             local,
+            signing,
         })
     }
 
@@ -325,13 +456,21 @@ impl Link {
 
     /// Sends one frame; I/O errors are logged (a dead TCP client is dropped), never fatal.
     pub fn send(&mut self, header: MavHeader, message: &MavMessage) {
-        let mut frame = Vec::with_capacity(280);
-        if let Err(e) =
-            mavlink::write_versioned_msg(&mut frame, MavlinkVersion::V2, header, message)
-        {
-            tracing::warn!("cannot encode {message:?}: {e}");
-            return;
-        }
+        let frame = if let Some(signing) = &self.signing {
+            match signing.encode(header, message) {
+                Some(frame) => frame,
+                None => return,
+            }
+        } else {
+            let mut frame = Vec::with_capacity(280);
+            if let Err(e) =
+                mavlink::write_versioned_msg(&mut frame, MavlinkVersion::V2, header, message)
+            {
+                tracing::warn!("cannot encode {message:?}: {e}");
+                return;
+            }
+            frame
+        };
         match &mut self.transport {
             Transport::Udp { socket, remote, .. } => {
                 if let Err(e) = socket.send_to(&frame, *remote) {
@@ -360,7 +499,7 @@ mod tests {
     #[test]
     fn every_tcp_client_gets_every_frame() {
         let (tx, rx) = std::sync::mpsc::channel();
-        let mut link = Link::tcp_server(0, "127.0.0.1:0".parse().unwrap(), tx, None).unwrap();
+        let mut link = Link::tcp_server(0, "127.0.0.1:0".parse().unwrap(), tx, None, None).unwrap();
         let address = link.local_addr();
         let mut clients = Vec::new();
         for _ in 0..2 {

@@ -103,6 +103,12 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
             }
         },
     };
+    let signing = settings.signing_key.clone().map(|key| {
+        crate::link::Signing::new(
+            key,
+            settings.autopilot == crate::autopilot::AutopilotKind::Ardupilot,
+        )
+    });
     let mut slots = Vec::new();
     for (i, endpoint) in settings.endpoints.iter().enumerate() {
         let system_id = (i + 1) as u8;
@@ -114,10 +120,17 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
             ..world_origin
         };
         let link = match endpoint {
-            Endpoint::Udp { bind, remote } => {
-                Link::udp(i, *bind, *remote, tx.clone(), setpoints.clone())
+            Endpoint::Udp { bind, remote } => Link::udp(
+                i,
+                *bind,
+                *remote,
+                tx.clone(),
+                setpoints.clone(),
+                signing.clone(),
+            ),
+            Endpoint::Tcp { listen } => {
+                Link::tcp_server(i, *listen, tx.clone(), setpoints.clone(), signing.clone())
             }
-            Endpoint::Tcp { listen } => Link::tcp_server(i, *listen, tx.clone(), setpoints.clone()),
         }
         .map_err(|source| RunError::Link {
             vehicle: i + 1,

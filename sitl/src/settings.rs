@@ -217,6 +217,12 @@ pub struct Cli {
     /// is parsed, flushed per line. For footprint benchmarks (rate and jitter as received).
     #[arg(long)]
     pub setpoint_log: Option<PathBuf>,
+    /// Enforce MAVLink 2 signing with the key in this file (the format and mode rangedock's
+    /// `[autopilot] signing_key_file` takes: 32 raw bytes or 64 hex digits, mode 0600/0400).
+    /// Unsigned and badly signed input is ignored (ArduPilot: except RADIO_STATUS), output is
+    /// signed.
+    #[arg(long)]
+    pub signing_key_file: Option<PathBuf>,
 
     /// Disable the UWB tag emulator.
     #[arg(long)]
@@ -291,6 +297,7 @@ struct SitlFile {
     reboot_silence_s: Option<f64>,
     truth_out: Option<PathBuf>,
     setpoint_log: Option<PathBuf>,
+    signing_key_file: Option<PathBuf>,
     #[serde(default)]
     no_uwb: bool,
     uwb_protocol: Option<UwbProtocol>,
@@ -347,6 +354,8 @@ pub enum SettingsError {
         value: String,
         reason: &'static str,
     },
+    #[error("signing_key_file: {0}")]
+    Signing(String),
 }
 
 /// Fault injection schedule.
@@ -435,6 +444,8 @@ pub struct Settings {
     pub truth_out: Option<PathBuf>,
     /// Setpoint arrival log, if requested.
     pub setpoint_log: Option<PathBuf>,
+    /// MAVLink 2 signing key, when signing is enforced.
+    pub signing_key: Option<rangedock::autopilot::signing::SigningKey>,
     /// `None` when the emulator is disabled.
     pub uwb: Option<UwbSettings>,
 }
@@ -761,6 +772,13 @@ impl Settings {
             faults,
             truth_out: cli.truth_out.or(file.truth_out),
             setpoint_log: cli.setpoint_log.or(file.setpoint_log),
+            signing_key: match cli.signing_key_file.or(file.signing_key_file) {
+                None => None,
+                Some(path) => Some(
+                    rangedock::autopilot::signing::load_key(&path)
+                        .map_err(|e| SettingsError::Signing(e.to_string()))?,
+                ),
+            },
             uwb,
         })
     }

@@ -4,18 +4,27 @@
 //! goes to the flight recorder (which never blocks), and every received frame, parse error and
 //! dropped send is counted.
 //!
+//! With [`LinkConfig::signing`] set, MAVLink 2 signing is enforced ([`super::signing`]): every
+//! frame out is signed, every frame in that is unsigned or badly signed (or a replay) is
+//! dropped before translation and counted in [`LinkCounters::signature_rejected`]; the first
+//! drop is logged at once, later ones at most every [`REJECT_LOG_EVERY`] as a summary. The
+//! signing timestamp is written to its file every [`signing::PERSIST_EVERY`] and when the link
+//! ends.
+//!
 //! The link lives as long as the service's sender: when the service drops
 //! [`LinkHandle::outgoing`], the task sends what is still queued (the final zero setpoint) and
 //! ends.
 
+use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, SystemTime};
 
 use mavlink::dialects::common::MavMessage;
-use mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion};
+use mavlink::{AsyncMavConnection, MAVLinkMessageRaw, MavHeader, MavlinkVersion};
 use tokio::sync::mpsc;
 
+use super::signing::{self, Rejection, Signer, SigningKey, TimestampFile};
 use super::translate::{self, VehicleEvent};
 use crate::service::records::{Record, Recorder};
 
@@ -30,6 +39,32 @@ pub struct LinkConfig {
     pub url: String,
     /// Our MAVLink system id (the vehicle's, by convention).
     pub system_id: u8,
+    /// MAVLink 2 signing, enforced both ways; `None`: no signing.
+    pub signing: Option<LinkSigning>,
+}
+
+/// Signing settings of the link (`[autopilot] signing_key_file`, `signing_timestamp_file`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkSigning {
+    pub key: SigningKey,
+    /// Where the signing timestamp is persisted.
+    pub timestamp_file: std::path::PathBuf,
+}
+
+/// Our link id in the signature (the spec: the sender's channel; we have one link).
+pub const SIGNING_LINK_ID: u8 = 0;
+
+/// Rejected frames are summarised in the log at most this often (the first is logged at once).
+pub const REJECT_LOG_EVERY: Duration = Duration::from_secs(10);
+
+/// Setting up the link failed before any traffic.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkSetupError {
+    #[error("signing timestamp file {path}: {source}")]
+    Timestamp {
+        path: String,
+        source: std::io::Error,
+    },
 }
 
 /// What the link tells the service.
@@ -46,6 +81,8 @@ pub struct LinkCounters {
     pub received: AtomicU64,
     pub parse_errors: AtomicU64,
     pub send_dropped: AtomicU64,
+    /// Frames dropped by signing: unsigned, badly signed, replayed (only with signing on).
+    pub signature_rejected: AtomicU64,
 }
 
 impl LinkCounters {
@@ -71,27 +108,127 @@ impl LinkHandle {
     }
 }
 
-/// Starts the link task on `tracker`.
+/// The wall clock as a signing timestamp.
+fn signing_now() -> u64 {
+    signing::timestamp_from_unix(
+        SystemTime::now()
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .unwrap_or_default(),
+    )
+}
+
+/// Signing while the link runs: the pure [`Signer`], where its timestamp is persisted, and the
+/// rate limit of the rejection log.
+struct SigningState {
+    signer: Signer,
+    file: TimestampFile,
+    rejected: BTreeMap<Rejection, u64>,
+    first_logged: bool,
+    last_summary: Option<tokio::time::Instant>,
+}
+
+impl SigningState {
+    /// Reads the persisted timestamp, starts past it, and writes the start value at once, so
+    /// an unwritable file stops the service before it sends anything.
+    fn start(config: &LinkSigning) -> Result<Self, LinkSetupError> {
+        let file = TimestampFile::new(config.timestamp_file.clone());
+        let fail = |source| LinkSetupError::Timestamp {
+            path: config.timestamp_file.display().to_string(),
+            source,
+        };
+        let persisted = file.load().map_err(fail)?;
+        let initial = signing::initial_timestamp(signing_now(), persisted);
+        file.store(initial).map_err(fail)?;
+        tracing::info!(
+            "MAVLink signing on (link id {SIGNING_LINK_ID}): unsigned and badly signed messages are dropped; timestamp {initial} (persisted {}), stored in {}",
+            persisted.map_or_else(|| "none".to_owned(), |p| p.to_string()),
+            file.path().display()
+        );
+        Ok(Self {
+            signer: Signer::new(config.key.clone(), SIGNING_LINK_ID, initial),
+            file,
+            rejected: BTreeMap::new(),
+            first_logged: false,
+            last_summary: None,
+        })
+    }
+
+    fn persist(&self) {
+        if let Err(e) = self.file.store(self.signer.timestamp()) {
+            tracing::warn!(
+                "MAVLink signing: cannot store the timestamp in {}: {e}",
+                self.file.path().display()
+            );
+        }
+    }
+
+    fn note_rejection(&mut self, why: Rejection, frame: &MAVLinkMessageRaw) {
+        *self.rejected.entry(why).or_default() += 1;
+        if !self.first_logged {
+            self.first_logged = true;
+            self.last_summary = Some(tokio::time::Instant::now());
+            tracing::warn!(
+                "MAVLink signing: dropped a {} message (id {}) from system {} component {}; every unsigned or badly signed message is dropped and counted (is the autopilot signing with the same key?)",
+                why.describe(),
+                frame.message_id(),
+                frame.system_id(),
+                frame.component_id()
+            );
+            self.rejected.clear();
+        }
+    }
+
+    fn summarise(&mut self) {
+        if self.rejected.is_empty()
+            || self
+                .last_summary
+                .is_some_and(|t| t.elapsed() < REJECT_LOG_EVERY)
+        {
+            return;
+        }
+        let parts: Vec<String> = self
+            .rejected
+            .iter()
+            .map(|(why, n)| format!("{n} {}", why.describe()))
+            .collect();
+        tracing::warn!(
+            "MAVLink signing: dropped {} more messages: {}",
+            self.rejected.values().sum::<u64>(),
+            parts.join(", ")
+        );
+        self.rejected.clear();
+        self.last_summary = Some(tokio::time::Instant::now());
+    }
+}
+
+/// Starts the link task on `tracker`. Fails only when signing is on and its timestamp file
+/// cannot be read or written.
 pub fn spawn(
     config: LinkConfig,
     recorder: Recorder,
     tracker: &tokio_util::task::TaskTracker,
-) -> LinkHandle {
+) -> Result<LinkHandle, LinkSetupError> {
+    let signing = config
+        .signing
+        .as_ref()
+        .map(SigningState::start)
+        .transpose()?;
     let (event_tx, events) = mpsc::channel(1024);
     let (outgoing, out_rx) = mpsc::channel(256);
     let counters = Arc::new(LinkCounters::default());
     tracker.spawn(run(
         config,
+        signing,
         recorder,
         Arc::clone(&counters),
         event_tx,
         out_rx,
     ));
-    LinkHandle {
+    Ok(LinkHandle {
         events,
         outgoing,
         counters,
-    }
+    })
 }
 
 fn record(recorder: &Recorder, header: MavHeader, message: &MavMessage) {
@@ -117,14 +254,58 @@ async fn pause(delay: Duration, outgoing: &mut mpsc::Receiver<MavMessage>) -> bo
     }
 }
 
+/// Sends one message: signed (with our own sequence numbers) when signing is on.
+async fn send_one(
+    connection: &mavlink::AsyncConnection<MavMessage>,
+    signing: &mut Option<SigningState>,
+    header: &mut MavHeader,
+    message: &MavMessage,
+) -> Result<(), mavlink::error::MessageWriteError> {
+    match signing {
+        None => connection.send(header, message).await.map(drop),
+        Some(state) => {
+            let frame = state.signer.encode(*header, message, signing_now());
+            header.sequence = header.sequence.wrapping_add(1);
+            connection
+                .send_raw(&MAVLinkMessageRaw::V2(frame))
+                .await
+                .map(drop)
+        }
+    }
+}
+
 async fn run(
     config: LinkConfig,
+    mut signing: Option<SigningState>,
     recorder: Recorder,
     counters: Arc<LinkCounters>,
     events: mpsc::Sender<LinkEvent>,
+    outgoing: mpsc::Receiver<MavMessage>,
+) {
+    run_connected(
+        &config,
+        &mut signing,
+        &recorder,
+        &counters,
+        &events,
+        outgoing,
+    )
+    .await;
+    // Ended (the service is done): the last timestamp goes to its file.
+    if let Some(state) = &signing {
+        state.persist();
+    }
+}
+
+async fn run_connected(
+    config: &LinkConfig,
+    signing: &mut Option<SigningState>,
+    recorder: &Recorder,
+    counters: &LinkCounters,
+    events: &mpsc::Sender<LinkEvent>,
     mut outgoing: mpsc::Receiver<MavMessage>,
 ) {
-    let header = MavHeader {
+    let mut header = MavHeader {
         system_id: u32::from(config.system_id),
         component_id: COMPANION_COMPONENT_ID,
         sequence: 0,
@@ -162,13 +343,27 @@ async fn run(
         let _ = events.send(LinkEvent::Connected).await;
         let mut heartbeat = tokio::time::interval(Duration::from_secs(1));
         heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let mut persist = tokio::time::interval(signing::PERSIST_EVERY);
+        persist.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         let reason = loop {
             tokio::select! {
                 // Cancel-safe: the async reader keeps partial frames buffered.
-                received = connection.recv() => match received {
-                    Ok((h, message)) => {
+                received = connection.recv_raw() => match received {
+                    Ok(frame) => {
+                        if let Some(state) = signing.as_mut()
+                            && let Err(why) = state.signer.verify(&frame, signing_now())
+                        {
+                            LinkCounters::bump(&counters.signature_rejected);
+                            state.note_rejection(why, &frame);
+                            continue;
+                        }
+                        let Ok((h, message)) = signing::decode(&frame) else {
+                            // Malformed content is skipped and counted, never fatal.
+                            LinkCounters::bump(&counters.parse_errors);
+                            continue;
+                        };
                         LinkCounters::bump(&counters.received);
-                        record(&recorder, h, &message);
+                        record(recorder, h, &message);
                         if let Some(event) = translate::translate(h.system_id, h.component_id, &message)
                             && events.send(LinkEvent::Vehicle(event)).await.is_err()
                         {
@@ -181,13 +376,12 @@ async fn run(
                         | std::io::ErrorKind::Interrupted => {}
                         _ => break format!("receive: {e}"),
                     },
-                    // Malformed content is skipped and counted, never fatal.
                     Err(_) => LinkCounters::bump(&counters.parse_errors),
                 },
                 queued = outgoing.recv() => match queued {
                     Some(message) => {
-                        record(&recorder, header, &message);
-                        if let Err(e) = connection.send(&header, &message).await {
+                        record(recorder, header, &message);
+                        if let Err(e) = send_one(&connection, signing, &mut header, &message).await {
                             break format!("send: {e}");
                         }
                     }
@@ -196,9 +390,15 @@ async fn run(
                 },
                 _ = heartbeat.tick() => {
                     let message = translate::companion_heartbeat();
-                    record(&recorder, header, &message);
-                    if let Err(e) = connection.send(&header, &message).await {
+                    record(recorder, header, &message);
+                    if let Err(e) = send_one(&connection, signing, &mut header, &message).await {
                         break format!("send: {e}");
+                    }
+                }
+                _ = persist.tick(), if signing.is_some() => {
+                    if let Some(state) = signing.as_mut() {
+                        state.persist();
+                        state.summarise();
                     }
                 }
             }

@@ -4,6 +4,7 @@
 
 pub mod formation_wire;
 pub mod link;
+pub mod signing;
 pub mod translate;
 
 pub use translate::{AutopilotKind, FlightMode, VehicleEvent};

@@ -36,6 +36,7 @@ impl FormationFile {
 
     /// Validates the mission; load errors name the file.
     pub fn mission(&self) -> Result<FormationMission, MissionError> {
+        crate::mission::check_mission_file_mode(&self.path)?;
         FormationMission::from_toml_str(&self.text).map_err(|e| match e {
             MissionError::Load { message, .. } => MissionError::Load {
                 path: self.path.display().to_string(),

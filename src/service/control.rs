@@ -138,6 +138,10 @@ pub struct Counters {
     pub link_parse_errors: u64,
     /// Outgoing MAVLink messages dropped because the link's queue was full.
     pub link_tx_dropped: u64,
+    /// MAVLink frames dropped by message signing (unsigned, bad signature, replayed); always 0
+    /// with signing off, and then left out of the record.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub link_signature_rejected: u64,
     /// UWB frames decoded.
     pub uwb_frames: u64,
     /// UWB bytes or frames rejected (checksum, length, syntax, overflow, limits).
@@ -148,6 +152,10 @@ pub struct Counters {
     pub uwb_disconnects: u64,
     /// Step-log and tlog records dropped because the writer lagged.
     pub records_dropped: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// One control period's inputs.
@@ -1449,6 +1457,7 @@ impl MissionControl {
                 + c.uwb_dropped
                 + c.records_dropped
                 + c.link_tx_dropped
+                + c.link_signature_rejected
                 > 0
             {
                 Severity::Warning
@@ -1458,10 +1467,15 @@ impl MissionControl {
             out.log(
                 level,
                 format!(
-                    "counters: MAVLink rx {} parse_errors {} tx_dropped {}; uwb frames {} errors {} dropped {} disconnects {}; records dropped {}",
+                    "counters: MAVLink rx {} parse_errors {} tx_dropped {}{}; uwb frames {} errors {} dropped {} disconnects {}; records dropped {}",
                     c.link_rx,
                     c.link_parse_errors,
                     c.link_tx_dropped,
+                    if c.link_signature_rejected > 0 {
+                        format!(" signature_rejected {}", c.link_signature_rejected)
+                    } else {
+                        String::new()
+                    },
                     c.uwb_frames,
                     c.uwb_errors,
                     c.uwb_dropped,

@@ -48,6 +48,8 @@ pub enum ServiceError {
     LinkEnded,
     #[error("the formation mission has no agent {0}")]
     NoAgent(u32),
+    #[error("MAVLink link: {0}")]
+    LinkSetup(#[from] crate::autopilot::link::LinkSetupError),
 }
 
 /// Where the ranges come from.
@@ -109,6 +111,10 @@ impl Endpoints {
             mavlink: LinkConfig {
                 url: service.url.clone(),
                 system_id: service.system_id.get(),
+                signing: service.signing.as_ref().map(|s| link::LinkSigning {
+                    key: s.key.clone(),
+                    timestamp_file: s.timestamp_file.clone(),
+                }),
             },
             uwb: UwbEndpoint::Serial(port),
             log_dir: service.log_dir.clone(),
@@ -202,6 +208,7 @@ fn counters(link: &link::LinkHandle, uwb: &ReaderStats, recorder: &Recorder) -> 
         link_rx: c.received.load(Ordering::Relaxed),
         link_parse_errors: c.parse_errors.load(Ordering::Relaxed),
         link_tx_dropped: c.send_dropped.load(Ordering::Relaxed),
+        link_signature_rejected: c.signature_rejected.load(Ordering::Relaxed),
         uwb_frames: d.frames_ok,
         uwb_errors: d.checksum_errors
             + d.length_errors
@@ -308,7 +315,7 @@ async fn run_control(
         }
     };
     let tracker = TaskTracker::new();
-    let mut link = link::spawn(endpoints.mavlink, recorder.clone(), &tracker);
+    let mut link = link::spawn(endpoints.mavlink, recorder.clone(), &tracker)?;
     let period = Duration::from_secs_f64(period_s);
     notify_systemd("READY=1");
     let mut ticker = tokio::time::interval(period);
