@@ -139,11 +139,17 @@ fn hex(text: &str) -> Vec<u8> {
 }
 
 fn peer(url: &str, key: &str, expect: &str) -> std::process::Output {
+    let observer = ["--observer-key", KEY_A];
     let python = peers_python::python(&["pymavlink"]);
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/peers/signing_peer.py");
     let mut child = Command::new(python)
         .arg(script)
         .args(["--connect", url, "--key", key, "--expect", expect])
+        .args(if expect == "ignored" {
+            &observer[..]
+        } else {
+            &[]
+        })
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()

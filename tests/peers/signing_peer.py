@@ -5,11 +5,12 @@ TCP, signing enforced with --signing-key-file).
 --expect obeyed   pymavlink verifies every SITL frame with the key (goodsig > 0, badsig = 0,
                   every message signed), and the SITL obeys its signed GUIDED + arm
 --expect ignored  for 3 s pymavlink sends GUIDED + arm signed with --key (a wrong key, or
-                  none); a second, passive connection (no key: pymavlink then checks no
-                  signature) sees every SITL frame signed, no COMMAND_ACK, and the copter
-                  still disarmed in STABILIZE
+                  none); a second, passive connection verifying with --observer-key (the
+                  SITL's key) sees every SITL frame validly signed, no COMMAND_ACK, and the
+                  copter still disarmed in STABILIZE
 
 usage: signing_peer.py --connect tcp:127.0.0.1:PORT --key HEX|none --expect obeyed|ignored
+       [--observer-key HEX]
 """
 import os
 import sys
@@ -46,9 +47,9 @@ def obeyed(url, key):
     print(f"verified {s.goodsig_count} SITL signatures", flush=True)
 
 
-def ignored(url, key):
+def ignored(url, key, observer_key):
     sender = signed_connection(url, key)
-    observer = connect(url)  # no key: pymavlink accepts signed frames without checking them
+    observer = signed_connection(url, observer_key)
     hb = wait_heartbeat(observer, 10.0)
     check(hb.get_signed(), "the SITL's HEARTBEAT is not signed")
     target = hb.get_srcSystem()
@@ -75,6 +76,9 @@ def ignored(url, key):
     check(last.custom_mode == 0, f"the mode changed to {last.custom_mode}")
     last = wait_heartbeat(observer, 3.0)
     check(not is_armed(last) and last.custom_mode == 0, "armed or GUIDED after the attempts")
+    s = observer.mav.signing
+    check(s.goodsig_count > 0 and s.badsig_count == 0,
+          f"observer: {s.goodsig_count} good, {s.badsig_count} bad SITL signatures")
 
 
 def main():
@@ -84,7 +88,7 @@ def main():
     if expect == "obeyed":
         obeyed(url, key)
     elif expect == "ignored":
-        ignored(url, key)
+        ignored(url, key, arg("observer-key"))
     else:
         raise SystemExit(f"unknown --expect {expect}")
 
