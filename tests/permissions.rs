@@ -165,7 +165,7 @@ fn a_key_file_of_the_wrong_size_or_format_is_refused_without_echoing_it() {
         (Vec::new(), "holds 0 bytes"),
         (format!("{hex}\n\n").into_bytes(), "holds 66 bytes"),
         (format!("{}zz", &hex[..62]).into_bytes(), "not a hex digit"),
-        (hex[..63].as_bytes().to_vec(), "holds 63 bytes"),
+        (hex.as_bytes()[..63].to_vec(), "holds 63 bytes"),
     ] {
         std::fs::write(&key, &content).unwrap();
         chmod(&key, 0o600);
