@@ -67,10 +67,12 @@ async fn link_to_a_peer() -> (
                 system_id: None,
                 component_id: 1,
             },
+            signing: None,
         },
         Recorder::disabled(),
         &tracker,
-    );
+    )
+    .unwrap();
     (peer, tracker, handle)
 }
 
@@ -200,10 +202,12 @@ async fn a_udpin_link_answers_its_autopilot_only_whoever_else_writes_to_the_port
                 system_id: None,
                 component_id: 1,
             },
+            signing: None,
         },
         Recorder::disabled(),
         &tracker,
-    );
+    )
+    .unwrap();
     let ours = format!("127.0.0.1:{port}");
     let autopilot = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
     let spoofer = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();

@@ -101,6 +101,7 @@ async fn injected_endpoints_carry_decisions_and_one_cancel_ends_everything() {
                 system_id: None,
                 component_id: 1,
             },
+            signing: None,
         },
         uwb: UwbEndpoint::Samples { samples, epoch },
         log_dir: Some(logs.clone()),

@@ -12,7 +12,7 @@ use std::io;
 use std::net::SocketAddr;
 
 use mavlink::dialects::common::MavMessage;
-use mavlink::{MavHeader, MavlinkReader};
+use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader};
 
 use super::translate::{Translation, VehicleEvent, classify};
 
@@ -36,32 +36,35 @@ impl Identity {
     }
 }
 
-/// Every message in one datagram (several frames may share one; undecodable ones are skipped).
-pub fn messages_in(datagram: &[u8]) -> Vec<(MavHeader, MavMessage)> {
+/// Every CRC-valid frame in one datagram (several frames may share one).
+pub fn frames_in(datagram: &[u8]) -> Vec<MAVLinkMessageRaw> {
     let mut reader = MavlinkReader::new(datagram);
-    let mut messages = Vec::new();
+    let mut frames = Vec::new();
     loop {
-        match reader.read_any_message::<MavMessage>() {
-            Ok(message) => messages.push(message),
+        match reader.read_any_raw_message::<MavMessage>() {
+            Ok(frame) => frames.push(frame),
             Err(mavlink::error::MessageReadError::Parse(_)) => {}
-            Err(_) => return messages,
+            Err(_) => return frames,
         }
     }
 }
 
-/// The first datagram that holds a heartbeat of the autopilot, with where it came from, and
-/// the autopilot's datagrams that were queued behind it.
+/// Where the autopilot was heard, the socket connected to it, and the messages of the
+/// datagram that carried its heartbeat and of those queued behind it.
 pub struct FirstContact {
     pub socket: std::net::UdpSocket,
     pub from: SocketAddr,
-    pub datagrams: Vec<Vec<u8>>,
+    pub messages: Vec<(MavHeader, MavMessage)>,
 }
 
 /// Listens on `bind` until the autopilot's heartbeat arrives; the returned socket is connected
-/// to its sender. Datagrams before it (anyone's) are dropped; `ignored` counts them.
+/// to its sender. `accept` turns a frame into a message, or refuses it (signing: each frame is
+/// checked once, here or later, never twice); datagrams before the heartbeat (anyone's) are
+/// dropped and `ignored` counts them.
 pub async fn wait_for_autopilot(
     bind: &str,
     identity: Identity,
+    mut accept: impl FnMut(&MAVLinkMessageRaw) -> Option<(MavHeader, MavMessage)>,
     mut ignored: impl FnMut(),
 ) -> io::Result<FirstContact> {
     let socket = tokio::net::UdpSocket::bind(bind).await?;
@@ -69,18 +72,20 @@ pub async fn wait_for_autopilot(
     let mut buffer = vec![0u8; 65_536];
     loop {
         let (length, from) = socket.recv_from(&mut buffer).await?;
-        let datagram = &buffer[..length];
-        if messages_in(datagram)
+        let mut messages: Vec<_> = frames_in(&buffer[..length])
+            .iter()
+            .filter_map(&mut accept)
+            .collect();
+        if messages
             .iter()
             .any(|(header, message)| identity.is_heartbeat_of(header, message))
         {
-            let mut datagrams = vec![datagram.to_vec()];
             socket.connect(from).await?;
             // connect(2) filters what arrives from now on; what was queued before is read
             // here and only the autopilot's is kept.
             while let Ok((length, sender)) = socket.try_recv_from(&mut buffer) {
                 if sender == from {
-                    datagrams.push(buffer[..length].to_vec());
+                    messages.extend(frames_in(&buffer[..length]).iter().filter_map(&mut accept));
                 } else {
                     ignored();
                 }
@@ -88,7 +93,7 @@ pub async fn wait_for_autopilot(
             return Ok(FirstContact {
                 socket: socket.into_std()?,
                 from,
-                datagrams,
+                messages,
             });
         }
         ignored();
@@ -132,7 +137,21 @@ mod tests {
         let bind = probe.local_addr().unwrap().to_string();
         drop(probe);
         let mut ignored = 0;
-        let waiting = wait_for_autopilot(&bind, identity, || ignored += 1);
+        let decode = |frame: &MAVLinkMessageRaw| {
+            let header = MavHeader {
+                system_id: frame.system_id(),
+                component_id: frame.component_id(),
+                sequence: frame.sequence(),
+            };
+            <MavMessage as mavlink::Message>::parse(
+                frame.version(),
+                frame.message_id(),
+                frame.payload(),
+            )
+            .ok()
+            .map(|m| (header, m))
+        };
+        let waiting = wait_for_autopilot(&bind, identity, decode, || ignored += 1);
         let senders = async {
             let garbage = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
             let other_vehicle = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
@@ -156,7 +175,7 @@ mod tests {
         };
         let (contact, (garbage, autopilot)) = tokio::join!(waiting, senders);
         let contact = contact.unwrap();
-        assert!(!contact.datagrams.is_empty());
+        assert!(!contact.messages.is_empty());
         assert_eq!(contact.from, autopilot.local_addr().unwrap());
         assert!(
             ignored >= 3,
@@ -180,7 +199,12 @@ mod tests {
             // The autopilot's heartbeats that were still on their way.
             assert_eq!(&datagram[5..7], &[3, 1]);
         }
-        assert!(contact.datagrams.iter().all(|d| d[5..7] == [3, 1]));
+        assert!(
+            contact
+                .messages
+                .iter()
+                .all(|(h, _)| (h.system_id, h.component_id) == (3, 1))
+        );
     }
 
     #[test]
@@ -200,6 +224,6 @@ mod tests {
         let gcs = heartbeat(MavAutopilot::MAV_AUTOPILOT_INVALID);
         assert!(!any.is_heartbeat_of(&header(9, 1), &gcs));
         let datagram = [frame(9, 1, &gcs), frame(9, 1, &px4)].concat();
-        assert_eq!(messages_in(&datagram).len(), 2);
+        assert_eq!(frames_in(&datagram).len(), 2);
     }
 }
