@@ -111,6 +111,14 @@ enum Command {
         /// One JSON object per line: each decoded sample, reader events and periodic counters.
         #[arg(long)]
         json: bool,
+        /// Calibrate the range bias: hold the tag still at this tape-measured distance (m) from
+        /// the anchor; at the end (--duration-s, default 30 s) print the bias, its standard
+        /// error and the `[uwb] range_bias_m` line for the mission.
+        #[arg(long, value_name = "D")]
+        calibrate_at_m: Option<f64>,
+        /// The anchor id calibrated by --calibrate-at-m (the mission's uwb.anchor_id).
+        #[arg(long, default_value = "0", requires = "calibrate_at_m")]
+        anchor_id: String,
     },
     /// Summarise a flight from its step log and, with --plot, draw it as SVG.
     Report {
@@ -150,6 +158,9 @@ enum Command {
     },
 }
 
+/// How long `rangedock uwb --calibrate-at-m` collects without `--duration-s` (s).
+const CALIBRATION_DEFAULT_S: f64 = 30.0;
+
 /// Exit codes: 0 success, 1 runtime failure, 2 invalid mission or usage.
 const EXIT_RUNTIME: u8 = 1;
 const EXIT_INVALID: u8 = 2;
@@ -171,7 +182,16 @@ fn main() -> ExitCode {
             baud,
             duration_s,
             json,
-        } => uwb_monitor(port, &protocol, baud, duration_s, json),
+            calibrate_at_m,
+            anchor_id,
+        } => uwb_monitor(
+            port,
+            &protocol,
+            baud,
+            duration_s,
+            json,
+            calibrate_at_m.map(|d| (d, anchor_id)),
+        ),
         Command::Report {
             steplog,
             plot,
@@ -472,6 +492,7 @@ fn uwb_monitor(
     baud: Option<u32>,
     duration_s: Option<f64>,
     json: bool,
+    calibrate: Option<(f64, String)>,
 ) -> ExitCode {
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
@@ -486,6 +507,23 @@ fn uwb_monitor(
     let mut options = rangedock::uwb::monitor::MonitorOptions::new(port, protocol);
     options.baud = baud;
     options.json = json;
+    let calibrating = calibrate.is_some();
+    if let Some((distance_m, anchor)) = calibrate {
+        if !(distance_m.is_finite() && distance_m > 0.0) {
+            eprintln!("error: --calibrate-at-m {distance_m}: must be finite and > 0");
+            return ExitCode::from(EXIT_INVALID);
+        }
+        let peer = match anchor.parse::<rangedock::uwb::PeerId>() {
+            Ok(p) => p,
+            Err(e) => {
+                eprintln!("error: --anchor-id {anchor}: {e}");
+                return ExitCode::from(EXIT_INVALID);
+            }
+        };
+        options.calibrate = Some(rangedock::uwb::monitor::Calibration { distance_m, peer });
+    }
+    // Calibrating ends by itself: the estimate is printed when the collection stops.
+    let duration_s = duration_s.or(calibrating.then_some(CALIBRATION_DEFAULT_S));
     let stop = Arc::new(AtomicBool::new(false));
     if let Some(seconds) = duration_s {
         if !(seconds.is_finite() && seconds > 0.0) {

@@ -77,8 +77,10 @@ pub struct AutopilotSection {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct UwbSection {
-    /// Serial device, e.g. "/dev/ttyUSB0".
-    pub port: String,
+    /// Serial device, e.g. "/dev/ttyUSB0". A section without it configures no tag (a simulated
+    /// mission may still give `range_bias_m`).
+    #[serde(default)]
+    pub port: Option<String>,
     /// Baud rate; default the protocol's usual one.
     #[serde(default)]
     pub baud: Option<u32>,
@@ -88,6 +90,36 @@ pub struct UwbSection {
     /// The landmark's anchor id as the tag reports it; default 0.
     #[serde(default)]
     pub anchor_id: Option<u32>,
+    /// Known constant bias of the ranges to the anchor (m), e.g. from `rangedock uwb
+    /// --calibrate-at-m`: subtracted from every range before anything uses it; default 0.
+    #[serde(default)]
+    pub range_bias_m: Option<f64>,
+}
+
+/// Largest |bias| accepted for `uwb.range_bias_m` and `sim.range_bias_m` (m). Uncalibrated
+/// two-way ranging is off by decimetres (antenna delays); a metre means a wrong calibration
+/// distance or the wrong peer, not a bias.
+pub const MAX_RANGE_BIAS_M: f64 = 1.0;
+
+/// A range bias: finite and within ±[`MAX_RANGE_BIAS_M`].
+fn range_bias(key: &str, value: f64) -> Result<f64, MissionError> {
+    if value.is_finite() && value.abs() <= MAX_RANGE_BIAS_M {
+        Ok(value)
+    } else {
+        Err(invalid(
+            key,
+            value,
+            format!("must be finite with |b| ≤ {MAX_RANGE_BIAS_M} m"),
+        ))
+    }
+}
+
+/// `uwb.range_bias_m`, validated; 0 without a `[uwb]` section.
+fn known_range_bias(uwb: Option<&UwbSection>) -> Result<f64, MissionError> {
+    range_bias(
+        "uwb.range_bias_m",
+        uwb.and_then(|u| u.range_bias_m).unwrap_or(0.0),
+    )
 }
 
 /// `[service]`: how `rangedock run` flies the mission.
@@ -274,6 +306,8 @@ pub struct UwbSettings {
     pub baud: Option<u32>,
     pub protocol: crate::uwb::Protocol,
     pub anchor_id: crate::uwb::PeerId,
+    /// `uwb.range_bias_m`: subtracted from every range to the anchor where it is read.
+    pub range_bias_m: f64,
 }
 
 /// `on_docked` may not be "rtl": the vehicle is where it was sent, next to the beacon.
@@ -353,18 +387,20 @@ pub fn service_settings_from(
     check_link_url(&url)?;
     let autopilot = a.kind.unwrap_or(AutopilotChoice::Detect);
     let system_id = a.system_id.unwrap_or(SystemId::DEFAULT);
-    let uwb = match uwb {
+    let range_bias_m = known_range_bias(uwb)?;
+    let uwb = match uwb.and_then(|u| u.port.as_ref().map(|port| (u, port))) {
         None => None,
-        Some(u) => {
+        Some((u, port)) => {
             let protocol = u.protocol.map_or(crate::uwb::Protocol::Nlink, |p| p.0);
-            if u.port.trim().is_empty() {
+            if port.trim().is_empty() {
                 return Err(invalid("uwb.port", "\"\"", "must name a serial device"));
             }
             Some(UwbSettings {
-                port: u.port.clone(),
+                port: port.clone(),
                 baud: u.baud,
                 protocol,
                 anchor_id: crate::uwb::PeerId(u.anchor_id.unwrap_or(0)),
+                range_bias_m,
             })
         }
     };
@@ -479,6 +515,9 @@ pub struct EstimatorSection {
     /// Innovation gate (standard deviations); robust. Default 3.5.
     #[serde(default)]
     pub gate_sigma: Option<f64>,
+    /// Prior std of a constant range bias estimated online (m); robust. Default 0 (off).
+    #[serde(default)]
+    pub range_bias_std_m: Option<f64>,
     /// Std below which the initial fit is accepted (m); robust. Default 1.0.
     #[serde(default)]
     pub init_max_std_m: Option<f64>,
@@ -609,6 +648,10 @@ pub struct SimSection {
     /// Multicopter acceleration limit (m/s²); default 3.
     #[serde(default)]
     pub max_accel_m_s2: Option<f64>,
+    /// Constant bias of every range the simulated tag reports (m), as an uncalibrated tag has;
+    /// default 0.
+    #[serde(default)]
+    pub range_bias_m: f64,
     /// Probability that a range sample is an NLOS outlier; default 0.
     #[serde(default)]
     pub outlier_probability: f64,
@@ -656,6 +699,8 @@ pub struct SimWorld {
     pub seed: u64,
     pub duration_s: f64,
     pub plant: PlantParams,
+    /// Constant bias of every simulated range (m).
+    pub range_bias_m: f64,
     pub outlier_probability: f64,
     pub outlier_min_m: f64,
     pub outlier_max_m: f64,
@@ -668,6 +713,7 @@ impl SimWorld {
     pub fn validate(&self) -> Result<(), MissionError> {
         non_negative("sim.range_noise_std_m", self.range_noise_std_m)?;
         non_negative("sim.odometry_noise_std_m", self.odometry_noise_std_m)?;
+        range_bias("sim.range_bias_m", self.range_bias_m)?;
         if !(0.0..=1.0).contains(&self.outlier_probability) {
             return Err(invalid(
                 "sim.outlier_probability",
@@ -738,6 +784,9 @@ pub struct Mission {
     pub estimator: EstimatorParams,
     pub sim: Option<SimWorld>,
     pub service: ServiceSettings,
+    /// `uwb.range_bias_m` (m): the known bias subtracted from every range, by the service where
+    /// the tag is read and by the simulator, whether or not the mission names a tag port.
+    pub range_bias_m: f64,
 }
 
 impl Mission {
@@ -932,6 +981,18 @@ fn estimator_params(e: &EstimatorSection) -> Result<EstimatorParams, MissionErro
                     "estimator.acquisition_radius_m",
                     e.acquisition_radius_m.unwrap_or(d.acquisition_radius_m),
                 )?,
+                range_bias_std_m: {
+                    let v = e.range_bias_std_m.unwrap_or(d.range_bias_std_m);
+                    non_negative("estimator.range_bias_std_m", v)?;
+                    if v > MAX_RANGE_BIAS_M {
+                        return Err(invalid(
+                            "estimator.range_bias_std_m",
+                            v,
+                            format!("must be ≤ {MAX_RANGE_BIAS_M} m"),
+                        ));
+                    }
+                    v
+                },
             }))
         }
         EstimatorKind::Survey => {
@@ -981,6 +1042,7 @@ impl TryFrom<MissionFile> for Mission {
         };
         let estimator = estimator_params(&file.estimator)?;
         let service = service_settings(&file)?;
+        let range_bias_m = known_range_bias(file.uwb.as_ref())?;
 
         let sim = file
             .sim
@@ -1001,6 +1063,7 @@ impl TryFrom<MissionFile> for Mission {
             estimator,
             sim,
             service,
+            range_bias_m,
         })
     }
 }
@@ -1186,6 +1249,7 @@ fn sim_world(s: &SimSection, dimension: Dimension) -> Result<SimWorld, MissionEr
                 max_speed_m_s: 12.0,
             },
         },
+        range_bias_m: s.range_bias_m,
         outlier_probability: s.outlier_probability,
         outlier_min_m: s.outlier_min_m.unwrap_or(1.0),
         outlier_max_m: s.outlier_max_m.unwrap_or(5.0),

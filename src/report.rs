@@ -29,7 +29,7 @@ pub enum ReportError {
 /// The JSON summary of one run.
 pub fn summary_json(outcome: &SimOutcome) -> serde_json::Value {
     let last = outcome.trajectory.last();
-    serde_json::json!({
+    let mut summary = serde_json::json!({
         "final_error_m": outcome.final_error_m(),
         "settle_time_0_5m_s": outcome.settle_time_s(0.5),
         "settle_time_0_1m_s": outcome.settle_time_s(0.1),
@@ -45,7 +45,15 @@ pub fn summary_json(outcome: &SimOutcome) -> serde_json::Value {
         "seed": outcome.world.seed,
         "range_noise_std_m": outcome.world.range_noise_std_m,
         "odometry_noise_std_m": outcome.world.odometry_noise_std_m,
-    })
+    });
+    // Only when the robust estimator estimates a range bias, so other summaries keep their keys.
+    if let Some((bias, std)) = outcome.final_range_bias()
+        && let Some(map) = summary.as_object_mut()
+    {
+        map.insert("range_bias_m".into(), bias.into());
+        map.insert("range_bias_std_m".into(), std.into());
+    }
+    summary
 }
 
 pub(crate) fn io_error(path: &Path) -> impl Fn(std::io::Error) -> ReportError + '_ {

@@ -140,3 +140,117 @@ fn monitor_rejects_an_unknown_protocol() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8(out.stderr).unwrap().contains("morse"));
 }
+
+/// `rangedock-sitl`, built beside `rangedock` by `cargo test --workspace`.
+fn sitl_binary() -> std::path::PathBuf {
+    let sitl =
+        std::path::PathBuf::from(env!("CARGO_BIN_EXE_rangedock")).with_file_name("rangedock-sitl");
+    assert!(
+        sitl.exists(),
+        "{} not built: run the tests with `cargo test --workspace`",
+        sitl.display()
+    );
+    sitl
+}
+
+/// A SITL whose vehicle stands 5 m from the anchor (start 0,0,0, landmark 3,4,0) with a tag
+/// that reads `bias_m` long; killed on drop.
+struct Tag {
+    child: std::process::Child,
+    pty: String,
+    _sink: std::net::UdpSocket,
+}
+
+impl Drop for Tag {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn sitl_tag(bias_m: &str) -> Tag {
+    use std::io::BufRead;
+    let sink = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let mut child = Command::new(sitl_binary())
+        .args(["--autopilot", "px4", "--seed", "3"])
+        .args(["--landmark-m", "3,4,0", "--start-m", "0,0,0"])
+        .args(["--uwb-noise-std-m", "0.05", "--uwb-outlier-prob", "0.05"])
+        .args(["--uwb-range-bias-m", bias_m])
+        .args(["--udp-bind", "127.0.0.1:0", "--udp-remote"])
+        .arg(sink.local_addr().unwrap().to_string())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let mut pty = None;
+    for line in std::io::BufReader::new(stdout)
+        .lines()
+        .map_while(Result::ok)
+    {
+        if let Some(rest) = line.strip_prefix("UWB 1 ") {
+            pty = rest.split_whitespace().next().map(str::to_owned);
+        }
+        if line == "READY" {
+            break;
+        }
+    }
+    Tag {
+        child,
+        pty: pty.expect("the SITL printed no UWB line"),
+        _sink: sink,
+    }
+}
+
+fn calibrate(tag: &Tag, extra: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_rangedock"))
+        .args(["uwb", "--port", &tag.pty, "--calibrate-at-m", "5.0"])
+        .args(["--duration-s", "3"])
+        .args(extra)
+        .output()
+        .unwrap();
+    (out.status.success(), String::from_utf8(out.stdout).unwrap())
+}
+
+#[test]
+fn calibration_on_the_sitl_tag_recovers_its_bias_and_prints_the_mission_line() {
+    for bias in [0.15, -0.04] {
+        let tag = sitl_tag(&bias.to_string());
+        let (ok, stdout) = calibrate(&tag, &[]);
+        assert!(ok, "{stdout}");
+        let line = stdout
+            .lines()
+            .find(|l| l.starts_with("range_bias_m = "))
+            .unwrap_or_else(|| panic!("no mission line in:\n{stdout}"));
+        let printed: f64 = line.trim_start_matches("range_bias_m = ").parse().unwrap();
+        // ~75 samples of σ = 0.05 m: a standard error of about 6 mm.
+        assert!((printed - bias).abs() < 0.025, "{bias}: {stdout}");
+        assert!(stdout.contains("[uwb]"), "{stdout}");
+        assert!(stdout.contains("rejected as outliers"), "{stdout}");
+        // The JSON form says the same, with its uncertainty.
+        let (ok, stdout) = calibrate(&tag, &["--json"]);
+        assert!(ok, "{stdout}");
+        let result: serde_json::Value = stdout
+            .lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .find(|o| o["type"] == "calibration")
+            .unwrap_or_else(|| panic!("no calibration object in:\n{stdout}"));
+        let (b, se) = (
+            result["bias_m"].as_f64().unwrap(),
+            result["std_error_m"].as_f64().unwrap(),
+        );
+        assert!(
+            (b - bias).abs() < 0.025 && se > 0.002 && se < 0.015,
+            "{result}"
+        );
+        assert!(result["samples"].as_u64().unwrap() >= 40, "{result}");
+    }
+}
+
+#[test]
+fn calibration_without_samples_from_the_anchor_fails() {
+    let tag = sitl_tag("0.1");
+    let (ok, stdout) = calibrate(&tag, &["--anchor-id", "9", "--duration-s", "1"]);
+    assert!(!ok, "{stdout}");
+    assert!(!stdout.contains("range_bias_m ="), "{stdout}");
+}

@@ -230,6 +230,10 @@ pub struct Cli {
     /// UWB range noise std (m) [default: 0.05].
     #[arg(long)]
     pub uwb_noise_std_m: Option<f64>,
+    /// UWB constant range bias (m) added to every range each tag reports, as an uncalibrated
+    /// tag has (antenna delays); |b| <= 1 [default: 0].
+    #[arg(long, allow_hyphen_values = true)]
+    pub uwb_range_bias_m: Option<f64>,
     /// UWB NLOS outlier probability per sample [default: 0].
     #[arg(long)]
     pub uwb_outlier_prob: Option<f64>,
@@ -296,6 +300,7 @@ struct SitlFile {
     uwb_protocol: Option<UwbProtocol>,
     uwb_rate_hz: Option<f64>,
     uwb_noise_std_m: Option<f64>,
+    uwb_range_bias_m: Option<f64>,
     uwb_outlier_prob: Option<f64>,
     uwb_outlier_min_m: Option<f64>,
     uwb_outlier_max_m: Option<f64>,
@@ -686,6 +691,14 @@ impl Settings {
                     "must be in (0, 1000]",
                 )?,
                 range: RangeModelParams {
+                    bias_m: check(
+                        "uwb_range_bias_m",
+                        cli.uwb_range_bias_m
+                            .or(file.uwb_range_bias_m)
+                            .unwrap_or(0.0),
+                        |v| v.abs() <= rangedock::mission::MAX_RANGE_BIAS_M,
+                        "must be within [-1, 1]",
+                    )?,
                     noise_std_m: check(
                         "uwb_noise_std_m",
                         cli.uwb_noise_std_m.or(file.uwb_noise_std_m).unwrap_or(0.05),
@@ -881,6 +894,16 @@ mod tests {
         assert!(e.to_string().starts_with("mavlink_loss_pct"), "{e}");
         let e = settings(&["--uwb-outlier-min-m", "3", "--uwb-outlier-max-m", "2"]).unwrap_err();
         assert!(e.to_string().starts_with("uwb_outlier_max_m"), "{e}");
+    }
+
+    #[test]
+    fn range_bias_reaches_the_tag_model_and_is_bounded() {
+        let uwb = |args: &[&str]| settings(args).unwrap().uwb.unwrap().range.bias_m;
+        assert_eq!(uwb(&[]), 0.0);
+        assert_eq!(uwb(&["--uwb-range-bias-m", "0.12"]), 0.12);
+        assert_eq!(uwb(&["--uwb-range-bias-m", "-0.05"]), -0.05);
+        let e = settings(&["--uwb-range-bias-m", "1.5"]).unwrap_err();
+        assert!(e.to_string().starts_with("uwb_range_bias_m"), "{e}");
     }
 
     #[test]

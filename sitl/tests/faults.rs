@@ -196,6 +196,7 @@ fn help_documents_every_flag() {
         "--reboot-at-s",
         "--estimate-jump-at-s",
         "--uwb-stuck",
+        "--uwb-range-bias-m",
     ] {
         assert!(help.contains(flag), "--help lacks {flag}");
     }

@@ -32,6 +32,8 @@ pub struct LandmarkFit {
     pub inliers: usize,
     /// Robust standard deviation of the inlier residuals (m).
     pub residual_std_m: f64,
+    /// The range noise σ the covariance is scaled with (m).
+    pub noise_std_m: f64,
 }
 
 impl LandmarkFit {
@@ -211,7 +213,69 @@ pub fn robust_fit(
         covariance_m2: covariance,
         inliers,
         residual_std_m: scale_m,
+        noise_std_m: sigma,
     })
+}
+
+/// The state of a filter that also estimates a constant range bias b, d = ‖s − θ‖ + b, started
+/// from a fit that assumed b = 0: (θ, b) as a `Vector4` (b last) and its covariance.
+///
+/// On a short arc b is nearly indistinguishable from moving θ along the line of sight (both
+/// change every range by about the same amount): the fit has absorbed an unknown bias as a
+/// radial shift of θ. One Gauss–Newton step of the joint problem from (θ_fit, 0), over the
+/// fit's inliers with the prior b ~ N(0, `prior_std_m`²), gives the joint estimate and the
+/// covariance that carries that correlation; the information about b left after θ is
+/// marginalised is what the curvature of the ranges along the arc contributes.
+pub fn with_range_bias(
+    samples: &[RangeObservation],
+    dimension: Dimension,
+    fit: &LandmarkFit,
+    prior_std_m: f64,
+    params: &RobustFitParams,
+) -> Option<(Vector4<f64>, Matrix4<f64>)> {
+    let theta = fit.landmark_m;
+    let sigma2 = fit.noise_std_m.max(1e-6).powi(2);
+    let limit = (params.reject_sigma * fit.residual_std_m).max(3.0 * params.range_std_m);
+    let mut information = Matrix4::<f64>::zeros();
+    let mut gradient = Vector4::<f64>::zeros();
+    for s in samples {
+        let delta = dimension.project(theta - s.position_m);
+        let distance = delta.norm();
+        let r = s.range_m - distance;
+        if distance < 1e-9 || r.abs() > limit {
+            continue;
+        }
+        // ∂d/∂θ = (θ − s)/‖θ − s‖, ∂d/∂b = 1.
+        let u = delta / distance;
+        let h = Vector4::new(u.x, u.y, u.z, 1.0);
+        let w = huber_weight(r, params.huber_m);
+        information += h * h.transpose() * (w / sigma2);
+        gradient += h * (w * r / sigma2);
+    }
+    information[(3, 3)] += 1.0 / prior_std_m.max(1e-6).powi(2);
+    if dimension == Dimension::Two {
+        information[(2, 2)] += 1.0;
+    }
+    let mut covariance = information.cholesky()?.inverse();
+    if dimension == Dimension::Two {
+        for i in 0..4 {
+            covariance[(2, i)] = 0.0;
+            covariance[(i, 2)] = 0.0;
+        }
+    }
+    let step = covariance * gradient;
+    let state = Vector4::new(theta.x, theta.y, theta.z, 0.0) + step;
+    let state = Vector4::new(
+        state[0],
+        state[1],
+        if dimension == Dimension::Two {
+            0.0
+        } else {
+            state[2]
+        },
+        state[3],
+    );
+    Some((state, covariance))
 }
 
 /// Centre of the positions and Σ (sᵢ − centre)(sᵢ − centre)ᵀ over the n dimensions.
@@ -383,5 +447,39 @@ mod tests {
             fit.inliers
         );
         assert!(fit.max_std_m() < 0.3);
+    }
+
+    #[test]
+    fn a_short_arc_leaves_the_bias_to_the_prior_and_a_wide_one_measures_it() {
+        // Ranges with a bias of 0.1 m, noise-free: a fit that ignores the bias moves θ away
+        // along the line of sight, and the joint step recovers b only if the lines of sight
+        // spread (a circle around the landmark), not on a small circle far from it.
+        let landmark = Ned::new(5.0, 5.0, 0.0);
+        let bias = |samples: &mut Vec<RangeObservation>| {
+            samples.iter_mut().for_each(|s| s.range_m += 0.1);
+        };
+        let joint = |samples: &[RangeObservation]| {
+            let fit = robust_fit(samples, Dimension::Two, None, &PARAMS).unwrap();
+            with_range_bias(samples, Dimension::Two, &fit, 0.2, &PARAMS).unwrap()
+        };
+        let mut far: Vec<RangeObservation> = circle(landmark, 1.0, 200, false);
+        bias(&mut far);
+        let (state, covariance) = joint(&far);
+        assert!(covariance[(3, 3)].sqrt() > 0.15, "{covariance}");
+        assert!(state[3].abs() < 0.05, "{state}");
+        let mut around: Vec<RangeObservation> = circle(Ned::zeros(), 5.0, 200, false)
+            .into_iter()
+            .map(|s| {
+                let p = s.position_m + Ned::new(0.5, -0.3, 0.0);
+                RangeObservation {
+                    position_m: p,
+                    range_m: p.norm(),
+                }
+            })
+            .collect();
+        bias(&mut around);
+        let (state, covariance) = joint(&around);
+        assert!((state[3] - 0.1).abs() < 0.01, "{state}");
+        assert!(covariance[(3, 3)].sqrt() < 0.05, "{covariance}");
     }
 }

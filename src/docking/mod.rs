@@ -99,6 +99,10 @@ pub struct StepOutput {
     pub range_innovation_m: Option<f64>,
     /// Largest std of the landmark estimate (m) of the `robust`/`survey` estimators.
     pub landmark_std_m: Option<f64>,
+    /// The constant range bias b̂ (m) and its std, when the `robust` estimator estimates it
+    /// (`range_bias_std_m` > 0) and is tracking.
+    pub range_bias_m: Option<f64>,
+    pub range_bias_std_m: Option<f64>,
     /// ξ_k of (12) (m).
     pub xi_m: f64,
     /// ζ_k of (12) (m).
@@ -203,6 +207,8 @@ impl DockingLaw {
             innovation_m2,
             range_innovation_m: None,
             landmark_std_m: None,
+            range_bias_m: None,
+            range_bias_std_m: None,
             xi_m: indicator.xi_m,
             zeta_m: indicator.zeta_m,
             sigma,

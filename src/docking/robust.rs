@@ -19,8 +19,12 @@
 //! 5. **Excite only while uncertain.** The excitation amplitude of (10) is C·f(min(ξ̂, κ·σ_θ)):
 //!    ξ̂ is (12) evaluated with ranges predicted from θ̂ (so noise does not keep the vehicle
 //!    circling), and σ_θ is the estimate's largest standard deviation.
+//! 6. **Optionally, a constant range bias b in the state** (`range_bias_std_m` > 0): the
+//!    measurement becomes d = ‖s − θ‖ + b. It is observable only as far as the lines of sight
+//!    spread (the approach, weakly the acquisition circle's curvature); (12) and the controller
+//!    keep using the geometric range ‖s − θ̂‖.
 
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, Matrix4, Vector4};
 
 use super::controller::{self, TriggerPoint};
 use super::excitation::Excitation;
@@ -54,6 +58,9 @@ pub struct RobustParams {
     /// from nearly coplanar positions is ambiguous (mirror image, and later rotation about a
     /// straight flight line), so acquisition flies the survey's pattern instead.
     pub acquisition_radius_m: f64,
+    /// Prior std of a constant range bias b estimated online (m); 0 leaves b out of the state
+    /// (b = 0 exactly, the filter of earlier versions).
+    pub range_bias_std_m: f64,
 }
 
 impl Default for RobustParams {
@@ -67,6 +74,7 @@ impl Default for RobustParams {
             init_min_spread_sigmas: 3.0,
             excitation_uncertainty_gain: 1.0,
             acquisition_radius_m: 1.0,
+            range_bias_std_m: 0.0,
         }
     }
 }
@@ -82,11 +90,20 @@ const MIRROR_MARGIN: f64 = 16.0;
 enum Phase {
     /// No estimate yet: excite and log.
     Acquire { samples: Vec<RangeObservation> },
-    /// EKF on θ.
+    /// EKF on x = (θ, b): the landmark and the constant range bias (index 3; held at 0 with
+    /// zero variance when the bias is not estimated).
     Track {
-        theta: Ned,
-        covariance: Matrix3<f64>,
+        state: Vector4<f64>,
+        covariance: Matrix4<f64>,
     },
+}
+
+fn theta_of(state: &Vector4<f64>) -> Ned {
+    Ned::new(state[0], state[1], state[2])
+}
+
+fn theta_covariance(covariance: &Matrix4<f64>) -> Matrix3<f64> {
+    covariance.fixed_view::<3, 3>(0, 0).into_owned()
 }
 
 /// Diagnostics specific to the robust estimator.
@@ -98,6 +115,9 @@ pub struct RobustStatus {
     pub landmark_std_m: Option<f64>,
     /// Ranges rejected by the gate so far.
     pub rejected_ranges: u64,
+    /// b̂ and its std (m) when the range bias is estimated and the filter is tracking.
+    pub range_bias_m: Option<f64>,
+    pub range_bias_std_m: Option<f64>,
 }
 
 /// The robust docking law's state.
@@ -133,17 +153,32 @@ impl RobustLaw {
     }
 
     pub fn status(&self) -> RobustStatus {
+        let (bias, bias_std) = self.range_bias().unzip();
         match &self.phase {
             Phase::Acquire { .. } => RobustStatus {
                 is_tracking: false,
                 landmark_std_m: None,
                 rejected_ranges: self.rejected,
+                range_bias_m: None,
+                range_bias_std_m: None,
             },
             Phase::Track { covariance, .. } => RobustStatus {
                 is_tracking: true,
-                landmark_std_m: Some(fit::max_std(covariance)),
+                landmark_std_m: Some(fit::max_std(&theta_covariance(covariance))),
                 rejected_ranges: self.rejected,
+                range_bias_m: bias,
+                range_bias_std_m: bias_std,
             },
+        }
+    }
+
+    /// (b̂, std) of the range bias (m) while tracking with the bias estimated.
+    fn range_bias(&self) -> Option<(f64, f64)> {
+        match &self.phase {
+            Phase::Track { state, covariance } if self.robust.range_bias_std_m > 0.0 => {
+                Some((state[3], covariance[(3, 3)].max(0.0).sqrt()))
+            }
+            _ => None,
         }
     }
 
@@ -169,17 +204,19 @@ impl RobustLaw {
         let r = self.measurement_std_m().powi(2);
         let gate = self.robust.gate_sigma;
         let position = self.position_m;
-        let Phase::Track { theta, covariance } = &mut self.phase else {
+        let Phase::Track { state, covariance } = &mut self.phase else {
             return None;
         };
-        let delta = dimension.project(position - *theta);
-        let predicted = delta.norm();
-        if predicted < 1e-6 {
+        let delta = dimension.project(position - theta_of(state));
+        let distance = delta.norm();
+        if distance < 1e-6 {
             return None;
         }
-        // d = ‖s − θ‖ ⇒ ∂d/∂θ = −u with u = (s − θ)/‖s − θ‖.
-        let h = -delta / predicted;
-        let innovation = range_m - predicted;
+        // d = ‖s − θ‖ + b ⇒ ∂d/∂θ = −u with u = (s − θ)/‖s − θ‖, ∂d/∂b = 1 (b stays 0 with
+        // zero variance when it is not estimated, and the update is exactly the θ-only one).
+        let u = -delta / distance;
+        let h = Vector4::new(u.x, u.y, u.z, 1.0);
+        let innovation = range_m - (distance + state[3]);
         let s = (h.transpose() * *covariance * h)[(0, 0)] + r;
         if innovation.abs() > gate * s.sqrt() {
             self.rejected += 1;
@@ -188,15 +225,20 @@ impl RobustLaw {
                 return None;
             }
             // Persistent disagreement: the geometry changed (an estimate reset), not an outlier.
-            *covariance += Matrix3::identity() * innovation.powi(2);
+            for i in 0..3 {
+                covariance[(i, i)] += innovation.powi(2);
+            }
             self.consecutive_rejections = 0;
         } else {
             self.consecutive_rejections = 0;
         }
         let s = (h.transpose() * *covariance * h)[(0, 0)] + r;
         let gain = *covariance * h / s;
-        *theta = dimension.project(*theta + gain * innovation);
-        let i_kh = Matrix3::identity() - gain * h.transpose();
+        *state += gain * innovation;
+        if dimension == Dimension::Two {
+            state[2] = 0.0;
+        }
+        let i_kh = Matrix4::identity() - gain * h.transpose();
         // Joseph form keeps the covariance symmetric positive semi-definite.
         *covariance = i_kh * *covariance * i_kh.transpose() + gain * gain.transpose() * r;
         project_covariance(covariance, dimension);
@@ -220,7 +262,9 @@ impl RobustLaw {
         // Process noise: the drift of the position estimate moves θ in the vehicle's frame.
         let q = self.robust.drift_m_per_sqrt_s.powi(2) * period;
         if let Phase::Track { covariance, .. } = &mut self.phase {
-            *covariance += Matrix3::identity() * q;
+            for i in 0..3 {
+                covariance[(i, i)] += q;
+            }
             project_covariance(covariance, dimension);
         }
 
@@ -228,6 +272,7 @@ impl RobustLaw {
             let fit_params = self.fit_params();
             let init_max_std_m = self.robust.init_max_std_m;
             let init_min_spread_sigmas = self.robust.init_min_spread_sigmas;
+            let bias_prior_std_m = self.robust.range_bias_std_m;
             match &mut self.phase {
                 Phase::Acquire { samples } => {
                     if samples.len() >= MAX_INIT_SAMPLES {
@@ -245,10 +290,27 @@ impl RobustLaw {
                         && fit::mirror_margin(samples, dimension, &f, &fit_params)
                             .is_none_or(|margin| margin > MIRROR_MARGIN)
                     {
-                        self.phase = Phase::Track {
-                            theta: f.landmark_m,
-                            covariance: f.covariance_m2,
+                        let theta = f.landmark_m;
+                        let theta_only = || {
+                            let mut covariance = Matrix4::zeros();
+                            covariance
+                                .fixed_view_mut::<3, 3>(0, 0)
+                                .copy_from(&f.covariance_m2);
+                            (Vector4::new(theta.x, theta.y, theta.z, 0.0), covariance)
                         };
+                        let (state, covariance) = if bias_prior_std_m > 0.0 {
+                            fit::with_range_bias(
+                                samples,
+                                dimension,
+                                &f,
+                                bias_prior_std_m,
+                                &fit_params,
+                            )
+                            .unwrap_or_else(theta_only)
+                        } else {
+                            theta_only()
+                        };
+                        self.phase = Phase::Track { state, covariance };
                     }
                 }
                 Phase::Track { .. } => innovation = self.update_track(input.range_m),
@@ -257,12 +319,16 @@ impl RobustLaw {
 
         let (q_hat, landmark_std, theta) = match &self.phase {
             Phase::Acquire { .. } => (Ned::zeros(), None, None),
-            Phase::Track { theta, covariance } => (
-                dimension.project(self.position_m - theta - offset),
-                Some(fit::max_std(covariance)),
-                Some(*theta),
-            ),
+            Phase::Track { state, covariance } => {
+                let theta = theta_of(state);
+                (
+                    dimension.project(self.position_m - theta - offset),
+                    Some(fit::max_std(&theta_covariance(covariance))),
+                    Some(theta),
+                )
+            }
         };
+        let (range_bias_m, range_bias_std_m) = self.range_bias().unzip();
 
         // Predicted ranges: (12) without the measurement noise.
         let predicted_range = theta
@@ -327,6 +393,8 @@ impl RobustLaw {
             innovation_m2: None,
             range_innovation_m: innovation,
             landmark_std_m: landmark_std,
+            range_bias_m,
+            range_bias_std_m,
             xi_m: indicator.xi_m,
             zeta_m: indicator.zeta_m,
             sigma,
@@ -335,9 +403,9 @@ impl RobustLaw {
     }
 }
 
-fn project_covariance(covariance: &mut Matrix3<f64>, dimension: Dimension) {
+fn project_covariance(covariance: &mut Matrix4<f64>, dimension: Dimension) {
     if dimension == Dimension::Two {
-        for i in 0..3 {
+        for i in 0..4 {
             covariance[(2, i)] = 0.0;
             covariance[(i, 2)] = 0.0;
         }

@@ -177,6 +177,8 @@ impl SurveyLaw {
             innovation_m2: None,
             range_innovation_m: predicted_range.map(|d| input.range_m - d),
             landmark_std_m: self.fit.map(|f| fit::max_std(&f.covariance_m2)),
+            range_bias_m: None,
+            range_bias_std_m: None,
             xi_m: (predicted_range.unwrap_or(input.range_m) - offset.norm()).abs(),
             zeta_m: 0.0,
             sigma: Ned::zeros(),

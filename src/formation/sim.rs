@@ -107,6 +107,7 @@ pub fn run_with_faults(
     let substeps = (period_s / MAX_PLANT_STEP_S).ceil().max(1.0) as u32;
     let dt = period_s / f64::from(substeps);
     let range_params = RangeModelParams {
+        bias_m: w.range_bias_m,
         noise_std_m: w.range_noise_std_m,
         outlier_probability: w.outlier_probability,
         outlier_min_m: w.outlier_min_m,

@@ -1,12 +1,19 @@
-//! The UWB range measurement: truth plus Gaussian noise, NLOS outliers (a positive excess
-//! delay, uniform in [min, max]), dropouts and a sample rate of its own (the control loop sees
-//! the latest sample, which may be older than one period). A stuck-value fault for tests.
+//! The UWB range measurement: truth plus a constant bias, Gaussian noise, NLOS outliers (a
+//! positive excess delay, uniform in [min, max]), dropouts and a sample rate of its own (the
+//! control loop sees the latest sample, which may be older than one period). A stuck-value fault
+//! for tests.
+//!
+//! The bias is what an uncalibrated two-way-ranging pair shows: a per-pair constant (antenna
+//! delays), of −0.02 … +0.18 m in a public DWM1000 data set, with only a few centimetres of
+//! scatter around it.
 
 use crate::sim::rng::SimRng;
 
 /// Parameters of the range model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RangeModelParams {
+    /// Constant bias added to every sample (m); 0 for a calibrated tag.
+    pub bias_m: f64,
     /// Std of the Gaussian noise (m).
     pub noise_std_m: f64,
     /// Probability that one sample is an NLOS outlier.
@@ -23,6 +30,7 @@ pub struct RangeModelParams {
 impl Default for RangeModelParams {
     fn default() -> Self {
         Self {
+            bias_m: 0.0,
             noise_std_m: 0.0,
             outlier_probability: 0.0,
             outlier_min_m: 1.0,
@@ -78,7 +86,7 @@ impl RangeModel {
                 is_outlier: false,
             });
         }
-        let mut range_m = true_range_m + self.rng.normal(p.noise_std_m);
+        let mut range_m = true_range_m + p.bias_m + self.rng.normal(p.noise_std_m);
         let mut is_outlier = false;
         if p.outlier_probability > 0.0 && self.rng.bernoulli(p.outlier_probability) {
             range_m += self.rng.uniform_in(p.outlier_min_m, p.outlier_max_m);
@@ -155,6 +163,29 @@ mod tests {
         }
         let fraction = f64::from(outliers) / f64::from(n);
         assert!((fraction - 0.1).abs() < 0.01, "{fraction}");
+    }
+
+    #[test]
+    fn bias_shifts_every_sample_by_the_same_amount() {
+        let params = RangeModelParams {
+            bias_m: 0.1,
+            noise_std_m: 0.05,
+            ..Default::default()
+        };
+        let mut biased = RangeModel::new(params, SimRng::seed_from(6));
+        let mut plain = RangeModel::new(
+            RangeModelParams {
+                bias_m: 0.0,
+                ..params
+            },
+            SimRng::seed_from(6),
+        );
+        for k in 0..100 {
+            let t = f64::from(k);
+            let b = biased.measure(8.0, t).unwrap().range_m;
+            let p = plain.measure(8.0, t).unwrap().range_m;
+            assert!((b - p - 0.1).abs() < 1e-12, "{b} vs {p}");
+        }
     }
 
     #[test]

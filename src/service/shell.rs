@@ -102,6 +102,7 @@ impl Endpoints {
         let uwb = service.uwb.as_ref().ok_or(ServiceError::NoUwb)?;
         let mut port = UwbPortConfig::new(uwb.port.clone(), uwb.protocol, uwb.anchor_id);
         port.neighbour_ids = neighbours;
+        port.range_bias_m = uwb.range_bias_m;
         if let Some(baud) = uwb.baud {
             port.baud = baud;
         }

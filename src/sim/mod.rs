@@ -1,7 +1,7 @@
 //! The offline closed loop: a docking law flying a simulated vehicle. With the defaults this is
 //! the paper's plant (1), p_{k+1} = p_k + Tū_k, with optional Gaussian noise on range and
 //! odometry as in Sec. V; `[sim]` can add the realistic models of [`crate::plant`] (multicopter
-//! lag, NLOS outliers, a slower tag, a drifting position estimate). Deterministic for a given
+//! lag, range bias, NLOS outliers, a slower tag, a drifting position estimate). Deterministic for a given
 //! seed; no I/O (reports are written by [`crate::report`]).
 
 pub mod monte_carlo;
@@ -80,6 +80,7 @@ pub fn run(mission: &Mission, world: &SimWorld) -> Result<SimOutcome, SimError> 
 
     let mut range_model = RangeModel::new(
         RangeModelParams {
+            bias_m: world.range_bias_m,
             noise_std_m: world.range_noise_std_m,
             outlier_probability: world.outlier_probability,
             outlier_min_m: world.outlier_min_m,
@@ -119,6 +120,9 @@ pub fn run(mission: &Mission, world: &SimWorld) -> Result<SimOutcome, SimError> 
             advance(&mut vehicle, &mut estimate, &Ned::zeros(), substeps, dt);
             continue;
         };
+        // The known bias (uwb.range_bias_m) comes off before the law sees the range, as in
+        // the service's reader.
+        let range_m = (reading.range_m - mission.range_bias_m).max(0.0);
         let range_is_new = last_range_time != Some(reading.measured_at_s);
         last_range_time = Some(reading.measured_at_s);
         let displacement = match previous_estimate {
@@ -131,7 +135,7 @@ pub fn run(mission: &Mission, world: &SimWorld) -> Result<SimOutcome, SimError> 
         previous_estimate = Some(position_estimate);
         let output = law
             .step(StepInput {
-                range_m: reading.range_m,
+                range_m,
                 displacement_m: displacement,
                 range_is_new,
             })
@@ -139,7 +143,7 @@ pub fn run(mission: &Mission, world: &SimWorld) -> Result<SimOutcome, SimError> 
         trajectory.push(TrajectoryPoint {
             t_s,
             position_m: truth,
-            measured_range_m: reading.range_m,
+            measured_range_m: range_m,
             docking_error_m,
             output: Some(output),
         });
@@ -213,6 +217,12 @@ impl SimOutcome {
         self.trajectory
             .first()
             .map_or(f64::NAN, |p| p.docking_error_m / self.max_speed_m_s)
+    }
+
+    /// The robust estimator's last range-bias estimate and its std (m), when it estimates one.
+    pub fn final_range_bias(&self) -> Option<(f64, f64)> {
+        let output = self.trajectory.iter().rev().find_map(|p| p.output)?;
+        output.range_bias_m.zip(output.range_bias_std_m)
     }
 
     /// Simulated duration (s).

@@ -16,6 +16,8 @@ pub struct RunMetrics {
     pub settle_time_0_5m_s: Option<f64>,
     pub settle_time_0_1m_s: Option<f64>,
     pub lower_bound_s: f64,
+    /// The robust estimator's final range-bias estimate and its std (m), when it has one.
+    pub range_bias: Option<(f64, f64)>,
 }
 
 impl RunMetrics {
@@ -27,6 +29,7 @@ impl RunMetrics {
             settle_time_0_5m_s: outcome.settle_time_s(0.5),
             settle_time_0_1m_s: outcome.settle_time_s(0.1),
             lower_bound_s: outcome.lower_bound_s(),
+            range_bias: outcome.final_range_bias(),
         }
     }
 

@@ -22,6 +22,7 @@
 //! - [`decoder`]: [`Protocol`], [`RangeDecoder`] and [`UwbCounters`].
 //! - [`reader`]: [`reader::spawn_reader`] and the hardware-free core loop.
 //! - [`monitor`]: [`monitor::run_monitor`], the body of `rangedock uwb`.
+//! - [`calibrate`]: the range-bias estimate of `rangedock uwb --calibrate-at-m`.
 //!
 //! Every decoder is sans-IO: [`FrameDecoder::push`] takes bytes (at most the free buffer space,
 //! so memory is bounded), [`FrameDecoder::next_frame`] yields `Ok(frame)`, `Err(typed error)`
@@ -31,6 +32,7 @@
 // Indexing that could panic is banned outside tests; use `get` and the `wire` helpers.
 #![cfg_attr(not(test), deny(clippy::indexing_slicing, clippy::panic))]
 
+pub mod calibrate;
 pub mod decoder;
 pub mod dwm1001;
 pub mod limits;
@@ -148,6 +150,16 @@ pub enum UwbError {
         min_m: f64,
         /// Requested maximum, metres.
         max_m: f64,
+    },
+    /// `--calibrate-at-m` ended without enough samples from the calibrated peer.
+    #[error("calibration: {samples} samples from peer {peer} (need at least {needed})")]
+    CalibrationStarved {
+        /// The calibrated peer.
+        peer: u32,
+        /// Samples received from it.
+        samples: usize,
+        /// Samples needed.
+        needed: usize,
     },
     /// Baud rate of zero.
     #[error("invalid baud rate {baud}")]

@@ -42,6 +42,32 @@ pub struct MonitorOptions {
     pub report_interval: Duration,
     /// JSON lines instead of text (see the module documentation).
     pub json: bool,
+    /// `--calibrate-at-m D [--peer ID]`: collect the peer's ranges and, at the end, print the
+    /// range bias ([`super::calibrate`]) and the mission line.
+    pub calibrate: Option<Calibration>,
+}
+
+/// What `--calibrate-at-m` calibrates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Calibration {
+    /// The tape-measured distance from the tag to the anchor (m).
+    pub distance_m: f64,
+    /// The anchor's id.
+    pub peer: PeerId,
+}
+
+/// The ranges of the calibrated peer.
+struct Collector {
+    calibration: Option<Calibration>,
+    ranges: Vec<f64>,
+}
+
+impl Collector {
+    fn record(&mut self, s: &RangeSample) {
+        if self.calibration.is_some_and(|c| c.peer == s.peer) {
+            self.ranges.push(s.range_m);
+        }
+    }
 }
 
 impl MonitorOptions {
@@ -54,6 +80,7 @@ impl MonitorOptions {
             limits: RangeLimits::default(),
             report_interval: Duration::from_secs(1),
             json: false,
+            calibrate: None,
         }
     }
 
@@ -388,6 +415,10 @@ pub fn run_monitor_with<O: PortOpener + 'static>(
         epoch,
     )?;
     let mut table = PeerTable::default();
+    let mut collector = Collector {
+        calibration: opts.calibrate,
+        ranges: Vec::new(),
+    };
     let mut window_start = epoch.elapsed();
     let result = (|| -> Result<(), UwbError> {
         while !stop.load(Ordering::Relaxed) {
@@ -398,10 +429,12 @@ pub fn run_monitor_with<O: PortOpener + 'static>(
             match rx.recv_timeout(wait) {
                 Ok(s) => {
                     table.record(&s);
+                    collector.record(&s);
                     printer.sample(out, &s)?;
                     // Everything already decoded, then one flush: live when piped.
                     for s in rx.try_iter() {
                         table.record(&s);
+                        collector.record(&s);
                         printer.sample(out, &s)?;
                     }
                     out.flush()?;
@@ -430,6 +463,7 @@ pub fn run_monitor_with<O: PortOpener + 'static>(
     let stats = handle.join()?;
     for s in rx.try_iter() {
         table.record(&s);
+        collector.record(&s);
         printer.sample(out, &s)?;
     }
     for e in ev_rx.try_iter() {
@@ -443,7 +477,24 @@ pub fn run_monitor_with<O: PortOpener + 'static>(
         now.saturating_sub(window_start),
         &stats,
     )?;
-    result.map(|()| stats)
+    result?;
+    if let Some(c) = collector.calibration {
+        let Some(estimate) = super::calibrate::estimate_bias(&collector.ranges, c.distance_m)
+        else {
+            return Err(UwbError::CalibrationStarved {
+                peer: c.peer.0,
+                samples: collector.ranges.len(),
+                needed: super::calibrate::MIN_SAMPLES,
+            });
+        };
+        if opts.json {
+            writeln!(out, "{}", estimate.to_json(c.peer.0))?;
+        } else {
+            out.write_all(estimate.report(c.peer).as_bytes())?;
+        }
+        out.flush()?;
+    }
+    Ok(stats)
 }
 
 #[cfg(test)]

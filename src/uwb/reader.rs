@@ -120,6 +120,10 @@ pub struct UwbPortConfig {
     pub unlisted_peers: UnlistedPeers,
     /// Range sanity limits.
     pub limits: RangeLimits,
+    /// Known constant bias of the anchor's ranges (m, `uwb.range_bias_m`): subtracted from
+    /// every anchor sample (floored at 0) before it is delivered. Neighbour ranges are left as
+    /// they are (their bias belongs to another pair).
+    pub range_bias_m: f64,
     /// Serial read timeout; bounds the stop-flag latency.
     pub read_timeout: Duration,
     /// Reopen backoff.
@@ -138,6 +142,7 @@ impl UwbPortConfig {
             neighbour_ids: Vec::new(),
             unlisted_peers: UnlistedPeers::Drop,
             limits: RangeLimits::default(),
+            range_bias_m: 0.0,
             read_timeout: Duration::from_millis(50),
             backoff: Backoff::default(),
         }
@@ -554,7 +559,10 @@ impl Serve<'_> {
         let mut s = self.stats.lock().unwrap_or_else(PoisonError::into_inner);
         s.decoder = *self.decoder.counters();
         let mut gone = false;
-        for sample in out.drain(..) {
+        for mut sample in out.drain(..) {
+            if sample.peer == self.config.anchor_id && self.config.range_bias_m != 0.0 {
+                sample.range_m = (sample.range_m - self.config.range_bias_m).max(0.0);
+            }
             if self.config.unlisted_peers == UnlistedPeers::Drop
                 && !self.config.is_listed(sample.peer)
             {
@@ -785,6 +793,43 @@ mod tests {
                 assert_eq!(stats.unlisted_peer_samples, 2);
             }
         }
+    }
+
+    #[test]
+    fn known_bias_comes_off_the_anchor_ranges_only() {
+        let frame = crate::uwb::nlink::tests::vendor_node_frame3(); // peers 0..3
+        let read = |bias: f64| {
+            let mut once = Some(Script {
+                chunks: vec![frame.clone()],
+                then_eof: false,
+                written: Default::default(),
+            });
+            let opener = move || once.take().ok_or_else(|| io::Error::other("gone"));
+            let mut c = config("script", Protocol::Nlink);
+            c.neighbour_ids = vec![PeerId(3)];
+            c.range_bias_m = bias;
+            let (tx, rx) = sync_channel(16);
+            let stop = Arc::new(AtomicBool::new(false));
+            let h = spawn_reader_with(opener, c, tx, |_| {}, Arc::clone(&stop), Instant::now())
+                .unwrap();
+            let got: Vec<_> = (0..2)
+                .map(|_| {
+                    let s = rx.recv_timeout(WAIT).unwrap();
+                    (s.peer, s.range_m)
+                })
+                .collect();
+            stop.store(true, Ordering::Relaxed);
+            h.join().unwrap();
+            got
+        };
+        let plain = read(0.0);
+        let biased = read(0.25);
+        assert_eq!(plain[0].0, PeerId(0));
+        assert!(
+            (plain[0].1 - biased[0].1 - 0.25).abs() < 1e-12,
+            "{plain:?} {biased:?}"
+        );
+        assert_eq!(plain[1], biased[1], "the neighbour's range is untouched");
     }
 
     #[test]
