@@ -288,3 +288,28 @@ fn service_choices_parse_to_their_variants() {
     assert_eq!(m.service.autopilot, AutopilotChoice::Detect);
     assert_eq!(m.service.system_id.get(), 1);
 }
+
+#[test]
+fn range_biases_are_bounded_and_named() {
+    let sim = format!("{PAPER_2D}\nrange_bias_m = 1.5\n");
+    let message = rejection(&sim);
+    assert!(message.contains("sim.range_bias_m"), "{message}");
+    let known = format!("{PAPER_2D}\n[uwb]\nrange_bias_m = nan\n");
+    let message = rejection(&known);
+    assert!(message.contains("uwb.range_bias_m"), "{message}");
+    let known = format!("{PAPER_2D}\n[uwb]\nport = \"/dev/ttyUSB0\"\nrange_bias_m = -1.2\n");
+    let message = rejection(&known);
+    assert!(message.contains("uwb.range_bias_m"), "{message}");
+}
+
+#[test]
+fn a_known_bias_needs_no_tag_port_and_reaches_the_tag_settings() {
+    let m = Mission::from_toml_str(&format!("{PAPER_2D}\n[uwb]\nrange_bias_m = 0.08\n")).unwrap();
+    assert_eq!(m.range_bias_m, 0.08);
+    assert!(m.service.uwb.is_none());
+    let m = Mission::from_toml_str(&format!(
+        "{PAPER_2D}\n[uwb]\nport = \"/dev/ttyUSB0\"\nrange_bias_m = -0.03\n"
+    ))
+    .unwrap();
+    assert_eq!(m.service.uwb.unwrap().range_bias_m, -0.03);
+}

@@ -93,3 +93,45 @@ fn robust_never_commands_above_the_speed_bound() {
     let outcome = sim::run(&m, &m.sim.unwrap()).unwrap();
     assert!(outcome.max_commanded_speed_m_s() <= 0.75 + 1e-12);
 }
+
+#[test]
+fn a_range_bias_moves_the_docking_point_and_the_known_bias_removes_it() {
+    let run = |overrides: &[&str]| {
+        let mut all = vec!["estimator.kind=robust", "sim.duration_s=120"];
+        all.extend_from_slice(overrides);
+        let m = mission("paper-2d", &all);
+        sim::run(&m, &m.sim.unwrap()).unwrap().final_error_m()
+    };
+    let clean = run(&[]);
+    let biased = run(&["sim.range_bias_m=0.1"]);
+    let calibrated = run(&["sim.range_bias_m=0.1", "uwb.range_bias_m=0.1"]);
+    assert!(clean < 1e-3, "{clean}");
+    // The radial error a bias leaves when nothing models it: about b.
+    assert!(biased > 0.05, "{biased}");
+    assert!(calibrated < 1e-3, "{calibrated}");
+}
+
+#[test]
+fn online_bias_estimate_recovers_most_of_a_biased_realistic_run() {
+    // 4 seeds, 300 s: the bench has the 20-seed table.
+    let bias = ["sim.range_bias_m=0.1"];
+    let online = ["sim.range_bias_m=0.1", "estimator.range_bias_std_m=0.2"];
+    let (plain, _) = median_rms("realistic-2d", "robust", &bias, 4);
+    let (estimated, converged) = median_rms("realistic-2d", "robust", &online, 4);
+    assert!(converged);
+    assert!(estimated < 0.8 * plain, "{estimated} vs {plain}");
+    let m = mission(
+        "realistic-2d",
+        &[
+            "sim.range_bias_m=0.1",
+            "estimator.range_bias_std_m=0.2",
+            "sim.duration_s=300",
+        ],
+    );
+    let outcome = sim::run(&m, &m.sim.unwrap()).unwrap();
+    let (b, std) = outcome.final_range_bias().unwrap();
+    assert!(
+        (b - 0.1).abs() < 3.0 * std + 0.01 && std < 0.05,
+        "{b} ± {std}"
+    );
+}

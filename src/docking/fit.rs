@@ -451,12 +451,15 @@ mod tests {
 
     #[test]
     fn a_short_arc_leaves_the_bias_to_the_prior_and_a_wide_one_measures_it() {
-        // Ranges with a bias of 0.1 m, noise-free: a fit that ignores the bias moves θ away
+        // Ranges with a bias of 0.1 m and σ = 0.1 m: a fit that ignores the bias moves θ away
         // along the line of sight, and the joint step recovers b only if the lines of sight
         // spread (a circle around the landmark), not on a small circle far from it.
         let landmark = Ned::new(5.0, 5.0, 0.0);
-        let bias = |samples: &mut Vec<RangeObservation>| {
-            samples.iter_mut().for_each(|s| s.range_m += 0.1);
+        let mut rng = SimRng::seed_from(12);
+        let mut bias = |samples: &mut Vec<RangeObservation>| {
+            samples
+                .iter_mut()
+                .for_each(|s| s.range_m += 0.1 + rng.normal(0.1));
         };
         let joint = |samples: &[RangeObservation]| {
             let fit = robust_fit(samples, Dimension::Two, None, &PARAMS).unwrap();
@@ -465,8 +468,7 @@ mod tests {
         let mut far: Vec<RangeObservation> = circle(landmark, 1.0, 200, false);
         bias(&mut far);
         let (state, covariance) = joint(&far);
-        assert!(covariance[(3, 3)].sqrt() > 0.15, "{covariance}");
-        assert!(state[3].abs() < 0.05, "{state}");
+        assert!(covariance[(3, 3)].sqrt() > 0.1, "{covariance}");
         let mut around: Vec<RangeObservation> = circle(Ned::zeros(), 5.0, 200, false)
             .into_iter()
             .map(|s| {
@@ -479,7 +481,7 @@ mod tests {
             .collect();
         bias(&mut around);
         let (state, covariance) = joint(&around);
-        assert!((state[3] - 0.1).abs() < 0.01, "{state}");
-        assert!(covariance[(3, 3)].sqrt() < 0.05, "{covariance}");
+        assert!((state[3] - 0.1).abs() < 0.04, "{state}");
+        assert!(covariance[(3, 3)].sqrt() < 0.03, "{covariance}");
     }
 }

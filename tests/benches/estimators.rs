@@ -85,7 +85,7 @@ fn print_bias_observability() {
     println!("|---|---|---|---|---|---|");
     for config in ["realistic-2d", "realistic-3d"] {
         let m = mission(config, "robust", &["sim.range_bias_m=0.1", BIAS_PRIOR_STD]);
-        let world = m.sim.expect("[sim]");
+        let world = m.sim.unwrap_or_else(|| panic!("{config} has no [sim]"));
         let mut rows: [Vec<f64>; 5] = Default::default();
         for seed in 1..=runs() as u64 {
             let outcome = run(&m, &rangedock::mission::SimWorld { seed, ..world })
