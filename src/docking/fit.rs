@@ -467,7 +467,7 @@ mod tests {
         };
         let mut far: Vec<RangeObservation> = circle(landmark, 1.0, 200, false);
         bias(&mut far);
-        let (state, covariance) = joint(&far);
+        let (_, covariance) = joint(&far);
         assert!(covariance[(3, 3)].sqrt() > 0.1, "{covariance}");
         let mut around: Vec<RangeObservation> = circle(Ned::zeros(), 5.0, 200, false)
             .into_iter()
