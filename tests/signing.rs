@@ -14,12 +14,11 @@
 use std::process::Command;
 use std::time::{Duration, Instant, SystemTime};
 
-#[path = "support/e2e.rs"]
-mod e2e;
 #[path = "../sitl/tests/support/python.rs"]
 mod peers_python;
+mod support;
 
-use e2e::*;
+use support::sitl_flight::*;
 
 const KEY_A: &str = "6b1a4e0c2d9f8a7b3c5e6d4f1a2b3c4d5e6f708192a3b4c5d6e7f8091a2b3c4d";
 const KEY_B: &str = "0f0e0d0c0b0a09080706050403020100f0e0d0c0b0a090807060504030201000";
@@ -40,7 +39,7 @@ fn signed_on_both_sides_it_docks() {
     let key = key_file(&dir, "key.hex", format!("{KEY_A}\n").as_bytes());
     let sitl = start_sitl(&dir, "px4", &["--signing-key-file", key.to_str().unwrap()]);
     let stamp = dir.join("signing.timestamp");
-    let config = mission(&dir, &sitl, &signing_lines(&key, &stamp));
+    let config = mission_with_autopilot(&dir, &sitl, &signing_lines(&key, &stamp));
     let started = rangedock::autopilot::signing::timestamp_from_unix(
         SystemTime::now()
             .duration_since(SystemTime::UNIX_EPOCH)
@@ -91,7 +90,7 @@ fn with_a_wrong_key_nothing_is_obeyed_and_the_drops_are_logged_and_counted() {
         &["--signing-key-file", sitl_key.to_str().unwrap()],
     );
     let stamp = dir.join("signing.timestamp");
-    let config = mission(&dir, &sitl, &signing_lines(&our_key, &stamp));
+    let config = mission_with_autopilot(&dir, &sitl, &signing_lines(&our_key, &stamp));
     let mut run = start_service(&dir, &config);
     run.wait_for("MAVLink signing: dropped", Duration::from_secs(20));
     let t0 = Instant::now();

@@ -9,10 +9,9 @@
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-#[path = "support/e2e.rs"]
-mod e2e;
+mod support;
 
-use e2e::*;
+use support::sitl_flight::*;
 
 /// One socket of the process: protocol table, state (hex, as the kernel prints it), local and
 /// remote address (hex).
@@ -89,7 +88,7 @@ fn sockets_of(pid: u32) -> Vec<Socket> {
 fn sockets_while_running(autopilot: &str) -> Vec<Socket> {
     let dir = temp_dir(&format!("sockets-{autopilot}"));
     let sitl = start_sitl(&dir, autopilot, &[]);
-    let config = mission(&dir, &sitl, "");
+    let config = mission_with_autopilot(&dir, &sitl, "");
     let mut run = start_service(&dir, &config);
     run.wait_for("MAVLink link up", Duration::from_secs(20));
     // Engaging means the autopilot's messages came in over that socket.

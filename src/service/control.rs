@@ -301,6 +301,12 @@ pub struct StepRecord {
     /// (`robust` and `survey`); absent from logs written before it was recorded.
     #[serde(default)]
     pub landmark_std_m: Option<f64>,
+    /// The robust estimator's online range bias (m) and its std, when it estimates one
+    /// (`estimator.range_bias_std_m` > 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range_bias_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range_bias_std_m: Option<f64>,
     pub phase: String,
     pub failsafe: Option<String>,
     /// Everything the controller consumed this period (replay feeds it again).
@@ -757,6 +763,8 @@ impl MissionControl {
                 sent_m_s: None,
                 xi_m: None,
                 landmark_std_m: None,
+                range_bias_m: None,
+                range_bias_std_m: None,
                 phase: String::new(),
                 failsafe: None,
                 input: None,
@@ -1553,6 +1561,8 @@ impl MissionControl {
         out.record.u_bar_m_s = Some(array(&output.velocity_m_s));
         out.record.xi_m = Some(output.xi_m);
         out.record.landmark_std_m = output.landmark_std_m;
+        out.record.range_bias_m = output.range_bias_m;
+        out.record.range_bias_std_m = output.range_bias_std_m;
         if output.xi_m < self.settings.docked_threshold_m {
             let since = *self.docked_since_s.get_or_insert(now);
             if now - since >= self.settings.docked_hold_s {

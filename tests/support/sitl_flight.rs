@@ -46,6 +46,8 @@ pub struct Sitl {
     pub local: String,
     pub uwb_link: PathBuf,
     pub truth: PathBuf,
+    /// The SITL's stderr.
+    pub log: PathBuf,
     /// PX4: the SITL's first remote, a socket held open (so no port is ever reused) until the
     /// service's first datagram makes the SITL latch onto the service, as PX4 does.
     _first_remote: Option<std::net::UdpSocket>,
@@ -90,6 +92,7 @@ pub fn start_sitl_for(
         .stderr(Stdio::from(
             std::fs::File::create(dir.join("sitl.log")).unwrap(),
         ));
+    let log = dir.join("sitl.log");
     let mut first_remote = None;
     if let Some(port) = udpin_port {
         command.args([
@@ -150,6 +153,7 @@ pub fn start_sitl_for(
         local,
         uwb_link,
         truth,
+        log,
         _first_remote: first_remote,
     }
 }
@@ -238,6 +242,26 @@ log_dir = "{logs}"
 
 pub const MISSION_2D: &str = "dimension = 2\noffset_m = [6.0, -3.0]";
 
+/// [`mission`] (2-D) with `autopilot_extra` lines added to `[autopilot]`.
+pub fn mission_with_autopilot(dir: &Path, sitl: &Sitl, autopilot_extra: &str) -> PathBuf {
+    let path = mission(dir, sitl, MISSION_2D);
+    let text = std::fs::read_to_string(&path).unwrap().replace(
+        "[autopilot]\n",
+        &format!("[autopilot]\n{autopilot_extra}\n"),
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Writes a signing key file (`bytes`: 32 raw bytes or 64 hex digits) with mode 0600.
+pub fn key_file(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let path = dir.join(name);
+    std::fs::write(&path, bytes).unwrap();
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+    path
+}
+
 pub struct Run {
     pub child: Child,
     pub stderr_path: PathBuf,
@@ -276,6 +300,14 @@ impl Run {
             std::thread::sleep(Duration::from_millis(50));
         }
         panic!("no `{text}` within {timeout:?}:\n{}", self.log());
+    }
+
+    /// SIGTERM, then the exit status.
+    pub fn terminate(&mut self, timeout: Duration) -> ExitStatus {
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        self.wait_exit(timeout)
     }
 
     pub fn wait_exit(&mut self, timeout: Duration) -> ExitStatus {
