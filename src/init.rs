@@ -54,7 +54,7 @@ fn autopilot_section(autopilot: Autopilot) -> &'static str {
 # `mavlink start -o 14540`). For a serial TELEM port use "serial:/dev/ttyAMA0:921600".
 url = "udpin:0.0.0.0:14540"                 # connection URL: udpin:/udpout:/tcpin:/tcpout:HOST:PORT or serial:DEVICE:BAUD
 kind = "px4"                                # px4, ardupilot or auto (detected from HEARTBEAT)
-system_id = 1                               # our MAVLink system id (1..255); by convention the vehicle's
+system_id = 1                               # the vehicle's system id (also ours); only it is obeyed
 "#
         }
         Autopilot::ArduPilot => {
@@ -63,7 +63,7 @@ system_id = 1                               # our MAVLink system id (1..255); by
 # MAVLink 2, SERIAL2_BAUD = 921). Through mavlink-router use "udpin:0.0.0.0:14550" instead.
 url = "serial:/dev/ttyAMA0:921600"          # connection URL: serial:DEVICE:BAUD or udpin:/udpout:/tcpin:/tcpout:HOST:PORT
 kind = "ardupilot"                          # px4, ardupilot or auto (detected from HEARTBEAT)
-system_id = 1                               # our MAVLink system id (1..255); by convention the vehicle's
+system_id = 1                               # the vehicle's system id (also ours); only it is obeyed
 "#
         }
     }

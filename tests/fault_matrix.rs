@@ -6,11 +6,11 @@
 //! did not behave.
 //!
 //! Faults covered elsewhere, by tests of their own in `tests/service_sitl.rs`: a 3-s UWB
-//! dropout, pilot override, autopilot reboot, geofence, SIGTERM.
+//! dropout, pilot override, autopilot reboot (ArduPilot), geofence, SIGTERM (PX4).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
@@ -31,6 +31,8 @@ struct Flight {
     sitl: Sitl,
     run: Run,
     exit_code: Option<i32>,
+    /// With a spoofer: how many datagrams it received from the service.
+    spoofer_heard: Option<usize>,
 }
 
 impl Flight {
@@ -85,6 +87,8 @@ enum During {
     Nothing,
     /// SIGKILL the service this long after docking began; then watch the vehicle 8 s.
     KillAfterDockingS(f64),
+    /// The same with SIGTERM.
+    TermAfterDockingS(f64),
     /// A spoofer writes to the service's port from before the autopilot is up.
     Spoofer,
 }
@@ -103,8 +107,11 @@ struct Scenario {
 fn fly(scenario: &Scenario) -> Flight {
     let dir = temp_dir(&format!("matrix-{}", scenario.name.replace(' ', "-")));
     let udpin = matches!(scenario.during, During::Spoofer).then(free_udp_port);
-    let spoofer =
-        udpin.map(|port| std::thread::spawn(move || spoof(port, Duration::from_secs(70))));
+    let stop_spoofing = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let spoofer = udpin.map(|port| {
+        let stop = std::sync::Arc::clone(&stop_spoofing);
+        std::thread::spawn(move || spoof(port, &stop))
+    });
     if spoofer.is_some() {
         // The spoofer is heard first.
         std::thread::sleep(Duration::from_millis(500));
@@ -121,28 +128,39 @@ fn fly(scenario: &Scenario) -> Flight {
     std::fs::write(&config, text).unwrap();
     let mut run = start_service(&dir, &config);
     let exit_code = match scenario.during {
-        During::KillAfterDockingS(after) => {
+        During::KillAfterDockingS(after) | During::TermAfterDockingS(after) => {
             run.wait_for("engaging -> docking", Duration::from_secs(60));
             std::thread::sleep(Duration::from_secs_f64(after));
-            run.child.kill().unwrap();
-            let status = run.child.wait().unwrap();
+            let status = if matches!(scenario.during, During::KillAfterDockingS(_)) {
+                run.child.kill().unwrap();
+                run.child.wait().unwrap()
+            } else {
+                run.terminate(Duration::from_secs(10))
+            };
             std::thread::sleep(Duration::from_secs(8));
             status.code()
         }
         During::Nothing | During::Spoofer => run.wait_exit(Duration::from_secs(150)).code(),
     };
+    stop_spoofing.store(true, std::sync::atomic::Ordering::Relaxed);
+    let spoofer_heard = spoofer.map(|s| s.join().unwrap());
     Flight {
         dir,
         sitl,
         run,
         exit_code,
+        spoofer_heard,
     }
 }
 
 /// Another vehicle's autopilot (system 7) and a second component of ours (191) claiming to
-/// be an autopilot, both reporting a position far away, at 20 Hz to the service's port.
-fn spoof(port: u16, for_how_long: Duration) {
+/// be an autopilot, both reporting a position far away, at 20 Hz to the service's port until
+/// `stop`. Returns how many datagrams the service sent it.
+fn spoof(port: u16, stop: &std::sync::atomic::AtomicBool) -> usize {
     let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    socket.set_nonblocking(true).unwrap();
+    let mut heard = 0;
+    let mut buffer = [0u8; 512];
     let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
         custom_mode: 0,
         mavtype: MavType::MAV_TYPE_QUADROTOR,
@@ -151,7 +169,6 @@ fn spoof(port: u16, for_how_long: Duration) {
         system_status: MavState::MAV_STATE_STANDBY,
         mavlink_version: 3,
     });
-    let started = Instant::now();
     let mut frames = Vec::new();
     for (system_id, component_id) in [(7, 1), (1, 191)] {
         let header = MavHeader {
@@ -174,12 +191,16 @@ fn spoof(port: u16, for_how_long: Duration) {
             frames.push(bytes);
         }
     }
-    while started.elapsed() < for_how_long {
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
         for frame in &frames {
             let _ = socket.send_to(frame, ("127.0.0.1", port));
         }
+        while socket.recv_from(&mut buffer).is_ok() {
+            heard += 1;
+        }
         std::thread::sleep(Duration::from_millis(50));
     }
+    heard
 }
 
 /// The SITL's simulation time when the service was killed: the newest truth row then.
@@ -284,6 +305,61 @@ fn scenarios() -> Vec<Scenario> {
             },
         },
         Scenario {
+            name: "local position jumps 1 m (estimator reset, PX4)",
+            expected: "jump taken out of the positions, docks within 0.3 m",
+            autopilot: "px4",
+            sitl: &[
+                "--estimate-jump-at-s",
+                "22",
+                "--estimate-jump-m",
+                "-0.8,0.6,0",
+            ],
+            service: "",
+            during: During::Nothing,
+            judge: |f| {
+                if !f.log().contains("estimator reset") {
+                    return Err("the jump was not noticed".to_owned());
+                }
+                f.docked().map(|d| format!("reset noticed, {d}"))
+            },
+        },
+        Scenario {
+            name: "autopilot reboot mid-mission (PX4)",
+            expected: "link lost → zero velocity; boots disarmed → ends vehicle_disarmed (exit 3)",
+            autopilot: "px4",
+            sitl: &["--reboot-at-s", "20", "--reboot-silence-s", "3"],
+            service: "",
+            during: During::Nothing,
+            judge: |f| {
+                let lost = f.failsafe_periods("link_lost");
+                if f.exit_code != Some(3) || !f.log().contains("vehicle_disarmed") || lost == 0 {
+                    return Err(format!("exit {:?}, {lost} link_lost periods", f.exit_code));
+                }
+                Ok(format!(
+                    "{lost} periods of link_lost, then vehicle_disarmed (exit 3)"
+                ))
+            },
+        },
+        Scenario {
+            name: "SIGTERM mid-mission (ArduPilot)",
+            expected: "zero setpoint, vehicle handed to its hold mode, exit 0, vehicle stays",
+            autopilot: "ardupilot",
+            sitl: &[],
+            service: "",
+            during: During::TermAfterDockingS(6.0),
+            judge: |f| {
+                if f.exit_code != Some(0) {
+                    return Err(format!("exit {:?}", f.exit_code));
+                }
+                let killed = killed_at_s(f);
+                let moved = f.moved_after(killed + 5.0);
+                if moved.is_nan() || moved > 0.15 {
+                    return Err(format!("still moving after SIGTERM: {moved:.2} m in 3 s"));
+                }
+                Ok(format!("exit 0, then {moved:.3} m in the last 3 s"))
+            },
+        },
+        Scenario {
             name: "mission timeout",
             expected: "aborts as mission_timeout with on_abort = hold (exit 3), vehicle stays",
             autopilot: "px4",
@@ -321,9 +397,12 @@ fn scenarios() -> Vec<Scenario> {
             service: "",
             during: During::Spoofer,
             judge: |f| {
+                // Before the autopilot's heartbeat the spoofer's datagrams are dropped and
+                // counted; after it the kernel drops them (the socket is connected).
                 let refused = f.last_counters()["link_refused"].as_u64().unwrap_or(0);
-                if refused == 0 {
-                    return Err("no spoofed datagram counted".to_owned());
+                let heard = f.spoofer_heard.unwrap_or(usize::MAX);
+                if heard > 0 {
+                    return Err(format!("the service sent the spoofer {heard} datagrams"));
                 }
                 let positions_far = records(&f.dir)
                     .iter()
@@ -333,8 +412,12 @@ fn scenarios() -> Vec<Scenario> {
                 if positions_far > 0 {
                     return Err(format!("{positions_far} spoofed positions used"));
                 }
-                f.docked()
-                    .map(|d| format!("{refused} datagrams dropped before the autopilot, {d}"))
+                f.docked().map(|d| {
+                    format!(
+                        "spoofer answered 0 times, {refused} datagrams dropped before the \
+                         autopilot was heard, no spoofed position used, {d}"
+                    )
+                })
             },
         },
         Scenario {
@@ -395,10 +478,10 @@ fn killed_and_stopped(f: &Flight, by: &str) -> Result<String, String> {
 #[test]
 fn every_fault_of_the_matrix_is_handled_as_documented() {
     let scenarios = scenarios();
-    // Five flights at a time: they mostly wait on simulated time.
+    // Six flights at a time: they mostly wait on simulated time.
     let mut results: Vec<(usize, Result<String, String>)> = Vec::new();
     let indices: Vec<usize> = (0..scenarios.len()).collect();
-    for chunk in indices.chunks(5) {
+    for chunk in indices.chunks(6) {
         std::thread::scope(|scope| {
             let joins: Vec<_> = chunk
                 .iter()
