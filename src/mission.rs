@@ -68,17 +68,32 @@ pub struct AutopilotSection {
     /// "auto" (from HEARTBEAT, default), "px4" or "ardupilot".
     #[serde(default)]
     pub kind: Option<AutopilotChoice>,
-    /// Our MAVLink system id; default 1.
+    /// The vehicle's MAVLink system id, which rangedock also uses as its own (a companion
+    /// shares its vehicle's id). Set: only that system is obeyed from the start. Left out:
+    /// rangedock calls itself 1 and pins the first autopilot heartbeat's system.
     #[serde(default)]
     pub system_id: Option<SystemId>,
+    /// The autopilot's component id; default 1 (MAV_COMP_ID_AUTOPILOT1, both stacks' flight
+    /// controller). Vehicle state and acks from any other component are ignored.
+    #[serde(default)]
+    pub component_id: Option<SystemId>,
+    /// MAVLink 2 signing: a file holding the 32-byte secret (32 raw bytes, or 64 hex digits
+    /// and at most one newline), mode 0600 or 0400. Unset: no signing.
+    #[serde(default)]
+    pub signing_key_file: Option<String>,
+    /// Where the signing timestamp is persisted; default `<signing_key_file>.timestamp`.
+    #[serde(default)]
+    pub signing_timestamp_file: Option<String>,
 }
 
 /// `[uwb]`: the tag.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct UwbSection {
-    /// Serial device, e.g. "/dev/ttyUSB0".
-    pub port: String,
+    /// Serial device, e.g. "/dev/ttyUSB0". A section without it configures no tag (a simulated
+    /// mission may still give `range_bias_m`).
+    #[serde(default)]
+    pub port: Option<String>,
     /// Baud rate; default the protocol's usual one.
     #[serde(default)]
     pub baud: Option<u32>,
@@ -88,6 +103,36 @@ pub struct UwbSection {
     /// The landmark's anchor id as the tag reports it; default 0.
     #[serde(default)]
     pub anchor_id: Option<u32>,
+    /// Known constant bias of the ranges to the anchor (m), e.g. from `rangedock uwb
+    /// --calibrate-at-m`: subtracted from every range before anything uses it; default 0.
+    #[serde(default)]
+    pub range_bias_m: Option<f64>,
+}
+
+/// Largest |bias| accepted for `uwb.range_bias_m` and `sim.range_bias_m` (m). Uncalibrated
+/// two-way ranging is off by decimetres (antenna delays); a metre means a wrong calibration
+/// distance or the wrong peer, not a bias.
+pub const MAX_RANGE_BIAS_M: f64 = 1.0;
+
+/// A range bias: finite and within ±[`MAX_RANGE_BIAS_M`].
+fn range_bias(key: &str, value: f64) -> Result<f64, MissionError> {
+    if value.is_finite() && value.abs() <= MAX_RANGE_BIAS_M {
+        Ok(value)
+    } else {
+        Err(invalid(
+            key,
+            value,
+            format!("must be finite with |b| ≤ {MAX_RANGE_BIAS_M} m"),
+        ))
+    }
+}
+
+/// `uwb.range_bias_m`, validated; 0 without a `[uwb]` section.
+fn known_range_bias(uwb: Option<&UwbSection>) -> Result<f64, MissionError> {
+    range_bias(
+        "uwb.range_bias_m",
+        uwb.and_then(|u| u.range_bias_m).unwrap_or(0.0),
+    )
 }
 
 /// `[service]`: how `rangedock run` flies the mission.
@@ -133,6 +178,10 @@ pub struct ServiceSection {
     /// this long after the first engage command (s); default 60.
     #[serde(default)]
     pub engage_timeout_s: Option<f64>,
+    /// How long (s) the service may hold the vehicle on a stale or stuck input (range,
+    /// position, link) before it ends the mission with `on_abort`; default 5.
+    #[serde(default)]
+    pub hold_limit_s: Option<f64>,
     /// Airborne, for engaging, needs at least this altitude (m above the EKF origin) when the
     /// autopilot sends no landed state; default 1.
     #[serde(default)]
@@ -221,7 +270,7 @@ impl TryFrom<i64> for SystemId {
     fn try_from(value: i64) -> Result<Self, String> {
         match u8::try_from(value) {
             Ok(id) if id > 0 => Ok(Self(id)),
-            _ => Err(format!("system id {value} must be 1..=255")),
+            _ => Err(format!("MAVLink id {value} must be 1..=255")),
         }
     }
 }
@@ -247,6 +296,12 @@ pub struct ServiceSettings {
     pub url: String,
     pub autopilot: AutopilotChoice,
     pub system_id: SystemId,
+    /// The autopilot's system id when the mission names it (else the first heard is pinned).
+    pub vehicle_system_id: Option<SystemId>,
+    /// The autopilot's component id (default MAV_COMP_ID_AUTOPILOT1).
+    pub vehicle_component_id: SystemId,
+    /// MAVLink 2 signing on the autopilot link; the key was read and checked at load.
+    pub signing: Option<SigningSettings>,
     pub uwb: Option<UwbSettings>,
     pub engage: Engage,
     pub takeoff_alt_m: f64,
@@ -260,11 +315,78 @@ pub struct ServiceSettings {
     pub max_distance_m: f64,
     pub mission_timeout_s: f64,
     pub engage_timeout_s: f64,
+    pub hold_limit_s: f64,
     pub min_engage_altitude_m: f64,
     pub airborne_hold_s: f64,
     pub docked_threshold_m: f64,
     pub docked_hold_s: f64,
     pub log_dir: Option<std::path::PathBuf>,
+}
+
+/// The validated signing keys of `[autopilot]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SigningSettings {
+    pub key_file: std::path::PathBuf,
+    /// The key itself (Debug prints nothing of it).
+    pub key: crate::autopilot::signing::SigningKey,
+    pub timestamp_file: std::path::PathBuf,
+}
+
+/// Reads and checks `autopilot.signing_key_file` (permissions and format) at load, so a bad key
+/// is a config error before any traffic.
+fn signing_settings(a: &AutopilotSection) -> Result<Option<SigningSettings>, MissionError> {
+    use crate::autopilot::signing;
+    let Some(key_file) = &a.signing_key_file else {
+        if let Some(ts) = &a.signing_timestamp_file {
+            return Err(invalid(
+                "autopilot.signing_timestamp_file",
+                format!("{ts:?}"),
+                "needs autopilot.signing_key_file",
+            ));
+        }
+        return Ok(None);
+    };
+    if key_file.trim().is_empty() {
+        return Err(invalid(
+            "autopilot.signing_key_file",
+            "\"\"",
+            "must name a file",
+        ));
+    }
+    let key_file = std::path::PathBuf::from(key_file);
+    let key = signing::load_key(&key_file).map_err(|e| MissionError::Load {
+        path: "autopilot.signing_key_file".to_owned(),
+        message: e.to_string(),
+    })?;
+    let timestamp_file = a
+        .signing_timestamp_file
+        .as_ref()
+        .map_or_else(|| signing::default_timestamp_path(&key_file), Into::into);
+    Ok(Some(SigningSettings {
+        key_file,
+        key,
+        timestamp_file,
+    }))
+}
+
+/// A mission file that group or others may write could be edited into steering the vehicle
+/// elsewhere: refused, naming the file, its mode and the fix.
+pub fn check_mission_file_mode(path: &Path) -> Result<(), MissionError> {
+    use std::os::unix::fs::PermissionsExt;
+    let Ok(meta) = std::fs::metadata(path) else {
+        return Ok(()); // A missing file is reported by the loader.
+    };
+    let mode = meta.permissions().mode() & 0o7777;
+    if mode & 0o022 != 0 {
+        return Err(MissionError::Load {
+            path: path.display().to_string(),
+            message: format!(
+                "the mission file has mode {mode:04o}, writable by group or others; run `chmod go-w {}` (e.g. `chmod 644` or `chmod 600`)",
+                path.display()
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// The validated `[uwb]` section.
@@ -274,6 +396,8 @@ pub struct UwbSettings {
     pub baud: Option<u32>,
     pub protocol: crate::uwb::Protocol,
     pub anchor_id: crate::uwb::PeerId,
+    /// `uwb.range_bias_m`: subtracted from every range to the anchor where it is read.
+    pub range_bias_m: f64,
 }
 
 /// `on_docked` may not be "rtl": the vehicle is where it was sent, next to the beacon.
@@ -353,18 +477,21 @@ pub fn service_settings_from(
     check_link_url(&url)?;
     let autopilot = a.kind.unwrap_or(AutopilotChoice::Detect);
     let system_id = a.system_id.unwrap_or(SystemId::DEFAULT);
-    let uwb = match uwb {
+    let signing = signing_settings(a)?;
+    let range_bias_m = known_range_bias(uwb)?;
+    let uwb = match uwb.and_then(|u| u.port.as_ref().map(|port| (u, port))) {
         None => None,
-        Some(u) => {
+        Some((u, port)) => {
             let protocol = u.protocol.map_or(crate::uwb::Protocol::Nlink, |p| p.0);
-            if u.port.trim().is_empty() {
+            if port.trim().is_empty() {
                 return Err(invalid("uwb.port", "\"\"", "must name a serial device"));
             }
             Some(UwbSettings {
-                port: u.port.clone(),
+                port: port.clone(),
                 baud: u.baud,
                 protocol,
                 anchor_id: crate::uwb::PeerId(u.anchor_id.unwrap_or(0)),
+                range_bias_m,
             })
         }
     };
@@ -383,6 +510,9 @@ pub fn service_settings_from(
         url,
         autopilot,
         system_id,
+        vehicle_system_id: a.system_id,
+        vehicle_component_id: a.component_id.unwrap_or(SystemId::DEFAULT),
+        signing,
         uwb,
         engage,
         takeoff_alt_m,
@@ -401,6 +531,7 @@ pub fn service_settings_from(
             "service.mission_timeout_s",
             s.mission_timeout_s.unwrap_or(600.0),
         )?,
+        hold_limit_s: positive("service.hold_limit_s", s.hold_limit_s.unwrap_or(5.0))?,
         engage_timeout_s: positive(
             "service.engage_timeout_s",
             s.engage_timeout_s.unwrap_or(DEFAULT_ENGAGE_TIMEOUT_S),
@@ -479,6 +610,9 @@ pub struct EstimatorSection {
     /// Innovation gate (standard deviations); robust. Default 3.5.
     #[serde(default)]
     pub gate_sigma: Option<f64>,
+    /// Prior std of a constant range bias estimated online (m); robust. Default 0 (off).
+    #[serde(default)]
+    pub range_bias_std_m: Option<f64>,
     /// Std below which the initial fit is accepted (m); robust. Default 1.0.
     #[serde(default)]
     pub init_max_std_m: Option<f64>,
@@ -609,6 +743,10 @@ pub struct SimSection {
     /// Multicopter acceleration limit (m/s²); default 3.
     #[serde(default)]
     pub max_accel_m_s2: Option<f64>,
+    /// Constant bias of every range the simulated tag reports (m), as an uncalibrated tag has;
+    /// default 0.
+    #[serde(default)]
+    pub range_bias_m: f64,
     /// Probability that a range sample is an NLOS outlier; default 0.
     #[serde(default)]
     pub outlier_probability: f64,
@@ -656,6 +794,8 @@ pub struct SimWorld {
     pub seed: u64,
     pub duration_s: f64,
     pub plant: PlantParams,
+    /// Constant bias of every simulated range (m).
+    pub range_bias_m: f64,
     pub outlier_probability: f64,
     pub outlier_min_m: f64,
     pub outlier_max_m: f64,
@@ -668,6 +808,7 @@ impl SimWorld {
     pub fn validate(&self) -> Result<(), MissionError> {
         non_negative("sim.range_noise_std_m", self.range_noise_std_m)?;
         non_negative("sim.odometry_noise_std_m", self.odometry_noise_std_m)?;
+        range_bias("sim.range_bias_m", self.range_bias_m)?;
         if !(0.0..=1.0).contains(&self.outlier_probability) {
             return Err(invalid(
                 "sim.outlier_probability",
@@ -738,6 +879,9 @@ pub struct Mission {
     pub estimator: EstimatorParams,
     pub sim: Option<SimWorld>,
     pub service: ServiceSettings,
+    /// `uwb.range_bias_m` (m): the known bias subtracted from every range, by the service where
+    /// the tag is read and by the simulator, whether or not the mission names a tag port.
+    pub range_bias_m: f64,
 }
 
 impl Mission {
@@ -757,6 +901,7 @@ impl Mission {
                 message: "no such file".to_owned(),
             });
         }
+        check_mission_file_mode(path)?;
         let source = config::File::from(path).format(config::FileFormat::Toml);
         Self::build(source, overrides, label)
     }
@@ -932,6 +1077,18 @@ fn estimator_params(e: &EstimatorSection) -> Result<EstimatorParams, MissionErro
                     "estimator.acquisition_radius_m",
                     e.acquisition_radius_m.unwrap_or(d.acquisition_radius_m),
                 )?,
+                range_bias_std_m: {
+                    let v = e.range_bias_std_m.unwrap_or(d.range_bias_std_m);
+                    non_negative("estimator.range_bias_std_m", v)?;
+                    if v > MAX_RANGE_BIAS_M {
+                        return Err(invalid(
+                            "estimator.range_bias_std_m",
+                            v,
+                            format!("must be ≤ {MAX_RANGE_BIAS_M} m"),
+                        ));
+                    }
+                    v
+                },
             }))
         }
         EstimatorKind::Survey => {
@@ -981,6 +1138,7 @@ impl TryFrom<MissionFile> for Mission {
         };
         let estimator = estimator_params(&file.estimator)?;
         let service = service_settings(&file)?;
+        let range_bias_m = known_range_bias(file.uwb.as_ref())?;
 
         let sim = file
             .sim
@@ -1001,6 +1159,7 @@ impl TryFrom<MissionFile> for Mission {
             estimator,
             sim,
             service,
+            range_bias_m,
         })
     }
 }
@@ -1186,6 +1345,7 @@ fn sim_world(s: &SimSection, dimension: Dimension) -> Result<SimWorld, MissionEr
                 max_speed_m_s: 12.0,
             },
         },
+        range_bias_m: s.range_bias_m,
         outlier_probability: s.outlier_probability,
         outlier_min_m: s.outlier_min_m.unwrap_or(1.0),
         outlier_max_m: s.outlier_max_m.unwrap_or(5.0),

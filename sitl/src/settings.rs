@@ -207,6 +207,11 @@ pub struct Cli {
     /// Silence of a reboot (s) [default: 3].
     #[arg(long)]
     pub reboot_silence_s: Option<f64>,
+    /// Fault: the link also carries this many bad datagrams per second (Hz), as a corrupted
+    /// radio or a confused autopilot would: random bytes, truncated frames, NaN local
+    /// positions, heartbeats of an unknown autopilot, positions from seconds ago [default: 0].
+    #[arg(long)]
+    pub mavlink_garbage_hz: Option<f64>,
 
     /// Write every vehicle's true position (t_s,vehicle,n_m,e_m,d_m, true frame) to this CSV at
     /// 10 Hz, flushed per line: the ground truth tests judge docking against.
@@ -217,6 +222,12 @@ pub struct Cli {
     /// is parsed, flushed per line. For footprint benchmarks (rate and jitter as received).
     #[arg(long)]
     pub setpoint_log: Option<PathBuf>,
+    /// Enforce MAVLink 2 signing with the key in this file (the format and mode rangedock's
+    /// `[autopilot] signing_key_file` takes: 32 raw bytes or 64 hex digits, mode 0600/0400).
+    /// Unsigned and badly signed input is ignored (ArduPilot: except RADIO_STATUS), output is
+    /// signed.
+    #[arg(long)]
+    pub signing_key_file: Option<PathBuf>,
 
     /// Disable the UWB tag emulator.
     #[arg(long)]
@@ -230,6 +241,10 @@ pub struct Cli {
     /// UWB range noise std (m) [default: 0.05].
     #[arg(long)]
     pub uwb_noise_std_m: Option<f64>,
+    /// UWB constant range bias (m) added to every range each tag reports, as an uncalibrated
+    /// tag has (antenna delays); |b| <= 1 [default: 0].
+    #[arg(long, allow_hyphen_values = true)]
+    pub uwb_range_bias_m: Option<f64>,
     /// UWB NLOS outlier probability per sample [default: 0].
     #[arg(long)]
     pub uwb_outlier_prob: Option<f64>,
@@ -248,6 +263,10 @@ pub struct Cli {
     /// Fault: UWB ranges frozen at their value at START, during START:END (s).
     #[arg(long, value_parser = parse_window)]
     pub uwb_stuck: Option<Window>,
+    /// Fault: the tag is unplugged at START (its pty closed, the `--uwb-link` symlink removed)
+    /// and plugged back at END (a new pty, the symlink re-created), START:END (s).
+    #[arg(long, value_parser = parse_window)]
+    pub uwb_unplug: Option<Window>,
     /// UWB: a pair of nodes out of each other's range, `A-B` with 0 = the anchor and k = the
     /// tag of vehicle k (repeatable), e.g. `3-0`: vehicle 3 cannot range to the landmark.
     #[arg(long, value_parser = parse_pair)]
@@ -291,11 +310,13 @@ struct SitlFile {
     reboot_silence_s: Option<f64>,
     truth_out: Option<PathBuf>,
     setpoint_log: Option<PathBuf>,
+    signing_key_file: Option<PathBuf>,
     #[serde(default)]
     no_uwb: bool,
     uwb_protocol: Option<UwbProtocol>,
     uwb_rate_hz: Option<f64>,
     uwb_noise_std_m: Option<f64>,
+    uwb_range_bias_m: Option<f64>,
     uwb_outlier_prob: Option<f64>,
     uwb_outlier_min_m: Option<f64>,
     uwb_outlier_max_m: Option<f64>,
@@ -303,6 +324,8 @@ struct SitlFile {
     #[serde(default)]
     uwb_dropout: Vec<Window>,
     uwb_stuck: Option<Window>,
+    uwb_unplug: Option<Window>,
+    mavlink_garbage_hz: Option<f64>,
     #[serde(default)]
     uwb_blocked: Vec<Pair>,
 }
@@ -347,6 +370,8 @@ pub enum SettingsError {
         value: String,
         reason: &'static str,
     },
+    #[error("signing_key_file: {0}")]
+    Signing(String),
 }
 
 /// Fault injection schedule.
@@ -361,6 +386,9 @@ pub struct Faults {
     pub reboot_silence_s: f64,
     pub uwb_dropouts: Vec<Window>,
     pub uwb_stuck: Option<Window>,
+    pub uwb_unplug: Option<Window>,
+    /// Bad datagrams per second on the link.
+    pub mavlink_garbage_hz: f64,
 }
 
 /// UWB tag emulator settings.
@@ -435,6 +463,8 @@ pub struct Settings {
     pub truth_out: Option<PathBuf>,
     /// Setpoint arrival log, if requested.
     pub setpoint_log: Option<PathBuf>,
+    /// MAVLink 2 signing key, when signing is enforced.
+    pub signing_key: Option<rangedock::autopilot::signing::SigningKey>,
     /// `None` when the emulator is disabled.
     pub uwb: Option<UwbSettings>,
 }
@@ -654,6 +684,15 @@ impl Settings {
                 cli.uwb_dropout
             },
             uwb_stuck: cli.uwb_stuck.or(file.uwb_stuck),
+            uwb_unplug: cli.uwb_unplug.or(file.uwb_unplug),
+            mavlink_garbage_hz: check(
+                "mavlink_garbage_hz",
+                cli.mavlink_garbage_hz
+                    .or(file.mavlink_garbage_hz)
+                    .unwrap_or(0.0),
+                non_negative,
+                "must be >= 0",
+            )?,
         };
         let uwb = if cli.no_uwb || file.no_uwb {
             None
@@ -686,6 +725,14 @@ impl Settings {
                     "must be in (0, 1000]",
                 )?,
                 range: RangeModelParams {
+                    bias_m: check(
+                        "uwb_range_bias_m",
+                        cli.uwb_range_bias_m
+                            .or(file.uwb_range_bias_m)
+                            .unwrap_or(0.0),
+                        |v| v.abs() <= rangedock::mission::MAX_RANGE_BIAS_M,
+                        "must be within [-1, 1]",
+                    )?,
                     noise_std_m: check(
                         "uwb_noise_std_m",
                         cli.uwb_noise_std_m.or(file.uwb_noise_std_m).unwrap_or(0.05),
@@ -761,6 +808,13 @@ impl Settings {
             faults,
             truth_out: cli.truth_out.or(file.truth_out),
             setpoint_log: cli.setpoint_log.or(file.setpoint_log),
+            signing_key: match cli.signing_key_file.or(file.signing_key_file) {
+                None => None,
+                Some(path) => Some(
+                    rangedock::autopilot::signing::load_key(&path)
+                        .map_err(|e| SettingsError::Signing(e.to_string()))?,
+                ),
+            },
             uwb,
         })
     }
@@ -881,6 +935,16 @@ mod tests {
         assert!(e.to_string().starts_with("mavlink_loss_pct"), "{e}");
         let e = settings(&["--uwb-outlier-min-m", "3", "--uwb-outlier-max-m", "2"]).unwrap_err();
         assert!(e.to_string().starts_with("uwb_outlier_max_m"), "{e}");
+    }
+
+    #[test]
+    fn range_bias_reaches_the_tag_model_and_is_bounded() {
+        let uwb = |args: &[&str]| settings(args).unwrap().uwb.unwrap().range.bias_m;
+        assert_eq!(uwb(&[]), 0.0);
+        assert_eq!(uwb(&["--uwb-range-bias-m", "0.12"]), 0.12);
+        assert_eq!(uwb(&["--uwb-range-bias-m", "-0.05"]), -0.05);
+        let e = settings(&["--uwb-range-bias-m", "1.5"]).unwrap_err();
+        assert!(e.to_string().starts_with("uwb_range_bias_m"), "{e}");
     }
 
     #[test]

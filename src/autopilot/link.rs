@@ -4,23 +4,38 @@
 //! goes to the flight recorder (which never blocks), and every received frame, parse error and
 //! dropped send is counted.
 //!
+//! With [`LinkConfig::signing`] set, MAVLink 2 signing is enforced ([`super::signing`]): every
+//! frame out is signed, every frame in that is unsigned or badly signed (or a replay) is
+//! dropped before translation and counted in [`LinkCounters::signature_rejected`]; the first
+//! drop is logged at once, later ones at most every [`REJECT_LOG_EVERY`] as a summary. The
+//! signing timestamp is written to its file every [`signing::PERSIST_EVERY`] and when the link
+//! ends.
+//!
 //! The link lives as long as the service's sender: when the service drops
 //! [`LinkHandle::outgoing`], the task sends what is still queued (the final zero setpoint) and
 //! ends.
 
+use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, SystemTime};
 
 use mavlink::dialects::common::MavMessage;
-use mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion};
+use mavlink::{AsyncMavConnection, MAVLinkMessageRaw, MavHeader, MavlinkVersion};
 use tokio::sync::mpsc;
 
-use super::translate::{self, VehicleEvent};
+use super::signing::{self, Rejection, Signer, SigningKey, TimestampFile};
+use super::translate::{self, Translation, VehicleEvent};
+use super::udp_peer;
 use crate::service::records::{Record, Recorder};
 
 /// MAV_COMP_ID_ONBOARD_COMPUTER.
 pub const COMPANION_COMPONENT_ID: u8 = 191;
+
+/// How long a pinned `udpin` link waits on a silent autopilot before it listens for its
+/// heartbeat from any address again (longer than the SITL's and a typical reboot's gap would
+/// cut a link that is only lossy).
+const UDP_SILENCE_BEFORE_LISTENING: Duration = Duration::from_secs(5);
 
 /// How to reach the autopilot.
 #[derive(Debug, Clone, PartialEq)]
@@ -30,14 +45,47 @@ pub struct LinkConfig {
     pub url: String,
     /// Our MAVLink system id (the vehicle's, by convention).
     pub system_id: u8,
+    /// The autopilot a `udpin` link connects to (see [`udp_peer`]).
+    pub autopilot: udp_peer::Identity,
+    /// MAVLink 2 signing, enforced both ways; `None`: no signing.
+    pub signing: Option<LinkSigning>,
+}
+
+/// Signing settings of the link (`[autopilot] signing_key_file`, `signing_timestamp_file`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkSigning {
+    pub key: SigningKey,
+    /// Where the signing timestamp is persisted.
+    pub timestamp_file: std::path::PathBuf,
+}
+
+/// Our link id in the signature (the spec: the sender's channel; we have one link).
+pub const SIGNING_LINK_ID: u8 = 0;
+
+/// Rejected frames are summarised in the log at most this often (the first is logged at once).
+pub const REJECT_LOG_EVERY: Duration = Duration::from_secs(10);
+
+/// Setting up the link failed before any traffic.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkSetupError {
+    #[error("signing timestamp file {path}: {source}")]
+    Timestamp {
+        path: String,
+        source: std::io::Error,
+    },
 }
 
 /// What the link tells the service.
 #[derive(Debug, Clone, PartialEq)]
 pub enum LinkEvent {
     Connected,
-    Disconnected { reason: String },
-    Vehicle(VehicleEvent),
+    Disconnected {
+        reason: String,
+    },
+    Vehicle {
+        component_id: u8,
+        event: VehicleEvent,
+    },
 }
 
 /// Counters of the link, read by the service every period.
@@ -46,6 +94,12 @@ pub struct LinkCounters {
     pub received: AtomicU64,
     pub parse_errors: AtomicU64,
     pub send_dropped: AtomicU64,
+    /// Messages of a kind the service reads with content it refuses (NaN, unknown stack).
+    pub refused: AtomicU64,
+    /// Datagrams a `udpin` link dropped before its autopilot's first heartbeat.
+    pub before_autopilot: AtomicU64,
+    /// Frames dropped by signing: unsigned, badly signed, replayed (only with signing on).
+    pub signature_rejected: AtomicU64,
 }
 
 impl LinkCounters {
@@ -71,27 +125,127 @@ impl LinkHandle {
     }
 }
 
-/// Starts the link task on `tracker`.
+/// The wall clock as a signing timestamp.
+fn signing_now() -> u64 {
+    signing::timestamp_from_unix(
+        SystemTime::now()
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .unwrap_or_default(),
+    )
+}
+
+/// Signing while the link runs: the pure [`Signer`], where its timestamp is persisted, and the
+/// rate limit of the rejection log.
+struct SigningState {
+    signer: Signer,
+    file: TimestampFile,
+    rejected: BTreeMap<Rejection, u64>,
+    first_logged: bool,
+    last_summary: Option<tokio::time::Instant>,
+}
+
+impl SigningState {
+    /// Reads the persisted timestamp, starts past it, and writes the start value at once, so
+    /// an unwritable file stops the service before it sends anything.
+    fn start(config: &LinkSigning) -> Result<Self, LinkSetupError> {
+        let file = TimestampFile::new(config.timestamp_file.clone());
+        let fail = |source| LinkSetupError::Timestamp {
+            path: config.timestamp_file.display().to_string(),
+            source,
+        };
+        let persisted = file.load().map_err(fail)?;
+        let initial = signing::initial_timestamp(signing_now(), persisted);
+        file.store(initial).map_err(fail)?;
+        tracing::info!(
+            "MAVLink signing on (link id {SIGNING_LINK_ID}): unsigned and badly signed messages are dropped; timestamp {initial} (persisted {}), stored in {}",
+            persisted.map_or_else(|| "none".to_owned(), |p| p.to_string()),
+            file.path().display()
+        );
+        Ok(Self {
+            signer: Signer::new(config.key.clone(), SIGNING_LINK_ID, initial),
+            file,
+            rejected: BTreeMap::new(),
+            first_logged: false,
+            last_summary: None,
+        })
+    }
+
+    fn persist(&self) {
+        if let Err(e) = self.file.store(self.signer.timestamp()) {
+            tracing::warn!(
+                "MAVLink signing: cannot store the timestamp in {}: {e}",
+                self.file.path().display()
+            );
+        }
+    }
+
+    fn note_rejection(&mut self, why: Rejection, frame: &MAVLinkMessageRaw) {
+        *self.rejected.entry(why).or_default() += 1;
+        if !self.first_logged {
+            self.first_logged = true;
+            self.last_summary = Some(tokio::time::Instant::now());
+            tracing::warn!(
+                "MAVLink signing: dropped a {} message (id {}) from system {} component {}; every unsigned or badly signed message is dropped and counted (is the autopilot signing with the same key?)",
+                why.describe(),
+                frame.message_id(),
+                frame.system_id(),
+                frame.component_id()
+            );
+            self.rejected.clear();
+        }
+    }
+
+    fn summarise(&mut self) {
+        if self.rejected.is_empty()
+            || self
+                .last_summary
+                .is_some_and(|t| t.elapsed() < REJECT_LOG_EVERY)
+        {
+            return;
+        }
+        let parts: Vec<String> = self
+            .rejected
+            .iter()
+            .map(|(why, n)| format!("{n} {}", why.describe()))
+            .collect();
+        tracing::warn!(
+            "MAVLink signing: dropped {} more messages: {}",
+            self.rejected.values().sum::<u64>(),
+            parts.join(", ")
+        );
+        self.rejected.clear();
+        self.last_summary = Some(tokio::time::Instant::now());
+    }
+}
+
+/// Starts the link task on `tracker`. Fails only when signing is on and its timestamp file
+/// cannot be read or written.
 pub fn spawn(
     config: LinkConfig,
     recorder: Recorder,
     tracker: &tokio_util::task::TaskTracker,
-) -> LinkHandle {
+) -> Result<LinkHandle, LinkSetupError> {
+    let signing = config
+        .signing
+        .as_ref()
+        .map(SigningState::start)
+        .transpose()?;
     let (event_tx, events) = mpsc::channel(1024);
     let (outgoing, out_rx) = mpsc::channel(256);
     let counters = Arc::new(LinkCounters::default());
     tracker.spawn(run(
         config,
+        signing,
         recorder,
         Arc::clone(&counters),
         event_tx,
         out_rx,
     ));
-    LinkHandle {
+    Ok(LinkHandle {
         events,
         outgoing,
         counters,
-    }
+    })
 }
 
 fn record(recorder: &Recorder, header: MavHeader, message: &MavMessage) {
@@ -102,6 +256,111 @@ fn record(recorder: &Recorder, header: MavHeader, message: &MavMessage) {
             message: Box::new(message.clone()),
         });
     }
+}
+
+/// A received frame's message, or `None` when signing refuses it (counted, logged) or it does
+/// not decode (counted).
+fn accept(
+    frame: &MAVLinkMessageRaw,
+    signing: &mut Option<SigningState>,
+    counters: &LinkCounters,
+) -> Option<(MavHeader, MavMessage)> {
+    if let Some(state) = signing.as_mut()
+        && let Err(why) = state.signer.verify(frame, signing_now())
+    {
+        LinkCounters::bump(&counters.signature_rejected);
+        state.note_rejection(why, frame);
+        return None;
+    }
+    match signing::decode(frame) {
+        Ok(message) => Some(message),
+        Err(_) => {
+            // Malformed content is skipped and counted, never fatal.
+            LinkCounters::bump(&counters.parse_errors);
+            None
+        }
+    }
+}
+
+/// Counts, records and translates one received message; false when the service is gone.
+async fn deliver(
+    recorder: &Recorder,
+    counters: &LinkCounters,
+    events: &mpsc::Sender<LinkEvent>,
+    header: MavHeader,
+    message: &MavMessage,
+) -> bool {
+    LinkCounters::bump(&counters.received);
+    record(recorder, header, message);
+    match translate::classify(header.system_id, message) {
+        Translation::Event(event) => events
+            .send(LinkEvent::Vehicle {
+                component_id: header.component_id,
+                event,
+            })
+            .await
+            .is_ok(),
+        Translation::NotForUs => true,
+        Translation::Refused(reason) => {
+            LinkCounters::bump(&counters.refused);
+            tracing::debug!(
+                "refused MAVLink {} from system {}: {reason}",
+                mavlink::Message::message_name(message),
+                header.system_id
+            );
+            true
+        }
+    }
+}
+
+/// A connection to `config.url`; a `udpout` socket is connected to its destination, a `udpin`
+/// one to the autopilot's address at its first (with signing: signed) heartbeat (see
+/// [`udp_peer`]), and the messages that came with it are returned, to be delivered.
+async fn open(
+    config: &LinkConfig,
+    signing: &mut Option<SigningState>,
+    counters: &LinkCounters,
+) -> std::io::Result<(
+    mavlink::AsyncConnection<MavMessage>,
+    Vec<(MavHeader, MavMessage)>,
+)> {
+    if let Some(destination) = config.url.strip_prefix("udpout:") {
+        // A connected socket: the kernel drops datagrams from anyone but the autopilot.
+        let autopilot = tokio::net::lookup_host(destination)
+            .await?
+            .next()
+            .ok_or_else(|| std::io::Error::other(format!("{destination}: no address")))?;
+        let any = if autopilot.is_ipv4() {
+            "0.0.0.0:0"
+        } else {
+            "[::]:0"
+        };
+        let socket = std::net::UdpSocket::bind(any)?;
+        socket.connect(autopilot)?;
+        let udp = mavlink::UdpConfig::from_socket(socket, mavlink::UdpMode::Udpout)?;
+        let connection = mavlink::AsyncConnectable::connect_async::<MavMessage>(&udp).await?;
+        return Ok((connection, Vec::new()));
+    }
+    let Some(bind) = config.url.strip_prefix("udpin:") else {
+        return Ok((
+            mavlink::connect_async::<MavMessage>(&config.url).await?,
+            Vec::new(),
+        ));
+    };
+    let contact = udp_peer::wait_for_autopilot(
+        bind,
+        config.autopilot,
+        |frame| accept(frame, signing, counters),
+        || LinkCounters::bump(&counters.before_autopilot),
+    )
+    .await?;
+    tracing::info!(
+        "autopilot heard from {}; the link answers that address only",
+        contact.from
+    );
+    let udp = mavlink::UdpConfig::from_socket(contact.socket, mavlink::UdpMode::Udpout)?;
+    let connection = mavlink::AsyncConnectable::connect_async::<MavMessage>(&udp).await?;
+    Ok((connection, contact.messages))
 }
 
 /// Waits `delay`, or returns false when the service has dropped its sender (then the link ends;
@@ -117,31 +376,84 @@ async fn pause(delay: Duration, outgoing: &mut mpsc::Receiver<MavMessage>) -> bo
     }
 }
 
+/// Sends one message: signed (with our own sequence numbers) when signing is on.
+async fn send_one(
+    connection: &mavlink::AsyncConnection<MavMessage>,
+    signing: &mut Option<SigningState>,
+    header: &mut MavHeader,
+    message: &MavMessage,
+) -> Result<(), mavlink::error::MessageWriteError> {
+    match signing {
+        None => connection.send(header, message).await.map(drop),
+        Some(state) => {
+            let frame = state.signer.encode(*header, message, signing_now());
+            header.sequence = header.sequence.wrapping_add(1);
+            connection
+                .send_raw(&MAVLinkMessageRaw::V2(frame))
+                .await
+                .map(drop)
+        }
+    }
+}
+
 async fn run(
     config: LinkConfig,
+    mut signing: Option<SigningState>,
     recorder: Recorder,
     counters: Arc<LinkCounters>,
     events: mpsc::Sender<LinkEvent>,
+    outgoing: mpsc::Receiver<MavMessage>,
+) {
+    run_connected(
+        &config,
+        &mut signing,
+        &recorder,
+        &counters,
+        &events,
+        outgoing,
+    )
+    .await;
+    // Ended (the service is done): the last timestamp goes to its file.
+    if let Some(state) = &signing {
+        state.persist();
+    }
+}
+
+async fn run_connected(
+    config: &LinkConfig,
+    signing: &mut Option<SigningState>,
+    recorder: &Recorder,
+    counters: &LinkCounters,
+    events: &mpsc::Sender<LinkEvent>,
     mut outgoing: mpsc::Receiver<MavMessage>,
 ) {
-    let header = MavHeader {
+    let mut header = MavHeader {
         system_id: u32::from(config.system_id),
         component_id: COMPANION_COMPONENT_ID,
         sequence: 0,
     };
     let mut backoff = Duration::from_millis(200);
     loop {
-        let connect = mavlink::connect_async::<MavMessage>(&config.url);
-        tokio::pin!(connect);
-        let connection = loop {
-            tokio::select! {
-                c = &mut connect => break c,
-                // Nothing to send it on yet: a setpoint is stale by the time we connect.
-                queued = outgoing.recv() => if queued.is_none() { return },
+        let connection = {
+            let connect = open(config, signing, counters);
+            tokio::pin!(connect);
+            loop {
+                tokio::select! {
+                    c = &mut connect => break c,
+                    // Nothing to send it on yet: a setpoint is stale by the time we connect.
+                    queued = outgoing.recv() => if queued.is_none() { return },
+                }
             }
         };
         let mut connection = match connection {
-            Ok(c) => c,
+            Ok((c, first_messages)) => {
+                for (h, message) in first_messages {
+                    if !deliver(recorder, counters, events, h, &message).await {
+                        return;
+                    }
+                }
+                c
+            }
             Err(e) => {
                 let _ = events
                     .send(LinkEvent::Disconnected {
@@ -160,18 +472,24 @@ async fn run(
         connection.set_protocol_version(MavlinkVersion::V2);
         backoff = Duration::from_millis(200);
         let _ = events.send(LinkEvent::Connected).await;
+        // A pinned `udpin` link listens afresh when its autopilot falls silent: after a reboot
+        // it may come back from another port.
+        let pinned_udp = config.url.starts_with("udpin:");
+        let mut last_heard = tokio::time::Instant::now();
         let mut heartbeat = tokio::time::interval(Duration::from_secs(1));
         heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let mut persist = tokio::time::interval(signing::PERSIST_EVERY);
+        persist.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         let reason = loop {
             tokio::select! {
                 // Cancel-safe: the async reader keeps partial frames buffered.
-                received = connection.recv() => match received {
-                    Ok((h, message)) => {
-                        LinkCounters::bump(&counters.received);
-                        record(&recorder, h, &message);
-                        if let Some(event) = translate::translate(h.system_id, h.component_id, &message)
-                            && events.send(LinkEvent::Vehicle(event)).await.is_err()
-                        {
+                received = connection.recv_raw() => match received {
+                    Ok(frame) => {
+                        let Some((h, message)) = accept(&frame, signing, counters) else {
+                            continue;
+                        };
+                        last_heard = tokio::time::Instant::now();
+                        if !deliver(recorder, counters, events, h, &message).await {
                             return;
                         }
                     }
@@ -181,24 +499,37 @@ async fn run(
                         | std::io::ErrorKind::Interrupted => {}
                         _ => break format!("receive: {e}"),
                     },
-                    // Malformed content is skipped and counted, never fatal.
                     Err(_) => LinkCounters::bump(&counters.parse_errors),
                 },
                 queued = outgoing.recv() => match queued {
                     Some(message) => {
-                        record(&recorder, header, &message);
-                        if let Err(e) = connection.send(&header, &message).await {
+                        record(recorder, header, &message);
+                        if let Err(e) = send_one(&connection, signing, &mut header, &message).await {
                             break format!("send: {e}");
                         }
                     }
                     // The service is done and everything it queued has been sent.
                     None => return,
                 },
+                () = tokio::time::sleep_until(last_heard + UDP_SILENCE_BEFORE_LISTENING),
+                    if pinned_udp =>
+                {
+                    break format!(
+                        "autopilot silent for {} s: listening for it again",
+                        UDP_SILENCE_BEFORE_LISTENING.as_secs()
+                    );
+                }
                 _ = heartbeat.tick() => {
                     let message = translate::companion_heartbeat();
-                    record(&recorder, header, &message);
-                    if let Err(e) = connection.send(&header, &message).await {
+                    record(recorder, header, &message);
+                    if let Err(e) = send_one(&connection, signing, &mut header, &message).await {
                         break format!("send: {e}");
+                    }
+                }
+                _ = persist.tick(), if signing.is_some() => {
+                    if let Some(state) = signing.as_mut() {
+                        state.persist();
+                        state.summarise();
                     }
                 }
             }

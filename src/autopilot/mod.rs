@@ -4,6 +4,8 @@
 
 pub mod formation_wire;
 pub mod link;
+pub mod signing;
 pub mod translate;
+pub mod udp_peer;
 
 pub use translate::{AutopilotKind, FlightMode, VehicleEvent};
