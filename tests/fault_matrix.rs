@@ -293,12 +293,7 @@ fn scenarios() -> Vec<Scenario> {
             sitl: &["--estimate-jump-at-s", "22", "--estimate-jump-m", "1,0.5,0"],
             service: "",
             during: During::Nothing,
-            judge: |f| {
-                if !f.log().contains("estimator reset") {
-                    return Err("the jump was not noticed".to_owned());
-                }
-                f.docked().map(|d| format!("reset noticed, {d}"))
-            },
+            judge: reset_noticed_and_docked,
         },
         Scenario {
             name: "local position jumps 1 m (estimator reset, PX4)",
@@ -312,12 +307,7 @@ fn scenarios() -> Vec<Scenario> {
             ],
             service: "",
             during: During::Nothing,
-            judge: |f| {
-                if !f.log().contains("estimator reset") {
-                    return Err("the jump was not noticed".to_owned());
-                }
-                f.docked().map(|d| format!("reset noticed, {d}"))
-            },
+            judge: reset_noticed_and_docked,
         },
         Scenario {
             name: "autopilot reboot mid-mission (PX4)",
@@ -347,12 +337,7 @@ fn scenarios() -> Vec<Scenario> {
                 if f.exit_code != Some(0) {
                     return Err(format!("exit {:?}", f.exit_code));
                 }
-                let killed = killed_at_s(f);
-                let moved = f.moved_after(killed + 5.0);
-                if moved.is_nan() || moved > 0.15 {
-                    return Err(format!("still moving after SIGTERM: {moved:.2} m in 3 s"));
-                }
-                Ok(format!("exit 0, then {moved:.3} m in the last 3 s"))
+                killed_and_stopped(f, "its hold mode after exit 0")
             },
         },
         Scenario {
@@ -460,13 +445,23 @@ fn aborted_and_held(f: &Flight, failsafe: &str) -> Result<String, String> {
     ))
 }
 
-/// After the kill the vehicle comes to rest: in the last 3 s of the 8-s watch it moves less
+/// The estimator reset was noticed and taken out: the mission docks within tolerance.
+fn reset_noticed_and_docked(f: &Flight) -> Result<String, String> {
+    if !f.log().contains("estimator reset") {
+        return Err("the jump was not noticed".to_owned());
+    }
+    f.docked().map(|d| format!("reset noticed, {d}"))
+}
+
+/// After SIGKILL or SIGTERM the vehicle comes to rest: in the last 3 s of the 8-s watch it moves less
 /// than 0.15 m, having flown the law before.
 fn killed_and_stopped(f: &Flight, by: &str) -> Result<String, String> {
     let killed = killed_at_s(f);
     let moved = f.moved_after(killed + 5.0);
     if moved.is_nan() || moved > 0.15 {
-        return Err(format!("still moving after the kill: {moved:.2} m in 3 s"));
+        return Err(format!(
+            "still moving after the signal: {moved:.2} m in 3 s"
+        ));
     }
     Ok(format!("stopped by {by}: {moved:.3} m in the last 3 s"))
 }
