@@ -5,11 +5,6 @@
 //! that README's "Safety and failure behaviour" shows, and fails naming every scenario that
 //! did not behave.
 //!
-//! Not here: 20 % MAVLink loss on PX4. It docked in two runs (0.059 / 0.003 m) and failed its
-//! take-off in a third: a NAV_TAKEOFF re-sent after a lost ACK reaches PX4 once it is airborne,
-//! PX4 then holds (as the SITL models it), and the engage gives up at 1 m. Open until the engage
-//! stops re-sending a take-off the telemetry shows under way.
-//!
 //! Faults covered elsewhere, by tests of their own in `tests/service_sitl.rs`: a 3-s UWB
 //! dropout, pilot override, autopilot reboot (ArduPilot), geofence, SIGTERM (PX4).
 
@@ -88,6 +83,7 @@ impl Flight {
 }
 
 /// What a scenario does during its flight.
+#[derive(Clone, Copy)]
 enum During {
     Nothing,
     /// SIGKILL the service this long after docking began; then watch the vehicle 8 s.
@@ -98,6 +94,7 @@ enum During {
     Spoofer,
 }
 
+#[derive(Clone)]
 struct Scenario {
     name: &'static str,
     expected: &'static str,
@@ -218,6 +215,17 @@ fn killed_at_s(flight: &Flight) -> f64 {
 
 fn scenarios() -> Vec<Scenario> {
     vec![
+        // This flight found a defect: a NAV_TAKEOFF re-sent after its lost ACK reached PX4
+        // airborne, PX4 held at 1 m and the engage gave up (fixed in the controller's engage).
+        Scenario {
+            name: "MAVLink loss 20 % both ways (PX4)",
+            expected: "docks within 0.3 m",
+            autopilot: "px4",
+            sitl: &["--mavlink-loss-pct", "20"],
+            service: "",
+            during: During::Nothing,
+            judge: Flight::docked,
+        },
         Scenario {
             name: "MAVLink loss 20 % both ways (ArduPilot)",
             expected: "docks within 0.3 m",
@@ -468,7 +476,19 @@ fn killed_and_stopped(f: &Flight, by: &str) -> Result<String, String> {
 
 #[test]
 fn every_fault_of_the_matrix_is_handled_as_documented() {
-    let scenarios = scenarios();
+    // For chasing one flight: RANGEDOCK_FAULTS picks the scenarios whose name holds it,
+    // RANGEDOCK_FAULT_REPEAT flies each of them that many times.
+    let only = std::env::var("RANGEDOCK_FAULTS").unwrap_or_default();
+    let repeat: usize = std::env::var("RANGEDOCK_FAULT_REPEAT")
+        .ok()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(1);
+    let scenarios: Vec<Scenario> = scenarios()
+        .into_iter()
+        .filter(|s| s.name.contains(&only))
+        .flat_map(|s| std::iter::repeat_n(s, repeat))
+        .collect();
+    assert!(!scenarios.is_empty(), "no scenario's name holds {only:?}");
     // Six flights at a time: they mostly wait on simulated time.
     let mut results: Vec<(usize, Result<String, String>)> = Vec::new();
     let indices: Vec<usize> = (0..scenarios.len()).collect();

@@ -1075,6 +1075,25 @@ impl MissionControl {
         self.setpoint(Ned::zeros(), yaw, out);
     }
 
+    /// Before docking PX4 needs a setpoint stream (OFFBOARD is refused without one): zero, or,
+    /// once under OFFBOARD in the air below the take-off altitude, a climb to it with the
+    /// altitude hold's gain and bound (a take-off PX4 cut short is finished here).
+    fn px4_engage_setpoint(&self, out: &mut Out) {
+        let v = &self.vehicle;
+        let climbing_under_offboard = v.is_engaged()
+            && v.altitude_m() >= ON_GROUND_ALTITUDE_M
+            && self.settings.engage == Engage::Auto;
+        if !climbing_under_offboard {
+            self.zero_setpoint(out);
+            return;
+        }
+        let limit = ALTITUDE_HOLD_SHARE_OF_U * self.max_speed_m_s;
+        let down = (ALTITUDE_HOLD_GAIN * (v.altitude_m() - self.settings.takeoff_alt_m))
+            .clamp(-limit, limit);
+        let yaw = v.yaw_rad.unwrap_or(self.hold_yaw_rad);
+        self.setpoint(Ned::new(0.0, 0.0, down), yaw, out);
+    }
+
     fn shut_down(&mut self, out: &mut Out) {
         out.log(Severity::Info, "shutdown requested");
         // A zero setpoint, then hand the vehicle to its own hold if we were flying it.
@@ -1209,7 +1228,7 @@ impl MissionControl {
         // PX4 accepts OFFBOARD only after setpoints have streamed; stream zero velocity.
         // Not to ArduPilot: a velocity target in GUIDED would cut its take-off short.
         if self.vehicle.kind == Some(AutopilotKind::Px4) {
-            self.zero_setpoint(out);
+            self.px4_engage_setpoint(out);
         }
         if self.vehicle.is_engaged() && self.is_airborne_enough(now) {
             self.commands.clear();
@@ -1325,29 +1344,32 @@ impl MissionControl {
             }
             // PX4: arm, NAV_TAKEOFF (param7 m AMSL = home + altitude), then OFFBOARD.
             AutopilotKind::Px4 => {
+                let taking_off = v.mode == Some(FlightMode::Takeoff)
+                    || v.landed_state(now) == Some(LandedState::Takeoff)
+                    || -v.down_speed_m_s > SETTLED_VERTICAL_SPEED_M_S;
+                let high_enough = v.altitude_m() > AIRBORNE_FRACTION * self.settings.takeoff_alt_m;
                 if !v.armed {
                     Some(VehicleCommand::Arm)
-                } else if !self.is_airborne_enough(now) {
-                    // Climbing, or up there and settling after the climb (PX4 holds once
-                    // AUTO.TAKEOFF is done): wait, this is not a failed take-off.
-                    let up = !on_ground
-                        && v.altitude_m() > AIRBORNE_FRACTION * self.settings.takeoff_alt_m;
-                    if v.mode == Some(FlightMode::Takeoff) || up {
-                        None
-                    } else {
-                        Some(match v.home_amsl_m {
-                            Some(home) => VehicleCommand::Takeoff {
-                                param7_m: home + self.settings.takeoff_alt_m,
-                            },
-                            None => VehicleCommand::RequestMessage {
-                                message_id: HOME_POSITION_ID,
-                            },
-                        })
-                    }
-                } else if v.mode != Some(FlightMode::External) {
-                    Some(guided)
-                } else {
+                } else if self.is_airborne_enough(now) || (!on_ground && !taking_off) {
+                    // Up and settled: OFFBOARD. Also when held in the air short of the
+                    // altitude: PX4 answers a NAV_TAKEOFF that reaches it airborne (a re-send
+                    // after a lost ACK) by switching to Hold where it is, and another would do
+                    // the same; under OFFBOARD the engage setpoint climbs the rest.
+                    let settling_up_there = high_enough && !self.is_airborne_enough(now);
+                    (v.mode != Some(FlightMode::External) && !settling_up_there).then_some(guided)
+                } else if taking_off {
+                    // Climbing (AUTO.TAKEOFF, landed state TAKEOFF, or going up while the
+                    // heartbeat that shows the mode is lost): never a second NAV_TAKEOFF.
                     None
+                } else {
+                    Some(match v.home_amsl_m {
+                        Some(home) => VehicleCommand::Takeoff {
+                            param7_m: home + self.settings.takeoff_alt_m,
+                        },
+                        None => VehicleCommand::RequestMessage {
+                            message_id: HOME_POSITION_ID,
+                        },
+                    })
                 }
             }
         }

@@ -506,6 +506,73 @@ fn px4_holding_after_a_short_climb_is_waited_for_not_sent_another_takeoff() {
     );
 }
 
+/// Defect (fault matrix, 20 % MAVLink loss on PX4): the NAV_TAKEOFF's ACK was lost, the engage
+/// sent it again while the vehicle climbed, PX4 answered the airborne take-off by holding at
+/// 1 m, and after two more the mission aborted `takeoff_failed`.
+#[test]
+fn a_takeoff_whose_ack_is_lost_is_not_sent_again_and_a_climb_held_short_is_finished() {
+    let mut b = px4_auto_on_the_ground_with_home();
+    let is_takeoff = |c: &VehicleCommand| matches!(c, VehicleCommand::Takeoff { .. });
+    let out = b.healthy(PX4_POSCTL, true);
+    assert!(commands(&out).iter().any(is_takeoff));
+    // No ACK, and the heartbeats that would show AUTO.TAKEOFF are lost too (the last one said
+    // POSCTL); the landing detector says TAKEOFF, then IN_AIR while still climbing.
+    b.down_speed = -0.5;
+    for i in 0..30 {
+        b.landed = Some(if i < 15 {
+            LandedState::Takeoff
+        } else {
+            LandedState::InAir
+        });
+        b.position = [0.0, 0.0, -0.05 * f64::from(i)];
+        let out = b.healthy(PX4_POSCTL, true);
+        // Nothing at all: a second NAV_TAKEOFF would make PX4 hold, OFFBOARD would cut the
+        // climb short.
+        assert_eq!(commands(&out), vec![], "period {i} of the climb");
+    }
+    // PX4 held where it was, at 1.5 m of 2.5 m: OFFBOARD, never another take-off.
+    b.down_speed = 0.0;
+    let mut sent = Vec::new();
+    for _ in 0..10 {
+        sent = commands(&b.healthy(PX4_LOITER, true));
+        assert!(
+            !sent.iter().any(is_takeoff),
+            "NAV_TAKEOFF sent to a vehicle in the air"
+        );
+        if !sent.is_empty() {
+            break;
+        }
+    }
+    assert_eq!(
+        sent,
+        vec![VehicleCommand::SetMode {
+            mode: FlightMode::External,
+            armed: true
+        }]
+    );
+    b.ack(176, AckResult::Accepted);
+    // Under OFFBOARD the engage setpoints climb the rest; flown as commanded, the vehicle
+    // reaches the altitude, settles and docks.
+    let mut climbed = false;
+    for _ in 0..200 {
+        let out = b.healthy(PX4_OFFBOARD, true);
+        if b.control.phase() == Phase::Docking {
+            break;
+        }
+        let [sp] = setpoints(&out)[..] else {
+            panic!(
+                "one setpoint per period while engaging, got {:?}",
+                setpoints(&out)
+            );
+        };
+        climbed |= sp[2] < -0.1;
+        b.position[2] += sp[2] * PERIOD_S;
+    }
+    assert!(climbed, "no climb was commanded");
+    assert_eq!(b.control.phase(), Phase::Docking);
+    assert!(b.position[2] < -0.8 * 2.5, "docking from {:?}", b.position);
+}
+
 #[test]
 fn ardupilot_auto_engage_is_guided_arm_takeoff_relative_to_home() {
     let mut b = Bench::new(
