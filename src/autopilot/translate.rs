@@ -553,7 +553,12 @@ pub fn message_interval(target_system: u8, message_id: u32, rate_hz: f64) -> Mav
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
         [
             message_id as f32,
-            (1e6 / rate_hz) as f32,
+            // −1 stops the stream (MAVLink common, MAV_CMD_SET_MESSAGE_INTERVAL param2).
+            if rate_hz > 0.0 {
+                (1e6 / rate_hz) as f32
+            } else {
+                -1.0
+            },
             0.0,
             0.0,
             0.0,

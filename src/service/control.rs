@@ -21,6 +21,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::formation_law::{FormationLaw, PeerRange, wire_state};
+use super::streams::StreamPlan;
 use crate::autopilot::formation_wire::FormationState;
 use crate::autopilot::translate::{
     AckResult, AutopilotKind, FlightMode, LandedState, VehicleEvent, mode_name,
@@ -37,6 +38,8 @@ const LOCAL_POSITION_NED_ID: u32 = 32;
 const ATTITUDE_ID: u32 = 30;
 const HOME_POSITION_ID: u32 = 242;
 const EXTENDED_SYS_STATE_ID: u32 = 245;
+/// MAV_CMD_SET_MESSAGE_INTERVAL, as its COMMAND_ACK names it.
+const SET_MESSAGE_INTERVAL_CMD: u16 = 511;
 /// EXTENDED_SYS_STATE (the landing detector) is asked for at this rate when it is missing …
 const LANDED_STATE_RATE_HZ: f64 = 2.0;
 /// … at most this many times; an autopilot that never sends it is judged by altitude alone.
@@ -201,6 +204,7 @@ pub enum VehicleCommand {
         param7_m: f64,
     },
     Land,
+    /// SET_MESSAGE_INTERVAL; `rate_hz` 0 stops the stream.
     MessageInterval {
         message_id: u32,
         rate_hz: f64,
@@ -584,6 +588,7 @@ pub struct MissionControl {
     hold_yaw_rad: f64,
     docked_since_s: Option<f64>,
     last_stream_request_s: Option<f64>,
+    stream_plan: StreamPlan,
     finishing_since_s: Option<f64>,
     end_reason: Option<ExitReason>,
     last_failsafe: Option<Failsafe>,
@@ -712,6 +717,7 @@ impl MissionControl {
             hold_yaw_rad: 0.0,
             docked_since_s: None,
             last_stream_request_s: None,
+            stream_plan: StreamPlan::default(),
             finishing_since_s: None,
             end_reason: None,
             last_failsafe: None,
@@ -948,6 +954,11 @@ impl MissionControl {
                 command,
                 result,
             } if pinned(system_id, &self.vehicle) => {
+                if command == SET_MESSAGE_INTERVAL_CMD
+                    && let Some(line) = self.stream_plan.on_ack(result)
+                {
+                    out.logs.push(line);
+                }
                 if let Some(line) = self.commands.on_ack(at, command, result) {
                     out.logs.push(line);
                 }
@@ -1113,6 +1124,11 @@ impl MissionControl {
     fn request_streams(&mut self, now: f64, out: &mut Out) {
         if self.vehicle.kind.is_none() {
             return;
+        }
+        let (planned, line) = self.stream_plan.poll(now);
+        out.logs.extend(line);
+        if let Some(command) = planned {
+            self.send_command(command, out);
         }
         let due = self
             .last_stream_request_s

@@ -1448,3 +1448,45 @@ fn a_late_position_is_dropped_and_a_reboots_clock_is_not() {
     let out = b.tick();
     assert_ne!(out.record.p_m.unwrap(), now);
 }
+
+fn intervals(out: &TickOutput) -> Vec<(u32, f64)> {
+    out.sends
+        .iter()
+        .filter_map(|s| match s {
+            Outgoing::Command {
+                command:
+                    VehicleCommand::MessageInterval {
+                        message_id,
+                        rate_hz,
+                    },
+                ..
+            } => Some((*message_id, *rate_hz)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Issue 13: PX4's onboard link streams ~190 messages/s, most of which the controller never
+/// reads; each costs a wake-up. Once the vehicle is known its rates are set, one request per
+/// ACK, and the streams the controller never reads are switched off.
+#[test]
+fn streams_are_set_to_what_the_controller_reads_one_request_per_ack() {
+    let mut b = pilot_px4();
+    // The landing detector reports, so EXTENDED_SYS_STATE is not asked for.
+    b.landed = Some(LandedState::OnGround);
+    assert!(
+        intervals(&b.tick()).is_empty(),
+        "nothing before the vehicle is known"
+    );
+    let mut sent = Vec::new();
+    for _ in 0..20 {
+        let out = b.healthy(PX4_POSCTL, false);
+        let now = intervals(&out);
+        assert!(now.len() <= 1, "one request at a time: {now:?}");
+        if !now.is_empty() {
+            b.ack(511, AckResult::Accepted);
+        }
+        sent.extend(now);
+    }
+    assert_eq!(sent, vec![(32, 30.0), (30, 10.0), (33, 0.0), (1, 0.0)]);
+}

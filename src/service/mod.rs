@@ -7,11 +7,13 @@
 //! - [`shell`]: the async shell around it: MAVLink link, UWB reader, ticker, records writer,
 //!   systemd notifications, one cancellation path. It only moves bytes.
 //! - [`records`]: the flight-record writer thread (never blocks the loop).
+//! - [`streams`]: the telemetry rates the controller asks for (pure).
 
 pub mod control;
 pub mod formation_law;
 pub mod records;
 pub mod shell;
+pub mod streams;
 
 #[cfg(test)]
 mod control_tests;
