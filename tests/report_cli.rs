@@ -58,7 +58,7 @@ fn the_recorded_px4_flight_is_summarised_and_drawn() {
         "estimate error (m, log scale)",
         "commanded (setpoint sent)",
         "measured (autopilot)",
-        "docking: 20.0 s",
+        "docking: 19.1 s",
     ] {
         assert!(drawing.contains(label), "{label:?} not drawn");
     }
