@@ -6,7 +6,7 @@
 //! ```text
 //! cargo build --release --workspace        # rangedock and rangedock-sitl
 //! RANGEDOCK_PYTHON=target/ci-venv/bin/python cargo bench --bench footprint
-//! cargo bench --bench footprint -- --duration-s 15 --rates 50 --no-trimmed   # a short run
+//! cargo bench --bench footprint -- --duration-s 15 --rates 50 --no-default-streams   # a short run
 //! ```
 //!
 //! Per process, over a steady-state window (default 60 s, `--duration-s` or
@@ -21,10 +21,10 @@
 //!   one period + the sensor's own interval; and which of its threads used the CPU, with their
 //!   wake-ups (context switches) per second.
 //!
-//! "rangedock, streams trimmed" is the same service with the bench asking the SITL (as a
-//! ground station would, on the side) to stop GLOBAL_POSITION_INT and SYS_STATUS and to send
-//! ATTITUDE at 10 Hz: the streams the controller does not read, or reads at 100 Hz for a
-//! heading it holds. It shows what requesting only what is needed would save.
+//! The service sets the autopilot's streams to what it reads (`src/service/streams.rs`:
+//! GLOBAL_POSITION_INT and SYS_STATUS off, ATTITUDE at 10 Hz). "rangedock, PX4's default
+//! streams" is the same service with the bench, as a ground station would on the side, putting
+//! them back to PX4's onboard defaults once docking runs: it shows what the trim saves.
 //!
 //! Every child is killed when the bench ends, also on a panic, and each one is bounded on its
 //! own (SITL `--duration-s`, the peers `--max-s`), so nothing outlives a killed bench for long.
@@ -55,7 +55,7 @@ struct Options {
     settle_s: f64,
     rates_hz: Vec<f64>,
     peers: bool,
-    trimmed: bool,
+    default_streams: bool,
     python: Option<String>,
 }
 
@@ -68,7 +68,7 @@ fn options() -> Result<Options> {
         settle_s: 3.0,
         rates_hz: vec![10.0, 50.0],
         peers: true,
-        trimmed: true,
+        default_streams: true,
         python: std::env::var("RANGEDOCK_PYTHON")
             .ok()
             .filter(|p| !p.is_empty()),
@@ -90,11 +90,11 @@ fn options() -> Result<Options> {
                     .collect::<Result<_>>()?;
             }
             "--no-peers" => o.peers = false,
-            "--no-trimmed" => o.trimmed = false,
+            "--no-default-streams" => o.default_streams = false,
             other => {
                 return Err(format!(
                     "unknown argument {other:?}; flags: --duration-s S, --settle-s S, \
-                     --rates 10,50, --no-peers, --no-trimmed"
+                     --rates 10,50, --no-peers, --no-default-streams"
                 ));
             }
         }
@@ -631,17 +631,17 @@ log_dir = "{logs}"
     )
 }
 
-/// Asks the SITL, from a socket of our own, to stop the streams rangedock never reads and to
-/// send ATTITUDE at 10 Hz (the replies go to rangedock, which ignores them).
-fn trim_streams(sitl: &Sitl) -> Result<()> {
+/// Asks the SITL, from a socket of our own, to send the streams rangedock trimmed at PX4's
+/// onboard default rates again (interval 0; the replies go to rangedock, which ignores them).
+fn restore_default_streams(sitl: &Sitl) -> Result<()> {
     let socket = UdpSocket::bind("127.0.0.1:0").map_err(|e| e.to_string())?;
     let header = MavHeader {
         system_id: 254,
         component_id: 190,
         sequence: 0,
     };
-    // (message id, interval µs; −1 = off)
-    let wanted: [(u32, f32); 3] = [(33, -1.0), (1, -1.0), (30, 100_000.0)];
+    // (message id, interval µs; 0 = the stack's default)
+    let wanted: [(u32, f32); 3] = [(33, 0.0), (1, 0.0), (30, 0.0)];
     for (id, interval_us) in wanted {
         let message = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
             target_system: 1,
@@ -662,9 +662,9 @@ fn trim_streams(sitl: &Sitl) -> Result<()> {
     Ok(())
 }
 
-fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, trimmed: bool) -> Result<Row> {
+fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, default_streams: bool) -> Result<Row> {
     let mut procs = Procs::default();
-    let dir = scratch_dir(&format!("rangedock-{rate_hz}-{trimmed}"))?;
+    let dir = scratch_dir(&format!("rangedock-{rate_hz}-{default_streams}"))?;
     let bound_s = o.duration_s + o.settle_s + 120.0;
     let sitl = start_sitl(bin, &dir, None, true, bound_s, &mut procs)?;
     let logs = dir.join("logs");
@@ -689,8 +689,8 @@ fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, trimmed: bool) -> Re
         &mut procs,
     )
     .map_err(|e| format!("{e}; see {}", stderr_path.display()))?;
-    if trimmed {
-        trim_streams(&sitl)?;
+    if default_streams {
+        restore_default_streams(&sitl)?;
     }
     std::thread::sleep(Duration::from_secs_f64(o.settle_s));
     let window = measure(&[pid], o.duration_s, &mut procs)?;
@@ -699,8 +699,8 @@ fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, trimmed: bool) -> Re
     let received = received(&sitl.setpoints, &window);
     let _ = std::fs::remove_dir_all(&dir);
     Ok(Row {
-        process: if trimmed {
-            "`rangedock run`, streams trimmed".to_owned()
+        process: if default_streams {
+            "`rangedock run`, PX4's default streams".to_owned()
         } else {
             "`rangedock run`".to_owned()
         },
@@ -948,7 +948,8 @@ fn targets(rows: &[Row], o: &Options) {
     };
     let verdict = |ok: bool| if ok { "met" } else { "MISSED" };
     for &rate in &o.rates_hz {
-        let Some(ours) = find("`rangedock run`", rate).filter(|r| !r.process.contains("trimmed"))
+        let Some(ours) =
+            find("`rangedock run`", rate).filter(|r| !r.process.contains("default streams"))
         else {
             continue;
         };
@@ -1043,10 +1044,10 @@ fn main() {
             rate,
             run_rangedock(&bin, &o, rate, false).map(|r| vec![r]),
         );
-        if o.trimmed {
-            eprintln!("rangedock (streams trimmed) at {rate} Hz …");
+        if o.default_streams {
+            eprintln!("rangedock (PX4's default streams) at {rate} Hz …");
             push(
-                "rangedock, streams trimmed",
+                "rangedock, PX4's default streams",
                 rate,
                 run_rangedock(&bin, &o, rate, true).map(|r| vec![r]),
             );
