@@ -11,7 +11,7 @@ use mavlink::dialects::common::{
     MavType,
 };
 use mavlink::{MavHeader, MavlinkVersion};
-use rangedock::autopilot::link::{self, LinkConfig, LinkEvent};
+use rangedock::autopilot::link::{self, LinkConfig, LinkEvent, Receive};
 use rangedock::autopilot::udp_peer::Identity;
 use rangedock::autopilot::{AutopilotKind, FlightMode, VehicleEvent};
 use rangedock::service::records::Recorder;
@@ -56,6 +56,16 @@ async fn link_to_a_peer() -> (
     tokio_util::task::TaskTracker,
     rangedock::autopilot::link::LinkHandle,
 ) {
+    link_to_a_peer_reading(Receive::PerMessage).await
+}
+
+async fn link_to_a_peer_reading(
+    receive: Receive,
+) -> (
+    tokio::net::UdpSocket,
+    tokio_util::task::TaskTracker,
+    rangedock::autopilot::link::LinkHandle,
+) {
     let peer = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
     let port = peer.local_addr().unwrap().port();
     let tracker = tokio_util::task::TaskTracker::new();
@@ -68,6 +78,7 @@ async fn link_to_a_peer() -> (
                 component_id: 1,
             },
             signing: None,
+            receive,
         },
         Recorder::disabled(),
         &tracker,
@@ -203,6 +214,7 @@ async fn a_udpin_link_answers_its_autopilot_only_whoever_else_writes_to_the_port
                 component_id: 1,
             },
             signing: None,
+            receive: Receive::PerMessage,
         },
         Recorder::disabled(),
         &tracker,
@@ -293,4 +305,76 @@ async fn a_udpin_link_answers_its_autopilot_only_whoever_else_writes_to_the_port
             .load(std::sync::atomic::Ordering::Relaxed)
             >= 2
     );
+}
+
+fn position_at(time_boot_ms: u32) -> MavMessage {
+    MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+        time_boot_ms,
+        x: 1.0,
+        y: 2.0,
+        z: -3.0,
+        vx: 0.0,
+        vy: 0.0,
+        vz: 0.0,
+    })
+}
+
+/// Issue 13: a UDP link read per tick wakes the service once per period. Nothing is read until
+/// the service drains; a drain then delivers everything that arrived, in order (MAVLink 1 and
+/// 2, several frames in one datagram), and a drain with nothing new returns at once.
+#[tokio::test]
+async fn a_per_tick_link_reads_only_when_drained_and_delivers_everything_in_order() {
+    let (peer, _tracker, mut handle) = link_to_a_peer_reading(Receive::PerTick).await;
+    assert!(handle.reads_per_tick());
+    let mut buf = [0u8; 512];
+    let (_, from) = tokio::time::timeout(Duration::from_secs(3), peer.recv_from(&mut buf))
+        .await
+        .unwrap()
+        .unwrap();
+    peer.send_to(&frame(MavlinkVersion::V1, &px4_heartbeat()), from)
+        .await
+        .unwrap();
+    peer.send_to(&frame(MavlinkVersion::V2, &position_at(1)), from)
+        .await
+        .unwrap();
+    let mut two = frame(MavlinkVersion::V2, &position_at(2));
+    two.extend(frame(MavlinkVersion::V2, &position_at(3)));
+    peer.send_to(&two, from).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    while let Ok(event) = handle.events.try_recv() {
+        assert!(
+            !matches!(event, LinkEvent::Vehicle { .. }),
+            "read before a drain: {event:?}"
+        );
+    }
+    let mut drained = Vec::new();
+    tokio::time::timeout(
+        Duration::from_secs(3),
+        handle.drain(|event| {
+            if let LinkEvent::Vehicle { event, .. } = event {
+                drained.push(event);
+            }
+        }),
+    )
+    .await
+    .expect("the drain was not answered")
+    .unwrap();
+    let times: Vec<Option<u32>> = drained
+        .iter()
+        .map(|e| match e {
+            VehicleEvent::Position { time_boot_ms, .. } => Some(*time_boot_ms),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(times, vec![None, Some(1), Some(2), Some(3)], "{drained:?}");
+    assert!(matches!(
+        drained[0],
+        VehicleEvent::Heartbeat { system_id: 1, .. }
+    ));
+    let mut more = 0;
+    tokio::time::timeout(Duration::from_secs(1), handle.drain(|_| more += 1))
+        .await
+        .expect("an empty drain was not answered")
+        .unwrap();
+    assert_eq!(more, 0);
 }

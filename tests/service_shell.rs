@@ -12,7 +12,7 @@ use mavlink::dialects::common::{
     MavType,
 };
 use mavlink::{MavHeader, MavlinkVersion};
-use rangedock::autopilot::link::LinkConfig;
+use rangedock::autopilot::link::{LinkConfig, Receive};
 use rangedock::autopilot::udp_peer::Identity;
 use rangedock::flightlog::StepLogHeader;
 use rangedock::mission::Mission;
@@ -102,6 +102,8 @@ async fn injected_endpoints_carry_decisions_and_one_cancel_ends_everything() {
                 component_id: 1,
             },
             signing: None,
+            // As the service reads a UDP link.
+            receive: Receive::PerTick,
         },
         uwb: UwbEndpoint::Samples { samples, epoch },
         log_dir: Some(logs.clone()),

@@ -11,6 +11,11 @@
 //! signing timestamp is written to its file every [`signing::PERSIST_EVERY`] and when the link
 //! ends.
 //!
+//! With [`Receive::PerTick`] a UDP link reads only when the service asks ([`LinkHandle::drain`],
+//! just before each step): its socket is kept out of the runtime's poller, so the process wakes
+//! once per period however many messages arrive, instead of once per message. Other transports
+//! (TCP, serial) and [`Receive::PerMessage`] read each frame as it arrives.
+//!
 //! The link lives as long as the service's sender: when the service drops
 //! [`LinkHandle::outgoing`], the task sends what is still queued (the final zero setpoint) and
 //! ends.
@@ -49,6 +54,20 @@ pub struct LinkConfig {
     pub autopilot: udp_peer::Identity,
     /// MAVLink 2 signing, enforced both ways; `None`: no signing.
     pub signing: Option<LinkSigning>,
+    /// When received frames are read.
+    pub receive: Receive,
+}
+
+/// When the link reads what has arrived.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Receive {
+    /// As each frame arrives: events carry their arrival time, at one wake-up per message.
+    #[default]
+    PerMessage,
+    /// UDP only: when the service asks, once per period. An event then carries the time it was
+    /// drained, at most one period after it arrived; the newest position and range at each step
+    /// are as fresh as with [`Receive::PerMessage`].
+    PerTick,
 }
 
 /// Signing settings of the link (`[autopilot] signing_key_file`, `signing_timestamp_file`).
@@ -64,6 +83,11 @@ pub const SIGNING_LINK_ID: u8 = 0;
 
 /// Rejected frames are summarised in the log at most this often (the first is logged at once).
 pub const REJECT_LOG_EVERY: Duration = Duration::from_secs(10);
+
+/// The link task has ended.
+#[derive(Debug, thiserror::Error)]
+#[error("the MAVLink link has ended")]
+pub struct LinkEnded;
 
 /// Setting up the link failed before any traffic.
 #[derive(Debug, thiserror::Error)]
@@ -86,6 +110,8 @@ pub enum LinkEvent {
         component_id: u8,
         event: VehicleEvent,
     },
+    /// Everything received before the last [`LinkHandle::drain`] request has been delivered.
+    Drained,
 }
 
 /// Counters of the link, read by the service every period.
@@ -113,9 +139,29 @@ pub struct LinkHandle {
     pub events: mpsc::Receiver<LinkEvent>,
     pub outgoing: mpsc::Sender<MavMessage>,
     pub counters: Arc<LinkCounters>,
+    drain_requests: Arc<tokio::sync::Notify>,
+    per_tick: bool,
 }
 
 impl LinkHandle {
+    /// Whether the link reads only when drained ([`Receive::PerTick`] on a UDP link).
+    pub fn reads_per_tick(&self) -> bool {
+        self.per_tick
+    }
+
+    /// Has the link read everything that has arrived, and hands every event queued until then
+    /// to `each`, in order. `Err` when the link task has ended.
+    pub async fn drain(&mut self, mut each: impl FnMut(LinkEvent)) -> Result<(), LinkEnded> {
+        self.drain_requests.notify_one();
+        loop {
+            match self.events.recv().await {
+                Some(LinkEvent::Drained) => return Ok(()),
+                Some(event) => each(event),
+                None => return Err(LinkEnded),
+            }
+        }
+    }
+
     /// Queues `message` without waiting; a full queue drops it (counted): a dropped setpoint is
     /// replaced next period.
     pub fn send(&self, message: MavMessage) {
@@ -233,18 +279,25 @@ pub fn spawn(
     let (event_tx, events) = mpsc::channel(1024);
     let (outgoing, out_rx) = mpsc::channel(256);
     let counters = Arc::new(LinkCounters::default());
+    let drain_requests = Arc::new(tokio::sync::Notify::new());
+    let per_tick = config.receive == Receive::PerTick && is_udp(&config.url);
     tracker.spawn(run(
         config,
         signing,
         recorder,
         Arc::clone(&counters),
-        event_tx,
-        out_rx,
+        Channels {
+            events: event_tx,
+            outgoing: out_rx,
+            drain_requests: Arc::clone(&drain_requests),
+        },
     ));
     Ok(LinkHandle {
         events,
         outgoing,
         counters,
+        drain_requests,
+        per_tick,
     })
 }
 
@@ -313,6 +366,73 @@ async fn deliver(
     }
 }
 
+fn is_udp(url: &str) -> bool {
+    url.starts_with("udpin:") || url.starts_with("udpout:")
+}
+
+/// The service's side of the task's channels.
+struct Channels {
+    events: mpsc::Sender<LinkEvent>,
+    outgoing: mpsc::Receiver<MavMessage>,
+    drain_requests: Arc<tokio::sync::Notify>,
+}
+
+impl Channels {
+    /// Answers a drain request; false when the service is gone.
+    async fn drained(&self) -> bool {
+        self.events.send(LinkEvent::Drained).await.is_ok()
+    }
+}
+
+/// An open connection.
+enum Transport {
+    /// rust-mavlink's: frames are read as they arrive (boxed: one per connection).
+    Async(Box<mavlink::AsyncConnection<MavMessage>>),
+    /// A connected, non-blocking UDP socket outside the runtime's poller: read on drain
+    /// requests only ([`Receive::PerTick`]).
+    PerTick(std::net::UdpSocket),
+}
+
+/// The next frame of an [`Transport::Async`] connection; never, for one read per tick.
+async fn next_frame(
+    transport: &Transport,
+) -> Result<MAVLinkMessageRaw, mavlink::error::MessageReadError> {
+    match transport {
+        Transport::Async(connection) => connection.recv_raw().await,
+        Transport::PerTick(_) => std::future::pending().await,
+    }
+}
+
+/// Every datagram queued on a [`Transport::PerTick`] socket, delivered in order. `Err` with the
+/// reason when the socket fails, `Ok(false)` when the service is gone.
+async fn read_queued(
+    socket: &std::net::UdpSocket,
+    buffer: &mut [u8],
+    signing: &mut Option<SigningState>,
+    recorder: &Recorder,
+    counters: &LinkCounters,
+    events: &mpsc::Sender<LinkEvent>,
+) -> Result<bool, String> {
+    let mut heard = false;
+    loop {
+        let length = match socket.recv(buffer) {
+            Ok(length) => length,
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(heard),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(format!("receive: {e}")),
+        };
+        for frame in udp_peer::frames_in(&buffer[..length]) {
+            let Some((h, message)) = accept(&frame, signing, counters) else {
+                continue;
+            };
+            heard = true;
+            if !deliver(recorder, counters, events, h, &message).await {
+                return Ok(false);
+            }
+        }
+    }
+}
+
 /// A connection to `config.url`; a `udpout` socket is connected to its destination, a `udpin`
 /// one to the autopilot's address at its first (with signing: signed) heartbeat (see
 /// [`udp_peer`]), and the messages that came with it are returned, to be delivered.
@@ -320,10 +440,17 @@ async fn open(
     config: &LinkConfig,
     signing: &mut Option<SigningState>,
     counters: &LinkCounters,
-) -> std::io::Result<(
-    mavlink::AsyncConnection<MavMessage>,
-    Vec<(MavHeader, MavMessage)>,
-)> {
+) -> std::io::Result<(Transport, Vec<(MavHeader, MavMessage)>)> {
+    let per_tick = config.receive == Receive::PerTick;
+    let connected = |socket: std::net::UdpSocket| async move {
+        if per_tick {
+            socket.set_nonblocking(true)?;
+            return Ok(Transport::PerTick(socket));
+        }
+        let udp = mavlink::UdpConfig::from_socket(socket, mavlink::UdpMode::Udpout)?;
+        let connection = mavlink::AsyncConnectable::connect_async::<MavMessage>(&udp).await?;
+        std::io::Result::Ok(Transport::Async(Box::new(connection)))
+    };
     if let Some(destination) = config.url.strip_prefix("udpout:") {
         // A connected socket: the kernel drops datagrams from anyone but the autopilot.
         let autopilot = tokio::net::lookup_host(destination)
@@ -337,13 +464,13 @@ async fn open(
         };
         let socket = std::net::UdpSocket::bind(any)?;
         socket.connect(autopilot)?;
-        let udp = mavlink::UdpConfig::from_socket(socket, mavlink::UdpMode::Udpout)?;
-        let connection = mavlink::AsyncConnectable::connect_async::<MavMessage>(&udp).await?;
-        return Ok((connection, Vec::new()));
+        return Ok((connected(socket).await?, Vec::new()));
     }
     let Some(bind) = config.url.strip_prefix("udpin:") else {
         return Ok((
-            mavlink::connect_async::<MavMessage>(&config.url).await?,
+            Transport::Async(Box::new(
+                mavlink::connect_async::<MavMessage>(&config.url).await?,
+            )),
             Vec::new(),
         ));
     };
@@ -358,41 +485,69 @@ async fn open(
         "autopilot heard from {}; the link answers that address only",
         contact.from
     );
-    let udp = mavlink::UdpConfig::from_socket(contact.socket, mavlink::UdpMode::Udpout)?;
-    let connection = mavlink::AsyncConnectable::connect_async::<MavMessage>(&udp).await?;
-    Ok((connection, contact.messages))
+    Ok((connected(contact.socket).await?, contact.messages))
 }
 
-/// Waits `delay`, or returns false when the service has dropped its sender (then the link ends;
-/// anything queued meanwhile has nowhere to go).
-async fn pause(delay: Duration, outgoing: &mut mpsc::Receiver<MavMessage>) -> bool {
+/// Waits `delay` (answering drain requests: there is nothing to read), or returns false when
+/// the service has dropped its sender (then the link ends; anything queued meanwhile has
+/// nowhere to go).
+async fn pause(delay: Duration, channels: &mut Channels) -> bool {
     let sleep = tokio::time::sleep(delay);
     tokio::pin!(sleep);
     loop {
         tokio::select! {
             _ = &mut sleep => return true,
-            queued = outgoing.recv() => if queued.is_none() { return false },
+            queued = channels.outgoing.recv() => if queued.is_none() { return false },
+            () = channels.drain_requests.notified() => if !channels.drained().await { return false },
         }
     }
 }
 
 /// Sends one message: signed (with our own sequence numbers) when signing is on.
 async fn send_one(
-    connection: &mavlink::AsyncConnection<MavMessage>,
+    transport: &Transport,
     signing: &mut Option<SigningState>,
     header: &mut MavHeader,
     message: &MavMessage,
-) -> Result<(), mavlink::error::MessageWriteError> {
-    match signing {
-        None => connection.send(header, message).await.map(drop),
-        Some(state) => {
-            let frame = state.signer.encode(*header, message, signing_now());
-            header.sequence = header.sequence.wrapping_add(1);
-            connection
-                .send_raw(&MAVLinkMessageRaw::V2(frame))
+) -> Result<(), String> {
+    let frame = match (transport, signing) {
+        (Transport::Async(connection), None) => {
+            return connection
+                .send(header, message)
                 .await
                 .map(drop)
+                .map_err(|e| format!("send: {e}"));
         }
+        (_, Some(state)) => state.signer.encode(*header, message, signing_now()),
+        (Transport::PerTick(_), None) => {
+            let mut bytes = Vec::with_capacity(280);
+            mavlink::write_versioned_msg(&mut bytes, MavlinkVersion::V2, *header, message)
+                .map_err(|e| format!("encode: {e}"))?;
+            header.sequence = header.sequence.wrapping_add(1);
+            return send_datagram(transport, &bytes);
+        }
+    };
+    header.sequence = header.sequence.wrapping_add(1);
+    match transport {
+        Transport::Async(connection) => connection
+            .send_raw(&MAVLinkMessageRaw::V2(frame))
+            .await
+            .map(drop)
+            .map_err(|e| format!("send: {e}")),
+        Transport::PerTick(_) => send_datagram(transport, frame.raw_bytes()),
+    }
+}
+
+/// One datagram on a [`Transport::PerTick`] socket. A full socket buffer drops it (a setpoint
+/// is replaced next period); other errors end the connection.
+fn send_datagram(transport: &Transport, bytes: &[u8]) -> Result<(), String> {
+    let Transport::PerTick(socket) = transport else {
+        return Err("send: not a datagram socket".to_owned());
+    };
+    match socket.send(bytes) {
+        Ok(_) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Ok(()),
+        Err(e) => Err(format!("send: {e}")),
     }
 }
 
@@ -401,18 +556,9 @@ async fn run(
     mut signing: Option<SigningState>,
     recorder: Recorder,
     counters: Arc<LinkCounters>,
-    events: mpsc::Sender<LinkEvent>,
-    outgoing: mpsc::Receiver<MavMessage>,
+    channels: Channels,
 ) {
-    run_connected(
-        &config,
-        &mut signing,
-        &recorder,
-        &counters,
-        &events,
-        outgoing,
-    )
-    .await;
+    run_connected(&config, &mut signing, &recorder, &counters, channels).await;
     // Ended (the service is done): the last timestamp goes to its file.
     if let Some(state) = &signing {
         state.persist();
@@ -424,8 +570,7 @@ async fn run_connected(
     signing: &mut Option<SigningState>,
     recorder: &Recorder,
     counters: &LinkCounters,
-    events: &mpsc::Sender<LinkEvent>,
-    mut outgoing: mpsc::Receiver<MavMessage>,
+    mut channels: Channels,
 ) {
     let mut header = MavHeader {
         system_id: u32::from(config.system_id),
@@ -433,6 +578,8 @@ async fn run_connected(
         sequence: 0,
     };
     let mut backoff = Duration::from_millis(200);
+    // MAVLink frames are at most 280 bytes; a datagram may carry several.
+    let mut buffer = vec![0u8; 65_536];
     loop {
         let connection = {
             let connect = open(config, signing, counters);
@@ -441,18 +588,20 @@ async fn run_connected(
                 tokio::select! {
                     c = &mut connect => break c,
                     // Nothing to send it on yet: a setpoint is stale by the time we connect.
-                    queued = outgoing.recv() => if queued.is_none() { return },
+                    queued = channels.outgoing.recv() => if queued.is_none() { return },
+                    () = channels.drain_requests.notified() => if !channels.drained().await { return },
                 }
             }
         };
-        let mut connection = match connection {
-            Ok((c, first_messages)) => {
+        let events = &channels.events;
+        let transport = match connection {
+            Ok((transport, first_messages)) => {
                 for (h, message) in first_messages {
                     if !deliver(recorder, counters, events, h, &message).await {
                         return;
                     }
                 }
-                c
+                transport
             }
             Err(e) => {
                 let _ = events
@@ -460,16 +609,20 @@ async fn run_connected(
                         reason: format!("connect {}: {e}", config.url),
                     })
                     .await;
-                if !pause(backoff, &mut outgoing).await {
+                if !pause(backoff, &mut channels).await {
                     return;
                 }
                 backoff = (backoff * 2).min(Duration::from_secs(5));
                 continue;
             }
         };
-        // pymavlink and older autopilots talk MAVLink 1 until they hear MAVLink 2.
-        connection.set_allow_recv_any_version(true);
-        connection.set_protocol_version(MavlinkVersion::V2);
+        let mut transport = transport;
+        if let Transport::Async(connection) = &mut transport {
+            // pymavlink and older autopilots talk MAVLink 1 until they hear MAVLink 2 (a
+            // per-tick socket takes both and sends MAVLink 2).
+            connection.set_allow_recv_any_version(true);
+            connection.set_protocol_version(MavlinkVersion::V2);
+        }
         backoff = Duration::from_millis(200);
         let _ = events.send(LinkEvent::Connected).await;
         // A pinned `udpin` link listens afresh when its autopilot falls silent: after a reboot
@@ -483,7 +636,7 @@ async fn run_connected(
         let reason = loop {
             tokio::select! {
                 // Cancel-safe: the async reader keeps partial frames buffered.
-                received = connection.recv_raw() => match received {
+                received = next_frame(&transport) => match received {
                     Ok(frame) => {
                         let Some((h, message)) = accept(&frame, signing, counters) else {
                             continue;
@@ -501,11 +654,23 @@ async fn run_connected(
                     },
                     Err(_) => LinkCounters::bump(&counters.parse_errors),
                 },
-                queued = outgoing.recv() => match queued {
+                () = channels.drain_requests.notified() => {
+                    if let Transport::PerTick(socket) = &transport {
+                        match read_queued(socket, &mut buffer, signing, recorder, counters, events).await {
+                            Ok(true) => last_heard = tokio::time::Instant::now(),
+                            Ok(false) => {}
+                            Err(reason) => break reason,
+                        }
+                    }
+                    if !channels.drained().await {
+                        return;
+                    }
+                },
+                queued = channels.outgoing.recv() => match queued {
                     Some(message) => {
                         record(recorder, header, &message);
-                        if let Err(e) = send_one(&connection, signing, &mut header, &message).await {
-                            break format!("send: {e}");
+                        if let Err(e) = send_one(&transport, signing, &mut header, &message).await {
+                            break e;
                         }
                     }
                     // The service is done and everything it queued has been sent.
@@ -522,8 +687,8 @@ async fn run_connected(
                 _ = heartbeat.tick() => {
                     let message = translate::companion_heartbeat();
                     record(recorder, header, &message);
-                    if let Err(e) = send_one(&connection, signing, &mut header, &message).await {
-                        break format!("send: {e}");
+                    if let Err(e) = send_one(&transport, signing, &mut header, &message).await {
+                        break e;
                     }
                 }
                 _ = persist.tick(), if signing.is_some() => {
@@ -535,7 +700,7 @@ async fn run_connected(
             }
         };
         let _ = events.send(LinkEvent::Disconnected { reason }).await;
-        if !pause(backoff, &mut outgoing).await {
+        if !pause(backoff, &mut channels).await {
             return;
         }
     }

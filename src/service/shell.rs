@@ -22,7 +22,7 @@ use super::control::{
 };
 use super::formation_law::PeerRange;
 use super::records::{self, Record, RecordWriter, Recorder};
-use crate::autopilot::link::{self, LinkConfig, LinkEvent};
+use crate::autopilot::link::{self, LinkConfig, LinkEvent, Receive};
 use crate::autopilot::translate;
 use crate::autopilot::udp_peer::Identity;
 use crate::flightlog::StepLogHeader;
@@ -78,7 +78,13 @@ impl Endpoints {
     /// The endpoints a mission file names.
     pub fn from_mission(mission: &Mission) -> Result<Self, ServiceError> {
         let pinned = mission.service.vehicle_system_id.map(|id| id.get());
-        Self::from_settings(&mission.service, pinned, Vec::new())
+        // One wake-up per period on a UDP link. RANGEDOCK_RECEIVE=per_message reads each
+        // message as it arrives (for comparing the two in the footprint bench).
+        let receive = match std::env::var("RANGEDOCK_RECEIVE").as_deref() {
+            Ok("per_message") => Receive::PerMessage,
+            _ => Receive::PerTick,
+        };
+        Self::from_settings(&mission.service, pinned, Vec::new(), receive)
     }
 
     /// The endpoints of agent `agent_id` of a formation mission: its own autopilot link and
@@ -98,10 +104,12 @@ impl Endpoints {
             .ok_or(ServiceError::NoAgent(agent_id))?;
         // Every vehicle's autopilot is on a formation's network: ours has our system id.
         let ours = Some(vehicle.service.system_id.get());
+        // Per message: a neighbour's state is stamped when it arrives, for its clock offset.
         Self::from_settings(
             &vehicle.service,
             ours,
             peers.into_iter().map(PeerId).collect(),
+            Receive::PerMessage,
         )
     }
 
@@ -109,6 +117,7 @@ impl Endpoints {
         service: &ServiceSettings,
         autopilot_system_id: Option<u8>,
         neighbours: Vec<PeerId>,
+        receive: Receive,
     ) -> Result<Self, ServiceError> {
         let uwb = service.uwb.as_ref().ok_or(ServiceError::NoUwb)?;
         let mut port = UwbPortConfig::new(uwb.port.clone(), uwb.protocol, uwb.anchor_id);
@@ -129,6 +138,7 @@ impl Endpoints {
                     key: s.key.clone(),
                     timestamp_file: s.timestamp_file.clone(),
                 }),
+                receive,
             },
             uwb: UwbEndpoint::Serial(port),
             log_dir: service.log_dir.clone(),
@@ -332,6 +342,7 @@ async fn run_control(
     };
     let tracker = TaskTracker::new();
     let mut link = link::spawn(endpoints.mavlink, recorder.clone(), &tracker)?;
+    let per_tick = link.reads_per_tick();
     let period = Duration::from_secs_f64(period_s);
     notify_systemd("READY=1");
     let mut ticker = tokio::time::interval(period);
@@ -347,22 +358,23 @@ async fn run_control(
                 shutdown = true;
                 true
             }
-            event = link.events.recv() => match event {
-                Some(LinkEvent::Vehicle { component_id, event }) => {
-                    events.push(TimedEvent { at_s: epoch.elapsed().as_secs_f64(), component_id, event });
-                    false
-                }
-                Some(LinkEvent::Connected) => { info!("MAVLink link up"); false }
-                Some(LinkEvent::Disconnected { reason }) => {
-                    warn!("MAVLink link down: {reason}");
-                    false
-                }
+            event = link.events.recv(), if !per_tick => match event {
+                Some(event) => { take_event(&mut events, epoch, event); false }
                 None => break Err(ServiceError::LinkEnded),
             },
             _ = ticker.tick() => true,
         };
         if !tick_now {
             continue;
+        }
+        // Per tick: what arrived since the last one, read now, just before the step.
+        if per_tick
+            && link
+                .drain(|event| take_event(&mut events, epoch, event))
+                .await
+                .is_err()
+        {
+            break Err(ServiceError::LinkEnded);
         }
         let (range, peer_ranges) = ranges.reading();
         let input = TickInput {
@@ -392,6 +404,23 @@ async fn run_control(
     };
     join_all(link, tracker, ranges, recorder, writer).await;
     outcome
+}
+
+/// A link event: vehicle events are queued for the next step, stamped now; the rest logged.
+fn take_event(events: &mut Vec<TimedEvent>, epoch: Instant, event: LinkEvent) {
+    match event {
+        LinkEvent::Vehicle {
+            component_id,
+            event,
+        } => events.push(TimedEvent {
+            at_s: epoch.elapsed().as_secs_f64(),
+            component_id,
+            event,
+        }),
+        LinkEvent::Connected => info!("MAVLink link up"),
+        LinkEvent::Disconnected { reason } => warn!("MAVLink link down: {reason}"),
+        LinkEvent::Drained => {}
+    }
 }
 
 /// Ends the link (after it has sent what is queued), the UWB reader and the records writer,
