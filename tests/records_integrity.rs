@@ -182,7 +182,10 @@ fn a_full_disk_loses_whole_records_counts_them_and_the_flight_goes_on() {
     // past it fail with EFBIG, after SIGXFSZ, which kills a process that does not handle it)
     let (steps_path, tlog_path) = flight::log_files(&logs).unwrap();
     let size = |p: &Path| std::fs::metadata(p).unwrap().len();
-    let limit = size(&steps_path).max(size(&tlog_path)) + 16 * 1024;
+    // Past the smaller file by 16 KiB: that one fills a few seconds later, the larger one can
+    // grow no more at once (which is larger depends on the streams the autopilot sends).
+    let (steps_at_limit, tlog_at_limit) = (size(&steps_path), size(&tlog_path));
+    let limit = steps_at_limit.min(tlog_at_limit) + 16 * 1024;
     let status = Command::new("prlimit")
         .args(["--pid", &service.pid().to_string()])
         .arg(format!("--fsize={limit}:{limit}"))
@@ -240,7 +243,8 @@ fn a_full_disk_loses_whole_records_counts_them_and_the_flight_goes_on() {
     assert!(counted > 0, "{log}");
     // The files stop at the limit, every record in them whole: the step log is a replayable
     // prefix of the flight, the tlog every frame that fitted.
-    assert!(size(&steps_path) <= limit && size(&tlog_path) <= limit);
+    assert!(size(&steps_path) <= limit.max(steps_at_limit));
+    assert!(size(&tlog_path) <= limit.max(tlog_at_limit));
     let steps = flight::check_step_log(&steps_path).unwrap();
     assert!(!steps.cut_short);
     assert_eq!(steps.records.len() as u64, taken - steps_lost);
