@@ -6,7 +6,7 @@
 //! ```text
 //! cargo build --release --workspace        # rangedock and rangedock-sitl
 //! RANGEDOCK_PYTHON=target/ci-venv/bin/python cargo bench --bench footprint
-//! cargo bench --bench footprint -- --duration-s 15 --rates 50 --no-default-streams   # a short run
+//! cargo bench --bench footprint -- --duration-s 15 --rates 50 --no-variants   # a short run
 //! ```
 //!
 //! Per process, over a steady-state window (default 60 s, `--duration-s` or
@@ -55,7 +55,8 @@ struct Options {
     settle_s: f64,
     rates_hz: Vec<f64>,
     peers: bool,
-    default_streams: bool,
+    /// Also the variants that show what the trim and the per-tick reads save.
+    variants: bool,
     python: Option<String>,
 }
 
@@ -68,7 +69,7 @@ fn options() -> Result<Options> {
         settle_s: 3.0,
         rates_hz: vec![10.0, 50.0],
         peers: true,
-        default_streams: true,
+        variants: true,
         python: std::env::var("RANGEDOCK_PYTHON")
             .ok()
             .filter(|p| !p.is_empty()),
@@ -90,11 +91,11 @@ fn options() -> Result<Options> {
                     .collect::<Result<_>>()?;
             }
             "--no-peers" => o.peers = false,
-            "--no-default-streams" => o.default_streams = false,
+            "--no-variants" => o.variants = false,
             other => {
                 return Err(format!(
                     "unknown argument {other:?}; flags: --duration-s S, --settle-s S, \
-                     --rates 10,50, --no-peers, --no-default-streams"
+                     --rates 10,50, --no-peers, --no-variants"
                 ));
             }
         }
@@ -662,9 +663,30 @@ fn restore_default_streams(sitl: &Sitl) -> Result<()> {
     Ok(())
 }
 
-fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, default_streams: bool) -> Result<Row> {
+/// How the service is run.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Variant {
+    /// As shipped.
+    Shipped,
+    /// With PX4's default streams put back once docking runs.
+    DefaultStreams,
+    /// Reading each message as it arrives (`RANGEDOCK_RECEIVE=per_message`).
+    PerMessage,
+}
+
+impl Variant {
+    fn label(self) -> &'static str {
+        match self {
+            Variant::Shipped => "`rangedock run`",
+            Variant::DefaultStreams => "`rangedock run`, PX4's default streams",
+            Variant::PerMessage => "`rangedock run`, read per message",
+        }
+    }
+}
+
+fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, variant: Variant) -> Result<Row> {
     let mut procs = Procs::default();
-    let dir = scratch_dir(&format!("rangedock-{rate_hz}-{default_streams}"))?;
+    let dir = scratch_dir(&format!("rangedock-{rate_hz}-{variant:?}"))?;
     let bound_s = o.duration_s + o.settle_s + 120.0;
     let sitl = start_sitl(bin, &dir, None, true, bound_s, &mut procs)?;
     let logs = dir.join("logs");
@@ -674,7 +696,11 @@ fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, default_streams: boo
     let stderr_path = dir.join("rangedock.log");
     let stderr = std::fs::File::create(&stderr_path).map_err(|e| e.to_string())?;
     let epoch_unix = unix_now();
-    let child = Command::new(&bin.rangedock)
+    let mut command = Command::new(&bin.rangedock);
+    if variant == Variant::PerMessage {
+        command.env("RANGEDOCK_RECEIVE", "per_message");
+    }
+    let child = command
         .args(["run", "--config"])
         .arg(&mission)
         .stdout(Stdio::null())
@@ -689,7 +715,7 @@ fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, default_streams: boo
         &mut procs,
     )
     .map_err(|e| format!("{e}; see {}", stderr_path.display()))?;
-    if default_streams {
+    if variant == Variant::DefaultStreams {
         restore_default_streams(&sitl)?;
     }
     std::thread::sleep(Duration::from_secs_f64(o.settle_s));
@@ -699,11 +725,7 @@ fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, default_streams: boo
     let received = received(&sitl.setpoints, &window);
     let _ = std::fs::remove_dir_all(&dir);
     Ok(Row {
-        process: if default_streams {
-            "`rangedock run`, PX4's default streams".to_owned()
-        } else {
-            "`rangedock run`".to_owned()
-        },
+        process: variant.label().to_owned(),
         rate_hz,
         usage: window.usage[0].clone(),
         received: Some(received),
@@ -949,7 +971,7 @@ fn targets(rows: &[Row], o: &Options) {
     let verdict = |ok: bool| if ok { "met" } else { "MISSED" };
     for &rate in &o.rates_hz {
         let Some(ours) =
-            find("`rangedock run`", rate).filter(|r| !r.process.contains("default streams"))
+            find("`rangedock run`", rate).filter(|r| r.process == Variant::Shipped.label())
         else {
             continue;
         };
@@ -1038,18 +1060,17 @@ fn main() {
         Err(e) => println!("{what} at {rate} Hz failed: {e}"),
     };
     for &rate in &o.rates_hz {
-        eprintln!("rangedock at {rate} Hz …");
-        push(
-            "rangedock",
-            rate,
-            run_rangedock(&bin, &o, rate, false).map(|r| vec![r]),
-        );
-        if o.default_streams {
-            eprintln!("rangedock (PX4's default streams) at {rate} Hz …");
+        let variants = if o.variants {
+            vec![Variant::Shipped, Variant::DefaultStreams, Variant::PerMessage]
+        } else {
+            vec![Variant::Shipped]
+        };
+        for variant in variants {
+            eprintln!("{} at {rate} Hz …", variant.label());
             push(
-                "rangedock, PX4's default streams",
+                variant.label(),
                 rate,
-                run_rangedock(&bin, &o, rate, true).map(|r| vec![r]),
+                run_rangedock(&bin, &o, rate, variant).map(|r| vec![r]),
             );
         }
         if let Some(py) = &python {
