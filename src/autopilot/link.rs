@@ -676,15 +676,15 @@ async fn run_connected(
                     // The service is done and everything it queued has been sent.
                     None => return,
                 },
-                () = tokio::time::sleep_until(last_heard + UDP_SILENCE_BEFORE_LISTENING),
-                    if pinned_udp =>
-                {
-                    break format!(
-                        "autopilot silent for {} s: listening for it again",
-                        UDP_SILENCE_BEFORE_LISTENING.as_secs()
-                    );
-                }
+                // Silence is checked at our 1 Hz heartbeat, not with a timer of its own: a timer
+                // armed afresh on every pass of this loop costs the runtime a wake-up each time.
                 _ = heartbeat.tick() => {
+                    if pinned_udp && last_heard.elapsed() >= UDP_SILENCE_BEFORE_LISTENING {
+                        break format!(
+                            "autopilot silent for {} s: listening for it again",
+                            UDP_SILENCE_BEFORE_LISTENING.as_secs()
+                        );
+                    }
                     let message = translate::companion_heartbeat();
                     record(recorder, header, &message);
                     if let Err(e) = send_one(&transport, signing, &mut header, &message).await {

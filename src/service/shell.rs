@@ -345,8 +345,7 @@ async fn run_control(
     let per_tick = link.reads_per_tick();
     let period = Duration::from_secs_f64(period_s);
     notify_systemd("READY=1");
-    let mut ticker = tokio::time::interval(period);
-    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut ticker = Metronome::new(period);
     let mut events: Vec<TimedEvent> = Vec::new();
     let mut shutdown = false;
     let mut last_watchdog: Option<Instant> = None;
@@ -362,7 +361,7 @@ async fn run_control(
                 Some(event) => { take_event(&mut events, epoch, event); false }
                 None => break Err(ServiceError::LinkEnded),
             },
-            _ = ticker.tick() => true,
+            () = ticker.tick() => true,
         };
         if !tick_now {
             continue;
@@ -404,6 +403,37 @@ async fn run_control(
     };
     join_all(link, tracker, ranges, recorder, writer).await;
     outcome
+}
+
+/// The period, from two interleaved timers of twice the period. tokio wakes its own driver
+/// (an eventfd write and one more poll) whenever a timer is armed earlier than every timer
+/// already pending, which a single interval does at every tick; with two, the other one is
+/// always pending earlier when one re-arms.
+struct Metronome {
+    even: tokio::time::Interval,
+    odd: tokio::time::Interval,
+}
+
+impl Metronome {
+    fn new(period: Duration) -> Self {
+        let start = tokio::time::Instant::now();
+        let interval = |first| {
+            let mut interval = tokio::time::interval_at(first, 2 * period);
+            interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+            interval
+        };
+        Self {
+            even: interval(start),
+            odd: interval(start + period),
+        }
+    }
+
+    async fn tick(&mut self) {
+        tokio::select! {
+            _ = self.even.tick() => {}
+            _ = self.odd.tick() => {}
+        }
+    }
 }
 
 /// A link event: vehicle events are queued for the next step, stamped now; the rest logged.

@@ -1061,7 +1061,11 @@ fn main() {
     };
     for &rate in &o.rates_hz {
         let variants = if o.variants {
-            vec![Variant::Shipped, Variant::DefaultStreams, Variant::PerMessage]
+            vec![
+                Variant::Shipped,
+                Variant::DefaultStreams,
+                Variant::PerMessage,
+            ]
         } else {
             vec![Variant::Shipped]
         };
