@@ -48,6 +48,10 @@ type Result<T> = std::result::Result<T, String>;
 /// this interval (the step log only shows the samples a tick happened to see, too few at 10 Hz
 /// to give the tag's own interval).
 const UWB_RATE_HZ: f64 = 25.0;
+/// LOCAL_POSITION_NED's rate, as the service asks for it (`src/service/streams.rs`). Read per
+/// tick, position events carry the time they were drained, so their own gaps do not give the
+/// autopilot's interval.
+const POSITION_RATE_HZ: f64 = 30.0;
 
 /// What to run.
 struct Options {
@@ -515,10 +519,18 @@ fn step_log(dir: &Path) -> Result<PathBuf> {
 
 /// `epoch_unix`: the wall time the service started (its `t_s` = 0), near enough for choosing the
 /// window's records.
-fn ages(path: &Path, epoch_unix: f64, window: &Window, period_ms: f64) -> Result<Ages> {
+/// `drained`: positions were read per tick, so each is stamped up to one period after it
+/// arrived; a position then counts as late when its stamped age plus one period is over the
+/// bound.
+fn ages(
+    path: &Path,
+    epoch_unix: f64,
+    window: &Window,
+    period_ms: f64,
+    drained: bool,
+) -> Result<Ages> {
     let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut last_position_s: Option<f64> = None;
-    let mut position_times = Vec::new();
     let (mut send_t, mut position_age, mut range_age) = (Vec::new(), Vec::new(), Vec::new());
     for line in BufReader::new(file).lines().skip(1).map_while(|l| l.ok()) {
         // The last line may be cut short by the kill.
@@ -535,9 +547,6 @@ fn ages(path: &Path, epoch_unix: f64, window: &Window, period_ms: f64) -> Result
         for event in &input.events {
             if let VehicleEvent::Position { .. } = event.event {
                 last_position_s = Some(event.at_s);
-                if inside {
-                    position_times.push(event.at_s);
-                }
             }
         }
         if !inside {
@@ -554,18 +563,15 @@ fn ages(path: &Path, epoch_unix: f64, window: &Window, period_ms: f64) -> Result
             range_age.push((record.t_s - r.rx_s) * 1e3);
         }
     }
-    let intervals = |t: &[f64]| {
-        percentile(
-            &t.windows(2)
-                .map(|w| (w[1] - w[0]) * 1e3)
-                .collect::<Vec<_>>(),
-            50.0,
-        )
-    };
-    let position_interval_ms = intervals(&position_times);
+    let position_interval_ms = 1e3 / POSITION_RATE_HZ;
     let range_interval_ms = 1e3 / UWB_RATE_HZ;
     let late =
         |ages: &[f64], interval: f64| ages.iter().filter(|a| **a > period_ms + interval).count();
+    let drain_allowance_ms = if drained { period_ms } else { 0.0 };
+    let positions_with_allowance: Vec<f64> = position_age
+        .iter()
+        .map(|a| a + drain_allowance_ms)
+        .collect();
     Ok(Ages {
         send_period: Spread::of(
             &send_t
@@ -573,7 +579,7 @@ fn ages(path: &Path, epoch_unix: f64, window: &Window, period_ms: f64) -> Result
                 .map(|w| (w[1] - w[0]) * 1e3)
                 .collect::<Vec<_>>(),
         ),
-        position_late: late(&position_age, position_interval_ms),
+        position_late: late(&positions_with_allowance, position_interval_ms),
         range_late: late(&range_age, range_interval_ms),
         position_age: Spread::of(&position_age),
         range_age: Spread::of(&range_age),
@@ -721,7 +727,14 @@ fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, variant: Variant) ->
     std::thread::sleep(Duration::from_secs_f64(o.settle_s));
     let window = measure(&[pid], o.duration_s, &mut procs)?;
     drop(procs);
-    let ages = ages(&step_log(&logs)?, epoch_unix, &window, 1e3 / rate_hz)?;
+    let drained = variant != Variant::PerMessage;
+    let ages = ages(
+        &step_log(&logs)?,
+        epoch_unix,
+        &window,
+        1e3 / rate_hz,
+        drained,
+    )?;
     let received = received(&sitl.setpoints, &window);
     let _ = std::fs::remove_dir_all(&dir);
     Ok(Row {
@@ -915,7 +928,7 @@ fn print_tables(rows: &[Row], o: &Options) {
     }
     println!();
     println!(
-        "rangedock, from its step log: period between setpoints as sent, and the age of the newest position / range when each setpoint was sent (bound: one period + the sensor's own interval: position events' median, the tag's 25 Hz)"
+        "rangedock, from its step log: period between setpoints as sent, and the age of the newest position / range when each setpoint was sent (bound: one period + the sensor's own interval: LOCAL_POSITION_NED's 30 Hz, the tag's 25 Hz; read per tick, a position's stamp is its drain time, up to one period after it arrived, so it counts as late when its age + one period is over the bound)"
     );
     println!();
     println!(
