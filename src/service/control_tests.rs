@@ -191,6 +191,25 @@ fn commands(out: &TickOutput) -> Vec<VehicleCommand> {
         .collect()
 }
 
+/// The first commands the controller sends within `limit` healthy, armed periods in
+/// `custom_mode` (none: empty).
+fn first_commands(b: &mut Bench, custom_mode: u32, limit: usize) -> Vec<VehicleCommand> {
+    for _ in 0..limit {
+        let sent = commands(&b.healthy(custom_mode, true));
+        if !sent.is_empty() {
+            return sent;
+        }
+    }
+    Vec::new()
+}
+
+fn offboard_request() -> Vec<VehicleCommand> {
+    vec![VehicleCommand::SetMode {
+        mode: FlightMode::External,
+        armed: true,
+    }]
+}
+
 fn logged(out: &TickOutput, needle: &str) -> bool {
     out.logs.iter().any(|l| l.text.contains(needle))
 }
@@ -456,20 +475,7 @@ fn px4_auto_engage_takes_off_to_home_amsl_plus_the_mission_altitude() {
     }
     // Above 80 % of 5 m and settled for the hold time: OFFBOARD.
     b.position = [0.0, 0.0, -4.2];
-    let mut sent = Vec::new();
-    for _ in 0..15 {
-        sent = commands(&b.healthy(PX4_LOITER, true));
-        if !sent.is_empty() {
-            break;
-        }
-    }
-    assert_eq!(
-        sent,
-        vec![VehicleCommand::SetMode {
-            mode: FlightMode::External,
-            armed: true
-        }]
-    );
+    assert_eq!(first_commands(&mut b, PX4_LOITER, 15), offboard_request());
     b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
 }
 
@@ -490,20 +496,7 @@ fn px4_holding_after_a_short_climb_is_waited_for_not_sent_another_takeoff() {
         assert!(commands(&b.healthy(PX4_TAKEOFF, true)).is_empty());
     }
     b.position = [0.0, 0.0, -2.5];
-    let mut sent = Vec::new();
-    for _ in 0..30 {
-        sent = commands(&b.healthy(PX4_LOITER, true));
-        if !sent.is_empty() {
-            break;
-        }
-    }
-    assert_eq!(
-        sent,
-        vec![VehicleCommand::SetMode {
-            mode: FlightMode::External,
-            armed: true
-        }]
-    );
+    assert_eq!(first_commands(&mut b, PX4_LOITER, 30), offboard_request());
 }
 
 /// Defect (fault matrix, 20 % MAVLink loss on PX4): the NAV_TAKEOFF's ACK was lost, the engage
@@ -532,24 +525,7 @@ fn a_takeoff_whose_ack_is_lost_is_not_sent_again_and_a_climb_held_short_is_finis
     }
     // PX4 held where it was, at 1.5 m of 2.5 m: OFFBOARD, never another take-off.
     b.down_speed = 0.0;
-    let mut sent = Vec::new();
-    for _ in 0..10 {
-        sent = commands(&b.healthy(PX4_LOITER, true));
-        assert!(
-            !sent.iter().any(is_takeoff),
-            "NAV_TAKEOFF sent to a vehicle in the air"
-        );
-        if !sent.is_empty() {
-            break;
-        }
-    }
-    assert_eq!(
-        sent,
-        vec![VehicleCommand::SetMode {
-            mode: FlightMode::External,
-            armed: true
-        }]
-    );
+    assert_eq!(first_commands(&mut b, PX4_LOITER, 10), offboard_request());
     b.ack(176, AckResult::Accepted);
     // Under OFFBOARD the engage setpoints climb the rest; flown as commanded, the vehicle
     // reaches the altitude, settles and docks.
