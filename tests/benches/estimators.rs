@@ -5,12 +5,21 @@
 //! b ∈ {0, 0.05, 0.1, 0.2} m (`sim.range_bias_m`), and the robust estimator estimating b online
 //! (`estimator.range_bias_std_m = 0.2`), with how much the acquisition circle alone tells about b.
 //!
-//! `cargo bench --bench estimators` (a few minutes on two cores).
+//! Then the noise-free settle ratio on random geometries (landmark, offset, start; 2-D and 3-D),
+//! and the realistic runs against a floor paired seed by seed with the simulated drift.
+//!
+//! `cargo bench --bench estimators` (a few minutes on two cores). `RANGEDOCK_BENCH_ONLY` takes a
+//! comma-separated list of sections: `floor`, `table` (or one row of it: `paper-2d`, `paper-3d`,
+//! `realistic-2d`, `realistic-3d`, `outliers`, `t002`), `bias`, `geometry`, `paired`.
+//! `RANGEDOCK_BENCH_KINDS=robust` (comma-separated) restricts the table to some kinds.
 
 use std::path::Path;
 
+use rangedock::geometry::{Dimension, Ned};
 use rangedock::mission::Mission;
+use rangedock::plant::{PositionErrorParams, PositionEstimate};
 use rangedock::sim::monte_carlo::{Spread, Summary, run_many};
+use rangedock::sim::rng::SimRng;
 
 /// Runs per cell: 20 as the table asks; `RANGEDOCK_BENCH_RUNS=60` for tighter tails.
 fn runs() -> usize {
@@ -20,6 +29,28 @@ fn runs() -> usize {
         .unwrap_or(20)
 }
 const KINDS: [&str; 3] = ["paper", "survey", "robust"];
+
+/// The kinds the table is run for (`RANGEDOCK_BENCH_KINDS`, default all three).
+fn kinds() -> Vec<&'static str> {
+    match std::env::var("RANGEDOCK_BENCH_KINDS") {
+        Ok(list) => KINDS
+            .into_iter()
+            .filter(|k| list.split(',').any(|w| w.trim() == *k))
+            .collect(),
+        Err(_) => KINDS.to_vec(),
+    }
+}
+
+/// Whether a section (or one of its groups) was asked for; everything runs when
+/// `RANGEDOCK_BENCH_ONLY` is unset.
+fn selected(names: &[&str]) -> bool {
+    match std::env::var("RANGEDOCK_BENCH_ONLY") {
+        Ok(list) => list
+            .split(',')
+            .any(|w| names.iter().any(|n| w.trim() == *n)),
+        Err(_) => true,
+    }
+}
 
 fn summary(config: &str, kind: &str, extra: &[&str]) -> Summary {
     let mission = mission(config, kind, extra);
@@ -144,7 +175,6 @@ fn settle_ratio(s: &Summary, threshold_0_1: bool) -> String {
 /// sees the radial direction perfectly afterwards; the tangential random-walk drift
 /// (5 mm/√s, n − 1 axes) and, optionally, the Gauss–Markov error (3 cm, τ = 2 s, n axes) remain.
 fn drift_floor(n: usize, with_markov: bool, seed: u64) -> f64 {
-    use rangedock::sim::rng::SimRng;
     let mut rng = SimRng::seed_from(seed);
     let (dt, duration, arrival) = (0.1, 600.0, 20.0);
     let decay = f64::exp(-dt / 2.0);
@@ -194,26 +224,324 @@ fn print_floor() {
     }
 }
 
+/// Geometries per dimension in the random-geometry sweep (`RANGEDOCK_BENCH_GEOMETRIES`).
+fn geometries() -> usize {
+    std::env::var("RANGEDOCK_BENCH_GEOMETRIES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(40)
+}
+
+/// One random docking geometry: the landmark p*, the offset x* and the start p₀ (m, NED).
+#[derive(Debug, Clone, Copy)]
+struct Geometry {
+    landmark: Ned,
+    offset: Ned,
+    start: Ned,
+}
+
+fn random_unit(rng: &mut SimRng, dimension: Dimension) -> Ned {
+    loop {
+        let v = dimension.project(Ned::from_fn(|_, _| rng.normal(1.0)));
+        if v.norm() > 1e-3 {
+            return v.normalize();
+        }
+    }
+}
+
+/// p* anywhere in a 20 m box (10 m tall in 3-D), ‖x*‖ ∈ [2, 15] m in any direction, and the start
+/// 5–25 m from the docking point in any direction, at least 1 m from the landmark.
+fn random_geometry(rng: &mut SimRng, dimension: Dimension) -> Geometry {
+    loop {
+        let landmark = dimension.project(Ned::new(
+            rng.uniform_in(-10.0, 10.0),
+            rng.uniform_in(-10.0, 10.0),
+            rng.uniform_in(-5.0, 5.0),
+        ));
+        let offset = random_unit(rng, dimension) * rng.uniform_in(2.0, 15.0);
+        let start = landmark + offset + random_unit(rng, dimension) * rng.uniform_in(5.0, 25.0);
+        if (start - landmark).norm() >= 1.0 {
+            return Geometry {
+                landmark,
+                offset,
+                start,
+            };
+        }
+    }
+}
+
+fn toml_vector(v: &Ned, dimension: Dimension) -> String {
+    match dimension {
+        Dimension::Two => format!("[{}, {}]", v.x, v.y),
+        Dimension::Three => format!("[{}, {}, {}]", v.x, v.y, v.z),
+    }
+}
+
+/// Noise-free settle < 0.1 m ÷ lower bound on random geometries: the paper's plant (1) and
+/// sensors of `paper-2d`/`paper-3d`, with the landmark, offset and start drawn by
+/// [`random_geometry`] from a fixed seed. Prints the worst, p90 and median ratio per dimension
+/// and kind, and the worst geometry.
+fn print_geometry_sweep() {
+    let count = geometries();
+    println!(
+        "\n| noise-free, random geometry | kind | worst | p90 | median | never settled | worst geometry (p*, x*, p₀) |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for (config, dimension) in [("paper-2d", Dimension::Two), ("paper-3d", Dimension::Three)] {
+        let mut rng = SimRng::seed_from(0x5EED_0000 + dimension.n() as u64);
+        let cases: Vec<Geometry> = (0..count)
+            .map(|_| random_geometry(&mut rng, dimension))
+            .collect();
+        for kind in kinds().into_iter().filter(|k| *k != "paper") {
+            let ratios: Vec<Option<f64>> = cases
+                .iter()
+                .map(|g| {
+                    let overrides = [
+                        format!("mission.offset_m={}", toml_vector(&g.offset, dimension)),
+                        format!("sim.landmark_m={}", toml_vector(&g.landmark, dimension)),
+                        format!("sim.start_m={}", toml_vector(&g.start, dimension)),
+                        "sim.duration_s=300".to_owned(),
+                    ];
+                    let extra: Vec<&str> = overrides.iter().map(String::as_str).collect();
+                    let m = mission(config, kind, &extra);
+                    let world = m.sim.unwrap_or_else(|| panic!("{config} has no [sim]"));
+                    let outcome =
+                        rangedock::sim::run(&m, &world).unwrap_or_else(|e| panic!("{config}: {e}"));
+                    outcome
+                        .settle_time_s(0.1)
+                        .map(|t| t / outcome.lower_bound_s())
+                })
+                .collect();
+            let spread = Spread::of(ratios.iter().copied());
+            let never = ratios.iter().filter(|r| r.is_none()).count();
+            let worst = ratios
+                .iter()
+                .enumerate()
+                .max_by(|a, b| {
+                    a.1.unwrap_or(f64::INFINITY)
+                        .total_cmp(&b.1.unwrap_or(f64::INFINITY))
+                })
+                .map(|(i, _)| cases[i]);
+            let worst = worst.map_or(String::new(), |g| {
+                format!(
+                    "{}, {}, {}",
+                    toml_vector(&round(g.landmark), dimension),
+                    toml_vector(&round(g.offset), dimension),
+                    toml_vector(&round(g.start), dimension)
+                )
+            });
+            let ratio = |x: Option<f64>| x.map_or("never".to_owned(), |v| format!("{v:.2}×"));
+            println!(
+                "| {}-D | {kind} | {} | {} | {} | {never} | {worst} |",
+                dimension.n(),
+                ratio(spread.max),
+                ratio(spread.p90),
+                ratio(spread.median),
+            );
+        }
+    }
+    println!(
+        "\n{count} geometries per dimension (seeded), noise-free plant (1), 300 s each; ratio = settle < 0.1 m ÷ ‖p₀ − (p* + x*)‖/U."
+    );
+}
+
+fn round(v: Ned) -> Ned {
+    v.map(|x| (x * 100.0).round() / 100.0)
+}
+
+/// The simulator's position-estimate error, replayed from the same seed with its Gauss–Markov and
+/// drift parts kept apart. It mirrors [`PositionEstimate`]'s draws and checks itself against a
+/// real one at every call, so a change to the model fails loudly instead of unpairing the floor.
+struct ErrorReplay {
+    params: PositionErrorParams,
+    dimension: Dimension,
+    markov: Ned,
+    drift: Ned,
+    rng: SimRng,
+    check: PositionEstimate,
+}
+
+/// The simulator's stream for the position estimate (`src/sim/mod.rs`, `POSITION_STREAM`).
+const POSITION_STREAM: u64 = 3;
+
+impl ErrorReplay {
+    fn new(params: PositionErrorParams, dimension: Dimension, seed: u64) -> Self {
+        let mut rng = SimRng::derive(seed, POSITION_STREAM);
+        let markov = dimension.project(Ned::from_fn(|_, _| rng.normal(params.markov_std_m)));
+        Self {
+            params,
+            dimension,
+            markov,
+            drift: Ned::zeros(),
+            rng,
+            check: PositionEstimate::new(params, dimension, SimRng::derive(seed, POSITION_STREAM)),
+        }
+    }
+
+    fn read(&mut self) {
+        let std = self.params.white_std_m;
+        let rng = &mut self.rng;
+        let white = self.dimension.project(Ned::from_fn(|_, _| rng.normal(std)));
+        let real = self.check.read(&Ned::zeros());
+        assert_eq!(real, self.markov + self.drift + white, "replay out of step");
+    }
+
+    fn advance(&mut self, dt: f64) {
+        let p = self.params;
+        if p.markov_std_m > 0.0 && p.markov_tau_s > 0.0 {
+            let decay = (-dt / p.markov_tau_s).exp();
+            let innovation = p.markov_std_m * (1.0 - decay * decay).sqrt();
+            let rng = &mut self.rng;
+            let noise = Ned::from_fn(|_, _| rng.normal(innovation));
+            self.markov = self.markov * decay + self.dimension.project(noise);
+        }
+        if p.drift_m_per_sqrt_s > 0.0 {
+            let std = p.drift_m_per_sqrt_s * dt.sqrt();
+            let rng = &mut self.rng;
+            let noise = Ned::from_fn(|_, _| rng.normal(std));
+            self.drift += self.dimension.project(noise);
+        }
+        self.check.advance(dt);
+        assert_eq!(
+            self.check.bias_m(),
+            self.markov + self.drift,
+            "replay out of step"
+        );
+    }
+}
+
+/// One realistic run against its own floor: the oracle of [`drift_floor`] (θ known on arrival at
+/// 20 s, the radial direction seen perfectly afterwards), but with the run's own drift and
+/// Gauss–Markov draws instead of fresh ones. Returns (run RMS, floor drift alone, floor drift +
+/// Gauss–Markov, run radial RMS, run tangential RMS, tangential RMS not explained by the drift
+/// since 20 s), over the last 60 s, m.
+fn paired_run(m: &Mission, world: &rangedock::mission::SimWorld) -> [f64; 6] {
+    let outcome = rangedock::sim::run(m, world).unwrap_or_else(|e| panic!("{e}"));
+    let dimension = m.docking.dimension;
+    let period = m.docking.gains.period_s;
+    // The simulator's sub-steps, the same expression as `src/sim/mod.rs`.
+    let substeps = (period / 0.02).ceil().max(1.0) as u32;
+    let dt = period / f64::from(substeps);
+    let mut replay = ErrorReplay::new(world.position_error, dimension, world.seed);
+    let radial = dimension.project(m.docking.offset_m).normalize();
+    let tangential = |v: Ned| v - radial * radial.dot(&v);
+    let start = outcome.duration_s() - 60.0 - 1e-9;
+    let arrival = 20.0;
+    let mut drift_at_arrival = None;
+    let mut sums = [0.0; 6];
+    let mut count = 0usize;
+    for point in &outcome.trajectory {
+        replay.read();
+        if point.t_s >= arrival && drift_at_arrival.is_none() {
+            drift_at_arrival = Some(replay.drift);
+        }
+        if point.t_s >= start {
+            let since = tangential(replay.drift - drift_at_arrival.unwrap_or(replay.drift));
+            let error = point.position_m - outcome.target_m;
+            let error_tangential = tangential(error);
+            sums[0] += error.norm_squared();
+            sums[1] += since.norm_squared();
+            sums[2] += (since + replay.markov).norm_squared();
+            sums[3] += radial.dot(&error).powi(2);
+            sums[4] += error_tangential.norm_squared();
+            // The vehicle holds its estimated position, so the drift moves it by −Δdrift.
+            sums[5] += (error_tangential + since).norm_squared();
+            count += 1;
+        }
+        for _ in 0..substeps {
+            replay.advance(dt);
+        }
+    }
+    sums.map(|s| (s / count.max(1) as f64).sqrt())
+}
+
+/// The realistic cases against floors paired seed by seed (see [`paired_run`]).
+fn print_paired() {
+    println!(
+        "\n| robust, paired with its own drift | RMS | floor, drift | floor, drift + GM | RMS ÷ floor (drift), median / p90 | radial RMS | tangential RMS | tangential not drift |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    let cases: [(&str, &str, &[&str]); 3] = [
+        ("realistic-2d", "realistic-2d", &[]),
+        ("realistic-3d", "realistic-3d", &[]),
+        (
+            "realistic-2d, T = 0.02 s",
+            "realistic-2d",
+            &["mission.period_s=0.02"],
+        ),
+    ];
+    for (label, config, extra) in cases {
+        let m = mission(config, "robust", extra);
+        let world = m.sim.unwrap_or_else(|| panic!("{config} has no [sim]"));
+        let rows: Vec<[f64; 6]> = (1..=runs() as u64)
+            .map(|seed| paired_run(&m, &rangedock::mission::SimWorld { seed, ..world }))
+            .collect();
+        let column = |i: usize| Spread::of(rows.iter().map(|r| Some(r[i])));
+        let pair = |s: Spread| format!("{} / {}", show(s.median, 3), show(s.p90, 3));
+        let ratio = Spread::of(rows.iter().map(|r| Some(r[0] / r[1])));
+        println!(
+            "| {label} | {} | {} | {} | {} / {} | {} | {} | {} |",
+            pair(column(0)),
+            pair(column(1)),
+            pair(column(2)),
+            show(ratio.median, 2),
+            show(ratio.p90, 2),
+            pair(column(3)),
+            pair(column(4)),
+            pair(column(5)),
+        );
+    }
+    println!(
+        "\n{} seeds; RMS over the last 60 s (m), median / p90. The floors use each run's own drift and Gauss–Markov draws.",
+        runs()
+    );
+}
+
 fn main() {
     let start = std::time::Instant::now();
-    // `RANGEDOCK_BENCH_ONLY=bias`: the range-bias tables alone.
-    if std::env::var("RANGEDOCK_BENCH_ONLY").as_deref() == Ok("bias") {
+    if selected(&["floor"]) {
+        print_floor();
+    }
+    let table_rows = [
+        "table",
+        "paper-2d",
+        "paper-3d",
+        "realistic-2d",
+        "realistic-3d",
+        "outliers",
+        "t002",
+    ];
+    if selected(&table_rows) {
+        print_table();
+    }
+    if selected(&["bias"]) {
         print_bias_table();
         print_bias_observability();
-        println!(
-            "\n{} runs per cell, seeds 1–{}; {:.1} s wall",
-            runs(),
-            runs(),
-            start.elapsed().as_secs_f64()
-        );
-        return;
     }
-    print_floor();
+    if selected(&["geometry"]) {
+        print_geometry_sweep();
+    }
+    if selected(&["paired"]) {
+        print_paired();
+    }
+    println!(
+        "\n{} runs per cell, seeds 1–{}, 600 s each (3000 s noise-free); {:.1} s wall",
+        runs(),
+        runs(),
+        start.elapsed().as_secs_f64()
+    );
+}
+
+fn print_table() {
+    let kinds = kinds();
     println!();
-    println!("| case | what | paper law | survey | robust |");
-    println!("|---|---|---|---|---|");
+    println!("| case | what | {} |", kinds.join(" | "));
+    println!("|---|---|{}", "---|".repeat(kinds.len()));
     for config in ["paper-2d", "paper-3d"] {
-        let cells: Vec<String> = KINDS
+        if !selected(&["table", config]) {
+            continue;
+        }
+        let cells: Vec<String> = kinds
             .iter()
             .map(|k| settle_ratio(&summary(config, k, &["sim.duration_s=3000"]), true))
             .collect();
@@ -222,22 +550,27 @@ fn main() {
             cells.join(" | ")
         );
     }
-    let cases: [(&str, &str, &[&str]); 4] = [
-        ("realistic-2d", "realistic-2d", &[]),
-        ("realistic-3d", "realistic-3d", &[]),
+    let cases: [(&str, &str, &str, &[&str]); 4] = [
+        ("realistic-2d", "realistic-2d", "realistic-2d", &[]),
+        ("realistic-3d", "realistic-3d", "realistic-3d", &[]),
         (
+            "outliers",
             "realistic-2d with 10 % outliers",
             "realistic-2d",
             &["sim.outlier_probability=0.1"],
         ),
         (
+            "t002",
             "realistic-2d at T = 0.02 s",
             "realistic-2d",
             &["mission.period_s=0.02"],
         ),
     ];
-    for (label, config, extra) in cases {
-        let summaries: Vec<Summary> = KINDS.iter().map(|k| summary(config, k, extra)).collect();
+    for (name, label, config, extra) in cases {
+        if !selected(&["table", name]) {
+            continue;
+        }
+        let summaries: Vec<Summary> = kinds.iter().map(|k| summary(config, k, extra)).collect();
         let cells: Vec<String> = summaries.iter().map(rms).collect();
         println!(
             "| {label} | RMS error last 60 s (m), median / p90 | {} |",
@@ -259,12 +592,4 @@ fn main() {
             );
         }
     }
-    print_bias_table();
-    print_bias_observability();
-    println!(
-        "\n{} runs per cell, seeds 1–{}, 600 s each (3000 s noise-free); {:.1} s wall",
-        runs(),
-        runs(),
-        start.elapsed().as_secs_f64()
-    );
 }
