@@ -414,8 +414,9 @@ impl ErrorReplay {
 /// 20 s, the radial direction seen perfectly afterwards), but with the run's own drift and
 /// Gauss–Markov draws instead of fresh ones. Returns (run RMS, floor drift alone, floor drift +
 /// Gauss–Markov, run radial RMS, run tangential RMS, tangential RMS not explained by the drift
-/// since 20 s), over the last 60 s, m.
-fn paired_run(m: &Mission, world: &rangedock::mission::SimWorld) -> [f64; 6] {
+/// since 20 s, and its part normal to the approach plane, the plane through the landmark, the
+/// start and the docking point; 0 in 2-D), over the last 60 s, m.
+fn paired_run(m: &Mission, world: &rangedock::mission::SimWorld) -> [f64; 7] {
     let outcome = rangedock::sim::run(m, world).unwrap_or_else(|e| panic!("{e}"));
     let dimension = m.docking.dimension;
     let period = m.docking.gains.period_s;
@@ -425,10 +426,17 @@ fn paired_run(m: &Mission, world: &rangedock::mission::SimWorld) -> [f64; 6] {
     let mut replay = ErrorReplay::new(world.position_error, dimension, world.seed);
     let radial = dimension.project(m.docking.offset_m).normalize();
     let tangential = |v: Ned| v - radial * radial.dot(&v);
+    let normal = match dimension {
+        Dimension::Two => Ned::zeros(),
+        Dimension::Three => (world.start_m - world.landmark_m)
+            .cross(&radial)
+            .try_normalize(1e-9)
+            .unwrap_or_else(Ned::zeros),
+    };
     let start = outcome.duration_s() - 60.0 - 1e-9;
     let arrival = 20.0;
     let mut drift_at_arrival = None;
-    let mut sums = [0.0; 6];
+    let mut sums = [0.0; 7];
     let mut count = 0usize;
     for point in &outcome.trajectory {
         replay.read();
@@ -446,6 +454,7 @@ fn paired_run(m: &Mission, world: &rangedock::mission::SimWorld) -> [f64; 6] {
             sums[4] += error_tangential.norm_squared();
             // The vehicle holds its estimated position, so the drift moves it by −Δdrift.
             sums[5] += (error_tangential + since).norm_squared();
+            sums[6] += normal.dot(&(error_tangential + since)).powi(2);
             count += 1;
         }
         for _ in 0..substeps {
@@ -458,9 +467,9 @@ fn paired_run(m: &Mission, world: &rangedock::mission::SimWorld) -> [f64; 6] {
 /// The realistic cases against floors paired seed by seed (see [`paired_run`]).
 fn print_paired() {
     println!(
-        "\n| robust, paired with its own drift | RMS | floor, drift | floor, drift + GM | RMS ÷ floor (drift), median / p90 | radial RMS | tangential RMS | tangential not drift |"
+        "\n| robust, paired with its own drift | RMS | floor, drift | floor, drift + GM | RMS ÷ floor (drift), median / p90 | radial RMS | tangential RMS | tangential not drift | … normal to the approach plane |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     let cases: [(&str, &str, &[&str]); 3] = [
         ("realistic-2d", "realistic-2d", &[]),
         ("realistic-3d", "realistic-3d", &[]),
@@ -473,14 +482,14 @@ fn print_paired() {
     for (label, config, extra) in cases {
         let m = mission(config, "robust", extra);
         let world = m.sim.unwrap_or_else(|| panic!("{config} has no [sim]"));
-        let rows: Vec<[f64; 6]> = (1..=runs() as u64)
+        let rows: Vec<[f64; 7]> = (1..=runs() as u64)
             .map(|seed| paired_run(&m, &rangedock::mission::SimWorld { seed, ..world }))
             .collect();
         let column = |i: usize| Spread::of(rows.iter().map(|r| Some(r[i])));
         let pair = |s: Spread| format!("{} / {}", show(s.median, 3), show(s.p90, 3));
         let ratio = Spread::of(rows.iter().map(|r| Some(r[0] / r[1])));
         println!(
-            "| {label} | {} | {} | {} | {} / {} | {} | {} | {} |",
+            "| {label} | {} | {} | {} | {} / {} | {} | {} | {} | {} |",
             pair(column(0)),
             pair(column(1)),
             pair(column(2)),
@@ -489,6 +498,7 @@ fn print_paired() {
             pair(column(3)),
             pair(column(4)),
             pair(column(5)),
+            pair(column(6)),
         );
     }
     println!(
