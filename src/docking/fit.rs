@@ -186,9 +186,9 @@ pub fn robust_fit(
     }
     let inliers = keep.iter().filter(|k| **k).count();
     // The noise level the covariance is scaled with: the assumed range noise until there are
-    // enough samples to measure it, then the residuals' own robust scale (floored, so that a lucky
-    // run of small residuals does not make the fit overconfident).
-    let sigma = if inliers >= 4 * (dimension.n() + 1) {
+    // enough samples to measure it (twice the unknowns), then the residuals' own robust scale
+    // (floored, so that a lucky run of small residuals does not make the fit overconfident).
+    let sigma = if inliers >= 2 * (dimension.n() + 1) {
         scale_m.max(0.1 * params.range_std_m)
     } else {
         scale_m.max(params.range_std_m)
@@ -420,6 +420,25 @@ mod tests {
             })
             .collect();
         assert_eq!(linear_fit(&samples, Dimension::Two), None);
+    }
+
+    #[test]
+    fn a_few_exact_ranges_are_scaled_by_the_noise_floor_not_the_assumed_noise() {
+        // 2(n + 1) noise-free samples on a short arc: the residuals vanish, so the covariance is
+        // scaled by the floor (a tenth of the assumed noise) and the fit can be trusted after
+        // a fraction of a second instead of waiting for twice as many samples.
+        let landmark = Ned::new(5.0, 5.0, 0.0);
+        let samples: Vec<RangeObservation> = circle(landmark, 1.0, 48, false)
+            .into_iter()
+            .take(6)
+            .collect();
+        let fit = robust_fit(&samples, Dimension::Two, None, &PARAMS).unwrap();
+        assert!((fit.landmark_m - landmark).norm() < 1e-6, "{fit:?}");
+        assert!(
+            (fit.noise_std_m - 0.1 * PARAMS.range_std_m).abs() < 1e-12,
+            "{}",
+            fit.noise_std_m
+        );
     }
 
     #[test]

@@ -364,12 +364,16 @@ impl RobustLaw {
         // initial fit sees depends on time and speed, not on T (the paper's σ turns by 2π/a per
         // step: at T = 0.02 s its circle is 9 cm across).
         let unsaturated = if landmark_std.is_none() {
-            super::survey::pattern_velocity(
+            // Set off toward x*, where the docking point is on average over the directions the
+            // landmark may lie in (p* + x* with p* anywhere on the sphere of radius d₀ around
+            // the start): nothing else is known before the first fit.
+            acquisition_velocity(
                 dimension,
                 self.robust.acquisition_radius_m,
                 g.max_speed_m_s,
                 g.period_s,
                 k,
+                &offset,
             )
         } else {
             controller::control_input(
@@ -403,11 +407,176 @@ impl RobustLaw {
     }
 }
 
+/// Vertical weave of the 3-D acquisition pattern: over its first quarter turn, the down
+/// component of the course, before normalising, is `climb / 2π + WEAVE · cos 3φ` at the
+/// pattern's angle φ.
+const WEAVE: f64 = 0.5;
+
+/// The acquisition pattern's velocity at step k (m/s), at `speed_m_s`: a circle of `radius_m`
+/// through the start that sets off toward `heading` (its horizontal part; north when it is
+/// vertical). In 3-D, a helix climbing about one radius per turn, the way `heading` points
+/// first (alternating on later turns, so it stays bounded), with a vertical weave cos 3φ as in
+/// the third component of the paper's Σ (Remark III.3) over the first quarter turn. A helix
+/// alone is nearly planar over its first fraction of a turn (its torsion is small), and
+/// positions close to a plane leave the landmark's mirror image through that plane explaining
+/// the ranges as well, so an exact fit had to wait seconds for the helix to leave the plane.
+pub fn acquisition_velocity(
+    dimension: Dimension,
+    radius_m: f64,
+    speed_m_s: f64,
+    period_s: f64,
+    k: u64,
+    heading: &Ned,
+) -> Ned {
+    let radius = radius_m.max(1e-3);
+    let angle = speed_m_s / radius * k as f64 * period_s;
+    let course = if heading.x.hypot(heading.y) > 1e-9 {
+        heading.y.atan2(heading.x)
+    } else {
+        0.0
+    };
+    let (sin, cos) = (course + angle).sin_cos();
+    let horizontal = Ned::new(cos, sin, 0.0);
+    match dimension {
+        Dimension::Two => horizontal * speed_m_s,
+        Dimension::Three => {
+            let first = if heading.z < 0.0 { -1.0 } else { 1.0 };
+            let turn = (angle / std::f64::consts::TAU) as u64;
+            let climb = if turn.is_multiple_of(2) {
+                first
+            } else {
+                -first
+            };
+            // The weave over the first quarter turn only (it ends where cos 3φ = 0, so the
+            // course is continuous): afterwards the helix alone spreads the positions widest.
+            let weave = if angle < std::f64::consts::FRAC_PI_2 {
+                first * WEAVE * (3.0 * angle).cos()
+            } else {
+                0.0
+            };
+            let down = climb / std::f64::consts::TAU + weave;
+            (horizontal + Ned::new(0.0, 0.0, down)).normalize() * speed_m_s
+        }
+    }
+}
+
 fn project_covariance(covariance: &mut Matrix4<f64>, dimension: Dimension) {
     if dimension == Dimension::Two {
         for i in 0..4 {
             covariance[(2, i)] = 0.0;
             covariance[(i, 2)] = 0.0;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Positions of the acquisition pattern over `steps` steps from the origin.
+    fn pattern_positions(dimension: Dimension, heading: &Ned, weave: bool, steps: u64) -> Vec<Ned> {
+        let mut p = Ned::zeros();
+        (0..steps)
+            .map(|k| {
+                let v = if weave {
+                    acquisition_velocity(dimension, 1.0, 0.75, 0.1, k, heading)
+                } else {
+                    super::super::survey::pattern_velocity(dimension, 1.0, 0.75, 0.1, k)
+                };
+                p += v * 0.1;
+                p
+            })
+            .collect()
+    }
+
+    fn params_3d() -> DockingParams {
+        use super::super::{ExcitationParams, Gains, Shaping, TriggerParams};
+        use super::super::{RankFailureAction, TriggerPolicy};
+        DockingParams {
+            dimension: Dimension::Three,
+            offset_m: Ned::new(6.0, -3.5, 7.0),
+            gains: Gains {
+                gamma: 10.0,
+                beta: 2.0,
+                c: 1.0,
+                period_s: 0.1,
+                max_speed_m_s: 0.75,
+            },
+            excitation: ExcitationParams {
+                period_steps: 36,
+                rho0: [1.0, 0.0],
+                b1: 1.0,
+                b2: 1.0,
+            },
+            triggers: TriggerParams {
+                count: 3,
+                policy: TriggerPolicy::Spaced { spacing_steps: 9 },
+                min_conditioning: 1e-3,
+                on_rank_failure: RankFailureAction::Report,
+            },
+            shaping: Shaping::Identity,
+            initial_q_hat_m: Ned::zeros(),
+        }
+    }
+
+    #[test]
+    fn acquisition_sets_off_toward_the_offset_at_the_speed_bound() {
+        let offset = Ned::new(-3.0, 4.0, -2.0);
+        for dimension in [Dimension::Two, Dimension::Three] {
+            let v = acquisition_velocity(dimension, 1.0, 0.75, 0.1, 0, &offset);
+            assert!((v.norm() - 0.75).abs() < 1e-12, "{v:?}");
+            let course = Ned::new(v.x, v.y, 0.0).normalize();
+            assert!((course - Ned::new(-0.6, 0.8, 0.0)).norm() < 1e-12, "{v:?}");
+            if dimension == Dimension::Three {
+                assert!(v.z < 0.0, "x* points up, so the helix climbs first: {v:?}");
+            } else {
+                assert_eq!(v.z, 0.0);
+            }
+        }
+        // A vertical offset: north, descending.
+        let v = acquisition_velocity(
+            Dimension::Three,
+            1.0,
+            0.75,
+            0.1,
+            0,
+            &Ned::new(0.0, 0.0, 5.0),
+        );
+        assert!(v.x > 0.0 && v.y.abs() < 1e-12 && v.z > 0.0, "{v:?}");
+    }
+
+    /// The mirror margin of an exact fit after `steps` of the pattern, with the landmark well
+    /// off the pattern's plane.
+    fn margin_after(weave: bool, steps: u64) -> Option<f64> {
+        let landmark = Ned::new(4.0, -3.0, 9.0);
+        let samples: Vec<RangeObservation> =
+            pattern_positions(Dimension::Three, &Ned::new(1.0, 0.0, 0.0), weave, steps)
+                .into_iter()
+                .map(|p| RangeObservation {
+                    position_m: p,
+                    range_m: (p - landmark).norm(),
+                })
+                .collect();
+        let law = RobustLaw::new(params_3d(), RobustParams::default());
+        let params = law.fit_params();
+        let f = fit::robust_fit(&samples, Dimension::Three, None, &params)?;
+        fit::mirror_margin(&samples, Dimension::Three, &f, &params)
+    }
+
+    #[test]
+    fn three_d_acquisition_resolves_the_mirror_image_far_sooner_than_a_helix() {
+        // Exact ranges, the landmark 9 m below: after 1.5 s the weave has left the plane the
+        // helix still lies close to.
+        let weave = margin_after(true, 15).unwrap_or(f64::INFINITY);
+        let helix = margin_after(false, 15).unwrap_or(f64::INFINITY);
+        assert!(weave > MIRROR_MARGIN, "weave {weave}");
+        assert!(helix < MIRROR_MARGIN, "helix {helix}");
+    }
+
+    #[test]
+    fn three_d_acquisition_stays_bounded() {
+        let positions = pattern_positions(Dimension::Three, &Ned::new(1.0, 1.0, 1.0), true, 3000);
+        let far = positions.iter().map(|p| p.norm()).fold(0.0, f64::max);
+        assert!(far < 4.0, "{far}");
     }
 }
