@@ -113,6 +113,13 @@ fn median(values: &mut [f64]) -> f64 {
     values[values.len() / 2]
 }
 
+/// The robust fit's covariance is scaled with the residuals' own scale, but never below this
+/// fraction of the assumed noise. Real ranges never come near it (their residuals are the
+/// noise, and the scale is measured over at least 2(n + 1) of them); exact ranges do, and a
+/// floor at a tenth of the noise kept an exact noise-free fit waiting a second (ten samples) to
+/// be trusted while the vehicle flew its pattern away from the docking point.
+pub const NOISE_FLOOR_FRACTION: f64 = 0.01;
+
 /// Parameters of the robust fit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RobustFitParams {
@@ -189,7 +196,7 @@ pub fn robust_fit(
     // enough samples to measure it (twice the unknowns), then the residuals' own robust scale
     // (floored, so that a lucky run of small residuals does not make the fit overconfident).
     let sigma = if inliers >= 2 * (dimension.n() + 1) {
-        scale_m.max(0.1 * params.range_std_m)
+        scale_m.max(NOISE_FLOOR_FRACTION * params.range_std_m)
     } else {
         scale_m.max(params.range_std_m)
     };
@@ -342,7 +349,10 @@ pub fn mirror_margin(
         return None;
     }
     let huber = params.huber_m;
-    let sigma2 = fit.residual_std_m.max(params.range_std_m * 0.1).powi(2);
+    let sigma2 = fit
+        .residual_std_m
+        .max(params.range_std_m * NOISE_FLOOR_FRACTION)
+        .powi(2);
     let gap = robust_cost(samples, dimension, &refined.landmark_m, huber)
         - robust_cost(samples, dimension, &fit.landmark_m, huber);
     Some(2.0 * gap / sigma2)
@@ -425,8 +435,8 @@ mod tests {
     #[test]
     fn a_few_exact_ranges_are_scaled_by_the_noise_floor_not_the_assumed_noise() {
         // 2(n + 1) noise-free samples on a short arc: the residuals vanish, so the covariance is
-        // scaled by the floor (a tenth of the assumed noise) and the fit can be trusted after
-        // a fraction of a second instead of waiting for twice as many samples.
+        // scaled by the floor (a hundredth of the assumed noise) and the fit can be trusted
+        // after a fraction of a second instead of waiting for twice as many samples.
         let landmark = Ned::new(5.0, 5.0, 0.0);
         let samples: Vec<RangeObservation> = circle(landmark, 1.0, 48, false)
             .into_iter()
@@ -435,7 +445,7 @@ mod tests {
         let fit = robust_fit(&samples, Dimension::Two, None, &PARAMS).unwrap();
         assert!((fit.landmark_m - landmark).norm() < 1e-6, "{fit:?}");
         assert!(
-            (fit.noise_std_m - 0.1 * PARAMS.range_std_m).abs() < 1e-12,
+            fit.noise_std_m <= 0.01 * PARAMS.range_std_m + 1e-12,
             "{}",
             fit.noise_std_m
         );

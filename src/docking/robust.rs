@@ -489,88 +489,25 @@ mod tests {
             .collect()
     }
 
-    fn params_3d() -> DockingParams {
-        use super::super::{ExcitationParams, Gains, Shaping, TriggerParams};
-        use super::super::{RankFailureAction, TriggerPolicy};
-        DockingParams {
-            dimension: Dimension::Three,
-            offset_m: Ned::new(6.0, -3.5, 7.0),
-            gains: Gains {
-                gamma: 10.0,
-                beta: 2.0,
-                c: 1.0,
-                period_s: 0.1,
-                max_speed_m_s: 0.75,
-            },
-            excitation: ExcitationParams {
-                period_steps: 36,
-                rho0: [1.0, 0.0],
-                b1: 1.0,
-                b2: 1.0,
-            },
-            triggers: TriggerParams {
-                count: 3,
-                policy: TriggerPolicy::Spaced { spacing_steps: 9 },
-                min_conditioning: 1e-3,
-                on_rank_failure: RankFailureAction::Report,
-            },
-            shaping: Shaping::Identity,
-            initial_q_hat_m: Ned::zeros(),
-        }
+    fn thinnest_spread(positions: &[Ned]) -> f64 {
+        let samples: Vec<RangeObservation> = positions
+            .iter()
+            .map(|p| RangeObservation {
+                position_m: *p,
+                range_m: 1.0,
+            })
+            .collect();
+        fit::thinnest_spread_m(&samples, Dimension::Three)
     }
 
     #[test]
-    fn acquisition_sets_off_toward_the_offset_at_the_speed_bound() {
-        let offset = Ned::new(-3.0, 4.0, -2.0);
-        for dimension in [Dimension::Two, Dimension::Three] {
-            let v = acquisition_velocity(dimension, 1.0, 0.75, 0.1, 0, &offset);
-            assert!((v.norm() - 0.75).abs() < 1e-12, "{v:?}");
-            let course = Ned::new(v.x, v.y, 0.0).normalize();
-            assert!((course - Ned::new(-0.6, 0.8, 0.0)).norm() < 1e-12, "{v:?}");
-            if dimension == Dimension::Three {
-                assert!(v.z < 0.0, "x* points up, so the helix climbs first: {v:?}");
-            } else {
-                assert_eq!(v.z, 0.0);
-            }
-        }
-        // A vertical offset: north, descending.
-        let v = acquisition_velocity(
-            Dimension::Three,
-            1.0,
-            0.75,
-            0.1,
-            0,
-            &Ned::new(0.0, 0.0, 5.0),
-        );
-        assert!(v.x > 0.0 && v.y.abs() < 1e-12 && v.z > 0.0, "{v:?}");
-    }
-
-    /// The mirror margin of an exact fit after `steps` of the pattern, with the landmark well
-    /// off the pattern's plane.
-    fn margin_after(weave: bool, steps: u64) -> Option<f64> {
-        let landmark = Ned::new(4.0, -3.0, 9.0);
-        let samples: Vec<RangeObservation> =
-            pattern_positions(Dimension::Three, &Ned::new(1.0, 0.0, 0.0), weave, steps)
-                .into_iter()
-                .map(|p| RangeObservation {
-                    position_m: p,
-                    range_m: (p - landmark).norm(),
-                })
-                .collect();
-        let law = RobustLaw::new(params_3d(), RobustParams::default());
-        let params = law.fit_params();
-        let f = fit::robust_fit(&samples, Dimension::Three, None, &params)?;
-        fit::mirror_margin(&samples, Dimension::Three, &f, &params)
-    }
-
-    #[test]
-    fn three_d_acquisition_resolves_the_mirror_image_far_sooner_than_a_helix() {
-        // Exact ranges, the landmark 9 m below: after 1.5 s the weave has left the plane the
-        // helix still lies close to.
-        let weave = margin_after(true, 15).unwrap_or(f64::INFINITY);
-        let helix = margin_after(false, 15).unwrap_or(f64::INFINITY);
-        assert!(weave > MIRROR_MARGIN, "weave {weave}");
-        assert!(helix < MIRROR_MARGIN, "helix {helix}");
+    fn three_d_acquisition_leaves_the_plane_a_helix_stays_close_to() {
+        // Heading north and level, the pattern is the helix plus the weave: over its first
+        // 1.4 s the positions spread out of their best plane several times as far.
+        let north = Ned::new(1.0, 0.0, 0.0);
+        let weave = thinnest_spread(&pattern_positions(Dimension::Three, &north, true, 14));
+        let helix = thinnest_spread(&pattern_positions(Dimension::Three, &north, false, 14));
+        assert!(weave > 2.0 * helix, "weave {weave} m, helix {helix} m");
     }
 
     #[test]

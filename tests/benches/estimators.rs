@@ -277,6 +277,9 @@ fn toml_vector(v: &Ned, dimension: Dimension) -> String {
     }
 }
 
+/// Lower bound from which a start counts as far in the geometry sweep (s).
+const FAR_BOUND_S: f64 = 20.0;
+
 /// Noise-free settle < 0.1 m ÷ lower bound on random geometries: the paper's plant (1) and
 /// sensors of `paper-2d`/`paper-3d`, with the landmark, offset and start drawn by
 /// [`random_geometry`] from a fixed seed. Prints the worst, p90 and median ratio per dimension
@@ -284,16 +287,16 @@ fn toml_vector(v: &Ned, dimension: Dimension) -> String {
 fn print_geometry_sweep() {
     let count = geometries();
     println!(
-        "\n| noise-free, random geometry | kind | worst | p90 | median | never settled | worst geometry (p*, x*, p₀) |"
+        "\n| noise-free, random geometry | kind | worst | p90 | median | never settled | worst, lower bound ≥ 20 s (count) | worst geometry (p*, x*, p₀) |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for (config, dimension) in [("paper-2d", Dimension::Two), ("paper-3d", Dimension::Three)] {
         let mut rng = SimRng::seed_from(0x5EED_0000 + dimension.n() as u64);
         let cases: Vec<Geometry> = (0..count)
             .map(|_| random_geometry(&mut rng, dimension))
             .collect();
         for kind in kinds().into_iter().filter(|k| *k != "paper") {
-            let ratios: Vec<Option<f64>> = cases
+            let runs: Vec<(Option<f64>, f64)> = cases
                 .iter()
                 .map(|g| {
                     let overrides = [
@@ -307,11 +310,15 @@ fn print_geometry_sweep() {
                     let world = m.sim.unwrap_or_else(|| panic!("{config} has no [sim]"));
                     let outcome =
                         rangedock::sim::run(&m, &world).unwrap_or_else(|e| panic!("{config}: {e}"));
-                    outcome
-                        .settle_time_s(0.1)
-                        .map(|t| t / outcome.lower_bound_s())
+                    let bound = outcome.lower_bound_s();
+                    (outcome.settle_time_s(0.1).map(|t| t / bound), bound)
                 })
                 .collect();
+            let ratios: Vec<Option<f64>> = runs.iter().map(|r| r.0).collect();
+            // The far starts alone: the time lost before the first fit is trusted is about the
+            // same wherever the start is, so it weighs less against a longer lower bound.
+            let far = Spread::of(runs.iter().filter(|r| r.1 >= FAR_BOUND_S).map(|r| r.0));
+            let far_count = runs.iter().filter(|r| r.1 >= FAR_BOUND_S).count();
             let spread = Spread::of(ratios.iter().copied());
             let never = ratios.iter().filter(|r| r.is_none()).count();
             let worst = ratios
@@ -332,11 +339,12 @@ fn print_geometry_sweep() {
             });
             let ratio = |x: Option<f64>| x.map_or("never".to_owned(), |v| format!("{v:.2}×"));
             println!(
-                "| {}-D | {kind} | {} | {} | {} | {never} | {worst} |",
+                "| {}-D | {kind} | {} | {} | {} | {never} | {} ({far_count}) | {worst} |",
                 dimension.n(),
                 ratio(spread.max),
                 ratio(spread.p90),
                 ratio(spread.median),
+                ratio(far.max),
             );
         }
     }
