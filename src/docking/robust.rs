@@ -410,7 +410,7 @@ impl RobustLaw {
 /// Vertical weave of the 3-D acquisition pattern: over its first quarter turn, the down
 /// component of the course, before normalising, is `climb / 2π + WEAVE · cos 3φ` at the
 /// pattern's angle φ.
-const WEAVE: f64 = 0.5;
+const WEAVE: f64 = 0.25;
 
 /// The acquisition pattern's velocity at step k (m/s), at `speed_m_s`: a circle of `radius_m`
 /// through the start that sets off toward `heading` (its horizontal part; north when it is

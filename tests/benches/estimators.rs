@@ -229,7 +229,7 @@ fn geometries() -> usize {
     std::env::var("RANGEDOCK_BENCH_GEOMETRIES")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(40)
+        .unwrap_or(100)
 }
 
 /// One random docking geometry: the landmark p*, the offset x* and the start p₀ (m, NED).
