@@ -510,7 +510,8 @@ async fn send_one(
     header: &mut MavHeader,
     message: &MavMessage,
 ) -> Result<(), String> {
-    let frame = match (transport, signing) {
+    let socket = match (transport, signing.as_mut()) {
+        // rust-mavlink numbers and frames unsigned messages itself.
         (Transport::Async(connection), None) => {
             return connection
                 .send(header, message)
@@ -518,33 +519,34 @@ async fn send_one(
                 .map(drop)
                 .map_err(|e| format!("send: {e}"));
         }
-        (_, Some(state)) => state.signer.encode(*header, message, signing_now()),
-        (Transport::PerTick(_), None) => {
+        (Transport::Async(connection), Some(state)) => {
+            let frame = state.signer.encode(*header, message, signing_now());
+            header.sequence = header.sequence.wrapping_add(1);
+            return connection
+                .send_raw(&MAVLinkMessageRaw::V2(frame))
+                .await
+                .map(drop)
+                .map_err(|e| format!("send: {e}"));
+        }
+        (Transport::PerTick(socket), _) => socket,
+    };
+    let bytes = match signing.as_mut() {
+        Some(state) => state
+            .signer
+            .encode(*header, message, signing_now())
+            .raw_bytes()
+            .to_vec(),
+        None => {
             let mut bytes = Vec::with_capacity(280);
             mavlink::write_versioned_msg(&mut bytes, MavlinkVersion::V2, *header, message)
                 .map_err(|e| format!("encode: {e}"))?;
-            header.sequence = header.sequence.wrapping_add(1);
-            return send_datagram(transport, &bytes);
+            bytes
         }
     };
     header.sequence = header.sequence.wrapping_add(1);
-    match transport {
-        Transport::Async(connection) => connection
-            .send_raw(&MAVLinkMessageRaw::V2(frame))
-            .await
-            .map(drop)
-            .map_err(|e| format!("send: {e}")),
-        Transport::PerTick(_) => send_datagram(transport, frame.raw_bytes()),
-    }
-}
-
-/// One datagram on a [`Transport::PerTick`] socket. A full socket buffer drops it (a setpoint
-/// is replaced next period); other errors end the connection.
-fn send_datagram(transport: &Transport, bytes: &[u8]) -> Result<(), String> {
-    let Transport::PerTick(socket) = transport else {
-        return Err("send: not a datagram socket".to_owned());
-    };
-    match socket.send(bytes) {
+    // A full socket buffer drops the datagram (a setpoint is replaced next period); other
+    // errors end the connection.
+    match socket.send(&bytes) {
         Ok(_) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Ok(()),
         Err(e) => Err(format!("send: {e}")),
@@ -594,7 +596,7 @@ async fn run_connected(
             }
         };
         let events = &channels.events;
-        let transport = match connection {
+        let mut transport = match connection {
             Ok((transport, first_messages)) => {
                 for (h, message) in first_messages {
                     if !deliver(recorder, counters, events, h, &message).await {
@@ -616,7 +618,6 @@ async fn run_connected(
                 continue;
             }
         };
-        let mut transport = transport;
         if let Transport::Async(connection) = &mut transport {
             // pymavlink and older autopilots talk MAVLink 1 until they hear MAVLink 2 (a
             // per-tick socket takes both and sends MAVLink 2).

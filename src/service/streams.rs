@@ -91,11 +91,6 @@ impl StreamPlan {
         })
     }
 
-    /// Every request has been answered or given up.
-    pub fn is_done(&self) -> bool {
-        self.next >= PLAN.len()
-    }
-
     fn advance(&mut self) {
         self.next += 1;
         self.sent_at_s = None;
@@ -122,10 +117,9 @@ mod tests {
         let mut plan = StreamPlan::default();
         let mut sent = Vec::new();
         let mut t = 0.0;
-        while !plan.is_done() {
-            let (command, log) = plan.poll(t);
+        while let (Some(command), log) = plan.poll(t) {
             assert!(log.is_none());
-            sent.push(interval(command).expect("a request is due"));
+            sent.push(interval(Some(command)).expect("a SET_MESSAGE_INTERVAL"));
             // Nothing more until the ACK.
             assert!(plan.poll(t + 0.5).0.is_none());
             assert!(plan.on_ack(AckResult::Accepted).is_none());
