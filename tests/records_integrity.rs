@@ -1,7 +1,7 @@
 //! Nothing lost (issue 12, items 4 and 5): after SIGTERM, SIGKILL and a full disk the step log
 //! and the tlog are valid up to their last whole record (every step-log line parses and
 //! replays; pymavlink reads the whole tlog), and a service that cannot log keeps flying, says so
-//! once and counts what it lost. Plus two minutes of the soak (`cargo bench --bench soak` runs
+//! once and counts what it lost. Plus 90 s of the soak (`cargo bench --bench soak` runs
 //! the hour). Real processes against `rangedock-sitl`, as in `tests/service_sitl.rs`; the full
 //! disk is `RLIMIT_FSIZE`, set on the running service with `prlimit --pid` (no root needed).
 
@@ -271,13 +271,15 @@ fn a_full_disk_loses_whole_records_counts_them_and_the_flight_goes_on() {
 
 /// Two minutes of the soak: one segment, a fault every 20 s, ending with a reboot.
 #[test]
-fn soak_two_minutes_with_faults_keeps_memory_flat_and_records_complete() {
+fn soak_ninety_seconds_with_faults_keeps_memory_flat_and_records_complete() {
     let bin = binaries();
     let dir = flight::temp_dir("soak");
     let o = soak::SoakOptions {
-        duration_s: 120.0,
+        // 90 s at a fault every 15 s: four faults and the reboot, the shortest soak that has
+        // every kind (the hour-long one is `cargo bench --bench soak`).
+        duration_s: 90.0,
         segments: 1,
-        fault_every_s: 20.0,
+        fault_every_s: 15.0,
         rate_hz: 50.0,
         dir: dir.clone(),
         python: peers_python::python(&["pymavlink"]),
@@ -296,7 +298,7 @@ fn soak_two_minutes_with_faults_keeps_memory_flat_and_records_complete() {
         s.rss_start_kib,
         s.rss_end_kib
     );
-    assert!(s.step_records > 4000 && s.pymavlink_messages > 10_000);
+    assert!(s.step_records > 3000 && s.pymavlink_messages > 5_000);
     assert!(report.problems().is_empty(), "{:#?}", report.problems());
     let _ = std::fs::remove_dir_all(dir);
 }

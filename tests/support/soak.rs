@@ -705,7 +705,9 @@ fn judge(
         }
         Fault::Reboot => {
             // Silent: position_stale after its 0.5 s, link_lost after 3 s without a heartbeat.
-            let silent = between(records, offset, at + 0.8, at + 3.0);
+            // Clear of the silence's end, as for the dropout: the record of the mission's end
+            // (the rebooted autopilot's first heartbeat says disarmed) can fall right on it.
+            let silent = between(records, offset, at + 0.8, at + 3.0 - 0.3);
             let stopped = silent
                 .iter()
                 .filter(|r| r["failsafe"] == "position_stale" || r["failsafe"] == "link_lost")
