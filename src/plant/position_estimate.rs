@@ -31,12 +31,18 @@ pub struct PositionEstimate {
     dimension: Dimension,
     markov_m: Ned,
     drift_m: Ned,
+    /// Draws of the correlated error (Gauss–Markov and drift), one set per `advance`.
     rng: SimRng,
+    /// Draws of the white noise, one set per `read`. A stream of its own, so the correlated
+    /// error's path depends only on the steps it is advanced by, not on how often it is read:
+    /// the same seed gives the same drift to a 10 Hz and a 50 Hz controller.
+    white_rng: SimRng,
 }
 
 impl PositionEstimate {
     /// The Gauss–Markov state starts in its stationary distribution; the drift starts at 0.
     pub fn new(params: PositionErrorParams, dimension: Dimension, mut rng: SimRng) -> Self {
+        let white_rng = SimRng::seed_from(rng.next_u64());
         let markov_m = dimension.project(Ned::from_fn(|_, _| rng.normal(params.markov_std_m)));
         Self {
             params,
@@ -44,6 +50,7 @@ impl PositionEstimate {
             markov_m,
             drift_m: Ned::zeros(),
             rng,
+            white_rng,
         }
     }
 
@@ -68,7 +75,7 @@ impl PositionEstimate {
     /// One reading of the estimate for the true position `truth_m` (fresh white noise).
     pub fn read(&mut self, truth_m: &Ned) -> Ned {
         let std = self.params.white_std_m;
-        let rng = &mut self.rng;
+        let rng = &mut self.white_rng;
         let white = self.dimension.project(Ned::from_fn(|_, _| rng.normal(std)));
         truth_m + self.markov_m + self.drift_m + white
     }
@@ -137,6 +144,29 @@ mod tests {
         let std = (finals.iter().map(|x| x * x).sum::<f64>() / finals.len() as f64).sqrt();
         // 0.005 m/√s · √100 s = 0.05 m
         assert!((std - 0.05).abs() < 0.006, "{std}");
+    }
+
+    #[test]
+    fn the_correlated_error_does_not_depend_on_how_often_it_is_read() {
+        let params = PositionErrorParams {
+            white_std_m: 0.005,
+            markov_std_m: 0.03,
+            markov_tau_s: 2.0,
+            drift_m_per_sqrt_s: 0.005,
+        };
+        // Advanced in the same 0.02-s steps, read every step (50 Hz) or every fifth (10 Hz).
+        let mut often = PositionEstimate::new(params, Dimension::Three, SimRng::seed_from(7));
+        let mut seldom = PositionEstimate::new(params, Dimension::Three, SimRng::seed_from(7));
+        for step in 0..500 {
+            often.read(&Ned::zeros());
+            if step % 5 == 0 {
+                seldom.read(&Ned::zeros());
+            }
+            often.advance(0.02);
+            seldom.advance(0.02);
+        }
+        assert_ne!(often.bias_m(), Ned::zeros());
+        assert_eq!(often.bias_m(), seldom.bias_m());
     }
 
     #[test]

@@ -366,6 +366,7 @@ struct ErrorReplay {
     markov: Ned,
     drift: Ned,
     rng: SimRng,
+    white_rng: SimRng,
     check: PositionEstimate,
 }
 
@@ -375,6 +376,7 @@ const POSITION_STREAM: u64 = 3;
 impl ErrorReplay {
     fn new(params: PositionErrorParams, dimension: Dimension, seed: u64) -> Self {
         let mut rng = SimRng::derive(seed, POSITION_STREAM);
+        let white_rng = SimRng::seed_from(rng.next_u64());
         let markov = dimension.project(Ned::from_fn(|_, _| rng.normal(params.markov_std_m)));
         Self {
             params,
@@ -382,13 +384,14 @@ impl ErrorReplay {
             markov,
             drift: Ned::zeros(),
             rng,
+            white_rng,
             check: PositionEstimate::new(params, dimension, SimRng::derive(seed, POSITION_STREAM)),
         }
     }
 
     fn read(&mut self) {
         let std = self.params.white_std_m;
-        let rng = &mut self.rng;
+        let rng = &mut self.white_rng;
         let white = self.dimension.project(Ned::from_fn(|_, _| rng.normal(std)));
         let real = self.check.read(&Ned::zeros());
         assert_eq!(real, self.markov + self.drift + white, "replay out of step");
@@ -487,12 +490,14 @@ fn print_paired() {
             &["mission.period_s=0.02"],
         ),
     ];
+    let mut rms_by_case: Vec<Vec<f64>> = Vec::new();
     for (label, config, extra) in cases {
         let m = mission(config, "robust", extra);
         let world = m.sim.unwrap_or_else(|| panic!("{config} has no [sim]"));
         let rows: Vec<[f64; 7]> = (1..=runs() as u64)
             .map(|seed| paired_run(&m, &rangedock::mission::SimWorld { seed, ..world }))
             .collect();
+        rms_by_case.push(rows.iter().map(|r| r[0]).collect());
         let column = |i: usize| Spread::of(rows.iter().map(|r| Some(r[i])));
         let pair = |s: Spread| format!("{} / {}", show(s.median, 3), show(s.p90, 3));
         let ratio = Spread::of(rows.iter().map(|r| Some(r[0] / r[1])));
@@ -512,6 +517,17 @@ fn print_paired() {
     println!(
         "\n{} seeds; RMS over the last 60 s (m), median / p90. The floors use each run's own drift and Gauss–Markov draws.",
         runs()
+    );
+    // The position estimate's correlated error depends on the seed only, not on the period, so
+    // T = 0.02 s and T = 0.1 s fly through the same drift and compare seed by seed.
+    let (slow, fast) = (&rms_by_case[0], &rms_by_case[2]);
+    let ratio = Spread::of(slow.iter().zip(fast).map(|(s, f)| Some(f / s)));
+    let worse = slow.iter().zip(fast).filter(|(s, f)| f > s).count();
+    println!(
+        "T = 0.02 s ÷ T = 0.1 s, realistic-2d, seed by seed (the same drift): median {} / p90 {}; worse on {worse} of {} seeds",
+        show(ratio.median, 3),
+        show(ratio.p90, 3),
+        slow.len()
     );
 }
 
