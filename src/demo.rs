@@ -4,7 +4,7 @@
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::Duration;
 
 use crate::flightlog::StepLogHeader;
@@ -50,6 +50,94 @@ pub struct DemoResult {
 
 const LANDMARK: [f64; 2] = [5.0, 5.0];
 const OFFSET: [f64; 2] = [6.0, -3.0];
+
+/// One `MAVLINK` line the SITL prints on start-up: one per vehicle.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SitlEndpoint {
+    /// The vehicle's MAVLink system id (1, 2, … in a swarm).
+    pub vehicle: u8,
+    /// UDP: the SITL's bound address, where `udpout:` clients send. TCP: where it listens.
+    pub address: String,
+    /// UDP: where the SITL sends until a client talks to it; `None` for TCP.
+    pub remote: Option<String>,
+}
+
+/// Reads the SITL's stdout up to `READY` (within `timeout`) and returns the endpoints it
+/// announced. Its later output is read on a thread and dropped, so the SITL never blocks on
+/// a full pipe.
+pub fn wait_for_sitl(stdout: ChildStdout, timeout: Duration) -> Result<Vec<SitlEndpoint>, String> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            // Nobody listens after READY: keep reading anyway.
+            let _ = tx.send(line);
+        }
+    });
+    let deadline = std::time::Instant::now() + timeout;
+    let mut endpoints = Vec::new();
+    loop {
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        let line = rx
+            .recv_timeout(left)
+            .map_err(|_| format!("the SITL did not print READY within {timeout:?}"))?;
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.as_slice() {
+            ["MAVLINK", id, "udp", bound, remote] => endpoints.push(SitlEndpoint {
+                vehicle: id.parse().map_err(|_| format!("SITL: {line}"))?,
+                address: (*bound).to_owned(),
+                remote: Some((*remote).to_owned()),
+            }),
+            ["MAVLINK", id, "tcp", listen] => endpoints.push(SitlEndpoint {
+                vehicle: id.parse().map_err(|_| format!("SITL: {line}"))?,
+                address: (*listen).to_owned(),
+                remote: None,
+            }),
+            ["READY"] => return Ok(endpoints),
+            _ => {}
+        }
+    }
+}
+
+/// A docking mission against the SITL, as TOML: the robust estimator with the paper's gains
+/// (Sec. V), the tag's NLink frames on `uwb`, take-off to 2.5 m and the law engaged by the
+/// service, records in `log_dir`. `mission_keys` are the `[mission]` lines (dimension,
+/// `offset_m`, `period_s`); `service_keys` more `[service]` lines, one key a line. The demo
+/// flies it, and so do the end-to-end tests and the benches.
+pub fn sitl_mission_toml(
+    mission_keys: &str,
+    url: &str,
+    uwb: &Path,
+    log_dir: &Path,
+    service_keys: &str,
+) -> String {
+    format!(
+        r#"[mission]
+{mission_keys}
+max_speed_m_s = 0.75
+[estimator]
+kind = "robust"
+range_std_m = 0.05
+[gains]
+gamma = 10.0
+beta = 2.0
+c = 1.0
+[excitation]
+period_steps = 36
+[autopilot]
+url = "{url}"
+[uwb]
+port = "{uwb}"
+protocol = "nlink"
+[service]
+engage = "auto"
+takeoff_alt_m = 2.5
+log_dir = "{logs}"
+{service_keys}
+"#,
+        uwb = uwb.display(),
+        logs = log_dir.display(),
+    )
+}
 
 struct Guard(Child);
 
@@ -163,48 +251,19 @@ pub fn run(dir: &Path) -> Result<DemoResult, DemoError> {
         .take()
         .ok_or_else(|| DemoError::SitlStart("no stdout".to_owned()))?;
     let guard = Guard(child);
-    let mut ready = false;
-    for line in BufReader::new(stdout).lines() {
-        if line?.trim() == "READY" {
-            ready = true;
-            break;
-        }
-    }
-    if !ready {
-        return Err(DemoError::SitlStart(format!(
-            "see {}",
-            dir.join("sitl.log").display()
-        )));
-    }
+    wait_for_sitl(stdout, Duration::from_secs(30)).map_err(|e| {
+        DemoError::SitlStart(format!("{e}; see {}", dir.join("sitl.log").display()))
+    })?;
     let logs = dir.join("logs");
-    let text = format!(
-        r#"[mission]
-dimension = 2
-offset_m = [{}, {}]
-period_s = 0.1
-max_speed_m_s = 0.75
-[estimator]
-kind = "robust"
-range_std_m = 0.05
-[gains]
-gamma = 10.0
-beta = 2.0
-c = 1.0
-[excitation]
-period_steps = 36
-[autopilot]
-url = "udpin:127.0.0.1:{port}"
-[uwb]
-port = "{}"
-[service]
-engage = "auto"
-on_docked = "land"
-log_dir = "{}"
-"#,
-        OFFSET[0],
-        OFFSET[1],
-        tag.display(),
-        logs.display()
+    let text = sitl_mission_toml(
+        &format!(
+            "dimension = 2\noffset_m = [{}, {}]\nperiod_s = 0.1",
+            OFFSET[0], OFFSET[1]
+        ),
+        &format!("udpin:127.0.0.1:{port}"),
+        &tag,
+        &logs,
+        "on_docked = \"land\"",
     );
     let mission = Mission::from_toml_str(&text)?;
     let header = StepLogHeader {

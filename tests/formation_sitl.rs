@@ -11,11 +11,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
-use std::io::{BufRead, BufReader};
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 const LANDMARK: [f64; 2] = [5.0, 5.0];
@@ -111,27 +109,17 @@ fn start_swarm(dir: &Path) -> Swarm {
     }
     let mut child = command.spawn().unwrap();
     let stdout = child.stdout.take().unwrap();
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
+    let endpoints = match rangedock::demo::wait_for_sitl(stdout, Duration::from_secs(30)) {
+        Ok(endpoints) => endpoints,
+        Err(e) => {
+            let _ = child.kill();
+            panic!("{e}");
         }
-    });
-    let deadline = Instant::now() + Duration::from_secs(30);
+    };
     let mut urls = vec![String::new(); 3];
-    loop {
-        let left = deadline.saturating_duration_since(Instant::now());
-        let line = rx.recv_timeout(left).expect("SITL did not print READY");
-        let words: Vec<&str> = line.split_whitespace().collect();
-        match words.as_slice() {
-            ["MAVLINK", id, "udp", bound, _remote] => {
-                let i: usize = id.parse().unwrap();
-                urls[i - 1] = format!("udpout:{bound}");
-            }
-            ["READY"] => break,
-            _ => {}
+    for e in endpoints {
+        if let Some(url) = urls.get_mut(usize::from(e.vehicle).wrapping_sub(1)) {
+            *url = format!("udpout:{}", e.address);
         }
     }
     assert!(

@@ -295,21 +295,10 @@ fn start_sitl(
         .map_err(|e| format!("{}: {e}", bin.sitl.display()))?;
     let stdout = child.stdout.take().ok_or("no SITL stdout")?;
     procs.add("rangedock-sitl", child);
-    let rx = lines_of(stdout);
-    let mut local = None;
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        let left = deadline.saturating_duration_since(Instant::now());
-        let line = rx
-            .recv_timeout(left)
-            .map_err(|_| "the SITL did not print READY".to_owned())?;
-        let words: Vec<&str> = line.split_whitespace().collect();
-        match words.as_slice() {
-            ["MAVLINK", "1", "udp", bound, _] => local = Some((*bound).to_owned()),
-            ["READY"] => break,
-            _ => {}
-        }
-    }
+    let local = rangedock::demo::wait_for_sitl(stdout, Duration::from_secs(30))?
+        .into_iter()
+        .find(|e| e.vehicle == 1)
+        .map(|e| e.address);
     Ok(Sitl {
         local: local.ok_or("the SITL printed no MAVLINK line")?,
         uwb_link,
@@ -604,37 +593,13 @@ struct Row {
 }
 
 fn mission_text(sitl: &Sitl, period_s: f64, logs: &Path) -> String {
-    format!(
-        r#"[mission]
-dimension = 2
-offset_m = [6.0, -3.0]
-period_s = {period_s}
-max_speed_m_s = 0.75
-[estimator]
-kind = "robust"
-range_std_m = 0.05
-[gains]
-gamma = 10.0
-beta = 2.0
-c = 1.0
-[excitation]
-period_steps = 36
-[autopilot]
-url = "udpout:{url}"
-[uwb]
-port = "{uwb}"
-protocol = "nlink"
-[service]
-engage = "auto"
-takeoff_alt_m = 2.5
-on_docked = "hold"
-# Never "docked": the loop stays in its steady state for the whole window.
-docked_hold_s = 3600.0
-log_dir = "{logs}"
-"#,
-        url = sitl.local,
-        uwb = sitl.uwb_link.display(),
-        logs = logs.display(),
+    rangedock::demo::sitl_mission_toml(
+        &format!("dimension = 2\noffset_m = [6.0, -3.0]\nperiod_s = {period_s}"),
+        &format!("udpout:{}", sitl.local),
+        &sitl.uwb_link,
+        logs,
+        // Never "docked": the loop stays in its steady state for the whole window.
+        "on_docked = \"hold\"\ndocked_hold_s = 3600.0",
     )
 }
 

@@ -5,11 +5,10 @@
 
 #![allow(dead_code)] // each includer uses a part
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 pub type Result<T> = std::result::Result<T, String>;
@@ -67,6 +66,18 @@ impl Drop for Sitl {
     }
 }
 
+/// A child killed on drop unless taken: the SITL when its start-up fails half way.
+struct ChildGuard(Option<Child>);
+
+impl Drop for ChildGuard {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
 pub fn start_sitl(bin: &Binaries, dir: &Path, extra: &[String]) -> Result<Sitl> {
     let uwb_link = dir.join("tag");
     let truth = dir.join("truth.csv");
@@ -91,35 +102,16 @@ pub fn start_sitl(bin: &Binaries, dir: &Path, extra: &[String]) -> Result<Sitl> 
         .spawn()
         .map_err(|e| format!("{}: {e}", bin.sitl.display()))?;
     let stdout = child.stdout.take().ok_or("no SITL stdout")?;
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(|l| l.ok()) {
-            // Keep draining after nobody listens, so the SITL never blocks on its stdout.
-            let _ = tx.send(line);
-        }
-    });
-    let deadline = Instant::now() + Duration::from_secs(30);
-    let mut local = None;
-    let mut sitl_child = Some(child);
-    loop {
-        let left = deadline.saturating_duration_since(Instant::now());
-        let Ok(line) = rx.recv_timeout(left) else {
-            if let Some(mut c) = sitl_child.take() {
-                let _ = c.kill();
-                let _ = c.wait();
-            }
-            return Err("the SITL did not print READY".to_owned());
-        };
-        let words: Vec<&str> = line.split_whitespace().collect();
-        match words.as_slice() {
-            ["MAVLINK", "1", "udp", bound, _] => local = Some((*bound).to_owned()),
-            ["READY"] => break,
-            _ => {}
-        }
-    }
+    let mut child = ChildGuard(Some(child));
+    let endpoints = rangedock::demo::wait_for_sitl(stdout, Duration::from_secs(30))?;
+    let local = endpoints
+        .into_iter()
+        .find(|e| e.vehicle == 1 && e.remote.is_some())
+        .map(|e| e.address);
+    let local = local.ok_or("the SITL printed no MAVLINK line")?;
     Ok(Sitl {
-        child: sitl_child.ok_or("no SITL")?,
-        local: local.ok_or("the SITL printed no MAVLINK line")?,
+        child: child.0.take().ok_or("no SITL")?,
+        local,
         uwb_link,
         truth,
         setpoints,
@@ -134,34 +126,12 @@ pub const DOCKING_POINT: [f64; 2] = [11.0, 2.0];
 
 /// A 2-D docking mission for the SITL. `service` is appended to `[service]` (one key a line).
 pub fn mission_text(url: &str, uwb: &Path, logs: &Path, period_s: f64, service: &str) -> String {
-    format!(
-        r#"[mission]
-dimension = 2
-offset_m = [6.0, -3.0]
-period_s = {period_s}
-max_speed_m_s = 0.75
-[estimator]
-kind = "robust"
-range_std_m = 0.05
-[gains]
-gamma = 10.0
-beta = 2.0
-c = 1.0
-[excitation]
-period_steps = 36
-[autopilot]
-url = "{url}"
-[uwb]
-port = "{uwb}"
-protocol = "nlink"
-[service]
-engage = "auto"
-takeoff_alt_m = 2.5
-log_dir = "{logs}"
-{service}
-"#,
-        uwb = uwb.display(),
-        logs = logs.display(),
+    rangedock::demo::sitl_mission_toml(
+        &format!("dimension = 2\noffset_m = [6.0, -3.0]\nperiod_s = {period_s}"),
+        url,
+        uwb,
+        logs,
+        service,
     )
 }
 

@@ -4,10 +4,8 @@
 
 #![allow(dead_code)] // each test crate uses its own subset
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::{MavCmd, MavMessage};
@@ -115,36 +113,22 @@ pub fn start_sitl_for(
     }
     let mut child = command.spawn().unwrap();
     let stdout = child.stdout.take().unwrap();
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
+    let endpoints = match rangedock::demo::wait_for_sitl(stdout, Duration::from_secs(30)) {
+        Ok(endpoints) => endpoints,
+        Err(e) => {
+            let _ = child.kill();
+            panic!("{e}");
         }
-    });
-    let deadline = Instant::now() + Duration::from_secs(30);
+    };
     let mut local = String::new();
     let mut url = String::new();
-    loop {
-        let left = deadline.saturating_duration_since(Instant::now());
-        let line = rx.recv_timeout(left).expect("SITL did not print READY");
-        let words: Vec<&str> = line.split_whitespace().collect();
-        match words.as_slice() {
-            ["MAVLINK", "1", "udp", bound, remote] => {
-                local = (*bound).to_owned();
-                url = match udpin_port {
-                    Some(_) => format!("udpin:{remote}"),
-                    None => format!("udpout:{bound}"),
-                };
-            }
-            ["MAVLINK", "1", "tcp", listen] => {
-                local = (*listen).to_owned();
-                url = format!("tcpout:{listen}");
-            }
-            ["READY"] => break,
-            _ => {}
-        }
+    if let Some(e) = endpoints.into_iter().find(|e| e.vehicle == 1) {
+        url = match (&e.remote, udpin_port) {
+            (Some(remote), Some(_)) => format!("udpin:{remote}"),
+            (Some(_), None) => format!("udpout:{}", e.address),
+            (None, _) => format!("tcpout:{}", e.address),
+        };
+        local = e.address;
     }
     assert!(!url.is_empty(), "SITL printed no MAVLINK line");
     Sitl {
@@ -206,34 +190,12 @@ pub fn last_truth(path: &Path) -> [f64; 3] {
 pub const LANDMARK: [f64; 3] = [5.0, 5.0, 0.0];
 
 pub fn mission(dir: &Path, sitl: &Sitl, body: &str) -> PathBuf {
-    let text = format!(
-        r#"[mission]
-{body}
-period_s = 0.1
-max_speed_m_s = 0.75
-[estimator]
-kind = "robust"
-range_std_m = 0.05
-[gains]
-gamma = 10.0
-beta = 2.0
-c = 1.0
-[excitation]
-period_steps = 36
-[autopilot]
-url = "{url}"
-[uwb]
-port = "{uwb}"
-protocol = "nlink"
-[service]
-engage = "auto"
-takeoff_alt_m = 2.5
-on_docked = "land"
-log_dir = "{logs}"
-"#,
-        url = sitl.url,
-        uwb = sitl.uwb_link.display(),
-        logs = dir.join("logs").display(),
+    let text = rangedock::demo::sitl_mission_toml(
+        &format!("{body}\nperiod_s = 0.1"),
+        &sitl.url,
+        &sitl.uwb_link,
+        &dir.join("logs"),
+        "on_docked = \"land\"",
     );
     let path = dir.join("mission.toml");
     std::fs::write(&path, text).unwrap();
