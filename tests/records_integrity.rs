@@ -269,7 +269,7 @@ fn a_full_disk_loses_whole_records_counts_them_and_the_flight_goes_on() {
     assert_pymavlink_reads_all(&tlog_path, tlog.frames);
 }
 
-/// Two minutes of the soak: one segment, a fault every 20 s, ending with a reboot.
+/// 90 s of the soak: one segment, a fault every 15 s, ending with a reboot.
 #[test]
 fn soak_ninety_seconds_with_faults_keeps_memory_flat_and_records_complete() {
     let bin = binaries();

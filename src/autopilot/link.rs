@@ -530,23 +530,23 @@ async fn send_one(
         }
         (Transport::PerTick(socket), _) => socket,
     };
-    let bytes = match signing.as_mut() {
-        Some(state) => state
-            .signer
-            .encode(*header, message, signing_now())
-            .raw_bytes()
-            .to_vec(),
+    let (signed, mut unsigned);
+    let bytes: &[u8] = match signing.as_mut() {
+        Some(state) => {
+            signed = state.signer.encode(*header, message, signing_now());
+            signed.raw_bytes()
+        }
         None => {
-            let mut bytes = Vec::with_capacity(280);
-            mavlink::write_versioned_msg(&mut bytes, MavlinkVersion::V2, *header, message)
+            unsigned = Vec::with_capacity(280);
+            mavlink::write_versioned_msg(&mut unsigned, MavlinkVersion::V2, *header, message)
                 .map_err(|e| format!("encode: {e}"))?;
-            bytes
+            &unsigned
         }
     };
     header.sequence = header.sequence.wrapping_add(1);
     // A full socket buffer drops the datagram (a setpoint is replaced next period); other
     // errors end the connection.
-    match socket.send(&bytes) {
+    match socket.send(bytes) {
         Ok(_) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Ok(()),
         Err(e) => Err(format!("send: {e}")),

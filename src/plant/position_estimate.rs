@@ -85,6 +85,16 @@ impl PositionEstimate {
         self.markov_m + self.drift_m
     }
 
+    /// The Gauss–Markov part of [`Self::bias_m`] (m).
+    pub fn markov_m(&self) -> Ned {
+        self.markov_m
+    }
+
+    /// The random-walk drift part of [`Self::bias_m`], jumps included (m).
+    pub fn drift_m(&self) -> Ned {
+        self.drift_m
+    }
+
     /// Adds a jump to the estimate (an EKF reset), for fault injection.
     pub fn jump(&mut self, offset_m: &Ned) {
         self.drift_m += offset_m;

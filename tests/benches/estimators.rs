@@ -17,7 +17,7 @@ use std::path::Path;
 
 use rangedock::geometry::{Dimension, Ned};
 use rangedock::mission::Mission;
-use rangedock::plant::{PositionErrorParams, PositionEstimate};
+use rangedock::plant::PositionEstimate;
 use rangedock::sim::monte_carlo::{Spread, Summary, run_many};
 use rangedock::sim::rng::SimRng;
 
@@ -357,69 +357,8 @@ fn round(v: Ned) -> Ned {
     v.map(|x| (x * 100.0).round() / 100.0)
 }
 
-/// The simulator's position-estimate error, replayed from the same seed with its Gauss–Markov and
-/// drift parts kept apart. It mirrors [`PositionEstimate`]'s draws and checks itself against a
-/// real one at every call, so a change to the model fails loudly instead of unpairing the floor.
-struct ErrorReplay {
-    params: PositionErrorParams,
-    dimension: Dimension,
-    markov: Ned,
-    drift: Ned,
-    rng: SimRng,
-    white_rng: SimRng,
-    check: PositionEstimate,
-}
-
 /// The simulator's stream for the position estimate (`src/sim/mod.rs`, `POSITION_STREAM`).
 const POSITION_STREAM: u64 = 3;
-
-impl ErrorReplay {
-    fn new(params: PositionErrorParams, dimension: Dimension, seed: u64) -> Self {
-        let mut rng = SimRng::derive(seed, POSITION_STREAM);
-        let white_rng = SimRng::seed_from(rng.next_u64());
-        let markov = dimension.project(Ned::from_fn(|_, _| rng.normal(params.markov_std_m)));
-        Self {
-            params,
-            dimension,
-            markov,
-            drift: Ned::zeros(),
-            rng,
-            white_rng,
-            check: PositionEstimate::new(params, dimension, SimRng::derive(seed, POSITION_STREAM)),
-        }
-    }
-
-    fn read(&mut self) {
-        let std = self.params.white_std_m;
-        let rng = &mut self.white_rng;
-        let white = self.dimension.project(Ned::from_fn(|_, _| rng.normal(std)));
-        let real = self.check.read(&Ned::zeros());
-        assert_eq!(real, self.markov + self.drift + white, "replay out of step");
-    }
-
-    fn advance(&mut self, dt: f64) {
-        let p = self.params;
-        if p.markov_std_m > 0.0 && p.markov_tau_s > 0.0 {
-            let decay = (-dt / p.markov_tau_s).exp();
-            let innovation = p.markov_std_m * (1.0 - decay * decay).sqrt();
-            let rng = &mut self.rng;
-            let noise = Ned::from_fn(|_, _| rng.normal(innovation));
-            self.markov = self.markov * decay + self.dimension.project(noise);
-        }
-        if p.drift_m_per_sqrt_s > 0.0 {
-            let std = p.drift_m_per_sqrt_s * dt.sqrt();
-            let rng = &mut self.rng;
-            let noise = Ned::from_fn(|_, _| rng.normal(std));
-            self.drift += self.dimension.project(noise);
-        }
-        self.check.advance(dt);
-        assert_eq!(
-            self.check.bias_m(),
-            self.markov + self.drift,
-            "replay out of step"
-        );
-    }
-}
 
 /// One realistic run against its own floor: the oracle of [`drift_floor`] (θ known on arrival at
 /// 20 s, the radial direction seen perfectly afterwards), but with the run's own drift and
@@ -434,7 +373,13 @@ fn paired_run(m: &Mission, world: &rangedock::mission::SimWorld) -> [f64; 7] {
     // The simulator's sub-steps, the same expression as `src/sim/mod.rs`.
     let substeps = (period / 0.02).ceil().max(1.0) as u32;
     let dt = period / f64::from(substeps);
-    let mut replay = ErrorReplay::new(world.position_error, dimension, world.seed);
+    // The run's position-estimate error, replayed from its seed: its Gauss–Markov and drift
+    // parts depend only on the seed and the sub-steps, not on how often it is read.
+    let mut replay = PositionEstimate::new(
+        world.position_error,
+        dimension,
+        SimRng::derive(world.seed, POSITION_STREAM),
+    );
     let radial = dimension.project(m.docking.offset_m).normalize();
     let tangential = |v: Ned| v - radial * radial.dot(&v);
     let normal = match dimension {
@@ -450,17 +395,17 @@ fn paired_run(m: &Mission, world: &rangedock::mission::SimWorld) -> [f64; 7] {
     let mut sums = [0.0; 7];
     let mut count = 0usize;
     for point in &outcome.trajectory {
-        replay.read();
+        let drift = replay.drift_m();
         if point.t_s >= arrival && drift_at_arrival.is_none() {
-            drift_at_arrival = Some(replay.drift);
+            drift_at_arrival = Some(drift);
         }
         if point.t_s >= start {
-            let since = tangential(replay.drift - drift_at_arrival.unwrap_or(replay.drift));
+            let since = tangential(drift - drift_at_arrival.unwrap_or(drift));
             let error = point.position_m - outcome.target_m;
             let error_tangential = tangential(error);
             sums[0] += error.norm_squared();
             sums[1] += since.norm_squared();
-            sums[2] += (since + replay.markov).norm_squared();
+            sums[2] += (since + replay.markov_m()).norm_squared();
             sums[3] += radial.dot(&error).powi(2);
             sums[4] += error_tangential.norm_squared();
             // The vehicle holds its estimated position, so the drift moves it by −Δdrift.

@@ -66,18 +66,6 @@ impl Drop for Sitl {
     }
 }
 
-/// A child killed on drop unless taken: the SITL when its start-up fails half way.
-struct ChildGuard(Option<Child>);
-
-impl Drop for ChildGuard {
-    fn drop(&mut self) {
-        if let Some(mut c) = self.0.take() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
 pub fn start_sitl(bin: &Binaries, dir: &Path, extra: &[String]) -> Result<Sitl> {
     let uwb_link = dir.join("tag");
     let truth = dir.join("truth.csv");
@@ -102,22 +90,22 @@ pub fn start_sitl(bin: &Binaries, dir: &Path, extra: &[String]) -> Result<Sitl> 
         .spawn()
         .map_err(|e| format!("{}: {e}", bin.sitl.display()))?;
     let stdout = child.stdout.take().ok_or("no SITL stdout")?;
-    let mut child = ChildGuard(Some(child));
-    let endpoints = rangedock::demo::wait_for_sitl(stdout, Duration::from_secs(30))?;
-    let local = endpoints
-        .into_iter()
-        .find(|e| e.vehicle == 1 && e.remote.is_some())
-        .map(|e| e.address);
-    let local = local.ok_or("the SITL printed no MAVLINK line")?;
-    Ok(Sitl {
-        child: child.0.take().ok_or("no SITL")?,
-        local,
+    // Killed on drop, also when the start-up fails below.
+    let mut sitl = Sitl {
+        child,
+        local: String::new(),
         uwb_link,
         truth,
         setpoints,
         log,
         _sink: sink,
-    })
+    };
+    sitl.local = rangedock::demo::wait_for_sitl(stdout, Duration::from_secs(30))?
+        .into_iter()
+        .find(|e| e.vehicle == 1 && e.remote.is_some())
+        .map(|e| e.address)
+        .ok_or("the SITL printed no MAVLINK line")?;
+    Ok(sitl)
 }
 
 /// The true docking point of the missions below: the SITL's default landmark (5, 5) plus the

@@ -113,33 +113,29 @@ pub fn start_sitl_for(
     }
     let mut child = command.spawn().unwrap();
     let stdout = child.stdout.take().unwrap();
-    let endpoints = match rangedock::demo::wait_for_sitl(stdout, Duration::from_secs(30)) {
-        Ok(endpoints) => endpoints,
-        Err(e) => {
-            let _ = child.kill();
-            panic!("{e}");
-        }
-    };
-    let mut local = String::new();
-    let mut url = String::new();
-    if let Some(e) = endpoints.into_iter().find(|e| e.vehicle == 1) {
-        url = match (&e.remote, udpin_port) {
-            (Some(remote), Some(_)) => format!("udpin:{remote}"),
-            (Some(_), None) => format!("udpout:{}", e.address),
-            (None, _) => format!("tcpout:{}", e.address),
-        };
-        local = e.address;
-    }
-    assert!(!url.is_empty(), "SITL printed no MAVLINK line");
-    Sitl {
+    // Killed on drop, also when the start-up fails below.
+    let mut sitl = Sitl {
         child,
-        url,
-        local,
+        url: String::new(),
+        local: String::new(),
         uwb_link,
         truth,
         log,
         _first_remote: first_remote,
-    }
+    };
+    let endpoints = rangedock::demo::wait_for_sitl(stdout, Duration::from_secs(30))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let e = endpoints
+        .into_iter()
+        .find(|e| e.vehicle == 1)
+        .expect("SITL printed no MAVLINK line");
+    sitl.url = match (&e.remote, udpin_port) {
+        (Some(remote), Some(_)) => format!("udpin:{remote}"),
+        (Some(_), None) => format!("udpout:{}", e.address),
+        (None, _) => format!("tcpout:{}", e.address),
+    };
+    sitl.local = e.address;
+    sitl
 }
 
 /// Every true position the SITL wrote with its simulation time: (t_s, [n, e, d] m).
