@@ -69,10 +69,12 @@ pub struct AutopilotSection {
     #[serde(default)]
     pub kind: Option<AutopilotChoice>,
     /// The vehicle's MAVLink system id, which rangedock also uses as its own (a companion
-    /// shares its vehicle's id). Set: only that system is obeyed from the start. Left out:
-    /// rangedock calls itself 1 and pins the first autopilot heartbeat's system.
+    /// shares its vehicle's id); default 1, both stacks' default (PX4 `MAV_SYS_ID`, ArduPilot
+    /// `SYSID_THISMAV`). Only that system is obeyed, and a `udpin` link pins only its
+    /// heartbeat's sender. `"first-heard"`: rangedock calls itself 1 and pins the first
+    /// autopilot heartbeat's system, whoever sends it (warned at start).
     #[serde(default)]
-    pub system_id: Option<SystemId>,
+    pub system_id: Option<VehicleSystem>,
     /// The autopilot's component id; default 1 (MAV_COMP_ID_AUTOPILOT1, both stacks' flight
     /// controller). Vehicle state and acks from any other component are ignored.
     #[serde(default)]
@@ -195,6 +197,12 @@ pub struct ServiceSection {
     /// … for this long (s); default 3.
     #[serde(default)]
     pub docked_hold_s: Option<f64>,
+    /// `on_docked = "hold"`: how long (s) rangedock itself holds the vehicle on the docking
+    /// point as it keeps estimating it, before the autopilot's own hold takes over (PX4 Hold,
+    /// ArduCopter BRAKE); default 10, 0 hands over at once. A pilot who takes the vehicle
+    /// meanwhile ends it.
+    #[serde(default)]
+    pub docked_hold_after_s: Option<f64>,
     /// Directory for the step log and the telemetry log; default none (no records).
     #[serde(default)]
     pub log_dir: Option<String>,
@@ -250,6 +258,37 @@ pub enum AutopilotChoice {
 }
 named_choice!(AutopilotChoice { "auto" => Detect, "px4" => Px4, "ardupilot" => ArduPilot });
 
+/// `[autopilot] system_id`: the vehicle's id, or `"first-heard"` (pin the first autopilot
+/// heartbeat, whoever sends it; only when a mission says so explicitly).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(try_from = "IdOrName")]
+pub enum VehicleSystem {
+    Id(SystemId),
+    FirstHeard,
+}
+
+/// What `system_id` may be written as in TOML.
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum IdOrName {
+    Id(i64),
+    Name(String),
+}
+
+impl TryFrom<IdOrName> for VehicleSystem {
+    type Error = String;
+
+    fn try_from(value: IdOrName) -> Result<Self, String> {
+        match value {
+            IdOrName::Id(id) => SystemId::try_from(id).map(Self::Id),
+            IdOrName::Name(name) if name == "first-heard" => Ok(Self::FirstHeard),
+            IdOrName::Name(name) => Err(format!(
+                "\"{name}\" is not a MAVLink id 1..=255 nor \"first-heard\""
+            )),
+        }
+    }
+}
+
 /// A MAVLink system id: 1..=255 (0 is the broadcast address, never a sender's).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize)]
 #[serde(try_from = "i64")]
@@ -296,7 +335,8 @@ pub struct ServiceSettings {
     pub url: String,
     pub autopilot: AutopilotChoice,
     pub system_id: SystemId,
-    /// The autopilot's system id when the mission names it (else the first heard is pinned).
+    /// The autopilot's system id (`[autopilot] system_id`, default 1); `None` only when the
+    /// mission says `"first-heard"` (the first autopilot heartbeat is pinned).
     pub vehicle_system_id: Option<SystemId>,
     /// The autopilot's component id (default MAV_COMP_ID_AUTOPILOT1).
     pub vehicle_component_id: SystemId,
@@ -320,6 +360,8 @@ pub struct ServiceSettings {
     pub airborne_hold_s: f64,
     pub docked_threshold_m: f64,
     pub docked_hold_s: f64,
+    /// `on_docked = "hold"`: rangedock's own hold on the docking estimate before the hand-over (s).
+    pub docked_hold_after_s: f64,
     pub log_dir: Option<std::path::PathBuf>,
 }
 
@@ -412,6 +454,10 @@ fn docked_action(value: Option<EndAction>) -> Result<EndAction, MissionError> {
     }
 }
 
+/// Long enough for a late-converging estimate to move the vehicle closer after "docked", short
+/// enough that the autopilot's own hold soon takes over from a companion that may fail.
+const DEFAULT_DOCKED_HOLD_AFTER_S: f64 = 10.0;
+
 /// A take-off to a few metres takes PX4 and ArduCopter 5–15 s; a minute covers slow climbs and
 /// retried commands, and bounds an engage that cannot succeed.
 const DEFAULT_ENGAGE_TIMEOUT_S: f64 = 60.0;
@@ -476,7 +522,12 @@ pub fn service_settings_from(
         .unwrap_or_else(|| "udpin:0.0.0.0:14540".to_owned());
     check_link_url(&url)?;
     let autopilot = a.kind.unwrap_or(AutopilotChoice::Detect);
-    let system_id = a.system_id.unwrap_or(SystemId::DEFAULT);
+    let vehicle_system_id = match a.system_id {
+        None => Some(SystemId::DEFAULT),
+        Some(VehicleSystem::Id(id)) => Some(id),
+        Some(VehicleSystem::FirstHeard) => None,
+    };
+    let system_id = vehicle_system_id.unwrap_or(SystemId::DEFAULT);
     let signing = signing_settings(a)?;
     let range_bias_m = known_range_bias(uwb)?;
     let uwb = match uwb.and_then(|u| u.port.as_ref().map(|port| (u, port))) {
@@ -510,7 +561,7 @@ pub fn service_settings_from(
         url,
         autopilot,
         system_id,
-        vehicle_system_id: a.system_id,
+        vehicle_system_id,
         vehicle_component_id: a.component_id.unwrap_or(SystemId::DEFAULT),
         signing,
         uwb,
@@ -550,6 +601,11 @@ pub fn service_settings_from(
             s.docked_threshold_m.unwrap_or(0.15),
         )?,
         docked_hold_s: positive("service.docked_hold_s", s.docked_hold_s.unwrap_or(3.0))?,
+        docked_hold_after_s: {
+            let hold_s = s.docked_hold_after_s.unwrap_or(DEFAULT_DOCKED_HOLD_AFTER_S);
+            non_negative("service.docked_hold_after_s", hold_s)?;
+            hold_s
+        },
         log_dir: s.log_dir.as_ref().map(std::path::PathBuf::from),
     })
 }

@@ -289,6 +289,30 @@ fn service_choices_parse_to_their_variants() {
     assert_eq!(m.service.system_id.get(), 1);
 }
 
+/// Both stacks' vehicles default to system 1 (PX4 `MAV_SYS_ID`, ArduPilot `SYSID_THISMAV`):
+/// left out, only system 1 is flown; "the first autopilot heard" must be asked for by name.
+#[test]
+fn system_id_defaults_to_1_and_first_heard_is_explicit() {
+    let m = Mission::from_toml_str(SITL_PX4).unwrap();
+    assert_eq!(m.service.vehicle_system_id.map(|id| id.get()), Some(1));
+    let m =
+        Mission::from_toml_str(&SITL_PX4.replace("[autopilot]\n", "[autopilot]\nsystem_id = 7\n"))
+            .unwrap();
+    assert_eq!(m.service.vehicle_system_id.map(|id| id.get()), Some(7));
+    assert_eq!(m.service.system_id.get(), 7);
+    let m = Mission::from_toml_str(&SITL_PX4.replace(
+        "[autopilot]\n",
+        "[autopilot]\nsystem_id = \"first-heard\"\n",
+    ))
+    .unwrap();
+    assert_eq!(m.service.vehicle_system_id, None);
+    assert_eq!(m.service.system_id.get(), 1);
+    assert_rejected(
+        &SITL_PX4.replace("[autopilot]\n", "[autopilot]\nsystem_id = \"any\"\n"),
+        &["autopilot.system_id", "\"first-heard\""],
+    );
+}
+
 #[test]
 fn range_biases_are_bounded_and_named() {
     let sim = format!("{PAPER_2D}\nrange_bias_m = 1.5\n");

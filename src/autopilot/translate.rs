@@ -25,7 +25,12 @@ pub enum AutopilotKind {
 pub enum FlightMode {
     /// PX4 OFFBOARD or ArduPilot GUIDED: external setpoints fly the vehicle.
     External,
-    /// PX4 AUTO.LOITER (Hold) or ArduPilot LOITER/BRAKE.
+    /// A mode that keeps the vehicle where it is whatever the sticks say: PX4 AUTO.LOITER
+    /// ("Hold": position and altitude held, sticks ignored unless moved past
+    /// `MAN_OVERRIDE_SPD`/`COM_RC_OVERRIDE`, docs.px4.io flight_modes_mc/hold.html) or ArduCopter
+    /// BRAKE (stops and holds, "does not accept any input from the pilot",
+    /// ardupilot.org copter/docs/brake-mode.html). ArduCopter LOITER is not one: it flies the
+    /// throttle stick as a climb rate (a stick at its minimum descends at `PILOT_SPEED_DN`).
     Hold,
     Land,
     ReturnToLaunch,
@@ -43,7 +48,6 @@ const PX4_SUB_RTL: u32 = 5;
 const PX4_SUB_LAND: u32 = 6;
 /// ArduCopter mode numbers.
 const APM_GUIDED: u32 = 4;
-const APM_LOITER: u32 = 5;
 const APM_RTL: u32 = 6;
 const APM_LAND: u32 = 9;
 const APM_BRAKE: u32 = 17;
@@ -65,7 +69,7 @@ impl FlightMode {
             }
             AutopilotKind::ArduPilot => match custom_mode {
                 APM_GUIDED => FlightMode::External,
-                APM_LOITER | APM_BRAKE => FlightMode::Hold,
+                APM_BRAKE => FlightMode::Hold,
                 APM_LAND => FlightMode::Land,
                 APM_RTL => FlightMode::ReturnToLaunch,
                 other => FlightMode::Other(other),
@@ -87,7 +91,7 @@ impl FlightMode {
                 Some((PX4_MAIN_AUTO as f32, PX4_SUB_RTL as f32))
             }
             (AutopilotKind::ArduPilot, FlightMode::External) => Some((APM_GUIDED as f32, 0.0)),
-            (AutopilotKind::ArduPilot, FlightMode::Hold) => Some((APM_LOITER as f32, 0.0)),
+            (AutopilotKind::ArduPilot, FlightMode::Hold) => Some((APM_BRAKE as f32, 0.0)),
             (AutopilotKind::ArduPilot, FlightMode::Land) => Some((APM_LAND as f32, 0.0)),
             (AutopilotKind::ArduPilot, FlightMode::ReturnToLaunch) => Some((APM_RTL as f32, 0.0)),
             _ => None,
@@ -708,6 +712,21 @@ mod tests {
             panic!("no command");
         };
         assert_eq!((c.param1, c.param2, c.param4), (1.0, 4.0, 0.0));
+    }
+
+    #[test]
+    fn hold_on_ardupilot_is_brake_not_the_stick_flown_loiter() {
+        let Some(MavMessage::COMMAND_LONG(c)) =
+            set_mode(AutopilotKind::ArduPilot, 1, FlightMode::Hold, true)
+        else {
+            panic!("no command");
+        };
+        assert_eq!(c.param2, 17.0, "BRAKE");
+        // LOITER descends with the throttle stick low: it does not confirm a hold.
+        assert_eq!(
+            FlightMode::decode(AutopilotKind::ArduPilot, 5),
+            FlightMode::Other(5)
+        );
     }
 
     #[test]

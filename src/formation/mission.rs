@@ -41,7 +41,7 @@ use crate::geometry::{Dimension, Ned};
 use crate::mission::{
     AutopilotSection, EstimatorSection, ExcitationSection, GainsSection, Mission, MissionError,
     MissionFile, MissionMode, MissionSection, ServiceSection, ServiceSettings, SimSection,
-    SimWorld, SystemId, TriggersSection, UwbSection, service_settings_from,
+    SimWorld, SystemId, TriggersSection, UwbSection, VehicleSystem, service_settings_from,
 };
 
 #[derive(Debug, Clone, Deserialize)]
@@ -334,14 +334,25 @@ fn vehicles(file: &FormationFile) -> Result<Vec<AgentVehicle>, MissionError> {
         let mut autopilot: AutopilotSection = section(autopilot_table, "autopilot")
             .map_err(rename)?
             .unwrap_or_default();
-        if autopilot.system_id.is_none() {
-            autopilot.system_id = Some(SystemId::try_from(i64::from(a.id)).map_err(|reason| {
-                invalid(
+        match autopilot.system_id {
+            None => {
+                let id = SystemId::try_from(i64::from(a.id)).map_err(|reason| {
+                    invalid(
+                        key("autopilot.system_id"),
+                        a.id,
+                        format!("{reason}: the default is the agent id; set one"),
+                    )
+                })?;
+                autopilot.system_id = Some(VehicleSystem::Id(id));
+            }
+            Some(VehicleSystem::FirstHeard) => {
+                return Err(invalid(
                     key("autopilot.system_id"),
-                    a.id,
-                    format!("{reason}: the default is the agent id; set one"),
-                )
-            })?);
+                    "\"first-heard\"",
+                    "every vehicle of a formation hears the others' autopilots: name its own id",
+                ));
+            }
+            Some(VehicleSystem::Id(_)) => {}
         }
         // A vehicle whose tag port is not in the file gets it from `--set uwb.port=…` on its
         // own companion; `rangedock run --agent` refuses to start without one.

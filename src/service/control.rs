@@ -26,7 +26,7 @@ use crate::autopilot::formation_wire::FormationState;
 use crate::autopilot::translate::{
     AckResult, AutopilotKind, FlightMode, LandedState, VehicleEvent, mode_name,
 };
-use crate::docking::{Docking, StepInput};
+use crate::docking::{Docking, StepInput, StepOutput};
 use crate::formation::HoldReason;
 use crate::formation::mission::FormationMission;
 use crate::geometry::{Dimension, Ned};
@@ -61,6 +61,14 @@ const ACK_TIMEOUT_MAX_S: f64 = 4.0;
 /// After an ACCEPTED ack, the vehicle's telemetry must show the change within this long (s),
 /// or the command is sent again.
 const CONFIRM_TIMEOUT_S: f64 = 3.0;
+/// … except NAV_TAKEOFF, whose effect shows only once the autopilot's own take-off detection
+/// has run: ArduCopter stays landed while its motors spool up (`MOT_SPOOL_TIME`, 0.5 s) and
+/// its throttle slews up (`TKOFF_SLEW_TIME`, 2 s; ArduCopter/takeoff.cpp `_AutoTakeoff::run`),
+/// and reported landed_state TAKEOFF exactly 3.0 s after its ACK in six of six field take-offs;
+/// PX4 spools up for `COM_SPOOLUP_TIME` (1 s) and ramps the take-off over `MPC_TKO_RAMP_T`
+/// (3 s; mc_pos_control Takeoff.cpp). 10 s is 2.5x the longer of the two; while the vehicle
+/// shows progress (the take-off landed state, a climb) nothing is re-sent at all.
+const TAKEOFF_CONFIRM_TIMEOUT_S: f64 = 10.0;
 /// IN_PROGRESS: wait this long for the final ack before sending again (s).
 const IN_PROGRESS_TIMEOUT_S: f64 = 10.0;
 /// A refused command is retried after this back-off (s), doubled per attempt up to the max.
@@ -78,6 +86,9 @@ const COUNTERS_LOG_EVERY_S: f64 = 30.0;
 /// 2-D altitude hold: proportional gain (1/s) and its share of the speed bound U.
 const ALTITUDE_HOLD_GAIN: f64 = 1.0;
 const ALTITUDE_HOLD_SHARE_OF_U: f64 = 0.5;
+/// Docked hold: proportional gain (1/s) towards the estimated docking point, the altitude
+/// hold's; the setpoint is saturated to U like every other.
+const POSITION_HOLD_GAIN: f64 = ALTITUDE_HOLD_GAIN;
 
 /// How the service ended.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -418,9 +429,17 @@ impl CommandTracker {
         let retry_why = match p.ack {
             None => (now_s - p.sent_at_s >= doubled(ACK_TIMEOUT_S, p.attempts, ACK_TIMEOUT_MAX_S))
                 .then(|| format!("no COMMAND_ACK after {:.1} s", now_s - p.sent_at_s)),
-            Some((AckResult::Accepted, at)) => (now_s - at >= CONFIRM_TIMEOUT_S).then(|| {
-                format!("accepted, but the vehicle's telemetry does not show it after {CONFIRM_TIMEOUT_S} s")
-            }),
+            Some((AckResult::Accepted, at)) => {
+                let confirm_s = match command {
+                    VehicleCommand::Takeoff { .. } => TAKEOFF_CONFIRM_TIMEOUT_S,
+                    _ => CONFIRM_TIMEOUT_S,
+                };
+                (now_s - at >= confirm_s).then(|| {
+                    format!(
+                        "accepted, but the vehicle's telemetry does not show it after {confirm_s} s"
+                    )
+                })
+            }
             Some((AckResult::InProgress, at)) => (now_s - at >= IN_PROGRESS_TIMEOUT_S)
                 .then(|| format!("still in progress after {IN_PROGRESS_TIMEOUT_S} s")),
             Some((refused, at)) => (now_s - at
@@ -587,6 +606,10 @@ pub struct MissionControl {
     engage_started_s: Option<f64>,
     hold_yaw_rad: f64,
     docked_since_s: Option<f64>,
+    /// When the docking law docked (`on_docked = "hold"` holds from then on).
+    docked_at_s: Option<f64>,
+    /// The docking point as the law last estimated it (m, local NED).
+    docked_target_m: Option<Ned>,
     last_stream_request_s: Option<f64>,
     stream_plan: StreamPlan,
     finishing_since_s: Option<f64>,
@@ -597,7 +620,8 @@ pub struct MissionControl {
     last_counters_log_s: f64,
     /// Since when the vehicle has been airborne and settled (see [`Self::update_airborne`]).
     airborne_since_s: Option<f64>,
-    told_waiting_for_takeoff: bool,
+    /// engage = "pilot": the conditions of airborne already told to the operator (each once).
+    told_airborne_pending: Vec<AirbornePending>,
     seen_armed_while_engaging: bool,
     takeoff_attempts: u32,
     landed_state_requests: u32,
@@ -665,6 +689,17 @@ impl StuckRange {
     }
 }
 
+/// The condition of "airborne and settled" a pilot engage still waits on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum AirbornePending {
+    /// On the ground by the landing detector (or below the engage altitude without one).
+    TakeOff,
+    /// Airborne, still climbing or sinking.
+    Settle,
+    /// Airborne and settled, for less than `airborne_hold_s`.
+    Hold,
+}
+
 /// How many foreign senders are named in the log; more are ignored silently.
 const FOREIGN_SOURCES_LOGGED: usize = 8;
 
@@ -716,6 +751,8 @@ impl MissionControl {
             engage_started_s: None,
             hold_yaw_rad: 0.0,
             docked_since_s: None,
+            docked_at_s: None,
+            docked_target_m: None,
             last_stream_request_s: None,
             stream_plan: StreamPlan::default(),
             finishing_since_s: None,
@@ -725,7 +762,7 @@ impl MissionControl {
             last_counters: Counters::default(),
             last_counters_log_s: 0.0,
             airborne_since_s: None,
-            told_waiting_for_takeoff: false,
+            told_airborne_pending: Vec::new(),
             seen_armed_while_engaging: false,
             takeoff_attempts: 0,
             landed_state_requests: 0,
@@ -1199,10 +1236,7 @@ impl MissionControl {
             Phase::Docked if matches!(self.law, Law::Formation(_)) => {
                 self.dock(now, range, range_age, position_age, heartbeat_age, out);
             }
-            Phase::Docked => {
-                self.zero_setpoint(out);
-                self.finish(now, ExitReason::Finished, out);
-            }
+            Phase::Docked => self.hold_docked(now, range, range_age, position_age, out),
             Phase::Finishing => self.finishing(now, out),
         }
     }
@@ -1230,6 +1264,50 @@ impl MissionControl {
             .is_some_and(|t| now - t >= self.settings.airborne_hold_s)
     }
 
+    /// Which condition of [`Self::is_airborne`] is still pending, in the operator's words.
+    fn airborne_pending(&self, now: f64) -> Option<(AirbornePending, String)> {
+        let v = &self.vehicle;
+        let mode = v.mode_name();
+        let on_ground = match v.landed_state(now) {
+            Some(LandedState::InAir) => None,
+            Some(state) => Some(format!("landed state {state:?}")),
+            None if v.altitude_m() < self.settings.min_engage_altitude_m => Some(format!(
+                "altitude {:.2} m, below min_engage_altitude_m {:.2} m (no landed state)",
+                v.altitude_m(),
+                self.settings.min_engage_altitude_m
+            )),
+            None => None,
+        };
+        if let Some(why) = on_ground {
+            return Some((
+                AirbornePending::TakeOff,
+                format!("armed in {mode} but not airborne yet ({why}): waiting for take-off"),
+            ));
+        }
+        let vz = v.down_speed_m_s;
+        if vz.abs() >= SETTLED_VERTICAL_SPEED_M_S {
+            let moving = if vz < 0.0 { "climbing" } else { "sinking" };
+            return Some((
+                AirbornePending::Settle,
+                format!(
+                    "armed in {mode} and airborne, waiting for the climb to settle: {moving} at \
+                     {:.1} m/s (vz {vz:+.1} m/s down, settled below {SETTLED_VERTICAL_SPEED_M_S})",
+                    vz.abs()
+                ),
+            ));
+        }
+        let held_s = self.airborne_since_s.map_or(0.0, |t| now - t);
+        (held_s < self.settings.airborne_hold_s).then(|| {
+            (
+                AirbornePending::Hold,
+                format!(
+                    "armed in {mode}, airborne and settled: docking after {:.1} s more",
+                    self.settings.airborne_hold_s - held_s
+                ),
+            )
+        })
+    }
+
     fn is_airborne_enough(&self, now: f64) -> bool {
         self.is_airborne(now)
             && match self.settings.engage {
@@ -1255,15 +1333,12 @@ impl MissionControl {
             return;
         }
         if self.settings.engage != Engage::Auto {
-            if self.vehicle.is_engaged() && !self.told_waiting_for_takeoff {
-                self.told_waiting_for_takeoff = true;
-                out.announce(
-                    Severity::Info,
-                    format!(
-                        "armed in {} but not airborne yet: waiting for take-off",
-                        self.vehicle.mode_name()
-                    ),
-                );
+            if self.vehicle.is_engaged()
+                && let Some((pending, text)) = self.airborne_pending(now)
+                && !self.told_airborne_pending.contains(&pending)
+            {
+                self.told_airborne_pending.push(pending);
+                out.announce(Severity::Info, text);
             }
             return;
         }
@@ -1329,6 +1404,13 @@ impl MissionControl {
         self.drive_command(now, command, out);
     }
 
+    /// The autopilot shows a take-off in progress: its landing detector says TAKEOFF, or the
+    /// vehicle climbs (also while the landed state lags behind).
+    fn is_taking_off(&self, now: f64) -> bool {
+        self.vehicle.landed_state(now) == Some(LandedState::Takeoff)
+            || -self.vehicle.down_speed_m_s > SETTLED_VERTICAL_SPEED_M_S
+    }
+
     /// engage = "auto": the next command of each autopilot's documented sequence, or `None`
     /// while waiting (climbing).
     fn next_engage_command(&self, now: f64) -> Option<VehicleCommand> {
@@ -1349,7 +1431,7 @@ impl MissionControl {
                     Some(guided)
                 } else if !v.armed {
                     Some(VehicleCommand::Arm)
-                } else if on_ground {
+                } else if on_ground && !self.is_taking_off(now) {
                     // Only from the ground: a second take-off while climbing is refused.
                     Some(VehicleCommand::Takeoff {
                         param7_m: self.settings.takeoff_alt_m,
@@ -1360,9 +1442,7 @@ impl MissionControl {
             }
             // PX4: arm, NAV_TAKEOFF (param7 m AMSL = home + altitude), then OFFBOARD.
             AutopilotKind::Px4 => {
-                let taking_off = v.mode == Some(FlightMode::Takeoff)
-                    || v.landed_state(now) == Some(LandedState::Takeoff)
-                    || -v.down_speed_m_s > SETTLED_VERTICAL_SPEED_M_S;
+                let taking_off = v.mode == Some(FlightMode::Takeoff) || self.is_taking_off(now);
                 let high_enough = v.altitude_m() > AIRBORNE_FRACTION * self.settings.takeoff_alt_m;
                 if !v.armed {
                     Some(VehicleCommand::Arm)
@@ -1424,9 +1504,8 @@ impl MissionControl {
                     ),
                 );
             }
-            out.exit = self.end_reason.clone();
-            if let Some(reason) = &out.exit {
-                out.log(Severity::Info, format!("mission ended: {reason:?}"));
+            if let Some(reason) = self.end_reason.clone() {
+                self.end(reason, out);
             }
             return;
         }
@@ -1438,6 +1517,12 @@ impl MissionControl {
             },
         };
         self.drive_command(now, command, out);
+    }
+
+    /// The mission ends this period.
+    fn end(&mut self, reason: ExitReason, out: &mut Out) {
+        out.log(Severity::Info, format!("mission ended: {reason:?}"));
+        out.exit = Some(reason);
     }
 
     fn dock(
@@ -1553,11 +1638,35 @@ impl MissionControl {
     }
 
     fn fly(&mut self, now: f64, range: RangeReading, position: Ned, out: &mut Out) {
-        let law = match &mut self.law {
-            Law::Docking(law) => law,
-            Law::Formation(_) => return self.fly_formation(now, position, out),
+        if matches!(self.law, Law::Formation(_)) {
+            return self.fly_formation(now, position, out);
+        }
+        let Some(output) = self.step_docking_law(range, position, out) else {
+            return;
         };
-        let u_max = self.max_speed_m_s;
+        let command = self.shape_setpoint(output.velocity_m_s, position);
+        self.setpoint(command, self.hold_yaw_rad, out);
+        if output.xi_m < self.settings.docked_threshold_m {
+            let since = *self.docked_since_s.get_or_insert(now);
+            if now - since >= self.settings.docked_hold_s {
+                out.announce(Severity::Notice, format!("docked: xi {:.3} m", output.xi_m));
+                self.docked_at_s = Some(now);
+                self.set_phase(Phase::Docked, out);
+            }
+        } else {
+            self.docked_since_s = None;
+        }
+    }
+
+    /// Steps the docking law on this period's range and position and records its internals;
+    /// also keeps the estimated docking point in the local frame. `None` (after a zero
+    /// setpoint) when the core refused the inputs.
+    fn step_docking_law(
+        &mut self,
+        range: RangeReading,
+        position: Ned,
+        out: &mut Out,
+    ) -> Option<StepOutput> {
         let range_is_new = self.last_range_rx_s != Some(range.rx_s);
         self.last_range_rx_s = Some(range.rx_s);
         let anchor_down_m = -self.settings.anchor_altitude_m;
@@ -1569,28 +1678,25 @@ impl MissionControl {
             Some(previous) => position - previous,
             None => Ned::zeros(),
         };
-        let output = match law.step(StepInput {
+        let Law::Docking(law) = &mut self.law else {
+            return None;
+        };
+        let stepped = law.step(StepInput {
             range_m,
             displacement_m: phi,
             range_is_new,
-        }) {
+        });
+        let output = match stepped {
             Ok(o) => o,
             Err(e) => {
                 out.log(Severity::Warning, format!("core refused the step: {e}"));
                 self.zero_setpoint(out);
-                return;
+                return None;
             }
         };
         self.last_step_position = Some(position);
-        let mut command = output.velocity_m_s;
-        if self.dimension == Dimension::Two {
-            // Hold the configured altitude with a P-controller, inside the same bound U.
-            let target_down = -self.settings.altitude_m;
-            let limit = ALTITUDE_HOLD_SHARE_OF_U * u_max;
-            command.z = (ALTITUDE_HOLD_GAIN * (target_down - position.z)).clamp(-limit, limit);
-        }
-        let command = clamp_speed(command, u_max);
-        self.setpoint(command, self.hold_yaw_rad, out);
+        // q̂_k = p_k − (p* + x*): the docking point is at −q̂_k from the vehicle.
+        self.docked_target_m = Some(position - output.q_hat_m);
         out.record.k = Some(output.step);
         out.record.d_m = Some(range_m);
         out.record.range_is_new = Some(range_is_new);
@@ -1601,15 +1707,80 @@ impl MissionControl {
         out.record.landmark_std_m = output.landmark_std_m;
         out.record.range_bias_m = output.range_bias_m;
         out.record.range_bias_std_m = output.range_bias_std_m;
-        if output.xi_m < self.settings.docked_threshold_m {
-            let since = *self.docked_since_s.get_or_insert(now);
-            if now - since >= self.settings.docked_hold_s {
-                out.announce(Severity::Notice, format!("docked: xi {:.3} m", output.xi_m));
-                self.set_phase(Phase::Docked, out);
-            }
-        } else {
-            self.docked_since_s = None;
+        Some(output)
+    }
+
+    /// A law's velocity as it is sent: in 2-D the vertical part is the altitude hold's (a
+    /// P-controller to `altitude_m`, within its share of U), and the whole is saturated to U
+    /// (11), so no setpoint ever exceeds it.
+    fn shape_setpoint(&self, velocity: Ned, position: Ned) -> Ned {
+        let u_max = self.max_speed_m_s;
+        let mut command = velocity;
+        if self.dimension == Dimension::Two {
+            let target_down = -self.settings.altitude_m;
+            let limit = ALTITUDE_HOLD_SHARE_OF_U * u_max;
+            command.z = (ALTITUDE_HOLD_GAIN * (target_down - position.z)).clamp(-limit, limit);
         }
+        clamp_speed(command, u_max)
+    }
+
+    /// Docked with `on_docked = "hold"`: for `docked_hold_after_s` the vehicle is held on the
+    /// docking point as the law keeps estimating it (a late-converging estimate still moves it
+    /// closer instead of freezing an early one), then handed to the autopilot's own hold. A
+    /// pilot who takes the vehicle meanwhile has it: nothing more is sent.
+    fn hold_docked(
+        &mut self,
+        now: f64,
+        range: Option<RangeReading>,
+        range_age: Option<f64>,
+        position_age: Option<f64>,
+        out: &mut Out,
+    ) {
+        let held_s = self.docked_at_s.map_or(f64::INFINITY, |t| now - t);
+        if self.settings.on_docked != EndAction::Hold || held_s >= self.settings.docked_hold_after_s
+        {
+            self.zero_setpoint(out);
+            self.finish(now, ExitReason::Finished, out);
+            return;
+        }
+        if !self.vehicle.is_engaged() {
+            out.announce(
+                Severity::Notice,
+                format!(
+                    "the vehicle left rangedock's hold at the docking point after {held_s:.1} s \
+                     (mode {}, {}): it is the pilot's",
+                    self.vehicle.mode_name(),
+                    if self.vehicle.armed {
+                        "armed"
+                    } else {
+                        "disarmed"
+                    }
+                ),
+            );
+            self.end(ExitReason::Finished, out);
+            return;
+        }
+        let fresh = |age: Option<f64>, limit: f64| age.is_some_and(|a| a < limit);
+        let position = self
+            .vehicle
+            .position_m
+            .filter(|_| fresh(position_age, self.settings.position_timeout_s));
+        let Some(position) = position else {
+            self.zero_setpoint(out);
+            return;
+        };
+        if let Some(range) = range.filter(|_| fresh(range_age, self.settings.uwb_timeout_s))
+            && self.step_docking_law(range, position, out).is_none()
+        {
+            return;
+        }
+        let Some(target) = self.docked_target_m else {
+            self.zero_setpoint(out);
+            return;
+        };
+        let towards = self.dimension.project(target - position) * POSITION_HOLD_GAIN;
+        let command = self.shape_setpoint(towards, position);
+        self.setpoint(command, self.hold_yaw_rad, out);
     }
 
     /// One formation step: (22)–(24) or the robust law per edge in [`crate::formation`], fed by
@@ -1654,14 +1825,7 @@ impl MissionControl {
         out.sends
             .push(Outgoing::FormationState(wire_state(&output.broadcast)));
         self.last_step_position = Some(position);
-        let u_max = self.max_speed_m_s;
-        let mut command = output.velocity_m_s;
-        if self.dimension == Dimension::Two {
-            let target_down = -self.settings.altitude_m;
-            let limit = ALTITUDE_HOLD_SHARE_OF_U * u_max;
-            command.z = (ALTITUDE_HOLD_GAIN * (target_down - position.z)).clamp(-limit, limit);
-        }
-        let command = clamp_speed(command, u_max);
+        let command = self.shape_setpoint(output.velocity_m_s, position);
         self.setpoint(command, self.hold_yaw_rad, out);
         out.record.k = Some(output.step);
         out.record.d_m = landmark_m;

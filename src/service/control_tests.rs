@@ -908,9 +908,9 @@ fn a_drifting_altitude_estimate_on_the_ground_is_not_airborne() {
 fn take_off_attempts_are_bounded() {
     let mut b = px4_auto_on_the_ground_with_home();
     // Armed; every NAV_TAKEOFF is accepted and nothing happens (PX4: "Already higher than
-    // takeoff altitude").
+    // takeoff altitude"). Each is re-sent after the take-off confirmation timeout (10 s).
     let mut takeoffs = 0;
-    for _ in 0..300 {
+    for _ in 0..500 {
         let out = b.healthy(PX4_LOITER, true);
         let sent = commands(&out)
             .iter()
@@ -1465,4 +1465,200 @@ fn streams_are_set_to_what_the_controller_reads_one_request_per_ack() {
         sent.extend(now);
     }
     assert_eq!(sent, vec![(32, 30.0), (30, 10.0), (33, 0.0), (1, 0.0)]);
+}
+
+/// Field defect: ArduCopter reported landed_state TAKEOFF exactly 3.0 s after ACKing
+/// NAV_TAKEOFF (spool-up, then its throttle slew); the 3.0 s confirmation timeout fired first
+/// and sent the take-off again, which ArduCopter refused.
+#[test]
+fn an_arducopter_take_off_is_not_resent_while_it_spools_up_or_climbs() {
+    let mut b = Bench::new(AutopilotKind::ArduPilot, &mission(2, "engage = \"auto\""));
+    b.position = [0.0, 0.0, 0.0];
+    b.landed = Some(LandedState::OnGround);
+    b.healthy_until(APM_GUIDED, true, Phase::Ready, 5);
+    let mut takeoffs = 0;
+    let mut acked_at: Option<f64> = None;
+    for _ in 0..200 {
+        let t = b.t;
+        if let Some(at) = acked_at {
+            // Landed for 3.0 s after the ACK, then the take-off climb at 1 m/s, seen a little
+            // later (EXTENDED_SYS_STATE streams at 2 Hz).
+            if t - at >= 3.3 {
+                b.landed = Some(LandedState::Takeoff);
+                b.down_speed = -1.0;
+                b.position = [0.0, 0.0, -(t - at - 3.0)];
+            }
+        }
+        let out = b.healthy(APM_GUIDED, true);
+        let sent = commands(&out)
+            .iter()
+            .filter(|c| matches!(c, VehicleCommand::Takeoff { .. }))
+            .count();
+        if sent > 0 && acked_at.is_none() {
+            b.ack(22, AckResult::Accepted);
+            acked_at = Some(b.t);
+        }
+        takeoffs += sent;
+        if b.position[2] < -3.0 {
+            break;
+        }
+    }
+    assert_eq!(
+        takeoffs, 1,
+        "NAV_TAKEOFF re-sent during the spool-up or the climb"
+    );
+}
+
+/// Field defect: the pilot-engage message said "waiting for take-off" while the landed state
+/// was already IN_AIR and only the climb had not settled.
+#[test]
+fn a_pilot_engage_says_which_airborne_condition_is_pending() {
+    let mut b = pilot_px4();
+    b.landed = Some(LandedState::InAir);
+    b.down_speed = -0.4;
+    b.healthy_until(PX4_POSCTL, true, Phase::Ready, 5);
+    let mut lines = Vec::new();
+    for _ in 0..10 {
+        let out = b.healthy(PX4_OFFBOARD, true);
+        lines.extend(out.logs.iter().map(|l| l.text.clone()));
+    }
+    let pending: Vec<_> = lines.iter().filter(|l| l.contains("armed in")).collect();
+    assert_eq!(pending.len(), 1, "told once: {lines:?}");
+    assert!(
+        pending[0].contains("airborne, waiting for the climb to settle: climbing at 0.4 m/s"),
+        "{pending:?}"
+    );
+    assert!(!pending[0].contains("waiting for take-off"), "{pending:?}");
+    // On the ground by the landing detector, it says so.
+    let mut b = pilot_px4();
+    b.landed = Some(LandedState::OnGround);
+    b.healthy_until(PX4_POSCTL, true, Phase::Ready, 5);
+    let out = b.healthy(PX4_OFFBOARD, true);
+    assert!(
+        logged(
+            &out,
+            "not airborne yet (landed state OnGround): waiting for take-off"
+        ),
+        "{:?}",
+        out.logs
+    );
+}
+
+/// Docked at the first step (a threshold no estimate misses), with `on_docked = "hold"`.
+fn docked_px4(service: &str) -> Bench {
+    let mut b = pilot_px4_with(&format!(
+        "engage = \"pilot\"\ndocked_threshold_m = 1000.0\ndocked_hold_s = 0.05\n\
+         on_docked = \"hold\"\n{service}"
+    ));
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
+    b.healthy(PX4_OFFBOARD, true);
+    b.healthy_until(PX4_OFFBOARD, true, Phase::Docked, 3);
+    b
+}
+
+/// Field defect: after "docked" the vehicle was handed to the autopilot's hold at once, where
+/// the estimate was at that instant; a later, better estimate could not move it.
+#[test]
+fn docked_with_hold_keeps_flying_to_the_estimate_then_hands_over_to_the_autopilot() {
+    let mut b = docked_px4("docked_hold_after_s = 2.0");
+    let mut held = 0;
+    let mut stepped = 0;
+    let hand_over = loop {
+        assert!(b.t < 60.0, "never handed over");
+        let out = b.healthy(PX4_OFFBOARD, true);
+        if b.control.phase() == Phase::Docked {
+            // Every period of the hold: one setpoint towards the estimated docking point, which
+            // the law goes on estimating.
+            let sent = setpoints(&out);
+            assert_eq!(sent.len(), 1, "{:?}", out.sends);
+            let q_hat = out
+                .record
+                .q_hat_m
+                .expect("the law is stepped while holding");
+            let p = out.record.p_m.unwrap();
+            let v = sent[0];
+            let towards = [-q_hat[0], -q_hat[1]];
+            let dot = v[0] * towards[0] + v[1] * towards[1];
+            assert!(
+                dot >= 0.0,
+                "setpoint {v:?} points away from −q̂ {towards:?} at {p:?}"
+            );
+            assert!((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() <= 0.75 + 1e-12);
+            held += 1;
+            stepped += usize::from(out.record.k.is_some());
+            assert!(commands(&out).is_empty(), "no hand-over while holding");
+        } else {
+            break out;
+        }
+    };
+    assert!(
+        (19..=21).contains(&held),
+        "held {held} periods, want 2 s of them"
+    );
+    assert_eq!(stepped, held);
+    assert_eq!(b.control.phase(), Phase::Finishing);
+    assert!(commands(&hand_over).is_empty() || setpoints(&hand_over) == vec![[0.0; 3]]);
+    let out = b.healthy(PX4_OFFBOARD, true);
+    assert_eq!(
+        commands(&out),
+        vec![VehicleCommand::SetMode {
+            mode: FlightMode::Hold,
+            armed: true
+        }]
+    );
+    let out = b.healthy(PX4_LOITER, true);
+    assert_eq!(out.exit, Some(ExitReason::Finished));
+}
+
+#[test]
+fn a_pilot_who_takes_the_docked_vehicle_has_it() {
+    let mut b = docked_px4("");
+    b.healthy(PX4_OFFBOARD, true);
+    let out = b.healthy(PX4_POSCTL, true);
+    assert_eq!(out.exit, Some(ExitReason::Finished));
+    assert!(commands(&out).is_empty(), "never fight the pilot");
+    assert!(setpoints(&out).is_empty());
+    assert!(logged(&out, "it is the pilot's"), "{:?}", out.logs);
+}
+
+#[test]
+fn docked_hold_after_zero_hands_over_at_once() {
+    let mut b = docked_px4("docked_hold_after_s = 0.0");
+    let out = b.healthy(PX4_OFFBOARD, true);
+    assert_eq!(b.control.phase(), Phase::Finishing);
+    assert_eq!(setpoints(&out), vec![[0.0; 3]]);
+}
+
+/// Field defect: with no `system_id` in the mission, a spoofer whose heartbeat came first was
+/// pinned and "docked" while the real vehicle never moved.
+#[test]
+fn by_default_only_system_1_is_flown_and_first_heard_must_be_asked_for() {
+    let spoofer = |b: &mut Bench| {
+        b.events.push(TimedEvent {
+            at_s: b.t,
+            component_id: 1,
+            event: VehicleEvent::Heartbeat {
+                system_id: 42,
+                kind: AutopilotKind::Px4,
+                armed: true,
+                custom_mode: PX4_OFFBOARD,
+                mode: FlightMode::External,
+            },
+        });
+    };
+    let mut b = pilot_px4();
+    spoofer(&mut b);
+    let out = b.tick();
+    assert_eq!(b.control.phase(), Phase::WaitVehicle);
+    assert!(logged(&out, "system 42 component 1"), "{:?}", out.logs);
+    b.heartbeat(PX4_POSCTL, false);
+    let out = b.tick();
+    assert!(logged(&out, "vehicle 1 found"), "{:?}", out.logs);
+    // Asked for explicitly, the first heard is pinned, whoever it is.
+    let mut first_heard = mission(2, "engage = \"pilot\"");
+    first_heard.service.vehicle_system_id = None;
+    let mut b = Bench::new(AutopilotKind::Px4, &first_heard);
+    spoofer(&mut b);
+    let out = b.tick();
+    assert!(logged(&out, "vehicle 42 found"), "{:?}", out.logs);
 }

@@ -260,6 +260,14 @@ pub async fn run(
         "rangedock run: MAVLink {}, T = {} s, engage = {:?}",
         endpoints.mavlink.url, mission.docking.gains.period_s, mission.service.engage
     );
+    match mission.service.vehicle_system_id {
+        Some(id) => info!("flying the autopilot of system {}", id.get()),
+        None => warn!(
+            "[autopilot] system_id = \"first-heard\": the first autopilot heartbeat on the link \
+             decides which vehicle is flown; name the vehicle's id where anyone else can reach \
+             the port"
+        ),
+    }
     let control = MissionControl::new(&mission);
     run_control(
         control,
