@@ -132,6 +132,7 @@ max_distance_m = 30.0                       # geofence: farthest allowed from th
 mission_timeout_s = 600.0                   # abort if not docked this long after engaging (s)
 docked_threshold_m = 0.15                   # docked when ξ, the law's error indicator, stays below this (m) ...
 docked_hold_s = 3.0                         # ... for this long (s)
+docked_hold_after_s = 10.0                  # on_docked = "hold": rangedock holds the docking point this long, then PX4 Hold / ArduCopter BRAKE (s)
 log_dir = "/var/lib/rangedock"              # step log + tlog directory (the systemd unit's StateDirectory)
 "#
     )

@@ -63,6 +63,13 @@ fn every_autopilot_and_protocol_gives_a_commented_mission_that_checks() {
                 mission.contains(&format!("protocol = \"{uwb}\"")),
                 "{mission}"
             );
+            // The vehicle rangedock flies is named: only its heartbeats are obeyed.
+            assert!(
+                mission
+                    .lines()
+                    .any(|l| l.trim_start().starts_with("system_id = 1 ")),
+                "{mission}"
+            );
             // Every key is explained on its line.
             for line in mission.lines() {
                 let line = line.trim();

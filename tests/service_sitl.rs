@@ -69,6 +69,9 @@ fn dock_and_land(autopilot: &str) {
             assert!(speed <= 0.75 + 1e-9, "{speed}");
         }
     }
+    // One NAV_TAKEOFF: ArduCopter stays landed for 3.0 s after its ACK (spool-up, throttle
+    // slew), and a re-send meanwhile is refused (issue: the confirmation raced it).
+    assert_eq!(sent_count(&dir, "Takeoff"), 1, "{log}");
     assert_replays_exactly(&dir);
 }
 
@@ -92,7 +95,7 @@ fn docks_a_3d_mission_on_px4() {
     // position judges the docking point: a fly-through would not pass.
     let text = std::fs::read_to_string(&config)
         .unwrap()
-        .replace("on_docked = \"land\"", "on_docked = \"hold\"");
+        .replace("on_docked = \"land\"", HOLD_3S);
     std::fs::write(&config, text).unwrap();
     let mut run = start_service(&dir, &config);
     let status = run.wait_exit(Duration::from_secs(150));
@@ -100,7 +103,192 @@ fn docks_a_3d_mission_on_px4() {
     let error = docking_error(last_truth(&sitl.truth), [6.0, -3.0, -4.0], 3);
     assert!(error < 0.5, "true docking error {error} m\n{}", run.log());
     assert!(run.log().contains("docking -> docked"));
+    assert!(
+        run.log().contains("vehicle mode AUTO.LOITER"),
+        "{}",
+        run.log()
+    );
     assert_replays_exactly(&dir);
+}
+
+/// `on_docked = "hold"` with rangedock's own hold cut to 3 s (default 10 s).
+const HOLD_3S: &str = "on_docked = \"hold\"\ndocked_hold_after_s = 3.0";
+
+/// Field defect: "hold" on ArduCopter was LOITER, which flies the throttle stick as a climb
+/// rate; with the channel at its minimum (no RC) the vehicle sank to the ground after docking.
+/// Now rangedock holds it on its estimate of the docking point, then hands it to BRAKE.
+#[test]
+fn docks_a_3d_mission_on_ardupilot_and_the_vehicle_stays_where_it_docked() {
+    let dir = temp_dir("dock-3d-ardupilot");
+    let sitl = start_sitl(&dir, "ardupilot", &[]);
+    let config = mission(&dir, &sitl, "dimension = 3\noffset_m = [6.0, -3.0, -4.0]");
+    let text = std::fs::read_to_string(&config)
+        .unwrap()
+        .replace("on_docked = \"land\"", HOLD_3S);
+    std::fs::write(&config, text).unwrap();
+    let mut run = start_service(&dir, &config);
+    let status = run.wait_exit(Duration::from_secs(150));
+    let log = run.log();
+    assert!(status.success(), "{status}:\n{log}");
+    assert!(log.contains("docking -> docked"), "{log}");
+    assert!(log.contains("vehicle mode BRAKE"), "{log}");
+    // rangedock kept sending setpoints on the docking point after "docked".
+    let records = records(&dir);
+    let docked = records
+        .iter()
+        .position(|r| r["phase"] == "docked")
+        .expect("a docked period");
+    let held = records[docked..]
+        .iter()
+        .filter(|r| r["phase"] == "docked" && !r["sent_m_s"].is_null() && !r["k"].is_null())
+        .count();
+    assert!(held >= 25, "{held} periods held on the estimate");
+    // Four more seconds of the SITL's flight after rangedock exited: the vehicle is still there.
+    let exited_at = truth_timed(&sitl.truth).last().unwrap().0;
+    wait_until(Duration::from_secs(30), || {
+        truth_timed(&sitl.truth)
+            .last()
+            .is_some_and(|(t, _)| *t > exited_at + 4.0)
+    });
+    let error = docking_error(last_truth(&sitl.truth), [6.0, -3.0, -4.0], 3);
+    assert!(
+        error < 0.5,
+        "true docking error 4 s after exit {error} m\n{log}"
+    );
+    assert_replays_exactly(&dir);
+}
+
+/// Field defect: with a shipped mission (no `system_id`) a second sender on the UDP port whose
+/// heartbeat came first (system 42, claiming to be an armed PX4 in OFFBOARD, streaming
+/// positions) was pinned and "docked", while the real vehicle never moved.
+#[test]
+fn a_spoofer_heard_first_is_not_flown_with_the_shipped_mission() {
+    let dir = temp_dir("spoofer");
+    let port = free_udp_port();
+    let sitl = start_sitl_for(&dir, "px4", &[], Some(port));
+    let spoofer = Spoofer::start(port);
+    let shipped = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config/sitl-px4.toml"),
+    )
+    .unwrap();
+    assert!(
+        !shipped.contains("system_id"),
+        "the shipped mission names no system"
+    );
+    let text = shipped
+        .lines()
+        .map(|line| match line.split_once('=') {
+            Some((key, _)) if key.trim() == "url" => format!("url = \"{}\"", sitl.url),
+            Some((key, _)) if key.trim() == "port" => {
+                format!("port = \"{}\"", sitl.uwb_link.display())
+            }
+            Some((key, _)) if key.trim() == "log_dir" => {
+                format!("log_dir = \"{}\"", dir.join("logs").display())
+            }
+            _ => line.to_owned(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let config = dir.join("mission.toml");
+    std::fs::write(&config, text).unwrap();
+    // The spoofer is on the port before the service listens.
+    wait_until(Duration::from_secs(5), || spoofer.sent() > 20);
+    let mut run = start_service(&dir, &config);
+    let status = run.wait_exit(Duration::from_secs(120));
+    let log = run.log();
+    assert!(status.success(), "{status}:\n{log}");
+    assert!(log.contains("flying the autopilot of system 1"), "{log}");
+    assert!(log.contains("vehicle 1 found"), "{log}");
+    assert!(!log.contains("vehicle 42 found"), "{log}");
+    let error = docking_error(last_truth(&sitl.truth), [6.0, -3.0, 0.0], 2);
+    assert!(error < 0.3, "true docking error {error} m\n{log}");
+}
+
+/// A second MAVLink sender on the service's UDP port: system 42, an armed PX4 in OFFBOARD,
+/// in the air, at 20 Hz.
+struct Spoofer {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    sent: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Spoofer {
+    fn start(port: u16) -> Self {
+        use mavlink::dialects::common::{
+            EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot,
+            MavLandedState, MavMessage, MavModeFlag, MavState, MavType,
+        };
+        use std::sync::atomic::Ordering;
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let sent = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let (stop_flag, counter) = (stop.clone(), sent.clone());
+        let thread = std::thread::spawn(move || {
+            let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+            let header = mavlink::MavHeader {
+                system_id: 42,
+                component_id: 1,
+                sequence: 0,
+            };
+            let messages = |n: u64| {
+                [
+                    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                        custom_mode: 6 << 16,
+                        mavtype: MavType::MAV_TYPE_QUADROTOR,
+                        autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+                        base_mode: MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+                            | MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                        system_status: MavState::MAV_STATE_ACTIVE,
+                        mavlink_version: 3,
+                    }),
+                    MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                        time_boot_ms: (n * 50) as u32,
+                        z: -2.5,
+                        ..Default::default()
+                    }),
+                    MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+                        landed_state: MavLandedState::MAV_LANDED_STATE_IN_AIR,
+                        ..Default::default()
+                    }),
+                ]
+            };
+            let mut n = 0u64;
+            while !stop_flag.load(Ordering::Relaxed) {
+                let mut datagram = Vec::new();
+                for message in messages(n) {
+                    mavlink::write_versioned_msg(
+                        &mut datagram,
+                        mavlink::MavlinkVersion::V2,
+                        header,
+                        &message,
+                    )
+                    .unwrap();
+                }
+                // Refused while nothing listens yet: it keeps trying.
+                let _ = socket.send_to(&datagram, ("127.0.0.1", port));
+                n += 1;
+                counter.fetch_add(1, Ordering::Relaxed);
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        });
+        Self {
+            stop,
+            sent,
+            thread: Some(thread),
+        }
+    }
+
+    fn sent(&self) -> u64 {
+        self.sent.load(std::sync::atomic::Ordering::Relaxed)
+    }
+}
+
+impl Drop for Spoofer {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
 }
 
 #[test]

@@ -317,6 +317,17 @@ pub fn records(dir: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// How many MAVLink commands of `kind` (its name in the step log, e.g. "Takeoff") the service
+/// sent, by its step log.
+pub fn sent_count(dir: &Path, kind: &str) -> usize {
+    records(dir)
+        .iter()
+        .filter_map(|r| r["sent"].as_array())
+        .flatten()
+        .filter(|s| s["Command"]["command"].get(kind).is_some())
+        .count()
+}
+
 pub fn assert_replays_exactly(dir: &Path) {
     let out = Command::new(env!("CARGO_BIN_EXE_rangedock"))
         .arg("replay")

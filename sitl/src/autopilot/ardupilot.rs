@@ -4,11 +4,23 @@
 //! GCS asks for them (SET_MESSAGE_INTERVAL or REQUEST_DATA_STREAM).
 //!
 //! On the ground it behaves as ArduCopter does there:
-//! - A GUIDED MAV_CMD_NAV_TAKEOFF first spools the motors up for `MOT_SPOOL_TIME` (0.5 s);
-//!   the copter stays landed until the spool-up is complete, then climbs
-//!   (ArduPilot ArduCopter/takeoff.cpp `Mode::auto_takeoff_run` @5eb5720: "aircraft
-//!   stays in landed state until rotor speed runup has finished";
+//! - A GUIDED MAV_CMD_NAV_TAKEOFF first spools the motors up for `MOT_SPOOL_TIME` (0.5 s),
+//!   then slews the throttle up over `TKOFF_SLEW_TIME` (2 s) before the land detector lets go;
+//!   the copter stays landed (landed_state ON_GROUND) until then, and a second NAV_TAKEOFF
+//!   meanwhile is refused (ArduPilot ArduCopter/takeoff.cpp `_AutoTakeoff::run`: "aircraft
+//!   stays in landed state until rotor speed run up has finished", then the throttle slew;
 //!   libraries/AP_Motors/AP_MotorsMulticopter.h `AP_MOTORS_SPOOL_UP_TIME_DEFAULT` 0.5 s).
+//!   With the 0.5 s the climb takes to clear the land detector this is the 3.0 s from ACK to
+//!   landed_state TAKEOFF that ArduCopter V4.7.0-dev SITL showed in six of six take-offs
+//!   flown against rangedock.
+//! - LOITER flies the pilot's throttle stick as a climb rate, as ALT_HOLD does: inside the
+//!   dead zone (`THR_DZ`, ±10 % around mid-stick) it holds the altitude, below it it descends
+//!   in proportion down to `PILOT_SPEED_DN` (0: `PILOT_SPEED_UP`, 2.5 m/s) at the stick's
+//!   minimum (ardupilot.org copter/docs/altholdmode.html "Controls"; ArduCopter/Attitude.cpp
+//!   `get_pilot_desired_climb_rate`). This stub has no RC: its throttle channel reads 1000 µs,
+//!   the minimum, which is what ArduCopter's SITL reads with no RC and what a pilot's stick is
+//!   after flying in GUIDED; so a vehicle left in LOITER sinks to the ground. BRAKE holds
+//!   where it stopped and ignores the sticks (copter/docs/brake-mode.html).
 //! - A SET_POSITION_TARGET_LOCAL_NED or SET_POSITION_TARGET_GLOBAL_INT in GUIDED switches the
 //!   guided sub-mode away from the take-off: a take-off in progress is replaced. While landed the
 //!   new sub-mode does nothing (`is_disarmed_or_landed()`, ArduPilot
@@ -36,7 +48,7 @@ use super::messages::{self, id};
 use super::params::{Changed, Encoding, Kind, ParamTable, spec};
 use super::setpoint::{ArduPilotTarget, ardupilot_target};
 use super::{AutopilotParams, Command, Outbox, finite};
-use crate::world::{Guidance, SimVehicle, VehicleEvent};
+use crate::world::{AxisTarget, Guidance, SimVehicle, VehicleEvent, YawTarget};
 
 /// `GUID_TIMEOUT` default (s).
 pub const GUIDED_TIMEOUT_S: f64 = 3.0;
@@ -44,6 +56,17 @@ pub const GUIDED_TIMEOUT_S: f64 = 3.0;
 pub const DISARM_DELAY_S: f64 = 10.0;
 /// `MOT_SPOOL_TIME` default (s): spool-up before a take-off leaves the ground.
 pub const SPOOL_UP_S: f64 = 0.5;
+/// `TKOFF_SLEW_TIME` default (s): the take-off throttle's slew after the spool-up.
+pub const TAKEOFF_SLEW_S: f64 = 2.0;
+/// From the end of the slew until the land detector reports the climb (s): the rest of the
+/// 3.0 s measured on ArduCopter V4.7.0-dev SITL, not a documented parameter.
+pub const TAKEOFF_DETECT_S: f64 = 0.5;
+/// The throttle channel with no RC (µs): its minimum.
+pub const THROTTLE_NO_RC_US: f64 = 1000.0;
+/// `PILOT_SPEED_UP` default (cm/s); `PILOT_SPEED_DN` 0 means "the same".
+pub const PILOT_SPEED_UP_CM_S: f64 = 250.0;
+/// `THR_DZ` default: the dead zone around mid-stick, in throttle units of 0–1000.
+pub const THROTTLE_DEAD_ZONE: f64 = 100.0;
 /// Time from touchdown in LAND to disarm (s).
 pub const LAND_DISARM_S: f64 = 1.0;
 
@@ -120,12 +143,14 @@ fn param_table(system_id: u8, params: &AutopilotParams) -> ParamTable {
             spec("SYSID_MYGCS", Kind::Int16, GCS_SYSTEM_ID),
             spec("DISARM_DELAY", Kind::Int8, DISARM_DELAY_S),
             spec("MOT_SPOOL_TIME", Kind::Real32, SPOOL_UP_S),
+            spec("TKOFF_SLEW_TIME", Kind::Real32, TAKEOFF_SLEW_S),
+            spec("PILOT_SPEED_UP", Kind::Int16, PILOT_SPEED_UP_CM_S),
+            spec("PILOT_SPEED_DN", Kind::Int16, 0.0),
+            spec("THR_DZ", Kind::Int16, THROTTLE_DEAD_ZONE),
             // Listed for clients; their behaviour is not modelled.
             spec("WPNAV_SPEED", Kind::Real32, 1000.0),
             spec("WPNAV_SPEED_UP", Kind::Real32, 250.0),
             spec("WPNAV_SPEED_DN", Kind::Real32, 150.0),
-            spec("PILOT_SPEED_UP", Kind::Int16, 250.0),
-            spec("PILOT_SPEED_DN", Kind::Int16, 0.0),
             spec("LAND_SPEED", Kind::Int16, 50.0),
             spec("RTL_ALT", Kind::Int32, 1500.0),
             spec("FENCE_ENABLE", Kind::Int8, 0.0),
@@ -244,6 +269,32 @@ impl ArduPilot {
         for m in group_members(group) {
             self.core.streams.set(*m, interval_s, now_s);
         }
+    }
+
+    /// The climb rate the throttle stick asks for (m/s, up), as ArduCopter's
+    /// `get_pilot_desired_climb_rate`: zero inside `THR_DZ` around mid-stick, proportional
+    /// outside it, full `PILOT_SPEED_DN` at the stick's minimum.
+    fn pilot_climb_rate_m_s(&self) -> f64 {
+        // RC3 1100–1900 µs (its default RC3_MIN/MAX) onto the throttle's 0–1000.
+        let throttle = ((THROTTLE_NO_RC_US - 1100.0) / 800.0 * 1000.0).clamp(0.0, 1000.0);
+        let dead_zone = self
+            .core
+            .param("THR_DZ", THROTTLE_DEAD_ZONE)
+            .clamp(0.0, 400.0);
+        let up_cm_s = self.core.param("PILOT_SPEED_UP", PILOT_SPEED_UP_CM_S);
+        let down_cm_s = match self.core.param("PILOT_SPEED_DN", 0.0) {
+            d if d > 0.0 => d,
+            _ => up_cm_s,
+        };
+        let (bottom, top) = (500.0 - dead_zone, 500.0 + dead_zone);
+        let rate_cm_s = if throttle < bottom {
+            -down_cm_s * (bottom - throttle) / bottom
+        } else if throttle > top {
+            up_cm_s * (throttle - top) / (1000.0 - top)
+        } else {
+            0.0
+        };
+        rate_cm_s / 100.0
     }
 
     fn is_for_me(&self, target_system: u8, target_component: u8) -> bool {
@@ -387,6 +438,24 @@ impl Personality for ArduPilot {
                 let home = self.core.home_local_m;
                 Guidance::HoldAt(Ned::new(home.x, home.y, here.z))
             }
+            // The horizontal position held, the throttle stick flown as a climb rate.
+            CopterMode::Loiter | CopterMode::AltHold => Guidance::Track {
+                axes: [
+                    AxisTarget {
+                        position_m: Some(here.x),
+                        velocity_m_s: None,
+                    },
+                    AxisTarget {
+                        position_m: Some(here.y),
+                        velocity_m_s: None,
+                    },
+                    AxisTarget {
+                        position_m: None,
+                        velocity_m_s: Some(-self.pilot_climb_rate_m_s()),
+                    },
+                ],
+                yaw: YawTarget::Hold,
+            },
             _ => Guidance::HoldAt(here),
         }
     }
@@ -449,7 +518,11 @@ impl Personality for ArduPilot {
     /// Only in GUIDED, armed and on the ground; param7 is the altitude above home (0 or NaN:
     /// the default).
     fn takeoff(&mut self, altitude_param: f32, now: &mut Now<'_>) -> MavResult {
-        if self.core.mode != CopterMode::Guided || !self.core.armed || !now.v.is_on_ground() {
+        if self.core.mode != CopterMode::Guided
+            || !self.core.armed
+            || !now.v.is_on_ground()
+            || self.spooling_takeoff.is_some()
+        {
             return MavResult::MAV_RESULT_FAILED;
         }
         let altitude_m = finite(altitude_param)
@@ -460,10 +533,13 @@ impl Personality for ArduPilot {
             altitude_m,
             hold_ne_m: [here.x, here.y],
         };
-        // Landed until the motors have spooled up (takeoff.cpp); the climb starts in `failsafes`.
+        // Landed until the motors have spooled up and the throttle has slewed up (takeoff.cpp);
+        // the climb starts in `failsafes`.
         self.velocity_target_s = None;
         let spool_up_s = self.core.param("MOT_SPOOL_TIME", SPOOL_UP_S).max(0.0);
-        self.spooling_takeoff = Some((now.t_s + spool_up_s, climb));
+        let slew_s = self.core.param("TKOFF_SLEW_TIME", TAKEOFF_SLEW_S).max(0.0);
+        let landed_s = spool_up_s + slew_s + TAKEOFF_DETECT_S;
+        self.spooling_takeoff = Some((now.t_s + landed_s, climb));
         now.v.set_guidance(Guidance::Idle);
         MavResult::MAV_RESULT_ACCEPTED
     }
@@ -505,7 +581,11 @@ impl Personality for ArduPilot {
                 .set_guidance(Guidance::HoldAt(common::here(now.v, now.t_s))),
             VehicleEvent::TouchDown => {
                 self.on_ground_since_s = now.t_s;
-                if self.core.mode == CopterMode::Guided {
+                // Landed in GUIDED, or in LOITER/ALT_HOLD with the stick low: ground idle.
+                if matches!(
+                    self.core.mode,
+                    CopterMode::Guided | CopterMode::Loiter | CopterMode::AltHold
+                ) {
                     now.v.set_guidance(Guidance::Idle);
                 }
             }
@@ -683,12 +763,24 @@ mod flight_tests {
         assert!(b.vehicle().is_on_ground());
     }
 
+    /// Time from the NAV_TAKEOFF ACK to lift-off: spool-up, throttle slew, land detector.
+    const LANDED_AFTER_ACK_S: f64 = SPOOL_UP_S + TAKEOFF_SLEW_S + TAKEOFF_DETECT_S;
+
     #[test]
     fn without_targets_the_takeoff_waits_for_the_spool_up_then_climbs() {
         let mut b = guided_takeoff(3.0);
-        // MOT_SPOOL_TIME 0.5 s.
-        b.step(0.45);
+        assert!((LANDED_AFTER_ACK_S - 3.0).abs() < 1e-12);
+        b.step(LANDED_AFTER_ACK_S - 0.05);
         assert!(b.vehicle().is_on_ground(), "landed while spooling up");
+        // A second take-off meanwhile is refused, as ArduCopter refused rangedock's re-send.
+        b.send(&long(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            [0., 0., 0., 0., 0., 0., 3.0],
+        ));
+        assert_eq!(
+            b.acks(),
+            [(MavCmd::MAV_CMD_NAV_TAKEOFF, MavResult::MAV_RESULT_FAILED)]
+        );
         b.step(0.1);
         assert!(!b.vehicle().is_on_ground());
         b.step(8.0);
@@ -699,7 +791,7 @@ mod flight_tests {
     #[test]
     fn a_target_after_lift_off_replaces_the_climb() {
         let mut b = guided_takeoff(3.0);
-        b.step(SPOOL_UP_S + 1.0);
+        b.step(LANDED_AFTER_ACK_S + 1.0);
         let lifted_m = b.vehicle().height_m();
         assert!(lifted_m > 0.3 && lifted_m < 2.0, "{lifted_m}");
         b.step_sending(5.0, &velocity_target(0.0, 0.0, 0.0), 0.05);
@@ -726,7 +818,8 @@ mod flight_tests {
             MavCmd::MAV_CMD_NAV_TAKEOFF,
             [0., 0., 0., 0., 0., 0., 3.0],
         ));
-        b.step(0.4);
+        // ON_GROUND through the spool-up and the throttle slew (3.0 s from the ACK).
+        b.step(2.9);
         assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_ON_GROUND));
         b.step(1.0);
         assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_TAKEOFF));
@@ -911,5 +1004,47 @@ mod flight_tests {
         b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
         b.step(15.0);
         assert!(b.ap.is_armed());
+    }
+
+    /// Airborne in GUIDED at 3 m, then switched to `mode`.
+    fn hovering_then(mode: CopterMode) -> Bench<ArduPilot> {
+        let mut b = guided_takeoff(3.0);
+        b.step(LANDED_AFTER_ACK_S + 8.0);
+        assert!((b.vehicle().height_m() - 3.0).abs() < 0.15);
+        b.send(&set_mode(mode));
+        b.step(0.05);
+        b
+    }
+
+    /// Field defect: rangedock's "hold" was LOITER, and LOITER with the throttle channel at
+    /// its minimum (no RC) descends at PILOT_SPEED_DN, to the ground.
+    #[test]
+    fn loiter_with_the_throttle_low_sinks_to_the_ground_and_brake_holds() {
+        let mut b = hovering_then(CopterMode::Loiter);
+        let start = b.vehicle().height_m();
+        b.step(1.0);
+        let after_1_s = b.vehicle().height_m();
+        assert!(after_1_s < start - 1.0, "{start} m → {after_1_s} m");
+        b.step(3.0);
+        assert!(b.vehicle().is_on_ground(), "{} m", b.vehicle().height_m());
+        let mut b = hovering_then(CopterMode::Brake);
+        let start = b.vehicle().true_position_m();
+        b.step(10.0);
+        let moved = (b.vehicle().true_position_m() - start).norm();
+        assert!(moved < 0.05, "BRAKE moved {moved} m");
+    }
+
+    #[test]
+    fn the_pilot_climb_rate_follows_the_stick_and_its_dead_zone() {
+        let mut b = Bench::new(ArduPilot::boot);
+        b.step(0.1);
+        // The stick at its minimum: the full PILOT_SPEED_DN (0 → PILOT_SPEED_UP).
+        assert!((b.ap.pilot_climb_rate_m_s() + 2.5).abs() < 1e-9);
+        b.send(&param_set(
+            "PILOT_SPEED_DN",
+            150.0,
+            MavParamType::MAV_PARAM_TYPE_INT16,
+        ));
+        assert!((b.ap.pilot_climb_rate_m_s() + 1.5).abs() < 1e-9);
     }
 }

@@ -381,6 +381,9 @@ impl Personality for Px4 {
         let here = common::here(v, now_s);
         match mode {
             Px4Mode::Position | Px4Mode::Hold if v.is_on_ground() => Guidance::Idle,
+            // Hold "stops and hovers, maintaining its position and altitude"; sticks would take
+            // it to Position mode only when moved (`MAN_OVERRIDE_SPD`, formerly
+            // `COM_RC_OVERRIDE`), and this stub has no RC (docs.px4.io flight_modes_mc/hold.html).
             Px4Mode::Position | Px4Mode::Hold => Guidance::HoldAt(here),
             Px4Mode::Takeoff => Guidance::Climb {
                 altitude_m: self
