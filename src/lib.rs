@@ -39,3 +39,4 @@ pub mod safety;
 pub mod service;
 pub mod sim;
 pub mod uwb;
+pub mod vocabulary;

@@ -728,7 +728,7 @@ fn run_service(path: &std::path::Path, overrides: &[String], agent: Option<u32>)
 }
 
 fn replay(path: &std::path::Path) -> ExitCode {
-    match rangedock::flightlog::replay(path) {
+    match rangedock::service::replay::replay(path) {
         Ok(report) => {
             println!(
                 "{} periods replayed ({} core steps), {} differ in what was sent{}{}",

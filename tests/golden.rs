@@ -139,7 +139,7 @@ fn a_recorded_sitl_flight_replays_bit_for_bit() {
     {
         bless_flight(std::path::Path::new(&fresh), &log);
     }
-    let report = rangedock::flightlog::replay(&log).unwrap();
+    let report = rangedock::service::replay::replay(&log).unwrap();
     assert_eq!(
         report.mismatches, 0,
         "the controller no longer sends what it sent in this flight; first difference: {:?}",

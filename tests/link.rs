@@ -14,7 +14,7 @@ use mavlink::{MavHeader, MavlinkVersion};
 use rangedock::autopilot::link::{self, LinkConfig, LinkEvent, Receive};
 use rangedock::autopilot::udp_peer::Identity;
 use rangedock::autopilot::{AutopilotKind, FlightMode, VehicleEvent};
-use rangedock::service::records::Recorder;
+use rangedock::flightlog::recorder::Recorder;
 
 fn frame(version: MavlinkVersion, message: &MavMessage) -> Vec<u8> {
     let header = MavHeader {

@@ -96,18 +96,20 @@ fn a_step_log_cut_short_replays_up_to_its_last_whole_record() {
     let golden =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/sitl-px4-dock.steps.jsonl");
     let text = std::fs::read_to_string(golden).unwrap();
-    let whole = rangedock::flightlog::replay_from(Cursor::new(&text), Path::new("whole")).unwrap();
+    let whole =
+        rangedock::service::replay::replay_from(Cursor::new(&text), Path::new("whole")).unwrap();
     assert!(!whole.truncated_tail && whole.ticks > 100);
     // A kill inside the last write: the last line stops half way, with no newline.
     let last_start = text.trim_end().rfind('\n').unwrap() + 1;
     let cut = &text[..last_start + (text.len() - last_start) / 2];
-    let report = rangedock::flightlog::replay_from(Cursor::new(cut), Path::new("cut")).unwrap();
+    let report =
+        rangedock::service::replay::replay_from(Cursor::new(cut), Path::new("cut")).unwrap();
     assert!(report.truncated_tail);
     assert_eq!(report.ticks, whole.ticks - 1);
     assert_eq!(report.mismatches, 0);
     // The same half line anywhere else is an error naming its line, not a tolerated tail.
     let middle = format!("{cut}\n{}", &text[last_start..]);
-    let error = rangedock::flightlog::replay_from(Cursor::new(middle), Path::new("middle"))
+    let error = rangedock::service::replay::replay_from(Cursor::new(middle), Path::new("middle"))
         .unwrap_err()
         .to_string();
     let line = text[..last_start].lines().count() + 1;

@@ -33,8 +33,6 @@
 
 #![cfg_attr(not(test), deny(clippy::indexing_slicing, clippy::panic))]
 
-use serde::{Deserialize, Serialize};
-
 /// `V2_EXTENSION.message_type` of a formation state.
 pub const MESSAGE_TYPE: u16 = 0xD0C4;
 /// The layout written by [`encode`] and the only one [`decode`] reads.
@@ -47,22 +45,7 @@ pub const PAYLOAD_CAPACITY: usize = 249;
 const FLAG_Q_HAT: u8 = 1 << 0;
 const FLAG_STD: u8 = 1 << 1;
 
-/// One agent's broadcast, as carried on the wire.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct FormationState {
-    /// Sender agent id (not its MAVLink system id).
-    pub agent_id: u32,
-    /// When the sender took the step this state comes from, on the sender's clock (s).
-    pub time_s: f64,
-    /// The sender's position in its own odometry frame (m, NED).
-    pub position_m: [f64; 3],
-    /// The velocity the sender commanded at that step (m/s, NED).
-    pub velocity_m_s: [f64; 3],
-    /// The sender's q̂ (m, NED), once it has one.
-    pub q_hat_m: Option<[f64; 3]>,
-    /// Largest std of that q̂ (m), when the sender's law has one.
-    pub q_std_m: Option<f64>,
-}
+pub use crate::vocabulary::vehicle::FormationState;
 
 /// Why a payload was refused.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]

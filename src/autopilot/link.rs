@@ -32,7 +32,7 @@ use tokio::sync::mpsc;
 use super::signing::{self, Rejection, Signer, SigningKey, TimestampFile};
 use super::translate::{self, Translation, VehicleEvent};
 use super::udp_peer;
-use crate::service::records::{Record, Recorder};
+use crate::flightlog::recorder::{Record, Recorder};
 
 /// MAV_COMP_ID_ONBOARD_COMPUTER.
 pub const COMPANION_COMPONENT_ID: u8 = 191;

@@ -1,315 +1,52 @@
 //! Pure translation between MAVLink messages and rangedock's vehicle events and commands.
 //! No I/O: the link task feeds received messages in and sends what these functions build.
 
+use super::formation_wire::{self, FormationState};
+use crate::geometry::Ned;
+use crate::vocabulary::vehicle::{
+    APM_BRAKE, APM_GUIDED, APM_LAND, APM_RTL, PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_SUB_LAND,
+    PX4_SUB_LOITER, PX4_SUB_RTL,
+};
+pub use crate::vocabulary::vehicle::{
+    AckResult, AutopilotKind, FlightMode, LandedState, Outgoing, Severity, VehicleCommand,
+    VehicleEvent, mode_name,
+};
 use mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavComponent, MavFrame,
     MavLandedState, MavMessage, MavModeFlag, MavResult, MavSeverity, MavState, MavType,
     PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA, V2_EXTENSION_DATA,
 };
-use serde::{Deserialize, Serialize};
 
-use super::formation_wire::{self, FormationState};
-use crate::geometry::Ned;
-use crate::service::control::{Outgoing, Severity, VehicleCommand};
-
-/// Which autopilot firmware the vehicle runs (from HEARTBEAT.autopilot, or forced in config).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum AutopilotKind {
-    Px4,
-    ArduPilot,
-}
-
-/// The flight modes the service cares about, decoded from HEARTBEAT.custom_mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum FlightMode {
-    /// PX4 OFFBOARD or ArduPilot GUIDED: external setpoints fly the vehicle.
-    External,
-    /// A mode that keeps the vehicle where it is whatever the sticks say: PX4 AUTO.LOITER
-    /// ("Hold": position and altitude held, sticks ignored unless moved past
-    /// `MAN_OVERRIDE_SPD`/`COM_RC_OVERRIDE`, docs.px4.io flight_modes_mc/hold.html) or ArduCopter
-    /// BRAKE (stops and holds, "does not accept any input from the pilot",
-    /// ardupilot.org copter/docs/brake-mode.html). ArduCopter LOITER is not one: it flies the
-    /// throttle stick as a climb rate (a stick at its minimum descends at `PILOT_SPEED_DN`).
-    Hold,
-    Land,
-    ReturnToLaunch,
-    Takeoff,
-    /// Anything else (manual, position control, missions …), with the raw custom_mode.
-    Other(u32),
-}
-
-/// PX4 main/sub modes (px4_custom_mode.h).
-const PX4_MAIN_AUTO: u32 = 4;
-const PX4_MAIN_OFFBOARD: u32 = 6;
-const PX4_SUB_TAKEOFF: u32 = 2;
-const PX4_SUB_LOITER: u32 = 3;
-const PX4_SUB_RTL: u32 = 5;
-const PX4_SUB_LAND: u32 = 6;
-/// ArduCopter mode numbers.
-const APM_GUIDED: u32 = 4;
-const APM_RTL: u32 = 6;
-const APM_LAND: u32 = 9;
-const APM_BRAKE: u32 = 17;
-
-impl FlightMode {
-    pub fn decode(kind: AutopilotKind, custom_mode: u32) -> Self {
-        match kind {
-            AutopilotKind::Px4 => {
-                let main = (custom_mode >> 16) & 0xFF;
-                let sub = (custom_mode >> 24) & 0xFF;
-                match (main, sub) {
-                    (PX4_MAIN_OFFBOARD, _) => FlightMode::External,
-                    (PX4_MAIN_AUTO, PX4_SUB_LOITER) => FlightMode::Hold,
-                    (PX4_MAIN_AUTO, PX4_SUB_LAND) => FlightMode::Land,
-                    (PX4_MAIN_AUTO, PX4_SUB_RTL) => FlightMode::ReturnToLaunch,
-                    (PX4_MAIN_AUTO, PX4_SUB_TAKEOFF) => FlightMode::Takeoff,
-                    _ => FlightMode::Other(custom_mode),
-                }
-            }
-            AutopilotKind::ArduPilot => match custom_mode {
-                APM_GUIDED => FlightMode::External,
-                APM_BRAKE => FlightMode::Hold,
-                APM_LAND => FlightMode::Land,
-                APM_RTL => FlightMode::ReturnToLaunch,
-                other => FlightMode::Other(other),
-            },
+/// DO_SET_MODE params 2 and 3 for `mode`, if the service ever requests it.
+fn set_mode_params(mode: FlightMode, kind: AutopilotKind) -> Option<(f32, f32)> {
+    match (kind, mode) {
+        (AutopilotKind::Px4, FlightMode::External) => Some((PX4_MAIN_OFFBOARD as f32, 0.0)),
+        (AutopilotKind::Px4, FlightMode::Hold) => {
+            Some((PX4_MAIN_AUTO as f32, PX4_SUB_LOITER as f32))
         }
-    }
-
-    /// DO_SET_MODE params 2 and 3 for this mode, if the service ever requests it.
-    fn set_mode_params(self, kind: AutopilotKind) -> Option<(f32, f32)> {
-        match (kind, self) {
-            (AutopilotKind::Px4, FlightMode::External) => Some((PX4_MAIN_OFFBOARD as f32, 0.0)),
-            (AutopilotKind::Px4, FlightMode::Hold) => {
-                Some((PX4_MAIN_AUTO as f32, PX4_SUB_LOITER as f32))
-            }
-            (AutopilotKind::Px4, FlightMode::Land) => {
-                Some((PX4_MAIN_AUTO as f32, PX4_SUB_LAND as f32))
-            }
-            (AutopilotKind::Px4, FlightMode::ReturnToLaunch) => {
-                Some((PX4_MAIN_AUTO as f32, PX4_SUB_RTL as f32))
-            }
-            (AutopilotKind::ArduPilot, FlightMode::External) => Some((APM_GUIDED as f32, 0.0)),
-            (AutopilotKind::ArduPilot, FlightMode::Hold) => Some((APM_BRAKE as f32, 0.0)),
-            (AutopilotKind::ArduPilot, FlightMode::Land) => Some((APM_LAND as f32, 0.0)),
-            (AutopilotKind::ArduPilot, FlightMode::ReturnToLaunch) => Some((APM_RTL as f32, 0.0)),
-            _ => None,
+        (AutopilotKind::Px4, FlightMode::Land) => Some((PX4_MAIN_AUTO as f32, PX4_SUB_LAND as f32)),
+        (AutopilotKind::Px4, FlightMode::ReturnToLaunch) => {
+            Some((PX4_MAIN_AUTO as f32, PX4_SUB_RTL as f32))
         }
+        (AutopilotKind::ArduPilot, FlightMode::External) => Some((APM_GUIDED as f32, 0.0)),
+        (AutopilotKind::ArduPilot, FlightMode::Hold) => Some((APM_BRAKE as f32, 0.0)),
+        (AutopilotKind::ArduPilot, FlightMode::Land) => Some((APM_LAND as f32, 0.0)),
+        (AutopilotKind::ArduPilot, FlightMode::ReturnToLaunch) => Some((APM_RTL as f32, 0.0)),
+        _ => None,
     }
 }
 
-/// PX4 main mode names (px4_custom_mode.h: `PX4_CUSTOM_MAIN_MODE_*`), index = main mode.
-const PX4_MAIN_NAMES: [&str; 11] = [
-    "",
-    "MANUAL",
-    "ALTCTL",
-    "POSCTL",
-    "AUTO",
-    "ACRO",
-    "OFFBOARD",
-    "STABILIZED",
-    "RATTITUDE",
-    "SIMPLE",
-    "TERMINATION",
-];
-/// PX4 AUTO sub-mode names (`PX4_CUSTOM_SUB_MODE_AUTO_*`), index = sub mode.
-const PX4_AUTO_NAMES: [&str; 11] = [
-    "",
-    "READY",
-    "TAKEOFF",
-    "LOITER",
-    "MISSION",
-    "RTL",
-    "LAND",
-    "",
-    "FOLLOW_TARGET",
-    "PRECLAND",
-    "VTOL_TAKEOFF",
-];
-/// ArduCopter flight mode names (Copter's `Mode::Number`), index = custom_mode.
-const COPTER_NAMES: [&str; 29] = [
-    "STABILIZE",
-    "ACRO",
-    "ALT_HOLD",
-    "AUTO",
-    "GUIDED",
-    "LOITER",
-    "RTL",
-    "CIRCLE",
-    "",
-    "LAND",
-    "",
-    "DRIFT",
-    "",
-    "SPORT",
-    "FLIP",
-    "AUTOTUNE",
-    "POSHOLD",
-    "BRAKE",
-    "THROW",
-    "AVOID_ADSB",
-    "GUIDED_NOGPS",
-    "SMART_RTL",
-    "FLOWHOLD",
-    "FOLLOW",
-    "ZIGZAG",
-    "SYSTEMID",
-    "AUTOROTATE",
-    "AUTO_RTL",
-    "TURTLE",
-];
-
-/// The documented name of a HEARTBEAT custom_mode (`PX4 AUTO.LOITER`, `GUIDED`, …), for logs
-/// and STATUSTEXT; unknown numbers are shown as such.
-pub fn mode_name(kind: AutopilotKind, custom_mode: u32) -> String {
-    let named = |names: &[&'static str], index: u32| {
-        names
-            .get(index as usize)
-            .copied()
-            .filter(|name| !name.is_empty())
-    };
-    match kind {
-        AutopilotKind::Px4 => {
-            let main = (custom_mode >> 16) & 0xFF;
-            let sub = (custom_mode >> 24) & 0xFF;
-            match (named(&PX4_MAIN_NAMES, main), main) {
-                (Some(m), PX4_MAIN_AUTO) => match named(&PX4_AUTO_NAMES, sub) {
-                    Some(s) => format!("{m}.{s}"),
-                    None => format!("{m}.{sub}"),
-                },
-                (Some(m), _) => m.to_owned(),
-                (None, _) => format!("PX4 mode {custom_mode:#x}"),
-            }
-        }
-        AutopilotKind::ArduPilot => named(&COPTER_NAMES, custom_mode)
-            .map_or_else(|| format!("Copter mode {custom_mode}"), str::to_owned),
-    }
-}
-
-/// MAV_LANDED_STATE, from EXTENDED_SYS_STATE.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum LandedState {
-    Undefined,
-    OnGround,
-    InAir,
-    Takeoff,
-    Landing,
-}
-
-/// COMMAND_ACK.result, as the service reasons about it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum AckResult {
-    Accepted,
-    TemporarilyRejected,
-    Denied,
-    Unsupported,
-    Failed,
-    InProgress,
-    Cancelled,
-    /// Any other MAV_RESULT, by number.
-    Other(u8),
-}
-
-impl AckResult {
-    fn from_mav(result: MavResult) -> Self {
-        match result {
-            MavResult::MAV_RESULT_ACCEPTED => AckResult::Accepted,
-            MavResult::MAV_RESULT_TEMPORARILY_REJECTED => AckResult::TemporarilyRejected,
-            MavResult::MAV_RESULT_DENIED => AckResult::Denied,
-            MavResult::MAV_RESULT_UNSUPPORTED => AckResult::Unsupported,
-            MavResult::MAV_RESULT_FAILED => AckResult::Failed,
-            MavResult::MAV_RESULT_IN_PROGRESS => AckResult::InProgress,
-            MavResult::MAV_RESULT_CANCELLED => AckResult::Cancelled,
-            other => AckResult::Other(other as u8),
-        }
-    }
-
-    /// The MAV_RESULT name, for operators.
-    pub fn name(self) -> String {
-        match self {
-            AckResult::Accepted => "MAV_RESULT_ACCEPTED".to_owned(),
-            AckResult::TemporarilyRejected => "MAV_RESULT_TEMPORARILY_REJECTED".to_owned(),
-            AckResult::Denied => "MAV_RESULT_DENIED".to_owned(),
-            AckResult::Unsupported => "MAV_RESULT_UNSUPPORTED".to_owned(),
-            AckResult::Failed => "MAV_RESULT_FAILED".to_owned(),
-            AckResult::InProgress => "MAV_RESULT_IN_PROGRESS".to_owned(),
-            AckResult::Cancelled => "MAV_RESULT_CANCELLED".to_owned(),
-            AckResult::Other(n) => format!("MAV_RESULT {n}"),
-        }
-    }
-}
-
-/// What a received message tells the service. Serialisable: the step log records every event
-/// the mission controller consumed, so `rangedock replay` can feed them again.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum VehicleEvent {
-    Heartbeat {
-        system_id: u8,
-        kind: AutopilotKind,
-        armed: bool,
-        custom_mode: u32,
-        mode: FlightMode,
-    },
-    /// LOCAL_POSITION_NED (m, m/s).
-    Position {
-        system_id: u8,
-        time_boot_ms: u32,
-        position_m: [f64; 3],
-        velocity_m_s: [f64; 3],
-    },
-    /// ATTITUDE yaw (rad), used to hold the heading.
-    Yaw {
-        system_id: u8,
-        yaw_rad: f64,
-    },
-    /// EXTENDED_SYS_STATE.landed_state: the autopilot's own landing detector.
-    Landed {
-        system_id: u8,
-        state: LandedState,
-    },
-    /// HOME_POSITION altitude (m AMSL): PX4 reads NAV_TAKEOFF's altitude as AMSL.
-    Home {
-        system_id: u8,
-        altitude_amsl_m: f64,
-    },
-    CommandAck {
-        system_id: u8,
-        /// MAV_CMD number.
-        command: u16,
-        result: AckResult,
-    },
-    StatusText {
-        system_id: u8,
-        text: String,
-    },
-    /// A formation agent's broadcast (`V2_EXTENSION`, [`formation_wire`]), from any system on
-    /// the network.
-    FormationState {
-        system_id: u8,
-        state: FormationState,
-    },
-    /// A formation payload that did not decode; the reason, for the operator.
-    FormationStateRefused {
-        system_id: u8,
-        reason: String,
-    },
-}
-
-impl VehicleEvent {
-    /// The sender's system id.
-    pub fn system_id(&self) -> u8 {
-        match self {
-            Self::Heartbeat { system_id, .. }
-            | Self::Position { system_id, .. }
-            | Self::Yaw { system_id, .. }
-            | Self::Landed { system_id, .. }
-            | Self::Home { system_id, .. }
-            | Self::CommandAck { system_id, .. }
-            | Self::StatusText { system_id, .. }
-            | Self::FormationState { system_id, .. }
-            | Self::FormationStateRefused { system_id, .. } => *system_id,
-        }
+/// COMMAND_ACK.result in the vocabulary.
+fn ack_result(result: MavResult) -> AckResult {
+    match result {
+        MavResult::MAV_RESULT_ACCEPTED => AckResult::Accepted,
+        MavResult::MAV_RESULT_TEMPORARILY_REJECTED => AckResult::TemporarilyRejected,
+        MavResult::MAV_RESULT_DENIED => AckResult::Denied,
+        MavResult::MAV_RESULT_UNSUPPORTED => AckResult::Unsupported,
+        MavResult::MAV_RESULT_FAILED => AckResult::Failed,
+        MavResult::MAV_RESULT_IN_PROGRESS => AckResult::InProgress,
+        MavResult::MAV_RESULT_CANCELLED => AckResult::Cancelled,
+        other => AckResult::Other(other as u8),
     }
 }
 
@@ -410,7 +147,7 @@ fn event_of(system_id: u32, message: &MavMessage) -> Result<Option<VehicleEvent>
         MavMessage::COMMAND_ACK(a) => VehicleEvent::CommandAck {
             system_id,
             command: a.command as u16,
-            result: AckResult::from_mav(a.result),
+            result: ack_result(a.result),
         },
         MavMessage::V2_EXTENSION(x) if x.message_type == formation_wire::MESSAGE_TYPE => {
             match formation_wire::decode(&x.payload) {
@@ -501,7 +238,7 @@ pub fn set_mode(
     mode: FlightMode,
     armed: bool,
 ) -> Option<MavMessage> {
-    let (main, sub) = mode.set_mode_params(kind)?;
+    let (main, sub) = set_mode_params(mode, kind)?;
     let base = if armed { 129.0 } else { 1.0 };
     let unused = unused_param(kind);
     Some(command(

@@ -21,22 +21,13 @@ use crate::formation::{
     AgentInput, AgentOutput, AgentState, FormationAgent, FormationStepError, NodeId, RangeSample,
 };
 use crate::geometry::Ned;
+pub use crate::vocabulary::period::PeerRange;
 
 /// How fast the clock-offset estimate may rise (s per s): 100 ppm, well above the few tens of
 /// ppm two crystals drift apart.
 pub const CLOCK_DRIFT_ALLOWANCE: f64 = 1e-4;
 /// Senders remembered (in-neighbours and others, the latter only to be counted by the core).
 const MAX_SENDERS: usize = 64;
-
-/// The latest range to one peer, as the tag reported it (peer by tag id).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct PeerRange {
-    /// The peer's tag id (the landmark's anchor id, or another vehicle's tag).
-    pub peer: u32,
-    pub range_m: f64,
-    /// Arrival on the shell's clock (s since the service started).
-    pub rx_s: f64,
-}
 
 #[derive(Debug, Clone, PartialEq)]
 struct Sender {

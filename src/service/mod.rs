@@ -6,12 +6,12 @@
 //!   clocks), pure as well.
 //! - [`shell`]: the async shell around it: MAVLink link, UWB reader, ticker, records writer,
 //!   systemd notifications, one cancellation path. It only moves bytes.
-//! - [`records`]: the flight-record writer thread (never blocks the loop).
 //! - [`streams`]: the telemetry rates the controller asks for (pure).
+//! - [`replay`]: the controller re-run on a step log's recorded inputs, checked bit for bit.
 
 pub mod control;
 pub mod formation_law;
-pub mod records;
+pub mod replay;
 pub mod shell;
 pub mod streams;
 

@@ -21,11 +21,11 @@ use super::control::{
     Counters, ExitReason, LogLine, MissionControl, RangeReading, Severity, TickInput, TimedEvent,
 };
 use super::formation_law::PeerRange;
-use super::records::{self, Record, RecordWriter, Recorder};
 use crate::autopilot::link::{self, LinkConfig, LinkEvent, Receive};
 use crate::autopilot::translate;
 use crate::autopilot::udp_peer::Identity;
 use crate::flightlog::StepLogHeader;
+use crate::flightlog::recorder::{self as records, Record, RecordWriter, Recorder};
 use crate::formation::mission::FormationMission;
 use crate::mission::{Mission, ServiceSettings};
 use crate::uwb::reader::{ReaderEvent, ReaderHandle, ReaderStats, UwbPortConfig, spawn_reader};

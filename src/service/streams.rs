@@ -14,8 +14,8 @@
 //! controller asks for the position and the landed state while they are missing) can be taken
 //! for the outstanding one's; that request has been sent, only its retry is lost.
 
-use super::control::{LogLine, Severity, VehicleCommand};
-use crate::autopilot::translate::AckResult;
+use crate::vocabulary::period::LogLine;
+use crate::vocabulary::vehicle::{AckResult, Severity, VehicleCommand};
 
 /// The plan: message id and rate (Hz; `None`: off).
 pub const PLAN: [(u32, Option<f64>); 4] = [

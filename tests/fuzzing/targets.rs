@@ -401,7 +401,8 @@ pub fn step_log(rng: &mut Rng, lines: &[String]) -> bool {
         mutate_text(rng, &mut log[i]);
     }
     let text = log.join(&b'\n');
-    rangedock::flightlog::replay_from(Cursor::new(text), Path::new("fuzz.steps.jsonl")).is_ok()
+    rangedock::service::replay::replay_from(Cursor::new(text), Path::new("fuzz.steps.jsonl"))
+        .is_ok()
 }
 
 /// The shipped missions.

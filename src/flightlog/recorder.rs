@@ -22,7 +22,7 @@ use mavlink::MavHeader;
 use mavlink::dialects::common::MavMessage;
 use tracing::warn;
 
-use crate::flightlog::{FlightLogError, StepLog, StepLogHeader, StepRecord, TelemetryLog};
+use super::{FlightLogError, StepLog, StepLogHeader, StepRecord, TelemetryLog};
 
 /// Records queued at most; at 50 Hz with ~200 frames/s that is several seconds of a stalled disk.
 const QUEUE_CAPACITY: usize = 4096;

@@ -1,0 +1,285 @@
+//! When the controller takes the vehicle: only armed, in OFFBOARD/GUIDED, airborne by the
+//! autopilot's own landing detector and settled; with `engage = "auto"` it also sets the mode,
+//! arms and takes off in each stack's documented sequence, never re-sending a take-off the
+//! vehicle is already flying.
+
+use super::setpoint::{ALTITUDE_HOLD_GAIN, ALTITUDE_HOLD_SHARE_OF_U};
+use super::*;
+
+pub(super) const HOME_POSITION_ID: u32 = 242;
+
+/// Climbing or sinking faster than this (m/s) is not yet "airborne and settled": a velocity
+/// target sent to ArduCopter during its take-off climb replaces the take-off.
+pub(super) const SETTLED_VERTICAL_SPEED_M_S: f64 = 0.3;
+
+/// engage = "auto": NAV_TAKEOFF is sent at most this many times before the engage aborts.
+pub(super) const TAKEOFF_ATTEMPTS_MAX: u32 = 3;
+
+/// ArduPilot accepts NAV_TAKEOFF only from the ground: below this altitude (m) it is "on the
+/// ground" for the engage sequence.
+pub(super) const ON_GROUND_ALTITUDE_M: f64 = 0.3;
+
+/// Airborne for engaging when above this fraction of the take-off altitude.
+pub(super) const AIRBORNE_FRACTION: f64 = 0.8;
+
+/// The condition of "airborne and settled" a pilot engage still waits on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum AirbornePending {
+    /// On the ground by the landing detector (or below the engage altitude without one).
+    TakeOff,
+    /// Airborne, still climbing or sinking.
+    Settle,
+    /// Airborne and settled, for less than `airborne_hold_s`.
+    Hold,
+}
+
+impl MissionControl {
+    /// Before docking PX4 needs a setpoint stream (OFFBOARD is refused without one): zero, or,
+    /// once under OFFBOARD in the air below the take-off altitude, a climb to it with the
+    /// altitude hold's gain and bound (a take-off PX4 cut short is finished here).
+    pub(super) fn px4_engage_setpoint(&self, out: &mut Out) {
+        let v = &self.vehicle;
+        let climbing_under_offboard = v.is_engaged()
+            && v.altitude_m() >= ON_GROUND_ALTITUDE_M
+            && self.settings.engage == Engage::Auto;
+        if !climbing_under_offboard {
+            self.zero_setpoint(out);
+            return;
+        }
+        let limit = ALTITUDE_HOLD_SHARE_OF_U * self.max_speed_m_s;
+        let down = (ALTITUDE_HOLD_GAIN * (v.altitude_m() - self.settings.takeoff_alt_m))
+            .clamp(-limit, limit);
+        let yaw = v.yaw_rad.unwrap_or(self.hold_yaw_rad);
+        self.setpoint(Ned::new(0.0, 0.0, down), yaw, out);
+    }
+
+    /// Airborne and settled: the autopilot's landing detector says IN_AIR (or, where it sends
+    /// none, the altitude is above `min_engage_altitude_m`), and the vehicle has stopped
+    /// climbing, for `airborne_hold_s`. Until then nothing is sent that could change a guided
+    /// sub-mode (ArduCopter replaces its take-off with the first velocity target).
+    pub(super) fn update_airborne(&mut self, now: f64) {
+        let v = &self.vehicle;
+        let up = match v.landed_state(now) {
+            Some(state) => state == LandedState::InAir,
+            None => v.altitude_m() >= self.settings.min_engage_altitude_m,
+        };
+        let settled = v.down_speed_m_s.abs() < SETTLED_VERTICAL_SPEED_M_S;
+        if up && settled && v.armed {
+            self.airborne_since_s.get_or_insert(now);
+        } else {
+            self.airborne_since_s = None;
+        }
+    }
+
+    pub(super) fn is_airborne(&self, now: f64) -> bool {
+        self.airborne_since_s
+            .is_some_and(|t| now - t >= self.settings.airborne_hold_s)
+    }
+
+    /// Which condition of [`Self::is_airborne`] is still pending, in the operator's words.
+    pub(super) fn airborne_pending(&self, now: f64) -> Option<(AirbornePending, String)> {
+        let v = &self.vehicle;
+        let mode = v.mode_name();
+        let on_ground = match v.landed_state(now) {
+            Some(LandedState::InAir) => None,
+            Some(state) => Some(format!("landed state {state:?}")),
+            None if v.altitude_m() < self.settings.min_engage_altitude_m => Some(format!(
+                "altitude {:.2} m, below min_engage_altitude_m {:.2} m (no landed state)",
+                v.altitude_m(),
+                self.settings.min_engage_altitude_m
+            )),
+            None => None,
+        };
+        if let Some(why) = on_ground {
+            return Some((
+                AirbornePending::TakeOff,
+                format!("armed in {mode} but not airborne yet ({why}): waiting for take-off"),
+            ));
+        }
+        let vz = v.down_speed_m_s;
+        if vz.abs() >= SETTLED_VERTICAL_SPEED_M_S {
+            let moving = if vz < 0.0 { "climbing" } else { "sinking" };
+            return Some((
+                AirbornePending::Settle,
+                format!(
+                    "armed in {mode} and airborne, waiting for the climb to settle: {moving} at \
+                     {:.1} m/s (vz {vz:+.1} m/s down, settled below {SETTLED_VERTICAL_SPEED_M_S})",
+                    vz.abs()
+                ),
+            ));
+        }
+        let held_s = self.airborne_since_s.map_or(0.0, |t| now - t);
+        (held_s < self.settings.airborne_hold_s).then(|| {
+            (
+                AirbornePending::Hold,
+                format!(
+                    "armed in {mode}, airborne and settled: docking after {:.1} s more",
+                    self.settings.airborne_hold_s - held_s
+                ),
+            )
+        })
+    }
+
+    pub(super) fn is_airborne_enough(&self, now: f64) -> bool {
+        self.is_airborne(now)
+            && match self.settings.engage {
+                Engage::Pilot => true,
+                Engage::Auto => {
+                    self.vehicle.altitude_m() > AIRBORNE_FRACTION * self.settings.takeoff_alt_m
+                }
+            }
+    }
+
+    pub(super) fn engage(&mut self, now: f64, out: &mut Out) {
+        // PX4 accepts OFFBOARD only after setpoints have streamed; stream zero velocity.
+        // Not to ArduPilot: a velocity target in GUIDED would cut its take-off short.
+        if self.vehicle.kind == Some(AutopilotKind::Px4) {
+            self.px4_engage_setpoint(out);
+        }
+        if self.vehicle.is_engaged() && self.is_airborne_enough(now) {
+            self.commands.clear();
+            self.engage_point = self.vehicle.position_m;
+            self.engaged_at_s = Some(now);
+            self.hold_yaw_rad = self.vehicle.yaw_rad.unwrap_or(0.0);
+            self.set_phase(Phase::Docking, out);
+            return;
+        }
+        if self.settings.engage != Engage::Auto {
+            if self.vehicle.is_engaged()
+                && let Some((pending, text)) = self.airborne_pending(now)
+                && !self.told_airborne_pending.contains(&pending)
+            {
+                self.told_airborne_pending.push(pending);
+                out.announce(Severity::Info, text);
+            }
+            return;
+        }
+        let started = *self.engage_started_s.get_or_insert(now);
+        self.set_phase(Phase::Engaging, out);
+        if now - started > self.settings.engage_timeout_s {
+            out.announce(
+                Severity::Error,
+                format!(
+                    "engage timed out after {:.0} s: mode {}, {}, altitude {:.2} m of {:.2} m",
+                    self.settings.engage_timeout_s,
+                    self.vehicle.mode_name(),
+                    if self.vehicle.armed {
+                        "armed"
+                    } else {
+                        "disarmed"
+                    },
+                    self.vehicle.altitude_m(),
+                    self.settings.takeoff_alt_m
+                ),
+            );
+            self.finish(now, ExitReason::Aborted("engage_timeout".to_owned()), out);
+            return;
+        }
+        if self.seen_armed_while_engaging && !self.vehicle.armed {
+            // Re-arming a vehicle that disarmed itself would hide why it did (a failed
+            // take-off, an auto-disarm on the ground, a pre-arm failure).
+            out.announce(
+                Severity::Error,
+                format!(
+                    "the vehicle disarmed itself while engaging (mode {}): not re-arming",
+                    self.vehicle.mode_name()
+                ),
+            );
+            self.finish(
+                now,
+                ExitReason::Aborted("disarmed_while_engaging".to_owned()),
+                out,
+            );
+            return;
+        }
+        self.seen_armed_while_engaging |= self.vehicle.armed;
+        let Some(command) = self.next_engage_command(now) else {
+            return;
+        };
+        if matches!(command, VehicleCommand::Takeoff { .. })
+            && self.commands.would_send(now, command)
+        {
+            if self.takeoff_attempts >= TAKEOFF_ATTEMPTS_MAX {
+                out.announce(
+                    Severity::Error,
+                    format!(
+                        "take-off failed after {TAKEOFF_ATTEMPTS_MAX} attempts: altitude {:.2} m, mode {}",
+                        self.vehicle.altitude_m(),
+                        self.vehicle.mode_name()
+                    ),
+                );
+                self.finish(now, ExitReason::Aborted("takeoff_failed".to_owned()), out);
+                return;
+            }
+            self.takeoff_attempts += 1;
+        }
+        self.drive_command(now, command, out);
+    }
+
+    /// The autopilot shows a take-off in progress: its landing detector says TAKEOFF, or the
+    /// vehicle climbs (also while the landed state lags behind).
+    pub(super) fn is_taking_off(&self, now: f64) -> bool {
+        self.vehicle.landed_state(now) == Some(LandedState::Takeoff)
+            || -self.vehicle.down_speed_m_s > SETTLED_VERTICAL_SPEED_M_S
+    }
+
+    /// engage = "auto": the next command of each autopilot's documented sequence, or `None`
+    /// while waiting (climbing).
+    pub(super) fn next_engage_command(&self, now: f64) -> Option<VehicleCommand> {
+        let kind = self.vehicle.kind?;
+        let v = &self.vehicle;
+        let on_ground = match v.landed_state(now) {
+            Some(state) => state == LandedState::OnGround,
+            None => v.altitude_m() < ON_GROUND_ALTITUDE_M,
+        };
+        let guided = VehicleCommand::SetMode {
+            mode: FlightMode::External,
+            armed: v.armed,
+        };
+        match kind {
+            // ArduCopter: GUIDED, arm, NAV_TAKEOFF (param7 m above home), then fly.
+            AutopilotKind::ArduPilot => {
+                if v.mode != Some(FlightMode::External) {
+                    Some(guided)
+                } else if !v.armed {
+                    Some(VehicleCommand::Arm)
+                } else if on_ground && !self.is_taking_off(now) {
+                    // Only from the ground: a second take-off while climbing is refused.
+                    Some(VehicleCommand::Takeoff {
+                        param7_m: self.settings.takeoff_alt_m,
+                    })
+                } else {
+                    None
+                }
+            }
+            // PX4: arm, NAV_TAKEOFF (param7 m AMSL = home + altitude), then OFFBOARD.
+            AutopilotKind::Px4 => {
+                let taking_off = v.mode == Some(FlightMode::Takeoff) || self.is_taking_off(now);
+                let high_enough = v.altitude_m() > AIRBORNE_FRACTION * self.settings.takeoff_alt_m;
+                if !v.armed {
+                    Some(VehicleCommand::Arm)
+                } else if self.is_airborne_enough(now) || (!on_ground && !taking_off) {
+                    // Up and settled: OFFBOARD. Also when held in the air short of the
+                    // altitude: PX4 answers a NAV_TAKEOFF that reaches it airborne (a re-send
+                    // after a lost ACK) by switching to Hold where it is, and another would do
+                    // the same; under OFFBOARD the engage setpoint climbs the rest.
+                    let settling_up_there = high_enough && !self.is_airborne_enough(now);
+                    (v.mode != Some(FlightMode::External) && !settling_up_there).then_some(guided)
+                } else if taking_off {
+                    // Climbing (AUTO.TAKEOFF, landed state TAKEOFF, or going up while the
+                    // heartbeat that shows the mode is lost): never a second NAV_TAKEOFF.
+                    None
+                } else {
+                    Some(match v.home_amsl_m {
+                        Some(home) => VehicleCommand::Takeoff {
+                            param7_m: home + self.settings.takeoff_alt_m,
+                        },
+                        None => VehicleCommand::RequestMessage {
+                            message_id: HOME_POSITION_ID,
+                        },
+                    })
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,437 @@
+//! The mission controller: every decision `rangedock run` makes, pure and step-driven.
+//!
+//! [`MissionControl::tick`] takes what happened since the last control period (the time, the
+//! latest range, the vehicle's messages in arrival order, operator signals, the shell's
+//! counters) and returns what to do: MAVLink setpoints and commands, log lines, the step record
+//! and whether the mission ended. No clock, no I/O, no runtime: the async shell
+//! ([`super::shell`]) moves bytes, this decides. The same controller runs in the service and in
+//! `rangedock replay`, which feeds it the recorded inputs and checks every output bit for bit.
+//!
+//! Phases: wait for vehicle → wait for ranges → ready → [engage = "auto": engaging] → docking
+//! ⇄ paused → docked → finishing → exit. The safety gate ([`crate::safety`]) runs every period
+//! while docking.
+//!
+//! Two laws fly inside the same phases, failsafes and engage sequences: the docking law
+//! ([`crate::docking`], [`MissionControl::new`]) and one formation agent
+//! ([`super::formation_law`], [`MissionControl::formation`]). A formation agent also
+//! broadcasts its state every step it flies, takes the in-neighbours' states from the vehicle
+//! events, and does not end the mission when it is in formation: it keeps station (the
+//! other agents need its broadcasts) until it is stopped; "docked" then means "in formation".
+
+mod commands;
+mod engage;
+mod finish;
+mod flight;
+mod formation;
+mod setpoint;
+mod vehicle;
+
+pub use setpoint::{clamp_speed, horizontal_range};
+
+use super::formation_law::{FormationLaw, wire_state};
+use super::streams::StreamPlan;
+use crate::docking::{Docking, StepInput, StepOutput};
+use crate::formation::HoldReason;
+use crate::formation::mission::FormationMission;
+use crate::geometry::{Dimension, Ned};
+use crate::mission::{AutopilotChoice, EndAction, Engage, Mission, ServiceSettings, SystemId};
+use crate::safety::{self, Failsafe, GateInputs, GateLimits, Verdict};
+pub use crate::vocabulary::period::{
+    Counters, ExitReason, LogLine, PeerRange, RangeReading, StepRecord, TickInput, TimedEvent,
+};
+pub use crate::vocabulary::vehicle::{
+    AckResult, AutopilotKind, FlightMode, LandedState, Outgoing, Severity, VehicleCommand,
+    VehicleEvent, mode_name,
+};
+use commands::CommandTracker;
+use engage::AirbornePending;
+use flight::StuckRange;
+use vehicle::Vehicle;
+
+/// Counters are logged this often when they changed (s), and at exit.
+const COUNTERS_LOG_EVERY_S: f64 = 30.0;
+
+/// The mission phase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    WaitVehicle,
+    WaitRanges,
+    Ready,
+    Engaging,
+    Docking,
+    Paused,
+    Docked,
+    Finishing,
+}
+
+impl Phase {
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::WaitVehicle => "wait_vehicle",
+            Phase::WaitRanges => "wait_ranges",
+            Phase::Ready => "ready",
+            Phase::Engaging => "engaging",
+            Phase::Docking => "docking",
+            Phase::Paused => "paused",
+            Phase::Docked => "docked",
+            Phase::Finishing => "finishing",
+        }
+    }
+}
+
+/// One period's decisions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickOutput {
+    pub sends: Vec<Outgoing>,
+    pub logs: Vec<LogLine>,
+    pub record: StepRecord,
+    pub exit: Option<ExitReason>,
+}
+
+fn ned(a: [f64; 3]) -> Ned {
+    Ned::new(a[0], a[1], a[2])
+}
+
+fn array(v: &Ned) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+/// The per-period output being assembled.
+struct Out {
+    sends: Vec<Outgoing>,
+    logs: Vec<LogLine>,
+    record: StepRecord,
+    exit: Option<ExitReason>,
+}
+
+impl Out {
+    fn log(&mut self, level: Severity, text: impl Into<String>) {
+        self.logs.push(LogLine {
+            level,
+            text: text.into(),
+        });
+    }
+
+    /// A log line that also goes to the ground station as STATUSTEXT.
+    fn announce(&mut self, level: Severity, text: String) {
+        self.sends.push(Outgoing::StatusText {
+            severity: level,
+            text: format!("rangedock: {text}"),
+        });
+        self.log(level, text);
+    }
+}
+
+/// Which law the controller flies.
+// One per controller, built once and never moved in the loop: the size difference costs nothing.
+#[allow(clippy::large_enum_variant)]
+enum Law {
+    Docking(Docking),
+    Formation(Agent),
+}
+
+/// A formation agent and what the controller keeps for it.
+struct Agent {
+    law: FormationLaw,
+    peer_ranges: Vec<PeerRange>,
+    last_hold: Option<HoldReason>,
+    refused_states: u64,
+    /// States from senders that are not in-neighbours, as the core counted them.
+    ignored_states: u64,
+}
+
+/// The service's decisions: phases, failsafes, engage sequences, setpoint shaping.
+pub struct MissionControl {
+    settings: ServiceSettings,
+    dimension: Dimension,
+    max_speed_m_s: f64,
+    law: Law,
+    phase: Phase,
+    vehicle: Vehicle,
+    last_range_rx_s: Option<f64>,
+    last_step_position: Option<Ned>,
+    engage_point: Option<Ned>,
+    engaged_at_s: Option<f64>,
+    engage_started_s: Option<f64>,
+    hold_yaw_rad: f64,
+    docked_since_s: Option<f64>,
+    /// When the docking law docked (`on_docked = "hold"` holds from then on).
+    docked_at_s: Option<f64>,
+    /// The docking point as the law last estimated it (m, local NED).
+    docked_target_m: Option<Ned>,
+    last_stream_request_s: Option<f64>,
+    stream_plan: StreamPlan,
+    finishing_since_s: Option<f64>,
+    end_reason: Option<ExitReason>,
+    last_failsafe: Option<Failsafe>,
+    commands: CommandTracker,
+    last_counters: Counters,
+    last_counters_log_s: f64,
+    /// Since when the vehicle has been airborne and settled (see [`Self::update_airborne`]).
+    airborne_since_s: Option<f64>,
+    /// engage = "pilot": the conditions of airborne already told to the operator (each once).
+    told_airborne_pending: Vec<AirbornePending>,
+    seen_armed_while_engaging: bool,
+    takeoff_attempts: u32,
+    landed_state_requests: u32,
+    /// Senders that are not our autopilot, each logged once (bounded).
+    foreign_sources: Vec<(u8, u8)>,
+    /// Since when the gate has stopped the law without a break.
+    stopped_since_s: Option<f64>,
+    stuck_range: StuckRange,
+    /// The sum of the local frame's resets (m), taken out of every position.
+    frame_shift_m: Ned,
+    frame_resets: u32,
+    late_positions: u64,
+}
+
+impl MissionControl {
+    pub fn new(mission: &Mission) -> Self {
+        Self::with_law(
+            mission.service.clone(),
+            mission.docking.dimension,
+            mission.docking.gains.max_speed_m_s,
+            Law::Docking(Docking::new(mission.docking, mission.estimator)),
+        )
+    }
+
+    /// Agent `index` (mission order) of a formation mission; `None` if there is no such agent.
+    pub fn formation(mission: &FormationMission, index: usize) -> Option<Self> {
+        let law = FormationLaw::new(mission, index)?;
+        let vehicle = mission.vehicles.get(index)?;
+        Some(Self::with_law(
+            vehicle.service.clone(),
+            mission.dimension,
+            mission.gains().max_speed_m_s,
+            Law::Formation(Agent {
+                law,
+                peer_ranges: Vec::new(),
+                last_hold: None,
+                refused_states: 0,
+                ignored_states: 0,
+            }),
+        ))
+    }
+
+    fn with_law(
+        settings: ServiceSettings,
+        dimension: Dimension,
+        max_speed_m_s: f64,
+        law: Law,
+    ) -> Self {
+        Self {
+            settings,
+            dimension,
+            max_speed_m_s,
+            law,
+            phase: Phase::WaitVehicle,
+            vehicle: Vehicle::default(),
+            last_range_rx_s: None,
+            last_step_position: None,
+            engage_point: None,
+            engaged_at_s: None,
+            engage_started_s: None,
+            hold_yaw_rad: 0.0,
+            docked_since_s: None,
+            docked_at_s: None,
+            docked_target_m: None,
+            last_stream_request_s: None,
+            stream_plan: StreamPlan::default(),
+            finishing_since_s: None,
+            end_reason: None,
+            last_failsafe: None,
+            commands: CommandTracker::default(),
+            last_counters: Counters::default(),
+            last_counters_log_s: 0.0,
+            airborne_since_s: None,
+            told_airborne_pending: Vec::new(),
+            seen_armed_while_engaging: false,
+            takeoff_attempts: 0,
+            landed_state_requests: 0,
+            foreign_sources: Vec::new(),
+            stopped_since_s: None,
+            stuck_range: StuckRange::default(),
+            frame_shift_m: Ned::zeros(),
+            frame_resets: 0,
+            late_positions: 0,
+        }
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// Formation agents: the tag ids of the in-neighbours (the anchor's for the landmark);
+    /// `None` for docking.
+    pub fn formation_peer_tags(&self) -> Option<Vec<u32>> {
+        match &self.law {
+            Law::Docking(_) => None,
+            Law::Formation(agent) => Some(agent.law.peers().iter().map(|(t, _)| *t).collect()),
+        }
+    }
+
+    /// One control period.
+    pub fn tick(&mut self, input: TickInput) -> TickOutput {
+        let now = input.t_s;
+        let mut out = Out {
+            sends: Vec::new(),
+            logs: Vec::new(),
+            record: StepRecord {
+                t_s: now,
+                k: None,
+                d_m: None,
+                range_is_new: None,
+                p_m: None,
+                phi_m: None,
+                q_hat_m: None,
+                u_bar_m_s: None,
+                sent_m_s: None,
+                xi_m: None,
+                landmark_std_m: None,
+                range_bias_m: None,
+                range_bias_std_m: None,
+                phase: String::new(),
+                failsafe: None,
+                input: None,
+                sent: Vec::new(),
+            },
+            exit: None,
+        };
+        for timed in &input.events {
+            self.on_event(timed, &mut out);
+        }
+        out.record.p_m = self.vehicle.position_m.as_ref().map(array);
+        let range = match &mut self.law {
+            Law::Docking(_) => input.range,
+            Law::Formation(agent) => {
+                agent.peer_ranges.clone_from(&input.peer_ranges);
+                agent
+                    .law
+                    .newest_range(&agent.peer_ranges)
+                    .map(|r| RangeReading {
+                        range_m: r.range_m,
+                        rx_s: r.rx_s,
+                    })
+            }
+        };
+        if let Some(reading) = range {
+            self.stuck_range
+                .on_reading(reading, self.vehicle.position_m);
+        }
+        if input.shutdown {
+            self.shut_down(&mut out);
+        } else {
+            self.request_streams(now, &mut out);
+            self.step_phase(now, range, &mut out);
+        }
+        self.report_counters(now, input.counters, out.exit.is_some(), &mut out);
+        out.record.phase = self.phase.name().to_owned();
+        out.record.sent_m_s = out.sends.iter().rev().find_map(|s| match s {
+            Outgoing::Setpoint { velocity_m_s, .. } => Some(*velocity_m_s),
+            _ => None,
+        });
+        out.record.sent = out.sends.clone();
+        out.record.input = Some(input);
+        TickOutput {
+            sends: out.sends,
+            logs: out.logs,
+            record: out.record,
+            exit: out.exit,
+        }
+    }
+
+    fn set_phase(&mut self, phase: Phase, out: &mut Out) {
+        if phase != self.phase {
+            out.announce(
+                Severity::Info,
+                format!("{} -> {}", self.phase.name(), phase.name()),
+            );
+            self.phase = phase;
+        }
+    }
+
+    fn age(now: f64, at: Option<f64>) -> Option<f64> {
+        at.map(|t| (now - t).max(0.0))
+    }
+
+    fn step_phase(&mut self, now: f64, range: Option<RangeReading>, out: &mut Out) {
+        let range_age = range.map(|r| (now - r.rx_s).max(0.0));
+        let position_age = Self::age(now, self.vehicle.position_at_s);
+        let heartbeat_age = Self::age(now, self.vehicle.heartbeat_at_s);
+        self.update_airborne(now);
+        match self.phase {
+            Phase::WaitVehicle => {
+                if heartbeat_age.is_some_and(|a| a < self.settings.link_timeout_s) {
+                    self.set_phase(Phase::WaitRanges, out);
+                }
+            }
+            Phase::WaitRanges => {
+                if range_age.is_some_and(|a| a < self.settings.uwb_timeout_s)
+                    && position_age.is_some_and(|a| a < self.settings.position_timeout_s)
+                {
+                    self.set_phase(Phase::Ready, out);
+                }
+            }
+            Phase::Ready | Phase::Engaging => self.engage(now, out),
+            Phase::Docking | Phase::Paused => {
+                self.dock(now, range, range_age, position_age, heartbeat_age, out);
+            }
+            // A formation agent in formation keeps station: the others need its broadcasts.
+            Phase::Docked if matches!(self.law, Law::Formation(_)) => {
+                self.dock(now, range, range_age, position_age, heartbeat_age, out);
+            }
+            Phase::Docked => self.hold_docked(now, range, range_age, position_age, out),
+            Phase::Finishing => self.finishing(now, out),
+        }
+    }
+
+    fn report_counters(&mut self, now: f64, counters: Counters, exiting: bool, out: &mut Out) {
+        let due = now - self.last_counters_log_s >= COUNTERS_LOG_EVERY_S
+            && counters != self.last_counters;
+        if due || exiting {
+            let c = counters;
+            let level = if c.link_parse_errors
+                + c.uwb_errors
+                + c.uwb_dropped
+                + c.records_dropped
+                + c.link_tx_dropped
+                + c.link_signature_rejected
+                > 0
+            {
+                Severity::Warning
+            } else {
+                Severity::Info
+            };
+            out.log(
+                level,
+                format!(
+                    "counters: MAVLink rx {} parse_errors {} tx_dropped {}{}; uwb frames {} errors {} dropped {} disconnects {}; records dropped {}",
+                    c.link_rx,
+                    c.link_parse_errors,
+                    c.link_tx_dropped,
+                    if c.link_signature_rejected > 0 {
+                        format!(" signature_rejected {}", c.link_signature_rejected)
+                    } else {
+                        String::new()
+                    },
+                    c.uwb_frames,
+                    c.uwb_errors,
+                    c.uwb_dropped,
+                    c.uwb_disconnects,
+                    c.records_dropped
+                ),
+            );
+            if let Law::Formation(agent) = &self.law {
+                out.log(
+                    Severity::Info,
+                    format!(
+                        "formation states: {} ignored (not from in-neighbours), {} refused, {} own echoes",
+                        agent.ignored_states, agent.refused_states, agent.law.echoes
+                    ),
+                );
+            }
+            self.last_counters = counters;
+            self.last_counters_log_s = now;
+        }
+    }
+}

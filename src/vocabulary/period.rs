@@ -1,0 +1,152 @@
+//! One control period as the mission controller sees it and the step log records it: the
+//! inputs (the latest range, the vehicle's events with their arrival times, the shell's
+//! counters), the record of what was decided, and how a mission ended. `rangedock replay` feeds
+//! recorded inputs to the controller again, so these types keep their serialised names.
+
+use serde::{Deserialize, Serialize};
+
+use super::vehicle::{Outgoing, Severity, VehicleEvent};
+
+/// How the service ended.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ExitReason {
+    /// SIGTERM/SIGINT.
+    Shutdown,
+    /// Docked and finished with `on_docked`.
+    Finished,
+    /// Aborted with `on_abort`; the reason's name.
+    Aborted(String),
+}
+
+/// The latest range, on the shell's clock (seconds since the service started).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RangeReading {
+    pub range_m: f64,
+    pub rx_s: f64,
+}
+
+/// A vehicle event with its arrival time (s since the service started).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TimedEvent {
+    pub at_s: f64,
+    /// The sending component (logs written before it was recorded: the autopilot's, 1).
+    #[serde(default = "autopilot_component")]
+    pub component_id: u8,
+    pub event: VehicleEvent,
+}
+
+fn autopilot_component() -> u8 {
+    1
+}
+
+/// The shell's counters, reported to the operator and recorded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Counters {
+    /// MAVLink frames received and decoded.
+    pub link_rx: u64,
+    /// MAVLink frames that failed to parse (bad CRC, unknown id, truncated).
+    pub link_parse_errors: u64,
+    /// Outgoing MAVLink messages dropped because the link's queue was full.
+    pub link_tx_dropped: u64,
+    /// MAVLink frames dropped by message signing (unsigned, bad signature, replayed); always 0
+    /// with signing off, and then left out of the record.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub link_signature_rejected: u64,
+    /// UWB frames decoded.
+    pub uwb_frames: u64,
+    /// UWB bytes or frames rejected (checksum, length, syntax, overflow, limits).
+    pub uwb_errors: u64,
+    /// UWB samples dropped because the consumer lagged.
+    pub uwb_dropped: u64,
+    /// UWB port disconnects.
+    pub uwb_disconnects: u64,
+    /// Step-log and tlog records lost: the writer lagged, or the disk refused them.
+    pub records_dropped: u64,
+    /// MAVLink messages of a kind the service reads whose content it refused (NaN positions,
+    /// an autopilot stack it does not fly), and datagrams a `udpin` link dropped before it had
+    /// heard its autopilot.
+    #[serde(default)]
+    pub link_refused: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
+}
+
+/// One control period's inputs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TickInput {
+    /// Seconds since the service started.
+    pub t_s: f64,
+    /// The latest range sample (the same sample may come again: then it is not new).
+    pub range: Option<RangeReading>,
+    /// Vehicle events since the last period, in arrival order.
+    pub events: Vec<TimedEvent>,
+    /// SIGTERM/SIGINT arrived.
+    pub shutdown: bool,
+    pub counters: Counters,
+    /// Formation missions: the tag's latest range to every peer it reports (docking missions
+    /// use `range`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub peer_ranges: Vec<PeerRange>,
+}
+
+/// A line for the operator's log.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogLine {
+    pub level: Severity,
+    pub text: String,
+}
+
+/// One line of the step log: the period's inputs, what the controller decided, and the core's
+/// internals for analysis.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct StepRecord {
+    /// Seconds since the service started.
+    pub t_s: f64,
+    /// Core step index k, when the core was stepped this period.
+    pub k: Option<u64>,
+    /// Range fed to the core (m, after removing the vertical separation in 2-D).
+    pub d_m: Option<f64>,
+    /// Whether that range was a new sample.
+    pub range_is_new: Option<bool>,
+    /// Local position estimate (m, NED).
+    pub p_m: Option<[f64; 3]>,
+    /// φ fed to the core (m, NED).
+    pub phi_m: Option<[f64; 3]>,
+    /// q̂ (m).
+    pub q_hat_m: Option<[f64; 3]>,
+    /// The core's ū (m/s).
+    pub u_bar_m_s: Option<[f64; 3]>,
+    /// The velocity setpoint sent this period (m/s), if any.
+    pub sent_m_s: Option<[f64; 3]>,
+    pub xi_m: Option<f64>,
+    /// The estimator's own largest std of its landmark estimate (m), when it reports one
+    /// (`robust` and `survey`); absent from logs written before it was recorded.
+    #[serde(default)]
+    pub landmark_std_m: Option<f64>,
+    /// The robust estimator's online range bias (m) and its std, when it estimates one
+    /// (`estimator.range_bias_std_m` > 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range_bias_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range_bias_std_m: Option<f64>,
+    pub phase: String,
+    pub failsafe: Option<String>,
+    /// Everything the controller consumed this period (replay feeds it again).
+    #[serde(default)]
+    pub input: Option<TickInput>,
+    /// Everything it sent this period (replay checks it bit for bit).
+    #[serde(default)]
+    pub sent: Vec<Outgoing>,
+}
+
+/// The latest range to one peer, as the tag reported it (peer by tag id).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PeerRange {
+    /// The peer's tag id (the landmark's anchor id, or another vehicle's tag).
+    pub peer: u32,
+    pub range_m: f64,
+    /// Arrival on the shell's clock (s since the service started).
+    pub rx_s: f64,
+}
