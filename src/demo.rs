@@ -286,7 +286,12 @@ pub fn run(dir: &Path) -> Result<DemoResult, DemoError> {
     });
     let outcome = match outcome {
         Ok(result) => result?,
-        Err(_) => crate::service::ExitReason::Aborted("demo timeout".to_owned()),
+        // The demo's own deadline: reported as the mission timeout it stands for.
+        Err(_) => {
+            crate::service::ExitReason::Aborted(crate::vocabulary::period::AbortReason::Failsafe(
+                crate::safety::Failsafe::MissionTimeout,
+            ))
+        }
     };
     drop(guard);
     let (docking_error_m, seconds) = judge(&truth, &logs)?;

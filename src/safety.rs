@@ -25,6 +25,22 @@ pub enum Failsafe {
 }
 
 impl Failsafe {
+    pub const ALL: [Failsafe; 8] = [
+        Failsafe::LinkLost,
+        Failsafe::PilotOverride,
+        Failsafe::Geofence,
+        Failsafe::MissionTimeout,
+        Failsafe::NonFinite,
+        Failsafe::PositionStale,
+        Failsafe::RangeStale,
+        Failsafe::RangeStuck,
+    ];
+
+    /// The failsafe named `name` (as [`Self::name`] gives it).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|f| f.name() == name)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Failsafe::LinkLost => "link_lost",

@@ -382,7 +382,7 @@ fn geofence_aborts_with_on_abort_and_ends_when_the_vehicle_shows_the_mode() {
     );
     assert_eq!(out.exit, None);
     let out = b.healthy(APM_RTL, true);
-    assert_eq!(out.exit, Some(ExitReason::Aborted("geofence".to_owned())));
+    assert_eq!(out.exit, Some(ExitReason::Aborted(abort("geofence"))));
 }
 
 #[test]
@@ -413,7 +413,7 @@ fn mission_timeout_aborts() {
     let out = b.healthy(PX4_LOITER, true);
     assert_eq!(
         out.exit,
-        Some(ExitReason::Aborted("mission_timeout".to_owned()))
+        Some(ExitReason::Aborted(super::control_tests::abort("mission_timeout")))
     );
 }
 
@@ -627,7 +627,7 @@ fn engaging_times_out_with_a_clear_abort() {
     let out = b.healthy(PX4_POSCTL, false);
     assert_eq!(
         out.exit,
-        Some(ExitReason::Aborted("engage_timeout".to_owned()))
+        Some(ExitReason::Aborted(abort("engage_timeout")))
     );
 }
 
@@ -931,7 +931,7 @@ fn take_off_attempts_are_bounded() {
     let out = b.healthy(PX4_LOITER, true);
     assert_eq!(
         out.exit,
-        Some(ExitReason::Aborted("takeoff_failed".to_owned()))
+        Some(ExitReason::Aborted(abort("takeoff_failed")))
     );
 }
 
@@ -954,7 +954,7 @@ fn a_vehicle_that_disarms_itself_while_engaging_is_not_re_armed() {
     assert!(!commands(&out).contains(&VehicleCommand::Arm));
     assert_eq!(
         out.exit,
-        Some(ExitReason::Aborted("disarmed_while_engaging".to_owned()))
+        Some(ExitReason::Aborted(abort("disarmed_while_engaging")))
     );
 }
 
@@ -970,7 +970,7 @@ fn disarm_or_landing_during_the_mission_ends_it_with_its_own_reason() {
     let out = b.healthy(PX4_OFFBOARD, false);
     assert_eq!(
         out.exit,
-        Some(ExitReason::Aborted("vehicle_disarmed".to_owned()))
+        Some(ExitReason::Aborted(abort("vehicle_disarmed")))
     );
 
     let mut b = pilot_px4();
@@ -1661,4 +1661,36 @@ fn by_default_only_system_1_is_flown_and_first_heard_must_be_asked_for() {
     spoofer(&mut b);
     let out = b.tick();
     assert!(logged(&out, "vehicle 42 found"), "{:?}", out.logs);
+}
+
+/// The abort reason of that name, as records and logs name it.
+fn abort(name: &str) -> AbortReason {
+    AbortReason::try_from(name.to_owned()).unwrap()
+}
+
+#[test]
+fn abort_reasons_keep_their_recorded_names() {
+    use crate::safety::Failsafe;
+    for (reason, name) in [
+        (AbortReason::EngageTimeout, "engage_timeout"),
+        (AbortReason::DisarmedWhileEngaging, "disarmed_while_engaging"),
+        (AbortReason::TakeoffFailed, "takeoff_failed"),
+        (AbortReason::VehicleDisarmed, "vehicle_disarmed"),
+        (AbortReason::VehicleLanded, "vehicle_landed"),
+        (AbortReason::Failsafe(Failsafe::Geofence), "geofence"),
+        (AbortReason::Failsafe(Failsafe::RangeStuck), "range_stuck"),
+    ] {
+        assert_eq!(reason.name(), name);
+        assert_eq!(abort(name), reason);
+        let json = serde_json::to_string(&ExitReason::Aborted(reason)).unwrap();
+        assert_eq!(json, format!("{{\"Aborted\":\"{name}\"}}"));
+        assert_eq!(
+            serde_json::from_str::<ExitReason>(&json).unwrap(),
+            ExitReason::Aborted(reason)
+        );
+    }
+    for failsafe in Failsafe::ALL {
+        assert_eq!(abort(failsafe.name()), AbortReason::Failsafe(failsafe));
+    }
+    assert!(AbortReason::try_from("demo timeout".to_owned()).is_err());
 }

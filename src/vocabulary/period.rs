@@ -6,16 +6,95 @@
 use serde::{Deserialize, Serialize};
 
 use super::vehicle::{Outgoing, Severity, VehicleEvent};
+use crate::safety::Failsafe;
 
 /// How the service ended.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ExitReason {
     /// SIGTERM/SIGINT.
     Shutdown,
     /// Docked and finished with `on_docked`.
     Finished,
-    /// Aborted with `on_abort`; the reason's name.
-    Aborted(String),
+    /// Aborted with `on_abort`.
+    Aborted(AbortReason),
+}
+
+impl std::fmt::Display for ExitReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ExitReason::Shutdown => f.write_str("shutdown"),
+            ExitReason::Finished => f.write_str("finished"),
+            ExitReason::Aborted(why) => write!(f, "aborted: {why}"),
+        }
+    }
+}
+
+/// Why a mission was aborted. Serialised, displayed and parsed by its name (`engage_timeout`,
+/// `geofence`, …), the names the records and logs carried when it was a string.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(into = "String", try_from = "String")]
+pub enum AbortReason {
+    /// engage = "auto" did not engage within `engage_timeout_s`.
+    EngageTimeout,
+    /// The vehicle disarmed itself while engaging (never re-armed).
+    DisarmedWhileEngaging,
+    /// NAV_TAKEOFF sent the most times allowed without a take-off.
+    TakeoffFailed,
+    /// The vehicle disarmed during the mission.
+    VehicleDisarmed,
+    /// The vehicle landed during the mission.
+    VehicleLanded,
+    /// A failsafe that ends the mission (geofence, mission timeout, an input held stale for
+    /// longer than `hold_limit_s`, …).
+    Failsafe(Failsafe),
+}
+
+const ABORT_NAMES: [(AbortReason, &str); 5] = [
+    (AbortReason::EngageTimeout, "engage_timeout"),
+    (
+        AbortReason::DisarmedWhileEngaging,
+        "disarmed_while_engaging",
+    ),
+    (AbortReason::TakeoffFailed, "takeoff_failed"),
+    (AbortReason::VehicleDisarmed, "vehicle_disarmed"),
+    (AbortReason::VehicleLanded, "vehicle_landed"),
+];
+
+impl AbortReason {
+    pub fn name(self) -> &'static str {
+        match self {
+            AbortReason::Failsafe(failsafe) => failsafe.name(),
+            reason => ABORT_NAMES
+                .iter()
+                .find(|(r, _)| *r == reason)
+                .map_or("", |(_, name)| name),
+        }
+    }
+}
+
+impl std::fmt::Display for AbortReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl From<AbortReason> for String {
+    fn from(reason: AbortReason) -> Self {
+        reason.name().to_owned()
+    }
+}
+
+impl TryFrom<String> for AbortReason {
+    type Error = String;
+
+    fn try_from(name: String) -> Result<Self, String> {
+        ABORT_NAMES
+            .iter()
+            .find(|(_, n)| *n == name)
+            .map(|(r, _)| *r)
+            .or_else(|| Failsafe::from_name(&name).map(AbortReason::Failsafe))
+            .ok_or_else(|| format!("unknown abort reason \"{name}\""))
+    }
 }
 
 /// The latest range, on the shell's clock (seconds since the service started).

@@ -24,6 +24,7 @@ pub(super) const AIRBORNE_FRACTION: f64 = 0.8;
 
 /// The condition of "airborne and settled" a pilot engage still waits on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
 pub(super) enum AirbornePending {
     /// On the ground by the landing detector (or below the engage altitude without one).
     TakeOff,
@@ -138,25 +139,31 @@ impl MissionControl {
         }
         if self.vehicle.is_engaged() && self.is_airborne_enough(now) {
             self.commands.clear();
-            self.engage_point = self.vehicle.position_m;
-            self.engaged_at_s = Some(now);
             self.hold_yaw_rad = self.vehicle.yaw_rad.unwrap_or(0.0);
-            self.set_phase(Phase::Docking, out);
+            let flight = Flight::engaged(self.vehicle.position_m, now);
+            self.enter(State::Docking(flight), out);
             return;
         }
-        if self.settings.engage != Engage::Auto {
-            if self.vehicle.is_engaged()
-                && let Some((pending, text)) = self.airborne_pending(now)
-                && !self.told_airborne_pending.contains(&pending)
-            {
-                self.told_airborne_pending.push(pending);
-                out.announce(Severity::Info, text);
+        let mut engaging = match self.state {
+            State::Engaging(engaging) => engaging,
+            State::Ready(mut ready) if self.settings.engage != Engage::Auto => {
+                if self.vehicle.is_engaged()
+                    && let Some((pending, text)) = self.airborne_pending(now)
+                    && ready.first_time(pending)
+                {
+                    out.announce(Severity::Info, text);
+                }
+                self.state = State::Ready(ready);
+                return;
             }
-            return;
-        }
-        let started = *self.engage_started_s.get_or_insert(now);
-        self.set_phase(Phase::Engaging, out);
-        if now - started > self.settings.engage_timeout_s {
+            _ => Engaging {
+                started_s: now,
+                seen_armed: false,
+                takeoff_attempts: 0,
+            },
+        };
+        self.enter(State::Engaging(engaging), out);
+        if now - engaging.started_s > self.settings.engage_timeout_s {
             out.announce(
                 Severity::Error,
                 format!(
@@ -172,10 +179,10 @@ impl MissionControl {
                     self.settings.takeoff_alt_m
                 ),
             );
-            self.finish(now, ExitReason::Aborted("engage_timeout".to_owned()), out);
+            self.finish(now, ExitReason::Aborted(AbortReason::EngageTimeout), out);
             return;
         }
-        if self.seen_armed_while_engaging && !self.vehicle.armed {
+        if engaging.seen_armed && !self.vehicle.armed {
             // Re-arming a vehicle that disarmed itself would hide why it did (a failed
             // take-off, an auto-disarm on the ground, a pre-arm failure).
             out.announce(
@@ -187,19 +194,20 @@ impl MissionControl {
             );
             self.finish(
                 now,
-                ExitReason::Aborted("disarmed_while_engaging".to_owned()),
+                ExitReason::Aborted(AbortReason::DisarmedWhileEngaging),
                 out,
             );
             return;
         }
-        self.seen_armed_while_engaging |= self.vehicle.armed;
+        engaging.seen_armed |= self.vehicle.armed;
+        self.state = State::Engaging(engaging);
         let Some(command) = self.next_engage_command(now) else {
             return;
         };
         if matches!(command, VehicleCommand::Takeoff { .. })
             && self.commands.would_send(now, command)
         {
-            if self.takeoff_attempts >= TAKEOFF_ATTEMPTS_MAX {
+            if engaging.takeoff_attempts >= TAKEOFF_ATTEMPTS_MAX {
                 out.announce(
                     Severity::Error,
                     format!(
@@ -208,10 +216,11 @@ impl MissionControl {
                         self.vehicle.mode_name()
                     ),
                 );
-                self.finish(now, ExitReason::Aborted("takeoff_failed".to_owned()), out);
+                self.finish(now, ExitReason::Aborted(AbortReason::TakeoffFailed), out);
                 return;
             }
-            self.takeoff_attempts += 1;
+            engaging.takeoff_attempts += 1;
+            self.state = State::Engaging(engaging);
         }
         self.drive_command(now, command, out);
     }

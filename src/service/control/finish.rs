@@ -34,27 +34,28 @@ impl MissionControl {
 
     pub(super) fn finish(&mut self, now: f64, reason: ExitReason, out: &mut Out) {
         self.commands.clear();
-        self.end_reason = Some(reason);
-        self.finishing_since_s = Some(now);
-        self.set_phase(Phase::Finishing, out);
+        let finishing = Finishing {
+            since_s: now,
+            reason,
+        };
+        self.enter(State::Finishing(finishing), out);
     }
 
-    pub(super) fn end_action(&self) -> EndAction {
-        if self.end_reason == Some(ExitReason::Finished) {
+    /// `on_docked` for a mission that docked, `on_abort` for one that did not.
+    fn end_action(&self, reason: ExitReason) -> EndAction {
+        if reason == ExitReason::Finished {
             self.settings.on_docked
         } else {
             self.settings.on_abort
         }
     }
 
-    pub(super) fn finishing(&mut self, now: f64, out: &mut Out) {
-        let action = self.end_action();
+    pub(super) fn finishing(&mut self, now: f64, finishing: Finishing, out: &mut Out) {
+        let action = self.end_action(finishing.reason);
         // Done when the vehicle shows the mode; a disarmed vehicle needs no hand-over (a landed
         // vehicle disarms, which also completes a landing).
         let done = self.vehicle.mode == Some(end_mode(action)) || !self.vehicle.armed;
-        let waited = self
-            .finishing_since_s
-            .is_some_and(|t| now - t > FINISH_TIMEOUT_S);
+        let waited = now - finishing.since_s > FINISH_TIMEOUT_S;
         if done || waited {
             if waited && !done {
                 out.log(
@@ -65,9 +66,7 @@ impl MissionControl {
                     ),
                 );
             }
-            if let Some(reason) = self.end_reason.clone() {
-                self.end(reason, out);
-            }
+            self.end(finishing.reason, out);
             return;
         }
         let command = match action {
@@ -82,7 +81,7 @@ impl MissionControl {
 
     /// The mission ends this period.
     pub(super) fn end(&mut self, reason: ExitReason, out: &mut Out) {
-        out.log(Severity::Info, format!("mission ended: {reason:?}"));
+        out.log(Severity::Info, format!("mission ended: {reason}"));
         out.exit = Some(reason);
     }
 }

@@ -52,24 +52,31 @@ impl StuckRange {
 }
 
 impl MissionControl {
+    /// One period of flight (docking, paused, or keeping station in formation): the gate
+    /// decides, then the law flies or the vehicle is stopped or released.
     pub(super) fn dock(
         &mut self,
         now: f64,
+        mut flight: Flight,
+        paused: bool,
         range: Option<RangeReading>,
-        range_age: Option<f64>,
-        position_age: Option<f64>,
-        heartbeat_age: Option<f64>,
+        ages: Ages,
         out: &mut Out,
     ) {
+        let (range_age, position_age, heartbeat_age) =
+            (ages.range_s, ages.position_s, ages.heartbeat_s);
         // A vehicle that disarmed or landed is not "overridden by the pilot": the mission is over
         // (no end action is needed for a disarmed vehicle).
         let ended = if !self.vehicle.armed {
             Some((
-                "vehicle_disarmed",
+                AbortReason::VehicleDisarmed,
                 "the vehicle disarmed during the mission",
             ))
         } else if self.vehicle.landed_state(now) == Some(LandedState::OnGround) {
-            Some(("vehicle_landed", "the vehicle landed during the mission"))
+            Some((
+                AbortReason::VehicleLanded,
+                "the vehicle landed during the mission",
+            ))
         } else {
             None
         };
@@ -77,11 +84,11 @@ impl MissionControl {
             && heartbeat_age.is_some_and(|a| a <= self.settings.link_timeout_s)
         {
             out.announce(Severity::Warning, format!("{text}: ending it"));
-            self.finish(now, ExitReason::Aborted(reason.to_owned()), out);
+            self.finish(now, ExitReason::Aborted(reason), out);
             return;
         }
         let position = self.vehicle.position_m.unwrap_or(Ned::repeat(f64::NAN));
-        let distance = self
+        let distance = flight
             .engage_point
             .map_or(0.0, |p| self.dimension.project(position - p).norm());
         let range_m = range.map_or(f64::NAN, |r| r.range_m);
@@ -91,7 +98,7 @@ impl MissionControl {
             range_age_s: range_age,
             is_engaged: self.vehicle.is_engaged(),
             distance_from_engage_m: distance,
-            seconds_since_engage: self.engaged_at_s.map_or(0.0, |t| now - t),
+            seconds_since_engage: flight.engaged_at_s.map_or(0.0, |t| now - t),
             inputs_are_finite: position.iter().all(|v| v.is_finite()) && range_m.is_finite(),
             range_is_stuck: self.stuck_range.is_stuck(),
         };
@@ -106,7 +113,7 @@ impl MissionControl {
             // A stop that outlasts `hold_limit_s` ends the mission: holding forever on a dead
             // sensor is not docking.
             Verdict::Stop(f)
-                if self
+                if flight
                     .stopped_since_s
                     .is_some_and(|since| now - since > self.settings.hold_limit_s) =>
             {
@@ -116,20 +123,20 @@ impl MissionControl {
         };
         match verdict {
             Verdict::Stop(_) => {
-                self.stopped_since_s.get_or_insert(now);
+                flight.stopped_since_s.get_or_insert(now);
             }
-            _ => self.stopped_since_s = None,
+            _ => flight.stopped_since_s = None,
         }
         let failsafe = match verdict {
             Verdict::Fly => None,
             Verdict::Stop(f) | Verdict::Release(f) | Verdict::Abort(f) => Some(f),
         };
-        if failsafe != self.last_failsafe {
+        if failsafe != flight.last_failsafe {
             match failsafe {
                 Some(f) => out.announce(Severity::Warning, format!("failsafe {}", f.name())),
                 None => out.announce(Severity::Info, "failsafe cleared".to_owned()),
             }
-            self.last_failsafe = failsafe;
+            flight.last_failsafe = failsafe;
         }
         out.record.failsafe = failsafe.map(|f| f.name().to_owned());
         match verdict {
@@ -139,34 +146,43 @@ impl MissionControl {
                 if self.vehicle.kind == Some(AutopilotKind::Px4) {
                     self.zero_setpoint(out);
                 }
-                self.set_phase(Phase::Paused, out);
+                self.enter(State::Paused(flight), out);
             }
             Verdict::Stop(_) => {
                 self.zero_setpoint(out);
-                if self.phase == Phase::Paused && self.vehicle.is_engaged() {
-                    self.set_phase(Phase::Docking, out);
+                if paused && self.vehicle.is_engaged() {
+                    self.enter(State::Docking(flight), out);
                 }
             }
             Verdict::Abort(f) => {
                 self.zero_setpoint(out);
-                self.finish(now, ExitReason::Aborted(f.name().to_owned()), out);
+                self.finish(now, ExitReason::Aborted(AbortReason::Failsafe(f)), out);
+                return;
             }
             Verdict::Fly => {
-                if self.phase == Phase::Paused {
+                if paused {
                     out.announce(Severity::Info, "re-engaged".to_owned());
-                    self.engage_point = self.engage_point.or(Some(position));
-                    self.set_phase(Phase::Docking, out);
+                    flight.engage_point = flight.engage_point.or(Some(position));
+                    self.enter(State::Docking(flight), out);
                 }
                 if let Some(range) = range {
-                    self.fly(now, range, position, out);
+                    self.fly(now, &mut flight, range, position, out);
                 }
             }
         }
+        self.keep_flight(flight);
     }
 
-    pub(super) fn fly(&mut self, now: f64, range: RangeReading, position: Ned, out: &mut Out) {
+    pub(super) fn fly(
+        &mut self,
+        now: f64,
+        flight: &mut Flight,
+        range: RangeReading,
+        position: Ned,
+        out: &mut Out,
+    ) {
         if matches!(self.law, Law::Formation(_)) {
-            return self.fly_formation(now, position, out);
+            return self.fly_formation(now, flight, position, out);
         }
         let Some(output) = self.step_docking_law(range, position, out) else {
             return;
@@ -174,20 +190,22 @@ impl MissionControl {
         let command = self.shape_setpoint(output.velocity_m_s, position);
         self.setpoint(command, self.hold_yaw_rad, out);
         if output.xi_m < self.settings.docked_threshold_m {
-            let since = *self.docked_since_s.get_or_insert(now);
+            let since = *flight.docked_since_s.get_or_insert(now);
             if now - since >= self.settings.docked_hold_s {
                 out.announce(Severity::Notice, format!("docked: xi {:.3} m", output.xi_m));
-                self.docked_at_s = Some(now);
-                self.set_phase(Phase::Docked, out);
+                let hold = DockedHold {
+                    at_s: now,
+                    target_m: docking_point(position, &output),
+                };
+                self.enter(State::Docked(hold), out);
             }
         } else {
-            self.docked_since_s = None;
+            flight.docked_since_s = None;
         }
     }
 
-    /// Steps the docking law on this period's range and position and records its internals;
-    /// also keeps the estimated docking point in the local frame. `None` (after a zero
-    /// setpoint) when the core refused the inputs.
+    /// Steps the docking law on this period's range and position and records its internals.
+    /// `None` (after a zero setpoint) when the core refused the inputs.
     pub(super) fn step_docking_law(
         &mut self,
         range: RangeReading,
@@ -222,8 +240,6 @@ impl MissionControl {
             }
         };
         self.last_step_position = Some(position);
-        // q̂_k = p_k − (p* + x*): the docking point is at −q̂_k from the vehicle.
-        self.docked_target_m = Some(position - output.q_hat_m);
         out.record.k = Some(output.step);
         out.record.d_m = Some(range_m);
         out.record.range_is_new = Some(range_is_new);
@@ -244,12 +260,12 @@ impl MissionControl {
     pub(super) fn hold_docked(
         &mut self,
         now: f64,
+        mut hold: DockedHold,
         range: Option<RangeReading>,
-        range_age: Option<f64>,
-        position_age: Option<f64>,
+        ages: Ages,
         out: &mut Out,
     ) {
-        let held_s = self.docked_at_s.map_or(f64::INFINITY, |t| now - t);
+        let held_s = now - hold.at_s;
         if self.settings.on_docked != EndAction::Hold || held_s >= self.settings.docked_hold_after_s
         {
             self.zero_setpoint(out);
@@ -277,22 +293,26 @@ impl MissionControl {
         let position = self
             .vehicle
             .position_m
-            .filter(|_| fresh(position_age, self.settings.position_timeout_s));
+            .filter(|_| fresh(ages.position_s, self.settings.position_timeout_s));
         let Some(position) = position else {
             self.zero_setpoint(out);
             return;
         };
-        if let Some(range) = range.filter(|_| fresh(range_age, self.settings.uwb_timeout_s))
-            && self.step_docking_law(range, position, out).is_none()
-        {
-            return;
+        if let Some(range) = range.filter(|_| fresh(ages.range_s, self.settings.uwb_timeout_s)) {
+            let Some(output) = self.step_docking_law(range, position, out) else {
+                return;
+            };
+            hold.target_m = docking_point(position, &output);
+            self.state = State::Docked(hold);
         }
-        let Some(target) = self.docked_target_m else {
-            self.zero_setpoint(out);
-            return;
-        };
-        let towards = self.dimension.project(target - position) * POSITION_HOLD_GAIN;
+        let towards = self.dimension.project(hold.target_m - position) * POSITION_HOLD_GAIN;
         let command = self.shape_setpoint(towards, position);
         self.setpoint(command, self.hold_yaw_rad, out);
     }
+}
+
+/// The docking point a step estimated, in the local frame: q̂_k = p_k − (p* + x*), so it is at
+/// −q̂_k from the vehicle.
+fn docking_point(position: Ned, output: &StepOutput) -> Ned {
+    position - output.q_hat_m
 }

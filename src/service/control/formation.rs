@@ -7,7 +7,13 @@ impl MissionControl {
     /// One formation step: (22)–(24) or the robust law per edge in [`crate::formation`], fed by
     /// [`FormationLaw`]; the same altitude hold, bound U and records as docking, plus the
     /// broadcast of this agent's state.
-    pub(super) fn fly_formation(&mut self, now: f64, position: Ned, out: &mut Out) {
+    pub(super) fn fly_formation(
+        &mut self,
+        now: f64,
+        flight: &mut Flight,
+        position: Ned,
+        out: &mut Out,
+    ) {
         let Law::Formation(agent) = &mut self.law else {
             return;
         };
@@ -60,11 +66,11 @@ impl MissionControl {
         let formed =
             output.hold.is_none() && error_m.is_some_and(|e| e < self.settings.docked_threshold_m);
         if !formed {
-            self.docked_since_s = None;
+            flight.docked_since_s = None;
             return;
         }
-        let since = *self.docked_since_s.get_or_insert(now);
-        if now - since >= self.settings.docked_hold_s && self.phase != Phase::Docked {
+        let since = *flight.docked_since_s.get_or_insert(now);
+        if now - since >= self.settings.docked_hold_s && self.phase() != Phase::Docked {
             out.announce(
                 Severity::Notice,
                 format!(
@@ -73,8 +79,8 @@ impl MissionControl {
                 ),
             );
             // Keeping station has no deadline: the mission timeout bounds reaching it.
-            self.engaged_at_s = None;
-            self.set_phase(Phase::Docked, out);
+            flight.engaged_at_s = None;
+            self.enter(State::InFormation(*flight), out);
         }
     }
 }

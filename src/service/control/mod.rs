@@ -24,6 +24,7 @@ mod finish;
 mod flight;
 mod formation;
 mod setpoint;
+mod state;
 mod vehicle;
 
 pub use setpoint::{clamp_speed, horizontal_range};
@@ -37,7 +38,8 @@ use crate::geometry::{Dimension, Ned};
 use crate::mission::{AutopilotChoice, EndAction, Engage, Mission, ServiceSettings, SystemId};
 use crate::safety::{self, Failsafe, GateInputs, GateLimits, Verdict};
 pub use crate::vocabulary::period::{
-    Counters, ExitReason, LogLine, PeerRange, RangeReading, StepRecord, TickInput, TimedEvent,
+    AbortReason, Counters, ExitReason, LogLine, PeerRange, RangeReading, StepRecord, TickInput,
+    TimedEvent,
 };
 pub use crate::vocabulary::vehicle::{
     AckResult, AutopilotKind, FlightMode, LandedState, Outgoing, Severity, VehicleCommand,
@@ -46,7 +48,16 @@ pub use crate::vocabulary::vehicle::{
 use commands::CommandTracker;
 use engage::AirbornePending;
 use flight::StuckRange;
+use state::{DockedHold, Engaging, Finishing, Flight, Ready, State};
 use vehicle::Vehicle;
+
+/// How old this period's inputs are (s; `None`: never received).
+#[derive(Debug, Clone, Copy)]
+struct Ages {
+    range_s: Option<f64>,
+    position_s: Option<f64>,
+    heartbeat_s: Option<f64>,
+}
 
 /// Counters are logged this often when they changed (s), and at exit.
 const COUNTERS_LOG_EVERY_S: f64 = 30.0;
@@ -146,38 +157,24 @@ pub struct MissionControl {
     dimension: Dimension,
     max_speed_m_s: f64,
     law: Law,
-    phase: Phase,
+    /// The phase, with its data.
+    state: State,
     vehicle: Vehicle,
+    /// The law's last inputs: the range sample it stepped on and where the vehicle was.
     last_range_rx_s: Option<f64>,
     last_step_position: Option<Ned>,
-    engage_point: Option<Ned>,
-    engaged_at_s: Option<f64>,
-    engage_started_s: Option<f64>,
+    /// The heading held while flying the law (and by every zero setpoint without a yaw).
     hold_yaw_rad: f64,
-    docked_since_s: Option<f64>,
-    /// When the docking law docked (`on_docked = "hold"` holds from then on).
-    docked_at_s: Option<f64>,
-    /// The docking point as the law last estimated it (m, local NED).
-    docked_target_m: Option<Ned>,
     last_stream_request_s: Option<f64>,
     stream_plan: StreamPlan,
-    finishing_since_s: Option<f64>,
-    end_reason: Option<ExitReason>,
-    last_failsafe: Option<Failsafe>,
     commands: CommandTracker,
     last_counters: Counters,
     last_counters_log_s: f64,
     /// Since when the vehicle has been airborne and settled (see [`Self::update_airborne`]).
     airborne_since_s: Option<f64>,
-    /// engage = "pilot": the conditions of airborne already told to the operator (each once).
-    told_airborne_pending: Vec<AirbornePending>,
-    seen_armed_while_engaging: bool,
-    takeoff_attempts: u32,
     landed_state_requests: u32,
     /// Senders that are not our autopilot, each logged once (bounded).
     foreign_sources: Vec<(u8, u8)>,
-    /// Since when the gate has stopped the law without a break.
-    stopped_since_s: Option<f64>,
     stuck_range: StuckRange,
     /// The sum of the local frame's resets (m), taken out of every position.
     frame_shift_m: Ned,
@@ -224,32 +221,19 @@ impl MissionControl {
             dimension,
             max_speed_m_s,
             law,
-            phase: Phase::WaitVehicle,
+            state: State::WaitVehicle,
             vehicle: Vehicle::default(),
             last_range_rx_s: None,
             last_step_position: None,
-            engage_point: None,
-            engaged_at_s: None,
-            engage_started_s: None,
             hold_yaw_rad: 0.0,
-            docked_since_s: None,
-            docked_at_s: None,
-            docked_target_m: None,
             last_stream_request_s: None,
             stream_plan: StreamPlan::default(),
-            finishing_since_s: None,
-            end_reason: None,
-            last_failsafe: None,
             commands: CommandTracker::default(),
             last_counters: Counters::default(),
             last_counters_log_s: 0.0,
             airborne_since_s: None,
-            told_airborne_pending: Vec::new(),
-            seen_armed_while_engaging: false,
-            takeoff_attempts: 0,
             landed_state_requests: 0,
             foreign_sources: Vec::new(),
-            stopped_since_s: None,
             stuck_range: StuckRange::default(),
             frame_shift_m: Ned::zeros(),
             frame_resets: 0,
@@ -258,7 +242,7 @@ impl MissionControl {
     }
 
     pub fn phase(&self) -> Phase {
-        self.phase
+        self.state.phase()
     }
 
     /// Formation agents: the tag ids of the in-neighbours (the anchor's for the landmark);
@@ -325,7 +309,7 @@ impl MissionControl {
             self.step_phase(now, range, &mut out);
         }
         self.report_counters(now, input.counters, out.exit.is_some(), &mut out);
-        out.record.phase = self.phase.name().to_owned();
+        out.record.phase = self.phase().name().to_owned();
         out.record.sent_m_s = out.sends.iter().rev().find_map(|s| match s {
             Outgoing::Setpoint { velocity_m_s, .. } => Some(*velocity_m_s),
             _ => None,
@@ -340,16 +324,6 @@ impl MissionControl {
         }
     }
 
-    fn set_phase(&mut self, phase: Phase, out: &mut Out) {
-        if phase != self.phase {
-            out.announce(
-                Severity::Info,
-                format!("{} -> {}", self.phase.name(), phase.name()),
-            );
-            self.phase = phase;
-        }
-    }
-
     fn age(now: f64, at: Option<f64>) -> Option<f64> {
         at.map(|t| (now - t).max(0.0))
     }
@@ -359,29 +333,31 @@ impl MissionControl {
         let position_age = Self::age(now, self.vehicle.position_at_s);
         let heartbeat_age = Self::age(now, self.vehicle.heartbeat_at_s);
         self.update_airborne(now);
-        match self.phase {
-            Phase::WaitVehicle => {
+        let ages = Ages {
+            range_s: range_age,
+            position_s: position_age,
+            heartbeat_s: heartbeat_age,
+        };
+        match self.state {
+            State::WaitVehicle => {
                 if heartbeat_age.is_some_and(|a| a < self.settings.link_timeout_s) {
-                    self.set_phase(Phase::WaitRanges, out);
+                    self.enter(State::WaitRanges, out);
                 }
             }
-            Phase::WaitRanges => {
+            State::WaitRanges => {
                 if range_age.is_some_and(|a| a < self.settings.uwb_timeout_s)
                     && position_age.is_some_and(|a| a < self.settings.position_timeout_s)
                 {
-                    self.set_phase(Phase::Ready, out);
+                    self.enter(State::Ready(Ready::default()), out);
                 }
             }
-            Phase::Ready | Phase::Engaging => self.engage(now, out),
-            Phase::Docking | Phase::Paused => {
-                self.dock(now, range, range_age, position_age, heartbeat_age, out);
-            }
+            State::Ready(_) | State::Engaging(_) => self.engage(now, out),
+            State::Docking(flight) => self.dock(now, flight, false, range, ages, out),
+            State::Paused(flight) => self.dock(now, flight, true, range, ages, out),
             // A formation agent in formation keeps station: the others need its broadcasts.
-            Phase::Docked if matches!(self.law, Law::Formation(_)) => {
-                self.dock(now, range, range_age, position_age, heartbeat_age, out);
-            }
-            Phase::Docked => self.hold_docked(now, range, range_age, position_age, out),
-            Phase::Finishing => self.finishing(now, out),
+            State::InFormation(flight) => self.dock(now, flight, false, range, ages, out),
+            State::Docked(hold) => self.hold_docked(now, hold, range, ages, out),
+            State::Finishing(finishing) => self.finishing(now, finishing, out),
         }
     }
 
