@@ -4,20 +4,23 @@
 //! ([`crate::mesh`]), streams the UWB tags, and applies the fault schedule.
 
 use std::io::Write;
+use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::sync::mpsc::{self, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
 use mavlink::MavHeader;
+use mavlink::dialects::common::MavMessage;
 use rangedock::sim::rng::SimRng;
 
 use crate::autopilot::messages::{time_boot_ms, to_geodetic};
 use crate::autopilot::{AUTOPILOT_COMPONENT_ID, Autopilot, AutopilotParams, Outbox};
 use crate::garbage;
-use crate::link::{Inbound, Link, LinkError, SetpointLog};
+use crate::link::{Inbound, Link, LinkError, SetpointLog, Signing};
 use crate::settings::{Endpoint, Settings};
 use crate::uwb::{TagModel, TagPort, TagPortError};
-use crate::world::{FlightParams, VehicleSpec, World, WorldSpec};
+use crate::world::{FlightParams, VehicleEvent, VehicleSpec, World, WorldSpec};
 
 /// Errors that stop the simulator.
 #[derive(Debug, thiserror::Error)]
@@ -41,6 +44,14 @@ const RNG_STREAM_GARBAGE: u64 = 0x301;
 /// Steps run back to back at most before the loop looks at the network again.
 const MAX_CATCH_UP_STEPS: usize = 200;
 
+/// One vehicle's UWB tag: its model, its port (`None` while unplugged) and where its symlink
+/// goes.
+struct Tag {
+    model: TagModel,
+    port: Option<TagPort>,
+    link: Option<PathBuf>,
+}
+
 struct Slot {
     autopilot: Autopilot,
     params: AutopilotParams,
@@ -48,8 +59,7 @@ struct Slot {
     sequence: u8,
     /// While `Some(t)`, the autopilot is rebooting and silent until simulation time t.
     silent_until_s: Option<f64>,
-    /// The tag's model, its port (`None` while unplugged) and where its symlink goes.
-    tag: Option<(TagModel, Option<TagPort>, Option<PathBuf>)>,
+    tag: Option<Tag>,
     /// When the autopilot last booted (simulation s).
     booted_s: f64,
 }
@@ -72,8 +82,27 @@ impl Slot {
     }
 }
 
-/// Runs the simulator until `duration_s` (if set) elapses in simulation time.
-pub fn run(settings: &Settings) -> Result<(), RunError> {
+/// Prints one of the lines tests and launchers parse (`MAVLINK …`, `UWB …`) on stdout, and
+/// logs it.
+fn announce(system_id: u8, line: &str) {
+    tracing::info!(vehicle = system_id, "{line}");
+    if let Err(e) = writeln!(std::io::stdout().lock(), "{line}") {
+        tracing::warn!(error = %e, "cannot print {line:?} on stdout");
+    }
+}
+
+/// Prints `READY`: every link and tag is open.
+fn announce_ready() {
+    let mut lock = std::io::stdout().lock();
+    let written = writeln!(lock, "READY");
+    let flushed = lock.flush();
+    if let Err(e) = written.and(flushed) {
+        tracing::warn!(error = %e, "cannot print READY on stdout");
+    }
+}
+
+/// The world the settings describe: one vehicle per start position.
+fn build_world(settings: &Settings) -> World {
     let vehicles: Vec<VehicleSpec> = settings
         .starts_m
         .iter()
@@ -82,62 +111,70 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
             yaw_rad: 0.0,
         })
         .collect();
-    let mut world = World::new(&WorldSpec {
+    World::new(&WorldSpec {
         vehicles,
         anchor_m: settings.landmark_m,
         plant: settings.plant,
         estimate_error: settings.estimate_error,
         flight: FlightParams::default(),
         seed: settings.seed,
-    });
-    let faults = &settings.faults;
-    let (tx, rx) = mpsc::channel::<Inbound>();
-    let world_origin = AutopilotParams {
-        takeoff_altitude_m: settings.takeoff_alt_m,
-        origin_lat_deg: settings.origin[0],
-        origin_lon_deg: settings.origin[1],
-        origin_alt_amsl_m: settings.origin[2],
-        stream_group_rate_hz: settings.ardupilot_sr_hz,
-    };
-    let stdout = std::io::stdout();
-    let setpoints = match &settings.setpoint_log {
-        None => None,
-        Some(path) => match SetpointLog::create(path) {
-            Ok(log) => Some(log),
-            Err(e) => {
-                tracing::warn!(path = %path.display(), error = %e, "cannot write the setpoint log");
-                None
-            }
-        },
-    };
-    let signing = settings.signing_key.clone().map(|key| {
-        crate::link::Signing::new(
-            key,
-            settings.autopilot == crate::autopilot::AutopilotKind::Ardupilot,
-        )
-    });
-    let mut slots = Vec::new();
-    for (i, endpoint) in settings.endpoints.iter().enumerate() {
-        let system_id = (i + 1) as u8;
-        let (lat, lon, alt) = to_geodetic(&world_origin, &settings.starts_m[i]);
-        let params = AutopilotParams {
-            origin_lat_deg: lat,
-            origin_lon_deg: lon,
-            origin_alt_amsl_m: alt,
-            ..world_origin
+    })
+}
+
+/// What every vehicle's link, tag and autopilot are built from.
+struct Wiring<'a> {
+    settings: &'a Settings,
+    world_origin: AutopilotParams,
+    tx: mpsc::Sender<Inbound>,
+    setpoints: Option<SetpointLog>,
+    signing: Option<Arc<Signing>>,
+}
+
+impl<'a> Wiring<'a> {
+    fn new(settings: &'a Settings, tx: mpsc::Sender<Inbound>) -> Self {
+        let world_origin = AutopilotParams {
+            takeoff_altitude_m: settings.takeoff_alt_m,
+            origin_lat_deg: settings.origin[0],
+            origin_lon_deg: settings.origin[1],
+            origin_alt_amsl_m: settings.origin[2],
+            stream_group_rate_hz: settings.ardupilot_sr_hz,
         };
+        let setpoints = match &settings.setpoint_log {
+            None => None,
+            Some(path) => match SetpointLog::create(path) {
+                Ok(log) => Some(log),
+                Err(e) => {
+                    tracing::warn!(path = %path.display(), error = %e, "cannot write the setpoint log");
+                    None
+                }
+            },
+        };
+        let signing = settings.signing_key.clone().map(|key| {
+            Signing::new(
+                key,
+                settings.autopilot == crate::autopilot::AutopilotKind::Ardupilot,
+            )
+        });
+        Self {
+            settings,
+            world_origin,
+            tx,
+            setpoints,
+            signing,
+        }
+    }
+
+    /// Vehicle `i`'s link on `endpoint`, announced on stdout.
+    fn open_link(&self, i: usize, endpoint: &Endpoint) -> Result<Link, RunError> {
+        let system_id = (i + 1) as u8;
+        let (tx, setpoints, signing) = (
+            self.tx.clone(),
+            self.setpoints.clone(),
+            self.signing.clone(),
+        );
         let link = match endpoint {
-            Endpoint::Udp { bind, remote } => Link::udp(
-                i,
-                *bind,
-                *remote,
-                tx.clone(),
-                setpoints.clone(),
-                signing.clone(),
-            ),
-            Endpoint::Tcp { listen } => {
-                Link::tcp_server(i, *listen, tx.clone(), setpoints.clone(), signing.clone())
-            }
+            Endpoint::Udp { bind, remote } => Link::udp(i, *bind, *remote, tx, setpoints, signing),
+            Endpoint::Tcp { listen } => Link::tcp_server(i, *listen, tx, setpoints, signing),
         }
         .map_err(|source| RunError::Link {
             vehicle: i + 1,
@@ -149,59 +186,186 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
             }
             Endpoint::Tcp { .. } => format!("MAVLINK {system_id} tcp {}", link.local_addr()),
         };
-        tracing::info!(vehicle = system_id, "{line}");
-        let _ = writeln!(stdout.lock(), "{line}");
-        if let Some(v) = world.vehicle_mut(i) {
-            v.invalidate_estimate_until(faults.no_position_until_s);
-        }
-        let tag = match &settings.uwb {
-            None => None,
-            Some(uwb) => {
-                let mut model = TagModel::new(
-                    i,
-                    settings.endpoints.len(),
-                    uwb.protocol,
-                    uwb.rate_hz,
-                    uwb.range,
-                    settings.seed,
-                );
-                for peer in uwb.hidden_peers(i) {
-                    model.hide_peer(peer);
-                }
-                let port =
-                    TagPort::open(uwb.links.get(i).map(|p| p.as_path())).map_err(|source| {
-                        RunError::Tag {
-                            vehicle: i + 1,
-                            source,
-                        }
-                    })?;
-                let link_text = uwb
-                    .links
-                    .get(i)
-                    .map(|p| format!(" {}", p.display()))
-                    .unwrap_or_default();
-                let line = format!("UWB {system_id} {}{link_text}", port.device_path());
-                tracing::info!(vehicle = system_id, "{line}");
-                let _ = writeln!(stdout.lock(), "{line}");
-                Some((model, Some(port), uwb.links.get(i).cloned()))
-            }
+        announce(system_id, &line);
+        Ok(link)
+    }
+
+    /// Vehicle `i`'s UWB tag, announced on stdout (`None` with the emulator disabled).
+    fn open_tag(&self, i: usize) -> Result<Option<Tag>, RunError> {
+        let settings = self.settings;
+        let Some(uwb) = &settings.uwb else {
+            return Ok(None);
         };
-        slots.push(Slot {
-            autopilot: Autopilot::boot(settings.autopilot, system_id, params, 0.0),
+        let system_id = (i + 1) as u8;
+        let mut model = TagModel::new(
+            i,
+            settings.endpoints.len(),
+            uwb.protocol,
+            uwb.rate_hz,
+            uwb.range,
+            settings.seed,
+        );
+        for peer in uwb.hidden_peers(i) {
+            model.hide_peer(peer);
+        }
+        let port = TagPort::open(uwb.links.get(i).map(|p| p.as_path())).map_err(|source| {
+            RunError::Tag {
+                vehicle: i + 1,
+                source,
+            }
+        })?;
+        let link_text = uwb
+            .links
+            .get(i)
+            .map(|p| format!(" {}", p.display()))
+            .unwrap_or_default();
+        announce(
+            system_id,
+            &format!("UWB {system_id} {}{link_text}", port.device_path()),
+        );
+        Ok(Some(Tag {
+            model,
+            port: Some(port),
+            link: uwb.links.get(i).cloned(),
+        }))
+    }
+
+    /// Vehicle `i`: its link, its estimate's outage, its tag and its freshly booted autopilot.
+    fn open_slot(
+        &self,
+        i: usize,
+        endpoint: &Endpoint,
+        world: &mut World,
+    ) -> Result<Slot, RunError> {
+        let system_id = (i + 1) as u8;
+        let (lat, lon, alt) = to_geodetic(&self.world_origin, &self.settings.starts_m[i]);
+        let params = AutopilotParams {
+            origin_lat_deg: lat,
+            origin_lon_deg: lon,
+            origin_alt_amsl_m: alt,
+            ..self.world_origin
+        };
+        let link = self.open_link(i, endpoint)?;
+        if let Some(v) = world.vehicle_mut(i) {
+            v.invalidate_estimate_until(self.settings.faults.no_position_until_s);
+        }
+        let tag = self.open_tag(i)?;
+        Ok(Slot {
+            autopilot: Autopilot::boot(self.settings.autopilot, system_id, params, 0.0),
             params,
             link,
             sequence: 0,
             silent_until_s: None,
             tag,
             booted_s: 0.0,
-        });
+        })
     }
-    drop(tx);
-    {
-        let mut lock = stdout.lock();
-        let _ = writeln!(lock, "READY");
-        let _ = lock.flush();
+}
+
+/// The `--truth-out` CSV: every vehicle's true position at 10 Hz, flushed per row.
+struct TruthCsv {
+    path: PathBuf,
+    out: std::io::BufWriter<std::fs::File>,
+    next_s: f64,
+    /// Whether a write failed already (said once in the log).
+    failed: bool,
+}
+
+impl TruthCsv {
+    fn create(path: &std::path::Path) -> Option<Self> {
+        match std::fs::File::create(path) {
+            Ok(file) => {
+                let mut csv = Self {
+                    path: path.to_path_buf(),
+                    out: std::io::BufWriter::new(file),
+                    next_s: 0.0,
+                    failed: false,
+                };
+                let written = writeln!(csv.out, "t_s,vehicle,n_m,e_m,d_m");
+                let flushed = csv.out.flush();
+                csv.check(written.and(flushed));
+                Some(csv)
+            }
+            Err(e) => {
+                tracing::warn!(path = %path.display(), error = %e, "cannot write the truth CSV");
+                None
+            }
+        }
     }
+
+    /// Writes the rows due at `now` (s).
+    fn record(&mut self, now: f64, world: &World) {
+        if now < self.next_s {
+            return;
+        }
+        self.next_s += 0.1;
+        let mut written = Ok(());
+        for i in 0..world.vehicle_count() {
+            if let Some(v) = world.vehicle(i) {
+                let p = v.true_position_m();
+                written = written.and(writeln!(
+                    self.out,
+                    "{now:.3},{},{},{},{}",
+                    i + 1,
+                    p.x,
+                    p.y,
+                    p.z
+                ));
+            }
+        }
+        let flushed = self.out.flush();
+        self.check(written.and(flushed));
+    }
+
+    /// The ground truth tests judge against has a gap: said once, the simulation goes on.
+    fn check(&mut self, written: std::io::Result<()>) {
+        if let Err(e) = written
+            && !std::mem::replace(&mut self.failed, true)
+        {
+            tracing::warn!(
+                path = %self.path.display(),
+                error = %e,
+                "cannot write the truth CSV; rows are missing"
+            );
+        }
+    }
+}
+
+/// Where the fault schedule stands: which one-shot faults fired, which windows are open.
+#[derive(Debug, Default)]
+struct FaultProgress {
+    jump_done: bool,
+    reboot_done: bool,
+    stuck: bool,
+    unplugged: bool,
+    next_garbage_s: f64,
+    garbage_sent: u64,
+}
+
+/// The running simulation: the world, one slot per vehicle, and the loop's own state.
+struct Sim<'a> {
+    settings: &'a Settings,
+    world: World,
+    slots: Vec<Slot>,
+    out: Outbox,
+    loss_rng: SimRng,
+    garbage_rng: SimRng,
+    faults: FaultProgress,
+    truth: Option<TruthCsv>,
+}
+
+/// Runs the simulator until `duration_s` (if set) elapses in simulation time.
+pub fn run(settings: &Settings) -> Result<(), RunError> {
+    let mut world = build_world(settings);
+    let (tx, rx) = mpsc::channel::<Inbound>();
+    let wiring = Wiring::new(settings, tx);
+    let mut slots = Vec::new();
+    for (i, endpoint) in settings.endpoints.iter().enumerate() {
+        slots.push(wiring.open_slot(i, endpoint, &mut world)?);
+    }
+    // The readers hold the only senders left: the channel disconnects when they all stop.
+    drop(wiring);
+    announce_ready();
     tracing::info!(
         autopilot = ?settings.autopilot,
         vehicles = slots.len(),
@@ -209,239 +373,318 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
         seed = settings.seed,
         "simulation running"
     );
-
-    let mut loss_rng = SimRng::derive(settings.seed, RNG_STREAM_LOSS);
-    let loss = faults.mavlink_loss;
-    let step = settings.step_s;
     let started = Instant::now();
-    let mut out = Outbox::default();
-    let mut jump_done = false;
-    let mut reboot_done = false;
-    let mut stuck_state = false;
-    let mut unplugged = false;
-    let mut next_garbage_s = 0.0;
-    let mut garbage_sent = 0u64;
-    let mut garbage_rng = SimRng::derive(settings.seed, RNG_STREAM_GARBAGE);
-    let mut truth = match &settings.truth_out {
-        None => None,
-        Some(path) => match std::fs::File::create(path) {
-            Ok(file) => {
-                let mut w = std::io::BufWriter::new(file);
-                let _ = writeln!(w, "t_s,vehicle,n_m,e_m,d_m");
-                let _ = w.flush();
-                Some(w)
-            }
-            Err(e) => {
-                tracing::warn!(path = %path.display(), error = %e, "cannot write the truth CSV");
-                None
-            }
-        },
+    let truth = settings.truth_out.as_deref().and_then(TruthCsv::create);
+    let mut sim = Sim {
+        settings,
+        world,
+        slots,
+        out: Outbox::default(),
+        loss_rng: SimRng::derive(settings.seed, RNG_STREAM_LOSS),
+        garbage_rng: SimRng::derive(settings.seed, RNG_STREAM_GARBAGE),
+        faults: FaultProgress::default(),
+        truth,
     };
-    let mut next_truth_s = 0.0;
     loop {
         let target_s = started.elapsed().as_secs_f64() * settings.speedup;
+        if sim.catch_up(target_s) {
+            return Ok(());
+        }
+        sim.wait_for_traffic(&rx, started)?;
+    }
+}
+
+impl Sim<'_> {
+    /// Steps until simulation time reaches `target_s` (at most [`MAX_CATCH_UP_STEPS`]);
+    /// returns whether `duration_s` was reached.
+    fn catch_up(&mut self, target_s: f64) -> bool {
+        let step = self.settings.step_s;
         let mut steps = 0;
-        while world.time_s() + step <= target_s + 1e-12 && steps < MAX_CATCH_UP_STEPS {
+        while self.world.time_s() + step <= target_s + 1e-12 && steps < MAX_CATCH_UP_STEPS {
             steps += 1;
-            let events = world.step(step);
-            let now = world.time_s();
-            // Faults.
-            if !jump_done
-                && let Some((at, offset)) = faults.estimate_jump
-                && now >= at
-            {
-                jump_done = true;
-                for i in 0..world.vehicle_count() {
-                    if let Some(v) = world.vehicle_mut(i) {
-                        v.jump_estimate(&offset);
-                    }
-                }
-                tracing::warn!(?offset, "fault: position estimate jump");
-            }
-            if !reboot_done
-                && let Some((at, silence)) = faults.reboot
-                && now >= at
-            {
-                reboot_done = true;
-                for slot in &mut slots {
-                    slot.silent_until_s = Some(now + silence);
-                }
-                for i in 0..world.vehicle_count() {
-                    if let Some(v) = world.vehicle_mut(i) {
-                        v.set_motors(false);
-                    }
-                }
-                tracing::warn!(silence_s = silence, "fault: autopilot reboot");
-            }
-            let stuck_now = faults.uwb_stuck.is_some_and(|w| w.contains(now));
-            if stuck_now != stuck_state {
-                stuck_state = stuck_now;
-                for slot in &mut slots {
-                    if let Some((model, _, _)) = &mut slot.tag {
-                        model.set_stuck(&world, stuck_now);
-                    }
-                }
-                tracing::warn!(stuck = stuck_now, "fault: UWB ranges stuck");
-            }
-            let unplugged_now = faults.uwb_unplug.is_some_and(|w| w.contains(now));
-            if unplugged_now != unplugged {
-                unplugged = unplugged_now;
-                for (i, slot) in slots.iter_mut().enumerate() {
-                    if let Some((_, port, link)) = &mut slot.tag {
-                        if unplugged {
-                            // Dropping the port closes the pty and removes the symlink.
-                            *port = None;
-                            tracing::warn!(vehicle = i + 1, "fault: UWB tag unplugged");
-                        } else {
-                            match TagPort::open(link.as_deref()) {
-                                Ok(new) => {
-                                    tracing::warn!(
-                                        vehicle = i + 1,
-                                        device = new.device_path(),
-                                        "fault: UWB tag plugged back in"
-                                    );
-                                    *port = Some(new);
-                                }
-                                Err(e) => tracing::error!("cannot re-create the tag's pty: {e}"),
-                            }
-                        }
-                    }
-                }
-            }
-            if faults.mavlink_garbage_hz > 0.0 && now >= next_garbage_s {
-                next_garbage_s = now + 1.0 / faults.mavlink_garbage_hz;
-                for slot in slots.iter_mut().filter(|s| s.silent_until_s.is_none()) {
-                    let time_boot_ms = time_boot_ms(now, slot.booted_s);
-                    let bytes = garbage::datagram(
-                        garbage_sent,
-                        &mut garbage_rng,
-                        slot.autopilot.system_id(),
-                        time_boot_ms,
-                    );
-                    slot.link.send_bytes(&bytes);
-                }
-                garbage_sent += 1;
-            }
-            let uwb_silent = faults.uwb_dropouts.iter().any(|w| w.contains(now));
-            for (i, slot) in slots.iter_mut().enumerate() {
-                let Some(vehicle) = world.vehicle_mut(i) else {
-                    continue;
-                };
-                if let Some(until) = slot.silent_until_s {
-                    if now >= until {
-                        slot.silent_until_s = None;
-                        slot.autopilot = Autopilot::boot(
-                            settings.autopilot,
-                            slot.autopilot.system_id(),
-                            slot.params,
-                            now,
-                        );
-                        vehicle.set_motors(false);
-                        slot.booted_s = now;
-                        tracing::info!(vehicle = i + 1, "autopilot booted");
-                    } else {
-                        continue;
-                    }
-                }
-                for (k, event) in &events {
-                    if *k == i {
-                        slot.autopilot.on_event(*event, vehicle, now, &mut out);
-                    }
-                }
-                slot.autopilot.tick(vehicle, now, &mut out);
-                if slot.autopilot.take_reboot_request() {
-                    slot.send_all(&mut out, loss, &mut loss_rng);
-                    slot.silent_until_s = Some(now + 1.0);
-                    tracing::info!(vehicle = i + 1, "reboot commanded");
-                }
-                slot.send_all(&mut out, loss, &mut loss_rng);
-            }
-            for slot in &mut slots {
-                if let Some((model, port, _)) = &mut slot.tag
-                    && let Some(bytes) = model.poll(&world, now, uwb_silent)
-                    && let Some(port) = port
-                {
-                    port.write_frame(&bytes);
-                }
-            }
-            if let Some(w) = &mut truth
-                && now >= next_truth_s
-            {
-                next_truth_s += 0.1;
-                for i in 0..world.vehicle_count() {
-                    if let Some(v) = world.vehicle(i) {
-                        let p = v.true_position_m();
-                        let _ = writeln!(w, "{now:.3},{},{},{},{}", i + 1, p.x, p.y, p.z);
-                    }
-                }
-                let _ = w.flush();
-            }
-            if settings.duration_s.is_some_and(|d| now >= d) {
-                tracing::info!(time_s = now, "duration reached, stopping");
-                return Ok(());
+            if self.step() {
+                return true;
             }
         }
-        // Wait for traffic or for the next step, whichever comes first.
-        let next_wall_s = (world.time_s() + step) / settings.speedup;
+        false
+    }
+
+    /// One simulation step: the world, the faults due, the autopilots, the tags and the
+    /// ground truth; returns whether `duration_s` was reached.
+    fn step(&mut self) -> bool {
+        let events = self.world.step(self.settings.step_s);
+        let now = self.world.time_s();
+        self.estimate_jump(now);
+        self.reboot(now);
+        self.uwb_stuck(now);
+        self.uwb_unplug(now);
+        self.garbage(now);
+        self.run_autopilots(&events, now);
+        self.stream_tags(now);
+        if let Some(truth) = &mut self.truth {
+            truth.record(now, &self.world);
+        }
+        if self.settings.duration_s.is_some_and(|d| now >= d) {
+            tracing::info!(time_s = now, "duration reached, stopping");
+            return true;
+        }
+        false
+    }
+
+    /// Fault: every vehicle's position estimate jumps once (EKF reset).
+    fn estimate_jump(&mut self, now: f64) {
+        if !self.faults.jump_done
+            && let Some((at, offset)) = self.settings.faults.estimate_jump
+            && now >= at
+        {
+            self.faults.jump_done = true;
+            for i in 0..self.world.vehicle_count() {
+                if let Some(v) = self.world.vehicle_mut(i) {
+                    v.jump_estimate(&offset);
+                }
+            }
+            tracing::warn!(?offset, "fault: position estimate jump");
+        }
+    }
+
+    /// Fault: every autopilot reboots once: silent, motors off.
+    fn reboot(&mut self, now: f64) {
+        if !self.faults.reboot_done
+            && let Some((at, silence)) = self.settings.faults.reboot
+            && now >= at
+        {
+            self.faults.reboot_done = true;
+            for slot in &mut self.slots {
+                slot.silent_until_s = Some(now + silence);
+            }
+            for i in 0..self.world.vehicle_count() {
+                if let Some(v) = self.world.vehicle_mut(i) {
+                    v.set_motors(false);
+                }
+            }
+            tracing::warn!(silence_s = silence, "fault: autopilot reboot");
+        }
+    }
+
+    /// Fault: the UWB ranges freeze while the `--uwb-stuck` window is open.
+    fn uwb_stuck(&mut self, now: f64) {
+        let stuck_now = self
+            .settings
+            .faults
+            .uwb_stuck
+            .is_some_and(|w| w.contains(now));
+        if stuck_now != self.faults.stuck {
+            self.faults.stuck = stuck_now;
+            for slot in &mut self.slots {
+                if let Some(tag) = &mut slot.tag {
+                    tag.model.set_stuck(&self.world, stuck_now);
+                }
+            }
+            tracing::warn!(stuck = stuck_now, "fault: UWB ranges stuck");
+        }
+    }
+
+    /// Fault: the tags are unplugged while the `--uwb-unplug` window is open.
+    fn uwb_unplug(&mut self, now: f64) {
+        let unplugged_now = self
+            .settings
+            .faults
+            .uwb_unplug
+            .is_some_and(|w| w.contains(now));
+        if unplugged_now == self.faults.unplugged {
+            return;
+        }
+        self.faults.unplugged = unplugged_now;
+        for (i, slot) in self.slots.iter_mut().enumerate() {
+            let Some(tag) = &mut slot.tag else {
+                continue;
+            };
+            if unplugged_now {
+                // Dropping the port closes the pty and removes the symlink.
+                tag.port = None;
+                tracing::warn!(vehicle = i + 1, "fault: UWB tag unplugged");
+            } else {
+                match TagPort::open(tag.link.as_deref()) {
+                    Ok(new) => {
+                        tracing::warn!(
+                            vehicle = i + 1,
+                            device = new.device_path(),
+                            "fault: UWB tag plugged back in"
+                        );
+                        tag.port = Some(new);
+                    }
+                    Err(e) => tracing::error!("cannot re-create the tag's pty: {e}"),
+                }
+            }
+        }
+    }
+
+    /// Fault: `--mavlink-garbage-hz` bad datagrams from every autopilot that is not silent.
+    fn garbage(&mut self, now: f64) {
+        let hz = self.settings.faults.mavlink_garbage_hz;
+        if hz > 0.0 && now >= self.faults.next_garbage_s {
+            self.faults.next_garbage_s = now + 1.0 / hz;
+            for slot in self.slots.iter_mut().filter(|s| s.silent_until_s.is_none()) {
+                let time_boot_ms = time_boot_ms(now, slot.booted_s);
+                let bytes = garbage::datagram(
+                    self.faults.garbage_sent,
+                    &mut self.garbage_rng,
+                    slot.autopilot.system_id(),
+                    time_boot_ms,
+                );
+                slot.link.send_bytes(&bytes);
+            }
+            self.faults.garbage_sent += 1;
+        }
+    }
+
+    /// Boots the autopilots whose reboot silence is over, hands each its vehicle's events,
+    /// ticks it and sends what it produced.
+    fn run_autopilots(&mut self, events: &[(usize, VehicleEvent)], now: f64) {
+        let loss = self.settings.faults.mavlink_loss;
+        for (i, slot) in self.slots.iter_mut().enumerate() {
+            let Some(vehicle) = self.world.vehicle_mut(i) else {
+                continue;
+            };
+            if let Some(until) = slot.silent_until_s {
+                if now >= until {
+                    slot.silent_until_s = None;
+                    slot.autopilot = Autopilot::boot(
+                        self.settings.autopilot,
+                        slot.autopilot.system_id(),
+                        slot.params,
+                        now,
+                    );
+                    vehicle.set_motors(false);
+                    slot.booted_s = now;
+                    tracing::info!(vehicle = i + 1, "autopilot booted");
+                } else {
+                    continue;
+                }
+            }
+            for (k, event) in events {
+                if *k == i {
+                    slot.autopilot.on_event(*event, vehicle, now, &mut self.out);
+                }
+            }
+            slot.autopilot.tick(vehicle, now, &mut self.out);
+            if slot.autopilot.take_reboot_request() {
+                slot.send_all(&mut self.out, loss, &mut self.loss_rng);
+                slot.silent_until_s = Some(now + 1.0);
+                tracing::info!(vehicle = i + 1, "reboot commanded");
+            }
+            slot.send_all(&mut self.out, loss, &mut self.loss_rng);
+        }
+    }
+
+    /// Writes the UWB frames due to the plugged-in tags (none inside a dropout window).
+    fn stream_tags(&mut self, now: f64) {
+        let uwb_silent = self
+            .settings
+            .faults
+            .uwb_dropouts
+            .iter()
+            .any(|w| w.contains(now));
+        for slot in &mut self.slots {
+            if let Some(tag) = &mut slot.tag
+                && let Some(bytes) = tag.model.poll(&self.world, now, uwb_silent)
+                && let Some(port) = &mut tag.port
+            {
+                port.write_frame(&bytes);
+            }
+        }
+    }
+
+    /// Waits for traffic or for the next step, whichever comes first, then handles everything
+    /// the readers have delivered.
+    fn wait_for_traffic(
+        &mut self,
+        rx: &mpsc::Receiver<Inbound>,
+        started: Instant,
+    ) -> Result<(), RunError> {
+        let next_wall_s = (self.world.time_s() + self.settings.step_s) / self.settings.speedup;
         let wait = (next_wall_s - started.elapsed().as_secs_f64()).max(0.0);
         let mut first = match rx.recv_timeout(Duration::from_secs_f64(wait)) {
             Ok(event) => Some(event),
             Err(RecvTimeoutError::Timeout) => None,
             Err(RecvTimeoutError::Disconnected) => return Err(RunError::ReadersGone),
         };
+        // Empty and Disconnected both end the drain; the next recv_timeout reports a
+        // disconnect.
         while let Some(event) = first.take().or_else(|| rx.try_recv().ok()) {
-            let now = world.time_s();
-            match event {
-                Inbound::Message {
-                    vehicle,
-                    header,
-                    message,
-                    from,
-                } if crate::mesh::is_relayed(&message) => {
-                    if let Some(slot) = slots.get_mut(vehicle) {
-                        slot.link.observe_sender(from);
-                    }
-                    for (k, other) in slots.iter_mut().enumerate() {
-                        if k == vehicle || (loss > 0.0 && loss_rng.bernoulli(loss)) {
-                            continue;
-                        }
-                        other.link.send(header, &message);
-                    }
+            self.dispatch(event);
+        }
+        Ok(())
+    }
+
+    /// Handles one thing a reader observed.
+    fn dispatch(&mut self, event: Inbound) {
+        match event {
+            Inbound::Message {
+                vehicle,
+                header,
+                message,
+                from,
+            } if crate::mesh::is_relayed(&message) => self.relay(vehicle, header, &message, from),
+            Inbound::Message {
+                vehicle,
+                header,
+                message,
+                from,
+            } => self.deliver(vehicle, header, &message, from),
+            Inbound::TcpConnected {
+                vehicle,
+                stream,
+                peer,
+            } => {
+                if let Some(slot) = self.slots.get_mut(vehicle) {
+                    slot.link.adopt_tcp_client(stream, peer);
                 }
-                Inbound::Message {
-                    vehicle,
-                    header,
-                    message,
-                    from,
-                } => {
-                    let (Some(slot), Some(v)) =
-                        (slots.get_mut(vehicle), world.vehicle_mut(vehicle))
-                    else {
-                        continue;
-                    };
-                    if slot.silent_until_s.is_some() || (loss > 0.0 && loss_rng.bernoulli(loss)) {
-                        continue;
-                    }
-                    slot.link.observe_sender(from);
-                    tracing::trace!(vehicle, ?message, "received");
-                    slot.autopilot.handle(&header, &message, v, now, &mut out);
-                    slot.send_all(&mut out, loss, &mut loss_rng);
-                }
-                Inbound::TcpConnected {
-                    vehicle,
-                    stream,
-                    peer,
-                } => {
-                    if let Some(slot) = slots.get_mut(vehicle) {
-                        slot.link.adopt_tcp_client(stream, peer);
-                    }
-                }
-                Inbound::TcpClosed { vehicle, peer } => {
-                    if let Some(slot) = slots.get_mut(vehicle) {
-                        slot.link.drop_tcp_client(peer);
-                    }
+            }
+            Inbound::TcpClosed { vehicle, peer } => {
+                if let Some(slot) = self.slots.get_mut(vehicle) {
+                    slot.link.drop_tcp_client(peer);
                 }
             }
         }
+    }
+
+    /// A companion's formation broadcast: relayed to every other vehicle's link.
+    fn relay(&mut self, vehicle: usize, header: MavHeader, message: &MavMessage, from: SocketAddr) {
+        let loss = self.settings.faults.mavlink_loss;
+        if let Some(slot) = self.slots.get_mut(vehicle) {
+            slot.link.observe_sender(from);
+        }
+        for (k, other) in self.slots.iter_mut().enumerate() {
+            if k == vehicle || (loss > 0.0 && self.loss_rng.bernoulli(loss)) {
+                continue;
+            }
+            other.link.send(header, message);
+        }
+    }
+
+    /// A message for vehicle `vehicle`'s autopilot (lost like the link would, ignored while
+    /// it reboots).
+    fn deliver(
+        &mut self,
+        vehicle: usize,
+        header: MavHeader,
+        message: &MavMessage,
+        from: SocketAddr,
+    ) {
+        let now = self.world.time_s();
+        let loss = self.settings.faults.mavlink_loss;
+        let (Some(slot), Some(v)) = (self.slots.get_mut(vehicle), self.world.vehicle_mut(vehicle))
+        else {
+            return;
+        };
+        if slot.silent_until_s.is_some() || (loss > 0.0 && self.loss_rng.bernoulli(loss)) {
+            return;
+        }
+        slot.link.observe_sender(from);
+        tracing::trace!(vehicle, ?message, "received");
+        slot.autopilot
+            .handle(&header, message, v, now, &mut self.out);
+        slot.send_all(&mut self.out, loss, &mut self.loss_rng);
     }
 }
