@@ -12,6 +12,10 @@ use serde::Deserialize;
 use crate::autopilot::AutopilotKind;
 use crate::uwb::UwbProtocol;
 
+mod values;
+pub use values::{Pair, Vec3, Window};
+use values::{parse_pair, parse_vec3, parse_window};
+
 /// MAVLink transport of the simulated autopilot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -20,84 +24,6 @@ pub enum TransportKind {
     Udp,
     /// TCP server on `--tcp-listen` (ArduPilot SITL style).
     Tcp,
-}
-
-/// A time window in simulation seconds, `START:END`.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(try_from = "String")]
-pub struct Window {
-    pub start_s: f64,
-    pub end_s: f64,
-}
-
-impl Window {
-    pub fn contains(&self, t_s: f64) -> bool {
-        t_s >= self.start_s && t_s < self.end_s
-    }
-}
-
-impl TryFrom<String> for Window {
-    type Error = String;
-    fn try_from(s: String) -> Result<Self, String> {
-        parse_window(&s)
-    }
-}
-
-fn parse_window(s: &str) -> Result<Window, String> {
-    let (a, b) = s
-        .split_once(':')
-        .ok_or_else(|| format!("expected START:END in seconds, got {s:?}"))?;
-    let start_s: f64 = a.trim().parse().map_err(|e| format!("{a:?}: {e}"))?;
-    let end_s: f64 = if b.trim().is_empty() {
-        f64::INFINITY
-    } else {
-        b.trim().parse().map_err(|e| format!("{b:?}: {e}"))?
-    };
-    if !(start_s >= 0.0 && end_s > start_s) {
-        return Err(format!("window {s:?} must satisfy 0 <= START < END"));
-    }
-    Ok(Window { start_s, end_s })
-}
-
-/// Three comma-separated numbers.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(try_from = "Triple")]
-pub struct Vec3(pub [f64; 3]);
-
-#[derive(Deserialize)]
-#[serde(untagged)]
-enum Triple {
-    Text(String),
-    List([f64; 3]),
-}
-
-impl TryFrom<Triple> for Vec3 {
-    type Error = String;
-    fn try_from(t: Triple) -> Result<Self, String> {
-        match t {
-            Triple::Text(s) => parse_vec3(&s),
-            Triple::List(v) => Ok(Vec3(v)),
-        }
-    }
-}
-
-fn parse_vec3(s: &str) -> Result<Vec3, String> {
-    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    let [a, b, c] = parts.as_slice() else {
-        return Err(format!("expected three comma-separated numbers, got {s:?}"));
-    };
-    let num = |x: &str| x.parse::<f64>().map_err(|e| format!("{x:?}: {e}"));
-    let v = [num(a)?, num(b)?, num(c)?];
-    if v.iter().any(|x| !x.is_finite()) {
-        return Err(format!("{s:?} is not finite"));
-    }
-    Ok(Vec3(v))
-}
-
-impl Vec3 {
-    pub fn ned(self) -> Ned {
-        Ned::new(self.0[0], self.0[1], self.0[2])
-    }
 }
 
 /// rangedock-sitl: a simulated PX4 / ArduPilot Copter and UWB tag for software-in-the-loop
@@ -330,30 +256,6 @@ struct SitlFile {
     uwb_blocked: Vec<Pair>,
 }
 
-/// Two node numbers on the UWB network, `A-B` (0 = the anchor, k = vehicle k's tag).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(try_from = "String")]
-pub struct Pair(pub usize, pub usize);
-
-impl TryFrom<String> for Pair {
-    type Error = String;
-    fn try_from(s: String) -> Result<Self, String> {
-        parse_pair(&s)
-    }
-}
-
-fn parse_pair(s: &str) -> Result<Pair, String> {
-    let (a, b) = s
-        .split_once('-')
-        .ok_or_else(|| format!("expected A-B (0 = anchor, k = vehicle k), got {s:?}"))?;
-    let num = |x: &str| x.trim().parse::<usize>().map_err(|e| format!("{x:?}: {e}"));
-    let (a, b) = (num(a)?, num(b)?);
-    if a == b {
-        return Err(format!("{s:?} pairs a node with itself"));
-    }
-    Ok(Pair(a, b))
-}
-
 /// Errors in the settings; each names the offending key.
 #[derive(Debug, thiserror::Error)]
 pub enum SettingsError {
@@ -513,264 +415,23 @@ impl Settings {
         Self::merge(cli, file)
     }
 
-    fn merge(cli: Cli, file: SitlFile) -> Result<Self, SettingsError> {
+    fn merge(mut cli: Cli, mut file: SitlFile) -> Result<Self, SettingsError> {
         let autopilot = cli
             .autopilot
             .or(file.autopilot)
             .unwrap_or(AutopilotKind::Px4);
-        let vehicles = cli.vehicles.or(file.vehicles).unwrap_or(1);
-        if !(1..=250).contains(&vehicles) {
-            return Err(SettingsError::Invalid {
-                key: "vehicles",
-                value: vehicles.to_string(),
-                reason: "must be 1..=250",
-            });
-        }
-        let given = if cli.start_m.is_empty() {
-            file.start_m
-        } else {
-            cli.start_m
-        };
-        let mut starts_m: Vec<Ned> = given.iter().take(vehicles).map(|v| v.ned()).collect();
-        while starts_m.len() < vehicles {
-            let next = starts_m
-                .last()
-                .map_or(Ned::zeros(), |p| p + Ned::new(0.0, 2.0, 0.0));
-            starts_m.push(next);
-        }
+        let starts_m = starts(&mut cli, &mut file)?;
         let landmark_m = cli
             .landmark_m
             .or(file.landmark_m)
             .unwrap_or(Vec3([5.0, 5.0, 0.0]))
             .ned();
-        let speedup = check(
-            "speedup",
-            cli.speedup.or(file.speedup).unwrap_or(1.0),
-            |v| v > 0.0 && v <= 1000.0,
-            "must be in (0, 1000]",
-        )?;
-        let step_s = check(
-            "step_s",
-            cli.step_s.or(file.step_s).unwrap_or(0.005),
-            |v| (1e-4..=0.1).contains(&v),
-            "must be in [0.0001, 0.1]",
-        )?;
-        let duration_s = match cli.duration_s.or(file.duration_s) {
-            Some(d) => Some(check("duration_s", d, |v| v > 0.0, "must be > 0")?),
-            None => None,
-        };
-        let transport = cli.transport.or(file.transport).unwrap_or(match autopilot {
-            AutopilotKind::Px4 => TransportKind::Udp,
-            AutopilotKind::Ardupilot => TransportKind::Tcp,
-        });
-        let local = |port: u16| SocketAddr::from(([127, 0, 0, 1], port));
-        let udp_remotes = if cli.udp_remote.is_empty() {
-            vec![file.udp_remote.unwrap_or(local(14540))]
-        } else {
-            cli.udp_remote
-        };
-        let udp_bind = cli.udp_bind.or(file.udp_bind).unwrap_or(local(14580));
-        let tcp_listen = cli.tcp_listen.or(file.tcp_listen).unwrap_or(local(5760));
-        let endpoints = (0..vehicles)
-            .map(|i| match transport {
-                TransportKind::Udp => Endpoint::Udp {
-                    bind: offset_port(udp_bind, i),
-                    remote: udp_remotes
-                        .get(i)
-                        .copied()
-                        .unwrap_or_else(|| offset_port(udp_remotes[0], i)),
-                },
-                TransportKind::Tcp => Endpoint::Tcp {
-                    listen: offset_port(tcp_listen, 10 * i),
-                },
-            })
-            .collect();
-        let positive = |v: f64| v > 0.0;
-        let non_negative = |v: f64| v >= 0.0;
-        let plant = PlantParams::Multicopter {
-            velocity_lag_s: check(
-                "velocity_lag_s",
-                cli.velocity_lag_s.or(file.velocity_lag_s).unwrap_or(0.3),
-                positive,
-                "must be > 0",
-            )?,
-            max_accel_m_s2: check(
-                "max_accel_m_s2",
-                cli.max_accel_m_s2.or(file.max_accel_m_s2).unwrap_or(3.0),
-                positive,
-                "must be > 0",
-            )?,
-            max_speed_m_s: check(
-                "max_speed_m_s",
-                cli.max_speed_m_s.or(file.max_speed_m_s).unwrap_or(12.0),
-                positive,
-                "must be > 0",
-            )?,
-        };
-        let estimate_error = PositionErrorParams {
-            white_std_m: check(
-                "pos_white_std_m",
-                cli.pos_white_std_m.or(file.pos_white_std_m).unwrap_or(0.02),
-                non_negative,
-                "must be >= 0",
-            )?,
-            markov_std_m: check(
-                "pos_markov_std_m",
-                cli.pos_markov_std_m
-                    .or(file.pos_markov_std_m)
-                    .unwrap_or(0.0),
-                non_negative,
-                "must be >= 0",
-            )?,
-            markov_tau_s: check(
-                "pos_markov_tau_s",
-                cli.pos_markov_tau_s
-                    .or(file.pos_markov_tau_s)
-                    .unwrap_or(10.0),
-                positive,
-                "must be > 0",
-            )?,
-            drift_m_per_sqrt_s: check(
-                "pos_drift_m_per_sqrt_s",
-                cli.pos_drift_m_per_sqrt_s
-                    .or(file.pos_drift_m_per_sqrt_s)
-                    .unwrap_or(0.002),
-                non_negative,
-                "must be >= 0",
-            )?,
-        };
-        let probability = |v: f64| (0.0..=1.0).contains(&v);
-        let loss_pct = check(
-            "mavlink_loss_pct",
-            cli.mavlink_loss_pct
-                .or(file.mavlink_loss_pct)
-                .unwrap_or(0.0),
-            |v| (0.0..=100.0).contains(&v),
-            "must be in [0, 100]",
-        )?;
-        let reboot_silence_s = check(
-            "reboot_silence_s",
-            cli.reboot_silence_s
-                .or(file.reboot_silence_s)
-                .unwrap_or(3.0),
-            positive,
-            "must be > 0",
-        )?;
-        let faults = Faults {
-            mavlink_loss: loss_pct / 100.0,
-            no_position_until_s: check(
-                "no_position_until_s",
-                cli.no_position_until_s
-                    .or(file.no_position_until_s)
-                    .unwrap_or(0.0),
-                non_negative,
-                "must be >= 0",
-            )?,
-            estimate_jump: cli.estimate_jump_at_s.or(file.estimate_jump_at_s).map(|t| {
-                let jump = cli
-                    .estimate_jump_m
-                    .or(file.estimate_jump_m)
-                    .unwrap_or(Vec3([1.0, 0.0, 0.0]));
-                (t, jump.ned())
-            }),
-            reboot: cli
-                .reboot_at_s
-                .or(file.reboot_at_s)
-                .map(|t| (t, reboot_silence_s)),
-            reboot_silence_s,
-            uwb_dropouts: if cli.uwb_dropout.is_empty() {
-                file.uwb_dropout
-            } else {
-                cli.uwb_dropout
-            },
-            uwb_stuck: cli.uwb_stuck.or(file.uwb_stuck),
-            uwb_unplug: cli.uwb_unplug.or(file.uwb_unplug),
-            mavlink_garbage_hz: check(
-                "mavlink_garbage_hz",
-                cli.mavlink_garbage_hz
-                    .or(file.mavlink_garbage_hz)
-                    .unwrap_or(0.0),
-                non_negative,
-                "must be >= 0",
-            )?,
-        };
-        let uwb = if cli.no_uwb || file.no_uwb {
-            None
-        } else {
-            let outlier_min_m = check(
-                "uwb_outlier_min_m",
-                cli.uwb_outlier_min_m
-                    .or(file.uwb_outlier_min_m)
-                    .unwrap_or(1.0),
-                non_negative,
-                "must be >= 0",
-            )?;
-            let outlier_max_m = check(
-                "uwb_outlier_max_m",
-                cli.uwb_outlier_max_m
-                    .or(file.uwb_outlier_max_m)
-                    .unwrap_or(5.0),
-                |v| v >= outlier_min_m,
-                "must be >= uwb_outlier_min_m",
-            )?;
-            Some(UwbSettings {
-                protocol: cli
-                    .uwb_protocol
-                    .or(file.uwb_protocol)
-                    .unwrap_or(UwbProtocol::Nodeframe2),
-                rate_hz: check(
-                    "uwb_rate_hz",
-                    cli.uwb_rate_hz.or(file.uwb_rate_hz).unwrap_or(25.0),
-                    |v| v > 0.0 && v <= 1000.0,
-                    "must be in (0, 1000]",
-                )?,
-                range: RangeModelParams {
-                    bias_m: check(
-                        "uwb_range_bias_m",
-                        cli.uwb_range_bias_m
-                            .or(file.uwb_range_bias_m)
-                            .unwrap_or(0.0),
-                        |v| v.abs() <= rangedock::mission::MAX_RANGE_BIAS_M,
-                        "must be within [-1, 1]",
-                    )?,
-                    noise_std_m: check(
-                        "uwb_noise_std_m",
-                        cli.uwb_noise_std_m.or(file.uwb_noise_std_m).unwrap_or(0.05),
-                        non_negative,
-                        "must be >= 0",
-                    )?,
-                    outlier_probability: check(
-                        "uwb_outlier_prob",
-                        cli.uwb_outlier_prob
-                            .or(file.uwb_outlier_prob)
-                            .unwrap_or(0.0),
-                        probability,
-                        "must be in [0, 1]",
-                    )?,
-                    outlier_min_m,
-                    outlier_max_m,
-                    dropout_probability: check(
-                        "uwb_dropout_prob",
-                        cli.uwb_dropout_prob
-                            .or(file.uwb_dropout_prob)
-                            .unwrap_or(0.0),
-                        probability,
-                        "must be in [0, 1]",
-                    )?,
-                    rate_hz: None,
-                },
-                links: if cli.uwb_link.is_empty() {
-                    file.uwb_link
-                } else {
-                    cli.uwb_link
-                },
-                blocked: if cli.uwb_blocked.is_empty() {
-                    file.uwb_blocked
-                } else {
-                    cli.uwb_blocked
-                },
-            })
-        };
+        let (speedup, step_s, duration_s) = clock(&cli, &file)?;
+        let endpoints = endpoints(&mut cli, &file, autopilot, starts_m.len());
+        let plant = plant(&cli, &file)?;
+        let estimate_error = estimate_error(&cli, &file)?;
+        let faults = faults(&mut cli, &mut file)?;
+        let uwb = uwb(&mut cli, &mut file)?;
         let origin = cli
             .origin
             .or(file.origin)
@@ -820,6 +481,300 @@ impl Settings {
     }
 }
 
+/// The command line's list if it gives one, else the config file's.
+fn list<T>(cli: &mut Vec<T>, file: &mut Vec<T>) -> Vec<T> {
+    if cli.is_empty() {
+        std::mem::take(file)
+    } else {
+        std::mem::take(cli)
+    }
+}
+
+/// `vehicles` start positions: those given, then each 2 m east of the previous one.
+fn starts(cli: &mut Cli, file: &mut SitlFile) -> Result<Vec<Ned>, SettingsError> {
+    let vehicles = cli.vehicles.or(file.vehicles).unwrap_or(1);
+    if !(1..=250).contains(&vehicles) {
+        return Err(SettingsError::Invalid {
+            key: "vehicles",
+            value: vehicles.to_string(),
+            reason: "must be 1..=250",
+        });
+    }
+    let given = list(&mut cli.start_m, &mut file.start_m);
+    let mut starts_m: Vec<Ned> = given.iter().take(vehicles).map(|v| v.ned()).collect();
+    while starts_m.len() < vehicles {
+        let next = starts_m
+            .last()
+            .map_or(Ned::zeros(), |p| p + Ned::new(0.0, 2.0, 0.0));
+        starts_m.push(next);
+    }
+    Ok(starts_m)
+}
+
+/// `speedup`, `step_s` and `duration_s`.
+fn clock(cli: &Cli, file: &SitlFile) -> Result<(f64, f64, Option<f64>), SettingsError> {
+    let speedup = check(
+        "speedup",
+        cli.speedup.or(file.speedup).unwrap_or(1.0),
+        |v| v > 0.0 && v <= 1000.0,
+        "must be in (0, 1000]",
+    )?;
+    let step_s = check(
+        "step_s",
+        cli.step_s.or(file.step_s).unwrap_or(0.005),
+        |v| (1e-4..=0.1).contains(&v),
+        "must be in [0.0001, 0.1]",
+    )?;
+    let duration_s = match cli.duration_s.or(file.duration_s) {
+        Some(d) => Some(check("duration_s", d, |v| v > 0.0, "must be > 0")?),
+        None => None,
+    };
+    Ok((speedup, step_s, duration_s))
+}
+
+/// One MAVLink endpoint per vehicle, on the transport the autopilot's SITL uses by default.
+fn endpoints(
+    cli: &mut Cli,
+    file: &SitlFile,
+    autopilot: AutopilotKind,
+    vehicles: usize,
+) -> Vec<Endpoint> {
+    let transport = cli.transport.or(file.transport).unwrap_or(match autopilot {
+        AutopilotKind::Px4 => TransportKind::Udp,
+        AutopilotKind::Ardupilot => TransportKind::Tcp,
+    });
+    let local = |port: u16| SocketAddr::from(([127, 0, 0, 1], port));
+    let udp_remotes = if cli.udp_remote.is_empty() {
+        vec![file.udp_remote.unwrap_or(local(14540))]
+    } else {
+        std::mem::take(&mut cli.udp_remote)
+    };
+    let udp_bind = cli.udp_bind.or(file.udp_bind).unwrap_or(local(14580));
+    let tcp_listen = cli.tcp_listen.or(file.tcp_listen).unwrap_or(local(5760));
+    (0..vehicles)
+        .map(|i| match transport {
+            TransportKind::Udp => Endpoint::Udp {
+                bind: offset_port(udp_bind, i),
+                remote: udp_remotes
+                    .get(i)
+                    .copied()
+                    .unwrap_or_else(|| offset_port(udp_remotes[0], i)),
+            },
+            TransportKind::Tcp => Endpoint::Tcp {
+                listen: offset_port(tcp_listen, 10 * i),
+            },
+        })
+        .collect()
+}
+
+fn positive(v: f64) -> bool {
+    v > 0.0
+}
+
+fn non_negative(v: f64) -> bool {
+    v >= 0.0
+}
+
+fn probability(v: f64) -> bool {
+    (0.0..=1.0).contains(&v)
+}
+
+/// The multicopter's velocity lag and limits.
+fn plant(cli: &Cli, file: &SitlFile) -> Result<PlantParams, SettingsError> {
+    Ok(PlantParams::Multicopter {
+        velocity_lag_s: check(
+            "velocity_lag_s",
+            cli.velocity_lag_s.or(file.velocity_lag_s).unwrap_or(0.3),
+            positive,
+            "must be > 0",
+        )?,
+        max_accel_m_s2: check(
+            "max_accel_m_s2",
+            cli.max_accel_m_s2.or(file.max_accel_m_s2).unwrap_or(3.0),
+            positive,
+            "must be > 0",
+        )?,
+        max_speed_m_s: check(
+            "max_speed_m_s",
+            cli.max_speed_m_s.or(file.max_speed_m_s).unwrap_or(12.0),
+            positive,
+            "must be > 0",
+        )?,
+    })
+}
+
+/// The position estimate's error model.
+fn estimate_error(cli: &Cli, file: &SitlFile) -> Result<PositionErrorParams, SettingsError> {
+    Ok(PositionErrorParams {
+        white_std_m: check(
+            "pos_white_std_m",
+            cli.pos_white_std_m.or(file.pos_white_std_m).unwrap_or(0.02),
+            non_negative,
+            "must be >= 0",
+        )?,
+        markov_std_m: check(
+            "pos_markov_std_m",
+            cli.pos_markov_std_m
+                .or(file.pos_markov_std_m)
+                .unwrap_or(0.0),
+            non_negative,
+            "must be >= 0",
+        )?,
+        markov_tau_s: check(
+            "pos_markov_tau_s",
+            cli.pos_markov_tau_s
+                .or(file.pos_markov_tau_s)
+                .unwrap_or(10.0),
+            positive,
+            "must be > 0",
+        )?,
+        drift_m_per_sqrt_s: check(
+            "pos_drift_m_per_sqrt_s",
+            cli.pos_drift_m_per_sqrt_s
+                .or(file.pos_drift_m_per_sqrt_s)
+                .unwrap_or(0.002),
+            non_negative,
+            "must be >= 0",
+        )?,
+    })
+}
+
+/// The fault schedule.
+fn faults(cli: &mut Cli, file: &mut SitlFile) -> Result<Faults, SettingsError> {
+    let loss_pct = check(
+        "mavlink_loss_pct",
+        cli.mavlink_loss_pct
+            .or(file.mavlink_loss_pct)
+            .unwrap_or(0.0),
+        |v| (0.0..=100.0).contains(&v),
+        "must be in [0, 100]",
+    )?;
+    let reboot_silence_s = check(
+        "reboot_silence_s",
+        cli.reboot_silence_s
+            .or(file.reboot_silence_s)
+            .unwrap_or(3.0),
+        positive,
+        "must be > 0",
+    )?;
+    Ok(Faults {
+        mavlink_loss: loss_pct / 100.0,
+        no_position_until_s: check(
+            "no_position_until_s",
+            cli.no_position_until_s
+                .or(file.no_position_until_s)
+                .unwrap_or(0.0),
+            non_negative,
+            "must be >= 0",
+        )?,
+        estimate_jump: cli.estimate_jump_at_s.or(file.estimate_jump_at_s).map(|t| {
+            let jump = cli
+                .estimate_jump_m
+                .or(file.estimate_jump_m)
+                .unwrap_or(Vec3([1.0, 0.0, 0.0]));
+            (t, jump.ned())
+        }),
+        reboot: cli
+            .reboot_at_s
+            .or(file.reboot_at_s)
+            .map(|t| (t, reboot_silence_s)),
+        reboot_silence_s,
+        uwb_dropouts: list(&mut cli.uwb_dropout, &mut file.uwb_dropout),
+        uwb_stuck: cli.uwb_stuck.or(file.uwb_stuck),
+        uwb_unplug: cli.uwb_unplug.or(file.uwb_unplug),
+        mavlink_garbage_hz: check(
+            "mavlink_garbage_hz",
+            cli.mavlink_garbage_hz
+                .or(file.mavlink_garbage_hz)
+                .unwrap_or(0.0),
+            non_negative,
+            "must be >= 0",
+        )?,
+    })
+}
+
+/// The UWB tag emulator; `None` with `no_uwb`.
+fn uwb(cli: &mut Cli, file: &mut SitlFile) -> Result<Option<UwbSettings>, SettingsError> {
+    if cli.no_uwb || file.no_uwb {
+        return Ok(None);
+    }
+    let outlier_min_m = check(
+        "uwb_outlier_min_m",
+        cli.uwb_outlier_min_m
+            .or(file.uwb_outlier_min_m)
+            .unwrap_or(1.0),
+        non_negative,
+        "must be >= 0",
+    )?;
+    let outlier_max_m = check(
+        "uwb_outlier_max_m",
+        cli.uwb_outlier_max_m
+            .or(file.uwb_outlier_max_m)
+            .unwrap_or(5.0),
+        |v| v >= outlier_min_m,
+        "must be >= uwb_outlier_min_m",
+    )?;
+    Ok(Some(UwbSettings {
+        protocol: cli
+            .uwb_protocol
+            .or(file.uwb_protocol)
+            .unwrap_or(UwbProtocol::Nodeframe2),
+        rate_hz: check(
+            "uwb_rate_hz",
+            cli.uwb_rate_hz.or(file.uwb_rate_hz).unwrap_or(25.0),
+            |v| v > 0.0 && v <= 1000.0,
+            "must be in (0, 1000]",
+        )?,
+        range: range_model(cli, file, outlier_min_m, outlier_max_m)?,
+        links: list(&mut cli.uwb_link, &mut file.uwb_link),
+        blocked: list(&mut cli.uwb_blocked, &mut file.uwb_blocked),
+    }))
+}
+
+/// The UWB range model: bias, noise, outliers (their bounds already checked) and dropouts.
+fn range_model(
+    cli: &Cli,
+    file: &SitlFile,
+    outlier_min_m: f64,
+    outlier_max_m: f64,
+) -> Result<RangeModelParams, SettingsError> {
+    Ok(RangeModelParams {
+        bias_m: check(
+            "uwb_range_bias_m",
+            cli.uwb_range_bias_m
+                .or(file.uwb_range_bias_m)
+                .unwrap_or(0.0),
+            |v| v.abs() <= rangedock::mission::MAX_RANGE_BIAS_M,
+            "must be within [-1, 1]",
+        )?,
+        noise_std_m: check(
+            "uwb_noise_std_m",
+            cli.uwb_noise_std_m.or(file.uwb_noise_std_m).unwrap_or(0.05),
+            non_negative,
+            "must be >= 0",
+        )?,
+        outlier_probability: check(
+            "uwb_outlier_prob",
+            cli.uwb_outlier_prob
+                .or(file.uwb_outlier_prob)
+                .unwrap_or(0.0),
+            probability,
+            "must be in [0, 1]",
+        )?,
+        outlier_min_m,
+        outlier_max_m,
+        dropout_probability: check(
+            "uwb_dropout_prob",
+            cli.uwb_dropout_prob
+                .or(file.uwb_dropout_prob)
+                .unwrap_or(0.0),
+            probability,
+            "must be in [0, 1]",
+        )?,
+        rate_hz: None,
+    })
+}
+
 fn toml_from_str(text: &str) -> Result<SitlFile, String> {
     config::Config::builder()
         .add_source(config::File::from_str(text, config::FileFormat::Toml))
@@ -829,140 +784,4 @@ fn toml_from_str(text: &str) -> Result<SitlFile, String> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn settings(args: &[&str]) -> Result<Settings, SettingsError> {
-        let mut argv = vec!["rangedock-sitl"];
-        argv.extend_from_slice(args);
-        Settings::from_cli(Cli::try_parse_from(argv).unwrap())
-    }
-
-    #[test]
-    fn a_swarm_gets_one_remote_per_vehicle_and_blocked_uwb_pairs() {
-        let s = settings(&[
-            "--vehicles",
-            "3",
-            "--udp-bind",
-            "127.0.0.1:14580",
-            "--udp-remote",
-            "127.0.0.1:7001",
-            "--udp-remote",
-            "127.0.0.1:7002",
-            "--uwb-blocked",
-            "3-0",
-            "--uwb-blocked",
-            "1-2",
-        ])
-        .unwrap();
-        let remotes: Vec<String> = s
-            .endpoints
-            .iter()
-            .map(|e| match e {
-                Endpoint::Udp { remote, .. } => remote.to_string(),
-                Endpoint::Tcp { .. } => String::new(),
-            })
-            .collect();
-        // The third vehicle has no remote of its own: the first one's port + 2.
-        assert_eq!(
-            remotes,
-            ["127.0.0.1:7001", "127.0.0.1:7002", "127.0.0.1:7003"]
-        );
-        let uwb = s.uwb.unwrap();
-        use crate::world::Node;
-        assert_eq!(uwb.hidden_peers(2), vec![Node::Anchor]);
-        assert_eq!(uwb.hidden_peers(0), vec![Node::Tag(1)]);
-        assert_eq!(uwb.hidden_peers(1), vec![Node::Tag(0)]);
-        assert!(Cli::try_parse_from(["rangedock-sitl", "--uwb-blocked", "2-2"]).is_err());
-    }
-
-    #[test]
-    fn defaults_match_px4_sitl() {
-        let s = settings(&[]).unwrap();
-        assert_eq!(s.autopilot, AutopilotKind::Px4);
-        assert_eq!(
-            s.endpoints,
-            vec![Endpoint::Udp {
-                bind: "127.0.0.1:14580".parse().unwrap(),
-                remote: "127.0.0.1:14540".parse().unwrap(),
-            }]
-        );
-        assert_eq!(s.landmark_m, Ned::new(5.0, 5.0, 0.0));
-    }
-
-    #[test]
-    fn ardupilot_defaults_to_a_tcp_server_per_vehicle_like_sitl_instances() {
-        let s = settings(&["--autopilot", "ardupilot", "--vehicles", "2"]).unwrap();
-        assert_eq!(
-            s.endpoints,
-            vec![
-                Endpoint::Tcp {
-                    listen: "127.0.0.1:5760".parse().unwrap()
-                },
-                Endpoint::Tcp {
-                    listen: "127.0.0.1:5770".parse().unwrap()
-                },
-            ]
-        );
-        assert_eq!(s.starts_m[1], Ned::new(0.0, 2.0, 0.0));
-    }
-
-    #[test]
-    fn negative_coordinates_and_windows_parse() {
-        let s = settings(&[
-            "--start-m",
-            "-1,2,-0.5",
-            "--uwb-dropout",
-            "2:3.5",
-            "--uwb-dropout",
-            "10:",
-        ])
-        .unwrap();
-        assert_eq!(s.starts_m[0], Ned::new(-1.0, 2.0, -0.5));
-        assert_eq!(
-            s.faults.uwb_dropouts[0],
-            Window {
-                start_s: 2.0,
-                end_s: 3.5
-            }
-        );
-        assert!(s.faults.uwb_dropouts[1].contains(1e9));
-    }
-
-    #[test]
-    fn out_of_range_values_are_rejected_with_their_key() {
-        let e = settings(&["--mavlink-loss-pct", "120"]).unwrap_err();
-        assert!(e.to_string().starts_with("mavlink_loss_pct"), "{e}");
-        let e = settings(&["--uwb-outlier-min-m", "3", "--uwb-outlier-max-m", "2"]).unwrap_err();
-        assert!(e.to_string().starts_with("uwb_outlier_max_m"), "{e}");
-    }
-
-    #[test]
-    fn range_bias_reaches_the_tag_model_and_is_bounded() {
-        let uwb = |args: &[&str]| settings(args).unwrap().uwb.unwrap().range.bias_m;
-        assert_eq!(uwb(&[]), 0.0);
-        assert_eq!(uwb(&["--uwb-range-bias-m", "0.12"]), 0.12);
-        assert_eq!(uwb(&["--uwb-range-bias-m", "-0.05"]), -0.05);
-        let e = settings(&["--uwb-range-bias-m", "1.5"]).unwrap_err();
-        assert!(e.to_string().starts_with("uwb_range_bias_m"), "{e}");
-    }
-
-    #[test]
-    fn config_file_values_apply_under_the_command_line() {
-        let file = toml_from_str(
-            "autopilot = \"ardupilot\"\nseed = 7\nlandmark_m = [1.0, 2.0, 3.0]\nuwb_dropout = [\"1:2\"]\n",
-        )
-        .unwrap();
-        let cli = Cli::try_parse_from(["rangedock-sitl", "--seed", "9"]).unwrap();
-        let s = Settings::merge(cli, file).unwrap();
-        assert_eq!(s.autopilot, AutopilotKind::Ardupilot);
-        assert_eq!(s.seed, 9);
-        assert_eq!(s.landmark_m, Ned::new(1.0, 2.0, 3.0));
-        assert_eq!(s.faults.uwb_dropouts.len(), 1);
-    }
-
-    #[test]
-    fn unknown_config_keys_are_rejected() {
-        assert!(toml_from_str("autopliot = \"px4\"\n").is_err());
-    }
-}
+mod tests;
