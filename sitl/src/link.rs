@@ -21,7 +21,7 @@
 
 use std::io::Write;
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc::Sender;
 use std::sync::{Arc, Mutex};
 use std::thread;
@@ -192,14 +192,26 @@ pub struct Link {
 /// simulator may be killed at any moment). Shared by every reader thread.
 #[derive(Debug, Clone)]
 pub struct SetpointLog {
-    out: Arc<Mutex<std::io::BufWriter<std::fs::File>>>,
+    out: Arc<Mutex<SetpointFile>>,
+}
+
+/// The setpoint log's file, and whether a write to it failed already (said once in the log).
+#[derive(Debug)]
+struct SetpointFile {
+    path: PathBuf,
+    out: std::io::BufWriter<std::fs::File>,
+    failed: bool,
 }
 
 impl SetpointLog {
     pub fn create(path: &Path) -> std::io::Result<Self> {
         let file = std::fs::File::create(path)?;
         Ok(Self {
-            out: Arc::new(Mutex::new(std::io::BufWriter::new(file))),
+            out: Arc::new(Mutex::new(SetpointFile {
+                path: path.to_path_buf(),
+                out: std::io::BufWriter::new(file),
+                failed: false,
+            })),
         })
     }
 
@@ -216,9 +228,18 @@ impl SetpointLog {
         let at = SystemTime::now()
             .duration_since(SystemTime::UNIX_EPOCH)
             .map_or(0.0, |d| d.as_secs_f64());
-        if let Ok(mut out) = self.out.lock() {
-            let _ = writeln!(out, "{at:.6},{}", vehicle + 1);
-            let _ = out.flush();
+        if let Ok(mut log) = self.out.lock() {
+            let written = writeln!(log.out, "{at:.6},{}", vehicle + 1);
+            let flushed = log.out.flush();
+            if let Err(e) = written.and(flushed)
+                && !std::mem::replace(&mut log.failed, true)
+            {
+                tracing::warn!(
+                    path = %log.path.display(),
+                    error = %e,
+                    "cannot write the setpoint log; lines are missing"
+                );
+            }
         }
     }
 }
@@ -250,6 +271,120 @@ fn parse_datagram(
     }
 }
 
+/// What a reader thread of vehicle `vehicle` hands its frames on with.
+#[derive(Debug, Clone)]
+struct Reader {
+    vehicle: usize,
+    inbound: Sender<Inbound>,
+    setpoints: Option<SetpointLog>,
+    signing: Option<Arc<Signing>>,
+}
+
+impl Reader {
+    /// Hands one decoded message from `from` to the simulation loop; `false` once the loop is
+    /// gone.
+    fn deliver(&self, header: MavHeader, message: MavMessage, from: SocketAddr) -> bool {
+        note_setpoint(self.setpoints.as_ref(), self.vehicle, &message);
+        let event = Inbound::Message {
+            vehicle: self.vehicle,
+            header,
+            message: Box::new(message),
+            from,
+        };
+        self.inbound.send(event).is_ok()
+    }
+
+    /// Reads datagrams from `socket` until the simulation loop is gone.
+    fn read_udp(&self, socket: &UdpSocket) {
+        let mut buf = vec![0u8; 65_536];
+        loop {
+            match socket.recv_from(&mut buf) {
+                Ok((n, from)) => {
+                    let mut closed = false;
+                    parse_datagram(&buf[..n], self.signing.as_deref(), |header, message| {
+                        closed |= !self.deliver(header, message, from);
+                    });
+                    if closed {
+                        return;
+                    }
+                }
+                Err(e) => {
+                    // ICMP errors from a missing peer surface here; keep listening.
+                    tracing::trace!("UDP receive error: {e}");
+                    thread::sleep(Duration::from_millis(5));
+                }
+            }
+        }
+    }
+
+    /// Accepts TCP clients on `listener`, each handed to the simulation loop and read by a
+    /// thread of its own, until the loop is gone.
+    fn accept_tcp(&self, listener: &TcpListener) {
+        for stream in listener.incoming() {
+            let stream = match stream {
+                Ok(s) => s,
+                Err(e) => {
+                    tracing::warn!("TCP accept failed: {e}");
+                    thread::sleep(Duration::from_millis(50));
+                    continue;
+                }
+            };
+            let Ok(peer) = stream.peer_addr() else {
+                continue;
+            };
+            // Nagle's algorithm only delays frames: a socket that keeps it still works.
+            let _ = stream.set_nodelay(true);
+            let Ok(reader_stream) = stream.try_clone() else {
+                continue;
+            };
+            let vehicle = self.vehicle;
+            let connected = Inbound::TcpConnected {
+                vehicle,
+                stream,
+                peer,
+            };
+            if self.inbound.send(connected).is_err() {
+                return;
+            }
+            let reader = self.clone();
+            let spawned = thread::Builder::new()
+                .name(format!("mavlink-tcp-{vehicle}"))
+                .spawn(move || reader.read_tcp(reader_stream, peer));
+            if let Err(e) = spawned {
+                tracing::warn!("cannot start a TCP reader: {e}");
+            }
+        }
+    }
+
+    /// Reads the frames of the TCP client `peer` until it goes away or the loop is gone.
+    fn read_tcp(&self, stream: TcpStream, peer: SocketAddr) {
+        let mut reader = MavlinkReader::new(stream);
+        loop {
+            match reader.read_any_raw_message::<MavMessage>() {
+                Ok(frame) => {
+                    let Some((header, message)) = admit_and_decode(&frame, self.signing.as_deref())
+                    else {
+                        continue;
+                    };
+                    if !self.deliver(header, message, peer) {
+                        return;
+                    }
+                }
+                Err(MessageReadError::Parse(e)) => {
+                    tracing::debug!("skipping undecodable payload: {e:?}");
+                }
+                Err(MessageReadError::Io(e)) => {
+                    tracing::info!(%peer, "TCP client gone: {e}");
+                    let vehicle = self.vehicle;
+                    // A loop that is gone has no client list left to update.
+                    let _ = self.inbound.send(Inbound::TcpClosed { vehicle, peer });
+                    return;
+                }
+            }
+        }
+    }
+}
+
 impl Link {
     /// A UDP link bound to `bind`, sending to `remote`.
     pub fn udp(
@@ -260,45 +395,19 @@ impl Link {
         setpoints: Option<SetpointLog>,
         signing: Option<Arc<Signing>>,
     ) -> Result<Self, LinkError> {
-        let reader_signing = signing.clone();
+        let reader = Reader {
+            vehicle,
+            inbound,
+            setpoints,
+            signing: signing.clone(),
+        };
         let socket =
             UdpSocket::bind(bind).map_err(|source| LinkError::Bind { addr: bind, source })?;
         let local = socket.local_addr()?;
-        let reader = socket.try_clone()?;
+        let reader_socket = socket.try_clone()?;
         thread::Builder::new()
             .name(format!("mavlink-udp-{vehicle}"))
-            .spawn(move || {
-                let mut buf = vec![0u8; 65_536];
-                loop {
-                    match reader.recv_from(&mut buf) {
-                        Ok((n, from)) => {
-                            let mut closed = false;
-                            parse_datagram(
-                                &buf[..n],
-                                reader_signing.as_deref(),
-                                |header, message| {
-                                    note_setpoint(setpoints.as_ref(), vehicle, &message);
-                                    let event = Inbound::Message {
-                                        vehicle,
-                                        header,
-                                        message: Box::new(message),
-                                        from,
-                                    };
-                                    closed |= inbound.send(event).is_err();
-                                },
-                            );
-                            if closed {
-                                return;
-                            }
-                        }
-                        Err(e) => {
-                            // ICMP errors from a missing peer surface here; keep listening.
-                            tracing::trace!("UDP receive error: {e}");
-                            thread::sleep(Duration::from_millis(5));
-                        }
-                    }
-                }
-            })?;
+            .spawn(move || reader.read_udp(&reader_socket))?;
         Ok(Self {
             vehicle,
             transport: Transport::Udp {
@@ -319,7 +428,12 @@ impl Link {
         setpoints: Option<SetpointLog>,
         signing: Option<Arc<Signing>>,
     ) -> Result<Self, LinkError> {
-        let reader_signing = signing.clone();
+        let reader = Reader {
+            vehicle,
+            inbound,
+            setpoints,
+            signing: signing.clone(),
+        };
         let listener = TcpListener::bind(listen).map_err(|source| LinkError::Bind {
             addr: listen,
             source,
@@ -327,75 +441,7 @@ impl Link {
         let local = listener.local_addr()?;
         thread::Builder::new()
             .name(format!("mavlink-tcp-accept-{vehicle}"))
-            .spawn(move || {
-                for stream in listener.incoming() {
-                    let stream = match stream {
-                        Ok(s) => s,
-                        Err(e) => {
-                            tracing::warn!("TCP accept failed: {e}");
-                            thread::sleep(Duration::from_millis(50));
-                            continue;
-                        }
-                    };
-                    let Ok(peer) = stream.peer_addr() else {
-                        continue;
-                    };
-                    let _ = stream.set_nodelay(true);
-                    let Ok(reader) = stream.try_clone() else {
-                        continue;
-                    };
-                    if inbound
-                        .send(Inbound::TcpConnected {
-                            vehicle,
-                            stream,
-                            peer,
-                        })
-                        .is_err()
-                    {
-                        return;
-                    }
-                    let inbound = inbound.clone();
-                    let setpoints = setpoints.clone();
-                    let signing = reader_signing.clone();
-                    let spawned = thread::Builder::new()
-                        .name(format!("mavlink-tcp-{vehicle}"))
-                        .spawn(move || {
-                            let mut reader = MavlinkReader::new(reader);
-                            loop {
-                                match reader.read_any_raw_message::<MavMessage>() {
-                                    Ok(frame) => {
-                                        let Some((header, message)) =
-                                            admit_and_decode(&frame, signing.as_deref())
-                                        else {
-                                            continue;
-                                        };
-                                        note_setpoint(setpoints.as_ref(), vehicle, &message);
-                                        let event = Inbound::Message {
-                                            vehicle,
-                                            header,
-                                            message: Box::new(message),
-                                            from: peer,
-                                        };
-                                        if inbound.send(event).is_err() {
-                                            return;
-                                        }
-                                    }
-                                    Err(MessageReadError::Parse(e)) => {
-                                        tracing::debug!("skipping undecodable payload: {e:?}");
-                                    }
-                                    Err(MessageReadError::Io(e)) => {
-                                        tracing::info!(%peer, "TCP client gone: {e}");
-                                        let _ = inbound.send(Inbound::TcpClosed { vehicle, peer });
-                                        return;
-                                    }
-                                }
-                            }
-                        });
-                    if let Err(e) = spawned {
-                        tracing::warn!("cannot start a TCP reader: {e}");
-                    }
-                }
-            })?;
+            .spawn(move || reader.accept_tcp(&listener))?;
         Ok(Self {
             vehicle,
             transport: Transport::Tcp {
@@ -441,7 +487,13 @@ impl Link {
     /// Adopts a new TCP client, beside those already connected.
     pub fn adopt_tcp_client(&mut self, stream: TcpStream, peer: SocketAddr) {
         if let Transport::Tcp { clients } = &mut self.transport {
-            let _ = stream.set_write_timeout(Some(Duration::from_millis(200)));
+            if let Err(e) = stream.set_write_timeout(Some(Duration::from_millis(200))) {
+                tracing::warn!(
+                    vehicle = self.vehicle,
+                    %peer,
+                    "cannot set the TCP write timeout; a stalled client may block the loop: {e}"
+                );
+            }
             tracing::info!(vehicle = self.vehicle, %peer, "TCP client connected");
             clients.push((peer, stream));
         }

@@ -306,6 +306,7 @@ impl TagPort {
         let device_path = slave.name().ok_or(TagPortError::NoPath)?;
         if let Some(link) = link {
             if std::fs::symlink_metadata(link).is_ok() {
+                // What keeps it from going makes the symlink below fail, with that error.
                 let _ = std::fs::remove_file(link);
             }
             std::os::unix::fs::symlink(&device_path, link).map_err(|source| {
@@ -334,6 +335,7 @@ impl TagPort {
         if let Ok(pending) = self.slave.bytes_to_read()
             && pending > STALE_BYTES
         {
+            // A failed discard only leaves the stale bytes; the next frame tries again.
             let _ = self.slave.clear(ClearBuffer::Input);
         }
         if let Err(e) = self.master.write_all(bytes) {
@@ -344,8 +346,11 @@ impl TagPort {
 
 impl Drop for TagPort {
     fn drop(&mut self) {
-        if let Some(link) = &self.link {
-            let _ = std::fs::remove_file(link);
+        if let Some(link) = &self.link
+            && let Err(e) = std::fs::remove_file(link)
+            && e.kind() != std::io::ErrorKind::NotFound
+        {
+            tracing::warn!(link = %link.display(), "cannot remove the UWB tag's symlink: {e}");
         }
     }
 }
