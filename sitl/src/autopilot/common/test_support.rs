@@ -1,0 +1,223 @@
+//! A one-vehicle world, a GCS and a stepping loop for driving a personality in unit tests.
+
+use mavlink::MavHeader;
+use mavlink::dialects::common::{
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState,
+    MavMessage, MavModeFlag, MavParamType, MavResult, MavState, MavType, PARAM_SET_DATA,
+    PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+use rangedock::geometry::Ned;
+use rangedock::plant::{PlantParams, PositionErrorParams};
+
+use super::{Now, Personality};
+use crate::autopilot::{AutopilotParams, Outbox};
+use crate::world::{FlightParams, SimVehicle, VehicleSpec, World, WorldSpec};
+
+/// COMMAND_LONG params that arm.
+pub(crate) const ARM: [f32; 7] = [1.0, 0., 0., 0., 0., 0., 0.];
+
+const GCS: MavHeader = MavHeader {
+    system_id: 255,
+    component_id: 190,
+    sequence: 0,
+};
+
+fn world() -> World {
+    World::new(&WorldSpec {
+        vehicles: vec![VehicleSpec {
+            start_m: Ned::zeros(),
+            yaw_rad: 0.0,
+        }],
+        anchor_m: Ned::new(5.0, 5.0, 0.0),
+        plant: PlantParams::default_multicopter(),
+        estimate_error: PositionErrorParams {
+            white_std_m: 0.02,
+            drift_m_per_sqrt_s: 0.002,
+            ..Default::default()
+        },
+        flight: FlightParams::default(),
+        seed: 3,
+    })
+}
+
+pub(crate) fn params() -> AutopilotParams {
+    AutopilotParams {
+        takeoff_altitude_m: 2.5,
+        origin_lat_deg: 47.0,
+        origin_lon_deg: 8.0,
+        origin_alt_amsl_m: 488.0,
+        stream_group_rate_hz: 0.0,
+    }
+}
+
+/// PARAM_SET of `name` with the float field `field` (already encoded for the stack).
+pub(crate) fn param_set(name: &str, field: f32, kind: MavParamType) -> MavMessage {
+    MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: field,
+        target_system: 1,
+        target_component: 1,
+        param_id: name.into(),
+        param_type: kind,
+    })
+}
+
+/// A ground station's HEARTBEAT.
+pub(crate) fn gcs_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+pub(crate) fn long(command: MavCmd, params: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: params[0],
+        param2: params[1],
+        param3: params[2],
+        param4: params[3],
+        param5: params[4],
+        param6: params[5],
+        param7: params[6],
+        command,
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+/// SET_POSITION_TARGET_LOCAL_NED, LOCAL_NED, velocity only without yaw (mask 3527), as a
+/// companion streams it.
+pub(crate) fn velocity_target(north_m_s: f32, east_m_s: f32, down_m_s: f32) -> MavMessage {
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        vx: north_m_s,
+        vy: east_m_s,
+        vz: down_m_s,
+        type_mask: PositionTargetTypemask::from_bits_retain(3527),
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    })
+}
+
+/// One personality flying in [`world`], with its outbox.
+pub(crate) struct Bench<P> {
+    pub(crate) ap: P,
+    pub(crate) w: World,
+    pub(crate) out: Outbox,
+}
+
+impl<P: Personality> Bench<P> {
+    /// `boot` run at time 0 with [`params`].
+    pub(crate) fn new(boot: fn(u8, AutopilotParams, f64) -> P) -> Self {
+        Self {
+            ap: boot(1, params(), 0.0),
+            w: world(),
+            out: Outbox::default(),
+        }
+    }
+
+    /// Hands `msg` from the GCS to the autopilot at the world's current time.
+    pub(crate) fn send(&mut self, msg: &MavMessage) {
+        let t_s = self.w.time_s();
+        let v = self.w.vehicle_mut(0).unwrap();
+        self.ap
+            .handle(&GCS, msg, &mut Now::new(v, t_s, &mut self.out));
+    }
+
+    /// Runs the world and the autopilot for `seconds` in 5 ms steps.
+    pub(crate) fn step(&mut self, seconds: f64) {
+        for _ in 0..(seconds / 0.005).round() as usize {
+            let events = self.w.step(0.005);
+            let t_s = self.w.time_s();
+            let now = &mut Now::new(self.w.vehicle_mut(0).unwrap(), t_s, &mut self.out);
+            for (_, e) in events {
+                self.ap.on_event(e, now);
+            }
+            self.ap.tick(now);
+        }
+    }
+
+    /// Like [`Bench::step`], handing `msg` to the autopilot every `period_s`.
+    pub(crate) fn step_sending(&mut self, seconds: f64, msg: &MavMessage, period_s: f64) {
+        for _ in 0..(seconds / period_s).round() as usize {
+            self.send(msg);
+            self.step(period_s);
+        }
+    }
+
+    /// The STATUSTEXTs sent so far (the outbox is emptied).
+    pub(crate) fn texts(&mut self) -> Vec<String> {
+        self.out
+            .take()
+            .into_iter()
+            .filter_map(|m| match m {
+                MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap_or("").to_owned()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// The landed states of the EXTENDED_SYS_STATEs sent so far (the outbox is emptied).
+    pub(crate) fn landed_states(&mut self) -> Vec<MavLandedState> {
+        self.out
+            .take()
+            .into_iter()
+            .filter_map(|m| match m {
+                MavMessage::EXTENDED_SYS_STATE(s) => Some(s.landed_state),
+                _ => None,
+            })
+            .collect()
+    }
+
+    pub(crate) fn vehicle(&self) -> &SimVehicle {
+        self.w.vehicle(0).unwrap()
+    }
+
+    /// The COMMAND_ACKs sent so far (the outbox is emptied).
+    pub(crate) fn acks(&mut self) -> Vec<(MavCmd, MavResult)> {
+        acks(&mut self.out)
+    }
+
+    /// The PARAM_VALUEs sent so far as (name, field, index, count); the outbox is emptied.
+    pub(crate) fn param_values(&mut self) -> Vec<(String, f32, u16, u16)> {
+        self.out
+            .take()
+            .into_iter()
+            .filter_map(|m| match m {
+                MavMessage::PARAM_VALUE(v) => Some((
+                    v.param_id.to_str().unwrap_or("").to_owned(),
+                    v.param_value,
+                    v.param_index,
+                    v.param_count,
+                )),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// How many messages with id `message_id` were sent so far (the outbox is emptied).
+    pub(crate) fn count_sent(&mut self, message_id: u32) -> usize {
+        use mavlink::Message;
+        self.out
+            .take()
+            .into_iter()
+            .filter(|m| m.message_id() == message_id)
+            .count()
+    }
+}
+
+/// The COMMAND_ACKs sent so far (the outbox is emptied).
+fn acks(out: &mut Outbox) -> Vec<(MavCmd, MavResult)> {
+    out.take()
+        .into_iter()
+        .filter_map(|m| match m {
+            MavMessage::COMMAND_ACK(a) => Some((a.command, a.result)),
+            _ => None,
+        })
+        .collect()
+}
