@@ -39,12 +39,11 @@ use mavlink::MavHeader;
 use mavlink::dialects::common::{
     HEARTBEAT_DATA, MavAutopilot, MavDataStream, MavMessage, MavModeFlag, MavResult, MavSeverity,
 };
-use rangedock::geometry::Ned;
 
 use super::common::{
     self, Core, FlightMode, Identity, Now, Personality, Rearm, Recipient, Refusal, core_accessors,
 };
-use super::messages::{self, id};
+use super::messages::id;
 use super::params::{Changed, Encoding, Kind, ParamTable, spec};
 use super::setpoint::{ArduPilotTarget, ardupilot_target};
 use super::{AutopilotParams, Command, Outbox, finite};
@@ -431,13 +430,8 @@ impl Personality for ArduPilot {
             return Guidance::Idle;
         }
         match mode {
-            CopterMode::Land => Guidance::Land {
-                hold_ne_m: [here.x, here.y],
-            },
-            CopterMode::Rtl => {
-                let home = self.core.home_local_m;
-                Guidance::HoldAt(Ned::new(home.x, home.y, here.z))
-            }
+            CopterMode::Land => common::land_here(here),
+            CopterMode::Rtl => self.core.return_guidance(here),
             // The horizontal position held, the throttle stick flown as a climb rate.
             CopterMode::Loiter | CopterMode::AltHold => Guidance::Track {
                 axes: [
@@ -477,11 +471,7 @@ impl Personality for ArduPilot {
     fn on_arming(&mut self, armed: bool, now_s: f64, out: &mut Outbox) {
         self.on_ground_since_s = now_s;
         if armed {
-            out.push(messages::home_position(
-                &self.core.params,
-                &self.core.home_local_m,
-                now_s,
-            ));
+            out.push(self.core.home_position(now_s));
         } else {
             self.velocity_target_s = None;
             self.spooling_takeoff = None;
@@ -612,9 +602,7 @@ impl Personality for ArduPilot {
         }
         let gcs_action = self.core.param("FS_GCS_ENABLE", 0.0) as i64;
         let gcs_timeout_s = self.core.param("FS_GCS_TIMEOUT", GCS_FAILSAFE_TIMEOUT_S);
-        if gcs_action != 0 && self.core.gcs_link_lost(now.t_s, gcs_timeout_s) {
-            // Once per loss: a returning heartbeat re-arms it.
-            self.core.gcs_heartbeat_s = None;
+        if gcs_action != 0 && self.core.take_gcs_link_loss(now.t_s, gcs_timeout_s) {
             now.out
                 .statustext(MavSeverity::MAV_SEVERITY_CRITICAL, "GCS Failsafe");
             if now.v.is_on_ground() {
@@ -664,11 +652,7 @@ impl Personality for ArduPilot {
     /// HOME_POSITION is answered even before there is a position estimate.
     fn requested_message(&self, message_id: u32, v: &SimVehicle, now_s: f64) -> Option<MavMessage> {
         if message_id == id::HOME_POSITION {
-            Some(messages::home_position(
-                &self.core.params,
-                &self.core.home_local_m,
-                now_s,
-            ))
+            Some(self.core.home_position(now_s))
         } else {
             self.message(message_id, v, now_s)
         }

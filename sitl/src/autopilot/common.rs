@@ -144,6 +144,28 @@ impl<M> Core<M> {
     pub fn gcs_link_lost(&self, now_s: f64, timeout_s: f64) -> bool {
         self.gcs_heartbeat_s.is_some_and(|t| now_s - t > timeout_s)
     }
+
+    /// Like [`Core::gcs_link_lost`], once per loss: the heartbeat seen is forgotten, so only a
+    /// returning one re-arms the data-link failsafe.
+    pub fn take_gcs_link_loss(&mut self, now_s: f64, timeout_s: f64) -> bool {
+        let lost = self.gcs_link_lost(now_s, timeout_s);
+        if lost {
+            self.gcs_heartbeat_s = None;
+        }
+        lost
+    }
+
+    /// The return's first leg: over home at the current altitude `here.z`; once there,
+    /// [`Personality::tick`] lands.
+    pub fn return_guidance(&self, here: Ned) -> Guidance {
+        let home = self.home_local_m;
+        Guidance::HoldAt(Ned::new(home.x, home.y, here.z))
+    }
+
+    /// HOME_POSITION of the home set at arming, sent at `now_s`.
+    pub fn home_position(&self, now_s: f64) -> MavMessage {
+        messages::home_position(&self.params, &self.home_local_m, now_s)
+    }
 }
 
 /// Whether a message addressed to (`target_system`, `target_component`) is for autopilot
@@ -156,6 +178,13 @@ pub fn addressed_to(system_id: u8, target_system: u8, target_component: u8) -> b
 /// Where the vehicle believes it is (origin when it has no estimate).
 pub fn here(v: &SimVehicle, now_s: f64) -> Ned {
     v.estimated_position_m(now_s).unwrap_or_default()
+}
+
+/// Descend and land where the vehicle is now (`here`, its estimate).
+pub fn land_here(here: Ned) -> Guidance {
+    Guidance::Land {
+        hold_ne_m: [here.x, here.y],
+    }
 }
 
 /// Estimated position and yaw, for resolving setpoint frames.

@@ -23,7 +23,6 @@ use mavlink::MavHeader;
 use mavlink::dialects::common::{
     HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity, MavType,
 };
-use rangedock::geometry::Ned;
 
 use super::common::{
     self, Core, FlightMode, Identity, Now, Personality, Rearm, Recipient, Refusal, core_accessors,
@@ -391,13 +390,8 @@ impl Personality for Px4 {
                     .unwrap_or(-here.z + self.takeoff_altitude_m()),
                 hold_ne_m: [here.x, here.y],
             },
-            Px4Mode::Land => Guidance::Land {
-                hold_ne_m: [here.x, here.y],
-            },
-            Px4Mode::ReturnToLaunch => {
-                let home = self.core.home_local_m;
-                Guidance::HoldAt(Ned::new(home.x, home.y, here.z))
-            }
+            Px4Mode::Land => common::land_here(here),
+            Px4Mode::ReturnToLaunch => self.core.return_guidance(here),
             Px4Mode::Offboard => self.last_setpoint.unwrap_or(Guidance::HoldAt(here)),
         }
     }
@@ -549,9 +543,10 @@ impl Personality for Px4 {
         }
         let dll_action = self.core.param("NAV_DLL_ACT", 0.0) as i64;
         let dll_timeout_s = self.core.param("COM_DL_LOSS_T", DATALINK_LOSS_TIMEOUT_S);
-        if dll_action != 0 && self.core.armed && self.core.gcs_link_lost(now.t_s, dll_timeout_s) {
-            // Once per loss: a returning heartbeat re-arms it.
-            self.core.gcs_heartbeat_s = None;
+        if dll_action != 0
+            && self.core.armed
+            && self.core.take_gcs_link_loss(now.t_s, dll_timeout_s)
+        {
             self.take_failsafe_action(
                 Self::datalink_loss_mode(dll_action),
                 "no connection to ground station",

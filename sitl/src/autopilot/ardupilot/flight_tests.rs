@@ -5,8 +5,7 @@ use crate::autopilot::common::test_support::{
     ARM, Bench, gcs_heartbeat, long, param_set, velocity_target,
 };
 use mavlink::dialects::common::{
-    MavCmd, MavFrame, MavLandedState, PositionTargetTypemask,
-    SET_POSITION_TARGET_GLOBAL_INT_DATA,
+    MavCmd, MavFrame, MavLandedState, PositionTargetTypemask, SET_POSITION_TARGET_GLOBAL_INT_DATA,
 };
 use mavlink::dialects::common::{MavParamType, REQUEST_DATA_STREAM_DATA};
 

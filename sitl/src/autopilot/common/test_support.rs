@@ -2,8 +2,8 @@
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState,
-    MavMessage, MavModeFlag, MavParamType, MavResult, MavState, MavType, PARAM_SET_DATA,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMessage,
+    MavModeFlag, MavParamType, MavResult, MavState, MavType, PARAM_SET_DATA,
     PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use rangedock::geometry::Ned;
