@@ -281,6 +281,20 @@ struct Reader {
 }
 
 impl Reader {
+    fn new(
+        vehicle: usize,
+        inbound: Sender<Inbound>,
+        setpoints: Option<SetpointLog>,
+        signing: &Option<Arc<Signing>>,
+    ) -> Self {
+        Self {
+            vehicle,
+            inbound,
+            setpoints,
+            signing: signing.clone(),
+        }
+    }
+
     /// Hands one decoded message from `from` to the simulation loop; `false` once the loop is
     /// gone.
     fn deliver(&self, header: MavHeader, message: MavMessage, from: SocketAddr) -> bool {
@@ -395,20 +409,12 @@ impl Link {
         setpoints: Option<SetpointLog>,
         signing: Option<Arc<Signing>>,
     ) -> Result<Self, LinkError> {
-        let reader = Reader {
-            vehicle,
-            inbound,
-            setpoints,
-            signing: signing.clone(),
-        };
+        let reader = Reader::new(vehicle, inbound, setpoints, &signing);
         let socket =
             UdpSocket::bind(bind).map_err(|source| LinkError::Bind { addr: bind, source })?;
         let local = socket.local_addr()?;
         let reader_socket = socket.try_clone()?;
-        thread::Builder::new()
-            .name(format!("mavlink-udp-{vehicle}"))
-            .spawn(move || reader.read_udp(&reader_socket))?;
-        Ok(Self {
+        let link = Self {
             vehicle,
             transport: Transport::Udp {
                 socket,
@@ -417,6 +423,9 @@ impl Link {
             },
             local,
             signing,
+        };
+        link.start(format!("mavlink-udp-{vehicle}"), move || {
+            reader.read_udp(&reader_socket);
         })
     }
 
@@ -428,28 +437,29 @@ impl Link {
         setpoints: Option<SetpointLog>,
         signing: Option<Arc<Signing>>,
     ) -> Result<Self, LinkError> {
-        let reader = Reader {
-            vehicle,
-            inbound,
-            setpoints,
-            signing: signing.clone(),
-        };
+        let reader = Reader::new(vehicle, inbound, setpoints, &signing);
         let listener = TcpListener::bind(listen).map_err(|source| LinkError::Bind {
             addr: listen,
             source,
         })?;
         let local = listener.local_addr()?;
-        thread::Builder::new()
-            .name(format!("mavlink-tcp-accept-{vehicle}"))
-            .spawn(move || reader.accept_tcp(&listener))?;
-        Ok(Self {
+        let link = Self {
             vehicle,
             transport: Transport::Tcp {
                 clients: Vec::new(),
             },
             local,
             signing,
+        };
+        link.start(format!("mavlink-tcp-accept-{vehicle}"), move || {
+            reader.accept_tcp(&listener);
         })
+    }
+
+    /// This link, once its receiving thread `name` runs `read`.
+    fn start(self, name: String, read: impl FnOnce() + Send + 'static) -> Result<Self, LinkError> {
+        thread::Builder::new().name(name).spawn(read)?;
+        Ok(self)
     }
 
     /// The local address (bound UDP port or TCP listening port).

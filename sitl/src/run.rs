@@ -342,6 +342,18 @@ struct FaultProgress {
     garbage_sent: u64,
 }
 
+/// What the one-shot fault `(at, what)` does, once it is due at `now` and has not `fired`
+/// yet; marks it fired.
+fn fire_once<T: Copy>(fired: &mut bool, fault: Option<(f64, T)>, now: f64) -> Option<T> {
+    match fault {
+        Some((at, what)) if !*fired && now >= at => {
+            *fired = true;
+            Some(what)
+        }
+        _ => None,
+    }
+}
+
 /// The running simulation: the world, one slot per vehicle, and the loop's own state.
 struct Sim<'a> {
     settings: &'a Settings,
@@ -433,11 +445,8 @@ impl Sim<'_> {
 
     /// Fault: every vehicle's position estimate jumps once (EKF reset).
     fn estimate_jump(&mut self, now: f64) {
-        if !self.faults.jump_done
-            && let Some((at, offset)) = self.settings.faults.estimate_jump
-            && now >= at
-        {
-            self.faults.jump_done = true;
+        let fault = self.settings.faults.estimate_jump;
+        if let Some(offset) = fire_once(&mut self.faults.jump_done, fault, now) {
             for i in 0..self.world.vehicle_count() {
                 if let Some(v) = self.world.vehicle_mut(i) {
                     v.jump_estimate(&offset);
@@ -449,11 +458,8 @@ impl Sim<'_> {
 
     /// Fault: every autopilot reboots once: silent, motors off.
     fn reboot(&mut self, now: f64) {
-        if !self.faults.reboot_done
-            && let Some((at, silence)) = self.settings.faults.reboot
-            && now >= at
-        {
-            self.faults.reboot_done = true;
+        let fault = self.settings.faults.reboot;
+        if let Some(silence) = fire_once(&mut self.faults.reboot_done, fault, now) {
             for slot in &mut self.slots {
                 slot.silent_until_s = Some(now + silence);
             }

@@ -448,31 +448,30 @@ mod tests {
         out
     }
 
+    /// What `pick` reads from each message of `out` it recognises.
+    fn picked<T>(out: &[MavMessage], pick: impl Fn(&MavMessage) -> Option<T>) -> Vec<T> {
+        out.iter().filter_map(pick).collect()
+    }
+
     fn counts(out: &[MavMessage]) -> Vec<u16> {
-        out.iter()
-            .filter_map(|m| match m {
-                MavMessage::MISSION_COUNT(c) => Some(c.count),
-                _ => None,
-            })
-            .collect()
+        picked(out, |m| match m {
+            MavMessage::MISSION_COUNT(c) => Some(c.count),
+            _ => None,
+        })
     }
 
     fn acks(out: &[MavMessage]) -> Vec<MavMissionResult> {
-        out.iter()
-            .filter_map(|m| match m {
-                MavMessage::MISSION_ACK(a) => Some(a.mavtype),
-                _ => None,
-            })
-            .collect()
+        picked(out, |m| match m {
+            MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+            _ => None,
+        })
     }
 
     fn requested(out: &[MavMessage]) -> Vec<u16> {
-        out.iter()
-            .filter_map(|m| match m {
-                MavMessage::MISSION_REQUEST_INT(r) => Some(r.seq),
-                _ => None,
-            })
-            .collect()
+        picked(out, |m| match m {
+            MavMessage::MISSION_REQUEST_INT(r) => Some(r.seq),
+            _ => None,
+        })
     }
 
     #[test]

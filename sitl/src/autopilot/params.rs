@@ -258,9 +258,8 @@ impl ParamTable {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use mavlink::dialects::common::{
-        PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
-    };
+    use crate::autopilot::common::test_support::param_set as set;
+    use mavlink::dialects::common::{PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA};
 
     fn table(encoding: Encoding) -> ParamTable {
         let mut t = ParamTable::new(
@@ -288,16 +287,6 @@ mod tests {
                 _ => None,
             })
             .collect()
-    }
-
-    fn set(name: &str, field: f32, kind: MavParamType) -> MavMessage {
-        MavMessage::PARAM_SET(PARAM_SET_DATA {
-            param_value: field,
-            target_system: 1,
-            target_component: 1,
-            param_id: name.into(),
-            param_type: kind,
-        })
     }
 
     fn me(s: u8, c: u8) -> bool {

@@ -4,6 +4,18 @@
 use rangedock::geometry::Ned;
 use serde::Deserialize;
 
+/// `TryFrom<String>` through the command line's parser, for the config file's text values.
+macro_rules! parsed_from_text {
+    ($type:ty, $parse:ident) => {
+        impl TryFrom<String> for $type {
+            type Error = String;
+            fn try_from(s: String) -> Result<Self, String> {
+                $parse(&s)
+            }
+        }
+    };
+}
+
 /// A time window in simulation seconds, `START:END`.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(try_from = "String")]
@@ -18,12 +30,7 @@ impl Window {
     }
 }
 
-impl TryFrom<String> for Window {
-    type Error = String;
-    fn try_from(s: String) -> Result<Self, String> {
-        parse_window(&s)
-    }
-}
+parsed_from_text!(Window, parse_window);
 
 pub(super) fn parse_window(s: &str) -> Result<Window, String> {
     let (a, b) = s
@@ -87,12 +94,7 @@ impl Vec3 {
 #[serde(try_from = "String")]
 pub struct Pair(pub usize, pub usize);
 
-impl TryFrom<String> for Pair {
-    type Error = String;
-    fn try_from(s: String) -> Result<Self, String> {
-        parse_pair(&s)
-    }
-}
+parsed_from_text!(Pair, parse_pair);
 
 pub(super) fn parse_pair(s: &str) -> Result<Pair, String> {
     let (a, b) = s

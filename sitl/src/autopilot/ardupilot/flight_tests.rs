@@ -129,20 +129,7 @@ fn extended_sys_state_is_sent_on_request_with_the_landed_state() {
     assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_TAKEOFF));
     b.step(8.0);
     assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_IN_AIR));
-    let request = [id::EXTENDED_SYS_STATE as f32, 0., 0., 0., 0., 0., 0.];
-    b.send(&long(MavCmd::MAV_CMD_REQUEST_MESSAGE, request));
-    let sent = b.out.take();
-    assert!(
-        matches!(sent.as_slice(),
-            [MavMessage::COMMAND_ACK(a), MavMessage::EXTENDED_SYS_STATE(s)]
-                if a.result == ACCEPTED && s.landed_state == MAV_LANDED_STATE_IN_AIR),
-        "{sent:?}"
-    );
-    b.send(&long(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]));
-    b.step(1.0);
-    assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_LANDING));
-    b.step(10.0);
-    assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_ON_GROUND));
+    b.request_landed_state_in_air_then_land();
 }
 
 fn set_mode(mode: CopterMode) -> MavMessage {
@@ -156,21 +143,7 @@ fn set_mode(mode: CopterMode) -> MavMessage {
 
 #[test]
 fn guided_takeoff_climbs_to_param7_and_land_disarms_after_touchdown() {
-    let mut b = Bench::new(ArduPilot::boot);
-    b.step(0.5);
-    b.send(&set_mode(CopterMode::Guided));
-    b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
-    b.send(&long(
-        MavCmd::MAV_CMD_NAV_TAKEOFF,
-        [0., 0., 0., 0., 0., 0., 4.0],
-    ));
-    let acks = b.acks();
-    assert!(
-        acks.iter()
-            .all(|(_, r)| *r == MavResult::MAV_RESULT_ACCEPTED)
-            && acks.len() == 3,
-        "{acks:?}"
-    );
+    let mut b = guided_takeoff(4.0);
     b.step(10.0);
     let height_m = b.vehicle().height_m();
     assert!((height_m - 4.0).abs() < 0.15, "{height_m}");

@@ -10,6 +10,7 @@ use rangedock::geometry::Ned;
 use rangedock::plant::{PlantParams, PositionErrorParams};
 
 use super::{Now, Personality};
+use crate::autopilot::messages::id;
 use crate::autopilot::{AutopilotParams, Outbox};
 use crate::world::{FlightParams, SimVehicle, VehicleSpec, World, WorldSpec};
 
@@ -172,6 +173,30 @@ impl<P: Personality> Bench<P> {
                 _ => None,
             })
             .collect()
+    }
+
+    /// In the air: REQUEST_MESSAGE of EXTENDED_SYS_STATE is answered with the ACK, then the
+    /// state IN_AIR; NAV_LAND then shows LANDING, and ON_GROUND once down.
+    pub(crate) fn request_landed_state_in_air_then_land(&mut self) {
+        use MavLandedState::*;
+        let request = [id::EXTENDED_SYS_STATE as f32, 0., 0., 0., 0., 0., 0.];
+        self.send(&long(MavCmd::MAV_CMD_REQUEST_MESSAGE, request));
+        let sent = self.out.take();
+        assert!(
+            matches!(sent.as_slice(),
+                [MavMessage::COMMAND_ACK(a), MavMessage::EXTENDED_SYS_STATE(s)]
+                    if a.result == MavResult::MAV_RESULT_ACCEPTED
+                        && s.landed_state == MAV_LANDED_STATE_IN_AIR),
+            "{sent:?}"
+        );
+        self.send(&long(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]));
+        self.step(1.0);
+        assert_eq!(self.landed_states().last(), Some(&MAV_LANDED_STATE_LANDING));
+        self.step(10.0);
+        assert_eq!(
+            self.landed_states().last(),
+            Some(&MAV_LANDED_STATE_ON_GROUND)
+        );
     }
 
     pub(crate) fn vehicle(&self) -> &SimVehicle {

@@ -138,20 +138,7 @@ fn extended_sys_state_streams_at_5_hz_with_the_landed_state_and_can_be_requested
     b.step(1.0);
     let n = b.landed_states().len();
     assert!((20..=21).contains(&n), "{n}");
-    let request = [id::EXTENDED_SYS_STATE as f32, 0., 0., 0., 0., 0., 0.];
-    b.send(&long(MavCmd::MAV_CMD_REQUEST_MESSAGE, request));
-    let sent = b.out.take();
-    assert!(
-        matches!(sent.as_slice(),
-            [MavMessage::COMMAND_ACK(a), MavMessage::EXTENDED_SYS_STATE(s)]
-                if a.result == ACCEPTED && s.landed_state == MAV_LANDED_STATE_IN_AIR),
-        "{sent:?}"
-    );
-    b.send(&long(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]));
-    b.step(1.0);
-    assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_LANDING));
-    b.step(10.0);
-    assert_eq!(b.landed_states().last(), Some(&MAV_LANDED_STATE_ON_GROUND));
+    b.request_landed_state_in_air_then_land();
 }
 
 #[test]
