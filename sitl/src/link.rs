@@ -281,20 +281,6 @@ struct Reader {
 }
 
 impl Reader {
-    fn new(
-        vehicle: usize,
-        inbound: Sender<Inbound>,
-        setpoints: Option<SetpointLog>,
-        signing: &Option<Arc<Signing>>,
-    ) -> Self {
-        Self {
-            vehicle,
-            inbound,
-            setpoints,
-            signing: signing.clone(),
-        }
-    }
-
     /// Hands one decoded message from `from` to the simulation loop; `false` once the loop is
     /// gone.
     fn deliver(&self, header: MavHeader, message: MavMessage, from: SocketAddr) -> bool {
@@ -409,23 +395,24 @@ impl Link {
         setpoints: Option<SetpointLog>,
         signing: Option<Arc<Signing>>,
     ) -> Result<Self, LinkError> {
-        let reader = Reader::new(vehicle, inbound, setpoints, &signing);
         let socket =
             UdpSocket::bind(bind).map_err(|source| LinkError::Bind { addr: bind, source })?;
         let local = socket.local_addr()?;
         let reader_socket = socket.try_clone()?;
-        let link = Self {
+        let transport = Transport::Udp {
+            socket,
+            remote,
+            latched: false,
+        };
+        let reader = Reader {
             vehicle,
-            transport: Transport::Udp {
-                socket,
-                remote,
-                latched: false,
-            },
-            local,
+            inbound,
+            setpoints,
             signing,
         };
-        link.start(format!("mavlink-udp-{vehicle}"), move || {
-            reader.read_udp(&reader_socket);
+        let name = format!("mavlink-udp-{vehicle}");
+        Self::start(reader, transport, local, name, move |r| {
+            r.read_udp(&reader_socket);
         })
     }
 
@@ -437,29 +424,43 @@ impl Link {
         setpoints: Option<SetpointLog>,
         signing: Option<Arc<Signing>>,
     ) -> Result<Self, LinkError> {
-        let reader = Reader::new(vehicle, inbound, setpoints, &signing);
         let listener = TcpListener::bind(listen).map_err(|source| LinkError::Bind {
             addr: listen,
             source,
         })?;
         let local = listener.local_addr()?;
-        let link = Self {
+        let clients = Vec::new();
+        let reader = Reader {
             vehicle,
-            transport: Transport::Tcp {
-                clients: Vec::new(),
-            },
-            local,
+            inbound,
+            setpoints,
             signing,
         };
-        link.start(format!("mavlink-tcp-accept-{vehicle}"), move || {
-            reader.accept_tcp(&listener);
+        let name = format!("mavlink-tcp-accept-{vehicle}");
+        Self::start(reader, Transport::Tcp { clients }, local, name, move |r| {
+            r.accept_tcp(&listener);
         })
     }
 
-    /// This link, once its receiving thread `name` runs `read`.
-    fn start(self, name: String, read: impl FnOnce() + Send + 'static) -> Result<Self, LinkError> {
-        thread::Builder::new().name(name).spawn(read)?;
-        Ok(self)
+    /// The link of `reader`'s vehicle on `transport`, once its receiving thread `name` runs
+    /// `read` with `reader`.
+    fn start(
+        reader: Reader,
+        transport: Transport,
+        local: SocketAddr,
+        name: String,
+        read: impl FnOnce(Reader) + Send + 'static,
+    ) -> Result<Self, LinkError> {
+        let link = Self {
+            vehicle: reader.vehicle,
+            transport,
+            local,
+            signing: reader.signing.clone(),
+        };
+        thread::Builder::new()
+            .name(name)
+            .spawn(move || read(reader))?;
+        Ok(link)
     }
 
     /// The local address (bound UDP port or TCP listening port).

@@ -18,7 +18,7 @@ use crate::autopilot::messages::{time_boot_ms, to_geodetic};
 use crate::autopilot::{AUTOPILOT_COMPONENT_ID, Autopilot, AutopilotParams, Outbox};
 use crate::garbage;
 use crate::link::{Inbound, Link, LinkError, SetpointLog, Signing};
-use crate::settings::{Endpoint, Settings};
+use crate::settings::{Endpoint, Settings, Window};
 use crate::uwb::{TagModel, TagPort, TagPortError};
 use crate::world::{FlightParams, VehicleEvent, VehicleSpec, World, WorldSpec};
 
@@ -354,6 +354,12 @@ fn fire_once<T: Copy>(fired: &mut bool, fault: Option<(f64, T)>, now: f64) -> Op
     }
 }
 
+/// Whether the fault `window` is now open, when that changed since `open` (which follows).
+fn window_edge(open: &mut bool, window: Option<Window>, now: f64) -> Option<bool> {
+    let open_now = window.is_some_and(|w| w.contains(now));
+    (open_now != std::mem::replace(open, open_now)).then_some(open_now)
+}
+
 /// The running simulation: the world, one slot per vehicle, and the loop's own state.
 struct Sim<'a> {
     settings: &'a Settings,
@@ -474,13 +480,8 @@ impl Sim<'_> {
 
     /// Fault: the UWB ranges freeze while the `--uwb-stuck` window is open.
     fn uwb_stuck(&mut self, now: f64) {
-        let stuck_now = self
-            .settings
-            .faults
-            .uwb_stuck
-            .is_some_and(|w| w.contains(now));
-        if stuck_now != self.faults.stuck {
-            self.faults.stuck = stuck_now;
+        let window = self.settings.faults.uwb_stuck;
+        if let Some(stuck_now) = window_edge(&mut self.faults.stuck, window, now) {
             for slot in &mut self.slots {
                 if let Some(tag) = &mut slot.tag {
                     tag.model.set_stuck(&self.world, stuck_now);
@@ -492,15 +493,10 @@ impl Sim<'_> {
 
     /// Fault: the tags are unplugged while the `--uwb-unplug` window is open.
     fn uwb_unplug(&mut self, now: f64) {
-        let unplugged_now = self
-            .settings
-            .faults
-            .uwb_unplug
-            .is_some_and(|w| w.contains(now));
-        if unplugged_now == self.faults.unplugged {
+        let window = self.settings.faults.uwb_unplug;
+        let Some(unplugged_now) = window_edge(&mut self.faults.unplugged, window, now) else {
             return;
-        }
-        self.faults.unplugged = unplugged_now;
+        };
         for (i, slot) in self.slots.iter_mut().enumerate() {
             let Some(tag) = &mut slot.tag else {
                 continue;

@@ -80,50 +80,52 @@ fn is_global(frame: MavFrame) -> bool {
     )
 }
 
+/// `$kind` with every field of the mission item `$item` but x and y, which are given: the two
+/// wire forms of one item (MISSION_ITEM and MISSION_ITEM_INT) differ only in those.
+macro_rules! item_with_xy {
+    ($kind:ident, $item:expr, $x:expr, $y:expr) => {
+        $kind {
+            param1: $item.param1,
+            param2: $item.param2,
+            param3: $item.param3,
+            param4: $item.param4,
+            x: $x,
+            y: $y,
+            z: $item.z,
+            seq: $item.seq,
+            command: $item.command,
+            target_system: $item.target_system,
+            target_component: $item.target_component,
+            frame: $item.frame,
+            current: $item.current,
+            autocontinue: $item.autocontinue,
+            mission_type: $item.mission_type,
+        }
+    };
+}
+
 /// MISSION_ITEM (float x/y) from a stored MISSION_ITEM_INT: degrees for global frames.
 fn float_item(item: &MISSION_ITEM_INT_DATA) -> MISSION_ITEM_DATA {
     let global = is_global(item.frame);
     let scale = if global { 1e-7 } else { 1e-4 };
-    MISSION_ITEM_DATA {
-        param1: item.param1,
-        param2: item.param2,
-        param3: item.param3,
-        param4: item.param4,
-        x: (f64::from(item.x) * scale) as f32,
-        y: (f64::from(item.y) * scale) as f32,
-        z: item.z,
-        seq: item.seq,
-        command: item.command,
-        target_system: item.target_system,
-        target_component: item.target_component,
-        frame: item.frame,
-        current: item.current,
-        autocontinue: item.autocontinue,
-        mission_type: item.mission_type,
-    }
+    item_with_xy!(
+        MISSION_ITEM_DATA,
+        item,
+        (f64::from(item.x) * scale) as f32,
+        (f64::from(item.y) * scale) as f32
+    )
 }
 
 /// MISSION_ITEM_INT from an uploaded MISSION_ITEM.
 fn int_item(item: &MISSION_ITEM_DATA) -> MISSION_ITEM_INT_DATA {
     let global = is_global(item.frame);
     let scale = if global { 1e7 } else { 1e4 };
-    MISSION_ITEM_INT_DATA {
-        param1: item.param1,
-        param2: item.param2,
-        param3: item.param3,
-        param4: item.param4,
-        x: (f64::from(item.x) * scale).round() as i32,
-        y: (f64::from(item.y) * scale).round() as i32,
-        z: item.z,
-        seq: item.seq,
-        command: item.command,
-        target_system: item.target_system,
-        target_component: item.target_component,
-        frame: item.frame,
-        current: item.current,
-        autocontinue: item.autocontinue,
-        mission_type: item.mission_type,
-    }
+    item_with_xy!(
+        MISSION_ITEM_INT_DATA,
+        item,
+        (f64::from(item.x) * scale).round() as i32,
+        (f64::from(item.y) * scale).round() as i32
+    )
 }
 
 impl MissionStore {
