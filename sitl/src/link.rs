@@ -106,6 +106,8 @@ impl Signing {
     }
 
     fn encode(&self, header: MavHeader, message: &MavMessage) -> Option<Vec<u8>> {
+        // A poisoned signer (a reader thread panicked in it) cannot sign: nothing goes out, as
+        // on a dead link; the panic itself is what the log shows.
         let mut signer = self.signer.lock().ok()?;
         let frame = signer.encode(header, message, signing_now());
         Some(frame.raw_bytes().to_vec())
@@ -281,6 +283,20 @@ struct Reader {
 }
 
 impl Reader {
+    fn new(
+        vehicle: usize,
+        inbound: Sender<Inbound>,
+        setpoints: Option<SetpointLog>,
+        signing: Option<Arc<Signing>>,
+    ) -> Self {
+        Self {
+            vehicle,
+            inbound,
+            setpoints,
+            signing,
+        }
+    }
+
     /// Hands one decoded message from `from` to the simulation loop; `false` once the loop is
     /// gone.
     fn deliver(&self, header: MavHeader, message: MavMessage, from: SocketAddr) -> bool {
@@ -404,12 +420,7 @@ impl Link {
             remote,
             latched: false,
         };
-        let reader = Reader {
-            vehicle,
-            inbound,
-            setpoints,
-            signing,
-        };
+        let reader = Reader::new(vehicle, inbound, setpoints, signing);
         let name = format!("mavlink-udp-{vehicle}");
         Self::start(reader, transport, local, name, move |r| {
             r.read_udp(&reader_socket);
@@ -430,12 +441,7 @@ impl Link {
         })?;
         let local = listener.local_addr()?;
         let clients = Vec::new();
-        let reader = Reader {
-            vehicle,
-            inbound,
-            setpoints,
-            signing,
-        };
+        let reader = Reader::new(vehicle, inbound, setpoints, signing);
         let name = format!("mavlink-tcp-accept-{vehicle}");
         Self::start(reader, Transport::Tcp { clients }, local, name, move |r| {
             r.accept_tcp(&listener);

@@ -534,16 +534,22 @@ mod tests {
         assert!((v.true_position_m().x - 1.0).abs() < 1e-6);
     }
 
-    #[test]
-    fn velocity_tracking_moves_the_vehicle_as_commanded() {
+    /// A vehicle at the origin, its motors on, after `seconds` of a climb to `altitude_m`.
+    fn climbed(altitude_m: f64, seconds: f64) -> World {
         let mut w = one_vehicle_world(Ned::zeros());
         let v = w.vehicle_mut(0).unwrap();
         v.set_motors(true);
         v.set_guidance(Guidance::Climb {
-            altitude_m: 2.0,
+            altitude_m,
             hold_ne_m: [0.0, 0.0],
         });
-        run(&mut w, 4.0);
+        run(&mut w, seconds);
+        w
+    }
+
+    #[test]
+    fn velocity_tracking_moves_the_vehicle_as_commanded() {
+        let mut w = climbed(2.0, 4.0);
         let v = w.vehicle_mut(0).unwrap();
         v.set_guidance(Guidance::Track {
             axes: [
@@ -575,14 +581,7 @@ mod tests {
 
     #[test]
     fn landing_touches_down_and_stops() {
-        let mut w = one_vehicle_world(Ned::zeros());
-        let v = w.vehicle_mut(0).unwrap();
-        v.set_motors(true);
-        v.set_guidance(Guidance::Climb {
-            altitude_m: 1.0,
-            hold_ne_m: [0.0, 0.0],
-        });
-        run(&mut w, 3.0);
+        let mut w = climbed(1.0, 3.0);
         w.vehicle_mut(0).unwrap().set_guidance(Guidance::Land {
             hold_ne_m: [0.0, 0.0],
         });
