@@ -95,7 +95,7 @@ const COPTER_MODES: [(CopterMode, &str); 7] = [
 /// MAV_AUTOPILOT_ARDUPILOTMEGA, flight_sw_version Copter 4.6.0 official.
 const IDENTITY: Identity = Identity {
     autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
-    flight_sw_version: (4 << 24) | (6 << 16) | 0xFF,
+    flight_sw_version: common::official_release(4, 6, 0),
     param_encoding: Encoding::CCast,
     mission_has_home: true,
 };
@@ -674,6 +674,8 @@ mod tests {
         assert_eq!(CopterMode::from_number(17), Some(CopterMode::Brake));
         assert_eq!(CopterMode::AltHold.name(), "ALT_HOLD");
         assert_eq!(CopterMode::Guided.name(), "GUIDED");
+        // Copter 4.6.0, official release.
+        assert_eq!(IDENTITY.flight_sw_version, 0x0406_00FF);
     }
 }
 

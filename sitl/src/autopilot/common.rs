@@ -73,6 +73,12 @@ pub struct Identity {
     pub mission_has_home: bool,
 }
 
+/// AUTOPILOT_VERSION.flight_sw_version of an official release `major.minor.patch`: one byte
+/// each, then the release type 0xFF (FIRMWARE_VERSION_TYPE_OFFICIAL).
+pub const fn official_release(major: u32, minor: u32, patch: u32) -> u32 {
+    (major << 24) | (minor << 16) | (patch << 8) | 0xFF
+}
+
 /// Whom a command is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Recipient {

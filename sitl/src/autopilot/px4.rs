@@ -87,7 +87,7 @@ const PX4_MODES: [(Px4Mode, u8, Option<u8>, &str); 6] = [
 /// MAV_AUTOPILOT_PX4, flight_sw_version 1.15.0 release.
 const IDENTITY: Identity = Identity {
     autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
-    flight_sw_version: (1 << 24) | (15 << 16) | 0xFF,
+    flight_sw_version: common::official_release(1, 15, 0),
     param_encoding: Encoding::Bytewise,
     mission_has_home: false,
 };
@@ -603,6 +603,8 @@ mod tests {
         assert_eq!(Px4Mode::from_main_sub(4, 9), None);
         assert_eq!(Px4Mode::ReturnToLaunch.name(), "Return");
         assert_eq!(Px4Mode::Hold.name(), "Hold");
+        // 1.15.0, official release.
+        assert_eq!(IDENTITY.flight_sw_version, 0x010F_00FF);
     }
 }
 
