@@ -273,9 +273,10 @@ fn parse_datagram(
     }
 }
 
-/// What a reader thread of vehicle `vehicle` hands its frames on with.
+/// What the reader threads of vehicle `vehicle`'s link hand their frames to (the simulation
+/// loop, the setpoint log) and check them against (the signing policy).
 #[derive(Debug, Clone)]
-struct Reader {
+pub struct Reader {
     vehicle: usize,
     inbound: Sender<Inbound>,
     setpoints: Option<SetpointLog>,
@@ -283,7 +284,7 @@ struct Reader {
 }
 
 impl Reader {
-    fn new(
+    pub fn new(
         vehicle: usize,
         inbound: Sender<Inbound>,
         setpoints: Option<SetpointLog>,
@@ -403,14 +404,7 @@ impl Reader {
 
 impl Link {
     /// A UDP link bound to `bind`, sending to `remote`.
-    pub fn udp(
-        vehicle: usize,
-        bind: SocketAddr,
-        remote: SocketAddr,
-        inbound: Sender<Inbound>,
-        setpoints: Option<SetpointLog>,
-        signing: Option<Arc<Signing>>,
-    ) -> Result<Self, LinkError> {
+    pub fn udp(bind: SocketAddr, remote: SocketAddr, reader: Reader) -> Result<Self, LinkError> {
         let socket =
             UdpSocket::bind(bind).map_err(|source| LinkError::Bind { addr: bind, source })?;
         let local = socket.local_addr()?;
@@ -420,29 +414,21 @@ impl Link {
             remote,
             latched: false,
         };
-        let reader = Reader::new(vehicle, inbound, setpoints, signing);
-        let name = format!("mavlink-udp-{vehicle}");
+        let name = format!("mavlink-udp-{}", reader.vehicle);
         Self::start(reader, transport, local, name, move |r| {
             r.read_udp(&reader_socket);
         })
     }
 
     /// A TCP server link listening on `listen`.
-    pub fn tcp_server(
-        vehicle: usize,
-        listen: SocketAddr,
-        inbound: Sender<Inbound>,
-        setpoints: Option<SetpointLog>,
-        signing: Option<Arc<Signing>>,
-    ) -> Result<Self, LinkError> {
+    pub fn tcp_server(listen: SocketAddr, reader: Reader) -> Result<Self, LinkError> {
         let listener = TcpListener::bind(listen).map_err(|source| LinkError::Bind {
             addr: listen,
             source,
         })?;
         let local = listener.local_addr()?;
         let clients = Vec::new();
-        let reader = Reader::new(vehicle, inbound, setpoints, signing);
-        let name = format!("mavlink-tcp-accept-{vehicle}");
+        let name = format!("mavlink-tcp-accept-{}", reader.vehicle);
         Self::start(reader, Transport::Tcp { clients }, local, name, move |r| {
             r.accept_tcp(&listener);
         })
@@ -573,7 +559,8 @@ mod tests {
     #[test]
     fn every_tcp_client_gets_every_frame() {
         let (tx, rx) = std::sync::mpsc::channel();
-        let mut link = Link::tcp_server(0, "127.0.0.1:0".parse().unwrap(), tx, None, None).unwrap();
+        let reader = Reader::new(0, tx, None, None);
+        let mut link = Link::tcp_server("127.0.0.1:0".parse().unwrap(), reader).unwrap();
         let address = link.local_addr();
         let mut clients = Vec::new();
         for _ in 0..2 {

@@ -17,7 +17,7 @@ use rangedock::sim::rng::SimRng;
 use crate::autopilot::messages::{time_boot_ms, to_geodetic};
 use crate::autopilot::{AUTOPILOT_COMPONENT_ID, Autopilot, AutopilotParams, Outbox};
 use crate::garbage;
-use crate::link::{Inbound, Link, LinkError, SetpointLog, Signing};
+use crate::link::{Inbound, Link, LinkError, Reader, SetpointLog, Signing};
 use crate::settings::{Endpoint, Settings, Window};
 use crate::uwb::{TagModel, TagPort, TagPortError};
 use crate::world::{FlightParams, VehicleEvent, VehicleSpec, World, WorldSpec};
@@ -167,14 +167,15 @@ impl<'a> Wiring<'a> {
     /// Vehicle `i`'s link on `endpoint`, announced on stdout.
     fn open_link(&self, i: usize, endpoint: &Endpoint) -> Result<Link, RunError> {
         let system_id = (i + 1) as u8;
-        let (tx, setpoints, signing) = (
+        let reader = Reader::new(
+            i,
             self.tx.clone(),
             self.setpoints.clone(),
             self.signing.clone(),
         );
         let link = match endpoint {
-            Endpoint::Udp { bind, remote } => Link::udp(i, *bind, *remote, tx, setpoints, signing),
-            Endpoint::Tcp { listen } => Link::tcp_server(i, *listen, tx, setpoints, signing),
+            Endpoint::Udp { bind, remote } => Link::udp(*bind, *remote, reader),
+            Endpoint::Tcp { listen } => Link::tcp_server(*listen, reader),
         }
         .map_err(|source| RunError::Link {
             vehicle: i + 1,
