@@ -413,7 +413,9 @@ fn mission_timeout_aborts() {
     let out = b.healthy(PX4_LOITER, true);
     assert_eq!(
         out.exit,
-        Some(ExitReason::Aborted(super::control_tests::abort("mission_timeout")))
+        Some(ExitReason::Aborted(super::control_tests::abort(
+            "mission_timeout"
+        )))
     );
 }
 
@@ -625,10 +627,7 @@ fn engaging_times_out_with_a_clear_abort() {
     assert!(logged(&out, "engage timed out after 5 s"), "{:?}", out.logs);
     // A disarmed vehicle needs no hand-over: the mission ends at once.
     let out = b.healthy(PX4_POSCTL, false);
-    assert_eq!(
-        out.exit,
-        Some(ExitReason::Aborted(abort("engage_timeout")))
-    );
+    assert_eq!(out.exit, Some(ExitReason::Aborted(abort("engage_timeout"))));
 }
 
 /// Defect: commands were re-sent every second whatever the vehicle answered.
@@ -929,10 +928,7 @@ fn take_off_attempts_are_bounded() {
     // Hand-over to Hold, then the mission ends with its own reason.
     b.healthy(PX4_LOITER, true);
     let out = b.healthy(PX4_LOITER, true);
-    assert_eq!(
-        out.exit,
-        Some(ExitReason::Aborted(abort("takeoff_failed")))
-    );
+    assert_eq!(out.exit, Some(ExitReason::Aborted(abort("takeoff_failed"))));
 }
 
 #[test]
@@ -1673,7 +1669,10 @@ fn abort_reasons_keep_their_recorded_names() {
     use crate::safety::Failsafe;
     for (reason, name) in [
         (AbortReason::EngageTimeout, "engage_timeout"),
-        (AbortReason::DisarmedWhileEngaging, "disarmed_while_engaging"),
+        (
+            AbortReason::DisarmedWhileEngaging,
+            "disarmed_while_engaging",
+        ),
         (AbortReason::TakeoffFailed, "takeoff_failed"),
         (AbortReason::VehicleDisarmed, "vehicle_disarmed"),
         (AbortReason::VehicleLanded, "vehicle_landed"),

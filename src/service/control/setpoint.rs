@@ -21,14 +21,10 @@ pub fn horizontal_range(range_m: f64, vertical_separation_m: f64) -> f64 {
         .sqrt()
 }
 
-/// Saturate to the speed bound U (11), so no setpoint ever exceeds it.
+/// Saturate to the speed bound U with the law's own projection (11), so no setpoint ever
+/// exceeds it.
 pub fn clamp_speed(v: Ned, max_speed_m_s: f64) -> Ned {
-    let norm = v.norm();
-    if norm > max_speed_m_s {
-        v * (max_speed_m_s / norm)
-    } else {
-        v
-    }
+    crate::docking::controller::project_to_speed_bound(&v, max_speed_m_s).0
 }
 
 impl MissionControl {
