@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::Duration;
 
+use crate::autopilot::link::Receive;
 use crate::flightlog::StepLogHeader;
 use crate::mission::Mission;
 
@@ -217,14 +218,41 @@ pub fn find_or_build_sitl() -> Result<PathBuf, DemoError> {
     }
 }
 
-/// Runs the demo in `dir` (created if needed).
-pub fn run(dir: &Path) -> Result<DemoResult, DemoError> {
-    let sitl = find_or_build_sitl()?;
-    std::fs::create_dir_all(dir)?;
-    let port = free_port()?;
-    let tag = dir.join("tag");
-    let truth = dir.join("truth.csv");
-    let mut child = Command::new(&sitl)
+/// How long the demo's mission may take before the service is stopped.
+const DEMO_TIMEOUT: Duration = Duration::from_secs(180);
+
+/// Flies the mission with the real service; at [`DEMO_TIMEOUT`] the service is cancelled as a
+/// signal would stop it, and waited for while it shuts down.
+async fn fly(
+    mission: Mission,
+    header: StepLogHeader,
+    endpoints: crate::service::Endpoints,
+) -> Result<crate::service::ExitReason, crate::service::ServiceError> {
+    let cancel = tokio_util::sync::CancellationToken::new();
+    let service = crate::service::run(mission, header, endpoints, cancel.clone());
+    tokio::pin!(service);
+    tokio::select! {
+        result = &mut service => result,
+        () = tokio::time::sleep(DEMO_TIMEOUT) => {
+            cancel.cancel();
+            if let Err(e) = service.await {
+                tracing::warn!("the service, stopped at the demo's timeout: {e}");
+            }
+            Ok(crate::service::ExitReason::Aborted("demo timeout".to_owned()))
+        }
+    }
+}
+
+/// Starts the SITL binary `sitl` (PX4 personality) on `port`, its tag at `tag` and its truth in `truth`, and
+/// waits until it is ready; it is killed when the guard drops.
+fn start_sitl(
+    sitl: &Path,
+    dir: &Path,
+    port: u16,
+    tag: &Path,
+    truth: &Path,
+) -> Result<Guard, DemoError> {
+    let mut child = Command::new(sitl)
         .args([
             "--autopilot",
             "px4",
@@ -240,9 +268,9 @@ pub fn run(dir: &Path) -> Result<DemoResult, DemoError> {
             "127.0.0.1:0",
         ])
         .arg("--uwb-link")
-        .arg(&tag)
+        .arg(tag)
         .arg("--truth-out")
-        .arg(&truth)
+        .arg(truth)
         .stdout(Stdio::piped())
         .stderr(Stdio::from(std::fs::File::create(dir.join("sitl.log"))?))
         .spawn()?;
@@ -254,6 +282,31 @@ pub fn run(dir: &Path) -> Result<DemoResult, DemoError> {
     wait_for_sitl(stdout, Duration::from_secs(30)).map_err(|e| {
         DemoError::SitlStart(format!("{e}; see {}", dir.join("sitl.log").display()))
     })?;
+    Ok(guard)
+}
+
+/// The flight drawn at `dir/flight.svg` from the step log in `logs`, if there is one.
+fn plot(dir: &Path, logs: &Path, truth: &Path) -> Result<Option<PathBuf>, DemoError> {
+    let Some(steps) = step_log(logs)? else {
+        return Ok(None);
+    };
+    let out = dir.join("flight.svg");
+    let options = crate::report::flight::FlightOptions {
+        truth: Some(truth.to_owned()),
+        landmark_m: Some([LANDMARK[0], LANDMARK[1], 0.0]),
+    };
+    crate::report::flight::report_flight(&steps, Some(&out), &options)?;
+    Ok(Some(out))
+}
+
+/// Runs the demo in `dir` (created if needed), the autopilot link reading as `receive` says.
+pub fn run(dir: &Path, receive: Receive) -> Result<DemoResult, DemoError> {
+    let sitl = find_or_build_sitl()?;
+    std::fs::create_dir_all(dir)?;
+    let port = free_port()?;
+    let tag = dir.join("tag");
+    let truth = dir.join("truth.csv");
+    let guard = start_sitl(&sitl, dir, port, &tag, &truth)?;
     let logs = dir.join("logs");
     let text = sitl_mission_toml(
         &format!(
@@ -275,41 +328,18 @@ pub fn run(dir: &Path) -> Result<DemoResult, DemoError> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    let endpoints = crate::service::Endpoints::from_mission(&mission)?;
-    let outcome = runtime.block_on(async move {
-        let cancel = tokio_util::sync::CancellationToken::new();
-        tokio::time::timeout(
-            Duration::from_secs(180),
-            crate::service::run(mission, header, endpoints, cancel),
-        )
-        .await
-    });
-    let outcome = match outcome {
-        Ok(result) => result?,
-        Err(_) => crate::service::ExitReason::Aborted("demo timeout".to_owned()),
-    };
+    let endpoints = crate::service::Endpoints::from_mission(&mission, receive)?;
+    let outcome = runtime.block_on(fly(mission, header, endpoints))?;
     drop(guard);
     let (docking_error_m, seconds) = judge(&truth, &logs)?;
     let target = [LANDMARK[0] + OFFSET[0], LANDMARK[1] + OFFSET[1]];
-    let plot = match step_log(&logs)? {
-        Some(steps) => {
-            let out = dir.join("flight.svg");
-            let options = crate::report::flight::FlightOptions {
-                truth: Some(truth.clone()),
-                landmark_m: Some([LANDMARK[0], LANDMARK[1], 0.0]),
-            };
-            crate::report::flight::report_flight(&steps, Some(&out), &options)?;
-            Some(out)
-        }
-        None => None,
-    };
     Ok(DemoResult {
         outcome,
         docking_error_m,
         seconds,
         lower_bound_s: (target[0].powi(2) + target[1].powi(2)).sqrt() / 0.75,
+        plot: plot(dir, &logs, &truth)?,
         log_dir: logs,
-        plot,
     })
 }
 

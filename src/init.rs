@@ -4,30 +4,16 @@
 
 use std::io::Write;
 use std::path::Path;
-use std::process::ExitCode;
 
 use crate::mission::Mission;
 use crate::uwb::Protocol;
 
-/// The autopilot a mission is written for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// The autopilot a mission is written for (`rangedock init --autopilot`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Autopilot {
     Px4,
+    #[value(name = "ardupilot", alias = "arducopter")]
     ArduPilot,
-}
-
-impl std::str::FromStr for Autopilot {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s.trim().to_ascii_lowercase().as_str() {
-            "px4" => Ok(Self::Px4),
-            "ardupilot" | "arducopter" => Ok(Self::ArduPilot),
-            other => Err(format!(
-                "unknown autopilot {other:?}: expected px4 or ardupilot"
-            )),
-        }
-    }
 }
 
 /// Why `init` did not write the file.
@@ -219,43 +205,6 @@ pub fn write(
     })?;
     file.write_all(text.as_bytes()).map_err(io)?;
     file.flush().map_err(io)
-}
-
-/// `rangedock init --autopilot A --uwb P OUTPUT [--force]`: exit code 0 written, 1 I/O error,
-/// 2 bad arguments or an existing file.
-pub fn cli(autopilot: &str, uwb: &str, output: &Path, force: bool) -> ExitCode {
-    let autopilot: Autopilot = match autopilot.parse() {
-        Ok(a) => a,
-        Err(e) => {
-            eprintln!("error: --autopilot: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    let protocol: Protocol = match uwb.parse() {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("error: --uwb {uwb}: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    match write(autopilot, protocol, output, force) {
-        Ok(()) => {
-            println!(
-                "wrote {}: edit the lines marked CHANGE ME, then `rangedock check --config {}`",
-                output.display(),
-                output.display()
-            );
-            ExitCode::SUCCESS
-        }
-        Err(e @ InitError::Exists(_)) => {
-            eprintln!("error: {e}");
-            ExitCode::from(2)
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(1)
-        }
-    }
 }
 
 #[cfg(test)]

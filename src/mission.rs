@@ -411,6 +411,47 @@ fn signing_settings(a: &AutopilotSection) -> Result<Option<SigningSettings>, Mis
     }))
 }
 
+/// A TOML file's contents already read, as a configuration source that parses them as
+/// `config::File` does when it reads the file: the UTF-8 byte-order mark skipped, invalid UTF-8
+/// replaced, and values and errors located at the path relative to the working directory.
+#[derive(Debug, Clone)]
+struct ReadFile {
+    uri: String,
+    text: String,
+}
+
+impl ReadFile {
+    fn new(path: &Path, contents: &[u8]) -> Self {
+        let cwd = std::env::current_dir().ok();
+        let absolute = match &cwd {
+            Some(base) if !path.is_absolute() => base.join(path),
+            _ => path.to_owned(),
+        };
+        let uri = cwd
+            .and_then(|base| pathdiff::diff_paths(&absolute, base))
+            .unwrap_or(absolute);
+        let contents = contents.strip_prefix(b"\xef\xbb\xbf").unwrap_or(contents);
+        Self {
+            uri: uri.to_string_lossy().into_owned(),
+            text: String::from_utf8_lossy(contents).into_owned(),
+        }
+    }
+}
+
+impl config::Source for ReadFile {
+    fn clone_into_box(&self) -> Box<dyn config::Source + Send + Sync> {
+        Box::new(self.clone())
+    }
+
+    fn collect(&self) -> Result<config::Map<String, config::Value>, config::ConfigError> {
+        use config::Format;
+        let uri = Some(self.uri.clone());
+        config::FileFormat::Toml
+            .parse(uri.as_ref(), &self.text)
+            .map_err(|cause| config::ConfigError::FileParse { uri, cause })
+    }
+}
+
 /// A mission file that group or others may write could be edited into steering the vehicle
 /// elsewhere: refused, naming the file, its mode and the fix.
 pub fn check_mission_file_mode(path: &Path) -> Result<(), MissionError> {
@@ -950,6 +991,25 @@ impl Mission {
     /// `sim.outlier_probability=0.1`; values are TOML scalars or arrays), then validates the
     /// result as a whole, so an override is checked exactly like a value in the file.
     pub fn load_with_overrides(path: &Path, overrides: &[String]) -> Result<Self, MissionError> {
+        let label = Self::check_file(path)?;
+        let source = config::File::from(path).format(config::FileFormat::Toml);
+        Self::build(source, overrides, label)
+    }
+
+    /// [`Self::load_with_overrides`] on the contents of the file at `path`, already read by the
+    /// caller (which reads a mission file once): the same checks in the same order, and errors
+    /// worded and located as when the loader reads the file itself.
+    pub fn load_read_with_overrides(
+        path: &Path,
+        contents: &[u8],
+        overrides: &[String],
+    ) -> Result<Self, MissionError> {
+        let label = Self::check_file(path)?;
+        Self::build(ReadFile::new(path, contents), overrides, label)
+    }
+
+    /// The file's label for errors, once it is known to exist and to have a safe mode.
+    fn check_file(path: &Path) -> Result<String, MissionError> {
         let label = path.display().to_string();
         if !path.is_file() {
             return Err(MissionError::Load {
@@ -958,8 +1018,7 @@ impl Mission {
             });
         }
         check_mission_file_mode(path)?;
-        let source = config::File::from(path).format(config::FileFormat::Toml);
-        Self::build(source, overrides, label)
+        Ok(label)
     }
 
     /// Parses and validates a mission from TOML text.

@@ -659,47 +659,6 @@ pub fn parse_position(text: &str) -> Result<[f64; 3], String> {
     }
 }
 
-/// `rangedock report STEPLOG [--plot PATH.svg] [--truth CSV [--landmark-m N,E,D]] [--json]`:
-/// prints the summary (text, or one JSON object) and writes the plot. Exit code 0, 1 when a file
-/// cannot be read or written, 2 when the input is malformed or the options do not fit.
-pub fn cli(
-    steplog: &Path,
-    plot: Option<&Path>,
-    truth: Option<PathBuf>,
-    landmark_m: Option<String>,
-    json: bool,
-) -> std::process::ExitCode {
-    use std::process::ExitCode;
-    let landmark_m = match landmark_m.as_deref().map(parse_position).transpose() {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("error: --landmark-m {e}");
-            return ExitCode::from(2);
-        }
-    };
-    let options = FlightOptions { truth, landmark_m };
-    match report_flight(steplog, plot, &options) {
-        Ok(summary) => {
-            if json {
-                match serde_json::to_string(&summary) {
-                    Ok(text) => println!("{text}"),
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        return ExitCode::from(1);
-                    }
-                }
-            } else {
-                print!("{summary}");
-            }
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(if e.is_invalid_input() { 2 } else { 1 })
-        }
-    }
-}
-
 // ---------------------------------------------------------------------------------------------
 // Drawing.
 

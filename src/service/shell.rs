@@ -75,15 +75,10 @@ pub struct Endpoints {
 }
 
 impl Endpoints {
-    /// The endpoints a mission file names.
-    pub fn from_mission(mission: &Mission) -> Result<Self, ServiceError> {
+    /// The endpoints a mission file names, the autopilot link reading as `receive` says (the
+    /// command line chooses).
+    pub fn from_mission(mission: &Mission, receive: Receive) -> Result<Self, ServiceError> {
         let pinned = mission.service.vehicle_system_id.map(|id| id.get());
-        // One wake-up per period on a UDP link. RANGEDOCK_RECEIVE=per_message reads each
-        // message as it arrives (for comparing the two in the footprint bench).
-        let receive = match std::env::var("RANGEDOCK_RECEIVE").as_deref() {
-            Ok("per_message") => Receive::PerMessage,
-            _ => Receive::PerTick,
-        };
         Self::from_settings(&mission.service, pinned, Vec::new(), receive)
     }
 

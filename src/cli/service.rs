@@ -1,0 +1,160 @@
+//! `rangedock run`: the mission flown as a service (Type=notify under systemd), for a docking
+//! mission or one agent of a formation; SIGTERM and SIGINT stop it cleanly.
+
+use std::path::Path;
+
+use tokio_util::sync::CancellationToken;
+
+use rangedock::autopilot::link::Receive;
+use rangedock::flightlog::StepLogHeader;
+use rangedock::formation::mission::FormationMission;
+use rangedock::report::formation::FormationFile;
+use rangedock::service::{Endpoints, ExitReason, ServiceError};
+
+use super::mission_file::MissionFile;
+use super::{Error, Outcome};
+
+/// `rangedock run --config PATH [--set KEY=VALUE]… [--agent ID]`.
+pub fn run(path: &Path, overrides: &[String], agent: Option<u32>) -> Result<Outcome, Error> {
+    let file = MissionFile::read(path);
+    if let Some(formation) = file.formation() {
+        return run_agent(&formation, overrides, agent);
+    }
+    if agent.is_some() {
+        return Err(Error::Invalid(format!(
+            "{}: --agent is for formation missions ([mission] mode = \"formation\")",
+            path.display()
+        )));
+    }
+    // Every config error is reported before any MAVLink traffic.
+    let mission = file.docking(overrides)?;
+    if mission.service.uwb.is_none() {
+        return Err(Error::Invalid(format!(
+            "{}: uwb.port is missing: rangedock run needs a [uwb] section",
+            path.display()
+        )));
+    }
+    let mission_toml = file.text()?;
+    init_logging();
+    let header = step_log_header(mission_toml, overrides, None);
+    let endpoints = Endpoints::from_mission(&mission, receive()).map_err(Error::invalid)?;
+    let (runtime, cancel) = runtime_with_signals()?;
+    outcome(runtime.block_on(rangedock::service::run(mission, header, endpoints, cancel)))
+}
+
+/// `rangedock run --agent ID` on a formation mission.
+fn run_agent(
+    file: &FormationFile,
+    overrides: &[String],
+    agent: Option<u32>,
+) -> Result<Outcome, Error> {
+    let path = file.path.display();
+    rangedock::mission::check_mission_file_mode(&file.path).map_err(Error::invalid)?;
+    let Some(agent) = agent else {
+        return Err(Error::Invalid(format!(
+            "{path}: a formation mission is flown one vehicle per service: pass --agent ID"
+        )));
+    };
+    let (mission, _) = FormationMission::from_toml_for_agent(&file.text, agent, overrides)
+        .map_err(|e| Error::Invalid(format!("{path}: {e}")))?;
+    let endpoints = Endpoints::for_agent(&mission, agent)
+        .map_err(|e| Error::Invalid(format!("{path}: {e}")))?;
+    init_logging();
+    for warning in &mission.warnings {
+        tracing::warn!("{warning}");
+    }
+    let header = step_log_header(file.text.clone(), overrides, Some(agent));
+    let (runtime, cancel) = runtime_with_signals()?;
+    outcome(runtime.block_on(rangedock::service::run_agent(
+        &mission, agent, header, endpoints, cancel,
+    )))
+}
+
+/// How the autopilot link reads: one wake-up per period on a UDP link, or with
+/// `RANGEDOCK_RECEIVE=per_message` each message as it arrives (for comparing the two in the
+/// footprint bench).
+pub fn receive() -> Receive {
+    match std::env::var("RANGEDOCK_RECEIVE").as_deref() {
+        Ok("per_message") => Receive::PerMessage,
+        _ => Receive::PerTick,
+    }
+}
+
+fn step_log_header(
+    mission_toml: String,
+    overrides: &[String],
+    agent: Option<u32>,
+) -> StepLogHeader {
+    StepLogHeader {
+        rangedock_version: env!("CARGO_PKG_VERSION").to_owned(),
+        mission_toml,
+        overrides: overrides.to_vec(),
+        agent,
+    }
+}
+
+/// What the service's end comes to.
+fn outcome(result: Result<ExitReason, ServiceError>) -> Result<Outcome, Error> {
+    match result {
+        Ok(ExitReason::Aborted(why)) => Ok(Outcome::Aborted(why)),
+        Ok(_) => Ok(Outcome::Done),
+        Err(e) => Err(Error::runtime(e)),
+    }
+}
+
+/// Logs on stderr, coloured on a terminal.
+pub fn init_logging() {
+    use std::io::IsTerminal;
+    // Fails only when a subscriber is already installed, which is then the one in use.
+    let _ = tracing_subscriber::fmt()
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+/// Tokio's single-threaded runtime with a task that cancels the token on SIGTERM or SIGINT.
+fn runtime_with_signals() -> Result<(tokio::runtime::Runtime, CancellationToken), Error> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| Error::Runtime(format!("tokio runtime: {e}")))?;
+    ignore_file_size_signal(&runtime);
+    let cancel = CancellationToken::new();
+    let on_signal = cancel.clone();
+    runtime.spawn(async move {
+        use tokio::signal::unix::{SignalKind, signal};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = term.recv() => {}
+                    _ = tokio::signal::ctrl_c() => {}
+                }
+            }
+            Err(e) => {
+                // Still stop on Ctrl-C; systemd's SIGKILL after TimeoutStopSec remains.
+                tracing::error!("cannot install the SIGTERM handler ({e}); only SIGINT stops the service cleanly");
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+        on_signal.cancel();
+    });
+    Ok((runtime, cancel))
+}
+
+/// SIGXFSZ, raised by a write past `RLIMIT_FSIZE` (e.g. systemd's `LimitFSIZE=`).
+#[cfg(any(target_arch = "mips", target_arch = "mips64"))]
+const SIGXFSZ: i32 = 31;
+#[cfg(not(any(target_arch = "mips", target_arch = "mips64")))]
+const SIGXFSZ: i32 = 25;
+
+/// A write past the file-size limit raises SIGXFSZ, whose default action kills the process:
+/// catch it (a handler, never unregistered), so the write fails with EFBIG instead, the records
+/// writer counts the lost records and the vehicle keeps being flown.
+fn ignore_file_size_signal(runtime: &tokio::runtime::Runtime) {
+    let _context = runtime.enter();
+    if let Err(e) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::from_raw(SIGXFSZ))
+    {
+        tracing::warn!("cannot catch SIGXFSZ ({e}): a file-size limit would kill the service");
+    }
+}
