@@ -4,6 +4,7 @@
 
 pub mod flight;
 pub mod formation;
+mod plot;
 
 use std::io::Write;
 use std::path::Path;
@@ -134,13 +135,11 @@ pub fn write_plot(
     path: &Path,
 ) -> Result<(), ReportError> {
     let err = plot_error(path);
-    let root = SVGBackend::new(path, (900, 800)).into_drawing_area();
+    let root = SVGBackend::new(path, plot::SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let landmark = outcome.world.landmark_m;
-    let target = outcome.target_m;
     let path_points: Vec<Ned> = outcome.trajectory.iter().map(|p| p.position_m).collect();
     let mut all = path_points.clone();
-    all.extend([landmark, target]);
+    all.extend([outcome.world.landmark_m, outcome.target_m]);
     let caption = format!(
         "rangedock: {}-D relative docking, final error {:.3} m",
         dimension.n(),
@@ -148,115 +147,60 @@ pub fn write_plot(
     );
     match dimension {
         Dimension::Two => {
-            let mut chart = ChartBuilder::on(&root)
-                .caption(caption, ("sans-serif", 22))
-                .margin(20)
-                .x_label_area_size(40)
-                .y_label_area_size(50)
-                .build_cartesian_2d(
-                    padded_range(all.iter().map(|p| p.x)),
-                    padded_range(all.iter().map(|p| p.y)),
-                )
-                .map_err(|e| err(e.to_string()))?;
-            chart
-                .configure_mesh()
-                .x_desc("north (m)")
-                .y_desc("east (m)")
-                .draw()
-                .map_err(|e| err(e.to_string()))?;
-            chart
-                .draw_series(LineSeries::new(
-                    path_points.iter().map(|p| (p.x, p.y)),
-                    GREEN.stroke_width(2),
-                ))
-                .map_err(|e| err(e.to_string()))?
-                .label("path")
-                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], GREEN));
-            chart
-                .draw_series([Cross::new(
-                    (landmark.x, landmark.y),
-                    8,
-                    BLACK.stroke_width(2),
-                )])
-                .map_err(|e| err(e.to_string()))?
-                .label("landmark p*")
-                .legend(|(x, y)| Cross::new((x + 10, y), 6, BLACK));
-            chart
-                .draw_series([Circle::new((target.x, target.y), 8, RED.stroke_width(2))])
-                .map_err(|e| err(e.to_string()))?
-                .label("target p* + x*")
-                .legend(|(x, y)| Circle::new((x + 10, y), 6, RED));
+            let mut chart = plot::chart_2d(&root, &caption, &all).map_err(&err)?;
+            draw_docking(&mut chart, outcome, &path_points, plot::ne).map_err(&err)?;
             if let (Some(first), Some(last)) = (path_points.first(), path_points.last()) {
                 chart
                     .draw_series([
-                        TriangleMarker::new((first.x, first.y), 8, BLUE.filled()),
-                        TriangleMarker::new((last.x, last.y), 6, RED.filled()),
+                        TriangleMarker::new(plot::ne(first), 8, BLUE.filled()),
+                        TriangleMarker::new(plot::ne(last), 6, RED.filled()),
                     ])
                     .map_err(|e| err(e.to_string()))?;
             }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(|e| err(e.to_string()))?;
+            plot::legend(&mut chart).map_err(&err)?;
         }
         Dimension::Three => {
-            // Plotters' 3-D y axis is vertical: show (north, down, east).
-            let mut chart = ChartBuilder::on(&root)
-                .caption(caption, ("sans-serif", 22))
-                .margin(20)
-                .build_cartesian_3d(
-                    padded_range(all.iter().map(|p| p.x)),
-                    padded_range(all.iter().map(|p| p.z)),
-                    padded_range(all.iter().map(|p| p.y)),
-                )
-                .map_err(|e| err(e.to_string()))?;
-            chart.with_projection(|mut pb| {
-                pb.yaw = 0.6;
-                pb.pitch = 0.35;
-                pb.scale = 0.85;
-                pb.into_matrix()
-            });
-            chart
-                .configure_axes()
-                .draw()
-                .map_err(|e| err(e.to_string()))?;
-            chart
-                .draw_series(LineSeries::new(
-                    path_points.iter().map(|p| (p.x, p.z, p.y)),
-                    GREEN.stroke_width(2),
-                ))
-                .map_err(|e| err(e.to_string()))?
-                .label("path")
-                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], GREEN));
-            chart
-                .draw_series([Cross::new(
-                    (landmark.x, landmark.z, landmark.y),
-                    8,
-                    BLACK.stroke_width(2),
-                )])
-                .map_err(|e| err(e.to_string()))?
-                .label("landmark p*")
-                .legend(|(x, y)| Cross::new((x + 10, y), 6, BLACK));
-            chart
-                .draw_series([Circle::new(
-                    (target.x, target.z, target.y),
-                    8,
-                    RED.stroke_width(2),
-                )])
-                .map_err(|e| err(e.to_string()))?
-                .label("target p* + x*")
-                .legend(|(x, y)| Circle::new((x + 10, y), 6, RED));
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(|e| err(e.to_string()))?;
+            let mut chart = plot::chart_3d(&root, &caption, &all).map_err(&err)?;
+            draw_docking(&mut chart, outcome, &path_points, plot::nde).map_err(&err)?;
+            plot::legend(&mut chart).map_err(&err)?;
         }
     }
     root.present().map_err(|e| err(e.to_string()))?;
     drop(root);
     tidy_svg(path)
+}
+
+/// The path, the landmark and the target, each with its legend entry, drawn where `project`
+/// puts a position.
+fn draw_docking<'a, DB, CT>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    outcome: &SimOutcome,
+    path_points: &[Ned],
+    project: impl Fn(&Ned) -> CT::From,
+) -> Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    CT: CoordTranslate,
+    CT::From: Clone + 'static,
+{
+    chart
+        .draw_series(LineSeries::new(
+            path_points.iter().map(&project),
+            GREEN.stroke_width(2),
+        ))
+        .map_err(|e| e.to_string())?
+        .label("path")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], GREEN));
+    plot::landmark(chart, project(&outcome.world.landmark_m))?;
+    chart
+        .draw_series([Circle::new(
+            project(&outcome.target_m),
+            8,
+            RED.stroke_width(2),
+        )])
+        .map_err(|e| e.to_string())?
+        .label("target p* + x*")
+        .legend(|(x, y)| Circle::new((x + 10, y), 6, RED));
+    Ok(())
 }

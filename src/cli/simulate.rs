@@ -177,7 +177,7 @@ fn simulate_formation(
     }
     let outcome = rangedock::formation::sim::run(&mission, &world).map_err(Error::runtime)?;
     if let Some(plot) = &args.plot {
-        rangedock::formation::plot::render_svg(&outcome, mission.dimension)
+        rangedock::report::formation::render_svg(&outcome, mission.dimension)
             .map_err(|message| format!("drawing {}: {message}", plot.display()))
             .and_then(|svg| {
                 std::fs::write(plot, svg).map_err(|e| format!("writing {}: {e}", plot.display()))

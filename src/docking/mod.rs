@@ -158,11 +158,6 @@ impl DockingLaw {
         self.estimator.q_hat()
     }
 
-    /// The index k the next call to [`Self::step`] will have.
-    pub fn next_step_index(&self) -> u64 {
-        self.next_step
-    }
-
     /// One sampling instant: eqs. (8), (12), (9), (10), (11) in that order.
     pub fn step(&mut self, input: StepInput) -> Result<StepOutput, StepError> {
         validate_input(&input)?;

@@ -34,14 +34,13 @@
 //! States from ids that are not in-neighbours are ignored and counted.
 //!
 //! Besides the agents: [`mission`] (formation mission files, from text), [`sim`] (all agents in
-//! one process with delayed and lost messages), [`summary`] and [`plot`] (what a run reports).
-//! Reading files and printing is [`crate::report::formation`]'s.
+//! one process with delayed and lost messages), and [`summary`] (what a run reports).
+//! Reading files, printing and drawing are [`crate::report::formation`]'s.
 
 pub mod graph;
 pub mod mission;
 mod neighbor;
 pub mod paper;
-pub mod plot;
 pub mod robust;
 pub mod sim;
 pub mod summary;
@@ -245,13 +244,6 @@ impl FormationAgent {
         match estimator {
             FormationEstimator::Paper => FormationAgent::Paper(PaperAgent::new(params)),
             FormationEstimator::Robust(r) => FormationAgent::Robust(RobustAgent::new(params, r)),
-        }
-    }
-
-    pub fn id(&self) -> NodeId {
-        match self {
-            FormationAgent::Paper(a) => a.params().id,
-            FormationAgent::Robust(a) => a.params().id,
         }
     }
 

@@ -78,18 +78,6 @@ impl RobustEdge {
     }
 }
 
-/// Diagnostics of one edge.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EdgeStatus {
-    pub peer: NodeId,
-    /// Whether the edge estimator has left its acquisition phase.
-    pub is_tracking: bool,
-    /// Std of p̂^ij (m), once tracking.
-    pub std_m: Option<f64>,
-    /// Ranges waiting for a bracketing neighbour state.
-    pub pending: usize,
-}
-
 /// The robust formation agent.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobustAgent {
@@ -163,18 +151,6 @@ impl RobustAgent {
 
     pub fn params(&self) -> &AgentParams {
         &self.params
-    }
-
-    pub fn edge_status(&self) -> Vec<EdgeStatus> {
-        self.edges
-            .iter()
-            .map(|e| EdgeStatus {
-                peer: e.peer,
-                is_tracking: e.frame_offset.is_some(),
-                std_m: e.frame_offset.map(|(_, s)| s),
-                pending: e.pending.len(),
-            })
-            .collect()
     }
 
     /// One sampling instant.

@@ -18,12 +18,6 @@ pub struct PositionErrorParams {
     pub drift_m_per_sqrt_s: f64,
 }
 
-impl PositionErrorParams {
-    pub fn is_perfect(&self) -> bool {
-        self.white_std_m == 0.0 && self.markov_std_m == 0.0 && self.drift_m_per_sqrt_s == 0.0
-    }
-}
-
 /// State of the estimate's slowly varying error.
 #[derive(Debug, Clone)]
 pub struct PositionEstimate {

@@ -1,15 +1,20 @@
-//! Formation missions on disk and Monte-Carlo runs of them on threads: the I/O half of
-//! [`crate::formation`], which stays pure. The `rangedock check` and `rangedock simulate`
-//! commands print what [`crate::formation::summary`] says.
+//! Formation missions on disk, Monte-Carlo runs of them on threads and the picture of a run:
+//! the I/O half of [`crate::formation`], which stays pure. The `rangedock check` and
+//! `rangedock simulate` commands print what [`crate::formation::summary`] says.
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use plotters::prelude::*;
+
 use crate::formation::mission::{FormationMission, FormationWorld};
-use crate::formation::sim::{self, FormationSimError, WorstMetrics};
+use crate::formation::sim::{self, FormationOutcome, FormationSimError, WorstMetrics};
 use crate::formation::summary::FormationSummary;
+use crate::geometry::{Dimension, Ned};
 use crate::mission::MissionError;
+
+use super::plot;
 
 /// A formation mission file as read from disk.
 #[derive(Debug, Clone)]
@@ -82,4 +87,84 @@ pub fn run_many(
         seeds: collected.iter().map(|(s, _)| *s).collect(),
         worst: collected.into_iter().map(|(_, w)| w).collect(),
     })
+}
+
+const COLOURS: [RGBColor; 6] = [
+    RGBColor(0, 128, 0),
+    RGBColor(0, 90, 200),
+    RGBColor(200, 120, 0),
+    RGBColor(140, 0, 160),
+    RGBColor(0, 150, 150),
+    RGBColor(120, 120, 120),
+];
+
+/// The formation drawn like the paper's Figs. 7–8, as an SVG document: each robot's path, its
+/// desired position p* + x_i* (circle), where it ended (filled triangle) and the landmark
+/// (cross). In 3-D the axes are (north, down, east) with down drawn upwards, as in the docking
+/// plot. Errors are plotters' messages.
+pub fn render_svg(outcome: &FormationOutcome, dimension: Dimension) -> Result<String, String> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, plot::SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let mut all: Vec<Ned> = vec![outcome.landmark_m];
+        for a in &outcome.agents {
+            all.extend(a.positions_m.iter().copied());
+            all.push(a.target_m);
+        }
+        let caption = format!(
+            "rangedock: {}-D formation of {}, worst final error {:.3} m",
+            dimension.n(),
+            outcome.agents.len(),
+            outcome.worst().final_error_m
+        );
+        match dimension {
+            Dimension::Two => {
+                let mut chart = plot::chart_2d(&root, &caption, &all)?;
+                draw_agents(&mut chart, outcome, plot::ne)?;
+                plot::legend(&mut chart)?;
+            }
+            Dimension::Three => {
+                let mut chart = plot::chart_3d(&root, &caption, &all)?;
+                draw_agents(&mut chart, outcome, plot::nde)?;
+                plot::legend(&mut chart)?;
+            }
+        }
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(svg)
+}
+
+/// Each agent's path, target and end, then the landmark, drawn where `project` puts a position.
+fn draw_agents<'a, DB, CT>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    outcome: &FormationOutcome,
+    project: impl Fn(&Ned) -> CT::From,
+) -> Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    CT: CoordTranslate,
+    CT::From: Clone + 'static,
+{
+    for (i, a) in outcome.agents.iter().enumerate() {
+        let colour = COLOURS[i % COLOURS.len()];
+        chart
+            .draw_series(LineSeries::new(
+                a.positions_m.iter().map(&project),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(format!("agent {}", a.id))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour));
+        chart
+            .draw_series([Circle::new(project(&a.target_m), 8, RED.stroke_width(2))])
+            .map_err(|e| e.to_string())?;
+        if let Some(last) = a.positions_m.last() {
+            chart
+                .draw_series([TriangleMarker::new(project(last), 6, RED.filled())])
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    plot::landmark(chart, project(&outcome.landmark_m))
 }

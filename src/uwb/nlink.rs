@@ -197,11 +197,6 @@ impl Rssi {
     pub fn dbm(self) -> f64 {
         -f64::from(self.0) / 2.0
     }
-
-    /// Nearest raw byte for a power in dBm (clamped to 0 … −127.5 dBm).
-    pub fn from_dbm(dbm: f64) -> Self {
-        Self((-dbm * 2.0).round().clamp(0.0, 255.0) as u8)
-    }
 }
 
 /// One node block of a NodeFrame2 (13 B).
