@@ -41,41 +41,7 @@ pub enum Command {
         overrides: Vec<String>,
     },
     /// Run the closed loop offline on the paper's plant (1), as fast as the CPU allows.
-    Simulate {
-        #[arg(long)]
-        config: PathBuf,
-        /// Overrides sim.seed.
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Overrides sim.duration_s.
-        #[arg(long, allow_negative_numbers = true)]
-        duration_s: Option<f64>,
-        /// Overrides sim.range_noise_std_m.
-        #[arg(long, allow_negative_numbers = true)]
-        range_noise_std_m: Option<f64>,
-        /// Overrides sim.odometry_noise_std_m.
-        #[arg(long, allow_negative_numbers = true)]
-        odometry_noise_std_m: Option<f64>,
-        /// Print one JSON object with the run's summary.
-        #[arg(long)]
-        json: bool,
-        /// Write the trajectory (k, t, p, q̂, ū, ξ, d) as CSV.
-        #[arg(long, value_name = "PATH")]
-        csv: Option<PathBuf>,
-        /// Draw landmark, target and path as SVG.
-        #[arg(long, value_name = "PATH.svg")]
-        plot: Option<PathBuf>,
-        /// Override a mission key before validation, e.g. `--set estimator.kind=paper` or
-        /// `--set sim.outlier_probability=0.1` (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
-        /// Monte-Carlo: run N seeds (seed, seed+1, …) in parallel and report median/p90/max.
-        #[arg(long)]
-        runs: Option<usize>,
-        /// Show a progress bar on stderr during Monte-Carlo runs.
-        #[arg(long)]
-        progress: bool,
-    },
+    Simulate(simulate::SimulateArgs),
     /// Fly the mission: connect to the autopilot and the UWB tag, dock, finish. Runs as a
     /// systemd service (Type=notify); SIGTERM/SIGINT stop it cleanly.
     Run {
@@ -104,31 +70,7 @@ pub enum Command {
     },
     /// Print live ranges per peer from a UWB tag, with rate and error counters: the first thing
     /// to run when wiring a tag.
-    Uwb {
-        /// Serial device, e.g. /dev/ttyUSB0.
-        #[arg(long)]
-        port: String,
-        /// Tag protocol: nlink, dwm1001-shell, dwm1001-tlv or text.
-        #[arg(long, value_enum, ignore_case = true, default_value = "nlink")]
-        protocol: ProtocolArg,
-        /// Baud rate (default: the protocol's usual one).
-        #[arg(long)]
-        baud: Option<u32>,
-        /// Stop after this many seconds (default: run until interrupted).
-        #[arg(long)]
-        duration_s: Option<f64>,
-        /// One JSON object per line: each decoded sample, reader events and periodic counters.
-        #[arg(long)]
-        json: bool,
-        /// Calibrate the range bias: hold the tag still at this tape-measured distance (m) from
-        /// the anchor; at the end (--duration-s, default 30 s) print the bias, its standard
-        /// error and the `[uwb] range_bias_m` line for the mission.
-        #[arg(long, value_name = "D")]
-        calibrate_at_m: Option<f64>,
-        /// The anchor id calibrated by --calibrate-at-m (the mission's uwb.anchor_id).
-        #[arg(long, default_value = "0", requires = "calibrate_at_m")]
-        anchor_id: String,
-    },
+    Uwb(tools::UwbArgs),
     /// Summarise a flight from its step log and, with --plot, draw it as SVG.
     Report {
         /// A `*.steps.jsonl` file written by `rangedock run`.
@@ -154,10 +96,10 @@ pub enum Command {
     /// Write a commented starting mission for your autopilot and UWB tag.
     Init {
         /// px4 or ardupilot.
-        #[arg(long, value_enum, ignore_case = true)]
+        #[arg(long, value_enum, ignore_case = true, hide_possible_values = true)]
         autopilot: Autopilot,
         /// Tag protocol: nlink, dwm1001-shell, dwm1001-tlv or text.
-        #[arg(long, value_enum, ignore_case = true)]
+        #[arg(long, value_enum, ignore_case = true, hide_possible_values = true)]
         uwb: ProtocolArg,
         /// Where to write the mission file.
         output: PathBuf,
@@ -171,16 +113,16 @@ pub enum Command {
 /// as aliases).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ProtocolArg {
-    /// Nooploop LinkTrack NLink.
+    // Nooploop LinkTrack NLink.
     #[value(alias = "linktrack", alias = "nooploop")]
     Nlink,
-    /// DWM1001 shell `lec` stream.
+    // DWM1001 shell `lec` stream.
     #[value(alias = "dwm1001_shell", alias = "dwm1001", alias = "lec")]
     Dwm1001Shell,
-    /// DWM1001 TLV `loc_get` polling.
+    // DWM1001 TLV `loc_get` polling.
     #[value(alias = "dwm1001_tlv", alias = "tlv")]
     Dwm1001Tlv,
-    /// DW1000-Arduino / TREK1000 text lines.
+    // DW1000-Arduino / TREK1000 text lines.
     #[value(alias = "dw1000", alias = "trek1000")]
     Text,
 }
@@ -207,22 +149,7 @@ pub fn run(cli: Cli) -> Result<Outcome, Error> {
         } => service::run(&config, &overrides, agent),
         Command::Replay { steplog } => tools::replay(&steplog),
         Command::Demo { dir } => tools::demo(dir),
-        Command::Uwb {
-            port,
-            protocol,
-            baud,
-            duration_s,
-            json,
-            calibrate_at_m,
-            anchor_id,
-        } => tools::uwb_monitor(tools::UwbArgs {
-            port,
-            protocol: protocol.into(),
-            baud,
-            duration_s,
-            json,
-            calibrate: calibrate_at_m.map(|d| (d, anchor_id)),
-        }),
+        Command::Uwb(args) => tools::uwb_monitor(args),
         Command::Report {
             steplog,
             plot,
@@ -236,32 +163,6 @@ pub fn run(cli: Cli) -> Result<Outcome, Error> {
             output,
             force,
         } => tools::init(autopilot, uwb.into(), &output, force),
-        Command::Simulate {
-            config,
-            seed,
-            duration_s,
-            range_noise_std_m,
-            odometry_noise_std_m,
-            json,
-            csv,
-            plot,
-            overrides,
-            runs,
-            progress,
-        } => simulate::simulate(
-            &config,
-            &overrides,
-            simulate::SimulateArgs {
-                seed,
-                duration_s,
-                range_noise_std_m,
-                odometry_noise_std_m,
-                json,
-                csv,
-                plot,
-                runs,
-                progress,
-            },
-        ),
+        Command::Simulate(args) => simulate::simulate(args),
     }
 }

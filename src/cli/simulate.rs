@@ -1,7 +1,7 @@
 //! `rangedock simulate`: the closed loop offline, once or over many seeds, for docking and
 //! formation missions.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use rangedock::formation::mission::{FormationMission, FormationWorld};
 use rangedock::formation::sim::FormationSimError;
@@ -13,17 +13,41 @@ use super::check::refuse_formation_overrides;
 use super::mission_file::MissionFile;
 use super::{Error, Outcome};
 
-/// The flags of `rangedock simulate` besides `--config` and `--set`.
+/// The flags of `rangedock simulate`.
+#[derive(clap::Args)]
 pub struct SimulateArgs {
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Overrides sim.seed.
+    #[arg(long)]
     pub seed: Option<u64>,
+    /// Overrides sim.duration_s.
+    #[arg(long, allow_negative_numbers = true)]
     pub duration_s: Option<f64>,
+    /// Overrides sim.range_noise_std_m.
+    #[arg(long, allow_negative_numbers = true)]
     pub range_noise_std_m: Option<f64>,
+    /// Overrides sim.odometry_noise_std_m.
+    #[arg(long, allow_negative_numbers = true)]
     pub odometry_noise_std_m: Option<f64>,
+    /// Print one JSON object with the run's summary.
+    #[arg(long)]
     pub json: bool,
-    /// Not supported for formations (refused).
+    /// Write the trajectory (k, t, p, q̂, ū, ξ, d) as CSV.
+    #[arg(long, value_name = "PATH")]
     pub csv: Option<PathBuf>,
+    /// Draw landmark, target and path as SVG.
+    #[arg(long, value_name = "PATH.svg")]
     pub plot: Option<PathBuf>,
+    /// Override a mission key before validation, e.g. `--set estimator.kind=paper` or
+    /// `--set sim.outlier_probability=0.1` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// Monte-Carlo: run N seeds (seed, seed+1, …) in parallel and report median/p90/max.
+    #[arg(long)]
     pub runs: Option<usize>,
+    /// Show a progress bar on stderr during Monte-Carlo runs.
+    #[arg(long)]
     pub progress: bool,
 }
 
@@ -57,7 +81,8 @@ impl SimulateArgs {
 }
 
 /// `rangedock simulate --config PATH …`.
-pub fn simulate(path: &Path, overrides: &[String], args: SimulateArgs) -> Result<Outcome, Error> {
+pub fn simulate(args: SimulateArgs) -> Result<Outcome, Error> {
+    let (path, overrides) = (args.config.as_path(), args.overrides.as_slice());
     let file = MissionFile::read(path);
     if let Some(formation) = file.formation() {
         return simulate_formation(&formation, overrides, &args);

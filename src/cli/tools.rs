@@ -10,30 +10,53 @@ use rangedock::report::flight::{FlightOptions, parse_position, report_flight};
 use rangedock::uwb::monitor::{Calibration, MonitorOptions, run_monitor};
 use rangedock::uwb::{PeerId, Protocol};
 
-use super::{Error, Outcome};
+use super::{Error, Outcome, ProtocolArg};
 
 /// How long `rangedock uwb --calibrate-at-m` collects without `--duration-s` (s).
 const CALIBRATION_DEFAULT_S: f64 = 30.0;
 
 /// The flags of `rangedock uwb`.
+#[derive(clap::Args)]
 pub struct UwbArgs {
+    /// Serial device, e.g. /dev/ttyUSB0.
+    #[arg(long)]
     pub port: String,
-    pub protocol: Protocol,
+    /// Tag protocol: nlink, dwm1001-shell, dwm1001-tlv or text.
+    #[arg(
+        long,
+        value_enum,
+        ignore_case = true,
+        hide_possible_values = true,
+        default_value = "nlink"
+    )]
+    pub protocol: ProtocolArg,
+    /// Baud rate (default: the protocol's usual one).
+    #[arg(long)]
     pub baud: Option<u32>,
+    /// Stop after this many seconds (default: run until interrupted).
+    #[arg(long)]
     pub duration_s: Option<f64>,
+    /// One JSON object per line: each decoded sample, reader events and periodic counters.
+    #[arg(long)]
     pub json: bool,
-    /// `--calibrate-at-m` and `--anchor-id`.
-    pub calibrate: Option<(f64, String)>,
+    /// Calibrate the range bias: hold the tag still at this tape-measured distance (m) from
+    /// the anchor; at the end (--duration-s, default 30 s) print the bias, its standard
+    /// error and the `[uwb] range_bias_m` line for the mission.
+    #[arg(long, value_name = "D")]
+    pub calibrate_at_m: Option<f64>,
+    /// The anchor id calibrated by --calibrate-at-m (the mission's uwb.anchor_id).
+    #[arg(long, default_value = "0", requires = "calibrate_at_m")]
+    pub anchor_id: String,
 }
 
 /// `rangedock uwb --port DEV …`: live ranges per peer, until interrupted or for a duration.
 pub fn uwb_monitor(args: UwbArgs) -> Result<Outcome, Error> {
-    let mut options = MonitorOptions::new(args.port, args.protocol);
+    let mut options = MonitorOptions::new(args.port, args.protocol.into());
     options.baud = args.baud;
     options.json = args.json;
-    let calibrating = args.calibrate.is_some();
-    if let Some((distance_m, anchor)) = args.calibrate {
-        options.calibrate = Some(calibration(distance_m, &anchor)?);
+    let calibrating = args.calibrate_at_m.is_some();
+    if let Some(distance_m) = args.calibrate_at_m {
+        options.calibrate = Some(calibration(distance_m, &args.anchor_id)?);
     }
     // Calibrating ends by itself: the estimate is printed when the collection stops.
     let duration_s = args
