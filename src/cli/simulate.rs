@@ -88,7 +88,7 @@ pub fn simulate(args: SimulateArgs) -> Result<Outcome, Error> {
         return simulate_formation(&formation, overrides, &args);
     }
     let mission = file.docking(overrides)?;
-    let Some(mut world) = mission.sim.clone() else {
+    let Some(mut world) = mission.sim else {
         return Err(Error::Invalid(format!(
             "{}: {}",
             path.display(),
