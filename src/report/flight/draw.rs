@@ -574,6 +574,33 @@ where
         .map_err(s)
 }
 
+/// (time, value) at every record.
+fn over_time(flight: &Flight, value: impl Fn(usize) -> Option<f64>) -> Vec<(f64, Option<f64>)> {
+    flight
+        .records
+        .iter()
+        .enumerate()
+        .map(|(i, r)| (r.t_s, value(i)))
+        .collect()
+}
+
+/// A time panel's last layer: the dashed level (value, style, label) when there is one, then
+/// the legend at `position`.
+fn level_and_legend<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>>(
+    chart: &mut Chart2d<'a, DB, Y>,
+    t: &std::ops::Range<f64>,
+    level_at: Option<(f64, ShapeStyle, &str)>,
+    position: SeriesLabelPosition,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    if let Some((value, style, label)) = level_at {
+        level(chart, t, value, style, label)?;
+    }
+    legend(chart, position)
+}
+
 fn axis_max(values: impl Iterator<Item = f64>, floor: f64) -> f64 {
     values.filter(|v| v.is_finite()).fold(floor, f64::max) * 1.12
 }
@@ -587,16 +614,14 @@ where
     DB::ErrorType: 'static,
 {
     let records = &flight.records;
-    let measured: Vec<(f64, Option<f64>)> = records
-        .iter()
-        .map(|r| {
-            (
-                r.t_s,
-                r.input.as_ref().and_then(|i| i.range).map(|g| g.range_m),
-            )
-        })
-        .collect();
-    let fed: Vec<(f64, Option<f64>)> = records.iter().map(|r| (r.t_s, r.d_m)).collect();
+    let measured = over_time(flight, |i| {
+        records[i]
+            .input
+            .as_ref()
+            .and_then(|i| i.range)
+            .map(|g| g.range_m)
+    });
+    let fed = over_time(flight, |i| records[i].d_m);
     let target = flight.offset_m.map(|o| norm(&o, flight.dimension));
     let hi = axis_max(
         measured
@@ -621,16 +646,9 @@ where
         BLACK.stroke_width(2),
         "fed to the law (horizontal in 2-D)",
     )?;
-    if let Some(r) = target {
-        level(
-            &mut chart,
-            &t,
-            r,
-            ESTIMATE_COLOR.stroke_width(1),
-            "‖x*‖: the range once docked",
-        )?;
-    }
-    legend(&mut chart, SeriesLabelPosition::LowerRight)
+    let style = ESTIMATE_COLOR.stroke_width(1);
+    let level = target.map(|r| (r, style, "‖x*‖: the range once docked"));
+    level_and_legend(&mut chart, &t, level, SeriesLabelPosition::LowerRight)
 }
 
 fn draw_error<DB: DrawingBackend>(
@@ -642,15 +660,10 @@ where
     DB::ErrorType: 'static,
 {
     let records = &flight.records;
-    let n = records.len();
-    let xi: Vec<(f64, Option<f64>)> = records.iter().map(|r| (r.t_s, r.xi_m)).collect();
-    let std: Vec<(f64, Option<f64>)> = records.iter().map(|r| (r.t_s, r.landmark_std_m)).collect();
-    let estimate: Vec<(f64, Option<f64>)> = (0..n)
-        .map(|i| (records[i].t_s, flight.estimate_error(i)))
-        .collect();
-    let truth: Vec<(f64, Option<f64>)> = (0..n)
-        .map(|i| (records[i].t_s, flight.true_error(i)))
-        .collect();
+    let xi = over_time(flight, |i| records[i].xi_m);
+    let std = over_time(flight, |i| records[i].landmark_std_m);
+    let estimate = over_time(flight, |i| flight.estimate_error(i));
+    let truth = over_time(flight, |i| flight.true_error(i));
     let values = || {
         xi.iter()
             .chain(&std)
@@ -702,16 +715,9 @@ where
         DISTANCE_COLOR.stroke_width(2),
         "true distance to the docking point",
     )?;
-    if let Some(d) = flight.docked_threshold_m {
-        level(
-            &mut chart,
-            &t,
-            d,
-            BLACK.stroke_width(1),
-            "docked threshold on ξ",
-        )?;
-    }
-    legend(&mut chart, SeriesLabelPosition::LowerLeft)
+    let threshold = flight.docked_threshold_m;
+    let level = threshold.map(|d| (d, BLACK.stroke_width(1), "docked threshold on ξ"));
+    level_and_legend(&mut chart, &t, level, SeriesLabelPosition::LowerLeft)
 }
 
 fn draw_speed<DB: DrawingBackend>(
@@ -722,14 +728,8 @@ fn draw_speed<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let records = &flight.records;
-    let n = records.len();
-    let commanded: Vec<(f64, Option<f64>)> = (0..n)
-        .map(|i| (records[i].t_s, flight.commanded_speed(i)))
-        .collect();
-    let measured: Vec<(f64, Option<f64>)> = (0..n)
-        .map(|i| (records[i].t_s, flight.measured_speed(i)))
-        .collect();
+    let commanded = over_time(flight, |i| flight.commanded_speed(i));
+    let measured = over_time(flight, |i| flight.measured_speed(i));
     let hi = axis_max(
         commanded
             .iter()
@@ -757,14 +757,7 @@ where
         ESTIMATE_COLOR.stroke_width(1),
         "commanded (setpoint sent)",
     )?;
-    if let Some(u) = flight.max_speed_m_s {
-        level(
-            &mut chart,
-            &t,
-            u,
-            BLACK.stroke_width(1),
-            "U, the speed bound",
-        )?;
-    }
-    legend(&mut chart, SeriesLabelPosition::LowerMiddle)
+    let bound = flight.max_speed_m_s;
+    let level = bound.map(|u| (u, BLACK.stroke_width(1), "U, the speed bound"));
+    level_and_legend(&mut chart, &t, level, SeriesLabelPosition::LowerMiddle)
 }
