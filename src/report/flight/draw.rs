@@ -517,6 +517,17 @@ fn line<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>>(
     Ok(())
 }
 
+/// [`line`] for each (values, style, label), in order.
+fn lines<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>, const N: usize>(
+    chart: &mut Chart2d<'a, DB, Y>,
+    series: [(Vec<(f64, Option<f64>)>, ShapeStyle, &str); N],
+) -> Result<(), String> {
+    for (values, style, label) in series {
+        line(chart, values, style, label)?;
+    }
+    Ok(())
+}
+
 /// A dashed horizontal line at `value` across the time axis `t`, with its legend entry.
 fn level<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>>(
     chart: &mut Chart2d<'a, DB, Y>,
@@ -634,17 +645,16 @@ where
     let mut chart = time_chart(area, "range to the anchor (m)", t.clone(), 0.0..hi)?;
     mesh(&mut chart, TIME_AXIS, "range (m)", false)?;
     shade(&mut chart, flight, 0.0, hi)?;
-    line(
+    lines(
         &mut chart,
-        measured,
-        PATH_COLOR.stroke_width(1),
-        "measured (tag)",
-    )?;
-    line(
-        &mut chart,
-        fed,
-        BLACK.stroke_width(2),
-        "fed to the law (horizontal in 2-D)",
+        [
+            (measured, PATH_COLOR.stroke_width(1), "measured (tag)"),
+            (
+                fed,
+                BLACK.stroke_width(2),
+                "fed to the law (horizontal in 2-D)",
+            ),
+        ],
     )?;
     let style = ESTIMATE_COLOR.stroke_width(1);
     let level = target.map(|r| (r, style, "‖x*‖: the range once docked"));
@@ -691,29 +701,30 @@ where
             .map(|(t, v)| (t, v.map(|v| v.max(lo))))
             .collect::<Vec<_>>()
     };
-    line(
+    lines(
         &mut chart,
-        positive(xi),
-        XI_COLOR.stroke_width(2),
-        "ξ, the law's error indicator (12)",
-    )?;
-    line(
-        &mut chart,
-        positive(std),
-        STD_COLOR.stroke_width(2),
-        "estimator std of the anchor estimate",
-    )?;
-    line(
-        &mut chart,
-        positive(estimate),
-        ESTIMATE_COLOR.stroke_width(2),
-        "true error of the estimated docking point",
-    )?;
-    line(
-        &mut chart,
-        positive(truth),
-        DISTANCE_COLOR.stroke_width(2),
-        "true distance to the docking point",
+        [
+            (
+                positive(xi),
+                XI_COLOR.stroke_width(2),
+                "ξ, the law's error indicator (12)",
+            ),
+            (
+                positive(std),
+                STD_COLOR.stroke_width(2),
+                "estimator std of the anchor estimate",
+            ),
+            (
+                positive(estimate),
+                ESTIMATE_COLOR.stroke_width(2),
+                "true error of the estimated docking point",
+            ),
+            (
+                positive(truth),
+                DISTANCE_COLOR.stroke_width(2),
+                "true distance to the docking point",
+            ),
+        ],
     )?;
     let threshold = flight.docked_threshold_m;
     let level = threshold.map(|d| (d, BLACK.stroke_width(1), "docked threshold on ξ"));
@@ -745,17 +756,16 @@ where
     let mut chart = time_chart(area, caption, t.clone(), 0.0..hi)?;
     mesh(&mut chart, TIME_AXIS, "speed (m/s)", false)?;
     shade(&mut chart, flight, 0.0, hi)?;
-    line(
+    lines(
         &mut chart,
-        measured,
-        PATH_COLOR.stroke_width(2),
-        "measured (autopilot)",
-    )?;
-    line(
-        &mut chart,
-        commanded,
-        ESTIMATE_COLOR.stroke_width(1),
-        "commanded (setpoint sent)",
+        [
+            (measured, PATH_COLOR.stroke_width(2), "measured (autopilot)"),
+            (
+                commanded,
+                ESTIMATE_COLOR.stroke_width(1),
+                "commanded (setpoint sent)",
+            ),
+        ],
     )?;
     let bound = flight.max_speed_m_s;
     let level = bound.map(|u| (u, BLACK.stroke_width(1), "U, the speed bound"));
