@@ -520,7 +520,7 @@ fn line<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>>(
 /// [`line`] for each (values, style, label), in order.
 fn lines<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>, const N: usize>(
     chart: &mut Chart2d<'a, DB, Y>,
-    series: [(Vec<(f64, Option<f64>)>, ShapeStyle, &str); N],
+    series: [(Series, ShapeStyle, &str); N],
 ) -> Result<(), String> {
     for (values, style, label) in series {
         line(chart, values, style, label)?;
@@ -585,8 +585,11 @@ where
         .map_err(s)
 }
 
+/// (time, value) at every record; `None` where the value is not known.
+type Series = Vec<(f64, Option<f64>)>;
+
 /// (time, value) at every record.
-fn over_time(flight: &Flight, value: impl Fn(usize) -> Option<f64>) -> Vec<(f64, Option<f64>)> {
+fn over_time(flight: &Flight, value: impl Fn(usize) -> Option<f64>) -> Series {
     flight
         .records
         .iter()
