@@ -2,6 +2,7 @@
 //! real service (MAVLink over loopback UDP, the tag on a pty), and report how close to the true
 //! docking point the vehicle got.
 
+use std::ffi::OsString;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdout, Command, Stdio};
@@ -182,23 +183,31 @@ fn sitl_build_args(exe: &Path, manifest: &Path) -> Option<Vec<String>> {
     Some(args)
 }
 
-/// The simulator beside this binary. When it is missing and the demo runs through cargo
-/// (`cargo run` sets `CARGO` and `CARGO_MANIFEST_DIR`), it is built first, with the same
-/// profile and target directory, so that `cargo run --release -- demo` works on a fresh clone.
-pub fn find_or_build_sitl() -> Result<PathBuf, DemoError> {
-    let exe = std::env::current_exe()?;
+/// What the demo is told by the command line that starts it: how the autopilot link reads,
+/// the running binary (the simulator is looked for beside it) and, when it runs through cargo
+/// (`cargo run` sets `CARGO` and `CARGO_MANIFEST_DIR`), cargo and the package's folder.
+#[derive(Debug, Clone)]
+pub struct DemoSetup {
+    pub receive: Receive,
+    pub exe: PathBuf,
+    pub cargo: Option<OsString>,
+    pub manifest_dir: Option<OsString>,
+}
+
+/// The simulator beside this binary. When it is missing and the demo runs through cargo, it is
+/// built first, with the same profile and target directory, so that
+/// `cargo run --release -- demo` works on a fresh clone.
+pub fn find_or_build_sitl(setup: &DemoSetup) -> Result<PathBuf, DemoError> {
+    let exe = &setup.exe;
     let sitl = exe.with_file_name(SITL_BIN);
     if sitl.exists() {
         return Ok(sitl);
     }
-    let (Some(cargo), Some(manifest_dir)) = (
-        std::env::var_os("CARGO"),
-        std::env::var_os("CARGO_MANIFEST_DIR"),
-    ) else {
+    let (Some(cargo), Some(manifest_dir)) = (&setup.cargo, &setup.manifest_dir) else {
         return Err(DemoError::NoSitl(sitl.display().to_string()));
     };
     let manifest = PathBuf::from(manifest_dir).join("Cargo.toml");
-    let args = sitl_build_args(&exe, &manifest)
+    let args = sitl_build_args(exe, &manifest)
         .ok_or_else(|| DemoError::NoSitl(sitl.display().to_string()))?;
     eprintln!(
         "rangedock demo: the simulator is not built yet; building it once: cargo {}",
@@ -299,9 +308,9 @@ fn plot(dir: &Path, logs: &Path, truth: &Path) -> Result<Option<PathBuf>, DemoEr
     Ok(Some(out))
 }
 
-/// Runs the demo in `dir` (created if needed), the autopilot link reading as `receive` says.
-pub fn run(dir: &Path, receive: Receive) -> Result<DemoResult, DemoError> {
-    let sitl = find_or_build_sitl()?;
+/// Runs the demo in `dir` (created if needed).
+pub fn run(dir: &Path, setup: &DemoSetup) -> Result<DemoResult, DemoError> {
+    let sitl = find_or_build_sitl(setup)?;
     std::fs::create_dir_all(dir)?;
     let port = free_port()?;
     let tag = dir.join("tag");
@@ -328,7 +337,7 @@ pub fn run(dir: &Path, receive: Receive) -> Result<DemoResult, DemoError> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    let endpoints = crate::service::Endpoints::from_mission(&mission, receive)?;
+    let endpoints = crate::service::Endpoints::from_mission(&mission, setup.receive)?;
     let outcome = runtime.block_on(fly(mission, header, endpoints))?;
     drop(guard);
     let (docking_error_m, seconds) = judge(&truth, &logs)?;

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use rangedock::demo::{DemoError, DemoSetup};
 use rangedock::init::{Autopilot, InitError};
 use rangedock::report::flight::{FlightOptions, parse_position, report_flight};
 use rangedock::uwb::monitor::{Calibration, MonitorOptions, run_monitor};
@@ -182,7 +183,14 @@ pub fn demo(dir: Option<PathBuf>) -> Result<Outcome, Error> {
         "rangedock demo: SITL PX4 + UWB tag, 2-D mission x* = [6, -3] m from the anchor at (5, 5); logs in {}",
         dir.display()
     );
-    let result = rangedock::demo::run(&dir, super::service::receive()).map_err(Error::runtime)?;
+    let exe = std::env::current_exe().map_err(|e| Error::runtime(DemoError::from(e)))?;
+    let setup = DemoSetup {
+        receive: super::service::receive(),
+        exe,
+        cargo: std::env::var_os("CARGO"),
+        manifest_dir: std::env::var_os("CARGO_MANIFEST_DIR"),
+    };
+    let result = rangedock::demo::run(&dir, &setup).map_err(Error::runtime)?;
     println!(
         "outcome {:?}: docked (ξ below threshold for the hold time) {:.1} s after engaging; a vehicle that knew the target needs {:.1} s; true docking error {:.3} m",
         result.outcome, result.seconds, result.lower_bound_s, result.docking_error_m
