@@ -1,6 +1,8 @@
-//! The cores (`src/docking`, `src/formation`, the service's mission controller and its safety
-//! gate) must stay pure: no async runtime, no MAVLink, no clock, no I/O, no logging. This fails
-//! the build when someone reaches for one.
+//! The cores (`src/docking`, `src/formation`, the service's mission controller with the
+//! telemetry plan and the formation agent it runs, its safety gate, and the vocabulary they all
+//! speak) must stay pure: no async runtime, no MAVLink, no clock, no I/O, no logging. Every file
+//! of those folders is read, so a new file is covered the day it is added. This fails the build
+//! when someone reaches for one.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
@@ -44,14 +46,15 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
 fn core_modules_use_no_io_clock_runtime_or_logging() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
     let mut files = Vec::new();
-    for core in ["docking", "formation"] {
+    for core in ["docking", "formation", "service/control", "vocabulary"] {
         rust_files(&root.join(core), &mut files);
     }
-    // The service's decisions: the mission controller and the safety gate it runs.
+    // The service's other decisions: the streams it asks for, the formation agent, the gate.
     for file in [
-        "service/control.rs",
+        "service/streams.rs",
         "service/formation_law.rs",
         "safety.rs",
+        "geometry.rs",
     ] {
         files.push(root.join(file));
     }
@@ -64,6 +67,11 @@ fn core_modules_use_no_io_clock_runtime_or_logging() {
         "formation/mod.rs",
         "formation/paper.rs",
         "formation/robust.rs",
+        "service/control/mod.rs",
+        "service/control/state.rs",
+        "service/control/engage.rs",
+        "vocabulary/vehicle.rs",
+        "vocabulary/period.rs",
     ] {
         assert!(
             files.iter().any(|f| f.ends_with(core)),
