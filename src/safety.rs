@@ -2,8 +2,9 @@
 //! the mission limits, decide whether this period may fly the docking law. No clock inside: the
 //! caller passes ages in seconds.
 
-/// Why the law is not flying this period.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Why the law is not flying this period; recorded by its [`Failsafe::name`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Failsafe {
     /// No HEARTBEAT within the link timeout.
     LinkLost,

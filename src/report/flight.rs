@@ -542,8 +542,8 @@ impl Flight {
                 system_id.unwrap_or(1),
             )?),
         };
-        let spans = spans_of(&log.records, |r| Some(r.phase.clone()));
-        let failsafe_spans = spans_of(&log.records, |r| r.failsafe.clone());
+        let spans = spans_of(&log.records, |r| Some(r.phase.name().to_owned()));
+        let failsafe_spans = spans_of(&log.records, |r| r.failsafe.map(|f| f.name().to_owned()));
         Ok(Self {
             dimension,
             offset_m,
@@ -592,7 +592,7 @@ impl Flight {
         let records = &self.records;
         let t0 = records.first().map_or(0.0, |r| r.t_s);
         let t1 = records.last().map_or(0.0, |r| r.t_s);
-        let first_in = |phase: &str| records.iter().position(|r| r.phase == phase);
+        let first_in = |phase: &str| records.iter().position(|r| r.phase.name() == phase);
         let docked = first_in("docked");
         let estimate_at = docked.or_else(|| records.iter().rposition(|r| r.xi_m.is_some()));
         let mut failsafes: BTreeMap<String, FailsafeCount> = BTreeMap::new();

@@ -8,6 +8,35 @@ use serde::{Deserialize, Serialize};
 use super::vehicle::{Outgoing, Severity, VehicleEvent};
 use crate::safety::Failsafe;
 
+/// The mission phase, recorded by its name (`wait_vehicle`, `docking`, …).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    WaitVehicle,
+    WaitRanges,
+    Ready,
+    Engaging,
+    Docking,
+    Paused,
+    Docked,
+    Finishing,
+}
+
+impl Phase {
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::WaitVehicle => "wait_vehicle",
+            Phase::WaitRanges => "wait_ranges",
+            Phase::Ready => "ready",
+            Phase::Engaging => "engaging",
+            Phase::Docking => "docking",
+            Phase::Paused => "paused",
+            Phase::Docked => "docked",
+            Phase::Finishing => "finishing",
+        }
+    }
+}
+
 /// How the service ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ExitReason {
@@ -210,8 +239,8 @@ pub struct StepRecord {
     pub range_bias_m: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub range_bias_std_m: Option<f64>,
-    pub phase: String,
-    pub failsafe: Option<String>,
+    pub phase: Phase,
+    pub failsafe: Option<Failsafe>,
     /// Everything the controller consumed this period (replay feeds it again).
     #[serde(default)]
     pub input: Option<TickInput>,

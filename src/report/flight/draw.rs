@@ -131,7 +131,7 @@ impl MapPoints {
             .map(|(p, o)| sub(&p, &o));
         let engage = records
             .iter()
-            .find(|r| r.phase == "docking")
+            .find(|r| r.phase == crate::vocabulary::period::Phase::Docking)
             .and_then(|r| r.p_m);
         Self {
             path,

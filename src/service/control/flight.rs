@@ -138,7 +138,7 @@ impl MissionControl {
             }
             flight.last_failsafe = failsafe;
         }
-        out.record.failsafe = failsafe.map(|f| f.name().to_owned());
+        out.record.failsafe = failsafe;
         match verdict {
             Verdict::Release(_) => {
                 // Never fight the pilot: no docking setpoints. PX4 needs a live stream to accept

@@ -38,8 +38,8 @@ use crate::geometry::{Dimension, Ned};
 use crate::mission::{AutopilotChoice, EndAction, Engage, Mission, ServiceSettings, SystemId};
 use crate::safety::{self, Failsafe, GateInputs, GateLimits, Verdict};
 pub use crate::vocabulary::period::{
-    AbortReason, Counters, ExitReason, LogLine, PeerRange, RangeReading, StepRecord, TickInput,
-    TimedEvent,
+    AbortReason, Counters, ExitReason, LogLine, PeerRange, Phase, RangeReading, StepRecord,
+    TickInput, TimedEvent,
 };
 pub use crate::vocabulary::vehicle::{
     AckResult, AutopilotKind, FlightMode, LandedState, Outgoing, Severity, VehicleCommand,
@@ -61,34 +61,6 @@ struct Ages {
 
 /// Counters are logged this often when they changed (s), and at exit.
 const COUNTERS_LOG_EVERY_S: f64 = 30.0;
-
-/// The mission phase.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Phase {
-    WaitVehicle,
-    WaitRanges,
-    Ready,
-    Engaging,
-    Docking,
-    Paused,
-    Docked,
-    Finishing,
-}
-
-impl Phase {
-    pub fn name(self) -> &'static str {
-        match self {
-            Phase::WaitVehicle => "wait_vehicle",
-            Phase::WaitRanges => "wait_ranges",
-            Phase::Ready => "ready",
-            Phase::Engaging => "engaging",
-            Phase::Docking => "docking",
-            Phase::Paused => "paused",
-            Phase::Docked => "docked",
-            Phase::Finishing => "finishing",
-        }
-    }
-}
 
 /// One period's decisions.
 #[derive(Debug, Clone, PartialEq)]
@@ -274,7 +246,7 @@ impl MissionControl {
                 landmark_std_m: None,
                 range_bias_m: None,
                 range_bias_std_m: None,
-                phase: String::new(),
+                phase: self.phase(),
                 failsafe: None,
                 input: None,
                 sent: Vec::new(),
@@ -309,7 +281,7 @@ impl MissionControl {
             self.step_phase(now, range, &mut out);
         }
         self.report_counters(now, input.counters, out.exit.is_some(), &mut out);
-        out.record.phase = self.phase().name().to_owned();
+        out.record.phase = self.phase();
         out.record.sent_m_s = out.sends.iter().rev().find_map(|s| match s {
             Outgoing::Setpoint { velocity_m_s, .. } => Some(*velocity_m_s),
             _ => None,
