@@ -43,6 +43,15 @@ port = "/dev/null"
 engage = "pilot"
 "#;
 
+/// The message of one datagram's first frame.
+fn decode(bytes: &[u8]) -> Option<MavMessage> {
+    let mut reader = mavlink::MavlinkReader::new(bytes);
+    reader
+        .read_any_message::<MavMessage>()
+        .ok()
+        .map(|(_, message)| message)
+}
+
 fn frame(message: &MavMessage) -> Vec<u8> {
     let header = MavHeader {
         system_id: 1,
@@ -91,6 +100,10 @@ async fn injected_endpoints_carry_decisions_and_one_cancel_ends_everything() {
     let logs = std::env::temp_dir().join(format!("rangedock-shell-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&logs);
     mission.service.log_dir = Some(logs.clone());
+    // systemd's notification socket, injected as systemd would hand it over.
+    std::fs::create_dir_all(&logs).unwrap();
+    let notify_path = logs.join("notify.sock");
+    let notify = std::os::unix::net::UnixDatagram::bind(&notify_path).unwrap();
     let epoch = Instant::now();
     let (ranges, samples) = tokio::sync::watch::channel(None::<RangeSample>);
     let endpoints = Endpoints {
@@ -107,6 +120,7 @@ async fn injected_endpoints_carry_decisions_and_one_cancel_ends_everything() {
         },
         uwb: UwbEndpoint::Samples { samples, epoch },
         log_dir: Some(logs.clone()),
+        notify_socket: Some(notify_path.clone()),
     };
     let header = StepLogHeader {
         rangedock_version: "test".to_owned(),
@@ -166,6 +180,37 @@ async fn injected_endpoints_carry_decisions_and_one_cancel_ends_everything() {
         .unwrap();
     assert_eq!(outcome.unwrap(), ExitReason::Shutdown);
     assert!(cancelled_at.elapsed() < Duration::from_secs(4));
+    // On the wire after the cancel: the last zero setpoint, then nothing (every task joined).
+    let mut after_cancel = Vec::new();
+    while let Ok(Ok((n, _))) =
+        tokio::time::timeout(Duration::from_millis(300), autopilot.recv_from(&mut buf)).await
+    {
+        after_cancel.push(buf[..n].to_vec());
+    }
+    let last_setpoint = after_cancel
+        .iter()
+        .rev()
+        .find_map(|bytes| match decode(bytes) {
+            Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp)) => Some([sp.vx, sp.vy, sp.vz]),
+            _ => None,
+        })
+        .expect("no setpoint on the wire after the cancel");
+    assert_eq!(last_setpoint, [0.0; 3]);
+    let late = autopilot.try_recv_from(&mut buf);
+    assert!(late.is_err(), "the service sent after it returned");
+    // systemd was told the service is ready, then that it stops.
+    notify.set_nonblocking(true).unwrap();
+    let mut states = Vec::new();
+    let mut datagram = [0u8; 64];
+    while let Ok(n) = notify.recv(&mut datagram) {
+        states.push(String::from_utf8_lossy(&datagram[..n]).into_owned());
+    }
+    assert_eq!(
+        states.first().map(String::as_str),
+        Some("READY=1"),
+        "{states:?}"
+    );
+    assert!(states.iter().any(|s| s == "STOPPING=1"), "{states:?}");
     // Everything the records writer got is on disk and ends with the shutdown period.
     let step_log = std::fs::read_dir(&logs)
         .unwrap()

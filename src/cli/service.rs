@@ -37,7 +37,8 @@ pub fn run(path: &Path, overrides: &[String], agent: Option<u32>) -> Result<Outc
     let mission_toml = file.text()?;
     init_logging();
     let header = step_log_header(mission_toml, overrides, None);
-    let endpoints = Endpoints::from_mission(&mission, receive()).map_err(Error::invalid)?;
+    let mut endpoints = Endpoints::from_mission(&mission, receive()).map_err(Error::invalid)?;
+    endpoints.notify_socket = notify_socket();
     let (runtime, cancel) = runtime_with_signals()?;
     outcome(runtime.block_on(rangedock::service::run(mission, header, endpoints, cancel)))
 }
@@ -57,8 +58,10 @@ fn run_agent(
     };
     let (mission, _) = FormationMission::from_toml_for_agent(&file.text, agent, overrides)
         .map_err(|e| Error::Invalid(format!("{path}: {e}")))?;
-    let endpoints = Endpoints::for_agent(&mission, agent)
-        .map_err(|e| Error::Invalid(format!("{path}: {e}")))?;
+    let invalid = |e: rangedock::service::ServiceError| Error::Invalid(format!("{path}: {e}"));
+    let flown = rangedock::service::Agent::new(&mission, agent).map_err(invalid)?;
+    let mut endpoints = Endpoints::for_agent(&mission, &flown).map_err(invalid)?;
+    endpoints.notify_socket = notify_socket();
     init_logging();
     for warning in &mission.warnings {
         tracing::warn!("{warning}");
@@ -66,8 +69,13 @@ fn run_agent(
     let header = step_log_header(file.text.clone(), overrides, Some(agent));
     let (runtime, cancel) = runtime_with_signals()?;
     outcome(runtime.block_on(rangedock::service::run_agent(
-        &mission, agent, header, endpoints, cancel,
+        &mission, flown, header, endpoints, cancel,
     )))
+}
+
+/// systemd's notification socket, when systemd started the service (Type=notify).
+fn notify_socket() -> Option<std::path::PathBuf> {
+    std::env::var_os("NOTIFY_SOCKET").map(std::path::PathBuf::from)
 }
 
 /// How the autopilot link reads: one wake-up per period on a UDP link, or with

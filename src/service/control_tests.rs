@@ -283,7 +283,10 @@ fn pilot_override_pauses_without_docking_setpoints_and_reengage_resumes() {
     // The pilot switches to LOITER: ArduPilot gets nothing at all.
     let out = b.healthy(APM_LOITER, true);
     assert_eq!(b.control.phase(), Phase::Paused);
-    assert_eq!(out.record.failsafe.map(crate::safety::Failsafe::name), Some("pilot_override"));
+    assert_eq!(
+        out.record.failsafe.map(crate::safety::Failsafe::name),
+        Some("pilot_override")
+    );
     assert!(setpoints(&out).is_empty());
     assert!(commands(&out).is_empty(), "never fight the pilot");
     for _ in 0..20 {
@@ -317,7 +320,10 @@ fn stale_range_stale_position_lost_link_and_non_finite_range_stop_with_zero_velo
         b.tick();
     }
     let out = b.tick();
-    assert_eq!(out.record.failsafe.map(crate::safety::Failsafe::name), Some("range_stale"));
+    assert_eq!(
+        out.record.failsafe.map(crate::safety::Failsafe::name),
+        Some("range_stale")
+    );
     assert_eq!(setpoints(&out), vec![[0.0; 3]]);
     assert_eq!(out.record.k, None, "the core is not stepped");
     // Position stale.
@@ -327,7 +333,10 @@ fn stale_range_stale_position_lost_link_and_non_finite_range_stop_with_zero_velo
         b.tick();
     }
     let out = b.tick();
-    assert_eq!(out.record.failsafe.map(crate::safety::Failsafe::name), Some("position_stale"));
+    assert_eq!(
+        out.record.failsafe.map(crate::safety::Failsafe::name),
+        Some("position_stale")
+    );
     assert_eq!(setpoints(&out), vec![[0.0; 3]]);
     // Healthy again: it flies.
     let out = b.healthy(PX4_OFFBOARD, true);
@@ -339,7 +348,10 @@ fn stale_range_stale_position_lost_link_and_non_finite_range_stop_with_zero_velo
     b.position_at(p);
     b.fresh_range(f64::NAN);
     let out = b.tick();
-    assert_eq!(out.record.failsafe.map(crate::safety::Failsafe::name), Some("non_finite"));
+    assert_eq!(
+        out.record.failsafe.map(crate::safety::Failsafe::name),
+        Some("non_finite")
+    );
     assert_eq!(setpoints(&out), vec![[0.0; 3]]);
     // Link lost: no heartbeat for longer than link_timeout_s (3 s).
     for _ in 0..32 {
@@ -349,7 +361,10 @@ fn stale_range_stale_position_lost_link_and_non_finite_range_stop_with_zero_velo
         b.tick();
     }
     let out = b.tick();
-    assert_eq!(out.record.failsafe.map(crate::safety::Failsafe::name), Some("link_lost"));
+    assert_eq!(
+        out.record.failsafe.map(crate::safety::Failsafe::name),
+        Some("link_lost")
+    );
     assert_eq!(setpoints(&out), vec![[0.0; 3]]);
     assert_eq!(
         b.control.phase(),
@@ -370,7 +385,10 @@ fn geofence_aborts_with_on_abort_and_ends_when_the_vehicle_shows_the_mode() {
     b.healthy_until(APM_GUIDED, true, Phase::Docking, 20);
     b.position = [5.5, 0.0, -2.5];
     let out = b.healthy(APM_GUIDED, true);
-    assert_eq!(out.record.failsafe.map(crate::safety::Failsafe::name), Some("geofence"));
+    assert_eq!(
+        out.record.failsafe.map(crate::safety::Failsafe::name),
+        Some("geofence")
+    );
     assert_eq!(b.control.phase(), Phase::Finishing);
     let out = b.healthy(APM_GUIDED, true);
     assert_eq!(
@@ -400,7 +418,10 @@ fn mission_timeout_aborts() {
         }
     }
     let (t, out) = abort.expect("no mission timeout");
-    assert_eq!(out.record.failsafe.map(crate::safety::Failsafe::name), Some("mission_timeout"));
+    assert_eq!(
+        out.record.failsafe.map(crate::safety::Failsafe::name),
+        Some("mission_timeout")
+    );
     assert!((t - engaged_at - 2.0).abs() <= PERIOD_S + 1e-9, "at {t}");
     let out = b.healthy(PX4_OFFBOARD, true);
     assert_eq!(
@@ -962,7 +983,10 @@ fn disarm_or_landing_during_the_mission_ends_it_with_its_own_reason() {
     b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
     let out = b.healthy(PX4_OFFBOARD, false);
     assert!(logged(&out, "the vehicle disarmed during the mission"));
-    assert_ne!(out.record.failsafe.map(crate::safety::Failsafe::name), Some("pilot_override"));
+    assert_ne!(
+        out.record.failsafe.map(crate::safety::Failsafe::name),
+        Some("pilot_override")
+    );
     let out = b.healthy(PX4_OFFBOARD, false);
     assert_eq!(
         out.exit,

@@ -7,7 +7,7 @@
 //! the UWB reader thread and the records writer are joined, all under one deadline.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -72,6 +72,9 @@ pub struct Endpoints {
     pub uwb: UwbEndpoint,
     /// Where the step log and tlog go; `None` records nothing.
     pub log_dir: Option<PathBuf>,
+    /// systemd's notification socket (`$NOTIFY_SOCKET`, read at the command line); `None`:
+    /// not run by systemd, nothing is notified.
+    pub notify_socket: Option<PathBuf>,
 }
 
 impl Endpoints {
@@ -84,19 +87,12 @@ impl Endpoints {
 
     /// The endpoints of agent `agent_id` of a formation mission: its own autopilot link and
     /// tag, the tag listening to the in-neighbours' tags as well as the anchor.
-    pub fn for_agent(mission: &FormationMission, agent_id: u32) -> Result<Self, ServiceError> {
-        let index = mission
-            .agents
-            .iter()
-            .position(|a| a.id.0 == agent_id)
-            .ok_or(ServiceError::NoAgent(agent_id))?;
-        let control =
-            MissionControl::formation(mission, index).ok_or(ServiceError::NoAgent(agent_id))?;
-        let peers = control.formation_peer_tags().unwrap_or_default();
+    pub fn for_agent(mission: &FormationMission, agent: &Agent) -> Result<Self, ServiceError> {
+        let peers = agent.control.formation_peer_tags().unwrap_or_default();
         let vehicle = mission
             .vehicles
-            .get(index)
-            .ok_or(ServiceError::NoAgent(agent_id))?;
+            .get(agent.index)
+            .ok_or(ServiceError::NoAgent(agent.id))?;
         // Every vehicle's autopilot is on a formation's network: ours has our system id.
         let ours = Some(vehicle.service.system_id.get());
         // Per message: a neighbour's state is stamped when it arrives, for its clock offset.
@@ -137,22 +133,24 @@ impl Endpoints {
             },
             uwb: UwbEndpoint::Serial(port),
             log_dir: service.log_dir.clone(),
+            notify_socket: None,
         })
     }
 }
 
-/// sd_notify without a C library: one datagram to $NOTIFY_SOCKET.
-fn notify_systemd(state: &str) {
-    let Ok(path) = std::env::var("NOTIFY_SOCKET") else {
+/// sd_notify without a C library: one datagram to the notification socket.
+fn notify_systemd(socket_path: Option<&Path>, state: &str) {
+    let Some(path) = socket_path else {
         return;
     };
-    if path.starts_with('@') {
+    if path.as_os_str().as_encoded_bytes().starts_with(b"@") {
         // Abstract sockets need a Linux-specific address type; systemd uses a path by default.
         return;
     }
-    if let Ok(socket) = std::os::unix::net::UnixDatagram::unbound() {
-        let _ = socket.send_to(state.as_bytes(), &path);
-    }
+    // Not checked: a notification that does not arrive is what systemd's watchdog acts on
+    // (it restarts the service), and a warning every second would only fill the journal.
+    let _ = std::os::unix::net::UnixDatagram::unbound()
+        .and_then(|socket| socket.send_to(state.as_bytes(), path));
 }
 
 fn emit(line: &LogLine) {
@@ -274,30 +272,45 @@ pub async fn run(
     .await
 }
 
-/// Runs agent `agent_id` of a formation mission (`rangedock run --agent ID`) until it is
-/// stopped or aborts.
+/// One vehicle of a formation mission, its controller built once: its endpoints are derived
+/// from it ([`Endpoints::for_agent`]) and [`run_agent`] flies it.
+pub struct Agent {
+    pub id: u32,
+    /// The agent's place in the mission's order.
+    index: usize,
+    control: MissionControl,
+}
+
+impl Agent {
+    pub fn new(mission: &FormationMission, id: u32) -> Result<Self, ServiceError> {
+        let index = mission
+            .agents
+            .iter()
+            .position(|a| a.id.0 == id)
+            .ok_or(ServiceError::NoAgent(id))?;
+        let control = MissionControl::formation(mission, index).ok_or(ServiceError::NoAgent(id))?;
+        Ok(Self { id, index, control })
+    }
+}
+
+/// Runs `agent` of a formation mission (`rangedock run --agent ID`) until it is stopped or
+/// aborts.
 pub async fn run_agent(
     mission: &FormationMission,
-    agent_id: u32,
+    agent: Agent,
     header: StepLogHeader,
     endpoints: Endpoints,
     cancel: CancellationToken,
 ) -> Result<ExitReason, ServiceError> {
-    let index = mission
-        .agents
-        .iter()
-        .position(|a| a.id.0 == agent_id)
-        .ok_or(ServiceError::NoAgent(agent_id))?;
-    let control =
-        MissionControl::formation(mission, index).ok_or(ServiceError::NoAgent(agent_id))?;
     let period_s = mission.gains().period_s;
     info!(
-        "rangedock run --agent {agent_id}: MAVLink {} (system {}), T = {period_s} s, in-neighbour tags {:?}",
+        "rangedock run --agent {}: MAVLink {} (system {}), T = {period_s} s, in-neighbour tags {:?}",
+        agent.id,
         endpoints.mavlink.url,
         endpoints.mavlink.system_id,
-        control.formation_peer_tags().unwrap_or_default()
+        agent.control.formation_peer_tags().unwrap_or_default()
     );
-    run_control(control, period_s, header, endpoints, cancel).await
+    run_control(agent.control, period_s, header, endpoints, cancel).await
 }
 
 async fn run_control(
@@ -344,10 +357,12 @@ async fn run_control(
         }
     };
     let tracker = TaskTracker::new();
+    let notify_socket = endpoints.notify_socket;
+    let notify = |state: &str| notify_systemd(notify_socket.as_deref(), state);
     let mut link = link::spawn(endpoints.mavlink, recorder.clone(), &tracker)?;
     let per_tick = link.reads_per_tick();
     let period = Duration::from_secs_f64(period_s);
-    notify_systemd("READY=1");
+    notify("READY=1");
     let mut ticker = Metronome::new(period);
     let mut events: Vec<TimedEvent> = Vec::new();
     let mut shutdown = false;
@@ -356,7 +371,7 @@ async fn run_control(
         let tick_now = tokio::select! {
             // A shutdown is handled at once, in a tick of its own.
             () = cancel.cancelled(), if !shutdown => {
-                notify_systemd("STOPPING=1");
+                notify("STOPPING=1");
                 shutdown = true;
                 true
             }
@@ -397,7 +412,7 @@ async fn run_control(
         output.logs.iter().for_each(emit);
         recorder.record(Record::Step(Box::new(output.record)));
         if last_watchdog.is_none_or(|t| t.elapsed() >= WATCHDOG_EVERY) {
-            notify_systemd("WATCHDOG=1");
+            notify("WATCHDOG=1");
             last_watchdog = Some(Instant::now());
         }
         if let Some(reason) = output.exit {
