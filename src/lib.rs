@@ -23,6 +23,7 @@
 //!   serial reader that survives unplugs.
 //! - [`init`]: the commented starting mission `rangedock init` writes.
 //! - [`report::flight`]: the summary and picture of a flown mission from its step log.
+//! - [`rng`]: the seeded random generator of every simulation (a leaf; `sim::rng` re-exports it).
 //! - [`sim`]: the offline closed loop on the paper's plant (1), with seeded noise as in Sec. V.
 
 pub mod autopilot;
@@ -35,6 +36,7 @@ pub mod init;
 pub mod mission;
 pub mod plant;
 pub mod report;
+pub mod rng;
 pub mod safety;
 pub mod service;
 pub mod sim;

@@ -111,10 +111,9 @@ pub struct UwbSection {
     pub range_bias_m: Option<f64>,
 }
 
-/// Largest |bias| accepted for `uwb.range_bias_m` and `sim.range_bias_m` (m). Uncalibrated
-/// two-way ranging is off by decimetres (antenna delays); a metre means a wrong calibration
-/// distance or the wrong peer, not a bias.
-pub const MAX_RANGE_BIAS_M: f64 = 1.0;
+/// Largest |bias| accepted for `uwb.range_bias_m` and `sim.range_bias_m` (m); defined with the
+/// calibration that measures it.
+pub use crate::uwb::calibrate::MAX_RANGE_BIAS_M;
 
 /// A range bias: finite and within ±[`MAX_RANGE_BIAS_M`].
 fn range_bias(key: &str, value: f64) -> Result<f64, MissionError> {

@@ -381,7 +381,7 @@ pub fn robust_cost(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::rng::SimRng;
+    use crate::rng::SimRng;
 
     fn circle(landmark: Ned, radius: f64, count: usize, three_d: bool) -> Vec<RangeObservation> {
         (0..count)

@@ -10,11 +10,9 @@
 use super::mission::{FormationMission, FormationWorld};
 use super::{AgentInput, AgentOutput, AgentState, FormationAgent, FormationStepError, NodeId};
 use crate::geometry::Ned;
-use crate::plant::{PositionEstimate, RangeModel, RangeModelParams, Vehicle};
-use crate::sim::rng::SimRng;
+use crate::plant::{PositionEstimate, RangeModel, RangeModelParams, Vehicle, substeps};
+use crate::rng::SimRng;
 
-/// Longest plant integration step (s), as in [`crate::sim`].
-const MAX_PLANT_STEP_S: f64 = 0.02;
 const RANGE_STREAM: u64 = 1000;
 const ODOMETRY_STREAM: u64 = 2000;
 const POSITION_STREAM: u64 = 3000;
@@ -104,7 +102,7 @@ pub fn run_with_faults(
     let period_s = gains.period_s;
     let w = &world.world;
     let steps = (w.duration_s / period_s).round().max(1.0) as usize;
-    let substeps = (period_s / MAX_PLANT_STEP_S).ceil().max(1.0) as u32;
+    let substeps = substeps(period_s);
     let dt = period_s / f64::from(substeps);
     let range_params = RangeModelParams {
         bias_m: w.range_bias_m,

@@ -8,4 +8,4 @@ pub mod vehicle;
 
 pub use position_estimate::{PositionErrorParams, PositionEstimate};
 pub use range::{RangeModel, RangeModelParams, RangeReading};
-pub use vehicle::{PlantParams, Vehicle};
+pub use vehicle::{MAX_STEP_S, PlantParams, Vehicle, substeps};

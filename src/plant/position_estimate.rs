@@ -3,7 +3,7 @@
 //! an EKF fusing flow/IMU/vision would show.
 
 use crate::geometry::{Dimension, Ned};
-use crate::sim::rng::SimRng;
+use crate::rng::SimRng;
 
 /// Error model of the position estimate; all zero means perfect odometry.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

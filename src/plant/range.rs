@@ -7,7 +7,7 @@
 //! delays), of −0.02 … +0.18 m in a public DWM1000 data set, with only a few centimetres of
 //! scatter around it.
 
-use crate::sim::rng::SimRng;
+use crate::rng::SimRng;
 
 /// Parameters of the range model.
 #[derive(Debug, Clone, Copy, PartialEq)]

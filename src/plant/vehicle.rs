@@ -4,6 +4,15 @@
 
 use crate::geometry::Ned;
 
+/// Longest plant integration step (s); a control period is split into equal sub-steps.
+pub const MAX_STEP_S: f64 = 0.02;
+
+/// How many equal sub-steps of at most [`MAX_STEP_S`] integrate one control period of
+/// `period_s` (at least one). The docking and formation simulators both step this way.
+pub fn substeps(period_s: f64) -> u32 {
+    (period_s / MAX_STEP_S).ceil().max(1.0) as u32
+}
+
 /// How the vehicle responds to a velocity command.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PlantParams {

@@ -5,22 +5,20 @@
 //! seed; no I/O (reports are written by [`crate::report`]).
 
 pub mod monte_carlo;
-pub mod rng;
+/// The seeded generator, re-exported where its callers have always found it.
+pub use crate::rng;
 
 use crate::docking::{Docking, StepError, StepInput, StepOutput};
 use crate::geometry::Ned;
 use crate::mission::{Mission, SimWorld};
-use crate::plant::{PositionEstimate, RangeModel, RangeModelParams, Vehicle};
-use rng::SimRng;
+use crate::plant::{PositionEstimate, RangeModel, RangeModelParams, Vehicle, substeps};
+use crate::rng::SimRng;
 
 /// Independent random streams, so that enabling one noise source leaves the others' draws
 /// unchanged.
 const RANGE_STREAM: u64 = 1;
 const ODOMETRY_STREAM: u64 = 2;
 const POSITION_STREAM: u64 = 3;
-
-/// Longest plant integration step (s); the control period is split into equal sub-steps.
-const MAX_PLANT_STEP_S: f64 = 0.02;
 
 /// One simulated sampling instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -75,7 +73,7 @@ pub fn run(mission: &Mission, world: &SimWorld) -> Result<SimOutcome, SimError> 
     let period_s = params.gains.period_s;
     let steps = (world.duration_s / period_s).round().max(1.0) as u64;
     let target_m = world.landmark_m + dimension.project(params.offset_m);
-    let substeps = (period_s / MAX_PLANT_STEP_S).ceil().max(1.0) as u32;
+    let substeps = substeps(period_s);
     let dt = period_s / f64::from(substeps);
 
     let mut range_model = RangeModel::new(

@@ -11,8 +11,10 @@
 //! fixed pose) makes it optimistic, so hold the tag for tens of seconds and, better, repeat at a
 //! second distance and orientation.
 
-use crate::mission::MAX_RANGE_BIAS_M;
-
+/// Largest |bias| a mission accepts for `uwb.range_bias_m` and `sim.range_bias_m` (m), and so
+/// the largest a calibration calls plausible. Uncalibrated two-way ranging is off by decimetres
+/// (antenna delays); a metre means a wrong calibration distance or the wrong peer, not a bias.
+pub const MAX_RANGE_BIAS_M: f64 = 1.0;
 /// Samples further than this many robust standard deviations from the median are rejected.
 pub const REJECT_SIGMAS: f64 = 4.0;
 /// Fewest samples a bias is computed from.
@@ -140,7 +142,7 @@ pub fn estimate_bias(ranges: &[f64], distance_m: f64) -> Option<BiasEstimate> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::rng::SimRng;
+    use crate::rng::SimRng;
 
     #[test]
     fn recovers_the_bias_and_its_standard_error_despite_nlos_outliers() {

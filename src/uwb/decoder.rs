@@ -1,80 +1,14 @@
 //! From bytes of any supported protocol to [`RangeSample`]s, with counters.
 
-use std::fmt;
-use std::str::FromStr;
 use std::time::Duration;
 
 use super::dwm1001::{ShellDecoder, ShellRecord, TlvDecoder, TlvFrame};
+use super::error::ErrorClass;
 use super::limits::{LimitCounters, RangeLimits};
 use super::nlink::NlinkDecoder;
-use super::sample::{RangeSample, RawRangeSample};
+use super::sample::{Protocol, RangeSample, RawRangeSample};
 use super::text::TextDecoder;
-use super::{DecodeError, ErrorClass, FrameDecoder, UwbError};
-
-/// A supported tag protocol.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Protocol {
-    /// Nooploop LinkTrack NLink (`nlink`).
-    Nlink,
-    /// DWM1001 shell `lec` stream (`dwm1001-shell`).
-    Dwm1001Shell,
-    /// DWM1001 TLV `loc_get` polling (`dwm1001-tlv`).
-    Dwm1001Tlv,
-    /// DW1000-Arduino / TREK1000 text lines (`text`).
-    Text,
-}
-
-impl Protocol {
-    /// All protocols.
-    pub const ALL: [Self; 4] = [
-        Self::Nlink,
-        Self::Dwm1001Shell,
-        Self::Dwm1001Tlv,
-        Self::Text,
-    ];
-    const NAMES: &'static str = "nlink, dwm1001-shell, dwm1001-tlv, text";
-
-    /// Canonical name, as accepted by `FromStr`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Nlink => "nlink",
-            Self::Dwm1001Shell => "dwm1001-shell",
-            Self::Dwm1001Tlv => "dwm1001-tlv",
-            Self::Text => "text",
-        }
-    }
-
-    /// The module's default baud rate, bit/s.
-    pub fn default_baud(self) -> u32 {
-        match self {
-            Self::Nlink => 921_600,
-            Self::Dwm1001Shell | Self::Dwm1001Tlv | Self::Text => 115_200,
-        }
-    }
-}
-
-impl fmt::Display for Protocol {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Protocol {
-    type Err = UwbError;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s.trim().to_ascii_lowercase().replace('_', "-").as_str() {
-            "nlink" | "linktrack" | "nooploop" => Ok(Self::Nlink),
-            "dwm1001-shell" | "dwm1001" | "lec" => Ok(Self::Dwm1001Shell),
-            "dwm1001-tlv" | "tlv" => Ok(Self::Dwm1001Tlv),
-            "text" | "dw1000" | "trek1000" => Ok(Self::Text),
-            _ => Err(UwbError::UnknownProtocol {
-                name: s.to_owned(),
-                expected: Self::NAMES,
-            }),
-        }
-    }
-}
+use super::{DecodeError, FrameDecoder};
 
 /// Health counters of one decoder (monotonic; saturating).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -285,6 +219,7 @@ impl RangeDecoder {
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
+    use crate::uwb::error::UwbError;
     use crate::uwb::nlink::tests::{docking_node_frame3, vendor_node_frame2};
     use crate::uwb::sample::{NodeRole, PeerId};
 

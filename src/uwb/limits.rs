@@ -2,7 +2,7 @@
 //!
 //! [`RangeSample`]: super::RangeSample
 
-use super::UwbError;
+use super::error::UwbError;
 use super::sample::RawRange;
 
 /// Accepted range interval. Values outside it, zero, negative, non-finite and marker values are

@@ -17,9 +17,10 @@
 //! - [`dwm1001`]: Qorvo DWM1001 shell `lec`/`lep`/`les` lines, TLV `dwm_loc_get`, start-up.
 //! - [`text`]: DW1000-Arduino `from: … Range: … m` lines and TREK1000 `mc` lines.
 //! - [`scan`]: the binary and line scanning skeletons the decoders share.
-//! - [`sample`]: the protocol-independent [`RangeSample`].
+//! - [`sample`]: the protocol-independent [`RangeSample`] and the [`Protocol`] names (a leaf).
+//! - `error`: [`ErrorClass`] and [`UwbError`], the boundary errors (a leaf, below `sample`).
 //! - [`limits`]: [`RangeLimits`] and their counters.
-//! - [`decoder`]: [`Protocol`], [`RangeDecoder`] and [`UwbCounters`].
+//! - [`decoder`]: [`RangeDecoder`] and [`UwbCounters`].
 //! - [`reader`]: [`reader::spawn_reader`] and the hardware-free core loop.
 //! - [`monitor`]: [`monitor::run_monitor`], the body of `rangedock uwb`.
 //! - [`calibrate`]: the range-bias estimate of `rangedock uwb --calibrate-at-m`.
@@ -35,6 +36,7 @@
 pub mod calibrate;
 pub mod decoder;
 pub mod dwm1001;
+mod error;
 pub mod limits;
 pub mod monitor;
 pub mod nlink;
@@ -47,9 +49,10 @@ mod test_support;
 pub mod text;
 mod wire;
 
-pub use decoder::{Protocol, RangeDecoder, UwbCounters};
+pub use decoder::{RangeDecoder, UwbCounters};
+pub use error::{ErrorClass, UwbError};
 pub use limits::{LimitCounters, LimitViolation, RangeLimits};
-pub use sample::{NodeRole, PeerId, RangeSample, SignalQuality};
+pub use sample::{NodeRole, PeerId, Protocol, RangeSample, SignalQuality};
 
 /// A streaming, sans-IO frame decoder.
 pub trait FrameDecoder {
@@ -93,19 +96,6 @@ pub fn decode_all<D: FrameDecoder>(
     }
 }
 
-/// Coarse class of a decode error, for counters.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ErrorClass {
-    /// Integrity check (sum/tail byte) failed.
-    Checksum,
-    /// Length or count field contradicts the frame structure.
-    Length,
-    /// Text that does not match the expected grammar.
-    Syntax,
-    /// Input that did not fit the bounded buffer.
-    Overflow,
-}
-
 /// Any malformed input seen by a decoder. Content problems only; transport failures are
 /// [`UwbError`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -130,55 +120,4 @@ impl DecodeError {
             Self::Text(e) => e.class(),
         }
     }
-}
-
-/// Errors at the module boundary: configuration and transport.
-#[derive(Debug, thiserror::Error)]
-pub enum UwbError {
-    /// `--protocol` / `[uwb] protocol` value not recognised.
-    #[error("unknown UWB protocol {name:?} (expected one of {expected})")]
-    UnknownProtocol {
-        /// The rejected name.
-        name: String,
-        /// Accepted names.
-        expected: &'static str,
-    },
-    /// Range limits that cannot hold any range.
-    #[error("invalid range limits: min {min_m} m, max {max_m} m (need 0 <= min < max, finite)")]
-    InvalidLimits {
-        /// Requested minimum, metres.
-        min_m: f64,
-        /// Requested maximum, metres.
-        max_m: f64,
-    },
-    /// `--calibrate-at-m` ended without enough samples from the calibrated peer.
-    #[error("calibration: {samples} samples from peer {peer} (need at least {needed})")]
-    CalibrationStarved {
-        /// The calibrated peer.
-        peer: u32,
-        /// Samples received from it.
-        samples: usize,
-        /// Samples needed.
-        needed: usize,
-    },
-    /// Baud rate of zero.
-    #[error("invalid baud rate {baud}")]
-    InvalidBaud {
-        /// The rejected baud rate, bit/s.
-        baud: u32,
-    },
-    /// The serial port could not be opened.
-    #[error("cannot open {port}: {source}")]
-    Open {
-        /// Device path.
-        port: String,
-        /// Underlying error.
-        source: std::io::Error,
-    },
-    /// Writing to the monitor output failed.
-    #[error("output: {0}")]
-    Output(#[from] std::io::Error),
-    /// The reader thread could not be spawned or panicked.
-    #[error("reader thread: {0}")]
-    Thread(String),
 }

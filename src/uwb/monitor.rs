@@ -18,14 +18,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{RecvTimeoutError, sync_channel};
 use std::time::{Duration, Instant};
 
-use super::UwbError;
-use super::decoder::Protocol;
+use super::error::UwbError;
 use super::limits::RangeLimits;
 use super::reader::{
     PortOpener, ReaderEvent, ReaderStats, SerialOpener, UnlistedPeers, UwbPortConfig,
     spawn_reader_with,
 };
-use super::sample::{NodeRole, PeerId, RangeSample};
+use super::sample::{NodeRole, PeerId, Protocol, RangeSample};
 
 /// Options of the `uwb` subcommand.
 #[derive(Debug, Clone, PartialEq)]

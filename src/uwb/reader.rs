@@ -21,11 +21,11 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
 
-use super::UwbError;
-use super::decoder::{Protocol, RangeDecoder, UwbCounters};
+use super::decoder::{RangeDecoder, UwbCounters};
 use super::dwm1001::{Dwm1001Link, Dwm1001Mode, StartupPhase};
+use super::error::UwbError;
 use super::limits::RangeLimits;
-use super::sample::{PeerId, RangeSample};
+use super::sample::{PeerId, Protocol, RangeSample};
 
 /// Where the reader delivers samples: a bounded channel (every sample, the newest dropped when
 /// full) or a `watch` (latest wins: what a control loop that samples once per period needs).

@@ -6,9 +6,10 @@
 
 use std::fmt::Write as _;
 
+use super::DecodeError;
+use super::error::ErrorClass;
 use super::sample::{PeerId, RawRange, RawRangeSample, SignalQuality};
 use super::scan::{LineDecoder, LineFormat};
-use super::{DecodeError, ErrorClass};
 
 /// Longest line kept, bytes.
 pub const LINE_CAPACITY: usize = 512;

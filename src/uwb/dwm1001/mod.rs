@@ -32,7 +32,8 @@ pub use tlv::{
     TlvTagRange, encode_tlv,
 };
 
-use super::{DecodeError, ErrorClass};
+use super::DecodeError;
+use super::error::ErrorClass;
 
 /// UART baud rate, bit/s (8N1).
 pub const BAUD: u32 = 115_200;

@@ -1,4 +1,5 @@
-//! A small seeded random source for simulation: xoshiro256** seeded through SplitMix64, with
+//! A small seeded random source for simulation (a leaf: the plant models, both simulators and the
+//! SITL draw from it; `crate::sim::rng` re-exports it): xoshiro256** seeded through SplitMix64, with
 //! Gaussian samples by the Box–Muller transform.
 //!
 //! Why ours and not `rand`: simulations, golden files and Monte-Carlo statistics must give the same
