@@ -15,13 +15,13 @@ use std::fmt::Write as _;
 use std::io::Write;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{RecvTimeoutError, sync_channel};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, sync_channel};
 use std::time::{Duration, Instant};
 
 use super::error::UwbError;
 use super::limits::RangeLimits;
 use super::reader::{
-    PortOpener, ReaderEvent, ReaderStats, SerialOpener, UnlistedPeers, UwbPortConfig,
+    PortOpener, ReaderEvent, ReaderHandle, ReaderStats, SerialOpener, UnlistedPeers, UwbPortConfig,
     spawn_reader_with,
 };
 use super::sample::{NodeRole, PeerId, Protocol, RangeSample};
@@ -150,6 +150,7 @@ impl PeerTable {
         } else {
             "disconnected"
         };
+        // `writeln!` into a String cannot fail (here and below).
         let _ = writeln!(
             s,
             "t={:.1}s {state}, {} peer(s)",
@@ -157,6 +158,7 @@ impl PeerTable {
             self.peers.len()
         );
         if !self.peers.is_empty() {
+            // Cannot fail: a String sink.
             let _ = writeln!(
                 s,
                 "  {:>10} {:>8} {:>9} {:>8} {:>8} {:>7} {:>7} {:>4} {:>7}",
@@ -172,6 +174,7 @@ impl PeerTable {
             };
             let age_ms = now.saturating_sub(p.last_rx).as_millis();
             let qf = p.quality_pct.map_or_else(|| "-".into(), |q| q.to_string());
+            // Cannot fail: a String sink.
             let _ = writeln!(
                 s,
                 "  {:>10} {:>8} {:>9.3} {:>8.1} {:>8} {:>7} {:>7} {:>4} {:>7}",
@@ -189,6 +192,7 @@ impl PeerTable {
         }
         let c = &stats.decoder;
         let l = &c.limits;
+        // Cannot fail: a String sink.
         let _ = writeln!(
             s,
             "  frames {} | errors: checksum {} length {} syntax {} overflow {} device {} corrupt {} | \
@@ -386,21 +390,7 @@ pub fn run_monitor_with<O: PortOpener + 'static>(
 ) -> Result<ReaderStats, UwbError> {
     let config = opts.port_config();
     let printer = Printer { json: opts.json };
-    if opts.json {
-        let start = serde_json::json!({
-            "type": "start",
-            "port": config.port,
-            "baud": config.baud,
-            "protocol": config.protocol.to_string(),
-        });
-        writeln!(out, "{start}")?;
-    } else {
-        writeln!(
-            out,
-            "# rangedock uwb: {} at {} bit/s, protocol {}",
-            config.port, config.baud, config.protocol
-        )?;
-    }
+    print_start(out, &config, opts.json)?;
     let (tx, rx) = sync_channel(1024);
     let (ev_tx, ev_rx) = std::sync::mpsc::channel();
     let reader_stop = Arc::new(AtomicBool::new(false));
@@ -409,91 +399,161 @@ pub fn run_monitor_with<O: PortOpener + 'static>(
         opener,
         config,
         tx,
+        // The receiver lives until the reader is joined below; a failed send means the monitor
+        // is already returning, with nothing left to print the event to.
         move |e| drop(ev_tx.send(e)),
         Arc::clone(&reader_stop),
         epoch,
     )?;
-    let mut table = PeerTable::default();
-    let mut collector = Collector {
-        calibration: opts.calibrate,
-        ranges: Vec::new(),
+    let mut live = Live {
+        printer,
+        table: PeerTable::default(),
+        collector: Collector {
+            calibration: opts.calibrate,
+            ranges: Vec::new(),
+        },
+        epoch,
+        window_start: epoch.elapsed(),
     };
-    let mut window_start = epoch.elapsed();
-    let result = (|| -> Result<(), UwbError> {
+    let result = live.watch(&rx, &ev_rx, &handle, opts.report_interval, out, stop);
+    reader_stop.store(true, Ordering::Relaxed);
+    let stats = handle.join()?;
+    live.drain(&rx, &ev_rx, out)?;
+    live.report(out, epoch.elapsed(), &stats)?;
+    result?;
+    if let Some(c) = live.collector.calibration {
+        print_calibration(out, &c, &live.collector.ranges, opts.json)?;
+    }
+    Ok(stats)
+}
+
+/// The first line: port, baud rate and protocol.
+fn print_start(out: &mut impl Write, config: &UwbPortConfig, json: bool) -> std::io::Result<()> {
+    if json {
+        let start = serde_json::json!({
+            "type": "start",
+            "port": config.port,
+            "baud": config.baud,
+            "protocol": config.protocol.to_string(),
+        });
+        writeln!(out, "{start}")
+    } else {
+        writeln!(
+            out,
+            "# rangedock uwb: {} at {} bit/s, protocol {}",
+            config.port, config.baud, config.protocol
+        )
+    }
+}
+
+/// The bias estimate of `rangedock uwb --calibrate-at-m`, or why there is none.
+fn print_calibration(
+    out: &mut impl Write,
+    c: &Calibration,
+    ranges: &[f64],
+    json: bool,
+) -> Result<(), UwbError> {
+    let Some(estimate) = super::calibrate::estimate_bias(ranges, c.distance_m) else {
+        return Err(UwbError::CalibrationStarved {
+            peer: c.peer.0,
+            samples: ranges.len(),
+            needed: super::calibrate::MIN_SAMPLES,
+        });
+    };
+    if json {
+        writeln!(out, "{}", estimate.to_json(c.peer.0))?;
+    } else {
+        out.write_all(estimate.report(c.peer).as_bytes())?;
+    }
+    out.flush()?;
+    Ok(())
+}
+
+/// What the monitor keeps while the reader runs.
+struct Live {
+    printer: Printer,
+    table: PeerTable,
+    collector: Collector,
+    epoch: Instant,
+    window_start: Duration,
+}
+
+impl Live {
+    /// Prints samples, events and a report every `interval` until `stop` or the reader ends.
+    fn watch(
+        &mut self,
+        rx: &Receiver<RangeSample>,
+        ev_rx: &Receiver<ReaderEvent>,
+        handle: &ReaderHandle,
+        interval: Duration,
+        out: &mut impl Write,
+        stop: &AtomicBool,
+    ) -> Result<(), UwbError> {
         while !stop.load(Ordering::Relaxed) {
-            let now = epoch.elapsed();
-            let due = window_start.saturating_add(opts.report_interval);
+            let now = self.epoch.elapsed();
+            let due = self.window_start.saturating_add(interval);
             // Short waits keep the stop flag responsive.
             let wait = due.saturating_sub(now).min(Duration::from_millis(100));
             match rx.recv_timeout(wait) {
                 Ok(s) => {
-                    table.record(&s);
-                    collector.record(&s);
-                    printer.sample(out, &s)?;
+                    self.sample(out, &s)?;
                     // Everything already decoded, then one flush: live when piped.
                     for s in rx.try_iter() {
-                        table.record(&s);
-                        collector.record(&s);
-                        printer.sample(out, &s)?;
+                        self.sample(out, &s)?;
                     }
                     out.flush()?;
                 }
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => break,
             }
-            for e in ev_rx.try_iter() {
-                printer.event(out, &e, epoch.elapsed())?;
-            }
-            let now = epoch.elapsed();
+            self.events(ev_rx, out)?;
+            let now = self.epoch.elapsed();
             if now >= due {
-                printer.report(
-                    out,
-                    &mut table,
-                    now,
-                    now.saturating_sub(window_start),
-                    &handle.stats(),
-                )?;
-                window_start = now;
+                self.report(out, now, &handle.stats())?;
             }
         }
         Ok(())
-    })();
-    reader_stop.store(true, Ordering::Relaxed);
-    let stats = handle.join()?;
-    for s in rx.try_iter() {
-        table.record(&s);
-        collector.record(&s);
-        printer.sample(out, &s)?;
     }
-    for e in ev_rx.try_iter() {
-        printer.event(out, &e, epoch.elapsed())?;
+
+    fn sample(&mut self, out: &mut impl Write, s: &RangeSample) -> std::io::Result<()> {
+        self.table.record(s);
+        self.collector.record(s);
+        self.printer.sample(out, s)
     }
-    let now = epoch.elapsed();
-    printer.report(
-        out,
-        &mut table,
-        now,
-        now.saturating_sub(window_start),
-        &stats,
-    )?;
-    result?;
-    if let Some(c) = collector.calibration {
-        let Some(estimate) = super::calibrate::estimate_bias(&collector.ranges, c.distance_m)
-        else {
-            return Err(UwbError::CalibrationStarved {
-                peer: c.peer.0,
-                samples: collector.ranges.len(),
-                needed: super::calibrate::MIN_SAMPLES,
-            });
-        };
-        if opts.json {
-            writeln!(out, "{}", estimate.to_json(c.peer.0))?;
-        } else {
-            out.write_all(estimate.report(c.peer).as_bytes())?;
+
+    fn events(&self, ev_rx: &Receiver<ReaderEvent>, out: &mut impl Write) -> std::io::Result<()> {
+        for e in ev_rx.try_iter() {
+            self.printer.event(out, &e, self.epoch.elapsed())?;
         }
-        out.flush()?;
+        Ok(())
     }
-    Ok(stats)
+
+    /// What is left in the channels once the reader has stopped.
+    fn drain(
+        &mut self,
+        rx: &Receiver<RangeSample>,
+        ev_rx: &Receiver<ReaderEvent>,
+        out: &mut impl Write,
+    ) -> std::io::Result<()> {
+        for s in rx.try_iter() {
+            self.sample(out, &s)?;
+        }
+        self.events(ev_rx, out)
+    }
+
+    /// The report of the window ending at `now`; starts the next window.
+    fn report(
+        &mut self,
+        out: &mut impl Write,
+        now: Duration,
+        stats: &ReaderStats,
+    ) -> std::io::Result<()> {
+        let window = now.saturating_sub(self.window_start);
+        self.printer
+            .report(out, &mut self.table, now, window, stats)?;
+        self.window_start = now;
+        Ok(())
+    }
 }
 
 #[cfg(test)]

@@ -312,9 +312,11 @@ pub fn encode_dw1000_line(r: &Dw1000Range) -> String {
 pub fn encode_trek_line(t: &TrekLine) -> String {
     let mut s = format!("{} {:02x}", t.kind.as_str(), t.mask);
     for r in t.ranges_mm {
+        // Cannot fail: a String sink.
         let _ = write!(s, " {r:08x}");
     }
     for tok in &t.tail {
+        // Cannot fail: a String sink.
         let _ = write!(s, " {tok}");
     }
     s.push_str("\r\n");

@@ -292,6 +292,7 @@ impl LineFormat for ShellRecord {
 pub type ShellDecoder = LineDecoder<ShellRecord>;
 
 fn put_xyz(s: &mut String, p: &[f64; 3]) {
+    // Cannot fail: a String sink.
     let _ = write!(s, "{:.2},{:.2},{:.2}", p[0], p[1], p[2]);
 }
 
@@ -299,13 +300,16 @@ fn put_xyz(s: &mut String, p: &[f64; 3]) {
 pub fn encode_dist_line(d: &DistLine) -> String {
     let mut s = format!("DIST,{}", d.declared);
     for a in &d.anchors {
+        // Cannot fail: a String sink.
         let _ = write!(s, ",AN{},{:04X},", a.index, a.addr);
         put_xyz(&mut s, &a.anchor_pos_m);
+        // Cannot fail: a String sink.
         let _ = write!(s, ",{:.2}", a.distance_m);
     }
     if let Some(p) = &d.position {
         s.push_str(",POS,");
         put_xyz(&mut s, &p.pos_m);
+        // Cannot fail: a String sink.
         let _ = write!(s, ",{}", p.qf_pct);
     }
     s.push_str("\r\n");
@@ -316,6 +320,7 @@ pub fn encode_dist_line(d: &DistLine) -> String {
 pub fn encode_lep_line(p: &ShellPosition) -> String {
     let mut s = String::from("POS,");
     put_xyz(&mut s, &p.pos_m);
+    // Cannot fail: a String sink.
     let _ = write!(s, ",{}\r\n", p.qf_pct);
     s
 }
@@ -328,6 +333,7 @@ pub fn encode_les_line(l: &LesLine) -> String {
         .map(|e| {
             let mut s = format!("{:04X}[", e.addr);
             put_xyz(&mut s, &e.anchor_pos_m);
+            // Cannot fail: a String sink.
             let _ = write!(s, "]={:.2}", e.distance_m);
             s
         })
@@ -338,6 +344,7 @@ pub fn encode_les_line(l: &LesLine) -> String {
     if let Some(p) = &l.estimate {
         let mut s = String::from("est[");
         put_xyz(&mut s, &p.pos_m);
+        // Cannot fail: a String sink.
         let _ = write!(s, ",{}]", p.qf_pct);
         parts.push(s);
     }
