@@ -197,11 +197,6 @@ impl Rssi {
     pub fn dbm(self) -> f64 {
         -f64::from(self.0) / 2.0
     }
-
-    /// Nearest raw byte for a power in dBm (clamped to 0 … −127.5 dBm).
-    pub fn from_dbm(dbm: f64) -> Self {
-        Self((-dbm * 2.0).round().clamp(0.0, 255.0) as u8)
-    }
 }
 
 /// One node block of a NodeFrame2 (13 B).
@@ -221,6 +216,19 @@ pub struct Node2 {
     pub system_time_ms: u32,
     /// Reserved bytes, kept for byte-exact re-encoding.
     pub reserved: [u8; 2],
+}
+
+impl Node2 {
+    /// The role, id, distance and powers: the block a NodeFrame3 node has.
+    pub fn range_block(&self) -> Node3 {
+        Node3 {
+            role: self.role,
+            id: self.id,
+            distance_mm: self.distance_mm,
+            fp_rssi: self.fp_rssi,
+            rx_rssi: self.rx_rssi,
+        }
+    }
 }
 
 /// NodeFrame2 (`55 04`), length 120 + 13·N.
@@ -366,26 +374,14 @@ impl NlinkFrame {
     pub fn raw_ranges(&self, out: &mut Vec<RawRangeSample>) {
         match self {
             // Per-measurement time: ranges can be older than the frame.
-            Self::NodeFrame2(f) => out.extend(f.nodes.iter().map(|n| {
-                node_sample(
-                    n.role,
-                    n.id,
-                    n.distance_mm,
-                    n.fp_rssi,
-                    n.rx_rssi,
-                    n.system_time_ms,
-                )
-            })),
-            Self::NodeFrame3(f) => out.extend(f.nodes.iter().map(|n| {
-                node_sample(
-                    n.role,
-                    n.id,
-                    n.distance_mm,
-                    n.fp_rssi,
-                    n.rx_rssi,
-                    f.system_time_ms,
-                )
-            })),
+            Self::NodeFrame2(f) => out.extend(
+                f.nodes
+                    .iter()
+                    .map(|n| node_sample(&n.range_block(), n.system_time_ms)),
+            ),
+            Self::NodeFrame3(f) => {
+                out.extend(f.nodes.iter().map(|n| node_sample(n, f.system_time_ms)))
+            }
             Self::TagFrame0(f) => {
                 out.extend(
                     f.dis_mm
@@ -405,23 +401,16 @@ impl NlinkFrame {
     }
 }
 
-/// The range of one NodeFrame2 / NodeFrame3 node block, timed `time_ms`.
-fn node_sample(
-    role: NodeRole,
-    id: u8,
-    distance_mm: i32,
-    fp: Rssi,
-    rx: Rssi,
-    time_ms: u32,
-) -> RawRangeSample {
+/// The range of one node block, timed `time_ms`.
+fn node_sample(n: &Node3, time_ms: u32) -> RawRangeSample {
     RawRangeSample {
-        peer: PeerId(u32::from(id)),
-        peer_role: Some(role),
-        range: distance(distance_mm),
+        peer: PeerId(u32::from(n.id)),
+        peer_role: Some(n.role),
+        range: distance(n.distance_mm),
         module_time_ms: Some(time_ms),
         signal: Some(SignalQuality {
-            fp_rssi_dbm: Some(fp.dbm()),
-            rx_rssi_dbm: Some(rx.dbm()),
+            fp_rssi_dbm: Some(n.fp_rssi.dbm()),
+            rx_rssi_dbm: Some(n.rx_rssi.dbm()),
             quality_pct: None,
         }),
     }
@@ -627,19 +616,13 @@ fn read_node3(c: &mut Cursor<'_>) -> Option<Node3> {
 
 /// A NodeFrame2 block: a NodeFrame3 block, then the measurement time and 2 reserved bytes.
 fn read_node2(c: &mut Cursor<'_>) -> Option<Node2> {
-    let Node3 {
-        role,
-        id,
-        distance_mm,
-        fp_rssi,
-        rx_rssi,
-    } = read_node3(c)?;
+    let b = read_node3(c)?;
     Some(Node2 {
-        role,
-        id,
-        distance_mm,
-        fp_rssi,
-        rx_rssi,
+        role: b.role,
+        id: b.id,
+        distance_mm: b.distance_mm,
+        fp_rssi: b.fp_rssi,
+        rx_rssi: b.rx_rssi,
         system_time_ms: c.u32()?,
         reserved: c.take()?,
     })
@@ -714,17 +697,10 @@ fn put_blocks<N>(out: &mut Vec<u8>, nodes: &[N], put: impl Fn(&mut Vec<u8>, &N))
 }
 
 /// Role, id, i24 distance and the two powers: the start of every NodeFrame2 / 3 block.
-fn put_range_block(
-    out: &mut Vec<u8>,
-    role: NodeRole,
-    id: u8,
-    distance_mm: i32,
-    fp: Rssi,
-    rx: Rssi,
-) {
-    out.extend_from_slice(&[role.0, id]);
-    put_i24(out, distance_mm);
-    out.extend_from_slice(&[fp.0, rx.0]);
+fn put_range_block(out: &mut Vec<u8>, n: &Node3) {
+    out.extend_from_slice(&[n.role.0, n.id]);
+    put_i24(out, n.distance_mm);
+    out.extend_from_slice(&[n.fp_rssi.0, n.rx_rssi.0]);
 }
 
 /// Writes the length field (bytes 2–3) and appends the sum checksum.
@@ -759,7 +735,7 @@ pub fn encode_node_frame2(f: &NodeFrame2) -> Vec<u8> {
     out.extend_from_slice(&f.reserved_106);
     out.extend_from_slice(&f.voltage_mv.to_le_bytes());
     put_blocks(&mut out, nodes, |out, n| {
-        put_range_block(out, n.role, n.id, n.distance_mm, n.fp_rssi, n.rx_rssi);
+        put_range_block(out, &n.range_block());
         out.extend_from_slice(&n.system_time_ms.to_le_bytes());
         out.extend_from_slice(&n.reserved);
     });
@@ -775,9 +751,7 @@ pub fn encode_node_frame3(f: &NodeFrame3) -> Vec<u8> {
     out.extend_from_slice(&f.system_time_ms.to_le_bytes());
     out.extend_from_slice(&f.reserved_14);
     out.extend_from_slice(&f.voltage_mv.to_le_bytes());
-    put_blocks(&mut out, nodes, |out, n| {
-        put_range_block(out, n.role, n.id, n.distance_mm, n.fp_rssi, n.rx_rssi);
-    });
+    put_blocks(&mut out, nodes, put_range_block);
     finish_variable(out)
 }
 
