@@ -14,7 +14,7 @@ use crate::docking::{
     RobustParams, Shaping, SurveyParams, TriggerParams, TriggerPolicy,
 };
 use crate::geometry::{Dimension, Ned};
-use crate::plant::{PlantParams, PositionErrorParams};
+use crate::plant::{PlantParams, PositionErrorParams, RangeModelParams};
 
 /// Why a mission file was not accepted. Messages are one line and name the key.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -859,6 +859,19 @@ pub struct SimWorld {
 }
 
 impl SimWorld {
+    /// The simulated tag's range model: this world's bias, noise, outliers and rate, no dropouts.
+    pub fn range_model_params(&self) -> RangeModelParams {
+        RangeModelParams {
+            bias_m: self.range_bias_m,
+            noise_std_m: self.range_noise_std_m,
+            outlier_probability: self.outlier_probability,
+            outlier_min_m: self.outlier_min_m,
+            outlier_max_m: self.outlier_max_m,
+            dropout_probability: 0.0,
+            rate_hz: self.range_rate_hz,
+        }
+    }
+
     /// Checks the values that flags may override.
     pub fn validate(&self) -> Result<(), MissionError> {
         non_negative("sim.range_noise_std_m", self.range_noise_std_m)?;

@@ -9,8 +9,8 @@
 
 use super::mission::{FormationMission, FormationWorld};
 use super::{AgentInput, AgentOutput, AgentState, FormationAgent, FormationStepError, NodeId};
-use crate::geometry::Ned;
-use crate::plant::{PositionEstimate, RangeModel, RangeModelParams, Vehicle, substeps};
+use crate::geometry::{Dimension, Ned};
+use crate::plant::{PositionEstimate, RangeModel, Vehicle, substeps};
 use crate::rng::SimRng;
 
 const RANGE_STREAM: u64 = 1000;
@@ -97,23 +97,94 @@ pub fn run_with_faults(
     world: &FormationWorld,
     faults: &Faults,
 ) -> Result<FormationOutcome, FormationSimError> {
-    let dimension = mission.dimension;
     let gains = *mission.gains();
     let period_s = gains.period_s;
     let w = &world.world;
     let steps = (w.duration_s / period_s).round().max(1.0) as usize;
     let substeps = substeps(period_s);
     let dt = period_s / f64::from(substeps);
-    let range_params = RangeModelParams {
-        bias_m: w.range_bias_m,
-        noise_std_m: w.range_noise_std_m,
-        outlier_probability: w.outlier_probability,
-        outlier_min_m: w.outlier_min_m,
-        outlier_max_m: w.outlier_max_m,
-        dropout_probability: 0.0,
-        rate_hz: w.range_rate_hz,
-    };
-    let mut agents: Vec<SimAgent> = mission
+    let mut agents = build_agents(mission, world, steps);
+    let ids: Vec<NodeId> = mission.agents.iter().map(|a| a.id).collect();
+    let order = mission.graph.topological_order();
+    let mut message_rng = SimRng::derive(w.seed, MESSAGE_STREAM);
+    let mut in_flight: Vec<InFlight> = Vec::new();
+
+    for k in 0..steps {
+        let t = k as f64 * period_s;
+        let truths: Vec<Ned> = agents.iter().map(|a| a.vehicle.position_m).collect();
+        let position_of = |id: NodeId| {
+            if id.is_landmark() {
+                w.landmark_m
+            } else {
+                ids.iter()
+                    .position(|&i| i == id)
+                    .map_or(w.landmark_m, |j| truths[j])
+            }
+        };
+        let mut commands = vec![Ned::zeros(); agents.len()];
+        for &i in &order {
+            // Deliver what has arrived by now (with no delay: this instant's leaders' states).
+            deliver_arrived(&mut in_flight, &mut agents, t);
+            let a = &mut agents[i];
+            let truth = truths[i];
+            if faults.is_stopped(a.trace.id, t) {
+                // A stopped service: no step, no broadcast, the vehicle hovers.
+                a.trace.record(truth);
+                continue;
+            }
+            let sensed = Sensing {
+                odometry_noise_std_m: w.odometry_noise_std_m,
+                dimension: mission.dimension,
+                position_of: &position_of,
+            };
+            let output = a.step(k, t, truth, &sensed)?;
+            commands[i] = output.velocity_m_s;
+            for to in (0..ids.len()).filter(|&to| to != i) {
+                if world.message_loss_probability > 0.0
+                    && message_rng.bernoulli(world.message_loss_probability)
+                {
+                    continue;
+                }
+                in_flight.push(InFlight {
+                    deliver_at_s: t + world.message_delay_s,
+                    to,
+                    state: output.broadcast,
+                });
+            }
+        }
+        for (a, command) in agents.iter_mut().zip(&commands) {
+            for _ in 0..substeps {
+                a.vehicle.step(command, dt);
+                a.estimate.advance(dt);
+            }
+        }
+    }
+
+    Ok(FormationOutcome {
+        period_s,
+        max_speed_m_s: gains.max_speed_m_s,
+        landmark_m: w.landmark_m,
+        seed: w.seed,
+        agents: agents.into_iter().map(|a| a.trace).collect(),
+    })
+}
+
+impl Faults {
+    /// Whether agent `id`'s service has stopped by `t`.
+    fn is_stopped(&self, id: NodeId, t: f64) -> bool {
+        self.stopped_from_s
+            .iter()
+            .any(|&(stopped, from)| stopped == id && t >= from - 1e-9)
+    }
+}
+
+/// Every agent with its vehicle, position estimate and one range model per in-neighbour, each
+/// drawing from its own seeded stream.
+fn build_agents(mission: &FormationMission, world: &FormationWorld, steps: usize) -> Vec<SimAgent> {
+    let w = &world.world;
+    let range_params = w.range_model_params();
+    let dimension = mission.dimension;
+    mission
         .agents
         .iter()
         .enumerate()
@@ -149,122 +220,94 @@ pub fn run_with_faults(
                 },
             }
         })
-        .collect();
-    let ids: Vec<NodeId> = mission.agents.iter().map(|a| a.id).collect();
-    let order = mission.graph.topological_order();
-    let mut message_rng = SimRng::derive(w.seed, MESSAGE_STREAM);
-    let mut in_flight: Vec<InFlight> = Vec::new();
+        .collect()
+}
 
-    for k in 0..steps {
-        let t = k as f64 * period_s;
-        let truths: Vec<Ned> = agents.iter().map(|a| a.vehicle.position_m).collect();
-        let position_of = |id: NodeId| {
-            if id.is_landmark() {
-                w.landmark_m
-            } else {
-                ids.iter()
-                    .position(|&i| i == id)
-                    .map_or(w.landmark_m, |j| truths[j])
+/// Moves every message due by `t` into its receiver's inbox (the newest state per sender).
+fn deliver_arrived(in_flight: &mut Vec<InFlight>, agents: &mut [SimAgent], t: f64) {
+    in_flight.retain(|m| {
+        if m.deliver_at_s <= t + 1e-9 {
+            let inbox = &mut agents[m.to].inbox;
+            match inbox.iter_mut().find(|s| s.id == m.state.id) {
+                Some(s) if s.time_s < m.state.time_s => *s = m.state,
+                Some(_) => {}
+                None => inbox.push(m.state),
+            }
+            false
+        } else {
+            true
+        }
+    });
+}
+
+/// What an agent's sensors need of the world at one instant.
+struct Sensing<'a> {
+    odometry_noise_std_m: f64,
+    dimension: Dimension,
+    /// True position of a peer (the landmark or another agent) now.
+    position_of: &'a dyn Fn(NodeId) -> Ned,
+}
+
+impl AgentTrace {
+    /// Records the true position at one t_k.
+    fn record(&mut self, truth: Ned) {
+        self.positions_m.push(truth);
+        self.errors_m.push((truth - self.target_m).norm());
+    }
+}
+
+impl SimAgent {
+    /// Step `k` at `t` of a running agent at `truth`: odometry, new ranges, the law, the trace.
+    fn step(
+        &mut self,
+        k: usize,
+        t: f64,
+        truth: Ned,
+        sensed: &Sensing<'_>,
+    ) -> Result<AgentOutput, FormationSimError> {
+        let estimate = self.estimate.read(&truth);
+        let displacement = match self.previous_estimate {
+            None => Ned::zeros(),
+            Some(previous) => {
+                let noise =
+                    Ned::from_fn(|_, _| self.odometry_rng.normal(sensed.odometry_noise_std_m));
+                estimate - previous + sensed.dimension.project(noise)
             }
         };
-        let mut commands = vec![Ned::zeros(); agents.len()];
-        for &i in &order {
-            // Deliver what has arrived by now (with no delay: this instant's leaders' states).
-            in_flight.retain(|m| {
-                if m.deliver_at_s <= t + 1e-9 {
-                    let inbox = &mut agents[m.to].inbox;
-                    match inbox.iter_mut().find(|s| s.id == m.state.id) {
-                        Some(s) if s.time_s < m.state.time_s => *s = m.state,
-                        Some(_) => {}
-                        None => inbox.push(m.state),
-                    }
-                    false
-                } else {
-                    true
-                }
-            });
-            let a = &mut agents[i];
-            let truth = truths[i];
-            let stopped = faults
-                .stopped_from_s
-                .iter()
-                .any(|&(id, from)| id == a.trace.id && t >= from - 1e-9);
-            if stopped {
-                // A stopped service: no step, no broadcast, the vehicle hovers.
-                a.trace.positions_m.push(truth);
-                a.trace.errors_m.push((truth - a.trace.target_m).norm());
-                continue;
-            }
-            let estimate = a.estimate.read(&truth);
-            let displacement = match a.previous_estimate {
-                None => Ned::zeros(),
-                Some(previous) => {
-                    let noise = Ned::from_fn(|_, _| a.odometry_rng.normal(w.odometry_noise_std_m));
-                    estimate - previous + dimension.project(noise)
-                }
-            };
-            a.previous_estimate = Some(estimate);
-            let mut ranges = Vec::with_capacity(a.ranges.len());
-            for (peer, model, last) in &mut a.ranges {
-                let true_range = (truth - position_of(*peer)).norm();
-                if let Some(r) = model.latest_at(true_range, t)
-                    && *last != Some(r.measured_at_s)
-                {
-                    *last = Some(r.measured_at_s);
-                    ranges.push(super::RangeSample {
-                        peer: *peer,
-                        range_m: r.range_m,
-                    });
-                }
-            }
-            let output = a
-                .agent
-                .step(&AgentInput {
-                    time_s: t,
-                    displacement_m: displacement,
-                    ranges: &ranges,
-                    neighbors: &a.inbox,
-                })
-                .map_err(|source| FormationSimError::Core {
-                    agent: a.trace.id,
-                    step: k as u64,
-                    source,
-                })?;
-            if output.hold.is_some() {
-                a.trace.held_steps += 1;
-            }
-            a.trace.positions_m.push(truth);
-            a.trace.errors_m.push((truth - a.trace.target_m).norm());
-            a.trace.last_output = Some(output);
-            commands[i] = output.velocity_m_s;
-            for to in (0..ids.len()).filter(|&to| to != i) {
-                if world.message_loss_probability > 0.0
-                    && message_rng.bernoulli(world.message_loss_probability)
-                {
-                    continue;
-                }
-                in_flight.push(InFlight {
-                    deliver_at_s: t + world.message_delay_s,
-                    to,
-                    state: output.broadcast,
+        self.previous_estimate = Some(estimate);
+        let mut ranges = Vec::with_capacity(self.ranges.len());
+        for (peer, model, last) in &mut self.ranges {
+            let true_range = (truth - (sensed.position_of)(*peer)).norm();
+            if let Some(r) = model.latest_at(true_range, t)
+                && *last != Some(r.measured_at_s)
+            {
+                *last = Some(r.measured_at_s);
+                ranges.push(super::RangeSample {
+                    peer: *peer,
+                    range_m: r.range_m,
                 });
             }
         }
-        for (a, command) in agents.iter_mut().zip(&commands) {
-            for _ in 0..substeps {
-                a.vehicle.step(command, dt);
-                a.estimate.advance(dt);
-            }
+        let output = self
+            .agent
+            .step(&AgentInput {
+                time_s: t,
+                displacement_m: displacement,
+                ranges: &ranges,
+                neighbors: &self.inbox,
+            })
+            .map_err(|source| FormationSimError::Core {
+                agent: self.trace.id,
+                step: k as u64,
+                source,
+            })?;
+        if output.hold.is_some() {
+            self.trace.held_steps += 1;
         }
+        self.trace.record(truth);
+        self.trace.last_output = Some(output);
+        Ok(output)
     }
-
-    Ok(FormationOutcome {
-        period_s,
-        max_speed_m_s: gains.max_speed_m_s,
-        landmark_m: w.landmark_m,
-        seed: w.seed,
-        agents: agents.into_iter().map(|a| a.trace).collect(),
-    })
 }
 
 /// The per-agent figures of issue #9's JSON.

@@ -9,9 +9,9 @@ pub mod monte_carlo;
 pub use crate::rng;
 
 use crate::docking::{Docking, StepError, StepInput, StepOutput};
-use crate::geometry::Ned;
+use crate::geometry::{Dimension, Ned};
 use crate::mission::{Mission, SimWorld};
-use crate::plant::{PositionEstimate, RangeModel, RangeModelParams, Vehicle, substeps};
+use crate::plant::{PositionEstimate, RangeModel, Vehicle, substeps};
 use crate::rng::SimRng;
 
 /// Independent random streams, so that enabling one noise source leaves the others' draws
@@ -75,38 +75,15 @@ pub fn run(mission: &Mission, world: &SimWorld) -> Result<SimOutcome, SimError> 
     let target_m = world.landmark_m + dimension.project(params.offset_m);
     let substeps = substeps(period_s);
     let dt = period_s / f64::from(substeps);
-
-    let mut range_model = RangeModel::new(
-        RangeModelParams {
-            bias_m: world.range_bias_m,
-            noise_std_m: world.range_noise_std_m,
-            outlier_probability: world.outlier_probability,
-            outlier_min_m: world.outlier_min_m,
-            outlier_max_m: world.outlier_max_m,
-            dropout_probability: 0.0,
-            rate_hz: world.range_rate_hz,
-        },
-        SimRng::derive(world.seed, RANGE_STREAM),
-    );
-    let mut odometry_rng = SimRng::derive(world.seed, ODOMETRY_STREAM);
-    let mut estimate = PositionEstimate::new(
-        world.position_error,
-        dimension,
-        SimRng::derive(world.seed, POSITION_STREAM),
-    );
-    let mut vehicle = Vehicle::new(world.plant, dimension.project(world.start_m));
+    let mut plant = Plant::new(world, dimension);
     let mut law = Docking::new(*params, mission.estimator);
     let mut trajectory = Vec::with_capacity(steps as usize);
-    let mut previous_estimate: Option<Ned> = None;
-    let mut last_range_time: Option<f64> = None;
 
     for k in 0..steps {
         let t_s = k as f64 * period_s;
-        let truth = vehicle.position_m;
-        let position_estimate = estimate.read(&truth);
-        let reading = range_model.latest_at((truth - world.landmark_m).norm(), t_s);
+        let truth = plant.vehicle.position_m;
         let docking_error_m = (truth - target_m).norm();
-        let Some(reading) = reading else {
+        let Some(input) = plant.sense(t_s, world, mission.range_bias_m) else {
             // No range has ever arrived: nothing to step the law with; hold.
             trajectory.push(TrajectoryPoint {
                 t_s,
@@ -115,43 +92,20 @@ pub fn run(mission: &Mission, world: &SimWorld) -> Result<SimOutcome, SimError> 
                 docking_error_m,
                 output: None,
             });
-            advance(&mut vehicle, &mut estimate, &Ned::zeros(), substeps, dt);
+            plant.advance(&Ned::zeros(), substeps, dt);
             continue;
         };
-        // The known bias (uwb.range_bias_m) comes off before the law sees the range, as in
-        // the service's reader.
-        let range_m = (reading.range_m - mission.range_bias_m).max(0.0);
-        let range_is_new = last_range_time != Some(reading.measured_at_s);
-        last_range_time = Some(reading.measured_at_s);
-        let displacement = match previous_estimate {
-            None => Ned::zeros(),
-            Some(previous) => {
-                let noise = Ned::from_fn(|_, _| odometry_rng.normal(world.odometry_noise_std_m));
-                position_estimate - previous + dimension.project(noise)
-            }
-        };
-        previous_estimate = Some(position_estimate);
         let output = law
-            .step(StepInput {
-                range_m,
-                displacement_m: displacement,
-                range_is_new,
-            })
+            .step(input)
             .map_err(|source| SimError::Core { step: k, source })?;
         trajectory.push(TrajectoryPoint {
             t_s,
             position_m: truth,
-            measured_range_m: range_m,
+            measured_range_m: input.range_m,
             docking_error_m,
             output: Some(output),
         });
-        advance(
-            &mut vehicle,
-            &mut estimate,
-            &output.velocity_m_s,
-            substeps,
-            dt,
-        );
+        plant.advance(&output.velocity_m_s, substeps, dt);
     }
 
     Ok(SimOutcome {
@@ -163,16 +117,73 @@ pub fn run(mission: &Mission, world: &SimWorld) -> Result<SimOutcome, SimError> 
     })
 }
 
-fn advance(
-    vehicle: &mut Vehicle,
-    estimate: &mut PositionEstimate,
-    command: &Ned,
-    substeps: u32,
-    dt: f64,
-) {
-    for _ in 0..substeps {
-        vehicle.step(command, dt);
-        estimate.advance(dt);
+/// The simulated vehicle with its sensors: range, odometry and position estimate, each drawing
+/// from its own seeded stream.
+struct Plant {
+    dimension: Dimension,
+    range_model: RangeModel,
+    odometry_rng: SimRng,
+    estimate: PositionEstimate,
+    vehicle: Vehicle,
+    previous_estimate: Option<Ned>,
+    last_range_time: Option<f64>,
+}
+
+impl Plant {
+    fn new(world: &SimWorld, dimension: Dimension) -> Self {
+        Self {
+            dimension,
+            range_model: RangeModel::new(
+                world.range_model_params(),
+                SimRng::derive(world.seed, RANGE_STREAM),
+            ),
+            odometry_rng: SimRng::derive(world.seed, ODOMETRY_STREAM),
+            estimate: PositionEstimate::new(
+                world.position_error,
+                dimension,
+                SimRng::derive(world.seed, POSITION_STREAM),
+            ),
+            vehicle: Vehicle::new(world.plant, dimension.project(world.start_m)),
+            previous_estimate: None,
+            last_range_time: None,
+        }
+    }
+
+    /// The law's input at `t_s`, or `None` while no range has ever arrived (then the odometry
+    /// is not read either).
+    fn sense(&mut self, t_s: f64, world: &SimWorld, range_bias_m: f64) -> Option<StepInput> {
+        let truth = self.vehicle.position_m;
+        let position_estimate = self.estimate.read(&truth);
+        let reading = self
+            .range_model
+            .latest_at((truth - world.landmark_m).norm(), t_s)?;
+        // The known bias (uwb.range_bias_m) comes off before the law sees the range, as in
+        // the service's reader.
+        let range_m = (reading.range_m - range_bias_m).max(0.0);
+        let range_is_new = self.last_range_time != Some(reading.measured_at_s);
+        self.last_range_time = Some(reading.measured_at_s);
+        let displacement = match self.previous_estimate {
+            None => Ned::zeros(),
+            Some(previous) => {
+                let noise =
+                    Ned::from_fn(|_, _| self.odometry_rng.normal(world.odometry_noise_std_m));
+                position_estimate - previous + self.dimension.project(noise)
+            }
+        };
+        self.previous_estimate = Some(position_estimate);
+        Some(StepInput {
+            range_m,
+            displacement_m: displacement,
+            range_is_new,
+        })
+    }
+
+    /// Flies `command` for one control period in `substeps` steps of `dt`.
+    fn advance(&mut self, command: &Ned, substeps: u32, dt: f64) {
+        for _ in 0..substeps {
+            self.vehicle.step(command, dt);
+            self.estimate.advance(dt);
+        }
     }
 }
 
