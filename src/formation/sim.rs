@@ -9,8 +9,8 @@
 
 use super::mission::{FormationMission, FormationWorld};
 use super::{AgentInput, AgentOutput, AgentState, FormationAgent, FormationStepError, NodeId};
-use crate::geometry::{Dimension, Ned};
-use crate::plant::{PositionEstimate, RangeModel, Vehicle, substeps};
+use crate::geometry::Ned;
+use crate::plant::{Odometry, PositionEstimate, RangeModel, Vehicle, substeps};
 use crate::rng::SimRng;
 
 const RANGE_STREAM: u64 = 1000;
@@ -67,10 +67,9 @@ struct SimAgent {
     agent: FormationAgent,
     vehicle: Vehicle,
     estimate: PositionEstimate,
-    odometry_rng: SimRng,
+    odometry: Odometry,
     /// One range model per in-neighbour, with the time of its last sample.
     ranges: Vec<(NodeId, RangeModel, Option<f64>)>,
-    previous_estimate: Option<Ned>,
     /// Newest delivered state per sender.
     inbox: Vec<AgentState>,
     trace: AgentTrace,
@@ -132,12 +131,7 @@ pub fn run_with_faults(
                 a.trace.record(truth);
                 continue;
             }
-            let sensed = Sensing {
-                odometry_noise_std_m: w.odometry_noise_std_m,
-                dimension: mission.dimension,
-                position_of: &position_of,
-            };
-            let output = a.step(k, t, truth, &sensed)?;
+            let output = a.step(k, t, truth, &position_of)?;
             commands[i] = output.velocity_m_s;
             for to in (0..ids.len()).filter(|&to| to != i) {
                 if world.message_loss_probability > 0.0
@@ -198,7 +192,7 @@ fn build_agents(mission: &FormationMission, world: &FormationWorld, steps: usize
                     dimension,
                     stream(POSITION_STREAM),
                 ),
-                odometry_rng: stream(ODOMETRY_STREAM),
+                odometry: Odometry::new(w.odometry_noise_std_m, dimension, stream(ODOMETRY_STREAM)),
                 ranges: params
                     .neighbors
                     .iter()
@@ -208,7 +202,6 @@ fn build_agents(mission: &FormationMission, world: &FormationWorld, steps: usize
                         (nb.id, RangeModel::new(range_params, rng), None)
                     })
                     .collect(),
-                previous_estimate: None,
                 inbox: Vec::new(),
                 trace: AgentTrace {
                     id: params.id,
@@ -240,14 +233,6 @@ fn deliver_arrived(in_flight: &mut Vec<InFlight>, agents: &mut [SimAgent], t: f6
     });
 }
 
-/// What an agent's sensors need of the world at one instant.
-struct Sensing<'a> {
-    odometry_noise_std_m: f64,
-    dimension: Dimension,
-    /// True position of a peer (the landmark or another agent) now.
-    position_of: &'a dyn Fn(NodeId) -> Ned,
-}
-
 impl AgentTrace {
     /// Records the true position at one t_k.
     fn record(&mut self, truth: Ned) {
@@ -257,27 +242,20 @@ impl AgentTrace {
 }
 
 impl SimAgent {
-    /// Step `k` at `t` of a running agent at `truth`: odometry, new ranges, the law, the trace.
+    /// Step `k` at `t` of a running agent at `truth` (`position_of` gives every peer's true
+    /// position now): odometry, new ranges, the law, the trace.
     fn step(
         &mut self,
         k: usize,
         t: f64,
         truth: Ned,
-        sensed: &Sensing<'_>,
+        position_of: &dyn Fn(NodeId) -> Ned,
     ) -> Result<AgentOutput, FormationSimError> {
         let estimate = self.estimate.read(&truth);
-        let displacement = match self.previous_estimate {
-            None => Ned::zeros(),
-            Some(previous) => {
-                let noise =
-                    Ned::from_fn(|_, _| self.odometry_rng.normal(sensed.odometry_noise_std_m));
-                estimate - previous + sensed.dimension.project(noise)
-            }
-        };
-        self.previous_estimate = Some(estimate);
+        let displacement = self.odometry.displacement(estimate);
         let mut ranges = Vec::with_capacity(self.ranges.len());
         for (peer, model, last) in &mut self.ranges {
-            let true_range = (truth - (sensed.position_of)(*peer)).norm();
+            let true_range = (truth - position_of(*peer)).norm();
             if let Some(r) = model.latest_at(true_range, t)
                 && *last != Some(r.measured_at_s)
             {

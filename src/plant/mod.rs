@@ -6,6 +6,6 @@ pub mod position_estimate;
 pub mod range;
 pub mod vehicle;
 
-pub use position_estimate::{PositionErrorParams, PositionEstimate};
+pub use position_estimate::{Odometry, PositionErrorParams, PositionEstimate};
 pub use range::{RangeModel, RangeModelParams, RangeReading};
 pub use vehicle::{MAX_STEP_S, PlantParams, Vehicle, substeps};

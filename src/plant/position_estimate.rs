@@ -18,9 +18,38 @@ pub struct PositionErrorParams {
     pub drift_m_per_sqrt_s: f64,
 }
 
-impl PositionErrorParams {
-    pub fn is_perfect(&self) -> bool {
-        self.white_std_m == 0.0 && self.markov_std_m == 0.0 && self.drift_m_per_sqrt_s == 0.0
+/// Odometry as a companion computer derives it: the change of the position estimate since the
+/// previous read, plus white noise per axis projected onto the mission's dimension.
+#[derive(Debug, Clone)]
+pub struct Odometry {
+    noise_std_m: f64,
+    dimension: Dimension,
+    rng: SimRng,
+    previous: Option<Ned>,
+}
+
+impl Odometry {
+    /// Odometry with `noise_std_m` per axis, drawing from `rng` (no draw when it is zero).
+    pub fn new(noise_std_m: f64, dimension: Dimension, rng: SimRng) -> Self {
+        Self {
+            noise_std_m,
+            dimension,
+            rng,
+            previous: None,
+        }
+    }
+
+    /// The displacement from the previous read to `estimate`: zero (and no draw) at the first.
+    pub fn displacement(&mut self, estimate: Ned) -> Ned {
+        let displacement = match self.previous {
+            None => Ned::zeros(),
+            Some(previous) => {
+                let noise = Ned::from_fn(|_, _| self.rng.normal(self.noise_std_m));
+                estimate - previous + self.dimension.project(noise)
+            }
+        };
+        self.previous = Some(estimate);
+        displacement
     }
 }
 

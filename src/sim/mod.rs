@@ -11,7 +11,7 @@ pub use crate::rng;
 use crate::docking::{Docking, StepError, StepInput, StepOutput};
 use crate::geometry::{Dimension, Ned};
 use crate::mission::{Mission, SimWorld};
-use crate::plant::{PositionEstimate, RangeModel, Vehicle, substeps};
+use crate::plant::{Odometry, PositionEstimate, RangeModel, Vehicle, substeps};
 use crate::rng::SimRng;
 
 /// Independent random streams, so that enabling one noise source leaves the others' draws
@@ -120,31 +120,31 @@ pub fn run(mission: &Mission, world: &SimWorld) -> Result<SimOutcome, SimError> 
 /// The simulated vehicle with its sensors: range, odometry and position estimate, each drawing
 /// from its own seeded stream.
 struct Plant {
-    dimension: Dimension,
     range_model: RangeModel,
-    odometry_rng: SimRng,
+    odometry: Odometry,
     estimate: PositionEstimate,
     vehicle: Vehicle,
-    previous_estimate: Option<Ned>,
     last_range_time: Option<f64>,
 }
 
 impl Plant {
     fn new(world: &SimWorld, dimension: Dimension) -> Self {
         Self {
-            dimension,
             range_model: RangeModel::new(
                 world.range_model_params(),
                 SimRng::derive(world.seed, RANGE_STREAM),
             ),
-            odometry_rng: SimRng::derive(world.seed, ODOMETRY_STREAM),
+            odometry: Odometry::new(
+                world.odometry_noise_std_m,
+                dimension,
+                SimRng::derive(world.seed, ODOMETRY_STREAM),
+            ),
             estimate: PositionEstimate::new(
                 world.position_error,
                 dimension,
                 SimRng::derive(world.seed, POSITION_STREAM),
             ),
             vehicle: Vehicle::new(world.plant, dimension.project(world.start_m)),
-            previous_estimate: None,
             last_range_time: None,
         }
     }
@@ -162,18 +162,9 @@ impl Plant {
         let range_m = (reading.range_m - range_bias_m).max(0.0);
         let range_is_new = self.last_range_time != Some(reading.measured_at_s);
         self.last_range_time = Some(reading.measured_at_s);
-        let displacement = match self.previous_estimate {
-            None => Ned::zeros(),
-            Some(previous) => {
-                let noise =
-                    Ned::from_fn(|_, _| self.odometry_rng.normal(world.odometry_noise_std_m));
-                position_estimate - previous + self.dimension.project(noise)
-            }
-        };
-        self.previous_estimate = Some(position_estimate);
         Some(StepInput {
             range_m,
-            displacement_m: displacement,
+            displacement_m: self.odometry.displacement(position_estimate),
             range_is_new,
         })
     }

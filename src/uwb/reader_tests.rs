@@ -7,6 +7,26 @@ use std::sync::mpsc::{Receiver, sync_channel};
 
 const WAIT: Duration = Duration::from_secs(10);
 
+/// A reader on `opener` delivering to `tx`, with its events and its stop flag.
+fn spawn_scripted<O: PortOpener + 'static>(
+    opener: O,
+    config: UwbPortConfig,
+    tx: SyncSender<RangeSample>,
+) -> (ReaderHandle, Receiver<ReaderEvent>, Arc<AtomicBool>) {
+    let (on_event, ev) = events();
+    let stop = Arc::new(AtomicBool::new(false));
+    let h = spawn_reader_with(
+        opener,
+        config,
+        tx,
+        on_event,
+        Arc::clone(&stop),
+        Instant::now(),
+    )
+    .unwrap();
+    (h, ev, stop)
+}
+
 fn events() -> (
     impl FnMut(ReaderEvent) + Send + 'static,
     Receiver<ReaderEvent>,
@@ -92,17 +112,7 @@ fn reconnects_after_eof_and_reports_each_change_once() {
         }
     };
     let (tx, rx) = sync_channel(16);
-    let (on_event, ev) = events();
-    let stop = Arc::new(AtomicBool::new(false));
-    let h = spawn_reader_with(
-        opener,
-        config("script", Protocol::Nlink),
-        tx,
-        on_event,
-        Arc::clone(&stop),
-        Instant::now(),
-    )
-    .unwrap();
+    let (h, ev, stop) = spawn_scripted(opener, config("script", Protocol::Nlink), tx);
     for _ in 0..2 {
         let s = rx.recv_timeout(WAIT).unwrap();
         assert_eq!((s.peer, s.range_m), (PeerId(0), 2.5));
@@ -144,17 +154,7 @@ fn full_channel_drops_newest_and_reports_once() {
     });
     let opener = move || once.take().ok_or_else(|| io::Error::other("gone"));
     let (tx, rx) = sync_channel(2);
-    let (on_event, ev) = events();
-    let stop = Arc::new(AtomicBool::new(false));
-    let h = spawn_reader_with(
-        opener,
-        config("script", Protocol::Nlink),
-        tx,
-        on_event,
-        Arc::clone(&stop),
-        Instant::now(),
-    )
-    .unwrap();
+    let (h, ev, stop) = spawn_scripted(opener, config("script", Protocol::Nlink), tx);
     wait_event(&ev, |e| {
         matches!(e, ReaderEvent::SamplesDropped { total: 1 })
     });
@@ -269,9 +269,7 @@ fn dwm1001_tlv_reader_probes_then_polls() {
     let mut c = config("script", Protocol::Dwm1001Tlv);
     c.anchor_id = PeerId(0x1151);
     let (tx, rx) = sync_channel(16);
-    let (on_event, ev) = events();
-    let stop = Arc::new(AtomicBool::new(false));
-    let h = spawn_reader_with(opener, c, tx, on_event, Arc::clone(&stop), Instant::now()).unwrap();
+    let (h, ev, stop) = spawn_scripted(opener, c, tx);
     wait_event(&ev, |e| {
         matches!(
             e,
