@@ -14,7 +14,7 @@ use crate::docking::{
     RobustParams, Shaping, SurveyParams, TriggerParams, TriggerPolicy,
 };
 use crate::geometry::{Dimension, Ned};
-use crate::plant::{PlantParams, PositionErrorParams};
+use crate::plant::{PlantParams, PositionErrorParams, RangeModelParams};
 
 /// Why a mission file was not accepted. Messages are one line and name the key.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -111,10 +111,9 @@ pub struct UwbSection {
     pub range_bias_m: Option<f64>,
 }
 
-/// Largest |bias| accepted for `uwb.range_bias_m` and `sim.range_bias_m` (m). Uncalibrated
-/// two-way ranging is off by decimetres (antenna delays); a metre means a wrong calibration
-/// distance or the wrong peer, not a bias.
-pub const MAX_RANGE_BIAS_M: f64 = 1.0;
+/// Largest |bias| accepted for `uwb.range_bias_m` and `sim.range_bias_m` (m); defined with the
+/// calibration that measures it.
+pub use crate::uwb::calibrate::MAX_RANGE_BIAS_M;
 
 /// A range bias: finite and within ±[`MAX_RANGE_BIAS_M`].
 fn range_bias(key: &str, value: f64) -> Result<f64, MissionError> {
@@ -901,6 +900,19 @@ pub struct SimWorld {
 }
 
 impl SimWorld {
+    /// The simulated tag's range model: this world's bias, noise, outliers and rate, no dropouts.
+    pub fn range_model_params(&self) -> RangeModelParams {
+        RangeModelParams {
+            bias_m: self.range_bias_m,
+            noise_std_m: self.range_noise_std_m,
+            outlier_probability: self.outlier_probability,
+            outlier_min_m: self.outlier_min_m,
+            outlier_max_m: self.outlier_max_m,
+            dropout_probability: 0.0,
+            rate_hz: self.range_rate_hz,
+        }
+    }
+
     /// Checks the values that flags may override.
     pub fn validate(&self) -> Result<(), MissionError> {
         non_negative("sim.range_noise_std_m", self.range_noise_std_m)?;

@@ -10,11 +10,9 @@
 use super::mission::{FormationMission, FormationWorld};
 use super::{AgentInput, AgentOutput, AgentState, FormationAgent, FormationStepError, NodeId};
 use crate::geometry::Ned;
-use crate::plant::{PositionEstimate, RangeModel, RangeModelParams, Vehicle};
-use crate::sim::rng::SimRng;
+use crate::plant::{Odometry, PositionEstimate, RangeModel, Vehicle, substeps};
+use crate::rng::SimRng;
 
-/// Longest plant integration step (s), as in [`crate::sim`].
-const MAX_PLANT_STEP_S: f64 = 0.02;
 const RANGE_STREAM: u64 = 1000;
 const ODOMETRY_STREAM: u64 = 2000;
 const POSITION_STREAM: u64 = 3000;
@@ -69,10 +67,9 @@ struct SimAgent {
     agent: FormationAgent,
     vehicle: Vehicle,
     estimate: PositionEstimate,
-    odometry_rng: SimRng,
+    odometry: Odometry,
     /// One range model per in-neighbour, with the time of its last sample.
     ranges: Vec<(NodeId, RangeModel, Option<f64>)>,
-    previous_estimate: Option<Ned>,
     /// Newest delivered state per sender.
     inbox: Vec<AgentState>,
     trace: AgentTrace,
@@ -99,59 +96,13 @@ pub fn run_with_faults(
     world: &FormationWorld,
     faults: &Faults,
 ) -> Result<FormationOutcome, FormationSimError> {
-    let dimension = mission.dimension;
     let gains = *mission.gains();
     let period_s = gains.period_s;
     let w = &world.world;
     let steps = (w.duration_s / period_s).round().max(1.0) as usize;
-    let substeps = (period_s / MAX_PLANT_STEP_S).ceil().max(1.0) as u32;
+    let substeps = substeps(period_s);
     let dt = period_s / f64::from(substeps);
-    let range_params = RangeModelParams {
-        bias_m: w.range_bias_m,
-        noise_std_m: w.range_noise_std_m,
-        outlier_probability: w.outlier_probability,
-        outlier_min_m: w.outlier_min_m,
-        outlier_max_m: w.outlier_max_m,
-        dropout_probability: 0.0,
-        rate_hz: w.range_rate_hz,
-    };
-    let mut agents: Vec<SimAgent> = mission
-        .agents
-        .iter()
-        .enumerate()
-        .map(|(i, params)| {
-            let stream = |base: u64| SimRng::derive(w.seed, base + 64 * i as u64);
-            SimAgent {
-                agent: FormationAgent::new(params.clone(), mission.estimator),
-                vehicle: Vehicle::new(w.plant, dimension.project(world.starts_m[i])),
-                estimate: PositionEstimate::new(
-                    w.position_error,
-                    dimension,
-                    stream(POSITION_STREAM),
-                ),
-                odometry_rng: stream(ODOMETRY_STREAM),
-                ranges: params
-                    .neighbors
-                    .iter()
-                    .enumerate()
-                    .map(|(e, nb)| {
-                        let rng = SimRng::derive(w.seed, RANGE_STREAM + 64 * i as u64 + e as u64);
-                        (nb.id, RangeModel::new(range_params, rng), None)
-                    })
-                    .collect(),
-                previous_estimate: None,
-                inbox: Vec::new(),
-                trace: AgentTrace {
-                    id: params.id,
-                    target_m: w.landmark_m + params.offset_m,
-                    positions_m: Vec::with_capacity(steps),
-                    errors_m: Vec::with_capacity(steps),
-                    held_steps: 0,
-                    last_output: None,
-                },
-            }
-        })
-        .collect();
+    let mut agents = build_agents(mission, world, steps);
     let ids: Vec<NodeId> = mission.agents.iter().map(|a| a.id).collect();
     let order = mission.graph.topological_order();
     let mut message_rng = SimRng::derive(w.seed, MESSAGE_STREAM);
@@ -172,72 +123,15 @@ pub fn run_with_faults(
         let mut commands = vec![Ned::zeros(); agents.len()];
         for &i in &order {
             // Deliver what has arrived by now (with no delay: this instant's leaders' states).
-            in_flight.retain(|m| {
-                if m.deliver_at_s <= t + 1e-9 {
-                    let inbox = &mut agents[m.to].inbox;
-                    match inbox.iter_mut().find(|s| s.id == m.state.id) {
-                        Some(s) if s.time_s < m.state.time_s => *s = m.state,
-                        Some(_) => {}
-                        None => inbox.push(m.state),
-                    }
-                    false
-                } else {
-                    true
-                }
-            });
+            deliver_arrived(&mut in_flight, &mut agents, t);
             let a = &mut agents[i];
             let truth = truths[i];
-            let stopped = faults
-                .stopped_from_s
-                .iter()
-                .any(|&(id, from)| id == a.trace.id && t >= from - 1e-9);
-            if stopped {
+            if faults.is_stopped(a.trace.id, t) {
                 // A stopped service: no step, no broadcast, the vehicle hovers.
-                a.trace.positions_m.push(truth);
-                a.trace.errors_m.push((truth - a.trace.target_m).norm());
+                a.trace.record(truth);
                 continue;
             }
-            let estimate = a.estimate.read(&truth);
-            let displacement = match a.previous_estimate {
-                None => Ned::zeros(),
-                Some(previous) => {
-                    let noise = Ned::from_fn(|_, _| a.odometry_rng.normal(w.odometry_noise_std_m));
-                    estimate - previous + dimension.project(noise)
-                }
-            };
-            a.previous_estimate = Some(estimate);
-            let mut ranges = Vec::with_capacity(a.ranges.len());
-            for (peer, model, last) in &mut a.ranges {
-                let true_range = (truth - position_of(*peer)).norm();
-                if let Some(r) = model.latest_at(true_range, t)
-                    && *last != Some(r.measured_at_s)
-                {
-                    *last = Some(r.measured_at_s);
-                    ranges.push(super::RangeSample {
-                        peer: *peer,
-                        range_m: r.range_m,
-                    });
-                }
-            }
-            let output = a
-                .agent
-                .step(&AgentInput {
-                    time_s: t,
-                    displacement_m: displacement,
-                    ranges: &ranges,
-                    neighbors: &a.inbox,
-                })
-                .map_err(|source| FormationSimError::Core {
-                    agent: a.trace.id,
-                    step: k as u64,
-                    source,
-                })?;
-            if output.hold.is_some() {
-                a.trace.held_steps += 1;
-            }
-            a.trace.positions_m.push(truth);
-            a.trace.errors_m.push((truth - a.trace.target_m).norm());
-            a.trace.last_output = Some(output);
+            let output = a.step(k, t, truth, &position_of)?;
             commands[i] = output.velocity_m_s;
             for to in (0..ids.len()).filter(|&to| to != i) {
                 if world.message_loss_probability > 0.0
@@ -267,6 +161,131 @@ pub fn run_with_faults(
         seed: w.seed,
         agents: agents.into_iter().map(|a| a.trace).collect(),
     })
+}
+
+impl Faults {
+    /// Whether agent `id`'s service has stopped by `t`.
+    fn is_stopped(&self, id: NodeId, t: f64) -> bool {
+        self.stopped_from_s
+            .iter()
+            .any(|&(stopped, from)| stopped == id && t >= from - 1e-9)
+    }
+}
+
+/// Every agent with its vehicle, position estimate and one range model per in-neighbour, each
+/// drawing from its own seeded stream.
+fn build_agents(mission: &FormationMission, world: &FormationWorld, steps: usize) -> Vec<SimAgent> {
+    let w = &world.world;
+    let range_params = w.range_model_params();
+    let dimension = mission.dimension;
+    mission
+        .agents
+        .iter()
+        .enumerate()
+        .map(|(i, params)| {
+            let stream = |base: u64| SimRng::derive(w.seed, base + 64 * i as u64);
+            SimAgent {
+                agent: FormationAgent::new(params.clone(), mission.estimator),
+                vehicle: Vehicle::new(w.plant, dimension.project(world.starts_m[i])),
+                estimate: PositionEstimate::new(
+                    w.position_error,
+                    dimension,
+                    stream(POSITION_STREAM),
+                ),
+                odometry: Odometry::new(w.odometry_noise_std_m, dimension, stream(ODOMETRY_STREAM)),
+                ranges: params
+                    .neighbors
+                    .iter()
+                    .enumerate()
+                    .map(|(e, nb)| {
+                        let rng = SimRng::derive(w.seed, RANGE_STREAM + 64 * i as u64 + e as u64);
+                        (nb.id, RangeModel::new(range_params, rng), None)
+                    })
+                    .collect(),
+                inbox: Vec::new(),
+                trace: AgentTrace {
+                    id: params.id,
+                    target_m: w.landmark_m + params.offset_m,
+                    positions_m: Vec::with_capacity(steps),
+                    errors_m: Vec::with_capacity(steps),
+                    held_steps: 0,
+                    last_output: None,
+                },
+            }
+        })
+        .collect()
+}
+
+/// Moves every message due by `t` into its receiver's inbox (the newest state per sender).
+fn deliver_arrived(in_flight: &mut Vec<InFlight>, agents: &mut [SimAgent], t: f64) {
+    in_flight.retain(|m| {
+        if m.deliver_at_s <= t + 1e-9 {
+            let inbox = &mut agents[m.to].inbox;
+            match inbox.iter_mut().find(|s| s.id == m.state.id) {
+                Some(s) if s.time_s < m.state.time_s => *s = m.state,
+                Some(_) => {}
+                None => inbox.push(m.state),
+            }
+            false
+        } else {
+            true
+        }
+    });
+}
+
+impl AgentTrace {
+    /// Records the true position at one t_k.
+    fn record(&mut self, truth: Ned) {
+        self.positions_m.push(truth);
+        self.errors_m.push((truth - self.target_m).norm());
+    }
+}
+
+impl SimAgent {
+    /// Step `k` at `t` of a running agent at `truth` (`position_of` gives every peer's true
+    /// position now): odometry, new ranges, the law, the trace.
+    fn step(
+        &mut self,
+        k: usize,
+        t: f64,
+        truth: Ned,
+        position_of: &dyn Fn(NodeId) -> Ned,
+    ) -> Result<AgentOutput, FormationSimError> {
+        let estimate = self.estimate.read(&truth);
+        let displacement = self.odometry.displacement(estimate);
+        let mut ranges = Vec::with_capacity(self.ranges.len());
+        for (peer, model, last) in &mut self.ranges {
+            let true_range = (truth - position_of(*peer)).norm();
+            if let Some(r) = model.latest_at(true_range, t)
+                && *last != Some(r.measured_at_s)
+            {
+                *last = Some(r.measured_at_s);
+                ranges.push(super::RangeSample {
+                    peer: *peer,
+                    range_m: r.range_m,
+                });
+            }
+        }
+        let output = self
+            .agent
+            .step(&AgentInput {
+                time_s: t,
+                displacement_m: displacement,
+                ranges: &ranges,
+                neighbors: &self.inbox,
+            })
+            .map_err(|source| FormationSimError::Core {
+                agent: self.trace.id,
+                step: k as u64,
+                source,
+            })?;
+        if output.hold.is_some() {
+            self.trace.held_steps += 1;
+        }
+        self.trace.record(truth);
+        self.trace.last_output = Some(output);
+        Ok(output)
+    }
 }
 
 /// The per-agent figures of issue #9's JSON.
