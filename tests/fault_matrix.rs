@@ -33,6 +33,22 @@ struct Flight {
     exit_code: Option<i32>,
     /// With a spoofer: how many datagrams it received from the service.
     spoofer_heard: Option<usize>,
+    /// Killed or stopped: the SITL's simulation time then (its newest truth row).
+    stopped_at_s: Option<f64>,
+}
+
+/// The newest simulation time the SITL wrote to its truth file (s).
+fn newest_truth_s(sitl: &Sitl) -> f64 {
+    truth_timed(&sitl.truth)
+        .last()
+        .map_or(f64::NEG_INFINITY, |(t, _)| *t)
+}
+
+/// Waits until the SITL has flown `seconds` of simulation time past `from_s`.
+fn wait_simulated(sitl: &Sitl, from_s: f64, seconds: f64) {
+    wait_until(Duration::from_secs_f64(3.0 * seconds + 10.0), || {
+        newest_truth_s(sitl) >= from_s + seconds
+    });
 }
 
 impl Flight {
@@ -110,13 +126,17 @@ fn fly(scenario: &Scenario) -> Flight {
     let dir = temp_dir(&format!("matrix-{}", scenario.name.replace(' ', "-")));
     let udpin = matches!(scenario.during, During::Spoofer).then(free_udp_port);
     let stop_spoofing = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let spoofed = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let spoofer = udpin.map(|port| {
         let stop = std::sync::Arc::clone(&stop_spoofing);
-        std::thread::spawn(move || spoof(port, &stop))
+        let sent = std::sync::Arc::clone(&spoofed);
+        std::thread::spawn(move || spoof(port, &stop, &sent))
     });
     if spoofer.is_some() {
-        // The spoofer is heard first.
-        std::thread::sleep(Duration::from_millis(500));
+        // The spoofer is heard first: it is on the port before the SITL starts.
+        wait_until(Duration::from_secs(5), || {
+            spoofed.load(std::sync::atomic::Ordering::Relaxed) >= 10
+        });
     }
     let sitl = start_sitl_for(&dir, scenario.autopilot, scenario.sitl, udpin);
     let config = mission(&dir, &sitl, "dimension = 2\noffset_m = [6.0, -3.0]");
@@ -129,17 +149,21 @@ fn fly(scenario: &Scenario) -> Flight {
     }
     std::fs::write(&config, text).unwrap();
     let mut run = start_service(&dir, &config);
+    let mut stopped_at_s = None;
     let exit_code = match scenario.during {
         During::KillAfterDockingS(after) | During::TermAfterDockingS(after) => {
             run.wait_for("engaging -> docking", Duration::from_secs(60));
-            std::thread::sleep(Duration::from_secs_f64(after));
+            wait_simulated(&sitl, newest_truth_s(&sitl), after);
             let status = if matches!(scenario.during, During::KillAfterDockingS(_)) {
                 run.child.kill().unwrap();
                 run.child.wait().unwrap()
             } else {
                 run.terminate(Duration::from_secs(10))
             };
-            std::thread::sleep(Duration::from_secs(8));
+            let stopped = newest_truth_s(&sitl);
+            stopped_at_s = Some(stopped);
+            // Watch the vehicle for 8 s of its flight after that.
+            wait_simulated(&sitl, stopped, 8.0);
             status.code()
         }
         During::Nothing | During::Spoofer => run.wait_exit(Duration::from_secs(150)).code(),
@@ -152,13 +176,18 @@ fn fly(scenario: &Scenario) -> Flight {
         run,
         exit_code,
         spoofer_heard,
+        stopped_at_s,
     }
 }
 
 /// Another vehicle's autopilot (system 7) and a second component of ours (191) claiming to
 /// be an autopilot, both reporting a position far away, at 20 Hz to the service's port until
 /// `stop`. Returns how many datagrams the service sent it.
-fn spoof(port: u16, stop: &std::sync::atomic::AtomicBool) -> usize {
+fn spoof(
+    port: u16,
+    stop: &std::sync::atomic::AtomicBool,
+    sent: &std::sync::atomic::AtomicU64,
+) -> usize {
     let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     socket.set_nonblocking(true).unwrap();
     let mut heard = 0;
@@ -197,9 +226,11 @@ fn spoof(port: u16, stop: &std::sync::atomic::AtomicBool) -> usize {
         for frame in &frames {
             let _ = socket.send_to(frame, ("127.0.0.1", port));
         }
+        sent.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         while socket.recv_from(&mut buffer).is_ok() {
             heard += 1;
         }
+        // The 20 Hz of a real autopilot's position stream.
         std::thread::sleep(Duration::from_millis(50));
     }
     heard
@@ -207,10 +238,7 @@ fn spoof(port: u16, stop: &std::sync::atomic::AtomicBool) -> usize {
 
 /// The SITL's simulation time when the service was killed: the newest truth row then.
 fn killed_at_s(flight: &Flight) -> f64 {
-    // Written after the 8-s watch: the kill was 8 s before the end, at 10 Hz truth.
-    truth_timed(&flight.sitl.truth)
-        .last()
-        .map_or(f64::NAN, |(t, _)| t - 8.0)
+    flight.stopped_at_s.unwrap_or(f64::NAN)
 }
 
 fn scenarios() -> Vec<Scenario> {
@@ -440,10 +468,8 @@ fn aborted_and_held(f: &Flight, failsafe: &str) -> Result<String, String> {
     }
     // The vehicle brakes after the abort (velocity lag 0.3 s): judge the 3 s that follow 1 s
     // of braking.
-    std::thread::sleep(Duration::from_secs(4));
-    let last_s = truth_timed(&f.sitl.truth)
-        .last()
-        .map_or(f64::NAN, |(t, _)| *t);
+    wait_simulated(&f.sitl, newest_truth_s(&f.sitl), 4.0);
+    let last_s = newest_truth_s(&f.sitl);
     let moved = f.moved_after(last_s - 3.0);
     if moved.is_nan() || moved > 0.15 {
         return Err(format!("moved {moved:.2} m after the abort"));

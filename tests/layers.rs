@@ -116,7 +116,10 @@ fn every_top_level_module_has_a_layer() {
     for line in lib.lines() {
         if let Some(name) = line.strip_prefix("pub mod ") {
             let name = name.trim_end_matches(';');
-            assert!(layer(name).is_some(), "src/{name} is in no layer: add it to LAYERS and the README");
+            assert!(
+                layer(name).is_some(),
+                "src/{name} is in no layer: add it to LAYERS and the README"
+            );
         }
     }
 }

@@ -238,9 +238,23 @@ async fn a_udpin_link_answers_its_autopilot_only_whoever_else_writes_to_the_port
         bytes
     };
     // Before the autopilot: garbage, then another vehicle's heartbeat from a component that is
-    // not an autopilot's (component 191), then ours.
-    tokio::time::sleep(Duration::from_millis(200)).await;
-    spoofer.send_to(b"\xfd\x01garbage", &ours).await.unwrap();
+    // not an autopilot's (component 191), then ours. The garbage is sent until the link has
+    // counted one dropped datagram: then it listens.
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(3);
+    let dropped = || {
+        handle
+            .counters
+            .before_autopilot
+            .load(std::sync::atomic::Ordering::Relaxed)
+    };
+    while dropped() == 0 {
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "the link never listened"
+        );
+        spoofer.send_to(b"\xfd\x01garbage", &ours).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
     let mut not_autopilot = Vec::new();
     mavlink::write_v2_msg(
         &mut not_autopilot,
@@ -269,7 +283,6 @@ async fn a_udpin_link_answers_its_autopilot_only_whoever_else_writes_to_the_port
             .unwrap();
         spoofer.send_to(b"more garbage", &ours).await.unwrap();
     }
-    tokio::time::sleep(Duration::from_millis(100)).await;
     handle.send(rangedock::autopilot::translate::velocity_setpoint(
         1,
         0,
@@ -340,8 +353,10 @@ async fn a_per_tick_link_reads_only_when_drained_and_delivers_everything_in_orde
     let mut two = frame(MavlinkVersion::V2, &position_at(2));
     two.extend(frame(MavlinkVersion::V2, &position_at(3)));
     peer.send_to(&two, from).await.unwrap();
-    tokio::time::sleep(Duration::from_millis(300)).await;
-    while let Ok(event) = handle.events.try_recv() {
+    // For 300 ms, nothing of it is delivered (the events that do come are the link's own).
+    while let Ok(Some(event)) =
+        tokio::time::timeout(Duration::from_millis(300), handle.events.recv()).await
+    {
         assert!(
             !matches!(event, LinkEvent::Vehicle { .. }),
             "read before a drain: {event:?}"

@@ -152,7 +152,8 @@ fn sigkill_leaves_the_records_valid_up_to_the_last_whole_record() {
         .wait_for("-> docking", Duration::from_secs(60))
         .unwrap();
     wait_core_steps(&dir.join("logs"), 100);
-    // Anywhere in the writer's quarter-second cycle.
+    // Not a synchronisation: a deliberate, run-dependent phase within the writer's
+    // quarter-second cycle, so that runs kill it mid-drain as well as between drains.
     std::thread::sleep(Duration::from_millis(u64::from(std::process::id() % 250)));
     service.signal("KILL").unwrap();
     let status = service.wait_exit(Duration::from_secs(10)).unwrap();

@@ -194,7 +194,7 @@ pub fn demo(dir: Option<PathBuf>) -> Result<Outcome, Error> {
     println!(
         "outcome {}: docked (ξ below threshold for the hold time) {:.1} s after engaging; a vehicle that knew the target needs {:.1} s; true docking error {:.3} m",
         match result.outcome {
-            rangedock::demo::DemoOutcome::Ended(reason) => reason.to_string(),
+            rangedock::demo::DemoOutcome::Ended(reason) => format!("{reason:?}"),
             rangedock::demo::DemoOutcome::TimedOut => "demo timeout".to_owned(),
         },
         result.seconds,

@@ -144,7 +144,7 @@ impl MissionControl {
             self.enter(State::Docking(flight), out);
             return;
         }
-        let mut engaging = match self.state {
+        let engaging = match self.state {
             State::Engaging(engaging) => engaging,
             State::Ready(mut ready) if self.settings.engage != Engage::Auto => {
                 if self.vehicle.is_engaged()
@@ -163,6 +163,12 @@ impl MissionControl {
             },
         };
         self.enter(State::Engaging(engaging), out);
+        self.engage_auto(now, engaging, out);
+    }
+
+    /// `engage = "auto"`, not engaged yet: the deadline, a vehicle that disarmed itself, and the
+    /// next command of the stack's sequence (take-offs counted).
+    fn engage_auto(&mut self, now: f64, mut engaging: Engaging, out: &mut Out) {
         if now - engaging.started_s > self.settings.engage_timeout_s {
             out.announce(
                 Severity::Error,

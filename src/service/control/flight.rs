@@ -63,64 +63,17 @@ impl MissionControl {
         ages: Ages,
         out: &mut Out,
     ) {
-        let (range_age, position_age, heartbeat_age) =
-            (ages.range_s, ages.position_s, ages.heartbeat_s);
-        // A vehicle that disarmed or landed is not "overridden by the pilot": the mission is over
-        // (no end action is needed for a disarmed vehicle).
-        let ended = if !self.vehicle.armed {
-            Some((
-                AbortReason::VehicleDisarmed,
-                "the vehicle disarmed during the mission",
-            ))
-        } else if self.vehicle.landed_state(now) == Some(LandedState::OnGround) {
-            Some((
-                AbortReason::VehicleLanded,
-                "the vehicle landed during the mission",
-            ))
-        } else {
-            None
-        };
-        if let Some((reason, text)) = ended
-            && heartbeat_age.is_some_and(|a| a <= self.settings.link_timeout_s)
+        if let Some((reason, text)) = self.ended_by_the_vehicle(now)
+            && ages
+                .heartbeat_s
+                .is_some_and(|a| a <= self.settings.link_timeout_s)
         {
             out.announce(Severity::Warning, format!("{text}: ending it"));
             self.finish(now, ExitReason::Aborted(reason), out);
             return;
         }
         let position = self.vehicle.position_m.unwrap_or(Ned::repeat(f64::NAN));
-        let distance = flight
-            .engage_point
-            .map_or(0.0, |p| self.dimension.project(position - p).norm());
-        let range_m = range.map_or(f64::NAN, |r| r.range_m);
-        let inputs = GateInputs {
-            heartbeat_age_s: heartbeat_age,
-            position_age_s: position_age,
-            range_age_s: range_age,
-            is_engaged: self.vehicle.is_engaged(),
-            distance_from_engage_m: distance,
-            seconds_since_engage: flight.engaged_at_s.map_or(0.0, |t| now - t),
-            inputs_are_finite: position.iter().all(|v| v.is_finite()) && range_m.is_finite(),
-            range_is_stuck: self.stuck_range.is_stuck(),
-        };
-        let limits = GateLimits {
-            link_timeout_s: self.settings.link_timeout_s,
-            position_timeout_s: self.settings.position_timeout_s,
-            uwb_timeout_s: self.settings.uwb_timeout_s,
-            max_distance_m: self.settings.max_distance_m,
-            mission_timeout_s: self.settings.mission_timeout_s,
-        };
-        let verdict = match safety::assess(&inputs, &limits) {
-            // A stop that outlasts `hold_limit_s` ends the mission: holding forever on a dead
-            // sensor is not docking.
-            Verdict::Stop(f)
-                if flight
-                    .stopped_since_s
-                    .is_some_and(|since| now - since > self.settings.hold_limit_s) =>
-            {
-                Verdict::Abort(f)
-            }
-            verdict => verdict,
-        };
+        let verdict = self.gate(now, &flight, position, range, ages);
         match verdict {
             Verdict::Stop(_) => {
                 flight.stopped_since_s.get_or_insert(now);
@@ -171,6 +124,67 @@ impl MissionControl {
             }
         }
         self.keep_flight(flight);
+    }
+
+    /// A vehicle that disarmed or landed is not "overridden by the pilot": the mission is over
+    /// (no end action is needed for a disarmed vehicle).
+    fn ended_by_the_vehicle(&self, now: f64) -> Option<(AbortReason, &'static str)> {
+        if !self.vehicle.armed {
+            Some((
+                AbortReason::VehicleDisarmed,
+                "the vehicle disarmed during the mission",
+            ))
+        } else if self.vehicle.landed_state(now) == Some(LandedState::OnGround) {
+            Some((
+                AbortReason::VehicleLanded,
+                "the vehicle landed during the mission",
+            ))
+        } else {
+            None
+        }
+    }
+
+    /// The safety gate's verdict on this period; a stop that outlasts `hold_limit_s` ends the
+    /// mission (holding forever on a dead sensor is not docking).
+    fn gate(
+        &self,
+        now: f64,
+        flight: &Flight,
+        position: Ned,
+        range: Option<RangeReading>,
+        ages: Ages,
+    ) -> Verdict {
+        let distance = flight
+            .engage_point
+            .map_or(0.0, |p| self.dimension.project(position - p).norm());
+        let range_m = range.map_or(f64::NAN, |r| r.range_m);
+        let inputs = GateInputs {
+            heartbeat_age_s: ages.heartbeat_s,
+            position_age_s: ages.position_s,
+            range_age_s: ages.range_s,
+            is_engaged: self.vehicle.is_engaged(),
+            distance_from_engage_m: distance,
+            seconds_since_engage: flight.engaged_at_s.map_or(0.0, |t| now - t),
+            inputs_are_finite: position.iter().all(|v| v.is_finite()) && range_m.is_finite(),
+            range_is_stuck: self.stuck_range.is_stuck(),
+        };
+        let limits = GateLimits {
+            link_timeout_s: self.settings.link_timeout_s,
+            position_timeout_s: self.settings.position_timeout_s,
+            uwb_timeout_s: self.settings.uwb_timeout_s,
+            max_distance_m: self.settings.max_distance_m,
+            mission_timeout_s: self.settings.mission_timeout_s,
+        };
+        match safety::assess(&inputs, &limits) {
+            Verdict::Stop(f)
+                if flight
+                    .stopped_since_s
+                    .is_some_and(|since| now - since > self.settings.hold_limit_s) =>
+            {
+                Verdict::Abort(f)
+            }
+            verdict => verdict,
+        }
     }
 
     pub(super) fn fly(

@@ -130,44 +130,7 @@ impl MissionControl {
         }
         let pinned = |sys: u8, vehicle: &Vehicle| vehicle.system_id == Some(sys);
         match &timed.event {
-            &VehicleEvent::Heartbeat {
-                system_id,
-                kind,
-                armed,
-                custom_mode,
-                mode,
-            } => {
-                let kind = match self.settings.autopilot {
-                    AutopilotChoice::Detect => kind,
-                    AutopilotChoice::Px4 => AutopilotKind::Px4,
-                    AutopilotChoice::ArduPilot => AutopilotKind::ArduPilot,
-                };
-                if self.vehicle.kind.is_none() {
-                    out.log(
-                        Severity::Info,
-                        format!("vehicle {system_id} found: {kind:?}"),
-                    );
-                }
-                let changed = self.vehicle.custom_mode != custom_mode
-                    || self.vehicle.mode.is_none()
-                    || self.vehicle.armed != armed;
-                self.vehicle.system_id = Some(system_id);
-                self.vehicle.kind = Some(kind);
-                self.vehicle.armed = armed;
-                self.vehicle.mode = Some(mode);
-                self.vehicle.custom_mode = custom_mode;
-                self.vehicle.heartbeat_at_s = Some(at);
-                if changed {
-                    out.log(
-                        Severity::Info,
-                        format!(
-                            "vehicle mode {}, {}",
-                            self.vehicle.mode_name(),
-                            if armed { "armed" } else { "disarmed" }
-                        ),
-                    );
-                }
-            }
+            VehicleEvent::Heartbeat { .. } => self.on_heartbeat(at, &timed.event, out),
             &VehicleEvent::Position {
                 system_id,
                 time_boot_ms,
@@ -204,16 +167,7 @@ impl MissionControl {
                 system_id,
                 command,
                 result,
-            } if pinned(system_id, &self.vehicle) => {
-                if command == SET_MESSAGE_INTERVAL_CMD
-                    && let Some(line) = self.stream_plan.on_ack(result)
-                {
-                    out.logs.push(line);
-                }
-                if let Some(line) = self.commands.on_ack(at, command, result) {
-                    out.logs.push(line);
-                }
-            }
+            } if pinned(system_id, &self.vehicle) => self.on_ack(at, command, result, out),
             VehicleEvent::StatusText { system_id, text } if pinned(*system_id, &self.vehicle) => {
                 out.log(Severity::Info, format!("vehicle says: {text}"));
             }
@@ -223,20 +177,81 @@ impl MissionControl {
                 }
             }
             VehicleEvent::FormationStateRefused { system_id, reason } => {
-                if let Law::Formation(agent) = &mut self.law {
-                    agent.refused_states += 1;
-                    if agent.refused_states.is_power_of_two() {
-                        out.log(
-                            Severity::Warning,
-                            format!(
-                                "formation state from system {system_id} refused: {reason} ({} so far)",
-                                agent.refused_states
-                            ),
-                        );
-                    }
-                }
+                self.on_refused_state(*system_id, reason, out);
             }
             _ => {}
+        }
+    }
+
+    /// A heartbeat of our autopilot: who it is, its stack, armed state and mode.
+    fn on_heartbeat(&mut self, at: f64, event: &VehicleEvent, out: &mut Out) {
+        let &VehicleEvent::Heartbeat {
+            system_id,
+            kind,
+            armed,
+            custom_mode,
+            mode,
+        } = event
+        else {
+            return;
+        };
+        let kind = match self.settings.autopilot {
+            AutopilotChoice::Detect => kind,
+            AutopilotChoice::Px4 => AutopilotKind::Px4,
+            AutopilotChoice::ArduPilot => AutopilotKind::ArduPilot,
+        };
+        if self.vehicle.kind.is_none() {
+            out.log(
+                Severity::Info,
+                format!("vehicle {system_id} found: {kind:?}"),
+            );
+        }
+        let changed = self.vehicle.custom_mode != custom_mode
+            || self.vehicle.mode.is_none()
+            || self.vehicle.armed != armed;
+        self.vehicle.system_id = Some(system_id);
+        self.vehicle.kind = Some(kind);
+        self.vehicle.armed = armed;
+        self.vehicle.mode = Some(mode);
+        self.vehicle.custom_mode = custom_mode;
+        self.vehicle.heartbeat_at_s = Some(at);
+        if changed {
+            out.log(
+                Severity::Info,
+                format!(
+                    "vehicle mode {}, {}",
+                    self.vehicle.mode_name(),
+                    if armed { "armed" } else { "disarmed" }
+                ),
+            );
+        }
+    }
+
+    /// A COMMAND_ACK: for the stream plan (SET_MESSAGE_INTERVAL) and the command in flight.
+    fn on_ack(&mut self, at: f64, command: u16, result: AckResult, out: &mut Out) {
+        if command == SET_MESSAGE_INTERVAL_CMD
+            && let Some(line) = self.stream_plan.on_ack(result)
+        {
+            out.logs.push(line);
+        }
+        if let Some(line) = self.commands.on_ack(at, command, result) {
+            out.logs.push(line);
+        }
+    }
+
+    /// A formation payload that did not decode: counted, logged at 1, 2, 4, 8, … of them.
+    fn on_refused_state(&mut self, system_id: u8, reason: &str, out: &mut Out) {
+        if let Law::Formation(agent) = &mut self.law {
+            agent.refused_states += 1;
+            if agent.refused_states.is_power_of_two() {
+                out.log(
+                    Severity::Warning,
+                    format!(
+                        "formation state from system {system_id} refused: {reason} ({} so far)",
+                        agent.refused_states
+                    ),
+                );
+            }
         }
     }
 

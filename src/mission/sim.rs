@@ -1,0 +1,215 @@
+//! `[sim]`: the world the vehicle cannot see (p*, p₀, the noise of its sensors, its plant),
+//! read only by simulation, validated into [`SimWorld`].
+
+use serde::Deserialize;
+
+use super::{MissionError, invalid, non_negative, range_bias, vector};
+use crate::geometry::{Dimension, Ned};
+use crate::plant::{PlantParams, PositionErrorParams, RangeModelParams};
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimSection {
+    /// p*: landmark position (m, NED).
+    pub landmark_m: Vec<f64>,
+    /// p₀: start position (m, NED); default the origin.
+    #[serde(default)]
+    pub start_m: Option<Vec<f64>>,
+    /// Std of additive Gaussian range noise (m); default 0.
+    #[serde(default)]
+    pub range_noise_std_m: f64,
+    /// Std of additive Gaussian noise per axis on each measured displacement (m); default 0.
+    #[serde(default)]
+    pub odometry_noise_std_m: f64,
+    /// Seed of every random draw; default 0.
+    #[serde(default)]
+    pub seed: u64,
+    /// Simulated duration (s); default 600.
+    #[serde(default)]
+    pub duration_s: Option<f64>,
+    /// "integrator" (the paper's plant (1), default) or "multicopter".
+    #[serde(default)]
+    pub plant: PlantKind,
+    /// Multicopter velocity-tracking time constant (s); default 0.3.
+    #[serde(default)]
+    pub velocity_lag_s: Option<f64>,
+    /// Multicopter acceleration limit (m/s²); default 3.
+    #[serde(default)]
+    pub max_accel_m_s2: Option<f64>,
+    /// Constant bias of every range the simulated tag reports (m), as an uncalibrated tag has;
+    /// default 0.
+    #[serde(default)]
+    pub range_bias_m: f64,
+    /// Probability that a range sample is an NLOS outlier; default 0.
+    #[serde(default)]
+    pub outlier_probability: f64,
+    /// Outlier excess range, uniform in [min, max] (m); default [1, 5].
+    #[serde(default)]
+    pub outlier_min_m: Option<f64>,
+    #[serde(default)]
+    pub outlier_max_m: Option<f64>,
+    /// Tag sample rate (Hz); default one fresh sample per control period.
+    #[serde(default)]
+    pub range_rate_hz: Option<f64>,
+    /// Position-estimate white error std (m); default 0.
+    #[serde(default)]
+    pub position_white_std_m: f64,
+    /// Position-estimate Gauss–Markov error std (m); default 0.
+    #[serde(default)]
+    pub position_markov_std_m: f64,
+    /// Gauss–Markov correlation time (s); default 2.
+    #[serde(default)]
+    pub position_markov_tau_s: Option<f64>,
+    /// Position-estimate random-walk drift (m/√s); default 0.
+    #[serde(default)]
+    pub position_drift_m_per_sqrt_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum PlantKind {
+    #[default]
+    Integrator,
+    Multicopter,
+}
+
+/// The simulated world: what the vehicle cannot see.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimWorld {
+    /// p* (m, NED).
+    pub landmark_m: Ned,
+    /// p₀ (m, NED).
+    pub start_m: Ned,
+    /// Std of Gaussian range noise (m).
+    pub range_noise_std_m: f64,
+    /// Std of Gaussian noise added to each measured displacement, per axis (m) (Sec. V).
+    pub odometry_noise_std_m: f64,
+    pub seed: u64,
+    pub duration_s: f64,
+    pub plant: PlantParams,
+    /// Constant bias of every simulated range (m).
+    pub range_bias_m: f64,
+    pub outlier_probability: f64,
+    pub outlier_min_m: f64,
+    pub outlier_max_m: f64,
+    pub range_rate_hz: Option<f64>,
+    pub position_error: PositionErrorParams,
+}
+
+impl SimWorld {
+    /// The simulated tag's range model: this world's bias, noise, outliers and rate, no dropouts.
+    pub fn range_model_params(&self) -> RangeModelParams {
+        RangeModelParams {
+            bias_m: self.range_bias_m,
+            noise_std_m: self.range_noise_std_m,
+            outlier_probability: self.outlier_probability,
+            outlier_min_m: self.outlier_min_m,
+            outlier_max_m: self.outlier_max_m,
+            dropout_probability: 0.0,
+            rate_hz: self.range_rate_hz,
+        }
+    }
+
+    /// Checks the values that flags may override.
+    pub fn validate(&self) -> Result<(), MissionError> {
+        non_negative("sim.range_noise_std_m", self.range_noise_std_m)?;
+        non_negative("sim.odometry_noise_std_m", self.odometry_noise_std_m)?;
+        range_bias("sim.range_bias_m", self.range_bias_m)?;
+        if !(0.0..=1.0).contains(&self.outlier_probability) {
+            return Err(invalid(
+                "sim.outlier_probability",
+                self.outlier_probability,
+                "must lie in [0, 1]",
+            ));
+        }
+        non_negative("sim.outlier_min_m", self.outlier_min_m)?;
+        if !(self.outlier_max_m.is_finite() && self.outlier_max_m >= self.outlier_min_m) {
+            return Err(invalid(
+                "sim.outlier_max_m",
+                self.outlier_max_m,
+                "must be finite and ≥ sim.outlier_min_m",
+            ));
+        }
+        if let Some(rate) = self.range_rate_hz
+            && !(rate.is_finite() && rate > 0.0)
+        {
+            return Err(invalid("sim.range_rate_hz", rate, "must be finite and > 0"));
+        }
+        let e = &self.position_error;
+        non_negative("sim.position_white_std_m", e.white_std_m)?;
+        non_negative("sim.position_markov_std_m", e.markov_std_m)?;
+        non_negative("sim.position_drift_m_per_sqrt_s", e.drift_m_per_sqrt_s)?;
+        if !(e.markov_tau_s.is_finite() && e.markov_tau_s > 0.0) {
+            return Err(invalid(
+                "sim.position_markov_tau_s",
+                e.markov_tau_s,
+                "must be finite and > 0",
+            ));
+        }
+        if let PlantParams::Multicopter {
+            velocity_lag_s,
+            max_accel_m_s2,
+            ..
+        } = self.plant
+        {
+            if !(velocity_lag_s.is_finite() && velocity_lag_s > 0.0) {
+                return Err(invalid(
+                    "sim.velocity_lag_s",
+                    velocity_lag_s,
+                    "must be finite and > 0",
+                ));
+            }
+            if !(max_accel_m_s2.is_finite() && max_accel_m_s2 > 0.0) {
+                return Err(invalid(
+                    "sim.max_accel_m_s2",
+                    max_accel_m_s2,
+                    "must be finite and > 0",
+                ));
+            }
+        }
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
+            return Err(invalid(
+                "sim.duration_s",
+                self.duration_s,
+                "must be finite and > 0",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `[sim]`: the offline world.
+pub(super) fn sim_world(s: &SimSection, dimension: Dimension) -> Result<SimWorld, MissionError> {
+    let world = SimWorld {
+        landmark_m: vector("sim.landmark_m", dimension, &s.landmark_m)?,
+        start_m: match &s.start_m {
+            Some(v) => vector("sim.start_m", dimension, v)?,
+            None => Ned::zeros(),
+        },
+        range_noise_std_m: s.range_noise_std_m,
+        odometry_noise_std_m: s.odometry_noise_std_m,
+        seed: s.seed,
+        duration_s: s.duration_s.unwrap_or(600.0),
+        plant: match s.plant {
+            PlantKind::Integrator => PlantParams::Integrator,
+            PlantKind::Multicopter => PlantParams::Multicopter {
+                velocity_lag_s: s.velocity_lag_s.unwrap_or(0.3),
+                max_accel_m_s2: s.max_accel_m_s2.unwrap_or(3.0),
+                max_speed_m_s: 12.0,
+            },
+        },
+        range_bias_m: s.range_bias_m,
+        outlier_probability: s.outlier_probability,
+        outlier_min_m: s.outlier_min_m.unwrap_or(1.0),
+        outlier_max_m: s.outlier_max_m.unwrap_or(5.0),
+        range_rate_hz: s.range_rate_hz,
+        position_error: PositionErrorParams {
+            white_std_m: s.position_white_std_m,
+            markov_std_m: s.position_markov_std_m,
+            markov_tau_s: s.position_markov_tau_s.unwrap_or(2.0),
+            drift_m_per_sqrt_s: s.position_drift_m_per_sqrt_s,
+        },
+    };
+    world.validate()?;
+    Ok(world)
+}
