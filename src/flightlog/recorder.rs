@@ -110,10 +110,6 @@ impl RecordWriter {
     pub fn join(self) -> Option<WriterStats> {
         self.thread.join().ok()
     }
-
-    pub fn is_finished(&self) -> bool {
-        self.thread.is_finished()
-    }
 }
 
 /// Creates `rangedock-<unix seconds>.steps.jsonl` and `.tlog` in `dir` and starts the writer.

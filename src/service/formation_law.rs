@@ -86,10 +86,6 @@ impl FormationLaw {
         })
     }
 
-    pub fn id(&self) -> NodeId {
-        self.id
-    }
-
     /// The in-neighbours' tag ids with their nodes.
     pub fn peers(&self) -> &[(u32, NodeId)] {
         &self.peers
