@@ -85,14 +85,14 @@ fn docks_a_2d_mission_on_ardupilot_and_lands() {
     dock_and_land("ardupilot");
 }
 
-#[test]
-fn docks_a_3d_mission_on_px4() {
-    let dir = temp_dir("dock-3d");
-    let sitl = start_sitl(&dir, "px4", &[]);
-    // The docking point is 4 m above the ground-level anchor (down = −4).
+/// A 3-D mission on `autopilot` that holds after docking, flown to its exit: the docking point
+/// is 4 m above the ground-level anchor (down = −4). Hold (not land), so the vehicle stays
+/// where it docked and the last true position judges the docking point: a fly-through would
+/// not pass.
+fn dock_3d_and_hold(name: &str, autopilot: &str) -> (PathBuf, Sitl, Run) {
+    let dir = temp_dir(name);
+    let sitl = start_sitl(&dir, autopilot, &[]);
     let config = mission(&dir, &sitl, "dimension = 3\noffset_m = [6.0, -3.0, -4.0]");
-    // Hold (not land) after docking, so the vehicle stays where it docked and the last true
-    // position judges the docking point: a fly-through would not pass.
     let text = std::fs::read_to_string(&config)
         .unwrap()
         .replace("on_docked = \"land\"", HOLD_3S);
@@ -100,6 +100,12 @@ fn docks_a_3d_mission_on_px4() {
     let mut run = start_service(&dir, &config);
     let status = run.wait_exit(Duration::from_secs(150));
     assert!(status.success(), "{status}:\n{}", run.log());
+    (dir, sitl, run)
+}
+
+#[test]
+fn docks_a_3d_mission_on_px4() {
+    let (dir, sitl, run) = dock_3d_and_hold("dock-3d", "px4");
     let error = docking_error(last_truth(&sitl.truth), [6.0, -3.0, -4.0], 3);
     assert!(error < 0.5, "true docking error {error} m\n{}", run.log());
     assert!(run.log().contains("docking -> docked"));
@@ -119,17 +125,8 @@ const HOLD_3S: &str = "on_docked = \"hold\"\ndocked_hold_after_s = 3.0";
 /// Now rangedock holds it on its estimate of the docking point, then hands it to BRAKE.
 #[test]
 fn docks_a_3d_mission_on_ardupilot_and_the_vehicle_stays_where_it_docked() {
-    let dir = temp_dir("dock-3d-ardupilot");
-    let sitl = start_sitl(&dir, "ardupilot", &[]);
-    let config = mission(&dir, &sitl, "dimension = 3\noffset_m = [6.0, -3.0, -4.0]");
-    let text = std::fs::read_to_string(&config)
-        .unwrap()
-        .replace("on_docked = \"land\"", HOLD_3S);
-    std::fs::write(&config, text).unwrap();
-    let mut run = start_service(&dir, &config);
-    let status = run.wait_exit(Duration::from_secs(150));
+    let (dir, sitl, run) = dock_3d_and_hold("dock-3d-ardupilot", "ardupilot");
     let log = run.log();
-    assert!(status.success(), "{status}:\n{log}");
     assert!(log.contains("docking -> docked"), "{log}");
     assert!(log.contains("vehicle mode BRAKE"), "{log}");
     // rangedock kept sending setpoints on the docking point after "docked".
