@@ -25,6 +25,14 @@
 //! - [`report::flight`]: the summary and picture of a flown mission from its step log.
 //! - [`rng`]: the seeded random generator of every simulation (a leaf; `sim::rng` re-exports it).
 //! - [`sim`]: the offline closed loop on the paper's plant (1), with seeded noise as in Sec. V.
+//! - [`vocabulary`]: what the autopilot adapter and the mission controller both speak (vehicle
+//!   events and commands, one period's record), below both.
+//! - [`autopilot`]: MAVLink ↔ vocabulary, the formation payload, signing, the link task.
+//! - [`flightlog`]: the step log and tlog, and their writer thread.
+//! - [`service`]: `rangedock run`: the pure mission controller and the async shell around it.
+//!
+//! The layers, bottom to top, and what each may use: README "Layout" (`tests/layers.rs`
+//! checks it).
 
 pub mod autopilot;
 pub mod demo;
