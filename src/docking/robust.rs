@@ -246,6 +246,61 @@ impl RobustLaw {
     }
 
     /// One sampling instant.
+    /// Process noise: the drift of the position estimate moves θ in the vehicle's frame.
+    fn diffuse(&mut self, period_s: f64) {
+        let q = self.robust.drift_m_per_sqrt_s.powi(2) * period_s;
+        if let Phase::Track { covariance, .. } = &mut self.phase {
+            for i in 0..3 {
+                covariance[(i, i)] += q;
+            }
+            project_covariance(covariance, self.params.dimension);
+        }
+    }
+
+    /// Acquiring: keeps the range with the position it was taken at and tracks from the first
+    /// fit that is tight, spread wide enough and clear of its mirror image.
+    fn acquire(&mut self, range_m: f64) {
+        let dimension = self.params.dimension;
+        let fit_params = self.fit_params();
+        let init_max_std_m = self.robust.init_max_std_m;
+        let init_min_spread_sigmas = self.robust.init_min_spread_sigmas;
+        let bias_prior_std_m = self.robust.range_bias_std_m;
+        let Phase::Acquire { samples } = &mut self.phase else {
+            return;
+        };
+        if samples.len() >= MAX_INIT_SAMPLES {
+            samples.remove(0);
+        }
+        samples.push(RangeObservation {
+            position_m: self.position_m,
+            range_m,
+        });
+        if samples.len() > dimension.n() + 2
+            && let Some(f) = fit::robust_fit(samples, dimension, None, &fit_params)
+            && f.max_std_m() < init_max_std_m
+            && fit::thinnest_spread_m(samples, dimension)
+                >= init_min_spread_sigmas * f.residual_std_m
+            && fit::mirror_margin(samples, dimension, &f, &fit_params)
+                .is_none_or(|margin| margin > MIRROR_MARGIN)
+        {
+            let theta = f.landmark_m;
+            let theta_only = || {
+                let mut covariance = Matrix4::zeros();
+                covariance
+                    .fixed_view_mut::<3, 3>(0, 0)
+                    .copy_from(&f.covariance_m2);
+                (Vector4::new(theta.x, theta.y, theta.z, 0.0), covariance)
+            };
+            let (state, covariance) = if bias_prior_std_m > 0.0 {
+                fit::with_range_bias(samples, dimension, &f, bias_prior_std_m, &fit_params)
+                    .unwrap_or_else(theta_only)
+            } else {
+                theta_only()
+            };
+            self.phase = Phase::Track { state, covariance };
+        }
+    }
+
     pub fn step(&mut self, input: StepInput) -> Result<StepOutput, StepError> {
         super::validate_input(&input)?;
         let dimension = self.params.dimension;
@@ -258,61 +313,10 @@ impl RobustLaw {
             self.triggers.accumulate(&phi);
         }
         let mut innovation = None;
-
-        // Process noise: the drift of the position estimate moves θ in the vehicle's frame.
-        let q = self.robust.drift_m_per_sqrt_s.powi(2) * period;
-        if let Phase::Track { covariance, .. } = &mut self.phase {
-            for i in 0..3 {
-                covariance[(i, i)] += q;
-            }
-            project_covariance(covariance, dimension);
-        }
-
+        self.diffuse(period);
         if input.range_is_new {
-            let fit_params = self.fit_params();
-            let init_max_std_m = self.robust.init_max_std_m;
-            let init_min_spread_sigmas = self.robust.init_min_spread_sigmas;
-            let bias_prior_std_m = self.robust.range_bias_std_m;
-            match &mut self.phase {
-                Phase::Acquire { samples } => {
-                    if samples.len() >= MAX_INIT_SAMPLES {
-                        samples.remove(0);
-                    }
-                    samples.push(RangeObservation {
-                        position_m: self.position_m,
-                        range_m: input.range_m,
-                    });
-                    if samples.len() > dimension.n() + 2
-                        && let Some(f) = fit::robust_fit(samples, dimension, None, &fit_params)
-                        && f.max_std_m() < init_max_std_m
-                        && fit::thinnest_spread_m(samples, dimension)
-                            >= init_min_spread_sigmas * f.residual_std_m
-                        && fit::mirror_margin(samples, dimension, &f, &fit_params)
-                            .is_none_or(|margin| margin > MIRROR_MARGIN)
-                    {
-                        let theta = f.landmark_m;
-                        let theta_only = || {
-                            let mut covariance = Matrix4::zeros();
-                            covariance
-                                .fixed_view_mut::<3, 3>(0, 0)
-                                .copy_from(&f.covariance_m2);
-                            (Vector4::new(theta.x, theta.y, theta.z, 0.0), covariance)
-                        };
-                        let (state, covariance) = if bias_prior_std_m > 0.0 {
-                            fit::with_range_bias(
-                                samples,
-                                dimension,
-                                &f,
-                                bias_prior_std_m,
-                                &fit_params,
-                            )
-                            .unwrap_or_else(theta_only)
-                        } else {
-                            theta_only()
-                        };
-                        self.phase = Phase::Track { state, covariance };
-                    }
-                }
+            match &self.phase {
+                Phase::Acquire { .. } => self.acquire(input.range_m),
                 Phase::Track { .. } => innovation = self.update_track(input.range_m),
             }
         }
