@@ -519,7 +519,106 @@ fn build(
     )
     .map_err(|e| graph_error(e, &file))?;
 
-    let (shared_sim, starts, message_delay_s, message_loss_probability) = match &sim_table {
+    let (shared_sim, starts, message_delay_s, message_loss_probability) =
+        formation_sim(sim_table.as_ref(), &file)?;
+
+    let mut agents = Vec::with_capacity(file.agents.len());
+    let mut estimator = None;
+    let mut world = None;
+    let mut starts_m = Vec::new();
+    for a in &file.agents {
+        let docking = agent_docking(a, &file, shared_sim.as_ref(), starts.as_ref())?;
+        if let Some(w) = docking.sim {
+            starts_m.push(w.start_m);
+            world.get_or_insert(w);
+        }
+        estimator = Some(match docking.estimator {
+            EstimatorParams::Paper => FormationEstimator::Paper,
+            EstimatorParams::Robust(r) => FormationEstimator::Robust(r),
+            EstimatorParams::Survey(_) => {
+                return Err(invalid(
+                    "estimator.kind",
+                    "survey",
+                    "formation missions fly kind = \"paper\" or \"robust\"",
+                ));
+            }
+        });
+        let p = docking.docking;
+        agents.push(AgentParams {
+            id: NodeId(a.id),
+            dimension,
+            offset_m: p.offset_m,
+            gains: p.gains,
+            excitation: p.excitation,
+            triggers: p.triggers,
+            shaping: p.shaping,
+            neighbors: Vec::new(),
+            neighbor_timeout_s,
+        });
+    }
+    let Some(estimator) = estimator else {
+        return Err(invalid(
+            "agents",
+            "[]",
+            "a formation needs at least one [[agents]]",
+        ));
+    };
+
+    check_condition_25(&agents[0].gains)?;
+
+    let default_triggers = file.triggers.count.unwrap_or(n as u32) as usize;
+    let offsets: Vec<(NodeId, Ned)> = agents.iter().map(|a| (a.id, a.offset_m)).collect();
+    let offset_of = |id: NodeId| {
+        offsets
+            .iter()
+            .find(|(i, _)| *i == id)
+            .map_or(Ned::zeros(), |(_, o)| *o)
+    };
+    let mut warnings = Vec::new();
+    for (agent, section) in agents.iter_mut().zip(&file.agents) {
+        agent.neighbors = section
+            .neighbors
+            .iter()
+            .map(|nb| NeighborParams {
+                id: NodeId(nb.id),
+                weight: nb.weight,
+                offset_m: offset_of(NodeId(nb.id)),
+                triggers: nb.triggers.map_or(default_triggers, |t| t as usize),
+            })
+            .collect();
+        if let Some(w) = assumption_iv2_warning(agent) {
+            warnings.push(w);
+        }
+    }
+
+    let vehicles = vehicles(&file)?;
+    let sim = world.map(|world| FormationWorld {
+        world,
+        starts_m,
+        message_delay_s,
+        message_loss_probability,
+    });
+    Ok(FormationMission {
+        dimension,
+        estimator,
+        agents,
+        vehicles,
+        graph,
+        sim,
+        warnings,
+    })
+}
+
+/// The `[sim]` keys a formation shares (all but the per-agent starts and the radio's delay
+/// and loss), the starts by agent id, and the radio's message delay and loss probability.
+type FormationSimParts = (Option<toml::Table>, Option<toml::Table>, f64, f64);
+
+/// Splits a formation's `[sim]` table: see [`FormationSimParts`].
+fn formation_sim(
+    sim_table: Option<&toml::Table>,
+    file: &FormationFile,
+) -> Result<FormationSimParts, MissionError> {
+    Ok(match sim_table {
         None => (None, None, 0.0, 0.0),
         Some(t) => {
             let mut shared = t.clone();
@@ -573,94 +672,66 @@ fn build(
             }
             (Some(shared), Some(starts), delay, loss)
         }
-    };
+    })
+}
 
-    let mut agents = Vec::with_capacity(file.agents.len());
-    let mut estimator = None;
-    let mut world = None;
-    let mut starts_m = Vec::new();
-    for a in &file.agents {
-        let sim = match (&shared_sim, &starts) {
-            (Some(shared), Some(starts)) => {
-                let mut t = shared.clone();
-                let start = starts.get(&a.id.to_string()).cloned().ok_or_else(|| {
-                    invalid(
-                        format!("sim.start_m.{}", a.id),
-                        "missing",
-                        "every agent needs a start",
-                    )
-                })?;
-                t.insert("start_m".to_owned(), start);
-                let section: SimSection = toml::Value::Table(t)
-                    .try_into()
-                    .map_err(|e: toml::de::Error| load_error(format!("[sim]: {e}")))?;
-                Some(section)
-            }
-            _ => None,
-        };
-        let docking_file = MissionFile {
-            mission: MissionSection {
-                mode: MissionMode::Docking,
-                dimension: m.dimension,
-                offset_m: a.offset_m.clone(),
-                period_s: m.period_s,
-                max_speed_m_s: m.max_speed_m_s,
-            },
-            estimator: file.estimator.clone(),
-            gains: file.gains.clone(),
-            excitation: ExcitationSection {
-                period_steps: a.excitation_period_steps,
-                rho0: file.excitation.rho0.clone(),
-                b1: file.excitation.b1,
-                b2: file.excitation.b2,
-            },
-            triggers: TriggersSection {
-                count: None,
-                ..file.triggers.clone()
-            },
-            sim,
-            autopilot: Default::default(),
-            uwb: None,
-            service: Default::default(),
-        };
-        let docking = Mission::try_from(docking_file).map_err(|e| rename_key(e, a.id))?;
-        if let Some(w) = docking.sim {
-            starts_m.push(w.start_m);
-            world.get_or_insert(w);
+/// Agent `a`'s own docking mission: the shared sections with its offset, excitation period and
+/// start (its law is validated by exactly the docking mission's rules).
+fn agent_docking(
+    a: &AgentSection,
+    file: &FormationFile,
+    shared_sim: Option<&toml::Table>,
+    starts: Option<&toml::Table>,
+) -> Result<Mission, MissionError> {
+    let m = &file.mission;
+    let sim = match (shared_sim, starts) {
+        (Some(shared), Some(starts)) => {
+            let mut t = shared.clone();
+            let start = starts.get(&a.id.to_string()).cloned().ok_or_else(|| {
+                invalid(
+                    format!("sim.start_m.{}", a.id),
+                    "missing",
+                    "every agent needs a start",
+                )
+            })?;
+            t.insert("start_m".to_owned(), start);
+            let section: SimSection = toml::Value::Table(t)
+                .try_into()
+                .map_err(|e: toml::de::Error| load_error(format!("[sim]: {e}")))?;
+            Some(section)
         }
-        estimator = Some(match docking.estimator {
-            EstimatorParams::Paper => FormationEstimator::Paper,
-            EstimatorParams::Robust(r) => FormationEstimator::Robust(r),
-            EstimatorParams::Survey(_) => {
-                return Err(invalid(
-                    "estimator.kind",
-                    "survey",
-                    "formation missions fly kind = \"paper\" or \"robust\"",
-                ));
-            }
-        });
-        let p = docking.docking;
-        agents.push(AgentParams {
-            id: NodeId(a.id),
-            dimension,
-            offset_m: p.offset_m,
-            gains: p.gains,
-            excitation: p.excitation,
-            triggers: p.triggers,
-            shaping: p.shaping,
-            neighbors: Vec::new(),
-            neighbor_timeout_s,
-        });
-    }
-    let Some(estimator) = estimator else {
-        return Err(invalid(
-            "agents",
-            "[]",
-            "a formation needs at least one [[agents]]",
-        ));
+        _ => None,
     };
+    let docking_file = MissionFile {
+        mission: MissionSection {
+            mode: MissionMode::Docking,
+            dimension: m.dimension,
+            offset_m: a.offset_m.clone(),
+            period_s: m.period_s,
+            max_speed_m_s: m.max_speed_m_s,
+        },
+        estimator: file.estimator.clone(),
+        gains: file.gains.clone(),
+        excitation: ExcitationSection {
+            period_steps: a.excitation_period_steps,
+            rho0: file.excitation.rho0.clone(),
+            b1: file.excitation.b1,
+            b2: file.excitation.b2,
+        },
+        triggers: TriggersSection {
+            count: None,
+            ..file.triggers.clone()
+        },
+        sim,
+        autopilot: Default::default(),
+        uwb: None,
+        service: Default::default(),
+    };
+    Mission::try_from(docking_file).map_err(|e| rename_key(e, a.id))
+}
 
-    let gains = agents[0].gains;
+/// The formation's gain condition (25): γ(2TU)² < 2.
+fn check_condition_25(gains: &Gains) -> Result<(), MissionError> {
     let value_25 = gains.gamma * (2.0 * gains.period_s * gains.max_speed_m_s).powi(2);
     if value_25 >= 2.0 {
         return Err(invalid(
@@ -669,48 +740,7 @@ fn build(
             format!("violates (25) γ(2TU)² < 2: γ(2TU)² = {value_25:.6}"),
         ));
     }
-
-    let default_triggers = file.triggers.count.unwrap_or(n as u32) as usize;
-    let offsets: Vec<(NodeId, Ned)> = agents.iter().map(|a| (a.id, a.offset_m)).collect();
-    let offset_of = |id: NodeId| {
-        offsets
-            .iter()
-            .find(|(i, _)| *i == id)
-            .map_or(Ned::zeros(), |(_, o)| *o)
-    };
-    let mut warnings = Vec::new();
-    for (agent, section) in agents.iter_mut().zip(&file.agents) {
-        agent.neighbors = section
-            .neighbors
-            .iter()
-            .map(|nb| NeighborParams {
-                id: NodeId(nb.id),
-                weight: nb.weight,
-                offset_m: offset_of(NodeId(nb.id)),
-                triggers: nb.triggers.map_or(default_triggers, |t| t as usize),
-            })
-            .collect();
-        if let Some(w) = assumption_iv2_warning(agent) {
-            warnings.push(w);
-        }
-    }
-
-    let vehicles = vehicles(&file)?;
-    let sim = world.map(|world| FormationWorld {
-        world,
-        starts_m,
-        message_delay_s,
-        message_loss_probability,
-    });
-    Ok(FormationMission {
-        dimension,
-        estimator,
-        agents,
-        vehicles,
-        graph,
-        sim,
-        warnings,
-    })
+    Ok(())
 }
 
 /// Assumption IV.2 needs Rank[x_jm*, …, p^ij_kχ + x_im*, …] = n. The x_jm* (j, m ∈ N̄_i) are
