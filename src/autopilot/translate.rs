@@ -88,29 +88,35 @@ fn finite(values: &[f32], reason: &'static str) -> Result<(), &'static str> {
     }
 }
 
+/// A HEARTBEAT: an autopilot's, or nothing for a GCS, companion or peripheral (they announce
+/// no autopilot); refused for a stack rangedock does not fly.
+fn heartbeat_event(
+    system_id: u8,
+    h: &HEARTBEAT_DATA,
+) -> Result<Option<VehicleEvent>, &'static str> {
+    let kind = match h.autopilot {
+        MavAutopilot::MAV_AUTOPILOT_PX4 => AutopilotKind::Px4,
+        MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => AutopilotKind::ArduPilot,
+        MavAutopilot::MAV_AUTOPILOT_INVALID => return Ok(None),
+        _ => return Err("heartbeat of an autopilot stack rangedock does not fly"),
+    };
+    Ok(Some(VehicleEvent::Heartbeat {
+        system_id,
+        kind,
+        armed: h
+            .base_mode
+            .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
+        custom_mode: h.custom_mode,
+        mode: FlightMode::decode(kind, h.custom_mode),
+    }))
+}
+
 fn event_of(system_id: u32, message: &MavMessage) -> Result<Option<VehicleEvent>, &'static str> {
     let Ok(system_id) = u8::try_from(system_id) else {
         return Err("system id beyond 255");
     };
     let event = match message {
-        MavMessage::HEARTBEAT(h) => {
-            let kind = match h.autopilot {
-                MavAutopilot::MAV_AUTOPILOT_PX4 => AutopilotKind::Px4,
-                MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => AutopilotKind::ArduPilot,
-                // GCSs, companions and peripherals announce no autopilot.
-                MavAutopilot::MAV_AUTOPILOT_INVALID => return Ok(None),
-                _ => return Err("heartbeat of an autopilot stack rangedock does not fly"),
-            };
-            VehicleEvent::Heartbeat {
-                system_id,
-                kind,
-                armed: h
-                    .base_mode
-                    .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
-                custom_mode: h.custom_mode,
-                mode: FlightMode::decode(kind, h.custom_mode),
-            }
-        }
+        MavMessage::HEARTBEAT(h) => return heartbeat_event(system_id, h),
         MavMessage::LOCAL_POSITION_NED(p) => {
             finite(
                 &[p.x, p.y, p.z, p.vx, p.vy, p.vz],

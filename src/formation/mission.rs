@@ -477,25 +477,8 @@ fn build(
     file: FormationFile,
     sim_table: Option<toml::Table>,
 ) -> Result<FormationMission, MissionError> {
-    let m = &file.mission;
-    if m.mode != "formation" {
-        return Err(invalid(
-            "mission.mode",
-            &m.mode,
-            "a formation mission has mode = \"formation\"",
-        ));
-    }
-    let dimension = Dimension::try_from(m.dimension)
-        .map_err(|_| invalid("mission.dimension", m.dimension, "must be 2 or 3"))?;
+    let (dimension, neighbor_timeout_s) = formation_header(&file)?;
     let n = dimension.n();
-    let neighbor_timeout_s = m.neighbor_timeout_s.unwrap_or(1.0);
-    if !(neighbor_timeout_s.is_finite() && neighbor_timeout_s > 0.0) {
-        return Err(invalid(
-            "mission.neighbor_timeout_s",
-            neighbor_timeout_s,
-            "must be finite and > 0",
-        ));
-    }
     if file.agents.is_empty() {
         return Err(invalid(
             "agents",
@@ -532,17 +515,7 @@ fn build(
             starts_m.push(w.start_m);
             world.get_or_insert(w);
         }
-        estimator = Some(match docking.estimator {
-            EstimatorParams::Paper => FormationEstimator::Paper,
-            EstimatorParams::Robust(r) => FormationEstimator::Robust(r),
-            EstimatorParams::Survey(_) => {
-                return Err(invalid(
-                    "estimator.kind",
-                    "survey",
-                    "formation missions fly kind = \"paper\" or \"robust\"",
-                ));
-            }
-        });
+        estimator = Some(formation_estimator(docking.estimator)?);
         let p = docking.docking;
         agents.push(AgentParams {
             id: NodeId(a.id),
@@ -566,30 +539,7 @@ fn build(
 
     check_condition_25(&agents[0].gains)?;
 
-    let default_triggers = file.triggers.count.unwrap_or(n as u32) as usize;
-    let offsets: Vec<(NodeId, Ned)> = agents.iter().map(|a| (a.id, a.offset_m)).collect();
-    let offset_of = |id: NodeId| {
-        offsets
-            .iter()
-            .find(|(i, _)| *i == id)
-            .map_or(Ned::zeros(), |(_, o)| *o)
-    };
-    let mut warnings = Vec::new();
-    for (agent, section) in agents.iter_mut().zip(&file.agents) {
-        agent.neighbors = section
-            .neighbors
-            .iter()
-            .map(|nb| NeighborParams {
-                id: NodeId(nb.id),
-                weight: nb.weight,
-                offset_m: offset_of(NodeId(nb.id)),
-                triggers: nb.triggers.map_or(default_triggers, |t| t as usize),
-            })
-            .collect();
-        if let Some(w) = assumption_iv2_warning(agent) {
-            warnings.push(w);
-        }
-    }
+    let warnings = connect_neighbors(&mut agents, &file, n);
 
     let vehicles = vehicles(&file)?;
     let sim = world.map(|world| FormationWorld {
@@ -741,6 +691,72 @@ fn check_condition_25(gains: &Gains) -> Result<(), MissionError> {
         ));
     }
     Ok(())
+}
+
+/// Each agent's in-neighbours with their offsets and trigger counts; the warnings of those
+/// whose Assumption IV.2 cannot hold.
+fn connect_neighbors(agents: &mut [AgentParams], file: &FormationFile, n: usize) -> Vec<String> {
+    let default_triggers = file.triggers.count.unwrap_or(n as u32) as usize;
+    let offsets: Vec<(NodeId, Ned)> = agents.iter().map(|a| (a.id, a.offset_m)).collect();
+    let offset_of = |id: NodeId| {
+        offsets
+            .iter()
+            .find(|(i, _)| *i == id)
+            .map_or(Ned::zeros(), |(_, o)| *o)
+    };
+    let mut warnings = Vec::new();
+    for (agent, section) in agents.iter_mut().zip(&file.agents) {
+        agent.neighbors = section
+            .neighbors
+            .iter()
+            .map(|nb| NeighborParams {
+                id: NodeId(nb.id),
+                weight: nb.weight,
+                offset_m: offset_of(NodeId(nb.id)),
+                triggers: nb.triggers.map_or(default_triggers, |t| t as usize),
+            })
+            .collect();
+        if let Some(w) = assumption_iv2_warning(agent) {
+            warnings.push(w);
+        }
+    }
+    warnings
+}
+
+/// The `[mission]` of a formation: its mode, dimension and neighbour timeout.
+fn formation_header(file: &FormationFile) -> Result<(Dimension, f64), MissionError> {
+    let m = &file.mission;
+    if m.mode != "formation" {
+        return Err(invalid(
+            "mission.mode",
+            &m.mode,
+            "a formation mission has mode = \"formation\"",
+        ));
+    }
+    let dimension = Dimension::try_from(m.dimension)
+        .map_err(|_| invalid("mission.dimension", m.dimension, "must be 2 or 3"))?;
+    let neighbor_timeout_s = m.neighbor_timeout_s.unwrap_or(1.0);
+    if !(neighbor_timeout_s.is_finite() && neighbor_timeout_s > 0.0) {
+        return Err(invalid(
+            "mission.neighbor_timeout_s",
+            neighbor_timeout_s,
+            "must be finite and > 0",
+        ));
+    }
+    Ok((dimension, neighbor_timeout_s))
+}
+
+/// The formation laws fly the paper's estimator or the robust one, not the survey.
+fn formation_estimator(estimator: EstimatorParams) -> Result<FormationEstimator, MissionError> {
+    match estimator {
+        EstimatorParams::Paper => Ok(FormationEstimator::Paper),
+        EstimatorParams::Robust(r) => Ok(FormationEstimator::Robust(r)),
+        EstimatorParams::Survey(_) => Err(invalid(
+            "estimator.kind",
+            "survey",
+            "formation missions fly kind = \"paper\" or \"robust\"",
+        )),
+    }
 }
 
 /// Assumption IV.2 needs Rank[x_jm*, …, p^ij_kχ + x_im*, …] = n. The x_jm* (j, m ∈ N̄_i) are

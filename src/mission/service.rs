@@ -194,6 +194,16 @@ pub enum VehicleSystem {
     FirstHeard,
 }
 
+impl VehicleSystem {
+    /// The id to obey; `None`: the first autopilot heard.
+    pub fn id(self) -> Option<SystemId> {
+        match self {
+            VehicleSystem::Id(id) => Some(id),
+            VehicleSystem::FirstHeard => None,
+        }
+    }
+}
+
 /// What `system_id` may be written as in TOML.
 #[derive(Deserialize)]
 #[serde(untagged)]
@@ -418,6 +428,25 @@ pub(super) fn service_settings(file: &MissionFile) -> Result<ServiceSettings, Mi
 
 /// Validates the `[autopilot]`, `[uwb]` and `[service]` sections (formation missions build one
 /// set per agent from the shared sections and the agent's own).
+/// The validated `[uwb]` section; `None` without a tag port.
+fn uwb_settings(uwb: Option<&UwbSection>) -> Result<Option<UwbSettings>, MissionError> {
+    let range_bias_m = known_range_bias(uwb)?;
+    let Some((u, port)) = uwb.and_then(|u| u.port.as_ref().map(|port| (u, port))) else {
+        return Ok(None);
+    };
+    let protocol = u.protocol.map_or(crate::uwb::Protocol::Nlink, |p| p.0);
+    if port.trim().is_empty() {
+        return Err(invalid("uwb.port", "\"\"", "must name a serial device"));
+    }
+    Ok(Some(UwbSettings {
+        port: port.clone(),
+        baud: u.baud,
+        protocol,
+        anchor_id: crate::uwb::PeerId(u.anchor_id.unwrap_or(0)),
+        range_bias_m,
+    }))
+}
+
 pub fn service_settings_from(
     a: &AutopilotSection,
     uwb: Option<&UwbSection>,
@@ -429,30 +458,12 @@ pub fn service_settings_from(
         .unwrap_or_else(|| "udpin:0.0.0.0:14540".to_owned());
     check_link_url(&url)?;
     let autopilot = a.kind.unwrap_or(AutopilotChoice::Detect);
-    let vehicle_system_id = match a.system_id {
-        None => Some(SystemId::DEFAULT),
-        Some(VehicleSystem::Id(id)) => Some(id),
-        Some(VehicleSystem::FirstHeard) => None,
-    };
+    let vehicle_system_id = a
+        .system_id
+        .map_or(Some(SystemId::DEFAULT), VehicleSystem::id);
     let system_id = vehicle_system_id.unwrap_or(SystemId::DEFAULT);
     let signing = signing_settings(a)?;
-    let range_bias_m = known_range_bias(uwb)?;
-    let uwb = match uwb.and_then(|u| u.port.as_ref().map(|port| (u, port))) {
-        None => None,
-        Some((u, port)) => {
-            let protocol = u.protocol.map_or(crate::uwb::Protocol::Nlink, |p| p.0);
-            if port.trim().is_empty() {
-                return Err(invalid("uwb.port", "\"\"", "must name a serial device"));
-            }
-            Some(UwbSettings {
-                port: port.clone(),
-                baud: u.baud,
-                protocol,
-                anchor_id: crate::uwb::PeerId(u.anchor_id.unwrap_or(0)),
-                range_bias_m,
-            })
-        }
-    };
+    let uwb = uwb_settings(uwb)?;
     let engage = s.engage.unwrap_or(Engage::Pilot);
     let takeoff_alt_m = positive("service.takeoff_alt_m", s.takeoff_alt_m.unwrap_or(2.5))?;
     let altitude_m = positive("service.altitude_m", s.altitude_m.unwrap_or(takeoff_alt_m))?;

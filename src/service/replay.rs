@@ -57,12 +57,7 @@ pub fn replay_from(reader: impl BufRead, path: &Path) -> Result<ReplayReport, Fl
     let Some(header_complete) = next_line(&mut line)? else {
         return Err(format(1, "empty log".to_owned()));
     };
-    let header: serde_json::Value = serde_json::from_str(&line).map_err(|e| {
-        let cut = if header_complete { "" } else { " (cut short)" };
-        format(1, format!("{e}{cut}"))
-    })?;
-    let header: StepLogHeader = serde_json::from_value(header["header"].clone())
-        .map_err(|e| format(1, format!("not a step-log header: {e}")))?;
+    let header = parse_header(&line, header_complete).map_err(|e| format(1, e))?;
     let mut control = control_from_header(&header).map_err(|e| format(1, e))?;
     let mut report = ReplayReport {
         ticks: 0,
@@ -115,6 +110,16 @@ pub fn replay_from(reader: impl BufRead, path: &Path) -> Result<ReplayReport, Fl
         }
     }
     Ok(report)
+}
+
+/// The step log's first line: its header (`complete`: the line had its newline).
+fn parse_header(line: &str, complete: bool) -> Result<StepLogHeader, String> {
+    let header: serde_json::Value = serde_json::from_str(line).map_err(|e| {
+        let cut = if complete { "" } else { " (cut short)" };
+        format!("{e}{cut}")
+    })?;
+    serde_json::from_value(header["header"].clone())
+        .map_err(|e| format!("not a step-log header: {e}"))
 }
 
 /// The controller the log was written by: a docking mission's, or the recorded agent's of a
