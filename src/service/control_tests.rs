@@ -408,21 +408,27 @@ fn mission_timeout_aborts() {
     let mut b = pilot_px4_with("engage = \"pilot\"\nmission_timeout_s = 2.0");
     b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
     let engaged_at = b.t - PERIOD_S;
-    let mut abort = None;
+    let mut aborted = None;
     for _ in 0..40 {
         let t = b.t;
         let out = b.healthy(PX4_OFFBOARD, true);
         if b.control.phase() == Phase::Finishing {
-            abort = Some((t, out));
+            aborted = Some((t, out));
             break;
         }
     }
-    let (t, out) = abort.expect("no mission timeout");
+    let (t, out) = aborted.expect("no mission timeout");
     assert_eq!(
         out.record.failsafe.map(crate::safety::Failsafe::name),
         Some("mission_timeout")
     );
     assert!((t - engaged_at - 2.0).abs() <= PERIOD_S + 1e-9, "at {t}");
+    hands_over_to_hold_and_ends(&mut b, ExitReason::Aborted(abort("mission_timeout")));
+}
+
+/// Finishing on PX4: the next period asks for Hold; once the vehicle shows it, the mission
+/// ends with `reason`.
+fn hands_over_to_hold_and_ends(b: &mut Bench, reason: ExitReason) {
     let out = b.healthy(PX4_OFFBOARD, true);
     assert_eq!(
         commands(&out),
@@ -432,12 +438,7 @@ fn mission_timeout_aborts() {
         }]
     );
     let out = b.healthy(PX4_LOITER, true);
-    assert_eq!(
-        out.exit,
-        Some(ExitReason::Aborted(super::control_tests::abort(
-            "mission_timeout"
-        )))
-    );
+    assert_eq!(out.exit, Some(reason));
 }
 
 fn pilot_px4_with(service: &str) -> Bench {
@@ -1617,17 +1618,10 @@ fn docked_with_hold_keeps_flying_to_the_estimate_then_hands_over_to_the_autopilo
     );
     assert_eq!(stepped, held);
     assert_eq!(b.control.phase(), Phase::Finishing);
-    assert!(commands(&hand_over).is_empty() || setpoints(&hand_over) == vec![[0.0; 3]]);
-    let out = b.healthy(PX4_OFFBOARD, true);
-    assert_eq!(
-        commands(&out),
-        vec![VehicleCommand::SetMode {
-            mode: FlightMode::Hold,
-            armed: true
-        }]
-    );
-    let out = b.healthy(PX4_LOITER, true);
-    assert_eq!(out.exit, Some(ExitReason::Finished));
+    // The hand-over period stops the vehicle; the mode is asked for in the next one.
+    assert_eq!(setpoints(&hand_over), vec![[0.0; 3]]);
+    assert!(commands(&hand_over).is_empty());
+    hands_over_to_hold_and_ends(&mut b, ExitReason::Finished);
 }
 
 #[test]

@@ -2,9 +2,9 @@
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMessage,
-    MavModeFlag, MavParamType, MavResult, MavState, MavType, PARAM_SET_DATA,
-    PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag,
+    MavParamType, MavResult, MavState, MavType, PARAM_SET_DATA, PositionTargetTypemask,
+    SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use rangedock::geometry::Ned;
 use rangedock::plant::{PlantParams, PositionErrorParams};
@@ -74,20 +74,9 @@ pub(crate) fn gcs_heartbeat() -> MavMessage {
     })
 }
 
+/// A COMMAND_LONG to system 1's autopilot, as rangedock builds it.
 pub(crate) fn long(command: MavCmd, params: [f32; 7]) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: params[0],
-        param2: params[1],
-        param3: params[2],
-        param4: params[3],
-        param5: params[4],
-        param6: params[5],
-        param7: params[6],
-        command,
-        target_system: 1,
-        target_component: 1,
-        confirmation: 0,
-    })
+    rangedock::autopilot::translate::command(1, command, params)
 }
 
 /// SET_POSITION_TARGET_LOCAL_NED, LOCAL_NED, velocity only without yaw (mask 3527), as a
