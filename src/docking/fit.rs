@@ -150,26 +150,8 @@ pub fn robust_fit(
     let mut scale_m = params.range_std_m;
     for pass in 0..2 {
         for _ in 0..params.iterations {
-            let mut normal = Matrix3::<f64>::zeros();
-            let mut gradient = Ned::zeros();
-            for (s, &kept) in samples.iter().zip(&keep) {
-                if !kept {
-                    continue;
-                }
-                let delta = dimension.project(s.position_m - theta);
-                let distance = delta.norm();
-                if distance < 1e-9 {
-                    continue;
-                }
-                let u = delta / distance;
-                let r = s.range_m - distance;
-                let w = huber_weight(r, params.huber_m);
-                normal += u * u.transpose() * w;
-                gradient += u * (w * r);
-            }
-            if dimension == Dimension::Two {
-                normal[(2, 2)] += 1.0;
-            }
+            let (normal, gradient) =
+                huber_normal_equations(samples, &keep, dimension, theta, params.huber_m);
             information = normal;
             let step = normal.cholesky().map(|c| c.solve(&gradient))?;
             // r(θ + δ) ≈ r + uᵀδ, so the least-squares step is δ = −(Σwuuᵀ)⁻¹Σwur.
@@ -222,6 +204,38 @@ pub fn robust_fit(
         residual_std_m: scale_m,
         noise_std_m: sigma,
     })
+}
+
+/// The Huber-weighted normal equations Σwuuᵀ and Σwur of the kept samples' range residuals
+/// r = d − ‖s − θ‖ at θ (u the unit line of sight); in 2-D the unused z made invertible.
+fn huber_normal_equations(
+    samples: &[RangeObservation],
+    keep: &[bool],
+    dimension: Dimension,
+    theta: Ned,
+    huber_m: f64,
+) -> (Matrix3<f64>, Ned) {
+    let mut normal = Matrix3::<f64>::zeros();
+    let mut gradient = Ned::zeros();
+    for (s, &kept) in samples.iter().zip(keep) {
+        if !kept {
+            continue;
+        }
+        let delta = dimension.project(s.position_m - theta);
+        let distance = delta.norm();
+        if distance < 1e-9 {
+            continue;
+        }
+        let u = delta / distance;
+        let r = s.range_m - distance;
+        let w = huber_weight(r, huber_m);
+        normal += u * u.transpose() * w;
+        gradient += u * (w * r);
+    }
+    if dimension == Dimension::Two {
+        normal[(2, 2)] += 1.0;
+    }
+    (normal, gradient)
 }
 
 /// The state of a filter that also estimates a constant range bias b, d = ‖s − θ‖ + b, started

@@ -317,93 +317,119 @@ fn vehicles(file: &FormationFile) -> Result<Vec<AgentVehicle>, MissionError> {
     }
     let mut out: Vec<AgentVehicle> = Vec::with_capacity(file.agents.len());
     for a in &file.agents {
-        let key = |k: &str| format!("{}.{k}", label(a.id));
-        let rename = |e: MissionError| match e {
-            MissionError::Invalid {
-                key: k,
-                value,
-                reason,
-            } => MissionError::Invalid {
-                key: key(&k),
-                value,
-                reason,
-            },
-            other => other,
-        };
-        let autopilot_table = merged(file.autopilot.as_ref(), a.autopilot.as_ref());
-        let mut autopilot: AutopilotSection = section(autopilot_table, "autopilot")
-            .map_err(rename)?
-            .unwrap_or_default();
-        match autopilot.system_id {
-            None => {
-                let id = SystemId::try_from(i64::from(a.id)).map_err(|reason| {
-                    invalid(
-                        key("autopilot.system_id"),
-                        a.id,
-                        format!("{reason}: the default is the agent id; set one"),
-                    )
-                })?;
-                autopilot.system_id = Some(VehicleSystem::Id(id));
-            }
-            Some(VehicleSystem::FirstHeard) => {
-                return Err(invalid(
-                    key("autopilot.system_id"),
-                    "\"first-heard\"",
-                    "every vehicle of a formation hears the others' autopilots: name its own id",
-                ));
-            }
-            Some(VehicleSystem::Id(_)) => {}
-        }
-        // A vehicle whose tag port is not in the file gets it from `--set uwb.port=…` on its
-        // own companion; `rangedock run --agent` refuses to start without one.
-        let uwb_table = merged(file.uwb.as_ref(), a.uwb.as_ref());
-        let anchor_id = uwb_table
-            .as_ref()
-            .and_then(|t| t.get("anchor_id"))
-            .and_then(toml::Value::as_integer)
-            .unwrap_or(0);
-        let uwb: Option<UwbSection> =
-            section(uwb_table.filter(|t| t.contains_key("port")), "uwb").map_err(rename)?;
-        let service: ServiceSection =
-            section(merged(file.service.as_ref(), a.service.as_ref()), "service")
-                .map_err(rename)?
-                .unwrap_or_default();
-        let service = service_settings_from(&autopilot, uwb.as_ref(), &service).map_err(rename)?;
-        let tag_id = a.tag_id.unwrap_or(a.id);
-        if i64::from(tag_id) == anchor_id {
-            return Err(invalid(
-                key("tag_id"),
-                tag_id,
-                "is the landmark's uwb.anchor_id",
-            ));
-        }
-        if let Some((other, _)) = file
-            .agents
-            .iter()
-            .zip(&out)
-            .find(|(_, v)| v.tag_id == tag_id)
-        {
-            return Err(invalid(
-                key("tag_id"),
-                tag_id,
-                format!("agent {} has this tag id too", other.id),
-            ));
-        }
-        if let Some((other, _)) = file
-            .agents
-            .iter()
-            .zip(&out)
-            .find(|(_, v)| v.service.system_id == service.system_id)
-        {
-            return Err(invalid(
-                key("autopilot.system_id"),
-                service.system_id.get(),
-                format!("agent {} has this system id too", other.id),
-            ));
-        }
-        out.push(AgentVehicle { tag_id, service });
+        let vehicle = agent_vehicle(file, a)?;
+        check_unique(file, &out, a, &vehicle)?;
+        out.push(vehicle);
     }
     Ok(out)
+}
+
+/// One agent's `[autopilot]`, `[uwb]` and `[service]`, its own tables merged over the shared
+/// ones, with every key in an error named under the agent's label.
+fn agent_vehicle(file: &FormationFile, a: &AgentSection) -> Result<AgentVehicle, MissionError> {
+    let key = |k: &str| format!("{}.{k}", label(a.id));
+    let rename = |e: MissionError| match e {
+        MissionError::Invalid {
+            key: k,
+            value,
+            reason,
+        } => MissionError::Invalid {
+            key: key(&k),
+            value,
+            reason,
+        },
+        other => other,
+    };
+    let autopilot_table = merged(file.autopilot.as_ref(), a.autopilot.as_ref());
+    let mut autopilot: AutopilotSection = section(autopilot_table, "autopilot")
+        .map_err(rename)?
+        .unwrap_or_default();
+    autopilot.system_id = Some(agent_system(a, autopilot.system_id, &key)?);
+    // A vehicle whose tag port is not in the file gets it from `--set uwb.port=…` on its
+    // own companion; `rangedock run --agent` refuses to start without one.
+    let uwb_table = merged(file.uwb.as_ref(), a.uwb.as_ref());
+    let anchor_id = uwb_table
+        .as_ref()
+        .and_then(|t| t.get("anchor_id"))
+        .and_then(toml::Value::as_integer)
+        .unwrap_or(0);
+    let uwb: Option<UwbSection> =
+        section(uwb_table.filter(|t| t.contains_key("port")), "uwb").map_err(rename)?;
+    let service: ServiceSection =
+        section(merged(file.service.as_ref(), a.service.as_ref()), "service")
+            .map_err(rename)?
+            .unwrap_or_default();
+    let service = service_settings_from(&autopilot, uwb.as_ref(), &service).map_err(rename)?;
+    let tag_id = a.tag_id.unwrap_or(a.id);
+    if i64::from(tag_id) == anchor_id {
+        return Err(invalid(
+            key("tag_id"),
+            tag_id,
+            "is the landmark's uwb.anchor_id",
+        ));
+    }
+    Ok(AgentVehicle { tag_id, service })
+}
+
+/// The agent's own MAVLink system id: the one it names, or its agent id; never "first-heard".
+fn agent_system(
+    a: &AgentSection,
+    named: Option<VehicleSystem>,
+    key: &impl Fn(&str) -> String,
+) -> Result<VehicleSystem, MissionError> {
+    match named {
+        None => {
+            let id = SystemId::try_from(i64::from(a.id)).map_err(|reason| {
+                invalid(
+                    key("autopilot.system_id"),
+                    a.id,
+                    format!("{reason}: the default is the agent id; set one"),
+                )
+            })?;
+            Ok(VehicleSystem::Id(id))
+        }
+        Some(VehicleSystem::FirstHeard) => Err(invalid(
+            key("autopilot.system_id"),
+            "\"first-heard\"",
+            "every vehicle of a formation hears the others' autopilots: name its own id",
+        )),
+        Some(named @ VehicleSystem::Id(_)) => Ok(named),
+    }
+}
+
+/// No two vehicles share a tag id or a MAVLink system id (`earlier` are the agents before `a`).
+fn check_unique(
+    file: &FormationFile,
+    earlier: &[AgentVehicle],
+    a: &AgentSection,
+    vehicle: &AgentVehicle,
+) -> Result<(), MissionError> {
+    let key = |k: &str| format!("{}.{k}", label(a.id));
+    if let Some((other, _)) = file
+        .agents
+        .iter()
+        .zip(earlier)
+        .find(|(_, v)| v.tag_id == vehicle.tag_id)
+    {
+        return Err(invalid(
+            key("tag_id"),
+            vehicle.tag_id,
+            format!("agent {} has this tag id too", other.id),
+        ));
+    }
+    if let Some((other, _)) = file
+        .agents
+        .iter()
+        .zip(earlier)
+        .find(|(_, v)| v.service.system_id == vehicle.service.system_id)
+    {
+        return Err(invalid(
+            key("autopilot.system_id"),
+            vehicle.service.system_id.get(),
+            format!("agent {} has this system id too", other.id),
+        ));
+    }
+    Ok(())
 }
 
 fn label(id: u32) -> String {
@@ -487,7 +513,49 @@ fn build(
         ));
     }
     // The graph first: per-agent checks below look up neighbours by id.
-    let graph = Graph::new(
+    let graph = formation_graph(&file)?;
+
+    let (shared_sim, starts, message_delay_s, message_loss_probability) =
+        formation_sim(sim_table.as_ref(), &file)?;
+
+    let AgentLaws {
+        mut agents,
+        estimator,
+        world,
+        starts_m,
+    } = agent_laws(
+        &file,
+        shared_sim.as_ref(),
+        starts.as_ref(),
+        dimension,
+        neighbor_timeout_s,
+    )?;
+
+    check_condition_25(&agents[0].gains)?;
+
+    let warnings = connect_neighbors(&mut agents, &file, n);
+
+    let vehicles = vehicles(&file)?;
+    let sim = world.map(|world| FormationWorld {
+        world,
+        starts_m,
+        message_delay_s,
+        message_loss_probability,
+    });
+    Ok(FormationMission {
+        dimension,
+        estimator,
+        agents,
+        vehicles,
+        graph,
+        sim,
+        warnings,
+    })
+}
+
+/// The DAG of the `[[agents]]`' neighbour lists.
+fn formation_graph(file: &FormationFile) -> Result<Graph, MissionError> {
+    Graph::new(
         file.agents
             .iter()
             .map(|a| AgentEdges {
@@ -500,17 +568,31 @@ fn build(
             })
             .collect(),
     )
-    .map_err(|e| graph_error(e, &file))?;
+    .map_err(|e| graph_error(e, file))
+}
 
-    let (shared_sim, starts, message_delay_s, message_loss_probability) =
-        formation_sim(sim_table.as_ref(), &file)?;
+/// Each agent's law (neighbours not yet connected), the estimator they share, and the
+/// simulated world with each agent's start where the mission has a `[sim]`.
+struct AgentLaws {
+    agents: Vec<AgentParams>,
+    estimator: FormationEstimator,
+    world: Option<SimWorld>,
+    starts_m: Vec<Ned>,
+}
 
+fn agent_laws(
+    file: &FormationFile,
+    shared_sim: Option<&toml::Table>,
+    starts: Option<&toml::Table>,
+    dimension: Dimension,
+    neighbor_timeout_s: f64,
+) -> Result<AgentLaws, MissionError> {
     let mut agents = Vec::with_capacity(file.agents.len());
     let mut estimator = None;
     let mut world = None;
     let mut starts_m = Vec::new();
     for a in &file.agents {
-        let docking = agent_docking(a, &file, shared_sim.as_ref(), starts.as_ref())?;
+        let docking = agent_docking(a, file, shared_sim, starts)?;
         if let Some(w) = docking.sim {
             starts_m.push(w.start_m);
             world.get_or_insert(w);
@@ -536,26 +618,11 @@ fn build(
             "a formation needs at least one [[agents]]",
         ));
     };
-
-    check_condition_25(&agents[0].gains)?;
-
-    let warnings = connect_neighbors(&mut agents, &file, n);
-
-    let vehicles = vehicles(&file)?;
-    let sim = world.map(|world| FormationWorld {
+    Ok(AgentLaws {
+        agents,
+        estimator,
         world,
         starts_m,
-        message_delay_s,
-        message_loss_probability,
-    });
-    Ok(FormationMission {
-        dimension,
-        estimator,
-        agents,
-        vehicles,
-        graph,
-        sim,
-        warnings,
     })
 }
 
