@@ -109,6 +109,20 @@ pub fn wait_for_sitl(stdout: ChildStdout, timeout: Duration) -> Result<Vec<SitlE
     }
 }
 
+/// The law of [`sitl_mission_toml`]'s missions, as TOML that follows the `[mission]` keys: its
+/// speed bound, the robust estimator, the paper's gains (Sec. V) and the excitation period.
+pub const SITL_LAW_TOML: &str = r#"max_speed_m_s = 0.75
+[estimator]
+kind = "robust"
+range_std_m = 0.05
+[gains]
+gamma = 10.0
+beta = 2.0
+c = 1.0
+[excitation]
+period_steps = 36
+"#;
+
 /// A docking mission against the SITL, as TOML: the robust estimator with the paper's gains
 /// (Sec. V), the tag's NLink frames on `uwb`, take-off to 2.5 m and the law engaged by the
 /// service, records in `log_dir`. `mission_keys` are the `[mission]` lines (dimension,
@@ -124,17 +138,7 @@ pub fn sitl_mission_toml(
     format!(
         r#"[mission]
 {mission_keys}
-max_speed_m_s = 0.75
-[estimator]
-kind = "robust"
-range_std_m = 0.05
-[gains]
-gamma = 10.0
-beta = 2.0
-c = 1.0
-[excitation]
-period_steps = 36
-[autopilot]
+{SITL_LAW_TOML}[autopilot]
 url = "{url}"
 [uwb]
 port = "{uwb}"

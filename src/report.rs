@@ -172,26 +172,13 @@ pub fn write_plot(
 
 /// The path, the landmark and the target, each with its legend entry, drawn where `project`
 /// puts a position.
-fn draw_docking<'a, DB, CT>(
+fn draw_docking<'a, DB: plot::Backend + 'a, CT: plot::Coords>(
     chart: &mut ChartContext<'a, DB, CT>,
     outcome: &SimOutcome,
     path_points: &[Ned],
     project: impl Fn(&Ned) -> CT::From,
-) -> Result<(), String>
-where
-    DB: DrawingBackend + 'a,
-    DB::ErrorType: 'static,
-    CT: CoordTranslate,
-    CT::From: Clone + 'static,
-{
-    chart
-        .draw_series(LineSeries::new(
-            path_points.iter().map(&project),
-            GREEN.stroke_width(2),
-        ))
-        .map_err(|e| e.to_string())?
-        .label("path")
-        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], GREEN));
+) -> Result<(), String> {
+    plot::path(chart, path_points, &project, GREEN, "path".into())?;
     plot::landmark(chart, project(&outcome.world.landmark_m))?;
     chart
         .draw_series([Circle::new(

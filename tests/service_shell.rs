@@ -14,6 +14,7 @@ use mavlink::dialects::common::{
 use mavlink::{MavHeader, MavlinkVersion};
 use rangedock::autopilot::link::{LinkConfig, Receive};
 use rangedock::autopilot::udp_peer::Identity;
+use rangedock::demo::SITL_LAW_TOML;
 use rangedock::flightlog::StepLogHeader;
 use rangedock::mission::Mission;
 use rangedock::service::{self, Endpoints, ExitReason, UwbEndpoint};
@@ -21,27 +22,22 @@ use rangedock::uwb::{PeerId, Protocol, RangeSample};
 use tokio::net::UdpSocket;
 use tokio_util::sync::CancellationToken;
 
-const MISSION: &str = r#"[mission]
+/// The demo's law, flown with the pilot engaging.
+fn mission_toml() -> String {
+    format!(
+        r#"[mission]
 dimension = 2
 offset_m = [6.0, -3.0]
 period_s = 0.05
-max_speed_m_s = 0.75
-[estimator]
-kind = "robust"
-range_std_m = 0.05
-[gains]
-gamma = 10.0
-beta = 2.0
-c = 1.0
-[excitation]
-period_steps = 36
-[autopilot]
+{SITL_LAW_TOML}[autopilot]
 url = "udpout:127.0.0.1:14550"  # not used: the test injects its own endpoint
 [uwb]
 port = "/dev/null"
 [service]
 engage = "pilot"
-"#;
+"#
+    )
+}
 
 /// The message of one datagram's first frame.
 fn decode(bytes: &[u8]) -> Option<MavMessage> {
@@ -96,7 +92,7 @@ fn message_id(bytes: &[u8]) -> Option<u32> {
 #[tokio::test]
 async fn injected_endpoints_carry_decisions_and_one_cancel_ends_everything() {
     let autopilot = UdpSocket::bind("127.0.0.1:0").await.unwrap();
-    let mut mission = Mission::from_toml_str(MISSION).unwrap();
+    let mut mission = Mission::from_toml_str(&mission_toml()).unwrap();
     let logs = std::env::temp_dir().join(format!("rangedock-shell-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&logs);
     mission.service.log_dir = Some(logs.clone());
@@ -124,7 +120,7 @@ async fn injected_endpoints_carry_decisions_and_one_cancel_ends_everything() {
     };
     let header = StepLogHeader {
         rangedock_version: "test".to_owned(),
-        mission_toml: MISSION.to_owned(),
+        mission_toml: mission_toml(),
         overrides: Vec::new(),
         agent: None,
     };

@@ -405,38 +405,24 @@ mod tests {
 
     #[test]
     fn decodes_documented_custom_modes() {
-        assert_eq!(
-            FlightMode::decode(AutopilotKind::Px4, 393_216),
-            FlightMode::External
-        );
-        assert_eq!(
-            FlightMode::decode(AutopilotKind::Px4, 50_593_792),
-            FlightMode::Hold
-        );
-        assert_eq!(
-            FlightMode::decode(AutopilotKind::Px4, 100_925_440),
-            FlightMode::Land
-        );
-        assert_eq!(
-            FlightMode::decode(AutopilotKind::Px4, 33_816_576),
-            FlightMode::Takeoff
-        );
-        assert_eq!(
-            FlightMode::decode(AutopilotKind::Px4, 196_608),
-            FlightMode::Other(196_608)
-        );
-        assert_eq!(
-            FlightMode::decode(AutopilotKind::ArduPilot, 4),
-            FlightMode::External
-        );
-        assert_eq!(
-            FlightMode::decode(AutopilotKind::ArduPilot, 17),
-            FlightMode::Hold
-        );
-        assert_eq!(
-            FlightMode::decode(AutopilotKind::ArduPilot, 9),
-            FlightMode::Land
-        );
+        use AutopilotKind::{ArduPilot, Px4};
+        let documented = [
+            (Px4, 393_216, FlightMode::External),
+            (Px4, 50_593_792, FlightMode::Hold),
+            (Px4, 100_925_440, FlightMode::Land),
+            (Px4, 33_816_576, FlightMode::Takeoff),
+            (Px4, 196_608, FlightMode::Other(196_608)),
+            (ArduPilot, 4, FlightMode::External),
+            (ArduPilot, 17, FlightMode::Hold),
+            (ArduPilot, 9, FlightMode::Land),
+        ];
+        for (kind, custom_mode, mode) in documented {
+            assert_eq!(
+                FlightMode::decode(kind, custom_mode),
+                mode,
+                "{kind:?} {custom_mode}"
+            );
+        }
     }
 
     #[test]

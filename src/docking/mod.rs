@@ -68,6 +68,39 @@ pub struct StepInput {
     pub range_is_new: bool,
 }
 
+impl StepOutput {
+    /// Step k's output for the control input `unsaturated` (u_k of (10)), saturated to
+    /// ‖ū_k‖ ≤ `max_speed_m_s` by (11); the estimator's own fields empty (ξ, ζ zero, no
+    /// triggers), for the caller to fill in.
+    pub(crate) fn saturated(step: u64, unsaturated: Ned, max_speed_m_s: f64, q_hat_m: Ned) -> Self {
+        let (velocity, saturation) =
+            controller::project_to_speed_bound(&unsaturated, max_speed_m_s);
+        StepOutput {
+            step,
+            velocity_m_s: velocity,
+            unsaturated_m_s: unsaturated,
+            saturation,
+            q_hat_m,
+            innovation_m2: None,
+            range_innovation_m: None,
+            landmark_std_m: None,
+            range_bias_m: None,
+            range_bias_std_m: None,
+            xi_m: 0.0,
+            zeta_m: 0.0,
+            sigma: Ned::zeros(),
+            triggers: TriggerStatus {
+                taken: 0,
+                required: 0,
+                triggered_now: false,
+                conditioning: None,
+                is_rank_ok: None,
+                retriggers: 0,
+            },
+        }
+    }
+}
+
 impl StepInput {
     /// A fresh range and the displacement since the last step.
     pub fn fresh(range_m: f64, displacement_m: Ned) -> Self {
@@ -186,28 +219,17 @@ impl DockingLaw {
             p.shaping.apply(indicator.xi_m),
             &sigma,
         );
-        let (velocity, saturation) =
-            controller::project_to_speed_bound(&unsaturated, p.gains.max_speed_m_s);
-
         self.excitation.advance();
         self.previous_range_m = Some(range_m);
         self.next_step = k + 1;
 
         Ok(StepOutput {
-            step: k,
-            velocity_m_s: velocity,
-            unsaturated_m_s: unsaturated,
-            saturation,
-            q_hat_m: q_hat,
             innovation_m2,
-            range_innovation_m: None,
-            landmark_std_m: None,
-            range_bias_m: None,
-            range_bias_std_m: None,
             xi_m: indicator.xi_m,
             zeta_m: indicator.zeta_m,
             sigma,
             triggers: trigger_status,
+            ..StepOutput::saturated(k, unsaturated, p.gains.max_speed_m_s, q_hat)
         })
     }
 }

@@ -388,17 +388,9 @@ impl RobustLaw {
                 &sigma,
             )
         };
-        let (velocity, saturation) =
-            controller::project_to_speed_bound(&unsaturated, g.max_speed_m_s);
         self.excitation.advance();
         self.next_step = k + 1;
         Ok(StepOutput {
-            step: k,
-            velocity_m_s: velocity,
-            unsaturated_m_s: unsaturated,
-            saturation,
-            q_hat_m: q_hat,
-            innovation_m2: None,
             range_innovation_m: innovation,
             landmark_std_m: landmark_std,
             range_bias_m,
@@ -407,6 +399,7 @@ impl RobustLaw {
             zeta_m: indicator.zeta_m,
             sigma,
             triggers: trigger_status,
+            ..StepOutput::saturated(k, unsaturated, g.max_speed_m_s, q_hat)
         })
     }
 }

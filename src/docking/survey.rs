@@ -6,9 +6,8 @@
 
 use nalgebra::Matrix3;
 
-use super::controller;
 use super::fit::{self, LandmarkFit, RangeObservation, RobustFitParams};
-use super::{DockingParams, StepError, StepInput, StepOutput, TriggerStatus};
+use super::{DockingParams, StepError, StepInput, StepOutput};
 use crate::geometry::{Dimension, Ned};
 
 /// Parameters of the survey baseline.
@@ -162,34 +161,15 @@ impl SurveyLaw {
                 ),
             ),
         };
-        let (velocity, saturation) =
-            controller::project_to_speed_bound(&unsaturated, g.max_speed_m_s);
         let predicted_range = self
             .fit
             .map(|f| dimension.project(self.position_m - f.landmark_m).norm());
         self.next_step = k + 1;
         Ok(StepOutput {
-            step: k,
-            velocity_m_s: velocity,
-            unsaturated_m_s: unsaturated,
-            saturation,
-            q_hat_m: q_hat,
-            innovation_m2: None,
             range_innovation_m: predicted_range.map(|d| input.range_m - d),
             landmark_std_m: self.fit.map(|f| fit::max_std(&f.covariance_m2)),
-            range_bias_m: None,
-            range_bias_std_m: None,
             xi_m: (predicted_range.unwrap_or(input.range_m) - offset.norm()).abs(),
-            zeta_m: 0.0,
-            sigma: Ned::zeros(),
-            triggers: TriggerStatus {
-                taken: 0,
-                required: 0,
-                triggered_now: false,
-                conditioning: None,
-                is_rank_ok: None,
-                retriggers: 0,
-            },
+            ..StepOutput::saturated(k, unsaturated, g.max_speed_m_s, q_hat)
         })
     }
 

@@ -199,8 +199,49 @@ pub enum FormationStepError {
     InvalidState { id: NodeId },
 }
 
+/// What every agent keeps between steps besides its law: the neighbours' states received, the
+/// last step's time and the next step's index.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct StepClock {
+    pub(crate) inbox: neighbor::Inbox,
+    last_time_s: Option<f64>,
+    next_step: u64,
+}
+
+impl StepClock {
+    pub(crate) fn new(neighbors: &[NeighborParams]) -> Self {
+        StepClock {
+            inbox: neighbor::Inbox::new(neighbors),
+            last_time_s: None,
+            next_step: 0,
+        }
+    }
+
+    /// The start of every agent's step: the input checked against the last step's time, the
+    /// neighbours' states received, the step counted; returns k, t_k and φ^i_k, this step's
+    /// displacement in the law's dimension (zero at k = 0, where there is none yet).
+    pub(crate) fn begin(
+        &mut self,
+        input: &AgentInput<'_>,
+        dimension: Dimension,
+    ) -> Result<(u64, f64, Ned), FormationStepError> {
+        validate_input(input, self.last_time_s)?;
+        let k = self.next_step;
+        let t = input.time_s;
+        self.inbox.receive(input.neighbors);
+        let phi = if k == 0 {
+            Ned::zeros()
+        } else {
+            dimension.project(input.displacement_m)
+        };
+        self.last_time_s = Some(t);
+        self.next_step = k + 1;
+        Ok((k, t, phi))
+    }
+}
+
 /// Rejects malformed input before any state changes.
-pub(crate) fn validate_input(
+fn validate_input(
     input: &AgentInput<'_>,
     last_time_s: Option<f64>,
 ) -> Result<(), FormationStepError> {

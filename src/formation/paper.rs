@@ -15,7 +15,7 @@
 //! accumulated while holding enters the next step as one.
 //! The initial edge estimates are p̂^ij₀ = x_ij*, the ones consistent with q̂^i₀ = q̂^j₀ = 0 in (22).
 
-use super::neighbor::Inbox;
+use super::StepClock;
 use super::{
     AgentInput, AgentOutput, AgentParams, AgentState, FormationStepError, HoldReason, NodeId,
 };
@@ -53,15 +53,13 @@ impl PaperEdge {
 pub struct PaperAgent {
     params: AgentParams,
     edges: Vec<PaperEdge>,
-    inbox: Inbox,
+    clock: StepClock,
     q_hat_m: Ned,
     excitation: Excitation,
     /// s^i = Σφ^i (m).
     position_m: Ned,
     /// φ^i accumulated while holding.
     pending_m: Ned,
-    last_time_s: Option<f64>,
-    next_step: u64,
 }
 
 impl PaperAgent {
@@ -87,16 +85,14 @@ impl PaperAgent {
                 previous_neighbor: None,
             })
             .collect();
-        let inbox = Inbox::new(&params.neighbors);
+        let clock = StepClock::new(&params.neighbors);
         Self {
             edges,
-            inbox,
+            clock,
             q_hat_m: Ned::zeros(),
             excitation: Excitation::new(dimension, &params.excitation),
             position_m: Ned::zeros(),
             pending_m: Ned::zeros(),
-            last_time_s: None,
-            next_step: 0,
             params,
         }
     }
@@ -112,23 +108,13 @@ impl PaperAgent {
 
     /// One sampling instant; see the module doc for the order.
     pub fn step(&mut self, input: &AgentInput<'_>) -> Result<AgentOutput, FormationStepError> {
-        super::validate_input(input, self.last_time_s)?;
         let dimension = self.params.dimension;
-        let k = self.next_step;
-        let t = input.time_s;
-        self.inbox.receive(input.neighbors);
-        let phi_i = if k == 0 {
-            Ned::zeros()
-        } else {
-            dimension.project(input.displacement_m)
-        };
+        let (k, t, phi_i) = self.clock.begin(input, dimension)?;
         self.position_m += phi_i;
         self.pending_m += phi_i;
-        self.last_time_s = Some(t);
-        self.next_step = k + 1;
 
         let timeout = self.params.neighbor_timeout_s;
-        if let Some(missing) = self.inbox.first_missing(t, timeout) {
+        if let Some(missing) = self.clock.inbox.first_missing(t, timeout) {
             return Ok(self.output(k, t, Ned::zeros(), None, Some(missing)));
         }
         let phi_i = std::mem::take(&mut self.pending_m);
@@ -137,7 +123,7 @@ impl PaperAgent {
         let aligned: Vec<(Ned, Ned)> = self
             .edges
             .iter()
-            .map(|e| match self.inbox.track(e.peer) {
+            .map(|e| match self.clock.inbox.track(e.peer) {
                 None => (Ned::zeros(), Ned::zeros()),
                 Some(track) => {
                     let latest = track.latest();
@@ -239,7 +225,7 @@ impl PaperAgent {
                 q_hat_m: Some(self.q_hat_m + self.pending_m),
                 q_std_m: None,
             },
-            ignored_states: self.inbox.ignored(),
+            ignored_states: self.clock.inbox.ignored(),
         }
     }
 }

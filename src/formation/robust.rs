@@ -28,7 +28,8 @@
 
 use std::collections::VecDeque;
 
-use super::neighbor::{Bracketed, Inbox};
+use super::StepClock;
+use super::neighbor::Bracketed;
 use super::{
     AgentInput, AgentOutput, AgentParams, AgentState, FormationStepError, HoldReason, NodeId,
 };
@@ -84,12 +85,10 @@ pub struct RobustAgent {
     params: AgentParams,
     robust: RobustParams,
     edges: Vec<RobustEdge>,
-    inbox: Inbox,
+    clock: StepClock,
     excitation: crate::docking::Excitation,
     position_m: Ned,
     acquisition_steps: u64,
-    last_time_s: Option<f64>,
-    next_step: u64,
 }
 
 impl RobustAgent {
@@ -135,15 +134,13 @@ impl RobustAgent {
                 }
             })
             .collect();
-        let inbox = Inbox::new(&params.neighbors);
+        let clock = StepClock::new(&params.neighbors);
         Self {
             edges,
-            inbox,
+            clock,
             excitation: crate::docking::Excitation::new(dimension, &params.excitation),
             position_m: Ned::zeros(),
             acquisition_steps: 0,
-            last_time_s: None,
-            next_step: 0,
             robust,
             params,
         }
@@ -155,16 +152,11 @@ impl RobustAgent {
 
     /// One sampling instant.
     pub fn step(&mut self, input: &AgentInput<'_>) -> Result<AgentOutput, FormationStepError> {
-        super::validate_input(input, self.last_time_s)?;
         let dimension = self.params.dimension;
-        let k = self.next_step;
-        let t = input.time_s;
-        self.inbox.receive(input.neighbors);
+        let (k, t, phi_i) = self.clock.begin(input, dimension)?;
         if k > 0 {
-            self.position_m += dimension.project(input.displacement_m);
+            self.position_m += phi_i;
         }
-        self.last_time_s = Some(t);
-        self.next_step = k + 1;
 
         // Ranges: the landmark's at once (s⁰ = 0), the neighbours' once aligned.
         for r in input.ranges {
@@ -186,7 +178,7 @@ impl RobustAgent {
         }
         let max_gap_s = self.params.neighbor_timeout_s;
         for edge in self.edges.iter_mut().filter(|e| !e.peer.is_landmark()) {
-            let Some(track) = self.inbox.track(edge.peer) else {
+            let Some(track) = self.clock.inbox.track(edge.peer) else {
                 continue;
             };
             while let Some(obs) = edge.pending.front().copied() {
@@ -205,7 +197,7 @@ impl RobustAgent {
         }
 
         let timeout = self.params.neighbor_timeout_s;
-        let missing = self.inbox.first_missing(t, timeout);
+        let missing = self.clock.inbox.first_missing(t, timeout);
         let estimate = self.combined_estimate();
         let g = &self.params.gains;
         let velocity = match (missing, estimate) {
@@ -256,7 +248,7 @@ impl RobustAgent {
                 q_hat_m: q_hat,
                 q_std_m: q_std,
             },
-            ignored_states: self.inbox.ignored(),
+            ignored_states: self.clock.inbox.ignored(),
         })
     }
 
@@ -271,7 +263,8 @@ impl RobustAgent {
             let (target_point, neighbor_var) = if edge.peer.is_landmark() {
                 (Ned::zeros(), 0.0)
             } else {
-                let Some(latest) = self.inbox.track(edge.peer).and_then(|tr| tr.latest()) else {
+                let Some(latest) = self.clock.inbox.track(edge.peer).and_then(|tr| tr.latest())
+                else {
                     continue;
                 };
                 let Some(q_hat_j) = latest.q_hat_m else {

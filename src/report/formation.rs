@@ -3,16 +3,15 @@
 //! `rangedock simulate` commands print what [`crate::formation::summary`] says.
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use plotters::prelude::*;
 
 use crate::formation::mission::{FormationMission, FormationWorld};
-use crate::formation::sim::{self, FormationOutcome, FormationSimError, WorstMetrics};
+use crate::formation::sim::{self, FormationOutcome, FormationSimError};
 use crate::formation::summary::FormationSummary;
 use crate::geometry::{Dimension, Ned};
 use crate::mission::MissionError;
+use crate::sim::monte_carlo::each_seed;
 
 use super::plot;
 
@@ -54,34 +53,13 @@ pub fn run_many(
     threads: usize,
     on_done: &(dyn Fn(usize) + Sync),
 ) -> Result<FormationSummary, FormationSimError> {
-    let next = AtomicUsize::new(0);
-    let finished = AtomicUsize::new(0);
-    let results: Mutex<Vec<Result<(u64, WorstMetrics), FormationSimError>>> =
-        Mutex::new(Vec::with_capacity(runs));
-    std::thread::scope(|scope| {
-        for _ in 0..threads.clamp(1, runs.max(1)) {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    if i >= runs {
-                        break;
-                    }
-                    let mut w = world.clone();
-                    w.world.seed = world.world.seed.wrapping_add(i as u64);
-                    let r = sim::run(mission, &w).map(|o| (o.seed, o.worst()));
-                    if let Ok(mut all) = results.lock() {
-                        all.push(r);
-                    }
-                    on_done(finished.fetch_add(1, Ordering::Relaxed) + 1);
-                }
-            });
-        }
-    });
-    let mut collected = results
-        .into_inner()
-        .unwrap_or_default()
-        .into_iter()
-        .collect::<Result<Vec<_>, _>>()?;
+    let mut collected = each_seed(runs, threads, on_done, |i| {
+        let mut w = world.clone();
+        w.world.seed = world.world.seed.wrapping_add(i as u64);
+        sim::run(mission, &w).map(|o| (o.seed, o.worst()))
+    })
+    .into_iter()
+    .collect::<Result<Vec<_>, _>>()?;
     collected.sort_by_key(|(seed, _)| *seed);
     Ok(FormationSummary {
         seeds: collected.iter().map(|(s, _)| *s).collect(),
@@ -136,27 +114,20 @@ pub fn render_svg(outcome: &FormationOutcome, dimension: Dimension) -> Result<St
 }
 
 /// Each agent's path, target and end, then the landmark, drawn where `project` puts a position.
-fn draw_agents<'a, DB, CT>(
+fn draw_agents<'a, DB: plot::Backend + 'a, CT: plot::Coords>(
     chart: &mut ChartContext<'a, DB, CT>,
     outcome: &FormationOutcome,
     project: impl Fn(&Ned) -> CT::From,
-) -> Result<(), String>
-where
-    DB: DrawingBackend + 'a,
-    DB::ErrorType: 'static,
-    CT: CoordTranslate,
-    CT::From: Clone + 'static,
-{
+) -> Result<(), String> {
     for (i, a) in outcome.agents.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
-        chart
-            .draw_series(LineSeries::new(
-                a.positions_m.iter().map(&project),
-                colour.stroke_width(2),
-            ))
-            .map_err(|e| e.to_string())?
-            .label(format!("agent {}", a.id))
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour));
+        plot::path(
+            chart,
+            &a.positions_m,
+            &project,
+            colour,
+            format!("agent {}", a.id),
+        )?;
         chart
             .draw_series([Circle::new(project(&a.target_m), 8, RED.stroke_width(2))])
             .map_err(|e| e.to_string())?;

@@ -21,6 +21,33 @@ fn s<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
+/// A drawing backend whose errors the plots can report as text.
+pub(crate) trait Backend: DrawingBackend<ErrorType: 'static> {}
+impl<B: DrawingBackend<ErrorType: 'static>> Backend for B {}
+
+/// A chart's coordinates, 2-D or 3-D, that positions are projected into.
+pub(crate) trait Coords: CoordTranslate<From: Clone + 'static> {}
+impl<C: CoordTranslate<From: Clone + 'static>> Coords for C {}
+
+/// A position path as a line of `colour` at the points `project` gives, with its legend entry.
+pub(crate) fn path<'a, 'p, DB: Backend + 'a, CT: Coords>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    points: impl IntoIterator<Item = &'p Ned>,
+    project: impl Fn(&Ned) -> CT::From,
+    colour: RGBColor,
+    label: String,
+) -> Result<(), String> {
+    chart
+        .draw_series(LineSeries::new(
+            points.into_iter().map(project),
+            colour.stroke_width(2),
+        ))
+        .map_err(s)?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour));
+    Ok(())
+}
+
 /// The 2-D chart, north across and east up, covering `all` with a margin.
 pub(crate) fn chart_2d<'a, DB: DrawingBackend>(
     root: &'a DrawingArea<DB, Shift>,
@@ -88,14 +115,10 @@ pub(crate) fn nde(p: &Ned) -> (f64, f64, f64) {
 }
 
 /// The landmark p* as a cross at `at`, with its legend entry.
-pub(crate) fn landmark<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+pub(crate) fn landmark<'a, DB: Backend + 'a, CT: Coords>(
     chart: &mut ChartContext<'a, DB, CT>,
     at: CT::From,
-) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-    CT::From: 'static,
-{
+) -> Result<(), String> {
     chart
         .draw_series([Cross::new(at, 8, BLACK.stroke_width(2))])
         .map_err(s)?
@@ -105,12 +128,9 @@ where
 }
 
 /// The legend box both plots draw.
-pub(crate) fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+pub(crate) fn legend<'a, DB: Backend + 'a, CT: CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
-) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-{
+) -> Result<(), String> {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))

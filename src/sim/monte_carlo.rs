@@ -112,9 +112,29 @@ pub fn run_many(
     threads: usize,
     on_done: &(dyn Fn(usize) + Sync),
 ) -> Result<Summary, SimError> {
+    let results = each_seed(runs, threads, on_done, |i| {
+        let mut w = *world;
+        w.seed = world.seed.wrapping_add(i as u64);
+        run(mission, &w).map(|o| RunMetrics::of(&o))
+    });
+    let mut collected = results;
+    collected.sort_by_key(|r| r.as_ref().map_or(0, |m| m.seed));
+    let runs = collected.into_iter().collect::<Result<Vec<_>, _>>()?;
+    Ok(Summary { runs })
+}
+
+/// Runs `run_one(0)`, `run_one(1)`, … `run_one(runs − 1)` on `threads` worker threads and
+/// returns the results in the order they finished. `on_done` is called after each run with
+/// the number finished so far (for progress display).
+pub fn each_seed<T: Send>(
+    runs: usize,
+    threads: usize,
+    on_done: &(dyn Fn(usize) + Sync),
+    run_one: impl Fn(usize) -> T + Sync,
+) -> Vec<T> {
     let next = AtomicUsize::new(0);
     let finished = AtomicUsize::new(0);
-    let results: Mutex<Vec<Result<RunMetrics, SimError>>> = Mutex::new(Vec::with_capacity(runs));
+    let results = Mutex::new(Vec::with_capacity(runs));
     std::thread::scope(|scope| {
         for _ in 0..threads.clamp(1, runs.max(1)) {
             scope.spawn(|| {
@@ -123,21 +143,16 @@ pub fn run_many(
                     if i >= runs {
                         break;
                     }
-                    let mut w = *world;
-                    w.seed = world.seed.wrapping_add(i as u64);
-                    let metrics = run(mission, &w).map(|o| RunMetrics::of(&o));
-                    if let Ok(mut r) = results.lock() {
-                        r.push(metrics);
+                    let result = run_one(i);
+                    if let Ok(mut all) = results.lock() {
+                        all.push(result);
                     }
                     on_done(finished.fetch_add(1, Ordering::Relaxed) + 1);
                 }
             });
         }
     });
-    let mut collected = results.into_inner().unwrap_or_default();
-    collected.sort_by_key(|r| r.as_ref().map_or(0, |m| m.seed));
-    let runs = collected.into_iter().collect::<Result<Vec<_>, _>>()?;
-    Ok(Summary { runs })
+    results.into_inner().unwrap_or_default()
 }
 
 #[cfg(test)]

@@ -7,15 +7,7 @@ use proptest::prelude::*;
 
 /// §1.6 (a): vendor NodeFrame2 test vector, tag 1 with four anchors, 172 B.
 pub(crate) fn vendor_node_frame2() -> Vec<u8> {
-    hex(
-        "55 04 ac 00 02 01 ba 66 1d 00 06 09 ff de 0a 00 df ff ff e8 03 00 fa ff ff 1a 00 00
-         00 00 00 c0 12 00 00 00 00 00 00 00 27 ac e2 3c 56 ed 1c 3c d2 70 3b bd 32 57 66 3e
-         3b cb 1b 41 93 70 61 bd 25 b2 6b 41 a1 22 6c 41 da da 6b 41 6d 23 e9 23 70 dd db f7
-         30 3f 5f d6 31 3f ba 81 1e 3e 47 69 e2 bd 91 9b 40 40 c5 23 00 00 40 40 5c d5 1c 00
-         00 00 1d 00 6d 13 04 01 00 6b 0c 00 b1 9f a6 66 1d 00 16 45 01 01 ac 15 00 b4 a1 a6
-         66 1d 00 d3 01 01 02 48 1a 00 ca 9f a6 66 1d 00 38 ba 01 03 2b 12 00 c6 a0 a6 66 1d
-         00 64 40 25",
-    )
+    hex(include_str!("../../tests/golden/nlink-nodeframe2.hex"))
 }
 
 /// §1.6 (b): vendor NodeFrame3 test vector, tag 1 with four anchors, 50 B.

@@ -162,3 +162,27 @@ pub(crate) fn random_then_mutated_stays_bounded<D: FrameDecoder>(
     let _ = decode_bytes(&mut d, &mutate(good, &muts));
     d.buffered_len() <= d.buffer_capacity()
 }
+
+/// A property test named `$name`: `$cases` seeds of random bytes (at most `$max_len`, favouring
+/// `$favoured`), then mutated copies of `$good`, into a fresh `$decoder`; the decoder must not
+/// panic and its buffer must stay within its bound.
+macro_rules! fuzz_decoder {
+    ($name:ident, $cases:expr, $max_len:expr, $decoder:expr, $good:expr, $favoured:expr) => {
+        proptest::proptest! {
+            #![proptest_config(proptest::prelude::ProptestConfig {
+                cases: $cases,
+                max_shrink_iters: 200,
+                ..proptest::prelude::ProptestConfig::default()
+            })]
+
+            #[test]
+            fn $name(seed in proptest::prelude::any::<u64>()) {
+                let good = $good;
+                proptest::prop_assert!($crate::uwb::test_support::random_then_mutated_stays_bounded(
+                    $decoder, seed, $max_len, $favoured, good.as_ref()
+                ));
+            }
+        }
+    };
+}
+pub(crate) use fuzz_decoder;

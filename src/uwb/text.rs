@@ -337,12 +337,20 @@ mod tests {
     use super::*;
     use crate::uwb::DecodeError;
     use crate::uwb::test_support::{
-        Rng, assert_same_at_every_chunk_size, decode_bytes, mutate,
-        random_then_mutated_stays_bounded,
+        Rng, assert_same_at_every_chunk_size, decode_bytes, fuzz_decoder, mutate,
     };
     use proptest::prelude::*;
 
     const FROM: &str = "from: 1786\t Range: 2.47 m\t RX power: -80.50 dBm";
+
+    fuzz_decoder!(
+        random_and_mutated_lines_never_panic,
+        50_000,
+        700,
+        TextDecoder::new(),
+        format!("{FROM}\n{MC}\n"),
+        b"\n\r :mcfromRange0f.-"
+    );
     const OLD: &str = "Range: 2.47 m\t RX power: -80.50 dBm\t Sampling: 9.87 Hz";
     const MC: &str = "mc 0f 00000663 000005a3 00000512 000004cb 095f c1 00024c24 a0:0";
 
@@ -458,15 +466,6 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 50_000, max_shrink_iters: 200, ..ProptestConfig::default() })]
-
-        #[test]
-        fn random_and_mutated_lines_never_panic(seed in any::<u64>()) {
-            let good = format!("{FROM}\n{MC}\n");
-            let favoured = b"\n\r :mcfromRange0f.-";
-            prop_assert!(random_then_mutated_stays_bounded(
-                TextDecoder::new(), seed, 700, favoured, good.as_bytes()
-            ));
-        }
 
         #[test]
         fn mutated_line_is_followed_by_a_recovered_line(seed in any::<u64>()) {

@@ -74,9 +74,14 @@ pub(super) fn draw(
     let t0 = flight.records.first().map_or(0.0, |r| r.t_s);
     let t1 = flight.records.last().map_or(1.0, |r| r.t_s).max(t0 + 1.0);
     if let [range, error, speed] = panels.as_slice() {
-        draw_range(flight, range, t0..t1)?;
-        draw_error(flight, error, t0..t1)?;
-        draw_speed(flight, speed, t0..t1)?;
+        let panel = |area| TimePanel {
+            flight,
+            area,
+            t: t0..t1,
+        };
+        panel(range).draw_range()?;
+        panel(error).draw_error()?;
+        panel(speed).draw_speed()?;
     }
     root.present().map_err(s)
 }
@@ -619,158 +624,161 @@ fn axis_max(values: impl Iterator<Item = f64>, floor: f64) -> f64 {
     values.filter(|v| v.is_finite()).fold(floor, f64::max) * 1.12
 }
 
-fn draw_range<DB: DrawingBackend>(
-    flight: &Flight,
-    area: &DrawingArea<DB, Shift>,
+/// One of the three time panels: its flight, its area and the shared time axis.
+struct TimePanel<'f, 'a, DB: DrawingBackend> {
+    flight: &'f Flight,
+    area: &'a DrawingArea<DB, Shift>,
     t: std::ops::Range<f64>,
-) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-{
-    let records = &flight.records;
-    let measured = over_time(flight, |i| {
-        records[i]
-            .input
-            .as_ref()
-            .and_then(|i| i.range)
-            .map(|g| g.range_m)
-    });
-    let fed = over_time(flight, |i| records[i].d_m);
-    let target = flight.offset_m.map(|o| norm(&o, flight.dimension));
-    let hi = axis_max(
-        measured
-            .iter()
-            .chain(&fed)
-            .filter_map(|(_, v)| *v)
-            .chain(target),
-        1.0,
-    );
-    let mut chart = time_chart(area, "range to the anchor (m)", t.clone(), 0.0..hi)?;
-    mesh(&mut chart, TIME_AXIS, "range (m)", false)?;
-    shade(&mut chart, flight, 0.0, hi)?;
-    lines(
-        &mut chart,
-        [
-            (measured, PATH_COLOR.stroke_width(1), "measured (tag)"),
-            (
-                fed,
-                BLACK.stroke_width(2),
-                "fed to the law (horizontal in 2-D)",
-            ),
-        ],
-    )?;
-    let style = ESTIMATE_COLOR.stroke_width(1);
-    let level = target.map(|r| (r, style, "‖x*‖: the range once docked"));
-    level_and_legend(&mut chart, &t, level, SeriesLabelPosition::LowerRight)
 }
 
-fn draw_error<DB: DrawingBackend>(
-    flight: &Flight,
-    area: &DrawingArea<DB, Shift>,
-    t: std::ops::Range<f64>,
-) -> Result<(), String>
+impl<'a, DB: DrawingBackend + 'a> TimePanel<'_, 'a, DB>
 where
     DB::ErrorType: 'static,
 {
-    let records = &flight.records;
-    let xi = over_time(flight, |i| records[i].xi_m);
-    let std = over_time(flight, |i| records[i].landmark_std_m);
-    let estimate = over_time(flight, |i| flight.estimate_error(i));
-    let truth = over_time(flight, |i| flight.true_error(i));
-    let values = || {
-        xi.iter()
-            .chain(&std)
-            .chain(&estimate)
-            .chain(&truth)
-            .filter_map(|(_, v)| *v)
-            .filter(|v| v.is_finite() && *v > 0.0)
-    };
-    let lo = values()
-        .fold(f64::INFINITY, f64::min)
-        .max(1e-3)
-        .min(flight.docked_threshold_m.unwrap_or(0.1))
-        / 1.5;
-    let hi = values().fold(1.0, f64::max) * 1.5;
-    let mut chart = time_chart(
-        area,
-        "estimate error (m, log scale)",
-        t.clone(),
-        (lo..hi).log_scale(),
-    )?;
-    mesh(&mut chart, TIME_AXIS, "error (m)", true)?;
-    shade(&mut chart, flight, lo, hi)?;
-    let positive = |v: Vec<(f64, Option<f64>)>| {
-        v.into_iter()
-            .map(|(t, v)| (t, v.map(|v| v.max(lo))))
-            .collect::<Vec<_>>()
-    };
-    lines(
-        &mut chart,
-        [
-            (
-                positive(xi),
-                XI_COLOR.stroke_width(2),
-                "ξ, the law's error indicator (12)",
-            ),
-            (
-                positive(std),
-                STD_COLOR.stroke_width(2),
-                "estimator std of the anchor estimate",
-            ),
-            (
-                positive(estimate),
-                ESTIMATE_COLOR.stroke_width(2),
-                "true error of the estimated docking point",
-            ),
-            (
-                positive(truth),
-                DISTANCE_COLOR.stroke_width(2),
-                "true distance to the docking point",
-            ),
-        ],
-    )?;
-    let threshold = flight.docked_threshold_m;
-    let level = threshold.map(|d| (d, BLACK.stroke_width(1), "docked threshold on ξ"));
-    level_and_legend(&mut chart, &t, level, SeriesLabelPosition::LowerLeft)
-}
+    /// A panel with a linear y axis from 0 to `hi`: the grid, then the phases shaded behind.
+    fn linear_chart(
+        &self,
+        caption: &str,
+        hi: f64,
+        y_desc: &str,
+    ) -> Result<Chart2d<'a, DB, RangedCoordf64>, String> {
+        let mut chart = time_chart(self.area, caption, self.t.clone(), 0.0..hi)?;
+        mesh(&mut chart, TIME_AXIS, y_desc, false)?;
+        shade(&mut chart, self.flight, 0.0, hi)?;
+        Ok(chart)
+    }
 
-fn draw_speed<DB: DrawingBackend>(
-    flight: &Flight,
-    area: &DrawingArea<DB, Shift>,
-    t: std::ops::Range<f64>,
-) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-{
-    let commanded = over_time(flight, |i| flight.commanded_speed(i));
-    let measured = over_time(flight, |i| flight.measured_speed(i));
-    let hi = axis_max(
-        commanded
-            .iter()
-            .chain(&measured)
-            .filter_map(|(_, v)| *v)
-            .chain(flight.max_speed_m_s),
-        0.5,
-    );
-    let caption = match flight.dimension {
-        Dimension::Two => "horizontal speed (m/s)",
-        Dimension::Three => "speed (m/s)",
-    };
-    let mut chart = time_chart(area, caption, t.clone(), 0.0..hi)?;
-    mesh(&mut chart, TIME_AXIS, "speed (m/s)", false)?;
-    shade(&mut chart, flight, 0.0, hi)?;
-    lines(
-        &mut chart,
-        [
-            (measured, PATH_COLOR.stroke_width(2), "measured (autopilot)"),
-            (
-                commanded,
-                ESTIMATE_COLOR.stroke_width(1),
-                "commanded (setpoint sent)",
-            ),
-        ],
-    )?;
-    let bound = flight.max_speed_m_s;
-    let level = bound.map(|u| (u, BLACK.stroke_width(1), "U, the speed bound"));
-    level_and_legend(&mut chart, &t, level, SeriesLabelPosition::LowerMiddle)
+    fn draw_range(&self) -> Result<(), String> {
+        let (flight, t) = (self.flight, &self.t);
+        let records = &flight.records;
+        let measured = over_time(flight, |i| {
+            records[i]
+                .input
+                .as_ref()
+                .and_then(|i| i.range)
+                .map(|g| g.range_m)
+        });
+        let fed = over_time(flight, |i| records[i].d_m);
+        let target = flight.offset_m.map(|o| norm(&o, flight.dimension));
+        let hi = axis_max(
+            measured
+                .iter()
+                .chain(&fed)
+                .filter_map(|(_, v)| *v)
+                .chain(target),
+            1.0,
+        );
+        let mut chart = self.linear_chart("range to the anchor (m)", hi, "range (m)")?;
+        lines(
+            &mut chart,
+            [
+                (measured, PATH_COLOR.stroke_width(1), "measured (tag)"),
+                (
+                    fed,
+                    BLACK.stroke_width(2),
+                    "fed to the law (horizontal in 2-D)",
+                ),
+            ],
+        )?;
+        let style = ESTIMATE_COLOR.stroke_width(1);
+        let level = target.map(|r| (r, style, "‖x*‖: the range once docked"));
+        level_and_legend(&mut chart, t, level, SeriesLabelPosition::LowerRight)
+    }
+
+    fn draw_error(&self) -> Result<(), String> {
+        let (flight, t) = (self.flight, &self.t);
+        let records = &flight.records;
+        let xi = over_time(flight, |i| records[i].xi_m);
+        let std = over_time(flight, |i| records[i].landmark_std_m);
+        let estimate = over_time(flight, |i| flight.estimate_error(i));
+        let truth = over_time(flight, |i| flight.true_error(i));
+        let values = || {
+            xi.iter()
+                .chain(&std)
+                .chain(&estimate)
+                .chain(&truth)
+                .filter_map(|(_, v)| *v)
+                .filter(|v| v.is_finite() && *v > 0.0)
+        };
+        let lo = values()
+            .fold(f64::INFINITY, f64::min)
+            .max(1e-3)
+            .min(flight.docked_threshold_m.unwrap_or(0.1))
+            / 1.5;
+        let hi = values().fold(1.0, f64::max) * 1.5;
+        let mut chart = time_chart(
+            self.area,
+            "estimate error (m, log scale)",
+            t.clone(),
+            (lo..hi).log_scale(),
+        )?;
+        mesh(&mut chart, TIME_AXIS, "error (m)", true)?;
+        shade(&mut chart, flight, lo, hi)?;
+        let positive = |v: Vec<(f64, Option<f64>)>| {
+            v.into_iter()
+                .map(|(t, v)| (t, v.map(|v| v.max(lo))))
+                .collect::<Vec<_>>()
+        };
+        lines(
+            &mut chart,
+            [
+                (
+                    positive(xi),
+                    XI_COLOR.stroke_width(2),
+                    "ξ, the law's error indicator (12)",
+                ),
+                (
+                    positive(std),
+                    STD_COLOR.stroke_width(2),
+                    "estimator std of the anchor estimate",
+                ),
+                (
+                    positive(estimate),
+                    ESTIMATE_COLOR.stroke_width(2),
+                    "true error of the estimated docking point",
+                ),
+                (
+                    positive(truth),
+                    DISTANCE_COLOR.stroke_width(2),
+                    "true distance to the docking point",
+                ),
+            ],
+        )?;
+        let threshold = flight.docked_threshold_m;
+        let level = threshold.map(|d| (d, BLACK.stroke_width(1), "docked threshold on ξ"));
+        level_and_legend(&mut chart, t, level, SeriesLabelPosition::LowerLeft)
+    }
+
+    fn draw_speed(&self) -> Result<(), String> {
+        let (flight, t) = (self.flight, &self.t);
+        let commanded = over_time(flight, |i| flight.commanded_speed(i));
+        let measured = over_time(flight, |i| flight.measured_speed(i));
+        let hi = axis_max(
+            commanded
+                .iter()
+                .chain(&measured)
+                .filter_map(|(_, v)| *v)
+                .chain(flight.max_speed_m_s),
+            0.5,
+        );
+        let caption = match flight.dimension {
+            Dimension::Two => "horizontal speed (m/s)",
+            Dimension::Three => "speed (m/s)",
+        };
+        let mut chart = self.linear_chart(caption, hi, "speed (m/s)")?;
+        lines(
+            &mut chart,
+            [
+                (measured, PATH_COLOR.stroke_width(2), "measured (autopilot)"),
+                (
+                    commanded,
+                    ESTIMATE_COLOR.stroke_width(1),
+                    "commanded (setpoint sent)",
+                ),
+            ],
+        )?;
+        let bound = flight.max_speed_m_s;
+        let level = bound.map(|u| (u, BLACK.stroke_width(1), "U, the speed bound"));
+        level_and_legend(&mut chart, t, level, SeriesLabelPosition::LowerMiddle)
+    }
 }

@@ -359,10 +359,17 @@ mod tests {
     use super::*;
     use crate::uwb::DecodeError;
     use crate::uwb::dwm1001::fixtures::LEC;
-    use crate::uwb::test_support::{
-        assert_same_at_every_chunk_size, decode_bytes, random_then_mutated_stays_bounded,
-    };
+    use crate::uwb::test_support::{assert_same_at_every_chunk_size, decode_bytes, fuzz_decoder};
     use proptest::prelude::*;
+
+    fuzz_decoder!(
+        shell_random_and_mutated_input_never_panics,
+        100_000,
+        700,
+        ShellDecoder::new(),
+        format!("{LEC}\r\n{LES}\n"),
+        b"\n\r,DIST[]=AN.-0"
+    );
 
     const LES: &str =
         "022E[7.94,8.03,0.00]=3.38 9280[7.95,0.00,0.00]=5.49 le_us=3082 est[6.97,5.17,-1.77,53]";
@@ -497,19 +504,6 @@ mod tests {
         let s = format!("{LEC}\r\ngarbage\r\nPOS,7.10,5.24,-2.03,53\r\n{LES}\r\n{LEC}\n");
         assert_eq!(shell(&s).len(), 4);
         assert_same_at_every_chunk_size(ShellDecoder::new, s.as_bytes());
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig { cases: 100_000, max_shrink_iters: 200, ..ProptestConfig::default() })]
-
-        #[test]
-        fn shell_random_and_mutated_input_never_panics(seed in any::<u64>()) {
-            let good = format!("{LEC}\r\n{LES}\n");
-            let favoured = b"\n\r,DIST[]=AN.-0";
-            prop_assert!(random_then_mutated_stays_bounded(
-                ShellDecoder::new(), seed, 700, favoured, good.as_bytes()
-            ));
-        }
     }
 
     proptest! {

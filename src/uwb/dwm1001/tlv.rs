@@ -438,10 +438,18 @@ mod tests {
     use crate::uwb::DecodeError;
     use crate::uwb::dwm1001::fixtures::loc_get_example;
     use crate::uwb::test_support::{
-        Rng, assert_same_at_every_chunk_size, decode_bytes, hex, mutate,
-        random_then_mutated_stays_bounded,
+        Rng, assert_same_at_every_chunk_size, decode_bytes, fuzz_decoder, hex, mutate,
     };
     use proptest::prelude::*;
+
+    fuzz_decoder!(
+        tlv_random_and_mutated_input_never_panics,
+        50_000,
+        300,
+        TlvDecoder::new(),
+        loc_get_example(),
+        &[0x40, 0x01, 0x00, 0x41, 0x0d, 0x49, 0x48, 0x15]
+    );
 
     fn tlv(b: &[u8]) -> Vec<Result<TlvFrame, DecodeError>> {
         decode_bytes(&mut TlvDecoder::new(), b)
@@ -731,14 +739,6 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 50_000, max_shrink_iters: 200, ..ProptestConfig::default() })]
-
-        #[test]
-        fn tlv_random_and_mutated_input_never_panics(seed in any::<u64>()) {
-            let favoured = [0x40, 0x01, 0x00, 0x41, 0x0d, 0x49, 0x48, 0x15];
-            prop_assert!(random_then_mutated_stays_bounded(
-                TlvDecoder::new(), seed, 300, &favoured, &loc_get_example()
-            ));
-        }
 
         #[test]
         fn mutated_tlv_is_followed_by_a_recovered_response(seed in any::<u64>()) {
