@@ -153,75 +153,69 @@ mod tests {
         }
     }
 
+    /// The verdict on healthy inputs with `change` made to them.
+    fn verdict_with(change: impl FnOnce(&mut GateInputs)) -> Verdict {
+        let mut inputs = healthy();
+        change(&mut inputs);
+        assess(&inputs, &LIMITS)
+    }
+
     #[test]
     fn holds_when_the_range_is_stuck() {
-        let mut i = healthy();
-        i.range_is_stuck = true;
-        assert_eq!(assess(&i, &LIMITS), Verdict::Stop(Failsafe::RangeStuck));
+        let verdict = verdict_with(|i| i.range_is_stuck = true);
+        assert_eq!(verdict, Verdict::Stop(Failsafe::RangeStuck));
     }
 
     #[test]
     fn flies_when_everything_is_fresh() {
-        assert_eq!(assess(&healthy(), &LIMITS), Verdict::Fly);
+        assert_eq!(verdict_with(|_| ()), Verdict::Fly);
     }
 
     #[test]
     fn holds_when_range_is_stale_or_missing() {
-        let mut i = healthy();
-        i.range_age_s = Some(0.6);
-        assert_eq!(assess(&i, &LIMITS), Verdict::Stop(Failsafe::RangeStale));
-        i.range_age_s = None;
-        assert_eq!(assess(&i, &LIMITS), Verdict::Stop(Failsafe::RangeStale));
+        let stale = Verdict::Stop(Failsafe::RangeStale);
+        assert_eq!(verdict_with(|i| i.range_age_s = Some(0.6)), stale);
+        assert_eq!(verdict_with(|i| i.range_age_s = None), stale);
     }
 
     #[test]
     fn holds_when_position_is_stale() {
-        let mut i = healthy();
-        i.position_age_s = Some(2.0);
-        assert_eq!(assess(&i, &LIMITS), Verdict::Stop(Failsafe::PositionStale));
+        let verdict = verdict_with(|i| i.position_age_s = Some(2.0));
+        assert_eq!(verdict, Verdict::Stop(Failsafe::PositionStale));
     }
 
     #[test]
     fn releases_when_the_pilot_takes_over_even_if_inputs_are_stale() {
-        let mut i = healthy();
-        i.is_engaged = false;
-        i.range_age_s = None;
-        assert_eq!(
-            assess(&i, &LIMITS),
-            Verdict::Release(Failsafe::PilotOverride)
-        );
+        let verdict = verdict_with(|i| {
+            i.is_engaged = false;
+            i.range_age_s = None;
+        });
+        assert_eq!(verdict, Verdict::Release(Failsafe::PilotOverride));
     }
 
     #[test]
     fn stops_when_the_link_is_lost() {
-        let mut i = healthy();
-        i.heartbeat_age_s = Some(3.5);
-        assert_eq!(assess(&i, &LIMITS), Verdict::Stop(Failsafe::LinkLost));
+        let verdict = verdict_with(|i| i.heartbeat_age_s = Some(3.5));
+        assert_eq!(verdict, Verdict::Stop(Failsafe::LinkLost));
     }
 
     #[test]
     fn aborts_outside_the_geofence_and_after_the_timeout() {
-        let mut i = healthy();
-        i.distance_from_engage_m = 51.0;
-        assert_eq!(assess(&i, &LIMITS), Verdict::Abort(Failsafe::Geofence));
-        let mut i = healthy();
-        i.seconds_since_engage = 601.0;
-        assert_eq!(
-            assess(&i, &LIMITS),
-            Verdict::Abort(Failsafe::MissionTimeout)
-        );
+        let outside = verdict_with(|i| i.distance_from_engage_m = 51.0);
+        assert_eq!(outside, Verdict::Abort(Failsafe::Geofence));
+        let late = verdict_with(|i| i.seconds_since_engage = 601.0);
+        assert_eq!(late, Verdict::Abort(Failsafe::MissionTimeout));
     }
 
     #[test]
     fn holds_on_non_finite_inputs() {
-        let mut i = healthy();
-        i.inputs_are_finite = false;
-        assert_eq!(assess(&i, &LIMITS), Verdict::Stop(Failsafe::NonFinite));
-        let mut i = healthy();
-        i.distance_from_engage_m = f64::NAN;
-        assert_eq!(assess(&i, &LIMITS), Verdict::Stop(Failsafe::NonFinite));
-        let mut i = healthy();
-        i.range_age_s = Some(f64::NAN);
-        assert_eq!(assess(&i, &LIMITS), Verdict::Stop(Failsafe::RangeStale));
+        let non_finite = Verdict::Stop(Failsafe::NonFinite);
+        assert_eq!(verdict_with(|i| i.inputs_are_finite = false), non_finite);
+        assert_eq!(
+            verdict_with(|i| i.distance_from_engage_m = f64::NAN),
+            non_finite
+        );
+        let nan_age = verdict_with(|i| i.range_age_s = Some(f64::NAN));
+        assert_eq!(nan_age, Verdict::Stop(Failsafe::RangeStale));
     }
 }

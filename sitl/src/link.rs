@@ -30,6 +30,7 @@ use std::time::{Duration, SystemTime};
 use mavlink::dialects::common::MavMessage;
 use mavlink::error::MessageReadError;
 use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader, MavlinkVersion};
+use rangedock::autopilot::link::signing_now;
 use rangedock::autopilot::signing::{self, Signer, SigningKey};
 
 /// Signing shared by every link and reader thread of the simulator.
@@ -46,14 +47,6 @@ pub struct Signing {
 
 /// MAVLink message id of RADIO_STATUS.
 const RADIO_STATUS_ID: u32 = 109;
-
-fn signing_now() -> u64 {
-    signing::timestamp_from_unix(
-        SystemTime::now()
-            .duration_since(SystemTime::UNIX_EPOCH)
-            .unwrap_or_default(),
-    )
-}
 
 impl Signing {
     /// `ardupilot`: accept RADIO_STATUS unsigned, as ArduPilot does.

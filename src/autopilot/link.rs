@@ -171,8 +171,8 @@ impl LinkHandle {
     }
 }
 
-/// The wall clock as a signing timestamp.
-fn signing_now() -> u64 {
+/// Now as a MAVLink 2 signing timestamp, from the system clock (0 if it reads before 2015).
+pub fn signing_now() -> u64 {
     signing::timestamp_from_unix(
         SystemTime::now()
             .duration_since(SystemTime::UNIX_EPOCH)

@@ -99,6 +99,20 @@ impl Vehicle {
 mod tests {
     use super::*;
 
+    /// A multicopter at rest at the origin: lag τ (s), acceleration and speed limits.
+    fn multicopter_at_rest(
+        velocity_lag_s: f64,
+        max_accel_m_s2: f64,
+        max_speed_m_s: f64,
+    ) -> Vehicle {
+        let params = PlantParams::Multicopter {
+            velocity_lag_s,
+            max_accel_m_s2,
+            max_speed_m_s,
+        };
+        Vehicle::new(params, Ned::zeros())
+    }
+
     #[test]
     fn integrator_moves_exactly_by_command_times_dt() {
         let mut v = Vehicle::new(PlantParams::Integrator, Ned::new(1.0, 2.0, 3.0));
@@ -108,12 +122,7 @@ mod tests {
 
     #[test]
     fn multicopter_reaches_63_percent_of_a_step_command_after_one_time_constant() {
-        let params = PlantParams::Multicopter {
-            velocity_lag_s: 0.3,
-            max_accel_m_s2: 100.0,
-            max_speed_m_s: 12.0,
-        };
-        let mut v = Vehicle::new(params, Ned::zeros());
+        let mut v = multicopter_at_rest(0.3, 100.0, 12.0);
         let command = Ned::new(1.0, 0.0, 0.0);
         let dt = 0.001;
         for _ in 0..300 {
@@ -128,12 +137,7 @@ mod tests {
 
     #[test]
     fn multicopter_respects_acceleration_and_speed_limits() {
-        let params = PlantParams::Multicopter {
-            velocity_lag_s: 0.1,
-            max_accel_m_s2: 2.0,
-            max_speed_m_s: 5.0,
-        };
-        let mut v = Vehicle::new(params, Ned::zeros());
+        let mut v = multicopter_at_rest(0.1, 2.0, 5.0);
         let command = Ned::new(100.0, 0.0, 0.0);
         let mut previous = v.velocity_m_s;
         for _ in 0..1000 {

@@ -1685,18 +1685,19 @@ fn abort(name: &str) -> AbortReason {
 #[test]
 fn abort_reasons_keep_their_recorded_names() {
     use crate::safety::Failsafe;
-    for (reason, name) in [
-        (AbortReason::EngageTimeout, "engage_timeout"),
-        (
-            AbortReason::DisarmedWhileEngaging,
-            "disarmed_while_engaging",
-        ),
-        (AbortReason::TakeoffFailed, "takeoff_failed"),
-        (AbortReason::VehicleDisarmed, "vehicle_disarmed"),
-        (AbortReason::VehicleLanded, "vehicle_landed"),
-        (AbortReason::Failsafe(Failsafe::Geofence), "geofence"),
-        (AbortReason::Failsafe(Failsafe::RangeStuck), "range_stuck"),
-    ] {
+    // The names as logs recorded before the typed reasons hold them.
+    let recorded = "engage_timeout disarmed_while_engaging takeoff_failed vehicle_disarmed \
+                    vehicle_landed geofence range_stuck";
+    let reasons = [
+        AbortReason::EngageTimeout,
+        AbortReason::DisarmedWhileEngaging,
+        AbortReason::TakeoffFailed,
+        AbortReason::VehicleDisarmed,
+        AbortReason::VehicleLanded,
+        AbortReason::Failsafe(Failsafe::Geofence),
+        AbortReason::Failsafe(Failsafe::RangeStuck),
+    ];
+    for (reason, name) in reasons.into_iter().zip(recorded.split_whitespace()) {
         assert_eq!(reason.name(), name);
         assert_eq!(abort(name), reason);
         let json = serde_json::to_string(&ExitReason::Aborted(reason)).unwrap();

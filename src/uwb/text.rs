@@ -10,6 +10,7 @@ use super::DecodeError;
 use super::error::ErrorClass;
 use super::sample::{PeerId, RawRange, RawRangeSample, SignalQuality};
 use super::scan::{LineDecoder, LineFormat};
+use super::wire::strict_decimal;
 
 /// Longest line kept, bytes.
 pub const LINE_CAPACITY: usize = 512;
@@ -171,14 +172,7 @@ fn arduino_float(s: &str) -> Option<f64> {
     if matches!(s, "nan" | "inf" | "-inf" | "ovf") {
         return Some(f64::NAN);
     }
-    let digits = s.strip_prefix('-').unwrap_or(s);
-    let (int, frac) = digits.split_once('.').unwrap_or((digits, "0"));
-    let ok = |p: &str| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit());
-    if ok(int) && ok(frac) {
-        s.parse().ok()
-    } else {
-        None
-    }
+    strict_decimal(s)
 }
 
 fn parse_dw1000(line: &str) -> Option<Dw1000Range> {

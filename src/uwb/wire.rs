@@ -10,6 +10,17 @@ pub(crate) struct Cursor<'a> {
     pos: usize,
 }
 
+/// `Cursor::u16()` and the like: the next `size_of::<T>()` bytes as a little-endian `T`.
+macro_rules! le_reads {
+    ($($t:ident),*) => {
+        $(
+            pub(crate) fn $t(&mut self) -> Option<$t> {
+                self.take().map($t::from_le_bytes)
+            }
+        )*
+    };
+}
+
 impl<'a> Cursor<'a> {
     pub(crate) fn new(bytes: &'a [u8]) -> Self {
         Self { bytes, pos: 0 }
@@ -26,29 +37,7 @@ impl<'a> Cursor<'a> {
         self.take::<1>().map(|[b]| b)
     }
 
-    pub(crate) fn u16(&mut self) -> Option<u16> {
-        self.take().map(u16::from_le_bytes)
-    }
-
-    pub(crate) fn i16(&mut self) -> Option<i16> {
-        self.take().map(i16::from_le_bytes)
-    }
-
-    pub(crate) fn u32(&mut self) -> Option<u32> {
-        self.take().map(u32::from_le_bytes)
-    }
-
-    pub(crate) fn i32(&mut self) -> Option<i32> {
-        self.take().map(i32::from_le_bytes)
-    }
-
-    pub(crate) fn u64(&mut self) -> Option<u64> {
-        self.take().map(u64::from_le_bytes)
-    }
-
-    pub(crate) fn f32(&mut self) -> Option<f32> {
-        self.take().map(f32::from_le_bytes)
-    }
+    le_reads!(u16, i16, u32, i32, u64, f32);
 
     /// 3-byte two's-complement integer, sign-extended from bit 23.
     pub(crate) fn i24(&mut self) -> Option<i32> {
@@ -236,6 +225,19 @@ impl LineBuffer {
                 }
             }
         }
+    }
+}
+
+/// Strict decimal as the line protocols print it: optional `-`, digits, optional `.digits`
+/// (no exponents, `inf` or `nan`, which `str::parse` would take).
+pub(crate) fn strict_decimal(s: &str) -> Option<f64> {
+    let digits = s.strip_prefix('-').unwrap_or(s);
+    let (int, frac) = digits.split_once('.').unwrap_or((digits, "0"));
+    let ok = |p: &str| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit());
+    if ok(int) && ok(frac) {
+        s.parse().ok()
+    } else {
+        None
     }
 }
 

@@ -6,6 +6,7 @@ use super::{Dwm1001Error, LINE_CAPACITY, malformed};
 use crate::uwb::DecodeError;
 use crate::uwb::sample::{PeerId, RawRange, RawRangeSample};
 use crate::uwb::scan::{LineDecoder, LineFormat};
+use crate::uwb::wire::strict_decimal as decimal;
 
 /// Position printed by the shell.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -107,18 +108,6 @@ impl ShellRecord {
             Self::Les(l) => out.extend(l.entries.iter().map(|e| sample(e.addr, e.distance_m))),
             Self::Pos(_) | Self::ListenerPos(_) => {}
         }
-    }
-}
-
-/// Strict decimal: optional `-`, digits, optional `.digits` (no exponents, `inf`, `nan`).
-fn decimal(s: &str) -> Option<f64> {
-    let digits = s.strip_prefix('-').unwrap_or(s);
-    let (int, frac) = digits.split_once('.').unwrap_or((digits, "0"));
-    let ok = |p: &str| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit());
-    if ok(int) && ok(frac) {
-        s.parse().ok()
-    } else {
-        None
     }
 }
 

@@ -271,6 +271,26 @@ mod tests {
         (writes, s.phase())
     }
 
+    /// A module in its shell: it answers `prompt` to every write until the shell's `quit`,
+    /// which it answers with `quit_reply`; from then on it answers TLV requests.
+    fn module_in_shell(
+        quit_reply: &'static [u8],
+        prompt: &'static [u8],
+    ) -> impl FnMut(&[u8]) -> Vec<u8> {
+        let mut in_shell = true;
+        move |w: &[u8]| {
+            if w == SHELL_QUIT {
+                in_shell = false;
+                return quit_reply.to_vec();
+            }
+            if in_shell {
+                prompt.to_vec()
+            } else {
+                loc_get_example()
+            }
+        }
+    }
+
     #[test]
     fn tlv_startup_in_tlv_mode_needs_one_probe() {
         let (w, phase) = run_startup(Dwm1001Mode::TlvPolling, |_| loc_get_example(), b"");
@@ -280,18 +300,7 @@ mod tests {
 
     #[test]
     fn tlv_startup_leaves_a_streaming_shell_with_quit() {
-        let mut in_shell = true;
-        let module = |w: &[u8]| {
-            if w == SHELL_QUIT {
-                in_shell = false;
-                return b"quit\r\n".to_vec();
-            }
-            if in_shell {
-                b"dwm> ".to_vec()
-            } else {
-                loc_get_example()
-            }
-        };
+        let module = module_in_shell(b"quit\r\n", b"dwm> ");
         let (w, phase) = run_startup(
             Dwm1001Mode::TlvPolling,
             module,
@@ -303,18 +312,7 @@ mod tests {
 
     #[test]
     fn tlv_startup_recovers_an_idle_shell_without_double_enter() {
-        let mut in_shell = true;
-        let module = |w: &[u8]| {
-            if w == SHELL_QUIT {
-                in_shell = false;
-                return Vec::new();
-            }
-            if in_shell {
-                b"\r\ndwm> ".to_vec()
-            } else {
-                loc_get_example()
-            }
-        };
+        let module = module_in_shell(b"", b"\r\ndwm> ");
         let (w, phase) = run_startup(Dwm1001Mode::TlvPolling, module, b"");
         assert_eq!(phase, StartupPhase::Ready);
         assert_eq!(
