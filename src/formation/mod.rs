@@ -199,6 +199,29 @@ pub enum FormationStepError {
     InvalidState { id: NodeId },
 }
 
+impl AgentOutput {
+    /// Step k's output: the velocity and the estimate it commands are the ones it broadcasts;
+    /// holding for `missing` when that neighbour is missing.
+    pub(crate) fn broadcasting(
+        step: u64,
+        broadcast: AgentState,
+        xi_m: Option<f64>,
+        missing: Option<NodeId>,
+        ignored_states: u64,
+    ) -> Self {
+        AgentOutput {
+            step,
+            velocity_m_s: broadcast.velocity_m_s,
+            q_hat_m: broadcast.q_hat_m,
+            q_std_m: broadcast.q_std_m,
+            xi_m,
+            hold: missing.map(HoldReason::NeighborMissing),
+            broadcast,
+            ignored_states,
+        }
+    }
+}
+
 /// What every agent keeps between steps besides its law: the neighbours' states received, the
 /// last step's time and the next step's index.
 #[derive(Debug, Clone, PartialEq)]

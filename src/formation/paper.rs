@@ -16,9 +16,7 @@
 //! The initial edge estimates are p̂^ij₀ = x_ij*, the ones consistent with q̂^i₀ = q̂^j₀ = 0 in (22).
 
 use super::StepClock;
-use super::{
-    AgentInput, AgentOutput, AgentParams, AgentState, FormationStepError, HoldReason, NodeId,
-};
+use super::{AgentInput, AgentOutput, AgentParams, AgentState, FormationStepError, NodeId};
 use crate::docking::controller::{self, TriggerPoint};
 use crate::docking::{Excitation, TriggerParams, TriggerSet};
 use crate::geometry::Ned;
@@ -210,22 +208,14 @@ impl PaperAgent {
         xi: Option<f64>,
         missing: Option<NodeId>,
     ) -> AgentOutput {
-        AgentOutput {
-            step: k,
+        let broadcast = AgentState {
+            id: self.params.id,
+            time_s: t,
+            position_m: self.position_m,
             velocity_m_s: velocity,
             q_hat_m: Some(self.q_hat_m + self.pending_m),
             q_std_m: None,
-            xi_m: xi,
-            hold: missing.map(HoldReason::NeighborMissing),
-            broadcast: AgentState {
-                id: self.params.id,
-                time_s: t,
-                position_m: self.position_m,
-                velocity_m_s: velocity,
-                q_hat_m: Some(self.q_hat_m + self.pending_m),
-                q_std_m: None,
-            },
-            ignored_states: self.clock.inbox.ignored(),
-        }
+        };
+        AgentOutput::broadcasting(k, broadcast, xi, missing, self.clock.inbox.ignored())
     }
 }

@@ -30,9 +30,7 @@ use std::collections::VecDeque;
 
 use super::StepClock;
 use super::neighbor::Bracketed;
-use super::{
-    AgentInput, AgentOutput, AgentParams, AgentState, FormationStepError, HoldReason, NodeId,
-};
+use super::{AgentInput, AgentOutput, AgentParams, AgentState, FormationStepError, NodeId};
 use crate::docking::survey::pattern_velocity;
 use crate::docking::{
     DockingParams, RobustLaw, RobustParams, StepInput, TriggerParams, controller,
@@ -233,23 +231,18 @@ impl RobustAgent {
         };
         let velocity = dimension.project(velocity);
         let (q_hat, q_std) = (estimate.map(|e| e.0), estimate.map(|e| e.1));
-        Ok(AgentOutput {
-            step: k,
+        let broadcast = AgentState {
+            id: self.params.id,
+            time_s: t,
+            position_m: self.position_m,
             velocity_m_s: velocity,
             q_hat_m: q_hat,
             q_std_m: q_std,
-            xi_m: None,
-            hold: missing.map(HoldReason::NeighborMissing),
-            broadcast: AgentState {
-                id: self.params.id,
-                time_s: t,
-                position_m: self.position_m,
-                velocity_m_s: velocity,
-                q_hat_m: q_hat,
-                q_std_m: q_std,
-            },
-            ignored_states: self.clock.inbox.ignored(),
-        })
+        };
+        let ignored = self.clock.inbox.ignored();
+        Ok(AgentOutput::broadcasting(
+            k, broadcast, None, missing, ignored,
+        ))
     }
 
     /// q̂^i and its std from every usable edge, by inverse variance; `None` if none is usable.

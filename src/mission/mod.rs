@@ -180,47 +180,34 @@ pub enum EstimatorKind {
 }
 
 #[derive(Debug, Clone, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct EstimatorSection {
     /// "robust" (default), "paper" or "survey".
-    #[serde(default)]
     pub kind: EstimatorKind,
     /// q̂₀ (m); default 0 as in Sec. V. Paper only.
-    #[serde(default)]
     pub initial_q_hat_m: Option<Vec<f64>>,
     /// Assumed range noise std (m); robust and survey. Default 0.1.
-    #[serde(default)]
     pub range_std_m: Option<f64>,
     /// Assumed short-term position-estimate error std (m); robust. Default 0.03.
-    #[serde(default)]
     pub position_std_m: Option<f64>,
     /// Assumed position-estimate drift (m/√s); robust. Default 0.005.
-    #[serde(default)]
     pub drift_m_per_sqrt_s: Option<f64>,
     /// Innovation gate (standard deviations); robust. Default 3.5.
-    #[serde(default)]
     pub gate_sigma: Option<f64>,
     /// Prior std of a constant range bias estimated online (m); robust. Default 0 (off).
-    #[serde(default)]
     pub range_bias_std_m: Option<f64>,
     /// Std below which the initial fit is accepted (m); robust. Default 1.0.
-    #[serde(default)]
     pub init_max_std_m: Option<f64>,
     /// Minimum spread of the acquisition positions, in residual standard deviations, before the
     /// initial fit is trusted; robust. Default 3.
-    #[serde(default)]
     pub init_min_spread_sigmas: Option<f64>,
     /// κ: excitation bounded by κ × the estimate's std; robust. Default 1.0.
-    #[serde(default)]
     pub excitation_uncertainty_gain: Option<f64>,
     /// 3-D acquisition helix radius (m); robust. Default 1.
-    #[serde(default)]
     pub acquisition_radius_m: Option<f64>,
     /// Survey pattern radius (m). Default 2.
-    #[serde(default)]
     pub survey_radius_m: Option<f64>,
     /// Survey pattern turns. Default 1.
-    #[serde(default)]
     pub survey_turns: Option<f64>,
 }
 
@@ -282,25 +269,19 @@ pub enum RankFailureKind {
 }
 
 #[derive(Debug, Clone, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct TriggersSection {
     /// n̄ ≥ n; default n.
-    #[serde(default)]
     pub count: Option<u32>,
     /// "spaced" (default) or "initial".
-    #[serde(default)]
     pub policy: PolicyKind,
     /// Steps between triggers for "spaced"; default a/4.
-    #[serde(default)]
     pub spacing_steps: Option<u32>,
     /// Threshold of the estimated rank check, in (0, 1); default 0.001.
-    #[serde(default)]
     pub min_conditioning: Option<f64>,
     /// "report" (default) or "retrigger".
-    #[serde(default)]
     pub on_rank_failure: RankFailureKind,
     /// Bound on re-triggers; default 4.
-    #[serde(default)]
     pub max_retriggers: Option<u32>,
 }
 

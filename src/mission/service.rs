@@ -7,54 +7,43 @@ use super::{MissionError, MissionFile, invalid, non_negative, positive};
 
 /// `[autopilot]`: how `rangedock run` reaches the flight controller.
 #[derive(Debug, Clone, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct AutopilotSection {
     /// Connection URL; default `udpin:0.0.0.0:14540` (PX4's onboard link).
-    #[serde(default)]
     pub url: Option<String>,
     /// "auto" (from HEARTBEAT, default), "px4" or "ardupilot".
-    #[serde(default)]
     pub kind: Option<AutopilotChoice>,
     /// The vehicle's MAVLink system id, which rangedock also uses as its own (a companion
     /// shares its vehicle's id); default 1, both stacks' default (PX4 `MAV_SYS_ID`, ArduPilot
     /// `SYSID_THISMAV`). Only that system is obeyed, and a `udpin` link pins only its
     /// heartbeat's sender. `"first-heard"`: rangedock calls itself 1 and pins the first
     /// autopilot heartbeat's system, whoever sends it (warned at start).
-    #[serde(default)]
     pub system_id: Option<VehicleSystem>,
     /// The autopilot's component id; default 1 (MAV_COMP_ID_AUTOPILOT1, both stacks' flight
     /// controller). Vehicle state and acks from any other component are ignored.
-    #[serde(default)]
     pub component_id: Option<SystemId>,
     /// MAVLink 2 signing: a file holding the 32-byte secret (32 raw bytes, or 64 hex digits
     /// and at most one newline), mode 0600 or 0400. Unset: no signing.
-    #[serde(default)]
     pub signing_key_file: Option<String>,
     /// Where the signing timestamp is persisted; default `<signing_key_file>.timestamp`.
-    #[serde(default)]
     pub signing_timestamp_file: Option<String>,
 }
 
 /// `[uwb]`: the tag.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct UwbSection {
     /// Serial device, e.g. "/dev/ttyUSB0". A section without it configures no tag (a simulated
     /// mission may still give `range_bias_m`).
-    #[serde(default)]
     pub port: Option<String>,
     /// Baud rate; default the protocol's usual one.
-    #[serde(default)]
     pub baud: Option<u32>,
     /// "nlink" (default), "dwm1001-shell", "dwm1001-tlv" or "text".
-    #[serde(default)]
     pub protocol: Option<ProtocolName>,
     /// The landmark's anchor id as the tag reports it; default 0.
-    #[serde(default)]
     pub anchor_id: Option<u32>,
     /// Known constant bias of the ranges to the anchor (m), e.g. from `rangedock uwb
     /// --calibrate-at-m`: subtracted from every range before anything uses it; default 0.
-    #[serde(default)]
     pub range_bias_m: Option<f64>,
 }
 
@@ -85,72 +74,53 @@ pub(super) fn known_range_bias(uwb: Option<&UwbSection>) -> Result<f64, MissionE
 
 /// `[service]`: how `rangedock run` flies the mission.
 #[derive(Debug, Clone, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct ServiceSection {
     /// "pilot" (default: the pilot engages OFFBOARD/GUIDED; never arm on our own) or "auto".
-    #[serde(default)]
     pub engage: Option<Engage>,
     /// Take-off altitude for engage = "auto" (m above home); default 2.5.
-    #[serde(default)]
     pub takeoff_alt_m: Option<f64>,
     /// 2-D missions: flight altitude held by a vertical P-controller (m above the EKF origin);
     /// default takeoff_alt_m.
-    #[serde(default)]
     pub altitude_m: Option<f64>,
     /// The anchor's altitude above the EKF origin (m); default 0. Its vertical separation is
     /// removed from the 3-D range before the 2-D law uses it.
-    #[serde(default)]
     pub anchor_altitude_m: Option<f64>,
     /// "hold" (default) or "land".
-    #[serde(default)]
     pub on_docked: Option<EndAction>,
     /// "hold" (default), "land" or "rtl".
-    #[serde(default)]
     pub on_abort: Option<EndAction>,
     /// A range older than this stops the vehicle (s); default 0.5.
-    #[serde(default)]
     pub uwb_timeout_s: Option<f64>,
     /// A position older than this stops the vehicle (s); default 0.5.
-    #[serde(default)]
     pub position_timeout_s: Option<f64>,
     /// No HEARTBEAT for this long = link lost (s); default 3.
-    #[serde(default)]
     pub link_timeout_s: Option<f64>,
     /// Geofence: distance from the engage point (m); default 50.
-    #[serde(default)]
     pub max_distance_m: Option<f64>,
     /// Abort if not docked this long after engaging (s); default 600.
-    #[serde(default)]
     pub mission_timeout_s: Option<f64>,
     /// engage = "auto": abort if the vehicle is not engaged (armed, airborne, OFFBOARD/GUIDED)
     /// this long after the first engage command (s); default 60.
-    #[serde(default)]
     pub engage_timeout_s: Option<f64>,
     /// How long (s) the service may hold the vehicle on a stale or stuck input (range,
     /// position, link) before it ends the mission with `on_abort`; default 5.
-    #[serde(default)]
     pub hold_limit_s: Option<f64>,
     /// Airborne, for engaging, needs at least this altitude (m above the EKF origin) when the
     /// autopilot sends no landed state; default 1.
-    #[serde(default)]
     pub min_engage_altitude_m: Option<f64>,
     /// … and to be airborne and settled (not climbing) this long (s); default 1.
-    #[serde(default)]
     pub airborne_hold_s: Option<f64>,
     /// Docked when ξ stays below this (m) …; default 0.15.
-    #[serde(default)]
     pub docked_threshold_m: Option<f64>,
     /// … for this long (s); default 3.
-    #[serde(default)]
     pub docked_hold_s: Option<f64>,
     /// `on_docked = "hold"`: how long (s) rangedock itself holds the vehicle on the docking
     /// point as it keeps estimating it, before the autopilot's own hold takes over (PX4 Hold,
     /// ArduCopter BRAKE); default 10, 0 hands over at once. A pilot who takes the vehicle
     /// meanwhile ends it.
-    #[serde(default)]
     pub docked_hold_after_s: Option<f64>,
     /// Directory for the step log and the telemetry log; default none (no records).
-    #[serde(default)]
     pub log_dir: Option<String>,
 }
 

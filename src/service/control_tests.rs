@@ -168,6 +168,11 @@ impl Bench {
     }
 }
 
+/// The failsafe of the period's record, by its recorded name.
+fn failsafe_name(out: &TickOutput) -> Option<&'static str> {
+    out.record.failsafe.map(crate::safety::Failsafe::name)
+}
+
 fn setpoints(out: &TickOutput) -> Vec<[f64; 3]> {
     out.sends
         .iter()
@@ -283,10 +288,7 @@ fn pilot_override_pauses_without_docking_setpoints_and_reengage_resumes() {
     // The pilot switches to LOITER: ArduPilot gets nothing at all.
     let out = b.healthy(APM_LOITER, true);
     assert_eq!(b.control.phase(), Phase::Paused);
-    assert_eq!(
-        out.record.failsafe.map(crate::safety::Failsafe::name),
-        Some("pilot_override")
-    );
+    assert_eq!(failsafe_name(&out), Some("pilot_override"));
     assert!(setpoints(&out).is_empty());
     assert!(commands(&out).is_empty(), "never fight the pilot");
     for _ in 0..20 {
@@ -320,10 +322,7 @@ fn stale_range_stale_position_lost_link_and_non_finite_range_stop_with_zero_velo
         b.tick();
     }
     let out = b.tick();
-    assert_eq!(
-        out.record.failsafe.map(crate::safety::Failsafe::name),
-        Some("range_stale")
-    );
+    assert_eq!(failsafe_name(&out), Some("range_stale"));
     assert_eq!(setpoints(&out), vec![[0.0; 3]]);
     assert_eq!(out.record.k, None, "the core is not stepped");
     // Position stale.
@@ -333,10 +332,7 @@ fn stale_range_stale_position_lost_link_and_non_finite_range_stop_with_zero_velo
         b.tick();
     }
     let out = b.tick();
-    assert_eq!(
-        out.record.failsafe.map(crate::safety::Failsafe::name),
-        Some("position_stale")
-    );
+    assert_eq!(failsafe_name(&out), Some("position_stale"));
     assert_eq!(setpoints(&out), vec![[0.0; 3]]);
     // Healthy again: it flies.
     let out = b.healthy(PX4_OFFBOARD, true);
@@ -348,10 +344,7 @@ fn stale_range_stale_position_lost_link_and_non_finite_range_stop_with_zero_velo
     b.position_at(p);
     b.fresh_range(f64::NAN);
     let out = b.tick();
-    assert_eq!(
-        out.record.failsafe.map(crate::safety::Failsafe::name),
-        Some("non_finite")
-    );
+    assert_eq!(failsafe_name(&out), Some("non_finite"));
     assert_eq!(setpoints(&out), vec![[0.0; 3]]);
     // Link lost: no heartbeat for longer than link_timeout_s (3 s).
     for _ in 0..32 {
@@ -361,10 +354,7 @@ fn stale_range_stale_position_lost_link_and_non_finite_range_stop_with_zero_velo
         b.tick();
     }
     let out = b.tick();
-    assert_eq!(
-        out.record.failsafe.map(crate::safety::Failsafe::name),
-        Some("link_lost")
-    );
+    assert_eq!(failsafe_name(&out), Some("link_lost"));
     assert_eq!(setpoints(&out), vec![[0.0; 3]]);
     assert_eq!(
         b.control.phase(),
@@ -385,10 +375,7 @@ fn geofence_aborts_with_on_abort_and_ends_when_the_vehicle_shows_the_mode() {
     b.healthy_until(APM_GUIDED, true, Phase::Docking, 20);
     b.position = [5.5, 0.0, -2.5];
     let out = b.healthy(APM_GUIDED, true);
-    assert_eq!(
-        out.record.failsafe.map(crate::safety::Failsafe::name),
-        Some("geofence")
-    );
+    assert_eq!(failsafe_name(&out), Some("geofence"));
     assert_eq!(b.control.phase(), Phase::Finishing);
     let out = b.healthy(APM_GUIDED, true);
     assert_eq!(
@@ -418,10 +405,7 @@ fn mission_timeout_aborts() {
         }
     }
     let (t, out) = aborted.expect("no mission timeout");
-    assert_eq!(
-        out.record.failsafe.map(crate::safety::Failsafe::name),
-        Some("mission_timeout")
-    );
+    assert_eq!(failsafe_name(&out), Some("mission_timeout"));
     assert!((t - engaged_at - 2.0).abs() <= PERIOD_S + 1e-9, "at {t}");
     hands_over_to_hold_and_ends(&mut b, ExitReason::Aborted(abort("mission_timeout")));
 }
