@@ -574,14 +574,67 @@ async fn run_connected(
     counters: &LinkCounters,
     mut channels: Channels,
 ) {
-    let mut header = MavHeader {
-        system_id: u32::from(config.system_id),
-        component_id: COMPANION_COMPONENT_ID,
-        sequence: 0,
+    let mut wire = Wire {
+        header: MavHeader {
+            system_id: u32::from(config.system_id),
+            component_id: COMPANION_COMPONENT_ID,
+            sequence: 0,
+        },
+        // MAVLink frames are at most 280 bytes; a datagram may carry several.
+        buffer: vec![0u8; 65_536],
     };
     let mut backoff = Duration::from_millis(200);
-    // MAVLink frames are at most 280 bytes; a datagram may carry several.
-    let mut buffer = vec![0u8; 65_536];
+    loop {
+        let link = Link {
+            config,
+            recorder,
+            counters,
+        };
+        let Some(transport) = connect(&link, signing, &mut channels, &mut backoff).await else {
+            return;
+        };
+        let Some(reason) = serve(&link, &transport, signing, &mut channels, &mut wire).await else {
+            return;
+        };
+        let _ = channels
+            .events
+            .send(LinkEvent::Disconnected { reason })
+            .await;
+        if !pause(backoff, &mut channels).await {
+            return;
+        }
+    }
+}
+
+/// What a connection of the link reads and writes with: the link's settings, where it records
+/// and what it counts.
+#[derive(Clone, Copy)]
+struct Link<'a> {
+    config: &'a LinkConfig,
+    recorder: &'a Recorder,
+    counters: &'a LinkCounters,
+}
+
+/// Outgoing frames' header (its sequence runs across reconnections) and the datagram buffer.
+struct Wire {
+    header: MavHeader,
+    buffer: Vec<u8>,
+}
+
+/// Opens the link, retrying with a doubling backoff (at most 5 s) after each failure that is
+/// reported as a disconnection; delivers what arrived while opening and reports `Connected`.
+/// `None` when the service finished meanwhile.
+async fn connect(
+    link: &Link<'_>,
+    signing: &mut Option<SigningState>,
+    channels: &mut Channels,
+    backoff: &mut Duration,
+) -> Option<Transport> {
+    let Link {
+        config,
+        recorder,
+        counters,
+    } = *link;
     loop {
         let connection = {
             let connect = open(config, signing, counters);
@@ -590,8 +643,8 @@ async fn run_connected(
                 tokio::select! {
                     c = &mut connect => break c,
                     // Nothing to send it on yet: a setpoint is stale by the time we connect.
-                    queued = channels.outgoing.recv() => if queued.is_none() { return },
-                    () = channels.drain_requests.notified() => if !channels.drained().await { return },
+                    queued = channels.outgoing.recv() => { queued?; }
+                    () = channels.drain_requests.notified() => if !channels.drained().await { return None },
                 }
             }
         };
@@ -600,7 +653,7 @@ async fn run_connected(
             Ok((transport, first_messages)) => {
                 for (h, message) in first_messages {
                     if !deliver(recorder, counters, events, h, &message).await {
-                        return;
+                        return None;
                     }
                 }
                 transport
@@ -611,10 +664,10 @@ async fn run_connected(
                         reason: format!("connect {}: {e}", config.url),
                     })
                     .await;
-                if !pause(backoff, &mut channels).await {
-                    return;
+                if !pause(*backoff, channels).await {
+                    return None;
                 }
-                backoff = (backoff * 2).min(Duration::from_secs(5));
+                *backoff = (*backoff * 2).min(Duration::from_secs(5));
                 continue;
             }
         };
@@ -624,85 +677,102 @@ async fn run_connected(
             connection.set_allow_recv_any_version(true);
             connection.set_protocol_version(MavlinkVersion::V2);
         }
-        backoff = Duration::from_millis(200);
+        *backoff = Duration::from_millis(200);
         let _ = events.send(LinkEvent::Connected).await;
-        // A pinned `udpin` link listens afresh when its autopilot falls silent: after a reboot
-        // it may come back from another port.
-        let pinned_udp = config.url.starts_with("udpin:");
-        let mut last_heard = tokio::time::Instant::now();
-        let mut heartbeat = tokio::time::interval(Duration::from_secs(1));
-        heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-        let mut persist = tokio::time::interval(signing::PERSIST_EVERY);
-        persist.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-        let reason = loop {
-            tokio::select! {
-                // Cancel-safe: the async reader keeps partial frames buffered.
-                received = next_frame(&transport) => match received {
-                    Ok(frame) => {
-                        let Some((h, message)) = accept(&frame, signing, counters) else {
-                            continue;
-                        };
-                        last_heard = tokio::time::Instant::now();
-                        if !deliver(recorder, counters, events, h, &message).await {
-                            return;
-                        }
+        return Some(transport);
+    }
+}
+
+/// Runs one connection until it fails (`Some(reason)`) or the service is done (`None`):
+/// received frames delivered, queued messages sent, the 1 Hz heartbeat, signing's timestamp
+/// persisted.
+async fn serve(
+    link: &Link<'_>,
+    transport: &Transport,
+    signing: &mut Option<SigningState>,
+    channels: &mut Channels,
+    wire: &mut Wire,
+) -> Option<String> {
+    let Link {
+        config,
+        recorder,
+        counters,
+    } = *link;
+    let Wire { header, buffer } = wire;
+    let events = &channels.events;
+    // A pinned `udpin` link listens afresh when its autopilot falls silent: after a reboot
+    // it may come back from another port.
+    let pinned_udp = config.url.starts_with("udpin:");
+    let mut last_heard = tokio::time::Instant::now();
+    let mut heartbeat = tokio::time::interval(Duration::from_secs(1));
+    heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut persist = tokio::time::interval(signing::PERSIST_EVERY);
+    persist.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let reason = loop {
+        tokio::select! {
+            // Cancel-safe: the async reader keeps partial frames buffered.
+            received = next_frame(transport) => match received {
+                Ok(frame) => {
+                    let Some((h, message)) = accept(&frame, signing, counters) else {
+                        continue;
+                    };
+                    last_heard = tokio::time::Instant::now();
+                    if !deliver(recorder, counters, events, h, &message).await {
+                        return None;
                     }
-                    Err(mavlink::error::MessageReadError::Io(e)) => match e.kind() {
-                        std::io::ErrorKind::WouldBlock
-                        | std::io::ErrorKind::TimedOut
-                        | std::io::ErrorKind::Interrupted => {}
-                        _ => break format!("receive: {e}"),
-                    },
-                    Err(_) => LinkCounters::bump(&counters.parse_errors),
+                }
+                Err(mavlink::error::MessageReadError::Io(e)) => match e.kind() {
+                    std::io::ErrorKind::WouldBlock
+                    | std::io::ErrorKind::TimedOut
+                    | std::io::ErrorKind::Interrupted => {}
+                    _ => break format!("receive: {e}"),
                 },
-                () = channels.drain_requests.notified() => {
-                    if let Transport::PerTick(socket) = &transport {
-                        match read_queued(socket, &mut buffer, signing, recorder, counters, events).await {
-                            Ok(true) => last_heard = tokio::time::Instant::now(),
-                            Ok(false) => {}
-                            Err(reason) => break reason,
-                        }
+                Err(_) => LinkCounters::bump(&counters.parse_errors),
+            },
+            () = channels.drain_requests.notified() => {
+                if let Transport::PerTick(socket) = transport {
+                    match read_queued(socket, buffer, signing, recorder, counters, events).await {
+                        Ok(true) => last_heard = tokio::time::Instant::now(),
+                        Ok(false) => {}
+                        Err(reason) => break reason,
                     }
-                    if !channels.drained().await {
-                        return;
-                    }
-                },
-                queued = channels.outgoing.recv() => match queued {
-                    Some(message) => {
-                        record(recorder, header, &message);
-                        if let Err(e) = send_one(&transport, signing, &mut header, &message).await {
-                            break e;
-                        }
-                    }
-                    // The service is done and everything it queued has been sent.
-                    None => return,
-                },
-                // Silence is checked at our 1 Hz heartbeat, not with a timer of its own: a timer
-                // armed afresh on every pass of this loop costs the runtime a wake-up each time.
-                _ = heartbeat.tick() => {
-                    if pinned_udp && last_heard.elapsed() >= UDP_SILENCE_BEFORE_LISTENING {
-                        break format!(
-                            "autopilot silent for {} s: listening for it again",
-                            UDP_SILENCE_BEFORE_LISTENING.as_secs()
-                        );
-                    }
-                    let message = translate::companion_heartbeat();
-                    record(recorder, header, &message);
-                    if let Err(e) = send_one(&transport, signing, &mut header, &message).await {
+                }
+                if !channels.drained().await {
+                    return None;
+                }
+            },
+            queued = channels.outgoing.recv() => match queued {
+                Some(message) => {
+                    record(recorder, *header, &message);
+                    if let Err(e) = send_one(transport, signing, header, &message).await {
                         break e;
                     }
                 }
-                _ = persist.tick(), if signing.is_some() => {
-                    if let Some(state) = signing.as_mut() {
-                        state.persist();
-                        state.summarise();
-                    }
+                // The service is done and everything it queued has been sent.
+                None => return None,
+            },
+            // Silence is checked at our 1 Hz heartbeat, not with a timer of its own: a timer
+            // armed afresh on every pass of this loop costs the runtime a wake-up each time.
+            _ = heartbeat.tick() => {
+                if pinned_udp && last_heard.elapsed() >= UDP_SILENCE_BEFORE_LISTENING {
+                    break format!(
+                        "autopilot silent for {} s: listening for it again",
+                        UDP_SILENCE_BEFORE_LISTENING.as_secs()
+                    );
+                }
+                let message = translate::companion_heartbeat();
+                record(recorder, *header, &message);
+                if let Err(e) = send_one(transport, signing, header, &message).await {
+                    break e;
                 }
             }
-        };
-        let _ = events.send(LinkEvent::Disconnected { reason }).await;
-        if !pause(backoff, &mut channels).await {
-            return;
+            _ = persist.tick(), if signing.is_some() => {
+                if let Some(state) = signing.as_mut() {
+                    state.persist();
+                    state.summarise();
+                }
+            }
         }
-    }
+    };
+    Some(reason)
 }
