@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The vendor's NodeFrame2 test vector (uwb.md §1.6 (a)): tag 1 ranging anchors 0..3 at
 /// 3.179, 5.548, 6.728 and 4.651 m.
-const NODE_FRAME2: &str = include_str!("golden/nlink-nodeframe2.hex");
+const NODE_FRAME2: &str = include_str!("vectors/nlink-nodeframe2.hex");
 
 fn frame() -> Vec<u8> {
     NODE_FRAME2

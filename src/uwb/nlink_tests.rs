@@ -7,7 +7,7 @@ use proptest::prelude::*;
 
 /// §1.6 (a): vendor NodeFrame2 test vector, tag 1 with four anchors, 172 B.
 pub(crate) fn vendor_node_frame2() -> Vec<u8> {
-    hex(include_str!("../../tests/golden/nlink-nodeframe2.hex"))
+    hex(include_str!("../../tests/vectors/nlink-nodeframe2.hex"))
 }
 
 /// §1.6 (b): vendor NodeFrame3 test vector, tag 1 with four anchors, 50 B.
