@@ -630,11 +630,7 @@ async fn connect(
     channels: &mut Channels,
     backoff: &mut Duration,
 ) -> Option<Transport> {
-    let Link {
-        config,
-        recorder,
-        counters,
-    } = *link;
+    let (config, recorder, counters) = (link.config, link.recorder, link.counters);
     loop {
         let connection = {
             let connect = open(config, signing, counters);
@@ -693,11 +689,7 @@ async fn serve(
     channels: &mut Channels,
     wire: &mut Wire,
 ) -> Option<String> {
-    let Link {
-        config,
-        recorder,
-        counters,
-    } = *link;
+    let (config, recorder, counters) = (link.config, link.recorder, link.counters);
     let Wire { header, buffer } = wire;
     let events = &channels.events;
     // A pinned `udpin` link listens afresh when its autopilot falls silent: after a reboot

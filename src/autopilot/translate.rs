@@ -425,31 +425,27 @@ mod tests {
         }
     }
 
-    #[test]
-    fn set_mode_uses_the_documented_parameters() {
-        let Some(MavMessage::COMMAND_LONG(c)) =
-            set_mode(AutopilotKind::Px4, 1, FlightMode::External, true)
-        else {
+    /// The COMMAND_LONG that switches system 1 to `mode`.
+    fn set_mode_command(kind: AutopilotKind, mode: FlightMode, armed: bool) -> COMMAND_LONG_DATA {
+        let Some(MavMessage::COMMAND_LONG(c)) = set_mode(kind, 1, mode, armed) else {
             panic!("no command");
         };
+        c
+    }
+
+    #[test]
+    fn set_mode_uses_the_documented_parameters() {
+        let c = set_mode_command(AutopilotKind::Px4, FlightMode::External, true);
         assert_eq!(c.command, MavCmd::MAV_CMD_DO_SET_MODE);
         assert_eq!((c.param1, c.param2, c.param3), (129.0, 6.0, 0.0));
         assert_eq!(c.target_component, 1);
-        let Some(MavMessage::COMMAND_LONG(c)) =
-            set_mode(AutopilotKind::ArduPilot, 1, FlightMode::External, false)
-        else {
-            panic!("no command");
-        };
+        let c = set_mode_command(AutopilotKind::ArduPilot, FlightMode::External, false);
         assert_eq!((c.param1, c.param2, c.param4), (1.0, 4.0, 0.0));
     }
 
     #[test]
     fn hold_on_ardupilot_is_brake_not_the_stick_flown_loiter() {
-        let Some(MavMessage::COMMAND_LONG(c)) =
-            set_mode(AutopilotKind::ArduPilot, 1, FlightMode::Hold, true)
-        else {
-            panic!("no command");
-        };
+        let c = set_mode_command(AutopilotKind::ArduPilot, FlightMode::Hold, true);
         assert_eq!(c.param2, 17.0, "BRAKE");
         // LOITER descends with the throttle stick low: it does not confirm a hold.
         assert_eq!(

@@ -229,12 +229,17 @@ mod tests {
         }
     }
 
-    #[test]
-    fn initial_policy_triggers_at_the_first_n_bar_instants() {
-        let mut set = TriggerSet::new(
+    /// A 2-D trigger set with the "initial" policy that reports a rank failure.
+    fn initial_2d() -> TriggerSet {
+        TriggerSet::new(
             Dimension::Two,
             params(TriggerPolicy::Initial, RankFailureAction::Report),
-        );
+        )
+    }
+
+    #[test]
+    fn initial_policy_triggers_at_the_first_n_bar_instants() {
+        let mut set = initial_2d();
         let offset = Ned::new(1.0, 0.0, 0.0);
         let s0 = set.update(0, 3.0, &Ned::zeros(), &offset);
         let s1 = set.update(1, 3.1, &Ned::zeros(), &offset);
@@ -264,10 +269,7 @@ mod tests {
 
     #[test]
     fn accumulate_sums_displacements_since_each_trigger() {
-        let mut set = TriggerSet::new(
-            Dimension::Two,
-            params(TriggerPolicy::Initial, RankFailureAction::Report),
-        );
+        let mut set = initial_2d();
         let offset = Ned::new(1.0, 0.0, 0.0);
         set.update(0, 3.0, &Ned::zeros(), &offset);
         set.accumulate(&Ned::new(0.1, 0.0, 0.0));
