@@ -337,3 +337,33 @@ fn a_known_bias_needs_no_tag_port_and_reaches_the_tag_settings() {
     .unwrap();
     assert_eq!(m.service.uwb.unwrap().range_bias_m, -0.03);
 }
+
+#[test]
+fn keys_that_only_apply_with_another_setting_are_refused_without_it() {
+    let initial = with(PAPER_2D, "policy", "\"initial\"");
+    assert_rejected(
+        &with(&initial, "spacing_steps", "5"),
+        &[
+            "triggers.spacing_steps = 5",
+            "only applies with triggers.policy = \"spaced\"",
+        ],
+    );
+    assert_rejected(
+        &with(
+            PAPER_2D,
+            "on_rank_failure",
+            "\"report\"\nmax_retriggers = 3",
+        ),
+        &[
+            "triggers.max_retriggers = 3",
+            "only applies with triggers.on_rank_failure = \"retrigger\"",
+        ],
+    );
+    assert_rejected(
+        &with(PAPER_2D, "shaping", "\"identity\"\ntanh_scale_m = 2"),
+        &[
+            "gains.tanh_scale_m = 2",
+            "only applies with gains.shaping = \"tanh\"",
+        ],
+    );
+}

@@ -599,13 +599,11 @@ impl TryFrom<MissionFile> for Mission {
 fn shaping(g: &GainsSection) -> Result<Shaping, MissionError> {
     let shaping = match g.shaping {
         ShapingKind::Identity => {
-            if let Some(scale) = g.tanh_scale_m {
-                return Err(invalid(
-                    "gains.tanh_scale_m",
-                    scale,
-                    "only applies with gains.shaping = \"tanh\"",
-                ));
-            }
+            unused_unless(
+                g.tanh_scale_m,
+                "gains.tanh_scale_m",
+                "gains.shaping = \"tanh\"",
+            )?;
             Shaping::Identity
         }
         ShapingKind::Tanh => {
@@ -697,6 +695,18 @@ fn excitation(
 }
 
 /// `[triggers]`: n̄ of (12), the policy and the rank check.
+/// Refuses a `key` that was given although it only applies with `setting`.
+fn unused_unless(
+    value: Option<impl std::fmt::Display>,
+    key: &str,
+    setting: &str,
+) -> Result<(), MissionError> {
+    match value {
+        Some(v) => Err(invalid(key, v, format!("only applies with {setting}"))),
+        None => Ok(()),
+    }
+}
+
 fn triggers(t: &TriggersSection, n: usize, a: u32) -> Result<TriggerParams, MissionError> {
     let count = t.count.unwrap_or(n as u32);
     if (count as usize) < n {
@@ -708,13 +718,11 @@ fn triggers(t: &TriggersSection, n: usize, a: u32) -> Result<TriggerParams, Miss
     }
     let policy = match t.policy {
         PolicyKind::Initial => {
-            if let Some(s) = t.spacing_steps {
-                return Err(invalid(
-                    "triggers.spacing_steps",
-                    s,
-                    "only applies with triggers.policy = \"spaced\"",
-                ));
-            }
+            unused_unless(
+                t.spacing_steps,
+                "triggers.spacing_steps",
+                "triggers.policy = \"spaced\"",
+            )?;
             TriggerPolicy::Initial
         }
         PolicyKind::Spaced => {
@@ -735,13 +743,11 @@ fn triggers(t: &TriggersSection, n: usize, a: u32) -> Result<TriggerParams, Miss
     }
     let on_rank_failure = match t.on_rank_failure {
         RankFailureKind::Report => {
-            if let Some(r) = t.max_retriggers {
-                return Err(invalid(
-                    "triggers.max_retriggers",
-                    r,
-                    "only applies with triggers.on_rank_failure = \"retrigger\"",
-                ));
-            }
+            unused_unless(
+                t.max_retriggers,
+                "triggers.max_retriggers",
+                "triggers.on_rank_failure = \"retrigger\"",
+            )?;
             RankFailureAction::Report
         }
         RankFailureKind::Retrigger => RankFailureAction::Retrigger {

@@ -48,18 +48,23 @@ pub(crate) fn path<'a, 'p, DB: Backend + 'a, CT: Coords>(
     Ok(())
 }
 
+/// Both charts' caption and margin.
+fn builder<'a, 'b, DB: Backend>(
+    root: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+) -> ChartBuilder<'a, 'b, DB> {
+    let mut builder = ChartBuilder::on(root);
+    builder.caption(caption, ("sans-serif", 22)).margin(20);
+    builder
+}
+
 /// The 2-D chart, north across and east up, covering `all` with a margin.
-pub(crate) fn chart_2d<'a, DB: DrawingBackend>(
+pub(crate) fn chart_2d<'a, DB: Backend>(
     root: &'a DrawingArea<DB, Shift>,
     caption: &str,
     all: &[Ned],
-) -> Result<Chart2d<'a, DB>, String>
-where
-    DB::ErrorType: 'static,
-{
-    let mut chart = ChartBuilder::on(root)
-        .caption(caption, ("sans-serif", 22))
-        .margin(20)
+) -> Result<Chart2d<'a, DB>, String> {
+    let mut chart = builder(root, caption)
         .x_label_area_size(40)
         .y_label_area_size(50)
         .build_cartesian_2d(
@@ -77,17 +82,12 @@ where
 }
 
 /// The 3-D chart of (north, down, east), covering `all` with a margin.
-pub(crate) fn chart_3d<'a, DB: DrawingBackend>(
+pub(crate) fn chart_3d<'a, DB: Backend>(
     root: &'a DrawingArea<DB, Shift>,
     caption: &str,
     all: &[Ned],
-) -> Result<Chart3d<'a, DB>, String>
-where
-    DB::ErrorType: 'static,
-{
-    let mut chart = ChartBuilder::on(root)
-        .caption(caption, ("sans-serif", 22))
-        .margin(20)
+) -> Result<Chart3d<'a, DB>, String> {
+    let mut chart = builder(root, caption)
         .build_cartesian_3d(
             padded_range(all.iter().map(|p| p.x)),
             padded_range(all.iter().map(|p| p.z)),
