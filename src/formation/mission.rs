@@ -41,7 +41,8 @@ use crate::geometry::{Dimension, Ned};
 use crate::mission::{
     AutopilotSection, EstimatorSection, ExcitationSection, GainsSection, Mission, MissionError,
     MissionFile, MissionMode, MissionSection, ServiceSection, ServiceSettings, SimSection,
-    SimWorld, SystemId, TriggersSection, UwbSection, VehicleSystem, service_settings_from,
+    SimWorld, SystemId, TriggersSection, UwbSection, VehicleSystem, positive,
+    service_settings_from,
 };
 
 #[derive(Debug, Clone, Deserialize)]
@@ -802,14 +803,10 @@ fn formation_header(file: &FormationFile) -> Result<(Dimension, f64), MissionErr
     }
     let dimension = Dimension::try_from(m.dimension)
         .map_err(|_| invalid("mission.dimension", m.dimension, "must be 2 or 3"))?;
-    let neighbor_timeout_s = m.neighbor_timeout_s.unwrap_or(1.0);
-    if !(neighbor_timeout_s.is_finite() && neighbor_timeout_s > 0.0) {
-        return Err(invalid(
-            "mission.neighbor_timeout_s",
-            neighbor_timeout_s,
-            "must be finite and > 0",
-        ));
-    }
+    let neighbor_timeout_s = positive(
+        "mission.neighbor_timeout_s",
+        m.neighbor_timeout_s.unwrap_or(1.0),
+    )?;
     Ok((dimension, neighbor_timeout_s))
 }
 

@@ -410,7 +410,8 @@ fn toml_to_config(value: toml::Value) -> config::Value {
     config::Value::new(None, kind)
 }
 
-fn positive(key: &str, value: f64) -> Result<f64, MissionError> {
+/// `value` when it is finite and > 0; else the error naming `key`.
+pub(crate) fn positive(key: &str, value: f64) -> Result<f64, MissionError> {
     if value.is_finite() && value > 0.0 {
         Ok(value)
     } else {
