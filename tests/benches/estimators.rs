@@ -249,17 +249,18 @@ fn random_unit(rng: &mut SimRng, dimension: Dimension) -> Ned {
     }
 }
 
-/// p* anywhere in a 20 m box (10 m tall in 3-D), ‖x*‖ ∈ [2, 15] m in any direction, and the start
-/// 5–25 m from the docking point in any direction, at least 1 m from the landmark.
+/// p* anywhere in a 20 m box (20 m tall in 3-D: anchors above and below the vehicle), ‖x*‖ ∈
+/// [2, 15] m in any direction, and the start 2–50 m from the docking point in any direction, at
+/// least 1 m from the landmark.
 fn random_geometry(rng: &mut SimRng, dimension: Dimension) -> Geometry {
     loop {
         let landmark = dimension.project(Ned::new(
             rng.uniform_in(-10.0, 10.0),
             rng.uniform_in(-10.0, 10.0),
-            rng.uniform_in(-5.0, 5.0),
+            rng.uniform_in(-10.0, 10.0),
         ));
         let offset = random_unit(rng, dimension) * rng.uniform_in(2.0, 15.0);
-        let start = landmark + offset + random_unit(rng, dimension) * rng.uniform_in(5.0, 25.0);
+        let start = landmark + offset + random_unit(rng, dimension) * rng.uniform_in(2.0, 50.0);
         if (start - landmark).norm() >= 1.0 {
             return Geometry {
                 landmark,
@@ -287,9 +288,9 @@ const FAR_BOUND_S: f64 = 20.0;
 fn print_geometry_sweep() {
     let count = geometries();
     println!(
-        "\n| noise-free, random geometry | kind | worst | p90 | median | never settled | worst, lower bound ≥ 20 s (count) | worst geometry (p*, x*, p₀) |"
+        "\n| noise-free, random geometry | kind | worst | p90 | median | never settled | worst, lower bound ≥ 20 s (count) | worst geometry (p*, x*, p₀) | worst after a local search from it |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for (config, dimension) in [("paper-2d", Dimension::Two), ("paper-3d", Dimension::Three)] {
         let mut rng = SimRng::seed_from(0x5EED_0000 + dimension.n() as u64);
         let cases: Vec<Geometry> = (0..count)
@@ -298,21 +299,7 @@ fn print_geometry_sweep() {
         for kind in kinds().into_iter().filter(|k| *k != "paper") {
             let runs: Vec<(Option<f64>, f64)> = cases
                 .iter()
-                .map(|g| {
-                    let overrides = [
-                        format!("mission.offset_m={}", toml_vector(&g.offset, dimension)),
-                        format!("sim.landmark_m={}", toml_vector(&g.landmark, dimension)),
-                        format!("sim.start_m={}", toml_vector(&g.start, dimension)),
-                        "sim.duration_s=300".to_owned(),
-                    ];
-                    let extra: Vec<&str> = overrides.iter().map(String::as_str).collect();
-                    let m = mission(config, kind, &extra);
-                    let world = m.sim.unwrap_or_else(|| panic!("{config} has no [sim]"));
-                    let outcome =
-                        rangedock::sim::run(&m, &world).unwrap_or_else(|e| panic!("{config}: {e}"));
-                    let bound = outcome.lower_bound_s();
-                    (outcome.settle_time_s(0.1).map(|t| t / bound), bound)
-                })
+                .map(|g| noise_free_ratio(config, kind, dimension, g))
                 .collect();
             let ratios: Vec<Option<f64>> = runs.iter().map(|r| r.0).collect();
             // The far starts alone: the time lost before the first fit is trusted is about the
@@ -321,36 +308,113 @@ fn print_geometry_sweep() {
             let far_count = runs.iter().filter(|r| r.1 >= FAR_BOUND_S).count();
             let spread = Spread::of(ratios.iter().copied());
             let never = ratios.iter().filter(|r| r.is_none()).count();
-            let worst = ratios
+            let ratio = |x: Option<f64>| x.map_or("never".to_owned(), |v| format!("{v:.2}×"));
+            let worst_index = ratios
                 .iter()
                 .enumerate()
-                .max_by(|a, b| {
-                    a.1.unwrap_or(f64::INFINITY)
-                        .total_cmp(&b.1.unwrap_or(f64::INFINITY))
-                })
-                .map(|(i, _)| cases[i]);
-            let worst = worst.map_or(String::new(), |g| {
-                format!(
-                    "{}, {}, {}",
-                    toml_vector(&round(g.landmark), dimension),
-                    toml_vector(&round(g.offset), dimension),
-                    toml_vector(&round(g.start), dimension)
-                )
-            });
-            let ratio = |x: Option<f64>| x.map_or("never".to_owned(), |v| format!("{v:.2}×"));
+                .max_by(|a, b| ratio_order(*a.1).total_cmp(&ratio_order(*b.1)))
+                .map_or(0, |(i, _)| i);
+            let worst = describe(&cases[worst_index], dimension);
+            let (searched, searched_bound, found) = search_worse(
+                config,
+                kind,
+                dimension,
+                cases[worst_index],
+                runs[worst_index],
+            );
             println!(
-                "| {}-D | {kind} | {} | {} | {} | {never} | {} ({far_count}) | {worst} |",
+                "| {}-D | {kind} | {} | {} | {} | {never} | {} ({far_count}) | {worst} | {} (bound {searched_bound:.1} s) at {} |",
                 dimension.n(),
                 ratio(spread.max),
                 ratio(spread.p90),
                 ratio(spread.median),
                 ratio(far.max),
+                ratio(searched),
+                describe(&found, dimension),
             );
         }
     }
     println!(
         "\n{count} geometries per dimension (seeded), noise-free plant (1), 300 s each; ratio = settle < 0.1 m ÷ ‖p₀ − (p* + x*)‖/U."
     );
+}
+
+/// Settle < 0.1 m ÷ lower bound of one noise-free run of `g` (`None`: never settled), and the
+/// lower bound ‖p₀ − (p* + x*)‖/U (s).
+fn noise_free_ratio(
+    config: &str,
+    kind: &str,
+    dimension: Dimension,
+    g: &Geometry,
+) -> (Option<f64>, f64) {
+    let overrides = [
+        format!("mission.offset_m={}", toml_vector(&g.offset, dimension)),
+        format!("sim.landmark_m={}", toml_vector(&g.landmark, dimension)),
+        format!("sim.start_m={}", toml_vector(&g.start, dimension)),
+        "sim.duration_s=300".to_owned(),
+    ];
+    let extra: Vec<&str> = overrides.iter().map(String::as_str).collect();
+    let m = mission(config, kind, &extra);
+    let world = m.sim.unwrap_or_else(|| panic!("{config} has no [sim]"));
+    let outcome = rangedock::sim::run(&m, &world).unwrap_or_else(|e| panic!("{config}: {e}"));
+    let bound = outcome.lower_bound_s();
+    (outcome.settle_time_s(0.1).map(|t| t / bound), bound)
+}
+
+/// Never settling is the worst ratio of all.
+fn ratio_order(ratio: Option<f64>) -> f64 {
+    ratio.unwrap_or(f64::INFINITY)
+}
+
+/// Perturbations tried around the sweep's worst geometry (`RANGEDOCK_BENCH_SEARCH`).
+fn search_steps() -> usize {
+    std::env::var("RANGEDOCK_BENCH_SEARCH")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(60)
+}
+
+/// A local search for a worse geometry than `start`: each step moves p*, x* and p₀ of the worst
+/// so far by a random 1 m (std) each and keeps the move when the ratio gets worse, so that the
+/// worst case is looked for, not only sampled. Returns the worst ratio, its bound and geometry.
+fn search_worse(
+    config: &str,
+    kind: &str,
+    dimension: Dimension,
+    start: Geometry,
+    start_result: (Option<f64>, f64),
+) -> (Option<f64>, f64, Geometry) {
+    let mut rng = SimRng::seed_from(0x5EA4_C400 + dimension.n() as u64);
+    let (mut worst, mut worst_result) = (start, start_result);
+    for _ in 0..search_steps() {
+        if worst_result.0.is_none() {
+            break;
+        }
+        let mut moved = |v: Ned| v + dimension.project(Ned::from_fn(|_, _| rng.normal(1.0)));
+        let candidate = Geometry {
+            landmark: moved(worst.landmark),
+            offset: moved(worst.offset),
+            start: moved(worst.start),
+        };
+        if (candidate.start - candidate.landmark).norm() < 1.0 || candidate.offset.norm() < 1.0 {
+            continue;
+        }
+        let result = noise_free_ratio(config, kind, dimension, &candidate);
+        if ratio_order(result.0) > ratio_order(worst_result.0) {
+            (worst, worst_result) = (candidate, result);
+        }
+    }
+    (worst_result.0, worst_result.1, worst)
+}
+
+/// p*, x*, p₀ rounded to centimetres, for the table.
+fn describe(g: &Geometry, dimension: Dimension) -> String {
+    format!(
+        "{}, {}, {}",
+        toml_vector(&round(g.landmark), dimension),
+        toml_vector(&round(g.offset), dimension),
+        toml_vector(&round(g.start), dimension)
+    )
 }
 
 fn round(v: Ned) -> Ned {
