@@ -772,6 +772,7 @@ fn range_model(
             "must be in [0, 1]",
         )?,
         rate_hz: None,
+        fitted: None,
     })
 }
 

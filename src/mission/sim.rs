@@ -5,7 +5,7 @@ use serde::Deserialize;
 
 use super::{MissionError, invalid, non_negative, range_bias, vector};
 use crate::geometry::{Dimension, Ned};
-use crate::plant::{PlantParams, PositionErrorParams, RangeModelParams};
+use crate::plant::{PlantParams, PositionErrorParams, RangeModelParams, RangePreset};
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -51,6 +51,11 @@ pub struct SimSection {
     /// Tag sample rate (Hz); default one fresh sample per control period.
     #[serde(default)]
     pub range_rate_hz: Option<f64>,
+    /// A range-error model fitted to a recording ("dw1000-outdoor-static",
+    /// "dwm1001-outdoor-moving", "indoor-trolley-moving"); it replaces range_bias_m,
+    /// range_noise_std_m and the uniform outliers, which must then stay unset (or 0).
+    #[serde(default)]
+    pub range_model: Option<String>,
     /// Position-estimate white error std (m); default 0.
     #[serde(default)]
     pub position_white_std_m: f64,
@@ -93,6 +98,8 @@ pub struct SimWorld {
     pub outlier_min_m: f64,
     pub outlier_max_m: f64,
     pub range_rate_hz: Option<f64>,
+    /// The fitted range-error preset, if any (`sim.range_model`).
+    pub range_model: Option<RangePreset>,
     pub position_error: PositionErrorParams,
 }
 
@@ -107,12 +114,37 @@ impl SimWorld {
             outlier_max_m: self.outlier_max_m,
             dropout_probability: 0.0,
             rate_hz: self.range_rate_hz,
+            fitted: self.range_model.map(RangePreset::model),
+        }
+    }
+
+    /// A preset replaces the synthetic range terms; one set beside it is a conflict, named.
+    fn check_range_model_alone(&self) -> Result<(), MissionError> {
+        let Some(preset) = self.range_model else {
+            return Ok(());
+        };
+        let replaced = [
+            ("sim.range_bias_m", self.range_bias_m),
+            ("sim.range_noise_std_m", self.range_noise_std_m),
+            ("sim.outlier_probability", self.outlier_probability),
+        ];
+        match replaced.into_iter().find(|(_, v)| *v != 0.0) {
+            None => Ok(()),
+            Some((key, value)) => Err(invalid(
+                key,
+                value,
+                format!(
+                    "conflicts with sim.range_model = \"{}\", which models it; leave it out",
+                    preset.name()
+                ),
+            )),
         }
     }
 
     /// Checks the values that flags may override.
     pub fn validate(&self) -> Result<(), MissionError> {
         non_negative("sim.range_noise_std_m", self.range_noise_std_m)?;
+        self.check_range_model_alone()?;
         non_negative("sim.odometry_noise_std_m", self.odometry_noise_std_m)?;
         range_bias("sim.range_bias_m", self.range_bias_m)?;
         if !(0.0..=1.0).contains(&self.outlier_probability) {
@@ -178,6 +210,21 @@ impl SimWorld {
     }
 }
 
+/// `sim.range_model`, looked up by name.
+fn range_preset(name: Option<&str>) -> Result<Option<RangePreset>, MissionError> {
+    let Some(name) = name else {
+        return Ok(None);
+    };
+    RangePreset::from_name(name).map(Some).ok_or_else(|| {
+        let names: Vec<&str> = RangePreset::ALL.iter().map(|p| p.name()).collect();
+        invalid(
+            "sim.range_model",
+            format!("\"{name}\""),
+            format!("must be one of {}", names.join(", ")),
+        )
+    })
+}
+
 /// `[sim]`: the offline world.
 pub(super) fn sim_world(s: &SimSection, dimension: Dimension) -> Result<SimWorld, MissionError> {
     let world = SimWorld {
@@ -203,6 +250,7 @@ pub(super) fn sim_world(s: &SimSection, dimension: Dimension) -> Result<SimWorld
         outlier_min_m: s.outlier_min_m.unwrap_or(1.0),
         outlier_max_m: s.outlier_max_m.unwrap_or(5.0),
         range_rate_hz: s.range_rate_hz,
+        range_model: range_preset(s.range_model.as_deref())?,
         position_error: PositionErrorParams {
             white_std_m: s.position_white_std_m,
             markov_std_m: s.position_markov_std_m,

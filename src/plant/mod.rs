@@ -4,8 +4,12 @@
 
 pub mod position_estimate;
 pub mod range;
+pub mod range_error;
+pub mod range_fit;
+pub mod recording;
 pub mod vehicle;
 
 pub use position_estimate::{Odometry, PositionErrorParams, PositionEstimate};
 pub use range::{RangeModel, RangeModelParams, RangeReading};
+pub use range_error::{FittedRangeModel, RangePreset};
 pub use vehicle::{MAX_STEP_S, PlantParams, Vehicle, substeps};

@@ -7,6 +7,7 @@
 //! delays), of −0.02 … +0.18 m in a public DWM1000 data set, with only a few centimetres of
 //! scatter around it.
 
+use super::range_error::{FittedRangeError, FittedRangeModel};
 use crate::rng::SimRng;
 
 /// Parameters of the range model.
@@ -25,6 +26,9 @@ pub struct RangeModelParams {
     pub dropout_probability: f64,
     /// Sample rate of the tag (Hz); `None` means one fresh sample per control step.
     pub rate_hz: Option<f64>,
+    /// The fitted model of [`super::range_error`], added on top of the terms above (a mission
+    /// that sets it leaves those at 0); `None` draws exactly what the model drew before it.
+    pub fitted: Option<FittedRangeModel>,
 }
 
 impl Default for RangeModelParams {
@@ -37,6 +41,7 @@ impl Default for RangeModelParams {
             outlier_max_m: 5.0,
             dropout_probability: 0.0,
             rate_hz: None,
+            fitted: None,
         }
     }
 }
@@ -60,17 +65,28 @@ pub struct RangeModel {
     next_sample_s: f64,
     latest: Option<RangeReading>,
     stuck: Option<f64>,
+    fitted: Option<FittedRangeError>,
 }
 
 impl RangeModel {
-    pub fn new(params: RangeModelParams, rng: SimRng) -> Self {
+    /// A pair's sensor; with a fitted model, its bias line is drawn from `rng` first.
+    pub fn new(params: RangeModelParams, mut rng: SimRng) -> Self {
+        let fitted = params
+            .fitted
+            .map(|model| FittedRangeError::new(model, &mut rng));
         Self {
             params,
             rng,
             next_sample_s: 0.0,
             latest: None,
             stuck: None,
+            fitted,
         }
+    }
+
+    /// The fitted model's b₀ (m) and b₁ (m/m) drawn for this pair.
+    pub fn bias_line(&self) -> Option<(f64, f64)> {
+        self.fitted.as_ref().map(FittedRangeError::bias_line)
     }
 
     /// Draws one measurement of `true_range_m` at time `t_s`; `None` if it dropped out.
@@ -88,6 +104,11 @@ impl RangeModel {
         }
         let mut range_m = true_range_m + p.bias_m + self.rng.normal(p.noise_std_m);
         let mut is_outlier = false;
+        if let Some(fitted) = &mut self.fitted {
+            let (error, outlier) = fitted.draw(true_range_m, t_s, &mut self.rng);
+            range_m += error;
+            is_outlier = outlier;
+        }
         if p.outlier_probability > 0.0 && self.rng.bernoulli(p.outlier_probability) {
             range_m += self.rng.uniform_in(p.outlier_min_m, p.outlier_max_m);
             is_outlier = true;
