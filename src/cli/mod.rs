@@ -6,6 +6,7 @@
 mod check;
 mod mission_file;
 mod outcome;
+mod recordings;
 mod service;
 mod simulate;
 mod tools;
@@ -93,6 +94,12 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Fit the range-error model (distance-dependent bias, AR(1) noise, outlier bursts) to
+    /// recorded ranges with ground truth, and print its parameters.
+    FitRangeModel(recordings::FitArgs),
+    /// Replay a docking estimator on a flight recording's ranges and trajectory; print the
+    /// anchor estimate's error over time and beside the least-squares reference.
+    Estimate(recordings::EstimateArgs),
     /// Write a commented starting mission for your autopilot and UWB tag.
     Init {
         /// px4 or ardupilot.
@@ -164,5 +171,7 @@ pub fn run(cli: Cli) -> Result<Outcome, Error> {
             force,
         } => tools::init(autopilot, uwb.into(), &output, force),
         Command::Simulate(args) => simulate::simulate(args),
+        Command::FitRangeModel(args) => recordings::fit_range_model(args),
+        Command::Estimate(args) => recordings::estimate(args),
     }
 }

@@ -17,10 +17,12 @@
 //! The presets are the fits of the recordings shipped with the project (`range_fit` computes
 //! them; a test refits each recording and compares).
 
+use serde::Serialize;
+
 use crate::rng::SimRng;
 
 /// The distance-dependent bias b(d) = b₀ + b₁·d and how it varies between pairs.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct DistanceBias {
     /// Mean of b₀ over pairs (m).
     pub intercept_m: f64,
@@ -33,7 +35,7 @@ pub struct DistanceBias {
 }
 
 /// AR(1) range noise.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct CorrelatedNoise {
     /// Stationary std σ (m).
     pub std_m: f64,
@@ -44,7 +46,7 @@ pub struct CorrelatedNoise {
 }
 
 /// One kind of outlier burst.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct OutlierBursts {
     /// Probability that a burst starts at a sample outside a burst.
     pub start_probability: f64,
@@ -67,7 +69,7 @@ impl OutlierBursts {
 }
 
 /// The fitted model's parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct FittedRangeModel {
     pub bias: DistanceBias,
     pub noise: CorrelatedNoise,
@@ -119,33 +121,95 @@ impl RangePreset {
     }
 }
 
-/// `rangedock fit-range-model hanyang-static/ranges.csv` (67,082 ranges, 752 static geometries
-/// of one DW1000 pair): the robust line through all errors, the spread of the per-geometry
-/// offsets around it (b₁ is not measurable per geometry: each one is a single distance), the
-/// MAD σ and trimmed lag-1 correlation of what is left within a geometry.
+/// `rangedock fit-range-model hanyang-static/ranges.csv` (67,082 ranges in 752 static
+/// geometries of one DW1000 pair, LOS and NLOS): b₀, b₁ the trimmed line through all errors;
+/// b₀'s spread that of the per-geometry offsets around it (b₁'s is not measurable: each
+/// geometry is one distance); σ the MAD σ of what is left within a geometry, nearly white; a
+/// thin positive (NLOS) tail and almost no short readings.
 pub const DW1000_OUTDOOR_STATIC: FittedRangeModel = FittedRangeModel {
     bias: DistanceBias {
-        intercept_m: 0.0,
-        intercept_spread_m: 0.0,
-        slope: 0.0,
+        intercept_m: 0.09814,
+        intercept_spread_m: 0.05451,
+        slope: 0.004456,
         slope_spread: 0.0,
     },
     noise: CorrelatedNoise {
-        std_m: 0.0,
-        lag1_correlation: 0.0,
-        fit_interval_s: 1.0,
+        std_m: 0.02787,
+        lag1_correlation: 0.04516,
+        fit_interval_s: 0.14,
     },
-    short_bursts: OutlierBursts::NONE,
-    long_bursts: OutlierBursts::NONE,
+    short_bursts: OutlierBursts {
+        start_probability: 2.982e-5,
+        mean_length_samples: 2.0,
+        onset_m: 0.2252,
+        mean_excess_m: 0.00935,
+    },
+    long_bursts: OutlierBursts {
+        start_probability: 3.579e-4,
+        mean_length_samples: 1.208,
+        onset_m: 0.1501,
+        mean_excess_m: 0.2166,
+    },
 };
 
-/// `rangedock fit-range-model hanyang-dynamic/flight-*.csv` (all 8 runs, 61,605 ranges, 32
-/// anchor-run series): as above, with b₁'s spread from the per-series slopes.
-pub const DWM1001_OUTDOOR_MOVING: FittedRangeModel = DW1000_OUTDOOR_STATIC;
+/// `rangedock fit-range-model hanyang-dynamic/flight-*.csv` (all 8 runs, 61,605 ranges in 32
+/// anchor-run series, a DWM1001 tag on a ground vehicle): as above, with b₀ and b₁ the
+/// median of the 32 series' own lines and their spreads; strongly correlated noise at 10 Hz
+/// and bursts of ≈ 3 samples reading metres short.
+pub const DWM1001_OUTDOOR_MOVING: FittedRangeModel = FittedRangeModel {
+    bias: DistanceBias {
+        intercept_m: -0.006202,
+        intercept_spread_m: 0.06787,
+        slope: 0.004603,
+        slope_spread: 0.001205,
+    },
+    noise: CorrelatedNoise {
+        std_m: 0.07273,
+        lag1_correlation: 0.959,
+        fit_interval_s: 0.1,
+    },
+    short_bursts: OutlierBursts {
+        start_probability: 0.002419,
+        mean_length_samples: 2.811,
+        onset_m: 0.3642,
+        mean_excess_m: 5.593,
+    },
+    long_bursts: OutlierBursts {
+        start_probability: 5.368e-4,
+        mean_length_samples: 3.758,
+        onset_m: 0.3672,
+        mean_excess_m: 1.516,
+    },
+};
 
-/// `rangedock fit-range-model cuhksz-planar/flight-*.csv` (both runs, tag 0, 37,589 ranges, 16
-/// anchor-run series at ≈ 18 Hz).
-pub const INDOOR_TROLLEY_MOVING: FittedRangeModel = DW1000_OUTDOOR_STATIC;
+/// `rangedock fit-range-model cuhksz-planar/flight-*.csv` (both runs, tag 0, 37,589 ranges in
+/// 16 anchor-run series at ≈ 18 Hz, indoors): the largest per-pair bias and slope of the
+/// three, correlated noise, rare single outliers of either sign.
+pub const INDOOR_TROLLEY_MOVING: FittedRangeModel = FittedRangeModel {
+    bias: DistanceBias {
+        intercept_m: 0.1633,
+        intercept_spread_m: 0.08853,
+        slope: 0.009413,
+        slope_spread: 0.008103,
+    },
+    noise: CorrelatedNoise {
+        std_m: 0.07331,
+        lag1_correlation: 0.7677,
+        fit_interval_s: 0.055,
+    },
+    short_bursts: OutlierBursts {
+        start_probability: 2.395e-4,
+        mean_length_samples: 1.0,
+        onset_m: 0.4594,
+        mean_excess_m: 1.239,
+    },
+    long_bursts: OutlierBursts {
+        start_probability: 3.46e-4,
+        mean_length_samples: 1.0,
+        onset_m: 0.3679,
+        mean_excess_m: 0.9391,
+    },
+};
 
 /// Exponential sample with mean `mean` (0 and no draw when the mean is 0).
 fn exponential(rng: &mut SimRng, mean: f64) -> f64 {

@@ -17,6 +17,8 @@
 //!    of one sign are one burst. Per sign: bursts per sample outside bursts, outliers per burst,
 //!    the onset (smallest |median residual| of a burst) and the mean excess beyond it.
 
+use serde::Serialize;
+
 use super::range_error::{CorrelatedNoise, DistanceBias, FittedRangeModel, OutlierBursts};
 use super::recording::RangeSeries;
 
@@ -27,7 +29,7 @@ pub const OUTLIER_SIGMAS: f64 = 5.0;
 pub const MIN_SLOPE_SPAN_M: f64 = 2.0;
 
 /// The fit and how much data it rests on.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RangeFit {
     pub model: FittedRangeModel,
     /// Samples fitted.

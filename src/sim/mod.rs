@@ -5,6 +5,7 @@
 //! seed; no I/O (reports are written by [`crate::report`]).
 
 pub mod monte_carlo;
+pub mod replay;
 /// The seeded generator, re-exported where its callers have always found it.
 pub use crate::rng;
 
