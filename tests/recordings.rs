@@ -77,7 +77,7 @@ fn every_flight_recording_replays_within_a_factor_of_least_squares() {
                     let last = outcome.last().unwrap().horizontal_error_m;
                     let ratio = last / ls.max(LS_FLOOR_M);
                     line += &format!(" | {kind} {last:.3} (LS {ls:.3}, {ratio:.2}×)");
-                    if !(ratio <= factor) {
+                    if ratio.is_nan() || ratio > factor {
                         failures.push(format!("{line}: above {factor}×"));
                     }
                     replays += 1;

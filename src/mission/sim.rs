@@ -134,7 +134,7 @@ impl SimWorld {
                 key,
                 value,
                 format!(
-                    "conflicts with sim.range_model = \"{}\", which models it; leave it out",
+                    "conflicts with sim.range_model = \"{}\", which models it: set it to 0 or leave it out",
                     preset.name()
                 ),
             )),

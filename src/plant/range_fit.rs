@@ -330,7 +330,6 @@ mod tests {
     }
 
     fn close(name: &str, got: f64, want: f64, tolerance: f64) {
-        println!("{name}: {got} (want {want} ± {tolerance})");
         assert!(
             (got - want).abs() <= tolerance,
             "{name}: {got} vs {want} ± {tolerance}"

@@ -84,8 +84,11 @@ impl<'a> Header<'a> {
     }
 }
 
+/// A data line's 1-based number and its fields.
+type Line<'a> = (usize, Vec<&'a str>);
+
 /// The data lines of `text`, split into fields, with their 1-based line numbers.
-fn rows(text: &str) -> Result<(Header<'_>, Vec<(usize, Vec<&str>)>), RecordingError> {
+fn rows(text: &str) -> Result<(Header<'_>, Vec<Line<'_>>), RecordingError> {
     let mut lines = text
         .lines()
         .enumerate()

@@ -243,3 +243,81 @@ pub fn replay(rows: &[FlightRow], setup: &ReplaySetup) -> Result<ReplayOutcome, 
         least_squares: anchor_estimate(ls, &anchor_m),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mission::Mission;
+
+    const ANCHOR: Ned = Ned::new(9.0, 3.0, -4.0);
+
+    /// A tag circling 6 m around the origin at about 1 m height (±0.8 m), ranging `ANCHOR` at
+    /// 10 Hz with exact ranges.
+    fn circling() -> Vec<FlightRow> {
+        (0..1200)
+            .map(|k| {
+                let t_s = f64::from(k) * 0.1;
+                let angle = t_s * std::f64::consts::TAU / 60.0;
+                let tag_m = Ned::new(
+                    6.0 * angle.cos(),
+                    6.0 * angle.sin(),
+                    -1.0 + 0.8 * (3.0 * angle).sin(),
+                );
+                let true_range_m = (tag_m - ANCHOR).norm();
+                FlightRow {
+                    t_s,
+                    tag_m,
+                    anchor: "a".into(),
+                    anchor_m: ANCHOR,
+                    range_m: true_range_m,
+                    true_range_m,
+                }
+            })
+            .collect()
+    }
+
+    fn setup(mission: &str, kind: &str) -> ReplaySetup {
+        let m = Mission::from_toml_with_overrides(mission, &[format!("estimator.kind={kind}")])
+            .unwrap_or_else(|e| panic!("{e}"));
+        ReplaySetup {
+            anchor: "a".into(),
+            docking: m.docking,
+            estimator: m.estimator,
+            drift: None,
+        }
+    }
+
+    #[test]
+    fn least_squares_finds_the_anchor_from_exact_ranges() {
+        let rows = circling();
+        let refs: Vec<&FlightRow> = rows.iter().collect();
+        let a = least_squares_anchor(&refs);
+        assert!((a - ANCHOR).norm() < 1e-6, "{a:?}");
+    }
+
+    #[test]
+    fn a_two_d_replay_is_given_the_anchor_height() {
+        let rows = circling();
+        let mission = include_str!("../../config/realistic-2d.toml");
+        let outcome = replay(&rows, &setup(mission, "robust")).unwrap_or_else(|e| panic!("{e}"));
+        let last = outcome.last().unwrap_or_else(|| unreachable!());
+        // WHEN the 2-D law sees horizontal ranges THEN it finds the anchor, at its own height
+        assert!(last.horizontal_error_m < 0.01, "{last:?}");
+        assert_eq!(last.estimate_m.z, ANCHOR.z);
+        assert!((outcome.period_s - 0.1).abs() < 1e-9);
+    }
+
+    #[test]
+    fn an_unknown_anchor_lists_the_known_ones() {
+        let rows = circling();
+        let mut s = setup(include_str!("../../config/realistic-3d.toml"), "survey");
+        s.anchor = "b".into();
+        assert_eq!(
+            replay(&rows, &s),
+            Err(ReplayError::UnknownAnchor {
+                anchor: "b".into(),
+                known: "a".into()
+            })
+        );
+    }
+}
