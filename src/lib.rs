@@ -18,13 +18,15 @@
 //! - [`docking`]: the pure core (no I/O, clock, logging or async).
 //! - [`geometry`]: NED vectors and the mission dimension.
 //! - [`mission`]: TOML mission files → validated domain types.
-//! - [`plant`]: vehicle, position-estimate and UWB range models (pure, seeded), shared with the SITL.
+//! - [`plant`]: vehicle, position-estimate and UWB range models (pure, seeded), shared with the SITL;
+//!   the range-error model fitted to recorded data, its fit and the recordings' CSV reader.
 //! - [`uwb`]: sans-IO decoders and encoders of real UWB modules' serial formats, and the
 //!   serial reader that survives unplugs.
 //! - [`init`]: the commented starting mission `rangedock init` writes.
 //! - [`report::flight`]: the summary and picture of a flown mission from its step log.
 //! - [`rng`]: the seeded random generator of every simulation (a leaf; `sim::rng` re-exports it).
-//! - [`sim`]: the offline closed loop on the paper's plant (1), with seeded noise as in Sec. V.
+//! - [`sim`]: the offline closed loop on the paper's plant (1), with seeded noise as in Sec. V;
+//!   the estimators replayed on recorded flights (`rangedock estimate`).
 //! - [`vocabulary`]: what the autopilot adapter and the mission controller both speak (vehicle
 //!   events and commands, one period's record), below both.
 //! - [`autopilot`]: MAVLink ↔ vocabulary, the formation payload, signing, the link task.

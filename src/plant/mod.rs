@@ -1,5 +1,6 @@
 //! Models of the world the vehicle flies in: the vehicle's motion, its autopilot's position
-//! estimate, and the UWB range measurement. Pure, step-driven and seeded; shared by
+//! estimate, and the UWB range measurement (with a range-error model fitted to recorded data, its
+//! fit, and the recordings' reader). Pure, step-driven and seeded; shared by
 //! `rangedock simulate` and the SITL stub autopilot so that results carry over between them.
 
 pub mod position_estimate;
