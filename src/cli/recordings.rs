@@ -23,7 +23,7 @@ pub struct FitArgs {
 }
 
 /// The contents of `path`; unreadable is a runtime error.
-pub fn read_text(path: &Path) -> Result<String, Error> {
+fn read_text(path: &Path) -> Result<String, Error> {
     std::fs::read_to_string(path).map_err(|e| Error::runtime(format!("{}: {e}", path.display())))
 }
 
@@ -46,8 +46,8 @@ fn series_of(files: &[PathBuf]) -> Result<Vec<RangeSeries>, Error> {
     Ok(all)
 }
 
-/// The fit of `files`, as the tool and its tests see it.
-pub fn fit_files(files: &[PathBuf]) -> Result<RangeFit, Error> {
+/// The fit of `files`.
+fn fit_files(files: &[PathBuf]) -> Result<RangeFit, Error> {
     range_fit::fit(&series_of(files)?).map_err(Error::invalid)
 }
 
@@ -152,7 +152,7 @@ fn estimate_mission(args: &EstimateArgs) -> Result<rangedock::mission::Mission, 
 }
 
 /// The replay `args` asks for.
-pub fn replay_recording(args: &EstimateArgs) -> Result<ReplayOutcome, Error> {
+fn replay_recording(args: &EstimateArgs) -> Result<ReplayOutcome, Error> {
     let mission = estimate_mission(args)?;
     let drift = match args.drift_seed {
         None => None,

@@ -133,7 +133,7 @@ fn number(
 /// Whether `text`'s header is the flight layout.
 pub fn is_flight(text: &str) -> bool {
     text.lines()
-        .next()
+        .find(|l| !l.trim().is_empty())
         .is_some_and(|h| h.split(',').any(|c| c.trim() == "tag_n_m"))
 }
 
