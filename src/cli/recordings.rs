@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use rangedock::plant::range_fit::{self, RangeFit};
 use rangedock::plant::recording::{self, RangeSeries};
-use rangedock::sim::replay::{self, ReplayOutcome, ReplayPoint, ReplaySetup};
+use rangedock::sim::replay::{self, AnchorEstimate, ReplayOutcome, ReplayPoint, ReplaySetup};
 
 use super::{Error, Outcome};
 
@@ -193,58 +193,82 @@ pub fn estimate(args: EstimateArgs) -> Result<Outcome, Error> {
     let last = outcome
         .last()
         .ok_or_else(|| Error::invalid("the anchor has no ranges"))?;
-    let ls = outcome.least_squares;
     if args.json {
-        let history: Vec<serde_json::Value> = sampled(&outcome, args.every_s)
-            .map(|p| {
-                serde_json::json!({
-                    "t_s": p.t_s,
-                    "anchor_error_m": p.anchor.error_m,
-                    "anchor_error_horizontal_m": p.anchor.horizontal_error_m,
-                })
-            })
-            .collect();
-        let object = serde_json::json!({
-            "recording": args.recording.display().to_string(),
-            "anchor": args.anchor,
-            "estimator": args.estimator.kind(),
-            "ranges": outcome.points.len(),
-            "period_s": outcome.period_s,
-            "anchor_m": vector(&outcome.anchor_m),
-            "final_estimate_m": vector(&last.estimate_m),
-            "final_anchor_error_m": last.error_m,
-            "final_anchor_error_horizontal_m": last.horizontal_error_m,
-            "final_landmark_std_m": outcome.points.last().and_then(|p| p.landmark_std_m),
-            "ls_estimate_m": vector(&ls.estimate_m),
-            "ls_anchor_error_m": ls.error_m,
-            "ls_anchor_error_horizontal_m": ls.horizontal_error_m,
-            "history": history,
-        });
-        println!("{object}");
-        return Ok(Outcome::Done);
+        println!("{}", estimate_json(&args, &outcome, &last));
+    } else {
+        print_estimate(&args, &outcome, &last);
     }
+    Ok(Outcome::Done)
+}
+
+/// The one JSON object of `estimate --json`.
+fn estimate_json(
+    args: &EstimateArgs,
+    outcome: &ReplayOutcome,
+    last: &AnchorEstimate,
+) -> serde_json::Value {
+    let ls = outcome.least_squares;
+    let history: Vec<serde_json::Value> = sampled(outcome, args.every_s)
+        .map(|p| {
+            serde_json::json!({
+                "t_s": p.t_s,
+                "anchor_error_m": p.anchor.error_m,
+                "anchor_error_horizontal_m": p.anchor.horizontal_error_m,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "recording": args.recording.display().to_string(),
+        "anchor": args.anchor,
+        "estimator": args.estimator.kind(),
+        "ranges": outcome.points.len(),
+        "period_s": outcome.period_s,
+        "anchor_m": vector(&outcome.anchor_m),
+        "final_estimate_m": vector(&last.estimate_m),
+        "final_anchor_error_m": last.error_m,
+        "final_anchor_error_horizontal_m": last.horizontal_error_m,
+        "final_landmark_std_m": outcome.points.last().and_then(|p| p.landmark_std_m),
+        "ls_estimate_m": vector(&ls.estimate_m),
+        "ls_anchor_error_m": ls.error_m,
+        "ls_anchor_error_horizontal_m": ls.horizontal_error_m,
+        "history": history,
+    })
+}
+
+/// The text of `estimate`: the error every few seconds, the final one beside least squares.
+fn print_estimate(args: &EstimateArgs, outcome: &ReplayOutcome, last: &AnchorEstimate) {
+    let a = outcome.anchor_m;
     println!(
         "{} ranges to anchor {} at ({:.3}, {:.3}, {:.3}) m, period {:.3} s, estimator {}",
         outcome.points.len(),
         args.anchor,
-        outcome.anchor_m.x,
-        outcome.anchor_m.y,
-        outcome.anchor_m.z,
+        a.x,
+        a.y,
+        a.z,
         outcome.period_s,
         args.estimator.kind()
     );
     println!("{:>8} {:>10} {:>12}", "t_s", "error_m", "horizontal_m");
-    for p in sampled(&outcome, args.every_s) {
+    for p in sampled(outcome, args.every_s) {
         println!(
             "{:>8.1} {:>10.3} {:>12.3}",
             p.t_s, p.anchor.error_m, p.anchor.horizontal_error_m
         );
     }
+    let ls = outcome.least_squares;
     println!(
         "final: error {:.3} m, horizontal {:.3} m; least squares: {:.3} m, horizontal {:.3} m",
         last.error_m, last.horizontal_error_m, ls.error_m, ls.horizontal_error_m
     );
-    Ok(Outcome::Done)
+    let has_estimate = outcome
+        .points
+        .last()
+        .is_some_and(|p| p.landmark_std_m.is_some());
+    if args.estimator != EstimatorArg::Paper && !has_estimate {
+        println!(
+            "no estimate at the end (q̂ = 0: the error is the tag's distance to the anchor); in 3-D a nearly flat path leaves the anchor's height ambiguous, try --dimension 2"
+        );
+    }
 }
 
 /// The first point at or after each multiple of `every_s`, and the last.
