@@ -185,3 +185,22 @@ fn fit_range_model_prints_the_fit_as_json() {
     let slope = v["model"]["bias"]["slope"].as_f64().unwrap();
     assert!(slope > 0.0 && slope < 0.03, "{slope}");
 }
+
+#[test]
+fn estimate_text_ends_with_the_final_errors_and_says_when_there_was_no_estimate() {
+    // WHEN the robust estimator is replayed in 3-D on a flat ground-vehicle path
+    let (code, out, err) = estimate(&["--anchor", "A5", "--every-s", "60"]);
+    assert_eq!(code, 0, "{err}");
+    // THEN the report has a line per minute, the final errors beside LS, and the reason
+    let rows = out
+        .lines()
+        .filter(|l| l.starts_with(' ') && l.trim_start().starts_with(char::is_numeric));
+    assert_eq!(rows.count(), 5, "{out}");
+    assert!(
+        out.contains("final: error") && out.contains("least squares:"),
+        "{out}"
+    );
+    assert!(out.contains("no estimate at the end"), "{out}");
+    let (_, out, _) = estimate(&["--anchor", "A5", "--dimension", "2"]);
+    assert!(!out.contains("no estimate"), "{out}");
+}
