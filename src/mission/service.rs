@@ -5,7 +5,13 @@ use serde::Deserialize;
 
 use super::{MissionError, MissionFile, invalid, non_negative, positive};
 
+/// `service.docked_threshold_m`'s default: ξ below which the vehicle counts as docked (m).
+pub const DEFAULT_DOCKED_THRESHOLD_M: f64 = 0.15;
+/// `service.docked_hold_s`'s default: how long ξ must stay below it (s).
+pub const DEFAULT_DOCKED_HOLD_S: f64 = 3.0;
+
 /// `[autopilot]`: how `rangedock run` reaches the flight controller.
+
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct AutopilotSection {
@@ -486,9 +492,12 @@ pub fn service_settings_from(
         )?,
         docked_threshold_m: positive(
             "service.docked_threshold_m",
-            s.docked_threshold_m.unwrap_or(0.15),
+            s.docked_threshold_m.unwrap_or(DEFAULT_DOCKED_THRESHOLD_M),
         )?,
-        docked_hold_s: positive("service.docked_hold_s", s.docked_hold_s.unwrap_or(3.0))?,
+        docked_hold_s: positive(
+            "service.docked_hold_s",
+            s.docked_hold_s.unwrap_or(DEFAULT_DOCKED_HOLD_S),
+        )?,
         docked_hold_after_s: {
             let hold_s = s.docked_hold_after_s.unwrap_or(DEFAULT_DOCKED_HOLD_AFTER_S);
             non_negative("service.docked_hold_after_s", hold_s)?;

@@ -3,9 +3,11 @@
 
 use serde::Deserialize;
 
-use super::{MissionError, invalid, non_negative, range_bias, vector};
+use super::{MissionError, invalid, non_negative, positive, range_bias, vector};
 use crate::geometry::{Dimension, Ned};
-use crate::plant::{PlantParams, PositionErrorParams, RangeModelParams};
+use crate::plant::{
+    HeightErrorParams, PlantParams, PositionErrorParams, RangeModelParams, VerticalParams,
+};
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -27,9 +29,38 @@ pub struct SimSection {
     /// Simulated duration (s); default 600.
     #[serde(default)]
     pub duration_s: Option<f64>,
-    /// "integrator" (the paper's plant (1), default) or "multicopter".
+    /// "integrator" (the paper's plant (1), default), "multicopter" or "px4-multicopter".
     #[serde(default)]
     pub plant: PlantKind,
+    // px4-multicopter only: the vertical loop and its limits, each defaulting to PX4's
+    // default (the PX4 parameter in brackets).
+    /// P of the vertical velocity loop (1/s) [`MPC_Z_VEL_P_ACC`]; default 4.
+    #[serde(default)]
+    pub vertical_velocity_p_per_s: Option<f64>,
+    /// I of the vertical velocity loop (1/s²) [`MPC_Z_VEL_I_ACC`]; default 2.
+    #[serde(default)]
+    pub vertical_velocity_i_per_s2: Option<f64>,
+    /// Climb-rate limit (m/s) [`MPC_Z_VEL_MAX_UP`]; default 3.
+    #[serde(default)]
+    pub max_climb_m_s: Option<f64>,
+    /// Sink-rate limit (m/s) [`MPC_Z_VEL_MAX_DN`]; default 1.5.
+    #[serde(default)]
+    pub max_sink_m_s: Option<f64>,
+    /// Upward acceleration limit (m/s²) [`MPC_ACC_UP_MAX`]; default 4.
+    #[serde(default)]
+    pub max_accel_up_m_s2: Option<f64>,
+    /// Downward acceleration limit (m/s²) [`MPC_ACC_DOWN_MAX`]; default 3.
+    #[serde(default)]
+    pub max_accel_down_m_s2: Option<f64>,
+    /// Barometer-like height-estimate error (3-D): white std (m); default 0.
+    #[serde(default)]
+    pub height_white_std_m: Option<f64>,
+    /// Its Gauss–Markov std (m); default 0, or the preset's value with "px4-multicopter".
+    #[serde(default)]
+    pub height_markov_std_m: Option<f64>,
+    /// Its correlation time (s); default 5.
+    #[serde(default)]
+    pub height_markov_tau_s: Option<f64>,
     /// Multicopter velocity-tracking time constant (s); default 0.3.
     #[serde(default)]
     pub velocity_lag_s: Option<f64>,
@@ -71,7 +102,22 @@ pub enum PlantKind {
     #[default]
     Integrator,
     Multicopter,
+    /// The multicopter across, PX4's vertical loop along z and a barometer-like height error.
+    #[serde(rename = "px4-multicopter")]
+    Px4Multicopter,
 }
+
+/// The px4-multicopter preset's height error. EKF2 weighs the barometer with
+/// `EKF2_BARO_NOISE` = 3.5 m, so its height estimate averages out a barometer's white noise
+/// (SIH's simulated one adds 1 Pa RMS, ≈ 0.08 m) and follows its slow wander instead: the preset
+/// has no white part and a Gauss–Markov part of 0.5 m with a 5 s correlation time. These two
+/// numbers are an assumption within that 3.5 m scale, not a PX4 parameter; with them the
+/// simulator shows the long wait for a first 3-D estimate that a PX4 SITL flight showed.
+pub const PX4_HEIGHT_ERROR: HeightErrorParams = HeightErrorParams {
+    white_std_m: 0.0,
+    markov_std_m: 0.5,
+    markov_tau_s: 5.0,
+};
 
 /// The simulated world: what the vehicle cannot see.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,6 +140,8 @@ pub struct SimWorld {
     pub outlier_max_m: f64,
     pub range_rate_hz: Option<f64>,
     pub position_error: PositionErrorParams,
+    /// The height estimate's barometer-like error (3-D only).
+    pub height_error: HeightErrorParams,
 }
 
 impl SimWorld {
@@ -108,6 +156,23 @@ impl SimWorld {
             dropout_probability: 0.0,
             rate_hz: self.range_rate_hz,
         }
+    }
+
+    /// The px4-multicopter plant's vertical loop and the height error.
+    fn validate_vertical(&self) -> Result<(), MissionError> {
+        let h = &self.height_error;
+        non_negative("sim.height_white_std_m", h.white_std_m)?;
+        non_negative("sim.height_markov_std_m", h.markov_std_m)?;
+        positive("sim.height_markov_tau_s", h.markov_tau_s)?;
+        if let PlantParams::Px4Multicopter { vertical: v, .. } = self.plant {
+            positive("sim.vertical_velocity_p_per_s", v.velocity_p_per_s)?;
+            non_negative("sim.vertical_velocity_i_per_s2", v.velocity_i_per_s2)?;
+            positive("sim.max_climb_m_s", v.max_up_m_s)?;
+            positive("sim.max_sink_m_s", v.max_down_m_s)?;
+            positive("sim.max_accel_up_m_s2", v.max_accel_up_m_s2)?;
+            positive("sim.max_accel_down_m_s2", v.max_accel_down_m_s2)?;
+        }
+        Ok(())
     }
 
     /// Checks the values that flags may override.
@@ -146,7 +211,13 @@ impl SimWorld {
                 "must be finite and > 0",
             ));
         }
+        self.validate_vertical()?;
         if let PlantParams::Multicopter {
+            velocity_lag_s,
+            max_accel_m_s2,
+            ..
+        }
+        | PlantParams::Px4Multicopter {
             velocity_lag_s,
             max_accel_m_s2,
             ..
@@ -190,14 +261,7 @@ pub(super) fn sim_world(s: &SimSection, dimension: Dimension) -> Result<SimWorld
         odometry_noise_std_m: s.odometry_noise_std_m,
         seed: s.seed,
         duration_s: s.duration_s.unwrap_or(600.0),
-        plant: match s.plant {
-            PlantKind::Integrator => PlantParams::Integrator,
-            PlantKind::Multicopter => PlantParams::Multicopter {
-                velocity_lag_s: s.velocity_lag_s.unwrap_or(0.3),
-                max_accel_m_s2: s.max_accel_m_s2.unwrap_or(3.0),
-                max_speed_m_s: 12.0,
-            },
-        },
+        plant: plant(s),
         range_bias_m: s.range_bias_m,
         outlier_probability: s.outlier_probability,
         outlier_min_m: s.outlier_min_m.unwrap_or(1.0),
@@ -209,7 +273,55 @@ pub(super) fn sim_world(s: &SimSection, dimension: Dimension) -> Result<SimWorld
             markov_tau_s: s.position_markov_tau_s.unwrap_or(2.0),
             drift_m_per_sqrt_s: s.position_drift_m_per_sqrt_s,
         },
+        height_error: height_error(s),
     };
     world.validate()?;
     Ok(world)
+}
+
+/// `sim.plant` and its keys (unchecked; [`SimWorld::validate`] checks them).
+fn plant(s: &SimSection) -> PlantParams {
+    let velocity_lag_s = s.velocity_lag_s.unwrap_or(0.3);
+    let max_accel_m_s2 = s.max_accel_m_s2.unwrap_or(3.0);
+    let max_speed_m_s = 12.0;
+    match s.plant {
+        PlantKind::Integrator => PlantParams::Integrator,
+        PlantKind::Multicopter => PlantParams::Multicopter {
+            velocity_lag_s,
+            max_accel_m_s2,
+            max_speed_m_s,
+        },
+        PlantKind::Px4Multicopter => {
+            let d = VerticalParams::PX4_DEFAULT;
+            PlantParams::Px4Multicopter {
+                velocity_lag_s,
+                max_accel_m_s2,
+                max_speed_m_s,
+                vertical: VerticalParams {
+                    velocity_p_per_s: s.vertical_velocity_p_per_s.unwrap_or(d.velocity_p_per_s),
+                    velocity_i_per_s2: s.vertical_velocity_i_per_s2.unwrap_or(d.velocity_i_per_s2),
+                    max_up_m_s: s.max_climb_m_s.unwrap_or(d.max_up_m_s),
+                    max_down_m_s: s.max_sink_m_s.unwrap_or(d.max_down_m_s),
+                    max_accel_up_m_s2: s.max_accel_up_m_s2.unwrap_or(d.max_accel_up_m_s2),
+                    max_accel_down_m_s2: s.max_accel_down_m_s2.unwrap_or(d.max_accel_down_m_s2),
+                },
+            }
+        }
+    }
+}
+
+/// `sim.height_*`: off by default, the preset's barometer-like error with px4-multicopter.
+fn height_error(s: &SimSection) -> HeightErrorParams {
+    let d = match s.plant {
+        PlantKind::Px4Multicopter => PX4_HEIGHT_ERROR,
+        PlantKind::Integrator | PlantKind::Multicopter => HeightErrorParams {
+            markov_tau_s: PX4_HEIGHT_ERROR.markov_tau_s,
+            ..HeightErrorParams::default()
+        },
+    };
+    HeightErrorParams {
+        white_std_m: s.height_white_std_m.unwrap_or(d.white_std_m),
+        markov_std_m: s.height_markov_std_m.unwrap_or(d.markov_std_m),
+        markov_tau_s: s.height_markov_tau_s.unwrap_or(d.markov_tau_s),
+    }
 }

@@ -5,7 +5,9 @@
 pub mod position_estimate;
 pub mod range;
 pub mod vehicle;
+pub mod vertical;
 
 pub use position_estimate::{Odometry, PositionErrorParams, PositionEstimate};
 pub use range::{RangeModel, RangeModelParams, RangeReading};
 pub use vehicle::{MAX_STEP_S, PlantParams, Vehicle, substeps};
+pub use vertical::{HeightError, HeightErrorParams, VerticalParams};

@@ -2,6 +2,7 @@
 //! noise, a Gauss–Markov (exponentially correlated) error and a random-walk drift, per axis, as
 //! an EKF fusing flow/IMU/vision would show.
 
+use super::vertical::{HeightError, HeightErrorParams};
 use crate::geometry::{Dimension, Ned};
 use crate::rng::SimRng;
 
@@ -66,6 +67,8 @@ pub struct PositionEstimate {
     /// error's path depends only on the steps it is advanced by, not on how often it is read:
     /// the same seed gives the same drift to a 10 Hz and a 50 Hz controller.
     white_rng: SimRng,
+    /// A barometer-like error of the height alone (3-D only), when one is modelled.
+    height: Option<HeightError>,
 }
 
 impl PositionEstimate {
@@ -80,7 +83,17 @@ impl PositionEstimate {
             drift_m: Ned::zeros(),
             rng,
             white_rng,
+            height: None,
         }
+    }
+
+    /// Adds a barometer-like height error drawing from `rng` (its own stream); nothing is
+    /// added, and nothing drawn, when `params` is inactive or the mission is 2-D.
+    pub fn with_height_error(mut self, params: HeightErrorParams, rng: SimRng) -> Self {
+        if params.is_active() && self.dimension == Dimension::Three {
+            self.height = Some(HeightError::new(params, rng));
+        }
+        self
     }
 
     /// Advances the correlated error by `dt_s` (exact discretisation of both processes).
@@ -99,6 +112,9 @@ impl PositionEstimate {
             let noise = Ned::from_fn(|_, _| rng.normal(std));
             self.drift_m += self.dimension.project(noise);
         }
+        if let Some(height) = &mut self.height {
+            height.advance(dt_s);
+        }
     }
 
     /// One reading of the estimate for the true position `truth_m` (fresh white noise).
@@ -106,7 +122,11 @@ impl PositionEstimate {
         let std = self.params.white_std_m;
         let rng = &mut self.white_rng;
         let white = self.dimension.project(Ned::from_fn(|_, _| rng.normal(std)));
-        truth_m + self.markov_m + self.drift_m + white
+        let mut estimate = truth_m + self.markov_m + self.drift_m + white;
+        if let Some(height) = &mut self.height {
+            estimate.z += height.read_m();
+        }
+        estimate
     }
 
     /// The current slowly varying error (Gauss–Markov + drift), without white noise (m).
@@ -219,5 +239,29 @@ mod tests {
         let mut e = PositionEstimate::new(params, Dimension::Two, SimRng::seed_from(3));
         e.advance(1.0);
         assert_eq!(e.read(&Ned::zeros()).z, 0.0);
+    }
+
+    #[test]
+    fn height_error_moves_only_the_down_axis_and_only_in_3d() {
+        let height = HeightErrorParams {
+            white_std_m: 0.0,
+            markov_std_m: 0.5,
+            markov_tau_s: 10.0,
+        };
+        let plain = |dimension| {
+            PositionEstimate::new(
+                PositionErrorParams::default(),
+                dimension,
+                SimRng::seed_from(4),
+            )
+        };
+        let mut three = plain(Dimension::Three).with_height_error(height, SimRng::seed_from(5));
+        let mut two = plain(Dimension::Two).with_height_error(height, SimRng::seed_from(5));
+        three.advance(1.0);
+        two.advance(1.0);
+        let read = three.read(&Ned::zeros());
+        assert_eq!((read.x, read.y), (0.0, 0.0));
+        assert_ne!(read.z, 0.0);
+        assert_eq!(two.read(&Ned::zeros()), Ned::zeros());
     }
 }

@@ -19,6 +19,7 @@ use crate::rng::SimRng;
 const RANGE_STREAM: u64 = 1;
 const ODOMETRY_STREAM: u64 = 2;
 const POSITION_STREAM: u64 = 3;
+const HEIGHT_STREAM: u64 = 4;
 
 /// One simulated sampling instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -143,6 +144,10 @@ impl Plant {
                 world.position_error,
                 dimension,
                 SimRng::derive(world.seed, POSITION_STREAM),
+            )
+            .with_height_error(
+                world.height_error,
+                SimRng::derive(world.seed, HEIGHT_STREAM),
             ),
             vehicle: Vehicle::new(world.plant, dimension.project(world.start_m)),
             last_range_time: None,
@@ -198,6 +203,33 @@ impl SimOutcome {
             Some(i) if i + 1 == self.trajectory.len() => None,
             Some(i) => Some(self.trajectory[i + 1].t_s),
         }
+    }
+
+    /// The first time the law reported an estimate of its own (a landmark std); `None` for a
+    /// law that never does (the paper's) or a run that never got one.
+    pub fn first_estimate_s(&self) -> Option<f64> {
+        self.trajectory
+            .iter()
+            .find(|p| p.output.is_some_and(|o| o.landmark_std_m.is_some()))
+            .map(|p| p.t_s)
+    }
+
+    /// When the service would declare docked: the first time ξ has stayed below
+    /// `threshold_m` for `hold_s` (`service.docked_threshold_m`, `docked_hold_s`).
+    pub fn docked_s(&self, threshold_m: f64, hold_s: f64) -> Option<f64> {
+        let mut since = None;
+        for p in &self.trajectory {
+            match p.output {
+                Some(o) if o.xi_m < threshold_m => {
+                    let start = *since.get_or_insert(p.t_s);
+                    if p.t_s - start >= hold_s - 1e-9 {
+                        return Some(p.t_s);
+                    }
+                }
+                _ => since = None,
+            }
+        }
+        None
     }
 
     /// RMS docking error over the last `window_s` seconds (m).

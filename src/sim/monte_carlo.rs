@@ -5,7 +5,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use super::{SimError, SimOutcome, run};
-use crate::mission::{Mission, SimWorld};
+use crate::mission::{DEFAULT_DOCKED_HOLD_S, DEFAULT_DOCKED_THRESHOLD_M, Mission, SimWorld};
 
 /// The per-run numbers the summary is made of.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -18,6 +18,10 @@ pub struct RunMetrics {
     pub lower_bound_s: f64,
     /// The robust estimator's final range-bias estimate and its std (m), when it has one.
     pub range_bias: Option<(f64, f64)>,
+    /// The first estimate's time (s), for the estimators that report one.
+    pub first_estimate_s: Option<f64>,
+    /// When the service's default rule (ξ < 0.15 m for 3 s) would have declared docked (s).
+    pub docked_s: Option<f64>,
 }
 
 impl RunMetrics {
@@ -30,6 +34,8 @@ impl RunMetrics {
             settle_time_0_1m_s: outcome.settle_time_s(0.1),
             lower_bound_s: outcome.lower_bound_s(),
             range_bias: outcome.final_range_bias(),
+            first_estimate_s: outcome.first_estimate_s(),
+            docked_s: outcome.docked_s(DEFAULT_DOCKED_THRESHOLD_M, DEFAULT_DOCKED_HOLD_S),
         }
     }
 
@@ -97,6 +103,8 @@ impl Summary {
             "settle_time_0_1m_s": Spread::of(r.iter().map(|m| m.settle_time_0_1m_s)).to_json(),
             "settle_time_0_5m_s_over_lower_bound": Spread::of(r.iter().map(|m| ratio(m.settle_time_0_5m_s, m))).to_json(),
             "settle_time_0_1m_s_over_lower_bound": Spread::of(r.iter().map(|m| ratio(m.settle_time_0_1m_s, m))).to_json(),
+            "first_estimate_s": Spread::of(r.iter().map(|m| m.first_estimate_s)).to_json(),
+            "docked_s": Spread::of(r.iter().map(|m| m.docked_s)).to_json(),
             "lower_bound_s": r.first().map(|m| m.lower_bound_s),
             "seeds": r.iter().map(|m| m.seed).collect::<Vec<_>>(),
         })
