@@ -337,3 +337,35 @@ fn a_known_bias_needs_no_tag_port_and_reaches_the_tag_settings() {
     .unwrap();
     assert_eq!(m.service.uwb.unwrap().range_bias_m, -0.03);
 }
+
+const REALISTIC_3D_PX4: &str = include_str!("../config/realistic-3d-px4.toml");
+
+#[test]
+fn px4_plant_keys_are_checked_and_named() {
+    let px4 = |key: &str, value: &str| format!("{REALISTIC_3D_PX4}\n{key} = {value}\n");
+    for key in [
+        "vertical_velocity_p_per_s",
+        "max_climb_m_s",
+        "max_sink_m_s",
+        "max_accel_up_m_s2",
+        "max_accel_down_m_s2",
+        "height_markov_tau_s",
+    ] {
+        assert_rejected(&px4(key, "0.0"), &[&format!("sim.{key} = 0"), "> 0"]);
+    }
+    for key in [
+        "vertical_velocity_i_per_s2",
+        "height_white_std_m",
+        "height_markov_std_m",
+    ] {
+        assert_rejected(&px4(key, "-0.5"), &[&format!("sim.{key} = -0.5"), "≥ 0"]);
+    }
+}
+
+#[test]
+fn height_std_and_acquisition_weave_of_the_robust_estimator_are_checked() {
+    let text = with(REALISTIC_3D_PX4, "height_std_m", "-0.2");
+    assert_rejected(&text, &["estimator.height_std_m = -0.2", "≥ 0"]);
+    let text = with(REALISTIC_3D_PX4, "acquisition_weave", "\"sometimes\"");
+    assert_rejected(&text, &["sometimes"]);
+}

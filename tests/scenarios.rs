@@ -2,6 +2,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
+use rangedock::docking::robust::AcquisitionWeave;
 use rangedock::mission::Mission;
 use rangedock::sim;
 
@@ -123,4 +124,55 @@ fn settle_time_is_measured_to_the_end_of_the_run() {
     assert_eq!(outcome.settle_time_s(0.1), None);
     // Every point is below a threshold larger than the initial error: settled from t = 0.
     assert_eq!(outcome.settle_time_s(100.0), Some(0.0));
+}
+
+/// Median time to the first estimate (s) of realistic-3d-px4 over seeds 1…9 (120 s each), with
+/// `plant`, `height_error` and the estimator's `height_std_m` and `acquisition_weave` replaced.
+fn px4_3d_first_estimate_median_s(
+    plant: Option<rangedock::plant::PlantParams>,
+    height_error: Option<rangedock::plant::HeightErrorParams>,
+    height_std_m: f64,
+    acquisition_weave: AcquisitionWeave,
+) -> f64 {
+    let path = format!(
+        "{}/config/realistic-3d-px4.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mut mission = Mission::load(std::path::Path::new(&path)).unwrap();
+    if let rangedock::docking::EstimatorParams::Robust(robust) = &mut mission.estimator {
+        robust.height_std_m = height_std_m;
+        robust.acquisition_weave = acquisition_weave;
+    }
+    let mut world = mission.sim.unwrap();
+    world.plant = plant.unwrap_or(world.plant);
+    world.height_error = height_error.unwrap_or(world.height_error);
+    world.duration_s = 120.0;
+    let mut firsts: Vec<f64> = (1..=9)
+        .map(|seed| {
+            let world = rangedock::mission::SimWorld { seed, ..world };
+            let outcome = sim::run(&mission, &world).unwrap();
+            outcome.first_estimate_s().unwrap_or(f64::INFINITY)
+        })
+        .collect();
+    firsts.sort_by(f64::total_cmp);
+    firsts[firsts.len() / 2]
+}
+
+#[test]
+fn px4_height_error_delays_the_first_3d_estimate_and_height_std_brings_it_forward() {
+    // WHEN realistic-3d-px4 is flown on the symmetric multicopter with a clean height, on the
+    // px4-multicopter preset, and on the preset with the estimator told of its height error
+    // and weaving on every turn
+    let clean = px4_3d_first_estimate_median_s(
+        Some(rangedock::plant::PlantParams::default_multicopter()),
+        Some(rangedock::plant::HeightErrorParams::default()),
+        0.0,
+        AcquisitionWeave::FirstQuarterTurn,
+    );
+    let px4 = px4_3d_first_estimate_median_s(None, None, 0.0, AcquisitionWeave::FirstQuarterTurn);
+    let told = px4_3d_first_estimate_median_s(None, None, 0.5, AcquisitionWeave::EveryTurn);
+    // THEN the preset's height error delays the first estimate, and modelling it brings it
+    // forward
+    assert!(px4 > 1.3 * clean, "px4 {px4} s, clean {clean} s");
+    assert!(told < 0.7 * px4, "told {told} s, px4 {px4} s");
 }

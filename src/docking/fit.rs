@@ -343,6 +343,40 @@ pub fn thinnest_spread_m(samples: &[RangeObservation], dimension: Dimension) -> 
     smallest.max(0.0).sqrt()
 }
 
+/// The part of `fit`'s residual scale (m) that the range noise accounts for, when the height
+/// estimate carries an error of std `height_std_m` besides: √(σ_res² − ⟨u_z²⟩σ_h²), with ⟨u_z²⟩
+/// the mean square of the lines of sight's down components at the fit, never below the assumed
+/// range noise `range_std_m` nor above the residual scale. With `height_std_m` = 0 it is the residual scale itself.
+pub fn range_residual_std_m(
+    samples: &[RangeObservation],
+    fit: &LandmarkFit,
+    height_std_m: f64,
+    range_std_m: f64,
+) -> f64 {
+    if height_std_m <= 0.0 || samples.is_empty() {
+        return fit.residual_std_m;
+    }
+    let mean_square_down = samples
+        .iter()
+        .map(|s| {
+            let delta = s.position_m - fit.landmark_m;
+            let distance = delta.norm();
+            if distance < 1e-9 {
+                0.0
+            } else {
+                (delta.z / distance).powi(2)
+            }
+        })
+        .sum::<f64>()
+        / samples.len() as f64;
+    let range_part = fit.residual_std_m.powi(2) - mean_square_down * height_std_m.powi(2);
+    // Never stricter than the test without a height error.
+    range_part
+        .max(range_std_m.powi(2))
+        .sqrt()
+        .min(fit.residual_std_m)
+}
+
 /// How clearly the data prefer `fit` over its mirror image through the plane (3-D) or line
 /// (2-D) that the positions lie closest to — the ambiguity range-only localisation has when the
 /// vehicle has not yet moved enough across that plane. Returns the cost gap in units of the
@@ -526,5 +560,38 @@ mod tests {
         let (state, covariance) = joint(&around);
         assert!((state[3] - 0.1).abs() < 0.04, "{state}");
         assert!(covariance[(3, 3)].sqrt() < 0.03, "{covariance}");
+    }
+
+    #[test]
+    fn the_range_share_of_the_residuals_discounts_a_height_error_and_only_then() {
+        // Ranges from a helix above a landmark on the ground, with σ = 0.1 m noise and the
+        // heights read 0.4 m off in alternating blocks: the residuals grow, and the share left
+        // to the ranges once σ_h = 0.4 m is discounted is back near the range noise.
+        let landmark = Ned::new(5.0, 5.0, 0.0);
+        let mut rng = SimRng::seed_from(3);
+        let samples: Vec<RangeObservation> = (0..300)
+            .map(|i| {
+                let a = i as f64 * 0.05;
+                let truth = Ned::new(2.0 * a.cos(), 2.0 * a.sin(), -2.5 - 0.3 * a);
+                let height_error = if (i / 30) % 2 == 0 { 0.4 } else { -0.4 };
+                RangeObservation {
+                    position_m: truth + Ned::new(0.0, 0.0, height_error),
+                    range_m: (truth - landmark).norm() + rng.normal(0.1),
+                }
+            })
+            .collect();
+        let fit = robust_fit(&samples, Dimension::Three, None, &PARAMS).unwrap();
+        assert_eq!(
+            range_residual_std_m(&samples, &fit, 0.0, 0.1),
+            fit.residual_std_m
+        );
+        let share = range_residual_std_m(&samples, &fit, 0.4, 0.1);
+        assert!(fit.residual_std_m > 0.15, "{}", fit.residual_std_m);
+        assert!(
+            share < 0.8 * fit.residual_std_m,
+            "{share} of {}",
+            fit.residual_std_m
+        );
+        assert!(share >= 0.1, "{share}");
     }
 }

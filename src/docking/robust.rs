@@ -61,6 +61,29 @@ pub struct RobustParams {
     /// Prior std of a constant range bias b estimated online (m); 0 leaves b out of the state
     /// (b = 0 exactly, the filter of earlier versions).
     pub range_bias_std_m: f64,
+    /// σ_h: assumed std of the height estimate's slowly varying (barometer-like) error (m),
+    /// 3-D only; 0 (the default) models none. A range moves by u_z·e_h when the height is off
+    /// by e_h (u_z the line of sight's down component), so σ_h adds (u_z·σ_h)² to each range's
+    /// variance in the filter, and the acquisition's spread test compares the positions'
+    /// spread with the range part of the residuals alone: the height error inflates the
+    /// residuals but does not make a short arc's fit ambiguous the way range noise does.
+    pub height_std_m: f64,
+    /// How long the 3-D acquisition pattern weaves vertically.
+    pub acquisition_weave: AcquisitionWeave,
+}
+
+/// How long the 3-D acquisition helix carries its vertical weave cos 3φ.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AcquisitionWeave {
+    /// Over the first quarter turn only (the default): it lifts the first positions off the
+    /// plane, then the helix alone spreads them.
+    #[default]
+    FirstQuarterTurn,
+    /// On every turn. A helix that reverses its climb every turn keeps close to one tilted
+    /// plane (measured on realistic-3d-px4: the positions' thinnest spread stays at 0.25–0.31 m
+    /// from 16 s to 44 s), so the spread test waits whenever the residuals exceed ~0.1 m, as
+    /// a barometer-like height error makes them; weaving all along keeps leaving that plane.
+    EveryTurn,
 }
 
 impl Default for RobustParams {
@@ -75,6 +98,8 @@ impl Default for RobustParams {
             excitation_uncertainty_gain: 1.0,
             acquisition_radius_m: 1.0,
             range_bias_std_m: 0.0,
+            height_std_m: 0.0,
+            acquisition_weave: AcquisitionWeave::FirstQuarterTurn,
         }
     }
 }
@@ -203,6 +228,7 @@ impl RobustLaw {
         let dimension = self.params.dimension;
         let r = self.measurement_std_m().powi(2);
         let gate = self.robust.gate_sigma;
+        let height_std_m = self.robust.height_std_m;
         let position = self.position_m;
         let Phase::Track { state, covariance } = &mut self.phase else {
             return None;
@@ -216,6 +242,11 @@ impl RobustLaw {
         // zero variance when it is not estimated, and the update is exactly the θ-only one).
         let u = -delta / distance;
         let h = Vector4::new(u.x, u.y, u.z, 1.0);
+        let r = if height_std_m > 0.0 {
+            r + (u.z * height_std_m).powi(2)
+        } else {
+            r
+        };
         let innovation = range_m - (distance + state[3]);
         let s = (h.transpose() * *covariance * h)[(0, 0)] + r;
         if innovation.abs() > gate * s.sqrt() {
@@ -265,6 +296,7 @@ impl RobustLaw {
         let init_max_std_m = self.robust.init_max_std_m;
         let init_min_spread_sigmas = self.robust.init_min_spread_sigmas;
         let bias_prior_std_m = self.robust.range_bias_std_m;
+        let height_std_m = self.robust.height_std_m;
         let Phase::Acquire { samples } = &mut self.phase else {
             return;
         };
@@ -279,7 +311,8 @@ impl RobustLaw {
             && let Some(f) = fit::robust_fit(samples, dimension, None, &fit_params)
             && f.max_std_m() < init_max_std_m
             && fit::thinnest_spread_m(samples, dimension)
-                >= init_min_spread_sigmas * f.residual_std_m
+                >= init_min_spread_sigmas
+                    * fit::range_residual_std_m(samples, &f, height_std_m, fit_params.range_std_m)
             && fit::mirror_margin(samples, dimension, &f, &fit_params)
                 .is_none_or(|margin| margin > MIRROR_MARGIN)
         {
@@ -299,6 +332,43 @@ impl RobustLaw {
             };
             self.phase = Phase::Track { state, covariance };
         }
+    }
+
+    /// The triggering points with their ranges predicted from θ̂ (the recorded ones before the
+    /// first fit): (12) without the measurement noise.
+    fn predicted_triggers(&self, theta: Option<Ned>) -> Vec<TriggerPoint> {
+        let dimension = self.params.dimension;
+        self.triggers
+            .points()
+            .iter()
+            .map(|p| TriggerPoint {
+                range_m: theta
+                    .map(|t| {
+                        dimension
+                            .project(self.position_m - p.displacement_since_m - t)
+                            .norm()
+                    })
+                    .unwrap_or(p.range_m),
+                ..*p
+            })
+            .collect()
+    }
+
+    /// The acquisition pattern's command at step k. It sets off toward x*, where the docking
+    /// point is on average over the directions the landmark may lie in (p* + x* with p*
+    /// anywhere on the sphere of radius d₀ around the start): nothing else is known before the
+    /// first fit.
+    fn acquisition_command(&self, k: u64, offset: &Ned) -> Ned {
+        let g = &self.params.gains;
+        acquisition_velocity(
+            self.params.dimension,
+            self.robust.acquisition_weave,
+            self.robust.acquisition_radius_m,
+            g.max_speed_m_s,
+            g.period_s,
+            k,
+            offset,
+        )
     }
 
     pub fn step(&mut self, input: StepInput) -> Result<StepOutput, StepError> {
@@ -339,21 +409,7 @@ impl RobustLaw {
             .map(|t| dimension.project(self.position_m - t).norm())
             .unwrap_or(input.range_m);
         let trigger_status = self.triggers.update(k, predicted_range, &q_hat, &offset);
-        let predicted_triggers: Vec<TriggerPoint> = self
-            .triggers
-            .points()
-            .iter()
-            .map(|p| TriggerPoint {
-                range_m: theta
-                    .map(|t| {
-                        dimension
-                            .project(self.position_m - p.displacement_since_m - t)
-                            .norm()
-                    })
-                    .unwrap_or(p.range_m),
-                ..*p
-            })
-            .collect();
+        let predicted_triggers = self.predicted_triggers(theta);
         let indicator = controller::error_indicator(predicted_range, &offset, &predicted_triggers);
         let excitation_level = match landmark_std {
             // Acquiring: excite at full strength, as the paper's law does from q̂₀ = 0.
@@ -368,17 +424,7 @@ impl RobustLaw {
         // initial fit sees depends on time and speed, not on T (the paper's σ turns by 2π/a per
         // step: at T = 0.02 s its circle is 9 cm across).
         let unsaturated = if landmark_std.is_none() {
-            // Set off toward x*, where the docking point is on average over the directions the
-            // landmark may lie in (p* + x* with p* anywhere on the sphere of radius d₀ around
-            // the start): nothing else is known before the first fit.
-            acquisition_velocity(
-                dimension,
-                self.robust.acquisition_radius_m,
-                g.max_speed_m_s,
-                g.period_s,
-                k,
-                &offset,
-            )
+            self.acquisition_command(k, &offset)
         } else {
             controller::control_input(
                 &q_hat,
@@ -419,6 +465,7 @@ const WEAVE: f64 = 0.25;
 /// the ranges as well, so an exact fit had to wait seconds for the helix to leave the plane.
 pub fn acquisition_velocity(
     dimension: Dimension,
+    weave_over: AcquisitionWeave,
     radius_m: f64,
     speed_m_s: f64,
     period_s: f64,
@@ -446,7 +493,11 @@ pub fn acquisition_velocity(
             };
             // The weave over the first quarter turn only (it ends where cos 3φ = 0, so the
             // course is continuous): afterwards the helix alone spreads the positions widest.
-            let weave = if angle < std::f64::consts::FRAC_PI_2 {
+            let weaving = match weave_over {
+                AcquisitionWeave::FirstQuarterTurn => angle < std::f64::consts::FRAC_PI_2,
+                AcquisitionWeave::EveryTurn => true,
+            };
+            let weave = if weaving {
                 first * WEAVE * (3.0 * angle).cos()
             } else {
                 0.0
@@ -471,14 +522,21 @@ mod tests {
     use super::*;
 
     /// Positions of the acquisition pattern over `steps` steps from the origin.
-    fn pattern_positions(dimension: Dimension, heading: &Ned, weave: bool, steps: u64) -> Vec<Ned> {
+    /// With `weave` (and the radius) `None`, the survey's plain helix of 1 m.
+    fn pattern_positions(
+        dimension: Dimension,
+        heading: &Ned,
+        weave: Option<(AcquisitionWeave, f64)>,
+        steps: u64,
+    ) -> Vec<Ned> {
         let mut p = Ned::zeros();
         (0..steps)
             .map(|k| {
-                let v = if weave {
-                    acquisition_velocity(dimension, 1.0, 0.75, 0.1, k, heading)
-                } else {
-                    super::super::survey::pattern_velocity(dimension, 1.0, 0.75, 0.1, k)
+                let v = match weave {
+                    Some((over, radius_m)) => {
+                        acquisition_velocity(dimension, over, radius_m, 0.75, 0.1, k, heading)
+                    }
+                    None => super::super::survey::pattern_velocity(dimension, 1.0, 0.75, 0.1, k),
                 };
                 p += v * 0.1;
                 p
@@ -502,15 +560,43 @@ mod tests {
         // Heading north and level, the pattern is the helix plus the weave: over its first
         // 1.4 s the positions spread out of their best plane several times as far.
         let north = Ned::new(1.0, 0.0, 0.0);
-        let weave = thinnest_spread(&pattern_positions(Dimension::Three, &north, true, 14));
-        let helix = thinnest_spread(&pattern_positions(Dimension::Three, &north, false, 14));
+        let first = Some((AcquisitionWeave::FirstQuarterTurn, 1.0));
+        let weave = thinnest_spread(&pattern_positions(Dimension::Three, &north, first, 14));
+        let helix = thinnest_spread(&pattern_positions(Dimension::Three, &north, None, 14));
         assert!(weave > 2.0 * helix, "weave {weave} m, helix {helix} m");
     }
 
     #[test]
     fn three_d_acquisition_stays_bounded() {
-        let positions = pattern_positions(Dimension::Three, &Ned::new(1.0, 1.0, 1.0), true, 3000);
-        let far = positions.iter().map(|p| p.norm()).fold(0.0, f64::max);
-        assert!(far < 4.0, "{far}");
+        for over in [
+            AcquisitionWeave::FirstQuarterTurn,
+            AcquisitionWeave::EveryTurn,
+        ] {
+            let heading = Ned::new(1.0, 1.0, 1.0);
+            let positions = pattern_positions(Dimension::Three, &heading, Some((over, 1.0)), 3000);
+            let far = positions.iter().map(|p| p.norm()).fold(0.0, f64::max);
+            assert!(far < 4.0, "{over:?}: {far}");
+        }
+    }
+
+    #[test]
+    fn weaving_every_turn_keeps_the_positions_off_the_plane_the_helix_returns_to() {
+        // A 2 m helix after 15 s: weaving on every turn spreads the positions out of their best
+        // plane further than weaving over the first quarter turn only (0.225 against 0.184 m).
+        let north = Ned::new(1.0, 0.0, 0.0);
+        let spread = |over| {
+            thinnest_spread(&pattern_positions(
+                Dimension::Three,
+                &north,
+                Some((over, 2.0)),
+                150,
+            ))
+        };
+        let every = spread(AcquisitionWeave::EveryTurn);
+        let first = spread(AcquisitionWeave::FirstQuarterTurn);
+        assert!(
+            every > 1.15 * first,
+            "every turn {every} m, first quarter {first} m"
+        );
     }
 }

@@ -9,6 +9,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
+use crate::docking::robust::AcquisitionWeave;
 use crate::docking::{
     DockingParams, EstimatorParams, ExcitationParams, GainError, Gains, RankFailureAction,
     RobustParams, Shaping, SurveyParams, TriggerParams, TriggerPolicy,
@@ -205,10 +206,24 @@ pub struct EstimatorSection {
     pub excitation_uncertainty_gain: Option<f64>,
     /// 3-D acquisition helix radius (m); robust. Default 1.
     pub acquisition_radius_m: Option<f64>,
+    /// σ_h: assumed std of the height estimate's slowly varying error (m); robust, 3-D.
+    /// Default 0 (none modelled).
+    pub height_std_m: Option<f64>,
+    /// "first-quarter-turn" (default) or "every-turn": how long the 3-D acquisition helix
+    /// weaves vertically; robust.
+    pub acquisition_weave: Option<WeaveKind>,
     /// Survey pattern radius (m). Default 2.
     pub survey_radius_m: Option<f64>,
     /// Survey pattern turns. Default 1.
     pub survey_turns: Option<f64>,
+}
+
+/// `estimator.acquisition_weave`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WeaveKind {
+    FirstQuarterTurn,
+    EveryTurn,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
@@ -479,49 +494,7 @@ fn estimator_params(e: &EstimatorSection) -> Result<EstimatorParams, MissionErro
     };
     match e.kind {
         EstimatorKind::Paper => Ok(EstimatorParams::Paper),
-        EstimatorKind::Robust => {
-            let d = RobustParams::default();
-            let position_std_m = e.position_std_m.unwrap_or(d.position_std_m);
-            non_negative("estimator.position_std_m", position_std_m)?;
-            let drift = e.drift_m_per_sqrt_s.unwrap_or(d.drift_m_per_sqrt_s);
-            non_negative("estimator.drift_m_per_sqrt_s", drift)?;
-            let kappa = e
-                .excitation_uncertainty_gain
-                .unwrap_or(d.excitation_uncertainty_gain);
-            non_negative("estimator.excitation_uncertainty_gain", kappa)?;
-            Ok(EstimatorParams::Robust(RobustParams {
-                range_std_m,
-                position_std_m,
-                drift_m_per_sqrt_s: drift,
-                gate_sigma: positive("estimator.gate_sigma", e.gate_sigma.unwrap_or(d.gate_sigma))?,
-                init_max_std_m: positive(
-                    "estimator.init_max_std_m",
-                    e.init_max_std_m.unwrap_or(d.init_max_std_m),
-                )?,
-                init_min_spread_sigmas: {
-                    let v = e.init_min_spread_sigmas.unwrap_or(d.init_min_spread_sigmas);
-                    non_negative("estimator.init_min_spread_sigmas", v)?;
-                    v
-                },
-                excitation_uncertainty_gain: kappa,
-                acquisition_radius_m: positive(
-                    "estimator.acquisition_radius_m",
-                    e.acquisition_radius_m.unwrap_or(d.acquisition_radius_m),
-                )?,
-                range_bias_std_m: {
-                    let v = e.range_bias_std_m.unwrap_or(d.range_bias_std_m);
-                    non_negative("estimator.range_bias_std_m", v)?;
-                    if v > MAX_RANGE_BIAS_M {
-                        return Err(invalid(
-                            "estimator.range_bias_std_m",
-                            v,
-                            format!("must be ≤ {MAX_RANGE_BIAS_M} m"),
-                        ));
-                    }
-                    v
-                },
-            }))
-        }
+        EstimatorKind::Robust => robust_params(e, range_std_m).map(EstimatorParams::Robust),
         EstimatorKind::Survey => {
             let d = SurveyParams::default();
             Ok(EstimatorParams::Survey(SurveyParams {
@@ -535,6 +508,55 @@ fn estimator_params(e: &EstimatorSection) -> Result<EstimatorParams, MissionErro
             }))
         }
     }
+}
+
+/// `[estimator]` of `kind = "robust"`.
+fn robust_params(e: &EstimatorSection, range_std_m: f64) -> Result<RobustParams, MissionError> {
+    let d = RobustParams::default();
+    let position_std_m = e.position_std_m.unwrap_or(d.position_std_m);
+    non_negative("estimator.position_std_m", position_std_m)?;
+    let drift = e.drift_m_per_sqrt_s.unwrap_or(d.drift_m_per_sqrt_s);
+    non_negative("estimator.drift_m_per_sqrt_s", drift)?;
+    let kappa = e
+        .excitation_uncertainty_gain
+        .unwrap_or(d.excitation_uncertainty_gain);
+    non_negative("estimator.excitation_uncertainty_gain", kappa)?;
+    let height_std_m = e.height_std_m.unwrap_or(d.height_std_m);
+    non_negative("estimator.height_std_m", height_std_m)?;
+    let init_max_std_m = e.init_max_std_m.unwrap_or(d.init_max_std_m);
+    let radius_m = e.acquisition_radius_m.unwrap_or(d.acquisition_radius_m);
+    Ok(RobustParams {
+        range_std_m,
+        position_std_m,
+        drift_m_per_sqrt_s: drift,
+        gate_sigma: positive("estimator.gate_sigma", e.gate_sigma.unwrap_or(d.gate_sigma))?,
+        init_max_std_m: positive("estimator.init_max_std_m", init_max_std_m)?,
+        init_min_spread_sigmas: {
+            let v = e.init_min_spread_sigmas.unwrap_or(d.init_min_spread_sigmas);
+            non_negative("estimator.init_min_spread_sigmas", v)?;
+            v
+        },
+        excitation_uncertainty_gain: kappa,
+        acquisition_radius_m: positive("estimator.acquisition_radius_m", radius_m)?,
+        range_bias_std_m: {
+            let v = e.range_bias_std_m.unwrap_or(d.range_bias_std_m);
+            non_negative("estimator.range_bias_std_m", v)?;
+            if v > MAX_RANGE_BIAS_M {
+                return Err(invalid(
+                    "estimator.range_bias_std_m",
+                    v,
+                    format!("must be ≤ {MAX_RANGE_BIAS_M} m"),
+                ));
+            }
+            v
+        },
+        height_std_m,
+        acquisition_weave: match e.acquisition_weave {
+            None => d.acquisition_weave,
+            Some(WeaveKind::FirstQuarterTurn) => AcquisitionWeave::FirstQuarterTurn,
+            Some(WeaveKind::EveryTurn) => AcquisitionWeave::EveryTurn,
+        },
+    })
 }
 
 impl TryFrom<MissionFile> for Mission {
