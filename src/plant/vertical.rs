@@ -4,7 +4,8 @@
 //! error that the horizontal estimate does not ([`HeightError`]).
 //!
 //! Every default below is a PX4 default; the parameter it comes from is named beside it
-//! (`mc_pos_control`'s parameter files and EKF2's barometer parameters, PX4 v1.14 onwards).
+//! (`mc_pos_control`'s parameter files and EKF2's barometer parameters in current PX4; older
+//! releases had `MPC_Z_VEL_MAX_DN` = 1 m/s).
 
 use crate::rng::SimRng;
 
