@@ -9,8 +9,10 @@ pub mod range_error;
 pub mod range_fit;
 pub mod recording;
 pub mod vehicle;
+pub mod vertical;
 
 pub use position_estimate::{Odometry, PositionErrorParams, PositionEstimate};
 pub use range::{RangeModel, RangeModelParams, RangeReading};
 pub use range_error::{FittedRangeModel, RangePreset};
 pub use vehicle::{MAX_STEP_S, PlantParams, Vehicle, substeps};
+pub use vertical::{HeightError, HeightErrorParams, VerticalParams};
