@@ -35,22 +35,22 @@ pub struct SimSection {
     pub plant: PlantKind,
     // px4-multicopter only: the vertical loop and its limits, each defaulting to PX4's
     // default (the PX4 parameter in brackets).
-    /// P of the vertical velocity loop (1/s) [`MPC_Z_VEL_P_ACC`]; default 4.
+    /// P of the vertical velocity loop (1/s) (`MPC_Z_VEL_P_ACC`); default 4.
     #[serde(default)]
     pub vertical_velocity_p_per_s: Option<f64>,
-    /// I of the vertical velocity loop (1/s²) [`MPC_Z_VEL_I_ACC`]; default 2.
+    /// I of the vertical velocity loop (1/s²) (`MPC_Z_VEL_I_ACC`); default 2.
     #[serde(default)]
     pub vertical_velocity_i_per_s2: Option<f64>,
-    /// Climb-rate limit (m/s) [`MPC_Z_VEL_MAX_UP`]; default 3.
+    /// Climb-rate limit (m/s) (`MPC_Z_VEL_MAX_UP`); default 3.
     #[serde(default)]
     pub max_climb_m_s: Option<f64>,
-    /// Sink-rate limit (m/s) [`MPC_Z_VEL_MAX_DN`]; default 1.5.
+    /// Sink-rate limit (m/s) (`MPC_Z_VEL_MAX_DN`); default 1.5.
     #[serde(default)]
     pub max_sink_m_s: Option<f64>,
-    /// Upward acceleration limit (m/s²) [`MPC_ACC_UP_MAX`]; default 4.
+    /// Upward acceleration limit (m/s²) (`MPC_ACC_UP_MAX`); default 4.
     #[serde(default)]
     pub max_accel_up_m_s2: Option<f64>,
-    /// Downward acceleration limit (m/s²) [`MPC_ACC_DOWN_MAX`]; default 3.
+    /// Downward acceleration limit (m/s²) (`MPC_ACC_DOWN_MAX`); default 3.
     #[serde(default)]
     pub max_accel_down_m_s2: Option<f64>,
     /// Barometer-like height-estimate error (3-D): white std (m); default 0.
