@@ -50,5 +50,6 @@ pub mod rng;
 pub mod safety;
 pub mod service;
 pub mod sim;
+pub mod stats;
 pub mod uwb;
 pub mod vocabulary;

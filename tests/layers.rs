@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 /// Top-level modules of `src/` and their layer (README "Layout").
 const LAYERS: &[(&str, u8)] = &[
+    ("stats", 0),
     ("geometry", 1),
     ("safety", 1),
     ("rng", 1),

@@ -47,26 +47,7 @@ pub enum FitError {
     TooFewSamples(usize),
 }
 
-/// Median of `values` (sorted in place); 0 when empty.
-pub fn median(values: &mut [f64]) -> f64 {
-    if values.is_empty() {
-        return 0.0;
-    }
-    values.sort_by(f64::total_cmp);
-    let n = values.len();
-    if n % 2 == 1 {
-        values[n / 2]
-    } else {
-        0.5 * (values[n / 2 - 1] + values[n / 2])
-    }
-}
-
-/// 1.4826 × the median absolute deviation from the median: σ for normal data.
-pub fn robust_std(values: &[f64]) -> f64 {
-    let centre = median(&mut values.to_vec());
-    let mut deviations: Vec<f64> = values.iter().map(|v| (v - centre).abs()).collect();
-    1.4826 * median(&mut deviations)
-}
+pub use crate::stats::{median, robust_std};
 
 /// The least-squares line through `points` (x, y) within 3 robust σ of itself: (intercept,
 /// slope). Flat (slope 0 through the median) when the x values do not spread.

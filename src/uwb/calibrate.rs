@@ -11,6 +11,8 @@
 //! fixed pose) makes it optimistic, so hold the tag for tens of seconds and, better, repeat at a
 //! second distance and orientation.
 
+use crate::stats::{median, robust_std};
+
 /// Largest |bias| a mission accepts for `uwb.range_bias_m` and `sim.range_bias_m` (m), and so
 /// the largest a calibration calls plausible. Uncalibrated two-way ranging is off by decimetres
 /// (antenna delays); a metre means a wrong calibration distance or the wrong peer, not a bias.
@@ -94,17 +96,6 @@ impl BiasEstimate {
     }
 }
 
-/// Median of a sorted, non-empty slice (0 for an empty one).
-fn median(sorted: &[f64]) -> f64 {
-    let n = sorted.len();
-    let at = |i: usize| sorted.get(i).copied().unwrap_or(0.0);
-    if n % 2 == 1 {
-        at(n / 2)
-    } else {
-        0.5 * (at((n / 2).saturating_sub(1)) + at(n / 2))
-    }
-}
-
 /// The bias of `ranges` (m) taken at the true distance `distance_m`; `None` with fewer than
 /// [`MIN_SAMPLES`] samples (before or after rejection).
 pub fn estimate_bias(ranges: &[f64], distance_m: f64) -> Option<BiasEstimate> {
@@ -113,10 +104,8 @@ pub fn estimate_bias(ranges: &[f64], distance_m: f64) -> Option<BiasEstimate> {
         return None;
     }
     sorted.sort_by(f64::total_cmp);
-    let centre = median(&sorted);
-    let mut deviations: Vec<f64> = sorted.iter().map(|r| (r - centre).abs()).collect();
-    deviations.sort_by(f64::total_cmp);
-    let scale = (1.4826 * median(&deviations)).max(MIN_SCALE_M);
+    let centre = median(&mut sorted);
+    let scale = robust_std(&sorted).max(MIN_SCALE_M);
     let kept: Vec<f64> = sorted
         .iter()
         .copied()
