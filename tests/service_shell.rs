@@ -117,6 +117,7 @@ async fn injected_endpoints_carry_decisions_and_one_cancel_ends_everything() {
         uwb: UwbEndpoint::Samples { samples, epoch },
         log_dir: Some(logs.clone()),
         notify_socket: Some(notify_path.clone()),
+        params_file: None,
     };
     let header = StepLogHeader {
         rangedock_version: "test".to_owned(),

@@ -35,7 +35,7 @@ use super::udp_peer;
 use crate::flightlog::recorder::{Record, Recorder};
 
 /// MAV_COMP_ID_ONBOARD_COMPUTER.
-pub const COMPANION_COMPONENT_ID: u8 = 191;
+pub const COMPANION_COMPONENT_ID: u8 = crate::vocabulary::vehicle::RANGEDOCK_COMPONENT_ID;
 
 /// How long a pinned `udpin` link waits on a silent autopilot before it listens for its
 /// heartbeat from any address again (longer than the SITL's and a typical reboot's gap would

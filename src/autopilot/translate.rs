@@ -8,13 +8,14 @@ use crate::vocabulary::vehicle::{
     PX4_SUB_LOITER, PX4_SUB_RTL,
 };
 pub use crate::vocabulary::vehicle::{
-    AckResult, AutopilotKind, FlightMode, LandedState, Outgoing, Severity, VehicleCommand,
-    VehicleEvent, mode_name,
+    AckResult, AutopilotKind, FlightMode, GcsRequest, LandedState, Outgoing, Severity,
+    VehicleCommand, VehicleEvent, mode_name,
 };
 use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavComponent, MavFrame,
-    MavLandedState, MavMessage, MavModeFlag, MavResult, MavSeverity, MavState, MavType,
-    PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA, V2_EXTENSION_DATA,
+    COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavComponent,
+    MavFrame, MavLandedState, MavMessage, MavModeFlag, MavParamType, MavResult, MavSeverity,
+    MavState, MavType, NAMED_VALUE_FLOAT_DATA, PARAM_VALUE_DATA, PositionTargetTypemask,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA, V2_EXTENSION_DATA,
 };
 
 /// DO_SET_MODE params 2 and 3 for `mode`, if the service ever requests it.
@@ -48,6 +49,63 @@ fn ack_result(result: MavResult) -> AckResult {
         MavResult::MAV_RESULT_CANCELLED => AckResult::Cancelled,
         other => AckResult::Other(other as u8),
     }
+}
+
+/// The vocabulary's result as the MAV_RESULT a COMMAND_ACK carries.
+fn mav_result(result: AckResult) -> MavResult {
+    match result {
+        AckResult::Accepted => MavResult::MAV_RESULT_ACCEPTED,
+        AckResult::TemporarilyRejected => MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+        AckResult::Denied => MavResult::MAV_RESULT_DENIED,
+        AckResult::Unsupported => MavResult::MAV_RESULT_UNSUPPORTED,
+        AckResult::Failed => MavResult::MAV_RESULT_FAILED,
+        AckResult::InProgress => MavResult::MAV_RESULT_IN_PROGRESS,
+        AckResult::Cancelled => MavResult::MAV_RESULT_CANCELLED,
+        AckResult::Other(_) => MavResult::MAV_RESULT_FAILED,
+    }
+}
+
+/// A request with a target (a command, the parameter protocol), as the controller reads it.
+fn gcs_event(system_id: u8, message: &MavMessage) -> Option<VehicleEvent> {
+    let text = |t: &mavlink::types::CharArray<16>| {
+        t.to_str().unwrap_or("").trim_end_matches('\0').to_owned()
+    };
+    let (target_system, target_component, request) = match message {
+        MavMessage::COMMAND_LONG(c) => (
+            c.target_system,
+            c.target_component,
+            GcsRequest::Command {
+                command: c.command as u16,
+                param1: c.param1,
+            },
+        ),
+        MavMessage::PARAM_REQUEST_LIST(r) => {
+            (r.target_system, r.target_component, GcsRequest::ParamList)
+        }
+        MavMessage::PARAM_REQUEST_READ(r) => (
+            r.target_system,
+            r.target_component,
+            GcsRequest::ParamRead {
+                name: text(&r.param_id),
+                index: r.param_index,
+            },
+        ),
+        MavMessage::PARAM_SET(r) => (
+            r.target_system,
+            r.target_component,
+            GcsRequest::ParamSet {
+                name: text(&r.param_id),
+                value: r.param_value,
+            },
+        ),
+        _ => return None,
+    };
+    Some(VehicleEvent::Gcs {
+        system_id,
+        target_system,
+        target_component,
+        request,
+    })
 }
 
 /// What one received message means to the service.
@@ -173,7 +231,7 @@ fn event_of(system_id: u32, message: &MavMessage) -> Result<Option<VehicleEvent>
                 .trim_end_matches('\0')
                 .to_owned(),
         },
-        _ => return Ok(None),
+        other => return Ok(gcs_event(system_id, other)),
     };
     Ok(Some(event))
 }
@@ -367,6 +425,42 @@ pub fn encode(outgoing: &Outgoing) -> Option<MavMessage> {
             text,
         ),
         Outgoing::FormationState(ref state) => formation_state(state),
+        Outgoing::CommandAck {
+            target_system,
+            target_component,
+            command,
+            result,
+        } => MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command: num_traits::FromPrimitive::from_u16(command)?,
+            result: mav_result(result),
+            progress: 0,
+            result_param2: 0,
+            target_system,
+            target_component,
+        }),
+        Outgoing::ParamValue {
+            ref name,
+            value,
+            index,
+            count,
+        } => MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+            param_value: value,
+            param_count: count,
+            param_index: index,
+            param_id: name.as_str().into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        }),
+    })
+}
+
+/// NAMED_VALUE_FLOAT for the ground station's live plots (names clipped to the field's ten
+/// bytes).
+pub fn named_value(time_boot_ms: u32, name: &str, value: f32) -> MavMessage {
+    let clipped: String = name.chars().take(10).collect();
+    MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+        time_boot_ms,
+        value,
+        name: clipped.as_str().into(),
     })
 }
 

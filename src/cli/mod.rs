@@ -55,6 +55,10 @@ pub enum Command {
         /// Formation missions: fly the agent with this id (each vehicle's companion runs one).
         #[arg(long, value_name = "ID")]
         agent: Option<u32>,
+        /// Where parameters set from the ground station persist (read at start as overrides
+        /// after `--set`); default: MISSION.params.toml next to the mission file.
+        #[arg(long, value_name = "PATH")]
+        params_file: Option<PathBuf>,
     },
     /// Start the SITL stub autopilot and fly a 2-D docking mission against it with the real
     /// service; print how close to the true docking point the vehicle got.
@@ -153,7 +157,8 @@ pub fn run(cli: Cli) -> Result<Outcome, Error> {
             config,
             overrides,
             agent,
-        } => service::run(&config, &overrides, agent),
+            params_file,
+        } => service::run(&config, &overrides, agent, params_file),
         Command::Replay { steplog } => tools::replay(&steplog),
         Command::Demo { dir } => tools::demo(dir),
         Command::Uwb(args) => tools::uwb_monitor(args),

@@ -1,21 +1,44 @@
 //! `rangedock run`: the mission flown as a service (Type=notify under systemd), for a docking
 //! mission or one agent of a formation; SIGTERM and SIGINT stop it cleanly.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use tokio_util::sync::CancellationToken;
 
 use rangedock::autopilot::link::Receive;
 use rangedock::flightlog::StepLogHeader;
 use rangedock::formation::mission::FormationMission;
+use rangedock::mission::params::overlay_overrides;
 use rangedock::report::formation::FormationFile;
-use rangedock::service::{Endpoints, ExitReason, ServiceError};
+use rangedock::service::{Endpoints, ExitReason, ParamsFile, ServiceError};
 
 use super::mission_file::MissionFile;
 use super::{Error, Outcome};
 
-/// `rangedock run --config PATH [--set KEY=VALUE]… [--agent ID]`.
-pub fn run(path: &Path, overrides: &[String], agent: Option<u32>) -> Result<Outcome, Error> {
+/// The parameter overlay `rangedock run` reads and writes: `--params-file`, or
+/// `MISSION.params.toml` beside the mission file; its lines as read now (none if it is absent).
+fn params_file(mission: &Path, chosen: Option<PathBuf>) -> Result<ParamsFile, Error> {
+    let path = chosen.unwrap_or_else(|| {
+        let mut name = mission.file_stem().unwrap_or_default().to_owned();
+        name.push(".params.toml");
+        mission.with_file_name(name)
+    });
+    let lines = match std::fs::read_to_string(&path) {
+        Ok(text) => overlay_overrides(&text)
+            .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(e) => return Err(Error::Invalid(format!("{}: {e}", path.display()))),
+    };
+    Ok(ParamsFile { path, lines })
+}
+
+/// `rangedock run --config PATH [--set KEY=VALUE]… [--agent ID] [--params-file PATH]`.
+pub fn run(
+    path: &Path,
+    overrides: &[String],
+    agent: Option<u32>,
+    params_path: Option<PathBuf>,
+) -> Result<Outcome, Error> {
     let file = MissionFile::read(path);
     if let Some(formation) = file.formation() {
         return run_agent(&formation, overrides, agent);
@@ -26,7 +49,11 @@ pub fn run(path: &Path, overrides: &[String], agent: Option<u32>) -> Result<Outc
             path.display()
         )));
     }
-    // Every config error is reported before any MAVLink traffic.
+    // Every config error is reported before any MAVLink traffic. The overlay's values come
+    // after the command line's: they are the ground station's latest word.
+    let params = params_file(path, params_path)?;
+    let overrides: Vec<String> = overrides.iter().chain(&params.lines).cloned().collect();
+    let overrides = overrides.as_slice();
     let mission = file.docking(overrides)?;
     if mission.service.uwb.is_none() {
         return Err(Error::Invalid(format!(
@@ -39,6 +66,15 @@ pub fn run(path: &Path, overrides: &[String], agent: Option<u32>) -> Result<Outc
     let header = step_log_header(mission_toml, overrides, None);
     let mut endpoints = Endpoints::from_mission(&mission, receive()).map_err(Error::invalid)?;
     endpoints.notify_socket = notify_socket();
+    if !params.lines.is_empty() {
+        tracing::info!(
+            "{} parameter(s) from {}: {}",
+            params.lines.len(),
+            params.path.display(),
+            params.lines.join(", ")
+        );
+    }
+    endpoints.params_file = Some(params);
     let (runtime, cancel) = runtime_with_signals()?;
     outcome(runtime.block_on(rangedock::service::run(mission, header, endpoints, cancel)))
 }

@@ -80,6 +80,7 @@ macro_rules! named_choice {
 mod sim;
 use sim::sim_world;
 pub use sim::{PlantKind, SimSection, SimWorld};
+pub mod params;
 mod service;
 pub use service::*;
 use service::{known_range_bias, range_bias, service_settings};

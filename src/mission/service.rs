@@ -82,7 +82,8 @@ pub(super) fn known_range_bias(uwb: Option<&UwbSection>) -> Result<f64, MissionE
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct ServiceSection {
-    /// "pilot" (default: the pilot engages OFFBOARD/GUIDED; never arm on our own) or "auto".
+    /// "pilot" (default: the pilot engages OFFBOARD/GUIDED; never arm on our own), "auto", or
+    /// "gcs" (the ground station starts it with MAV_CMD_USER_1 to component 191).
     pub engage: Option<Engage>,
     /// Take-off altitude for engage = "auto" (m above home); default 2.5.
     pub takeoff_alt_m: Option<f64>,
@@ -128,6 +129,11 @@ pub struct ServiceSection {
     pub docked_hold_after_s: Option<f64>,
     /// Directory for the step log and the telemetry log; default none (no records).
     pub log_dir: Option<String>,
+    /// NAMED_VALUE_FLOAT telemetry to the ground station (Hz); default 5, 0 sends none.
+    pub telemetry_hz: Option<f64>,
+    /// The ground-station system ids whose commands and parameter sets rangedock obeys;
+    /// default: every sender the autopilot link admits (with signing on, signed frames only).
+    pub gcs_system_ids: Option<Vec<u8>>,
 }
 
 /// What to do when the mission ends or aborts.
@@ -148,8 +154,11 @@ pub enum Engage {
     Pilot,
     /// The service sets the mode, arms and takes off (SITL and tests).
     Auto,
+    /// The pilot flies the vehicle to the start; the ground station starts docking
+    /// (MAV_CMD_USER_1), and the service then switches to OFFBOARD/GUIDED itself.
+    Gcs,
 }
-named_choice!(Engage { "pilot" => Pilot, "auto" => Auto });
+named_choice!(Engage { "pilot" => Pilot, "auto" => Auto, "gcs" => Gcs });
 
 /// Forced or detected autopilot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -276,6 +285,10 @@ pub struct ServiceSettings {
     /// `on_docked = "hold"`: rangedock's own hold on the docking estimate before the hand-over (s).
     pub docked_hold_after_s: f64,
     pub log_dir: Option<std::path::PathBuf>,
+    /// NAMED_VALUE_FLOAT rate (Hz); 0: none.
+    pub telemetry_hz: f64,
+    /// `None`: every sender the link admits.
+    pub gcs_system_ids: Option<Vec<u8>>,
 }
 
 /// The validated signing keys of `[autopilot]`.
@@ -357,6 +370,9 @@ const DEFAULT_ENGAGE_TIMEOUT_S: f64 = 60.0;
 /// Well above the few decimetres an altitude estimate drifts on the ground with motors spinning,
 /// well below any docking altitude.
 const DEFAULT_MIN_ENGAGE_ALTITUDE_M: f64 = 1.0;
+/// What a ground station's live plot needs, at a cost too small to measure (README
+/// "Performance").
+const DEFAULT_TELEMETRY_HZ: f64 = 5.0;
 /// Long enough to see a take-off climb end, short against a mission.
 const DEFAULT_AIRBORNE_HOLD_S: f64 = 1.0;
 
@@ -504,5 +520,11 @@ pub fn service_settings_from(
             hold_s
         },
         log_dir: s.log_dir.as_ref().map(std::path::PathBuf::from),
+        telemetry_hz: {
+            let hz = s.telemetry_hz.unwrap_or(DEFAULT_TELEMETRY_HZ);
+            non_negative("service.telemetry_hz", hz)?;
+            hz
+        },
+        gcs_system_ids: s.gcs_system_ids.clone(),
     })
 }

@@ -19,4 +19,4 @@ pub mod streams;
 mod control_tests;
 
 pub use control::{ExitReason, MissionControl, Phase, horizontal_range};
-pub use shell::{Agent, Endpoints, ServiceError, UwbEndpoint, run, run_agent};
+pub use shell::{Agent, Endpoints, ParamsFile, ServiceError, UwbEndpoint, run, run_agent};

@@ -135,7 +135,12 @@ fn control_from_header(header: &StepLogHeader) -> Result<MissionControl, String>
         return MissionControl::formation(&mission, index)
             .ok_or_else(|| format!("the mission has no agent {agent}"));
     }
+    let source = crate::mission::params::ParamSource {
+        mission_toml: header.mission_toml.clone(),
+        overrides: header.overrides.clone(),
+        overlay: Vec::new(),
+    };
     Mission::from_toml_with_overrides(&header.mission_toml, &header.overrides)
-        .map(|mission| MissionControl::new(&mission))
+        .map(|mission| MissionControl::new(&mission).with_parameters(source, &mission))
         .map_err(|e| e.to_string())
 }

@@ -18,7 +18,8 @@ use tokio_util::task::TaskTracker;
 use tracing::{error, info, warn};
 
 use super::control::{
-    Counters, ExitReason, LogLine, MissionControl, RangeReading, Severity, TickInput, TimedEvent,
+    Counters, ExitReason, LogLine, MissionControl, RangeReading, Severity, TickInput, TickOutput,
+    TimedEvent,
 };
 use super::formation_law::PeerRange;
 use crate::autopilot::link::{self, LinkConfig, LinkEvent, Receive};
@@ -27,6 +28,7 @@ use crate::autopilot::udp_peer::Identity;
 use crate::flightlog::StepLogHeader;
 use crate::flightlog::recorder::{self as records, Record, RecordWriter, Recorder};
 use crate::formation::mission::FormationMission;
+use crate::mission::params::ParamSource;
 use crate::mission::{Mission, ServiceSettings};
 use crate::uwb::reader::{ReaderEvent, ReaderHandle, ReaderStats, UwbPortConfig, spawn_reader};
 use crate::uwb::{PeerId, RangeSample};
@@ -75,6 +77,31 @@ pub struct Endpoints {
     /// systemd's notification socket (`$NOTIFY_SOCKET`, read at the command line); `None`:
     /// not run by systemd, nothing is notified.
     pub notify_socket: Option<PathBuf>,
+    /// The parameter overlay: where parameters set from the ground station persist, and what
+    /// it held at start; `None`: they apply to this run only.
+    pub params_file: Option<ParamsFile>,
+}
+
+/// The parameter overlay file (`rangedock run --params-file`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamsFile {
+    pub path: PathBuf,
+    /// Its `key=value` lines as read at start (already among the mission's overrides).
+    pub lines: Vec<String>,
+}
+
+/// Writes the overlay atomically: a temporary file beside it, renamed over it.
+fn write_overlay(path: &Path, text: &str) -> std::io::Result<()> {
+    let mut temporary = path.as_os_str().to_owned();
+    temporary.push(".new");
+    let temporary = PathBuf::from(temporary);
+    {
+        use std::io::Write;
+        let mut file = std::fs::File::create(&temporary)?;
+        file.write_all(text.as_bytes())?;
+        file.sync_all()?;
+    }
+    std::fs::rename(&temporary, path)
 }
 
 impl Endpoints {
@@ -134,6 +161,7 @@ impl Endpoints {
             uwb: UwbEndpoint::Serial(port),
             log_dir: service.log_dir.clone(),
             notify_socket: None,
+            params_file: None,
         })
     }
 }
@@ -261,7 +289,16 @@ pub async fn run(
              the port"
         ),
     }
-    let control = MissionControl::new(&mission);
+    let source = ParamSource {
+        mission_toml: header.mission_toml.clone(),
+        overrides: header.overrides.clone(),
+        overlay: endpoints
+            .params_file
+            .as_ref()
+            .map(|p| p.lines.clone())
+            .unwrap_or_default(),
+    };
+    let control = MissionControl::new(&mission).with_parameters(source, &mission);
     run_control(
         control,
         mission.docking.gains.period_s,
@@ -358,6 +395,7 @@ async fn run_control(
     };
     let tracker = TaskTracker::new();
     let notify_socket = endpoints.notify_socket;
+    let params_file = endpoints.params_file;
     let notify = |state: &str| notify_systemd(notify_socket.as_deref(), state);
     let mut link = link::spawn(endpoints.mavlink, recorder.clone(), &tracker)?;
     let per_tick = link.reads_per_tick();
@@ -403,12 +441,7 @@ async fn run_control(
             peer_ranges,
         };
         let output = control.tick(input);
-        for message in &output.sends {
-            match translate::encode(message) {
-                Some(encoded) => link.send(encoded),
-                None => warn!("cannot encode {message:?} for this autopilot; not sent"),
-            }
-        }
+        carry_out(&output, &link, epoch, params_file.as_ref());
         output.logs.iter().for_each(emit);
         recorder.record(Record::Step(Box::new(output.record)));
         if last_watchdog.is_none_or(|t| t.elapsed() >= WATCHDOG_EVERY) {
@@ -425,6 +458,38 @@ async fn run_control(
 
 /// The period, from two interleaved timers of twice the period. tokio wakes its own driver
 /// (an eventfd write and one more poll) whenever a timer is armed earlier than every timer
+/// Sends what the controller decided (its messages, then the telemetry due) and writes a
+/// changed parameter overlay.
+fn carry_out(
+    output: &TickOutput,
+    link: &link::LinkHandle,
+    epoch: Instant,
+    params_file: Option<&ParamsFile>,
+) {
+    for message in &output.sends {
+        match translate::encode(message) {
+            Some(encoded) => link.send(encoded),
+            None => warn!("cannot encode {message:?} for this autopilot; not sent"),
+        }
+    }
+    let time_boot_ms = u32::try_from(epoch.elapsed().as_millis()).unwrap_or(u32::MAX);
+    for (name, value) in &output.telemetry {
+        link.send(translate::named_value(time_boot_ms, name, *value));
+    }
+    if let Some(text) = &output.overlay {
+        match params_file {
+            Some(file) => match write_overlay(&file.path, text) {
+                Ok(()) => info!("parameters saved to {}", file.path.display()),
+                Err(e) => warn!(
+                    "parameters not saved to {}: {e}; they apply to this run only",
+                    file.path.display()
+                ),
+            },
+            None => warn!("no --params-file: the parameter applies to this run only"),
+        }
+    }
+}
+
 /// already pending, which a single interval does at every tick; with two, the other one is
 /// always pending earlier when one re-arms.
 struct Metronome {

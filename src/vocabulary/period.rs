@@ -73,12 +73,14 @@ pub enum AbortReason {
     VehicleDisarmed,
     /// The vehicle landed during the mission.
     VehicleLanded,
+    /// The ground station aborted it (MAV_CMD_USER_2 to component 191).
+    Operator,
     /// A failsafe that ends the mission (geofence, mission timeout, an input held stale for
     /// longer than `hold_limit_s`, …).
     Failsafe(Failsafe),
 }
 
-const ABORT_NAMES: [(AbortReason, &str); 5] = [
+const ABORT_NAMES: [(AbortReason, &str); 6] = [
     (AbortReason::EngageTimeout, "engage_timeout"),
     (
         AbortReason::DisarmedWhileEngaging,
@@ -87,6 +89,7 @@ const ABORT_NAMES: [(AbortReason, &str); 5] = [
     (AbortReason::TakeoffFailed, "takeoff_failed"),
     (AbortReason::VehicleDisarmed, "vehicle_disarmed"),
     (AbortReason::VehicleLanded, "vehicle_landed"),
+    (AbortReason::Operator, "operator"),
 ];
 
 impl AbortReason {

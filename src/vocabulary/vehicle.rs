@@ -6,6 +6,9 @@
 
 use serde::{Deserialize, Serialize};
 
+/// rangedock's own MAVLink component: MAV_COMP_ID_ONBOARD_COMPUTER.
+pub const RANGEDOCK_COMPONENT_ID: u8 = 191;
+
 /// Which autopilot firmware the vehicle runs (from HEARTBEAT.autopilot, or forced in config).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -254,6 +257,27 @@ pub enum VehicleEvent {
         system_id: u8,
         reason: String,
     },
+    /// A request from a ground station (or any sender) with a target: a command or the
+    /// parameter protocol. The controller obeys only those addressed to rangedock itself.
+    Gcs {
+        system_id: u8,
+        target_system: u8,
+        target_component: u8,
+        request: GcsRequest,
+    },
+}
+
+/// What a ground station asks of a component, as the controller reasons about it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum GcsRequest {
+    /// COMMAND_LONG: the MAV_CMD number and its first parameter.
+    Command { command: u16, param1: f32 },
+    /// PARAM_REQUEST_LIST.
+    ParamList,
+    /// PARAM_REQUEST_READ: by name, or by index when the index is not -1.
+    ParamRead { name: String, index: i16 },
+    /// PARAM_SET.
+    ParamSet { name: String, value: f32 },
 }
 
 impl VehicleEvent {
@@ -268,7 +292,8 @@ impl VehicleEvent {
             | Self::CommandAck { system_id, .. }
             | Self::StatusText { system_id, .. }
             | Self::FormationState { system_id, .. }
-            | Self::FormationStateRefused { system_id, .. } => *system_id,
+            | Self::FormationStateRefused { system_id, .. }
+            | Self::Gcs { system_id, .. } => *system_id,
         }
     }
 }
@@ -351,6 +376,20 @@ pub enum Outgoing {
     },
     /// This formation agent's state, broadcast to the other vehicles.
     FormationState(FormationState),
+    /// COMMAND_ACK to the ground station that sent a command to rangedock.
+    CommandAck {
+        target_system: u8,
+        target_component: u8,
+        command: u16,
+        result: AckResult,
+    },
+    /// PARAM_VALUE of one of rangedock's parameters (always MAV_PARAM_TYPE_REAL32).
+    ParamValue {
+        name: String,
+        value: f32,
+        index: u16,
+        count: u16,
+    },
 }
 
 /// One formation agent's broadcast, as carried on the wire (`autopilot::formation_wire` encodes

@@ -124,7 +124,7 @@ impl MissionControl {
     pub(super) fn is_airborne_enough(&self, now: f64) -> bool {
         self.is_airborne(now)
             && match self.settings.engage {
-                Engage::Pilot => true,
+                Engage::Pilot | Engage::Gcs => true,
                 Engage::Auto => {
                     self.vehicle.altitude_m() > AIRBORNE_FRACTION * self.settings.takeoff_alt_m
                 }
@@ -137,7 +137,8 @@ impl MissionControl {
         if self.vehicle.kind == Some(AutopilotKind::Px4) {
             self.px4_engage_setpoint(out);
         }
-        if self.vehicle.is_engaged() && self.is_airborne_enough(now) {
+        let may_take = self.settings.engage != Engage::Gcs || self.gcs_start_requested;
+        if may_take && self.vehicle.is_engaged() && self.is_airborne_enough(now) {
             self.commands.clear();
             self.hold_yaw_rad = self.vehicle.yaw_rad.unwrap_or(0.0);
             let flight = Flight::engaged(self.vehicle.position_m, now);
@@ -146,6 +147,10 @@ impl MissionControl {
         }
         let engaging = match self.state {
             State::Engaging(engaging) => engaging,
+            State::Ready(_) if self.settings.engage == Engage::Gcs => {
+                self.engage_on_start(now, out);
+                return;
+            }
             State::Ready(mut ready) if self.settings.engage != Engage::Auto => {
                 if self.vehicle.is_engaged()
                     && let Some((pending, text)) = self.airborne_pending(now)
@@ -164,6 +169,38 @@ impl MissionControl {
         };
         self.enter(State::Engaging(engaging), out);
         self.engage_auto(now, engaging, out);
+    }
+
+    /// `engage = "gcs"`, ready: until the ground station's start, say once that rangedock
+    /// waits for it; after it, switch to OFFBOARD/GUIDED (the vehicle is armed and airborne:
+    /// the start was refused otherwise), unless the vehicle landed or disarmed meanwhile.
+    fn engage_on_start(&mut self, now: f64, out: &mut Out) {
+        if !self.gcs_start_requested {
+            if !self.gcs_ready_told {
+                self.gcs_ready_told = true;
+                out.announce(
+                    Severity::Info,
+                    "ready: waiting for the ground station's start (MAV_CMD_USER_1)".to_owned(),
+                );
+            }
+            return;
+        }
+        if !self.vehicle.armed || !self.is_airborne(now) {
+            self.gcs_start_requested = false;
+            self.commands.clear();
+            out.announce(
+                Severity::Warning,
+                "start cancelled: the vehicle is no longer armed and airborne".to_owned(),
+            );
+            return;
+        }
+        if !self.vehicle.is_engaged() {
+            let command = VehicleCommand::SetMode {
+                mode: FlightMode::External,
+                armed: true,
+            };
+            self.drive_command(now, command, out);
+        }
     }
 
     /// `engage = "auto"`, not engaged yet: the deadline, a vehicle that disarmed itself, and the

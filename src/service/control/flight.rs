@@ -118,7 +118,9 @@ impl MissionControl {
                     flight.engage_point = flight.engage_point.or(Some(position));
                     self.enter(State::Docking(flight), out);
                 }
-                if let Some(range) = range {
+                if flight.operator_paused {
+                    self.zero_setpoint(out);
+                } else if let Some(range) = range {
                     self.fly(now, &mut flight, range, position, out);
                 }
             }

@@ -23,10 +23,12 @@ mod engage;
 mod finish;
 mod flight;
 mod formation;
+mod gcs;
 mod setpoint;
 mod state;
 mod vehicle;
 
+pub use gcs::{CMD_ABORT, CMD_PAUSE, CMD_START, phase_number};
 pub use setpoint::{clamp_speed, horizontal_range};
 
 use super::formation_law::{FormationLaw, wire_state};
@@ -69,6 +71,12 @@ pub struct TickOutput {
     pub logs: Vec<LogLine>,
     pub record: StepRecord,
     pub exit: Option<ExitReason>,
+    /// NAMED_VALUE_FLOAT telemetry due this period (name, value); not part of the step
+    /// record: replay checks what flew the vehicle, not what was plotted.
+    pub telemetry: Vec<(&'static str, f32)>,
+    /// The parameter overlay's new text, when a parameter was set this period (the shell
+    /// writes it atomically).
+    pub overlay: Option<String>,
 }
 
 fn ned(a: [f64; 3]) -> Ned {
@@ -85,6 +93,8 @@ struct Out {
     logs: Vec<LogLine>,
     record: StepRecord,
     exit: Option<ExitReason>,
+    telemetry: Vec<(&'static str, f32)>,
+    overlay: Option<String>,
 }
 
 impl Out {
@@ -152,6 +162,14 @@ pub struct MissionControl {
     frame_shift_m: Ned,
     frame_resets: u32,
     late_positions: u64,
+    /// The ground station's parameters (docking missions run by the service).
+    params: Option<gcs::Params>,
+    /// engage = "gcs": the ground station's start was accepted.
+    gcs_start_requested: bool,
+    gcs_ready_told: bool,
+    telemetry_state: gcs::Telemetry,
+    /// Ground-station senders refused by `service.gcs_system_ids`, each logged once.
+    unpermitted_logged: Vec<u8>,
 }
 
 impl MissionControl {
@@ -210,6 +228,11 @@ impl MissionControl {
             frame_shift_m: Ned::zeros(),
             frame_resets: 0,
             late_positions: 0,
+            params: None,
+            gcs_start_requested: false,
+            gcs_ready_told: false,
+            telemetry_state: gcs::Telemetry::default(),
+            unpermitted_logged: Vec::new(),
         }
     }
 
@@ -252,6 +275,8 @@ impl MissionControl {
                 sent: Vec::new(),
             },
             exit: None,
+            telemetry: Vec::new(),
+            overlay: None,
         };
         for timed in &input.events {
             self.on_event(timed, &mut out);
@@ -281,6 +306,7 @@ impl MissionControl {
             self.step_phase(now, range, &mut out);
         }
         self.report_counters(now, input.counters, out.exit.is_some(), &mut out);
+        self.telemetry(now, range, &mut out);
         out.record.phase = self.phase();
         out.record.sent_m_s = out.sends.iter().rev().find_map(|s| match s {
             Outgoing::Setpoint { velocity_m_s, .. } => Some(*velocity_m_s),
@@ -293,6 +319,8 @@ impl MissionControl {
             logs: out.logs,
             record: out.record,
             exit: out.exit,
+            telemetry: out.telemetry,
+            overlay: out.overlay,
         }
     }
 

@@ -32,6 +32,7 @@ impl State {
             State::WaitRanges => Phase::WaitRanges,
             State::Ready(_) => Phase::Ready,
             State::Engaging(_) => Phase::Engaging,
+            State::Docking(f) if f.operator_paused => Phase::Paused,
             State::Docking(_) => Phase::Docking,
             State::Paused(_) => Phase::Paused,
             State::InFormation(_) | State::Docked(_) => Phase::Docked,
@@ -79,6 +80,8 @@ pub(super) struct Flight {
     pub(super) stopped_since_s: Option<f64>,
     /// The failsafe last announced.
     pub(super) last_failsafe: Option<Failsafe>,
+    /// Paused by the ground station (MAV_CMD_USER_3): held still, the law not stepped.
+    pub(super) operator_paused: bool,
 }
 
 impl Flight {
@@ -89,6 +92,7 @@ impl Flight {
             docked_since_s: None,
             stopped_since_s: None,
             last_failsafe: None,
+            operator_paused: false,
         }
     }
 }

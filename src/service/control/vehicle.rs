@@ -117,6 +117,9 @@ impl MissionControl {
     pub(super) fn on_event(&mut self, timed: &TimedEvent, out: &mut Out) {
         let at = timed.at_s;
         let (system_id, component_id) = (timed.event.system_id(), timed.component_id);
+        if matches!(timed.event, VehicleEvent::Gcs { .. }) {
+            return self.on_gcs(timed, out);
+        }
         let from_others = matches!(
             timed.event,
             VehicleEvent::FormationState { .. } | VehicleEvent::FormationStateRefused { .. }
