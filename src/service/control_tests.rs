@@ -9,49 +9,53 @@ use crate::autopilot::translate::{
 };
 use crate::mission::Mission;
 
-const PERIOD_S: f64 = 0.1;
+pub(super) const PERIOD_S: f64 = 0.1;
 /// PX4 custom modes (main << 16 | sub << 24).
-const PX4_OFFBOARD: u32 = 6 << 16;
-const PX4_POSCTL: u32 = 3 << 16;
-const PX4_TAKEOFF: u32 = (4 << 16) | (2 << 24);
-const PX4_LOITER: u32 = (4 << 16) | (3 << 24);
+pub(super) const PX4_OFFBOARD: u32 = 6 << 16;
+pub(super) const PX4_POSCTL: u32 = 3 << 16;
+pub(super) const PX4_TAKEOFF: u32 = (4 << 16) | (2 << 24);
+pub(super) const PX4_LOITER: u32 = (4 << 16) | (3 << 24);
 /// ArduCopter modes.
-const APM_STABILIZE: u32 = 0;
-const APM_GUIDED: u32 = 4;
-const APM_LOITER: u32 = 5;
-const APM_RTL: u32 = 6;
+pub(super) const APM_STABILIZE: u32 = 0;
+pub(super) const APM_GUIDED: u32 = 4;
+pub(super) const APM_LOITER: u32 = 5;
+pub(super) const APM_RTL: u32 = 6;
 
-fn mission(dimension: u8, service: &str) -> Mission {
+pub(super) fn mission(dimension: u8, service: &str) -> Mission {
+    Mission::from_toml_str(&mission_toml(dimension, service)).unwrap()
+}
+
+/// The text of [`mission`].
+pub(super) fn mission_toml(dimension: u8, service: &str) -> String {
     let offset = if dimension == 2 {
         "[6.0, -3.0]"
     } else {
         "[6.0, -3.0, -1.0]"
     };
-    let text = format!(
+    format!(
         "[mission]\ndimension = {dimension}\noffset_m = {offset}\nperiod_s = {PERIOD_S}\n\
          max_speed_m_s = 0.75\n[estimator]\nkind = \"robust\"\nrange_std_m = 0.05\n\
          [gains]\ngamma = 10.0\nbeta = 2.0\nc = 1.0\n[excitation]\nperiod_steps = 36\n\
          [autopilot]\nurl = \"udpin:127.0.0.1:14540\"\n[uwb]\nport = \"/dev/null\"\n\
          [service]\n{service}\n"
-    );
-    Mission::from_toml_str(&text).unwrap()
+    )
 }
 
 /// The controller and a scripted world on a fake clock.
-struct Bench {
-    control: MissionControl,
-    kind: AutopilotKind,
-    t: f64,
-    events: Vec<TimedEvent>,
-    range: Option<RangeReading>,
-    position: [f64; 3],
-    down_speed: f64,
-    landed: Option<LandedState>,
-    last_reported: Option<([f64; 3], f64)>,
+pub(super) struct Bench {
+    pub(super) control: MissionControl,
+    pub(super) kind: AutopilotKind,
+    pub(super) t: f64,
+    pub(super) events: Vec<TimedEvent>,
+    pub(super) range: Option<RangeReading>,
+    pub(super) position: [f64; 3],
+    pub(super) down_speed: f64,
+    pub(super) landed: Option<LandedState>,
+    pub(super) last_reported: Option<([f64; 3], f64)>,
 }
 
 impl Bench {
-    fn new(kind: AutopilotKind, mission: &Mission) -> Self {
+    pub(super) fn new(kind: AutopilotKind, mission: &Mission) -> Self {
         Self {
             control: MissionControl::new(mission),
             kind,
@@ -65,7 +69,7 @@ impl Bench {
         }
     }
 
-    fn event(&mut self, event: VehicleEvent) {
+    pub(super) fn event(&mut self, event: VehicleEvent) {
         self.events.push(TimedEvent {
             at_s: self.t,
             component_id: 1,
@@ -73,7 +77,7 @@ impl Bench {
         });
     }
 
-    fn heartbeat(&mut self, custom_mode: u32, armed: bool) {
+    pub(super) fn heartbeat(&mut self, custom_mode: u32, armed: bool) {
         let mode = FlightMode::decode(self.kind, custom_mode);
         self.event(VehicleEvent::Heartbeat {
             system_id: 1,
@@ -86,7 +90,7 @@ impl Bench {
 
     /// Reports `position` with the velocity that took the vehicle there since the last report
     /// (a scripted move is a flight, not an estimator reset) plus `down_speed`.
-    fn position_at(&mut self, position: [f64; 3]) {
+    pub(super) fn position_at(&mut self, position: [f64; 3]) {
         self.position = position;
         let mut velocity = [0.0, 0.0, self.down_speed];
         if let Some((last, at)) = self.last_reported
@@ -111,14 +115,14 @@ impl Bench {
         }
     }
 
-    fn fresh_range(&mut self, range_m: f64) {
+    pub(super) fn fresh_range(&mut self, range_m: f64) {
         self.range = Some(RangeReading {
             range_m,
             rx_s: self.t,
         });
     }
 
-    fn ack(&mut self, command: u16, result: AckResult) {
+    pub(super) fn ack(&mut self, command: u16, result: AckResult) {
         self.event(VehicleEvent::CommandAck {
             system_id: 1,
             command,
@@ -126,7 +130,7 @@ impl Bench {
         });
     }
 
-    fn tick_with(&mut self, shutdown: bool) -> TickOutput {
+    pub(super) fn tick_with(&mut self, shutdown: bool) -> TickOutput {
         let out = self.control.tick(TickInput {
             t_s: self.t,
             range: self.range,
@@ -139,12 +143,12 @@ impl Bench {
         out
     }
 
-    fn tick(&mut self) -> TickOutput {
+    pub(super) fn tick(&mut self) -> TickOutput {
         self.tick_with(false)
     }
 
     /// One period of a healthy vehicle in `custom_mode`: heartbeat, position, fresh range.
-    fn healthy(&mut self, custom_mode: u32, armed: bool) -> TickOutput {
+    pub(super) fn healthy(&mut self, custom_mode: u32, armed: bool) -> TickOutput {
         self.heartbeat(custom_mode, armed);
         let p = self.position;
         self.position_at(p);
@@ -154,7 +158,13 @@ impl Bench {
     }
 
     /// Healthy periods until `phase`, at most `limit` of them.
-    fn healthy_until(&mut self, custom_mode: u32, armed: bool, phase: Phase, limit: usize) {
+    pub(super) fn healthy_until(
+        &mut self,
+        custom_mode: u32,
+        armed: bool,
+        phase: Phase,
+        limit: usize,
+    ) {
         for _ in 0..limit {
             self.healthy(custom_mode, armed);
             if self.control.phase() == phase {
@@ -169,11 +179,11 @@ impl Bench {
 }
 
 /// The failsafe of the period's record, by its recorded name.
-fn failsafe_name(out: &TickOutput) -> Option<&'static str> {
+pub(super) fn failsafe_name(out: &TickOutput) -> Option<&'static str> {
     out.record.failsafe.map(crate::safety::Failsafe::name)
 }
 
-fn setpoints(out: &TickOutput) -> Vec<[f64; 3]> {
+pub(super) fn setpoints(out: &TickOutput) -> Vec<[f64; 3]> {
     out.sends
         .iter()
         .filter_map(|s| match s {
@@ -183,7 +193,7 @@ fn setpoints(out: &TickOutput) -> Vec<[f64; 3]> {
         .collect()
 }
 
-fn commands(out: &TickOutput) -> Vec<VehicleCommand> {
+pub(super) fn commands(out: &TickOutput) -> Vec<VehicleCommand> {
     out.sends
         .iter()
         .filter_map(|s| match s {
@@ -198,7 +208,7 @@ fn commands(out: &TickOutput) -> Vec<VehicleCommand> {
 
 /// The first commands the controller sends within `limit` healthy, armed periods in
 /// `custom_mode` (none: empty).
-fn first_commands(b: &mut Bench, custom_mode: u32, limit: usize) -> Vec<VehicleCommand> {
+pub(super) fn first_commands(b: &mut Bench, custom_mode: u32, limit: usize) -> Vec<VehicleCommand> {
     for _ in 0..limit {
         let sent = commands(&b.healthy(custom_mode, true));
         if !sent.is_empty() {
@@ -208,18 +218,18 @@ fn first_commands(b: &mut Bench, custom_mode: u32, limit: usize) -> Vec<VehicleC
     Vec::new()
 }
 
-fn offboard_request() -> Vec<VehicleCommand> {
+pub(super) fn offboard_request() -> Vec<VehicleCommand> {
     vec![VehicleCommand::SetMode {
         mode: FlightMode::External,
         armed: true,
     }]
 }
 
-fn logged(out: &TickOutput, needle: &str) -> bool {
+pub(super) fn logged(out: &TickOutput, needle: &str) -> bool {
     out.logs.iter().any(|l| l.text.contains(needle))
 }
 
-fn pilot_px4() -> Bench {
+pub(super) fn pilot_px4() -> Bench {
     Bench::new(AutopilotKind::Px4, &mission(2, "engage = \"pilot\""))
 }
 

@@ -16,6 +16,8 @@ pub mod shell;
 pub mod streams;
 
 #[cfg(test)]
+mod control_gcs_tests;
+#[cfg(test)]
 mod control_tests;
 
 pub use control::{ExitReason, MissionControl, Phase, horizontal_range};
