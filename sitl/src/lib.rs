@@ -26,6 +26,7 @@ pub mod autopilot;
 pub mod garbage;
 pub mod link;
 pub mod mesh;
+pub mod routing;
 pub mod run;
 pub mod settings;
 pub mod uwb;

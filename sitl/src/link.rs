@@ -522,6 +522,37 @@ impl Link {
         self.send_bytes(&frame);
     }
 
+    /// Forwards a message from the TCP client `from` to the link's other clients, with its
+    /// sender's header ([`crate::routing`]); nothing on UDP, which has one peer.
+    pub fn forward(&mut self, header: MavHeader, message: &MavMessage, from: SocketAddr) {
+        let Transport::Tcp { clients } = &mut self.transport else {
+            return;
+        };
+        if clients.len() < 2 {
+            return;
+        }
+        let frame = match &self.signing {
+            Some(signing) => signing.encode(header, message),
+            None => {
+                let mut frame = Vec::with_capacity(280);
+                mavlink::write_versioned_msg(&mut frame, MavlinkVersion::V2, header, message)
+                    .ok()
+                    .map(|_| frame)
+            }
+        };
+        let Some(frame) = frame else { return };
+        clients.retain_mut(|(peer, stream)| {
+            if *peer == from {
+                return true;
+            }
+            let sent = stream.write_all(&frame);
+            if let Err(e) = &sent {
+                tracing::info!(%peer, "TCP forward failed, dropping client: {e}");
+            }
+            sent.is_ok()
+        });
+    }
+
     /// Sends bytes as they are (one datagram, or onto every TCP client's stream).
     pub fn send_bytes(&mut self, frame: &[u8]) {
         match &mut self.transport {

@@ -686,6 +686,13 @@ impl Sim<'_> {
         }
         slot.link.observe_sender(from);
         tracing::trace!(vehicle, ?message, "received");
+        let route = crate::routing::route(message, slot.autopilot.system_id());
+        if route.to_others {
+            slot.link.forward(header, message, from);
+        }
+        if !route.to_autopilot {
+            return;
+        }
         slot.autopilot
             .handle(&header, message, v, now, &mut self.out);
         slot.send_all(&mut self.out, loss, &mut self.loss_rng);
