@@ -9,7 +9,7 @@
 //! `key = value` line each), which `rangedock run` reads back as overrides at its next start.
 //!
 //! Every parameter travels as MAV_PARAM_TYPE_REAL32: choices are whole numbers (listed in
-//! [`Choice`]), so no ground station has to guess how an integer is packed into the float.
+//! `Kind::Choice`), so no ground station has to guess how an integer is packed into the float.
 
 use super::{EndAction, Engage, Mission, MissionError};
 use crate::docking::EstimatorParams;
@@ -354,4 +354,86 @@ pub fn overlay_overrides(text: &str) -> Result<Vec<String>, String> {
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+
+    const MISSION: &str = "[mission]\ndimension = 2\noffset_m = [6.0, -3.0]\nperiod_s = 0.1\n\
+        max_speed_m_s = 0.75\n[gains]\ngamma = 10.0\nbeta = 2.0\nc = 1.0\n[excitation]\n\
+        period_steps = 36\n[service]\n";
+
+    #[test]
+    fn names_fit_the_sixteen_bytes_and_are_unique() {
+        for p in PARAMS {
+            assert!(
+                p.name.len() <= 16 && p.name.starts_with("RD_"),
+                "{}",
+                p.name
+            );
+            assert_eq!(PARAMS.iter().filter(|q| q.name == p.name).count(), 1);
+        }
+    }
+
+    #[test]
+    fn values_become_overrides_the_loader_reads() {
+        let speed = named("RD_SPEED_MAX").unwrap();
+        assert_eq!(
+            speed.override_for(0.3).unwrap(),
+            "mission.max_speed_m_s=0.3"
+        );
+        assert_eq!(
+            speed.override_for(1.0).unwrap(),
+            "mission.max_speed_m_s=1.0"
+        );
+        let period = named("RD_EXC_PERIOD").unwrap();
+        assert_eq!(
+            period.override_for(40.0).unwrap(),
+            "excitation.period_steps=40"
+        );
+        assert_eq!(period.override_for(40.5), None);
+        let engage = named("RD_ENGAGE").unwrap();
+        assert_eq!(engage.override_for(2.0).unwrap(), "service.engage=\"gcs\"");
+        assert_eq!(engage.override_for(3.0), None);
+        assert_eq!(engage.override_for(-1.0), None);
+        let source = ParamSource {
+            mission_toml: MISSION.to_owned(),
+            ..ParamSource::default()
+        };
+        let m = source.validate(&[], "service.engage=\"gcs\"").unwrap();
+        assert_eq!(m.service.engage, Engage::Gcs);
+        assert_eq!(engage.value(&m), Some(2.0));
+        let e = source
+            .validate(&[], "service.telemetry_hz=-1.0")
+            .unwrap_err();
+        assert!(e.to_string().contains("service.telemetry_hz"), "{e}");
+        // A later set of the same key replaces the earlier one.
+        let changes = replacing(&["mission.max_speed_m_s=0.3".to_owned()], "gains.c=0.5");
+        let m = source
+            .validate(&changes, "mission.max_speed_m_s=0.5")
+            .unwrap();
+        assert_eq!(m.docking.gains.max_speed_m_s, 0.5);
+        assert_eq!(m.docking.gains.c, 0.5);
+    }
+
+    #[test]
+    fn the_overlay_round_trips_and_a_bad_line_is_named() {
+        let source = ParamSource {
+            overlay: vec![
+                "gains.c=0.8".to_owned(),
+                "service.max_distance_m=40.0".to_owned(),
+            ],
+            ..ParamSource::default()
+        };
+        let text = source.overlay_text(&["gains.c=0.5".to_owned()]);
+        assert_eq!(
+            overlay_overrides(&text).unwrap(),
+            vec!["service.max_distance_m=40.0", "gains.c=0.5"]
+        );
+        assert!(text.contains("gains.c = 0.5\n"));
+        let e = overlay_overrides("# ok\n\nnot a line\n").unwrap_err();
+        assert!(e.contains("line 3"), "{e}");
+    }
 }
