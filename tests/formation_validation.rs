@@ -182,3 +182,27 @@ fn too_few_triggers_for_assumption_iv2_is_a_warning() {
     let m = FormationMission::from_toml_str(&text).unwrap();
     assert!(m.warnings.is_empty(), "{:?}", m.warnings);
 }
+
+#[test]
+fn the_separation_guard_distance_is_optional_positive_and_finite() {
+    let m = FormationMission::from_toml_str(PAPER_2D).unwrap();
+    assert_eq!(m.min_separation_m(), None);
+    let guarded = format!("{PAPER_2D}\n[formation]\nmin_separation_m = 2.5\n");
+    let m = FormationMission::from_toml_str(&guarded).unwrap();
+    assert_eq!(m.min_separation_m(), Some(2.5));
+    assert!(m.agents.iter().all(|a| a.min_separation_m == Some(2.5)));
+    for bad in ["0.0", "-1.0", "nan", "inf"] {
+        let text = format!("{PAPER_2D}\n[formation]\nmin_separation_m = {bad}\n");
+        let err = FormationMission::from_toml_str(&text)
+            .expect_err("the mission should be refused")
+            .to_string();
+        assert!(!err.contains('\n'), "not one line: {err}");
+        assert!(
+            err.starts_with("formation.min_separation_m") && err.contains("finite and > 0"),
+            "{bad}: {err}"
+        );
+    }
+    let unknown = format!("{PAPER_2D}\n[formation]\nmin_distance_m = 2.5\n");
+    let err = FormationMission::from_toml_str(&unknown).unwrap_err();
+    assert!(err.to_string().contains("min_distance_m"), "{err}");
+}

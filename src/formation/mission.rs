@@ -26,6 +26,8 @@
 //! start_m = { 1 = [0.0, 0.0] }  # each agent's start p^i_0
 //! message_delay_s = 0.0         # neighbour messages arrive this late …
 //! message_loss_probability = 0.0  # … or not at all
+//! [formation]                   # optional
+//! min_separation_m = 2.0        # the separation guard (see `crate::formation::separation`)
 //! ```
 //!
 //! The shared sections are checked by the docking mission's own validation (once per agent,
@@ -43,8 +45,10 @@ use crate::mission::{
     MissionMode, MissionSection, ServiceSettings, SimSection, SimWorld, TriggersSection, positive,
 };
 
+mod separation;
 mod vehicles;
 
+use separation::GuardSection;
 use vehicles::vehicles;
 
 #[derive(Debug, Clone, Deserialize)]
@@ -65,6 +69,8 @@ struct FormationFile {
     uwb: Option<toml::Table>,
     #[serde(default)]
     service: Option<toml::Table>,
+    #[serde(default)]
+    formation: GuardSection,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -156,6 +162,11 @@ pub struct FormationMission {
 impl FormationMission {
     pub fn gains(&self) -> &Gains {
         &self.agents[0].gains
+    }
+
+    /// `formation.min_separation_m`: the separation guard's distance (m), `None` when off.
+    pub fn min_separation_m(&self) -> Option<f64> {
+        self.agents[0].min_separation_m
     }
 
     /// ‖p^i_0 − (p* + x_i*)‖ / U for agent `index` (s): a vehicle that knew its target.
@@ -350,6 +361,7 @@ fn build(
     sim_table: Option<toml::Table>,
 ) -> Result<FormationMission, MissionError> {
     let (dimension, neighbor_timeout_s) = formation_header(&file)?;
+    let min_separation_m = file.formation.min_separation_m()?;
     let n = dimension.n();
     if file.agents.is_empty() {
         return Err(invalid(
@@ -379,7 +391,13 @@ fn build(
 
     check_condition_25(&agents[0].gains)?;
 
-    let warnings = connect_neighbors(&mut agents, &file, n);
+    let mut warnings = connect_neighbors(&mut agents, &file, n);
+    for agent in &mut agents {
+        agent.min_separation_m = min_separation_m;
+    }
+    if let Some(min_separation_m) = min_separation_m {
+        warnings.extend(separation::warnings(&agents, min_separation_m));
+    }
 
     let vehicles = vehicles(&file)?;
     let sim = world.map(|world| FormationWorld {
@@ -455,6 +473,7 @@ fn agent_laws(
             shaping: p.shaping,
             neighbors: Vec::new(),
             neighbor_timeout_s,
+            min_separation_m: None,
         });
     }
     let Some(estimator) = estimator else {

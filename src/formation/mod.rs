@@ -100,6 +100,9 @@ pub struct AgentParams {
     pub neighbors: Vec<NeighborParams>,
     /// An in-neighbour whose newest state is older than this counts as missing (s).
     pub neighbor_timeout_s: f64,
+    /// `formation.min_separation_m` (m): the distance below which the separation guard backs
+    /// this agent off its vehicle in-neighbours; `None` = no guard, the law alone.
+    pub min_separation_m: Option<f64>,
 }
 
 impl AgentParams {
