@@ -16,6 +16,7 @@
 //! | ū^i, (23); ξ^i, ζ^ij, n̄_ij, (24) | [`AgentOutput::velocity_m_s`], [`AgentOutput::xi_m`], [`NeighborParams::triggers`] | m/s, m |
 //! | a_i, σ^i, Assumption IV.1 | [`AgentParams::excitation`] | steps |
 //! | 𝒱_l (layers by longest path from 0) | [`graph::Graph::layers`] | — |
+//! | — (not in the paper: the separation guard) | [`AgentParams::min_separation_m`], [`AgentOutput::separation`] | m |
 //!
 //! Two kinds ([`FormationEstimator`]):
 //! - **`paper`**: (21) per in-neighbour, (22), (23)–(24), exactly as printed (with |·| in ζ^ij as
@@ -33,6 +34,10 @@
 //! heard — counts as missing and the agent holds (zero velocity), as for a stale range.
 //! States from ids that are not in-neighbours are ignored and counted.
 //!
+//! **Separation guard** (optional, `formation.min_separation_m`): an agent backs off an
+//! in-neighbour vehicle it measures too close, overriding (23) until the separation is restored;
+//! see [`separation`] for what it can and cannot see.
+//!
 //! Besides the agents: [`mission`] (formation mission files, from text), [`sim`] (all agents in
 //! one process with delayed and lost messages), and [`summary`] (what a run reports).
 //! Reading files, printing and drawing are [`crate::report::formation`]'s.
@@ -42,6 +47,7 @@ pub mod mission;
 mod neighbor;
 pub mod paper;
 pub mod robust;
+pub mod separation;
 pub mod sim;
 pub mod summary;
 
@@ -187,6 +193,8 @@ pub struct AgentOutput {
     pub broadcast: AgentState,
     /// States received so far from ids that are not in-neighbours (ignored).
     pub ignored_states: u64,
+    /// `Some` while the separation guard overrides the law; `velocity_m_s` is then the guard's.
+    pub separation: Option<separation::SeparationGuardActive>,
 }
 
 /// Inputs the core refuses; the state is left untouched.
@@ -221,6 +229,7 @@ impl AgentOutput {
             hold: missing.map(HoldReason::NeighborMissing),
             broadcast,
             ignored_states,
+            separation: None,
         }
     }
 }

@@ -16,7 +16,10 @@
 //! The initial edge estimates are p̂^ij₀ = x_ij*, the ones consistent with q̂^i₀ = q̂^j₀ = 0 in (22).
 
 use super::StepClock;
-use super::{AgentInput, AgentOutput, AgentParams, AgentState, FormationStepError, NodeId};
+use super::separation::{NeighborGeometry, SeparationGuard, SeparationGuardActive};
+use super::{
+    AgentInput, AgentOutput, AgentParams, AgentState, FormationStepError, NodeId, RangeSample,
+};
 use crate::docking::controller::{self, TriggerPoint};
 use crate::docking::{Excitation, TriggerParams, TriggerSet};
 use crate::geometry::Ned;
@@ -58,6 +61,8 @@ pub struct PaperAgent {
     position_m: Ned,
     /// φ^i accumulated while holding.
     pending_m: Ned,
+    /// `None` when the mission sets no `formation.min_separation_m`.
+    guard: Option<SeparationGuard>,
 }
 
 impl PaperAgent {
@@ -91,6 +96,7 @@ impl PaperAgent {
             excitation: Excitation::new(dimension, &params.excitation),
             position_m: Ned::zeros(),
             pending_m: Ned::zeros(),
+            guard: SeparationGuard::new(&params),
             params,
         }
     }
@@ -197,7 +203,42 @@ impl PaperAgent {
         );
         let (velocity, _) = controller::project_to_speed_bound(&unsaturated, g.max_speed_m_s);
         self.excitation.advance();
-        Ok(self.output(k, t, dimension.project(velocity), Some(xi), None))
+        let (velocity, separation) = self.guarded(t, input.ranges, dimension.project(velocity));
+        let mut output = self.output(k, t, velocity, Some(xi), None);
+        output.separation = separation;
+        Ok(output)
+    }
+
+    /// The separation guard over (23)'s velocity, with p̂^ij of (21) as the relative positions.
+    fn guarded(
+        &mut self,
+        t: f64,
+        ranges: &[RangeSample],
+        velocity: Ned,
+    ) -> (Ned, Option<SeparationGuardActive>) {
+        let Some(guard) = &mut self.guard else {
+            return (velocity, None);
+        };
+        let dimension = self.params.dimension;
+        let geometry: Vec<NeighborGeometry> = self
+            .edges
+            .iter()
+            .filter(|e| !e.peer.is_landmark())
+            .map(|e| {
+                let track = self.clock.inbox.track(e.peer);
+                NeighborGeometry {
+                    peer: e.peer,
+                    relative_m: Some(e.p_hat_m()),
+                    odometry_relative_m: track
+                        .and_then(|tr| tr.position_at(t))
+                        .map(|s_j| dimension.project(self.position_m - s_j)),
+                    velocity_m_s: track
+                        .and_then(|tr| tr.latest())
+                        .map_or(Ned::zeros(), |l| dimension.project(l.velocity_m_s)),
+                }
+            })
+            .collect();
+        guard.apply(t, ranges, velocity, &geometry)
     }
 
     fn output(

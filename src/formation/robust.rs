@@ -30,7 +30,10 @@ use std::collections::VecDeque;
 
 use super::StepClock;
 use super::neighbor::Bracketed;
-use super::{AgentInput, AgentOutput, AgentParams, AgentState, FormationStepError, NodeId};
+use super::separation::{NeighborGeometry, SeparationGuard, SeparationGuardActive};
+use super::{
+    AgentInput, AgentOutput, AgentParams, AgentState, FormationStepError, NodeId, RangeSample,
+};
 use crate::docking::survey::pattern_velocity;
 use crate::docking::{
     DockingParams, RobustLaw, RobustParams, StepInput, TriggerParams, controller,
@@ -87,6 +90,8 @@ pub struct RobustAgent {
     excitation: crate::docking::Excitation,
     position_m: Ned,
     acquisition_steps: u64,
+    /// `None` when the mission sets no `formation.min_separation_m`.
+    guard: Option<SeparationGuard>,
 }
 
 impl RobustAgent {
@@ -139,6 +144,7 @@ impl RobustAgent {
             excitation: crate::docking::Excitation::new(dimension, &params.excitation),
             position_m: Ned::zeros(),
             acquisition_steps: 0,
+            guard: SeparationGuard::new(&params),
             robust,
             params,
         }
@@ -229,7 +235,10 @@ impl RobustAgent {
                 controller::project_to_speed_bound(&u, g.max_speed_m_s).0
             }
         };
-        let velocity = dimension.project(velocity);
+        let (velocity, separation) = match missing {
+            None => self.guarded(t, input.ranges, dimension.project(velocity)),
+            Some(_) => (dimension.project(velocity), None),
+        };
         let (q_hat, q_std) = (estimate.map(|e| e.0), estimate.map(|e| e.1));
         let broadcast = AgentState {
             id: self.params.id,
@@ -240,9 +249,45 @@ impl RobustAgent {
             q_std_m: q_std,
         };
         let ignored = self.clock.inbox.ignored();
-        Ok(AgentOutput::broadcasting(
-            k, broadcast, None, missing, ignored,
-        ))
+        let mut output = AgentOutput::broadcasting(k, broadcast, None, missing, ignored);
+        output.separation = separation;
+        Ok(output)
+    }
+
+    /// The separation guard over the law's velocity, with p̂^ij = s^i − s^j(t) + ô^ij from each
+    /// edge that tracks (none while acquiring).
+    fn guarded(
+        &mut self,
+        t: f64,
+        ranges: &[RangeSample],
+        velocity: Ned,
+    ) -> (Ned, Option<SeparationGuardActive>) {
+        let Some(guard) = &mut self.guard else {
+            return (velocity, None);
+        };
+        let dimension = self.params.dimension;
+        let geometry: Vec<NeighborGeometry> = self
+            .edges
+            .iter()
+            .filter(|e| !e.peer.is_landmark())
+            .map(|e| {
+                let track = self.clock.inbox.track(e.peer);
+                let odometry_relative_m = track
+                    .and_then(|tr| tr.position_at(t))
+                    .map(|s_j| dimension.project(self.position_m - s_j));
+                NeighborGeometry {
+                    peer: e.peer,
+                    relative_m: e
+                        .frame_offset
+                        .and_then(|(offset, _)| Some(odometry_relative_m? + offset)),
+                    odometry_relative_m,
+                    velocity_m_s: track
+                        .and_then(|tr| tr.latest())
+                        .map_or(Ned::zeros(), |l| dimension.project(l.velocity_m_s)),
+                }
+            })
+            .collect();
+        guard.apply(t, ranges, velocity, &geometry)
     }
 
     /// q̂^i and its std from every usable edge, by inverse variance; `None` if none is usable.

@@ -30,6 +30,8 @@ pub struct AgentTrace {
     pub errors_m: Vec<f64>,
     /// Steps at which the agent held for a missing neighbour.
     pub held_steps: u64,
+    /// Steps at which the separation guard overrode the law.
+    pub guarded_steps: u64,
     /// The last step's output.
     pub last_output: Option<AgentOutput>,
 }
@@ -209,6 +211,7 @@ fn build_agents(mission: &FormationMission, world: &FormationWorld, steps: usize
                     positions_m: Vec::with_capacity(steps),
                     errors_m: Vec::with_capacity(steps),
                     held_steps: 0,
+                    guarded_steps: 0,
                     last_output: None,
                 },
             }
@@ -281,6 +284,9 @@ impl SimAgent {
             })?;
         if output.hold.is_some() {
             self.trace.held_steps += 1;
+        }
+        if output.separation.is_some() {
+            self.trace.guarded_steps += 1;
         }
         self.trace.record(truth);
         self.trace.last_output = Some(output);
@@ -385,5 +391,17 @@ impl FormationOutcome {
 
     pub fn worst(&self) -> WorstMetrics {
         WorstMetrics::of(&self.metrics())
+    }
+
+    /// The smallest true distance between agents `a` and `b` over the run (m); `None` if
+    /// either is not in the run.
+    pub fn min_true_separation_m(&self, a: NodeId, b: NodeId) -> Option<f64> {
+        let trace = |id: NodeId| self.agents.iter().find(|t| t.id == id);
+        let (a, b) = (trace(a)?, trace(b)?);
+        a.positions_m
+            .iter()
+            .zip(&b.positions_m)
+            .map(|(p, q)| (p - q).norm())
+            .reduce(f64::min)
     }
 }
