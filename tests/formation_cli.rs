@@ -75,6 +75,50 @@ fn an_invalid_graph_exits_2_with_one_line_naming_the_key() {
 }
 
 #[test]
+fn check_warns_of_targets_closer_than_the_guard_naming_both_vehicles() {
+    // x_1* = (0, 10), x_2* = (−10, 0), x_3* = (10, 0): 1–2 and 1–3 are √200 = 14.14 m apart,
+    // 2–3 are 20 m. Agents 1 and 2 range only the beacon; agent 3 ranges both.
+    let dir = temp_dir("separation");
+    let text = std::fs::read_to_string(config("paper-formation-2d.toml")).unwrap();
+    let guarded = dir.join("guarded.toml");
+    std::fs::write(
+        &guarded,
+        format!("{text}\n[formation]\nmin_separation_m = 15.0\n"),
+    )
+    .unwrap();
+    let out = rangedock()
+        .args(["check", "--config"])
+        .arg(&guarded)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("separation guard: 15 m"), "{text}");
+    let warnings: Vec<&str> = text.lines().filter(|l| l.contains("warning:")).collect();
+    assert_eq!(warnings.len(), 2, "{text}");
+    assert!(
+        warnings[0].contains("agents 1 and 2: their targets are 14.14 m apart")
+            && warnings[0].contains("do not range each other"),
+        "{text}"
+    );
+    assert!(
+        warnings[1].contains("agents 1 and 3") && warnings[1].contains("agent 3 ranges the other"),
+        "{text}"
+    );
+    // Without the key: no guard line, no such warning.
+    let out = rangedock()
+        .args(["check", "--config"])
+        .arg(config("paper-formation-2d.toml"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        !text.contains("separation") && !text.contains("warning:"),
+        "{text}"
+    );
+}
+
+#[test]
 fn simulate_prints_the_issues_json_keys_and_draws_the_formation() {
     let dir = temp_dir("simulate");
     let plot = dir.join("formation.svg");

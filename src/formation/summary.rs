@@ -82,6 +82,11 @@ pub fn check_report(mission: &FormationMission) -> Vec<String> {
             sim.world.duration_s
         ));
     }
+    if let Some(d) = mission.min_separation_m() {
+        lines.push(format!(
+            "  separation guard: {d} m; only vehicles that range each other are guarded (the out-neighbour backs off)"
+        ));
+    }
     for w in &mission.warnings {
         lines.push(format!("  warning: {w}"));
     }
