@@ -17,12 +17,30 @@ use peers_python::python;
 mod support;
 use support::sitl_flight::*;
 
-/// Runs the ground station with `args`; its printed lines (the run must succeed).
-fn ground_station(sitl: &Sitl, args: &[&str]) -> Vec<String> {
+/// A SITL of `autopilot` with a ground-station port, and the pymavlink URL that reaches it:
+/// ArduPilot's TCP port (its clients are its MAVLink ports), PX4's ground-station UDP link.
+fn sitl_with_gcs_port(dir: &Path, autopilot: &str) -> (Sitl, String) {
+    if autopilot == "ardupilot" {
+        let sitl = start_sitl(dir, autopilot, &[]);
+        let url = format!("tcp:{}", sitl.local);
+        return (sitl, url);
+    }
+    let port = free_udp_port();
+    let remote = format!("127.0.0.1:{port}");
+    let sitl = start_sitl(
+        dir,
+        autopilot,
+        &["--gcs-udp-remote", &remote, "--gcs-udp-bind", "127.0.0.1:0"],
+    );
+    (sitl, format!("udpin:{remote}"))
+}
+
+/// Runs the ground station at `url` with `args`; its printed lines (the run must succeed).
+fn ground_station(url: &str, args: &[&str]) -> Vec<String> {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/peers/gcs.py");
     let out = Command::new(python(&["pymavlink"]))
         .arg(script)
-        .args(["--url", &format!("tcp:{}", sitl.local)])
+        .args(["--url", url])
         .args(args)
         .output()
         .unwrap();
@@ -75,15 +93,26 @@ fn fastest_setpoint(dir: &Path) -> f64 {
 
 #[test]
 fn a_ground_station_sets_starts_pauses_and_aborts_rangedock_through_ardupilot() {
-    let dir = temp_dir("gcs-ardupilot");
-    let sitl = start_sitl(&dir, "ardupilot", &[]);
+    operate_from_the_ground_station("ardupilot");
+}
+
+#[test]
+fn a_ground_station_sets_starts_pauses_and_aborts_rangedock_through_px4() {
+    operate_from_the_ground_station("px4");
+}
+
+fn operate_from_the_ground_station(autopilot: &str) {
+    let dir = temp_dir(&format!("gcs-{autopilot}"));
+    let (sitl, url) = sitl_with_gcs_port(&dir, autopilot);
     let config = gcs_mission(&dir, &sitl);
     let mission_text = std::fs::read_to_string(&config).unwrap();
     let mut run = start_service(&dir, &config);
     run.wait_for("wait_ranges -> ready", Duration::from_secs(30));
     let lines = ground_station(
-        &sitl,
+        &url,
         &[
+            "--autopilot",
+            autopilot,
             "--set",
             "RD_SPEED_MAX=0.5",
             "--set",
@@ -133,8 +162,8 @@ fn a_ground_station_sets_starts_pauses_and_aborts_rangedock_through_ardupilot() 
         "{lines:#?}"
     );
     assert!(lines.contains(&"ACK 31011 0 255".to_owned()), "{lines:#?}");
-    // on_abort (BRAKE) within a second of the ACK (T = 0.1 s; the autopilot reports its mode
-    // in its next heartbeat).
+    // on_abort (BRAKE, PX4 Hold) within a second of the ACK (T = 0.1 s; the autopilot reports
+    // its mode in its next heartbeat).
     let aborted_s: f64 = line(&lines, "ABORTED").parse().unwrap();
     assert!(aborted_s < 1.5, "BRAKE {aborted_s} s after the ACK");
     run.wait_exit(Duration::from_secs(20));
@@ -157,14 +186,14 @@ fn a_ground_station_sets_starts_pauses_and_aborts_rangedock_through_ardupilot() 
     );
     assert!(!overlay.contains("max_distance_m"), "{overlay}");
     let mut again = start_service(&dir, &config);
-    again.wait_for("wait_ranges -> ready", Duration::from_secs(30));
-    assert!(
-        again.log().contains("1 parameter(s) from"),
-        "{}",
-        again.log()
-    );
-    let lines = ground_station(&sitl, &[]);
-    assert_eq!(listed(&lines, "RD_SPEED_MAX"), 0.5);
+    again.wait_for("1 parameter(s) from", Duration::from_secs(10));
+    if autopilot == "ardupilot" {
+        // (The PX4 personality's onboard link stays latched to the first service's port, as
+        // PX4's does: the restarted one is not heard there, so only ArduPilot lists again.)
+        again.wait_for("wait_ranges -> ready", Duration::from_secs(30));
+        let lines = ground_station(&url, &[]);
+        assert_eq!(listed(&lines, "RD_SPEED_MAX"), 0.5);
+    }
     // The mission file itself is never rewritten.
     assert_eq!(std::fs::read_to_string(&config).unwrap(), mission_text);
 }

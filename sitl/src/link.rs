@@ -132,6 +132,8 @@ pub enum Inbound {
     /// A decoded message for vehicle `vehicle`.
     Message {
         vehicle: usize,
+        /// It came on the vehicle's ground-station link.
+        gcs: bool,
         header: MavHeader,
         message: Box<MavMessage>,
         from: SocketAddr,
@@ -271,6 +273,8 @@ fn parse_datagram(
 #[derive(Debug, Clone)]
 pub struct Reader {
     vehicle: usize,
+    /// Whether it reads the vehicle's ground-station link (else its onboard link).
+    gcs: bool,
     inbound: Sender<Inbound>,
     setpoints: Option<SetpointLog>,
     signing: Option<Arc<Signing>>,
@@ -285,10 +289,17 @@ impl Reader {
     ) -> Self {
         Self {
             vehicle,
+            gcs: false,
             inbound,
             setpoints,
             signing,
         }
+    }
+
+    /// The same reader for the vehicle's ground-station link.
+    pub fn for_gcs(mut self) -> Self {
+        self.gcs = true;
+        self
     }
 
     /// Hands one decoded message from `from` to the simulation loop; `false` once the loop is
@@ -297,6 +308,7 @@ impl Reader {
         note_setpoint(self.setpoints.as_ref(), self.vehicle, &message);
         let event = Inbound::Message {
             vehicle: self.vehicle,
+            gcs: self.gcs,
             header,
             message: Box::new(message),
             from,

@@ -7,11 +7,16 @@
 //! So a ground station on one port reaches a companion (component 191) on another, and sees
 //! the companion's heartbeat, STATUSTEXT and NAMED_VALUE_FLOAT, which it sends untargeted.
 //!
-//! The simulator's TCP listener stands for those ports (each connected client is one), so the
-//! routing applies between its clients. One simplification: an addressed message goes to every
-//! other client, where ArduPilot sends it only where its target has been heard; with a ground
-//! station and a companion connected the two are the same. The PX4 personality's UDP link has one peer: nothing
-//! to route between.
+//! PX4 forwards the same way between its MAVLink instances that have forwarding on
+//! (`mavlink start … -f`, as PX4 SITL starts its ground-station link on 18570 + i and its
+//! onboard link on 14580 + i; `MAV_X_FORWARD`, docs.px4.io peripherals/mavlink_peripherals):
+//! with `--gcs-udp-remote` the PX4 personality opens that ground-station link beside its
+//! onboard link and routes between the two.
+//!
+//! The simulator's TCP listener stands for ArduPilot's ports (each connected client is one), so
+//! the routing applies between its clients. One simplification: an addressed message goes to
+//! every other client, where ArduPilot sends it only where its target has been heard; with a
+//! ground station and a companion connected the two are the same.
 
 use mavlink::Message;
 use mavlink::dialects::common::MavMessage;

@@ -56,6 +56,9 @@ struct Slot {
     autopilot: Autopilot,
     params: AutopilotParams,
     link: Link,
+    /// PX4's ground-station link, when open: the autopilot's messages go on both, and what is
+    /// not for the autopilot is forwarded between them (`mavlink start … -f`).
+    gcs_link: Option<Link>,
     sequence: u8,
     /// While `Some(t)`, the autopilot is rebooting and silent until simulation time t.
     silent_until_s: Option<f64>,
@@ -78,6 +81,9 @@ impl Slot {
             };
             self.sequence = self.sequence.wrapping_add(1);
             self.link.send(header, &message);
+            if let Some(gcs) = &mut self.gcs_link {
+                gcs.send(header, &message);
+            }
         }
     }
 }
@@ -164,15 +170,19 @@ impl<'a> Wiring<'a> {
         }
     }
 
-    /// Vehicle `i`'s link on `endpoint`, announced on stdout.
-    fn open_link(&self, i: usize, endpoint: &Endpoint) -> Result<Link, RunError> {
+    /// Vehicle `i`'s link on `endpoint` (its ground-station link with `gcs`), announced on
+    /// stdout.
+    fn open_link(&self, i: usize, endpoint: &Endpoint, gcs: bool) -> Result<Link, RunError> {
         let system_id = (i + 1) as u8;
-        let reader = Reader::new(
+        let mut reader = Reader::new(
             i,
             self.tx.clone(),
             self.setpoints.clone(),
             self.signing.clone(),
         );
+        if gcs {
+            reader = reader.for_gcs();
+        }
         let link = match endpoint {
             Endpoint::Udp { bind, remote } => Link::udp(*bind, *remote, reader),
             Endpoint::Tcp { listen } => Link::tcp_server(*listen, reader),
@@ -182,6 +192,9 @@ impl<'a> Wiring<'a> {
             source,
         })?;
         let line = match endpoint {
+            Endpoint::Udp { remote, .. } if gcs => {
+                format!("GCS {system_id} udp {} {remote}", link.local_addr())
+            }
             Endpoint::Udp { remote, .. } => {
                 format!("MAVLINK {system_id} udp {} {remote}", link.local_addr())
             }
@@ -246,7 +259,11 @@ impl<'a> Wiring<'a> {
             origin_alt_amsl_m: alt,
             ..self.world_origin
         };
-        let link = self.open_link(i, endpoint)?;
+        let link = self.open_link(i, endpoint, false)?;
+        let gcs_link = match self.settings.gcs_endpoints.get(i) {
+            Some(gcs) => Some(self.open_link(i, gcs, true)?),
+            None => None,
+        };
         if let Some(v) = world.vehicle_mut(i) {
             v.invalidate_estimate_until(self.settings.faults.no_position_until_s);
         }
@@ -255,6 +272,7 @@ impl<'a> Wiring<'a> {
             autopilot: Autopilot::boot(self.settings.autopilot, system_id, params, 0.0),
             params,
             link,
+            gcs_link,
             sequence: 0,
             silent_until_s: None,
             tag,
@@ -625,16 +643,18 @@ impl Sim<'_> {
         match event {
             Inbound::Message {
                 vehicle,
+                gcs: false,
                 header,
                 message,
                 from,
             } if crate::mesh::is_relayed(&message) => self.relay(vehicle, header, &message, from),
             Inbound::Message {
                 vehicle,
+                gcs,
                 header,
                 message,
                 from,
-            } => self.deliver(vehicle, header, &message, from),
+            } => self.deliver(vehicle, header, &message, (from, gcs)),
             Inbound::TcpConnected {
                 vehicle,
                 stream,
@@ -673,7 +693,7 @@ impl Sim<'_> {
         vehicle: usize,
         header: MavHeader,
         message: &MavMessage,
-        from: SocketAddr,
+        (from, on_gcs_link): (SocketAddr, bool),
     ) {
         let now = self.world.time_s();
         let loss = self.settings.faults.mavlink_loss;
@@ -684,11 +704,18 @@ impl Sim<'_> {
         if slot.silent_until_s.is_some() || (loss > 0.0 && self.loss_rng.bernoulli(loss)) {
             return;
         }
-        slot.link.observe_sender(from);
+        let (arrived_on, other) = match (&mut slot.gcs_link, on_gcs_link) {
+            (Some(gcs), true) => (gcs, Some(&mut slot.link)),
+            (gcs, _) => (&mut slot.link, gcs.as_mut()),
+        };
+        arrived_on.observe_sender(from);
         tracing::trace!(vehicle, ?message, "received");
         let route = crate::routing::route(message, slot.autopilot.system_id());
         if route.to_others {
-            slot.link.forward(header, message, from);
+            arrived_on.forward(header, message, from);
+            if let Some(other) = other {
+                other.send(header, message);
+            }
         }
         if !route.to_autopilot {
             return;

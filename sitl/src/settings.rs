@@ -79,6 +79,15 @@ pub struct Cli {
     /// [default: 127.0.0.1:5760].
     #[arg(long)]
     pub tcp_listen: Option<SocketAddr>,
+    /// UDP: also open each vehicle's ground-station link, as PX4 SITL does (local 18570 + i,
+    /// sending to QGroundControl's 14550), with forwarding between it and the onboard link;
+    /// this is where it sends [default: none, no ground-station link].
+    #[arg(long)]
+    pub gcs_udp_remote: Option<SocketAddr>,
+    /// UDP: local address of vehicle 1's ground-station link (vehicle i: port + i − 1; port 0
+    /// = any) [default: 127.0.0.1:18570].
+    #[arg(long)]
+    pub gcs_udp_bind: Option<SocketAddr>,
     /// Packet loss on the MAVLink link, each direction, percent [default: 0].
     #[arg(long)]
     pub mavlink_loss_pct: Option<f64>,
@@ -353,6 +362,8 @@ pub struct Settings {
     pub step_s: f64,
     /// One per vehicle.
     pub endpoints: Vec<Endpoint>,
+    /// One per vehicle, when the ground-station links are open (UDP only).
+    pub gcs_endpoints: Vec<Endpoint>,
     pub takeoff_alt_m: f64,
     /// ArduPilot boot-time stream group rate (Hz), 0 = none.
     pub ardupilot_sr_hz: f64,
@@ -428,6 +439,7 @@ impl Settings {
             .ned();
         let (speedup, step_s, duration_s) = clock(&cli, &file)?;
         let endpoints = endpoints(&mut cli, &file, autopilot, starts_m.len());
+        let gcs_endpoints = gcs_endpoints(&cli, &endpoints)?;
         let plant = plant(&cli, &file)?;
         let estimate_error = estimate_error(&cli, &file)?;
         let faults = faults(&mut cli, &mut file)?;
@@ -451,6 +463,7 @@ impl Settings {
             duration_s,
             step_s,
             endpoints,
+            gcs_endpoints,
             takeoff_alt_m: check(
                 "takeoff_alt_m",
                 cli.takeoff_alt_m.or(file.takeoff_alt_m).unwrap_or(2.5),
@@ -565,6 +578,31 @@ fn endpoints(
             },
         })
         .collect()
+}
+
+/// PX4 SITL's ground-station links (`px4-rc.mavlink`: `mavlink start -u 18570+i … -f`), one
+/// per vehicle, all sending to the one ground station; only beside UDP onboard links (an
+/// ArduPilot TCP port already serves a ground station and a companion at once).
+fn gcs_endpoints(cli: &Cli, onboard: &[Endpoint]) -> Result<Vec<Endpoint>, SettingsError> {
+    let Some(remote) = cli.gcs_udp_remote else {
+        return Ok(Vec::new());
+    };
+    if onboard.iter().any(|e| matches!(e, Endpoint::Tcp { .. })) {
+        return Err(SettingsError::Invalid {
+            key: "gcs_udp_remote",
+            value: remote.to_string(),
+            reason: "needs the UDP transport: a TCP port serves the ground station already",
+        });
+    }
+    let bind = cli
+        .gcs_udp_bind
+        .unwrap_or(SocketAddr::from(([127, 0, 0, 1], 18570)));
+    Ok((0..onboard.len())
+        .map(|i| Endpoint::Udp {
+            bind: offset_port(bind, i),
+            remote,
+        })
+        .collect())
 }
 
 fn positive(v: f64) -> bool {

@@ -5,10 +5,10 @@ Steps (each printed as one line the test reads; values are rangedock's answers):
   PARAMS <count> <name>=<value>...   the full list (PARAM_REQUEST_LIST to component 0)
   SET <name> <value-answered>        for every --set NAME=VALUE, in order
   TELEMETRY <hz>                     NAMED_VALUE_FLOAT rate from component 191 over 3 s
-  --fly: take off (GUIDED, arm, NAV_TAKEOFF), then
+  --fly: take off (ArduPilot: GUIDED, arm, NAV_TAKEOFF; PX4: arm, NAV_TAKEOFF), then
   ACK <command> <result> <from-system>  for an unpermitted start (--foreign-system) and the start
   PHASE <n>                          the first RD_PHASE at docking (4) and at pause (5)
-  ABORTED <seconds from ACK to the autopilot showing BRAKE>
+  ABORTED <seconds from ACK to the autopilot showing its hold: BRAKE, or PX4 AUTO.LOITER>
 Exits non-zero when an answer does not come in time.
 """
 
@@ -75,6 +75,7 @@ def main() -> int:
     parser.add_argument("--url", required=True)
     parser.add_argument("--set", action="append", default=[])
     parser.add_argument("--fly", action="store_true")
+    parser.add_argument("--autopilot", choices=["px4", "ardupilot"], default="ardupilot")
     parser.add_argument("--foreign-system", type=int)
     args = parser.parse_args()
     gcs = Gcs(args.url, 255)
@@ -107,15 +108,20 @@ def fly(gcs: Gcs, args) -> int:
         values = list(params) + [0.0] * (7 - len(params))
         gcs.link.mav.command_long_send(1, 1, cmd, 0, *values)
 
-    autopilot(mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, 4)  # GUIDED
-    time.sleep(1.0)
+    if args.autopilot == "ardupilot":
+        autopilot(mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, 4)  # GUIDED
+        time.sleep(1.0)
     autopilot(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     time.sleep(1.0)
-    autopilot(mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0)
+    # PX4 reads param7 as AMSL; NaN takes MIS_TAKEOFF_ALT. ArduPilot: metres above home.
+    altitude = 3.0 if args.autopilot == "ardupilot" else float("nan")
+    autopilot(mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, altitude)
     if args.foreign_system is not None:
-        foreign = Gcs(args.url, args.foreign_system)
-        foreign.command(USER_1)
-        m = foreign.ack(USER_1, timeout=2)
+        # A second ground station on the same radio: the same socket, another system id.
+        gcs.link.mav.srcSystem = args.foreign_system
+        gcs.command(USER_1)
+        gcs.link.mav.srcSystem = 255
+        m = gcs.ack(USER_1, timeout=2)
         print(f"ACK {USER_1} {'none' if m is None else m.result} {args.foreign_system}", flush=True)
     # Start as soon as rangedock accepts it (it refuses until airborne and settled).
     deadline = time.time() + 40
@@ -151,9 +157,11 @@ def fly(gcs: Gcs, args) -> int:
     m = gcs.ack(USER_2)
     acked = time.time()
     print(f"ACK {USER_2} {None if m is None else m.result} 255", flush=True)
-    brake = gcs.recv("HEARTBEAT", 5, lambda h: h.get_srcComponent() == 1 and h.custom_mode == 17)
-    if brake is None:
-        return fail("the autopilot never showed BRAKE after the abort")
+    # ArduCopter BRAKE (17); PX4 AUTO.LOITER (main 4, sub 3).
+    hold = 17 if args.autopilot == "ardupilot" else (4 << 16) | (3 << 24)
+    shown = gcs.recv("HEARTBEAT", 5, lambda h: h.get_srcComponent() == 1 and h.custom_mode == hold)
+    if shown is None:
+        return fail("the autopilot never showed its hold after the abort")
     print(f"ABORTED {time.time() - acked:.2f}", flush=True)
     return 0
 

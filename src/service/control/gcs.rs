@@ -42,7 +42,8 @@ pub(super) struct Params {
 /// What the telemetry shows between the steps that produce it.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Telemetry {
-    pub(super) last_sent_s: Option<f64>,
+    /// When the next telemetry is due (s).
+    pub(super) next_due_s: Option<f64>,
     pub(super) distance_m: Option<f64>,
     pub(super) xi_m: Option<f64>,
     pub(super) std_m: Option<f64>,
@@ -375,13 +376,16 @@ impl MissionControl {
         t.xi_m = out.record.xi_m.or(t.xi_m);
         t.std_m = out.record.landmark_std_m.or(t.std_m);
         let hz = self.settings.telemetry_hz;
-        if hz <= 0.0
-            || t.last_sent_s
-                .is_some_and(|last| now - last < 1.0 / hz - 1e-9)
-        {
+        // Due on a fixed schedule, not a period after the last send: a tick that comes a
+        // little early would otherwise skip a whole period and the rate would sag.
+        if hz <= 0.0 || t.next_due_s.is_some_and(|due| now < due - 1e-6) {
             return;
         }
-        t.last_sent_s = Some(now);
+        let period = 1.0 / hz;
+        t.next_due_s = Some(match t.next_due_s {
+            Some(due) if now - due < period => due + period,
+            _ => now + period,
+        });
         let or_nan = |v: Option<f64>| v.map_or(f32::NAN, |v| v as f32);
         out.telemetry = vec![
             ("RD_RANGE", or_nan(range.map(|r| r.range_m))),
