@@ -197,3 +197,67 @@ fn operate_from_the_ground_station(autopilot: &str) {
     // The mission file itself is never rewritten.
     assert_eq!(std::fs::read_to_string(&config).unwrap(), mission_text);
 }
+
+/// MAVProxy's console script (`tests/peers/mavproxy_params.py`) against the SITL's
+/// ground-station port; its printed lines.
+fn mavproxy(url: &str, set: &str) -> Vec<String> {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/peers/mavproxy_params.py");
+    let out = Command::new(python(&["MAVProxy"]))
+        .arg(script)
+        .args(["--master", url, "--set", set])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "MAVProxy failed ({}):\n{stdout}",
+        out.status
+    );
+    stdout.lines().map(str::to_owned).collect()
+}
+
+/// MAVProxy, unchanged (`--target-component 191`), lists every rangedock parameter through the
+/// SITL's ground-station port, sets one, and the next start flies with it.
+fn mavproxy_fetches_and_sets(autopilot: &str) {
+    let dir = temp_dir(&format!("mavproxy-{autopilot}"));
+    let (sitl, url) = sitl_with_gcs_port(&dir, autopilot);
+    let config = gcs_mission(&dir, &sitl);
+    let mut run = start_service(&dir, &config);
+    run.wait_for("wait_ranges -> ready", Duration::from_secs(30));
+    let lines = mavproxy(&url, "RD_SPEED_MAX=0.6");
+    let mission = rangedock::mission::Mission::load(&config).unwrap();
+    let expected: Vec<&str> = rangedock::mission::params::applicable(&mission)
+        .iter()
+        .map(|p| p.name)
+        .collect();
+    assert_eq!(line(&lines, "PARAMS"), expected.len().to_string());
+    let mut names: Vec<&str> = line(&lines, "NAMES").split_whitespace().collect();
+    names.sort_unstable();
+    let mut sorted = expected.clone();
+    sorted.sort_unstable();
+    assert_eq!(names, sorted);
+    let shown = line(&lines, "SHOW").strip_prefix("RD_SPEED_MAX ").unwrap();
+    // MAVProxy prints the float32 as a double: 0.6000000238418579.
+    assert!(
+        (shown.parse::<f64>().unwrap() - 0.6).abs() < 1e-6,
+        "shown {shown}"
+    );
+    assert!(
+        run.log().contains("RD_SPEED_MAX = 0.6: applies now"),
+        "{}",
+        run.log()
+    );
+    run.terminate(Duration::from_secs(10));
+    let mut again = start_service(&dir, &config);
+    again.wait_for("mission.max_speed_m_s=0.6", Duration::from_secs(10));
+}
+
+#[test]
+fn mavproxy_fetches_and_sets_rangedocks_parameters_through_ardupilot() {
+    mavproxy_fetches_and_sets("ardupilot");
+}
+
+#[test]
+fn mavproxy_fetches_and_sets_rangedocks_parameters_through_px4() {
+    mavproxy_fetches_and_sets("px4");
+}

@@ -208,6 +208,14 @@ fn event_of(system_id: u32, message: &MavMessage) -> Result<Option<VehicleEvent>
             system_id,
             altitude_amsl_m: f64::from(h.altitude) / 1000.0,
         },
+        // An ack addressed to another component (a ground station's, routed past us) is not an
+        // answer to our command; an ack with no target (0) is taken, as before extensions.
+        MavMessage::COMMAND_ACK(a)
+            if a.target_component != 0
+                && a.target_component != crate::vocabulary::vehicle::RANGEDOCK_COMPONENT_ID =>
+        {
+            return Ok(None);
+        }
         MavMessage::COMMAND_ACK(a) => VehicleEvent::CommandAck {
             system_id,
             command: a.command as u16,
@@ -646,6 +654,42 @@ mod tests {
                 system_id: 1,
                 command: 22,
                 result: AckResult::Denied
+            })
+        );
+    }
+
+    #[test]
+    fn acks_routed_to_a_ground_station_are_not_ours_and_its_requests_are_read() {
+        let ack_to = |component| {
+            MavMessage::COMMAND_ACK(mavlink::dialects::common::COMMAND_ACK_DATA {
+                command: MavCmd::MAV_CMD_GET_HOME_POSITION,
+                target_system: 255,
+                target_component: component,
+                ..Default::default()
+            })
+        };
+        assert_eq!(translate(1, &ack_to(190)), None);
+        assert!(matches!(
+            translate(1, &ack_to(191)),
+            Some(VehicleEvent::CommandAck { command: 410, .. })
+        ));
+        let set = MavMessage::PARAM_SET(mavlink::dialects::common::PARAM_SET_DATA {
+            param_value: 0.5,
+            target_system: 1,
+            target_component: 191,
+            param_id: "RD_SPEED_MAX".into(),
+            ..Default::default()
+        });
+        assert_eq!(
+            translate(255, &set),
+            Some(VehicleEvent::Gcs {
+                system_id: 255,
+                target_system: 1,
+                target_component: 191,
+                request: GcsRequest::ParamSet {
+                    name: "RD_SPEED_MAX".into(),
+                    value: 0.5
+                }
             })
         );
     }
