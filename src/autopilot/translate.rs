@@ -662,7 +662,7 @@ mod tests {
     fn acks_routed_to_a_ground_station_are_not_ours_and_its_requests_are_read() {
         let ack_to = |component| {
             MavMessage::COMMAND_ACK(mavlink::dialects::common::COMMAND_ACK_DATA {
-                command: MavCmd::MAV_CMD_GET_HOME_POSITION,
+                command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
                 target_system: 255,
                 target_component: component,
                 ..Default::default()
@@ -671,7 +671,7 @@ mod tests {
         assert_eq!(translate(1, &ack_to(190)), None);
         assert!(matches!(
             translate(1, &ack_to(191)),
-            Some(VehicleEvent::CommandAck { command: 410, .. })
+            Some(VehicleEvent::CommandAck { command: 512, .. })
         ));
         let set = MavMessage::PARAM_SET(mavlink::dialects::common::PARAM_SET_DATA {
             param_value: 0.5,
