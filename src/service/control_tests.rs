@@ -1048,7 +1048,11 @@ struct AgentBench {
 
 impl AgentBench {
     fn new(index: usize) -> Self {
-        let mission = FormationMission::from_toml_str(FORMATION).unwrap();
+        Self::of(FORMATION, index)
+    }
+
+    fn of(text: &str, index: usize) -> Self {
+        let mission = FormationMission::from_toml_str(text).unwrap();
         Self {
             control: MissionControl::formation(&mission, index).unwrap(),
             system_id: mission.vehicles[index].service.system_id.get(),
@@ -1705,4 +1709,43 @@ fn abort_reasons_keep_their_recorded_names() {
         assert_eq!(abort(failsafe.name()), AbortReason::Failsafe(failsafe));
     }
     assert!(AbortReason::try_from("demo timeout".to_owned()).is_err());
+}
+
+#[test]
+fn the_separation_guard_is_announced_when_it_takes_over_and_when_it_lets_go() {
+    let text = FORMATION.replacen(
+        "[[agents]]",
+        "[formation]\nmin_separation_m = 2.0\n[[agents]]",
+        1,
+    );
+    let mut b = AgentBench::of(&text, 1);
+    let mut texts = Vec::new();
+    let mut step = |b: &mut AgentBench, range_m: f64, texts: &mut Vec<String>| {
+        b.range(7, range_m);
+        b.neighbour_state();
+        let out = b.tick(PX4_OFFBOARD, true);
+        texts.extend(out.logs.iter().map(|l| l.text.clone()));
+    };
+    for _ in 0..60 {
+        step(&mut b, 4.0, &mut texts);
+    }
+    assert_eq!(b.control.phase(), Phase::Docking);
+    assert!(!texts.iter().any(|t| t.contains("separation")), "{texts:?}");
+    for _ in 0..10 {
+        step(&mut b, 1.0, &mut texts);
+    }
+    let engaged: Vec<&String> = texts
+        .iter()
+        .filter(|t| t.starts_with("separation guard: in-neighbour 1 at 1.00 m"))
+        .collect();
+    assert!(!engaged.is_empty(), "{texts:?}");
+    for _ in 0..10 {
+        step(&mut b, 4.0, &mut texts);
+    }
+    assert!(
+        texts
+            .iter()
+            .any(|t| t == "separation restored: flying the law"),
+        "{texts:?}"
+    );
 }

@@ -643,6 +643,9 @@ enum Variant {
     DefaultStreams,
     /// Reading each message as it arrives (`RANGEDOCK_RECEIVE=per_message`).
     PerMessage,
+    /// Without the ground station's telemetry (`service.telemetry_hz = 0`): what its
+    /// NAMED_VALUE_FLOAT at the default 5 Hz costs.
+    NoTelemetry,
 }
 
 impl Variant {
@@ -651,6 +654,7 @@ impl Variant {
             Variant::Shipped => "`rangedock run`",
             Variant::DefaultStreams => "`rangedock run`, PX4's default streams",
             Variant::PerMessage => "`rangedock run`, read per message",
+            Variant::NoTelemetry => "`rangedock run`, no telemetry",
         }
     }
 }
@@ -671,9 +675,11 @@ fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, variant: Variant) ->
     if variant == Variant::PerMessage {
         command.env("RANGEDOCK_RECEIVE", "per_message");
     }
+    command.args(["run", "--config"]).arg(&mission);
+    if variant == Variant::NoTelemetry {
+        command.args(["--set", "service.telemetry_hz=0"]);
+    }
     let child = command
-        .args(["run", "--config"])
-        .arg(&mission)
         .stdout(Stdio::null())
         .stderr(Stdio::from(stderr))
         .spawn()
@@ -1043,6 +1049,7 @@ fn main() {
                 Variant::Shipped,
                 Variant::DefaultStreams,
                 Variant::PerMessage,
+                Variant::NoTelemetry,
             ]
         } else {
             vec![Variant::Shipped]

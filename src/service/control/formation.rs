@@ -49,6 +49,29 @@ impl MissionControl {
             }
             agent.last_hold = output.hold;
         }
+        let separation = output.separation.map(|s| (s.peer, s.backing_off));
+        if separation != agent.last_separation {
+            match output.separation {
+                Some(s) => out.announce(
+                    Severity::Warning,
+                    format!(
+                        "separation guard: in-neighbour {} at {:.2} m: {}",
+                        s.peer,
+                        s.range_m,
+                        if s.backing_off {
+                            "backing off"
+                        } else {
+                            "holding (no direction to back off in yet)"
+                        }
+                    ),
+                ),
+                None => out.announce(
+                    Severity::Info,
+                    "separation restored: flying the law".to_owned(),
+                ),
+            }
+            agent.last_separation = separation;
+        }
         out.sends
             .push(Outgoing::FormationState(wire_state(&output.broadcast)));
         self.last_step_position = Some(position);

@@ -128,6 +128,8 @@ struct Agent {
     law: FormationLaw,
     peer_ranges: Vec<PeerRange>,
     last_hold: Option<HoldReason>,
+    /// The separation guard's state last announced: the neighbour and whether it backs off.
+    last_separation: Option<(crate::formation::NodeId, bool)>,
     refused_states: u64,
     /// States from senders that are not in-neighbours, as the core counted them.
     ignored_states: u64,
@@ -194,6 +196,7 @@ impl MissionControl {
                 law,
                 peer_ranges: Vec::new(),
                 last_hold: None,
+                last_separation: None,
                 refused_states: 0,
                 ignored_states: 0,
             }),
