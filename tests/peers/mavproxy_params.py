@@ -12,55 +12,15 @@ prefix.
 """
 import argparse
 import os
-import queue
-import re
-import subprocess
 import sys
 import tempfile
-import threading
 import time
 
-
-class Console:
-    """MAVProxy's console: lines in, commands out."""
-
-    def __init__(self, master, state_dir):
-        exe = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")
-        self.proc = subprocess.Popen(
-            [sys.executable, exe, f"--master={master}", "--target-component=191",
-             f"--state-basedir={state_dir}", "--source-system=255"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-            text=True, cwd=state_dir)
-        self.lines = queue.Queue()
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self):
-        for line in self.proc.stdout:
-            line = line.rstrip()
-            print(f"mavproxy: {line}", flush=True)
-            self.lines.put(line)
-
-    def send(self, command):
-        self.proc.stdin.write(command + "\n")
-        self.proc.stdin.flush()
-
-    def expect(self, pattern, timeout):
-        deadline = time.monotonic() + timeout
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise TimeoutError(f"MAVProxy printed nothing matching {pattern!r} in {timeout} s")
-            try:
-                line = self.lines.get(timeout=left)
-            except queue.Empty:
-                continue
-            found = re.search(pattern, line)
-            if found:
-                return found
-
-    def close(self):
-        self.proc.kill()
-        self.proc.wait()
+# MAVProxy's console driver is shared with the SITL's own MAVProxy test.
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "sitl",
+                                "tests", "peers"))
+from common import Failure  # noqa: E402
+from mavproxy_gcs import Console  # noqa: E402
 
 
 def main() -> int:
@@ -70,7 +30,7 @@ def main() -> int:
     args = parser.parse_args()
     name, value = args.set.split("=")
     with tempfile.TemporaryDirectory() as state_dir:
-        gcs = Console(args.master, state_dir)
+        gcs = Console(args.master, state_dir, ["--target-component=191", "--source-system=255"])
         try:
             n = int(gcs.expect(r"Received (\d+) parameters", 60).group(1))
             print(f"PARAMS {n}", flush=True)
@@ -85,7 +45,7 @@ def main() -> int:
             gcs.send(f"param show {name}")
             shown = gcs.expect(rf"(?:^|\s){name}\s+(\S+)$", 15).group(1)
             print(f"SHOW {name} {shown}", flush=True)
-        except TimeoutError as e:
+        except Failure as e:
             print(f"FAIL {e}", flush=True)
             return 1
         finally:

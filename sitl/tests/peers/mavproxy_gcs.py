@@ -37,10 +37,12 @@ EXPECTED = {
 
 
 class Console:
-    def __init__(self, master, state_dir):
+    """MAVProxy's console: its lines in, commands out (`extra`: more command-line options)."""
+
+    def __init__(self, master, state_dir, extra=()):
         exe = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")
         self.proc = subprocess.Popen(
-            [sys.executable, exe, f"--master={master}", f"--state-basedir={state_dir}"],
+            [sys.executable, exe, f"--master={master}", f"--state-basedir={state_dir}", *extra],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             text=True, cwd=state_dir)
         self.lines = queue.Queue()
