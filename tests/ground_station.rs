@@ -35,23 +35,32 @@ fn sitl_with_gcs_port(dir: &Path, autopilot: &str) -> (Sitl, String) {
     (sitl, format!("udpin:{remote}"))
 }
 
-/// Runs the ground station at `url` with `args`; its printed lines (the run must succeed).
-fn ground_station(url: &str, args: &[&str]) -> Vec<String> {
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/peers/gcs.py");
-    let out = Command::new(python(&["pymavlink"]))
+/// Runs the peer script `tests/peers/NAME` with an interpreter that has `module`; its printed
+/// lines (the run must succeed).
+fn run_peer(name: &str, module: &str, args: &[&str]) -> Vec<String> {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/peers")
+        .join(name);
+    let out = Command::new(python(&[module]))
         .arg(script)
-        .args(["--url", url])
         .args(args)
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(
         out.status.success(),
-        "gcs.py failed ({}):\n{stdout}\n{}",
+        "{name} failed ({}):\n{stdout}\n{}",
         out.status,
         String::from_utf8_lossy(&out.stderr)
     );
     stdout.lines().map(str::to_owned).collect()
+}
+
+/// The ground station (pymavlink) at `url` with `args`.
+fn ground_station(url: &str, args: &[&str]) -> Vec<String> {
+    let mut all = vec!["--url", url];
+    all.extend_from_slice(args);
+    run_peer("gcs.py", "pymavlink", &all)
 }
 
 /// The line starting with `prefix ` (its rest).
@@ -198,22 +207,13 @@ fn operate_from_the_ground_station(autopilot: &str) {
     assert_eq!(std::fs::read_to_string(&config).unwrap(), mission_text);
 }
 
-/// MAVProxy's console script (`tests/peers/mavproxy_params.py`) against the SITL's
-/// ground-station port; its printed lines.
+/// MAVProxy's console script against the SITL's ground-station port.
 fn mavproxy(url: &str, set: &str) -> Vec<String> {
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/peers/mavproxy_params.py");
-    let out = Command::new(python(&["MAVProxy"]))
-        .arg(script)
-        .args(["--master", url, "--set", set])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
-    assert!(
-        out.status.success(),
-        "MAVProxy failed ({}):\n{stdout}",
-        out.status
-    );
-    stdout.lines().map(str::to_owned).collect()
+    run_peer(
+        "mavproxy_params.py",
+        "MAVProxy",
+        &["--master", url, "--set", set],
+    )
 }
 
 /// MAVProxy, unchanged (`--target-component 191`), lists every rangedock parameter through the

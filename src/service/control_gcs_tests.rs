@@ -106,6 +106,17 @@ fn docking_after_start(service: &str) -> Bench {
     b
 }
 
+/// The fastest horizontal setpoint over `periods` healthy periods under OFFBOARD (m/s).
+fn fastest_over(b: &mut Bench, periods: usize) -> f64 {
+    let mut fastest: f64 = 0.0;
+    for _ in 0..periods {
+        for v in setpoints(&b.healthy(PX4_OFFBOARD, true)) {
+            fastest = fastest.max(v[0].hypot(v[1]));
+        }
+    }
+    fastest
+}
+
 #[test]
 fn gcs_engage_waits_for_the_start_and_refuses_it_until_armed_and_airborne() {
     let mut b = bench("engage = \"gcs\"");
@@ -212,34 +223,14 @@ fn pause_outside_docking_is_rejected_and_unknown_commands_are_unsupported() {
 fn only_permitted_senders_and_requests_addressed_to_rangedock_are_obeyed() {
     let mut b = bench("engage = \"pilot\"\ngcs_system_ids = [255]");
     b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 40);
-    request_from(
-        &mut b,
-        (42, 190),
-        191,
-        GcsRequest::Command {
-            command: CMD_ABORT,
-            param1: 0.0,
-        },
-    );
+    let abort = GcsRequest::Command {
+        command: CMD_ABORT,
+        param1: 0.0,
+    };
+    request_from(&mut b, (42, 190), 191, abort.clone());
     // Addressed to the autopilot, or a command to every component: not ours.
-    request_from(
-        &mut b,
-        GCS,
-        1,
-        GcsRequest::Command {
-            command: CMD_ABORT,
-            param1: 0.0,
-        },
-    );
-    request_from(
-        &mut b,
-        GCS,
-        0,
-        GcsRequest::Command {
-            command: CMD_ABORT,
-            param1: 0.0,
-        },
-    );
+    request_from(&mut b, GCS, 1, abort.clone());
+    request_from(&mut b, GCS, 0, abort);
     let out = b.healthy(PX4_OFFBOARD, true);
     assert!(acks(&out).is_empty(), "{:?}", acks(&out));
     assert_eq!(b.control.phase(), Phase::Docking);
@@ -321,12 +312,7 @@ fn a_parameter_set_before_flight_applies_now_and_is_persisted() {
     );
     // The law docks under the new bound.
     b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 40);
-    let mut fastest: f64 = 0.0;
-    for _ in 0..100 {
-        for v in setpoints(&b.healthy(PX4_OFFBOARD, true)) {
-            fastest = fastest.max(v[0].hypot(v[1]));
-        }
-    }
+    let fastest = fastest_over(&mut b, 100);
     assert!(fastest > 0.2 && fastest <= 0.3 + 1e-9, "fastest {fastest}");
 }
 
@@ -385,12 +371,7 @@ fn a_parameter_set_while_docking_is_saved_for_the_next_start_not_applied() {
             .iter()
             .any(|t| t.contains("applies at the next start"))
     );
-    let mut fastest: f64 = 0.0;
-    for _ in 0..100 {
-        for v in setpoints(&b.healthy(PX4_OFFBOARD, true)) {
-            fastest = fastest.max(v[0].hypot(v[1]));
-        }
-    }
+    let fastest = fastest_over(&mut b, 100);
     assert!(
         fastest > 0.3 + 1e-6,
         "the law in flight changed: fastest {fastest}"

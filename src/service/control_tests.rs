@@ -1720,7 +1720,7 @@ fn the_separation_guard_is_announced_when_it_takes_over_and_when_it_lets_go() {
     );
     let mut b = AgentBench::of(&text, 1);
     let mut texts = Vec::new();
-    let mut step = |b: &mut AgentBench, range_m: f64, texts: &mut Vec<String>| {
+    let step = |b: &mut AgentBench, range_m: f64, texts: &mut Vec<String>| {
         b.range(7, range_m);
         b.neighbour_state();
         let out = b.tick(PX4_OFFBOARD, true);
