@@ -1,0 +1,246 @@
+//! The estimators under the range-error models fitted to recorded data: the realistic 2-D and
+//! 3-D missions flown with their own synthetic range model and with each fitted preset
+//! (`sim.range_model`, the synthetic terms set to 0), paper law, survey baseline and robust
+//! estimator on the same seeds, beside the oracle floor of those seeds. Prints a Markdown
+//! table; asserts nothing.
+//!
+//! The metric is the README's estimator table's: RMS docking error over the last 60 s of the
+//! 600 s run, median / p90 over the seeds. The oracle floor is the one of the estimators bench's
+//! paired section: an estimator that knows the landmark exactly on arrival at 20 s and sees the
+//! radial direction perfectly afterwards is left with the tangential drift of the position
+//! estimate since then, replayed from each seed's own position stream. That stream does not
+//! depend on the range model, so one floor serves every model of a mission. Extra columns: the
+//! robust estimator with the opt-in online bias estimate (`estimator.range_bias_std_m = 0.2`,
+//! a constant b in its state) and its final b̂, robust ÷ floor seed by seed, and the bias
+//! b₀ + b₁·‖x*‖ the preset drew for each seed at the docking range.
+//!
+//! `cargo bench --bench range_models`. `RANGEDOCK_BENCH_RUNS` (default 60) seeds per cell,
+//! `RANGEDOCK_BENCH_KINDS` (comma-separated, of `paper`, `survey`, `robust`, `online`) restricts
+//! the columns, `RANGEDOCK_BENCH_MODELS` (comma-separated, `synthetic` or preset names) the rows,
+//! `RANGEDOCK_BENCH_THREADS` the worker threads (default: every core).
+
+use std::path::Path;
+
+use rangedock::mission::{Mission, SimWorld};
+use rangedock::plant::{PositionEstimate, RangeModel};
+use rangedock::sim::monte_carlo::{Spread, Summary, each_seed, run_many};
+use rangedock::sim::rng::SimRng;
+
+/// The simulator's streams (`src/sim/mod.rs`, `RANGE_STREAM`, `POSITION_STREAM`).
+const RANGE_STREAM: u64 = 1;
+const POSITION_STREAM: u64 = 3;
+
+/// Prior std of b for the online estimate (m), as in the estimators bench's bias table.
+const BIAS_PRIOR_STD: &str = "estimator.range_bias_std_m=0.2";
+
+const MISSIONS: [&str; 2] = ["realistic-2d", "realistic-3d"];
+const MODELS: [&str; 4] = [
+    "synthetic",
+    "dw1000-outdoor-static",
+    "dwm1001-outdoor-moving",
+    "indoor-trolley-moving",
+];
+const KINDS: [&str; 4] = ["paper", "survey", "robust", "online"];
+
+fn env_usize(key: &str, default: usize) -> usize {
+    std::env::var(key)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn runs() -> usize {
+    env_usize("RANGEDOCK_BENCH_RUNS", 60)
+}
+
+fn threads() -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    env_usize("RANGEDOCK_BENCH_THREADS", cores)
+}
+
+/// The names of `all` listed in `key` (comma-separated), or all of them when it is unset.
+fn chosen(key: &str, all: &[&'static str]) -> Vec<&'static str> {
+    match std::env::var(key) {
+        Ok(list) => all
+            .iter()
+            .copied()
+            .filter(|name| list.split(',').any(|w| w.trim() == *name))
+            .collect(),
+        Err(_) => all.to_vec(),
+    }
+}
+
+/// The overrides that fly `model`: nothing for the mission's own, else the preset with the
+/// synthetic terms it replaces set to 0 (a preset beside them is refused).
+fn model_overrides(model: &str) -> Vec<String> {
+    if model == "synthetic" {
+        return Vec::new();
+    }
+    vec![
+        format!("sim.range_model={model}"),
+        "sim.range_noise_std_m=0".to_owned(),
+        "sim.outlier_probability=0".to_owned(),
+    ]
+}
+
+/// The mission `config` flown by `kind` (`online`: robust with the online bias estimate) under
+/// the range model `model`.
+fn mission(config: &str, kind: &str, model: &str) -> Mission {
+    let path = format!("{}/config/{config}.toml", env!("CARGO_MANIFEST_DIR"));
+    let estimator = if kind == "online" { "robust" } else { kind };
+    let mut overrides = vec![format!("estimator.kind={estimator}")];
+    if kind == "online" {
+        overrides.push(BIAS_PRIOR_STD.to_owned());
+    }
+    overrides.extend(model_overrides(model));
+    Mission::load_with_overrides(Path::new(&path), &overrides)
+        .unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+fn world(m: &Mission) -> SimWorld {
+    m.sim.unwrap_or_else(|| panic!("the mission has no [sim]"))
+}
+
+fn summary(config: &str, kind: &str, model: &str) -> Summary {
+    let m = mission(config, kind, model);
+    run_many(&m, &world(&m), runs(), threads(), &|_| {}).unwrap_or_else(|e| panic!("{config}: {e}"))
+}
+
+fn show(x: Option<f64>, digits: usize) -> String {
+    x.map_or("—".to_owned(), |v| format!("{v:.digits$}"))
+}
+
+fn pair(values: impl Iterator<Item = f64>, digits: usize) -> String {
+    let s = Spread::of(values.map(Some));
+    format!("{} / {}", show(s.median, digits), show(s.p90, digits))
+}
+
+fn rms_values(s: &Summary) -> Vec<f64> {
+    s.runs.iter().map(|r| r.rms_error_last_60s_m).collect()
+}
+
+/// The oracle floor of one seed (see the file's header): RMS over the last 60 s of the
+/// tangential drift accumulated since arrival at 20 s, the position estimate replayed step by
+/// step exactly as the simulator advances it (m).
+fn oracle_floor(m: &Mission, world: &SimWorld) -> f64 {
+    let dimension = m.docking.dimension;
+    let period = m.docking.gains.period_s;
+    let substeps = rangedock::plant::substeps(period);
+    let dt = period / f64::from(substeps);
+    let steps = (world.duration_s / period).round().max(1.0) as u64;
+    let window_start = steps as f64 * period - 60.0 - 1e-9;
+    let radial = dimension.project(m.docking.offset_m).normalize();
+    let mut replay = PositionEstimate::new(
+        world.position_error,
+        dimension,
+        SimRng::derive(world.seed, POSITION_STREAM),
+    );
+    let (mut at_arrival, mut sum, mut count) = (None, 0.0, 0usize);
+    for k in 0..steps {
+        let t = k as f64 * period;
+        let drift = replay.drift_m();
+        if t >= 20.0 && at_arrival.is_none() {
+            at_arrival = Some(drift);
+        }
+        if t >= window_start {
+            let since = drift - at_arrival.unwrap_or(drift);
+            sum += (since - radial * radial.dot(&since)).norm_squared();
+            count += 1;
+        }
+        for _ in 0..substeps {
+            replay.advance(dt);
+        }
+    }
+    (sum / count.max(1) as f64).sqrt()
+}
+
+/// The oracle floor of every seed of the table, in seed order.
+fn floors(config: &str) -> Vec<f64> {
+    let m = mission(config, "robust", "synthetic");
+    let base = world(&m);
+    let mut rows = each_seed(runs(), threads(), &|_| {}, |i| {
+        let seed = base.seed.wrapping_add(i as u64);
+        (seed, oracle_floor(&m, &SimWorld { seed, ..base }))
+    });
+    rows.sort_by_key(|r| r.0);
+    rows.into_iter().map(|r| r.1).collect()
+}
+
+/// The bias b₀ + b₁·‖x*‖ the preset drew for each seed, at the docking range (m); empty for the
+/// synthetic model, whose bias is the mission's constant (0 here).
+fn docking_range_biases(config: &str, model: &str) -> Vec<f64> {
+    let m = mission(config, "robust", model);
+    let base = world(&m);
+    let distance = m.docking.dimension.project(m.docking.offset_m).norm();
+    (0..runs() as u64)
+        .filter_map(|i| {
+            let seed = base.seed.wrapping_add(i);
+            let w = SimWorld { seed, ..base };
+            let sensor = RangeModel::new(w.range_model_params(), SimRng::derive(seed, RANGE_STREAM));
+            sensor.bias_line().map(|(b0, b1)| b0 + b1 * distance)
+        })
+        .collect()
+}
+
+/// One row: every chosen kind's RMS, the floor, robust ÷ floor, b̂ and the drawn bias.
+fn row(config: &str, model: &str, kinds: &[&str], floor: &[f64]) -> String {
+    let mut cells = Vec::new();
+    let mut robust = None;
+    let mut online_bias = "—".to_owned();
+    for kind in kinds {
+        let s = summary(config, kind, model);
+        let rms = rms_values(&s);
+        cells.push(pair(rms.iter().copied(), 3));
+        match *kind {
+            "robust" => robust = Some(rms),
+            "online" => {
+                let estimates = s.runs.iter().filter_map(|r| r.range_bias.map(|b| b.0));
+                online_bias = pair(estimates, 3);
+            }
+            _ => {}
+        }
+    }
+    cells.push(pair(floor.iter().copied(), 3));
+    let ratio = robust.map_or("—".to_owned(), |rms| {
+        pair(rms.iter().zip(floor).map(|(r, f)| r / f), 2)
+    });
+    cells.push(ratio);
+    cells.push(online_bias);
+    let biases = docking_range_biases(config, model);
+    cells.push(if biases.is_empty() {
+        "0 (none)".to_owned()
+    } else {
+        pair(biases.into_iter(), 3)
+    });
+    format!("| {config} | {model} | {} |", cells.join(" | "))
+}
+
+fn main() {
+    let start = std::time::Instant::now();
+    let kinds = chosen("RANGEDOCK_BENCH_KINDS", &KINDS);
+    let models = chosen("RANGEDOCK_BENCH_MODELS", &MODELS);
+    let headers: Vec<&str> = kinds
+        .iter()
+        .map(|k| match *k {
+            "online" => "robust, b online",
+            other => other,
+        })
+        .collect();
+    println!(
+        "| mission | range model | {} | oracle floor | robust ÷ floor | b̂ online | b(‖x*‖) drawn |",
+        headers.join(" | ")
+    );
+    println!("|---|---|{}", "---|".repeat(kinds.len() + 4));
+    for config in MISSIONS {
+        let floor = floors(config);
+        for model in &models {
+            println!("{}", row(config, model, &kinds, &floor));
+        }
+    }
+    println!(
+        "\nRMS docking error over the last 60 s (m), median / p90 over {} seeds (1–{}), the same seeds in every cell; {:.1} s wall",
+        runs(),
+        runs(),
+        start.elapsed().as_secs_f64()
+    );
+}
