@@ -11,13 +11,17 @@
 //! estimate since then, replayed from each seed's own position stream. That stream does not
 //! depend on the range model, so one floor serves every model of a mission. Extra columns: the
 //! robust estimator with the opt-in online bias estimate (`estimator.range_bias_std_m = 0.2`,
-//! a constant b in its state) and its final b̂, robust ÷ floor seed by seed, and the bias
-//! b₀ + b₁·‖x*‖ the preset drew for each seed at the docking range.
+//! a constant b in its state) and its final b̂, robust ÷ floor (median ÷ median, p90 ÷ p90),
+//! the bias b = b₀ + b₁·‖x*‖ the preset drew for each seed at the docking range, and the floor
+//! of an estimator that knew everything but that bias, √(floor² + b²) seed by seed.
 //!
 //! `cargo bench --bench range_models`. `RANGEDOCK_BENCH_RUNS` (default 60) seeds per cell,
 //! `RANGEDOCK_BENCH_KINDS` (comma-separated, of `paper`, `survey`, `robust`, `online`) restricts
 //! the columns, `RANGEDOCK_BENCH_MODELS` (comma-separated, `synthetic` or preset names) the rows,
-//! `RANGEDOCK_BENCH_THREADS` the worker threads (default: every core).
+//! `RANGEDOCK_BENCH_THREADS` the worker threads (default: every core), and
+//! `RANGEDOCK_BENCH_SET="KEY=VALUE;…"` adds mission overrides to every cell;
+//! then a second table splits robust's error (and the online variant's) along and across x*
+//! (`RANGEDOCK_BENCH_SPLIT=0` skips it).
 
 use std::path::Path;
 
@@ -83,6 +87,20 @@ fn model_overrides(model: &str) -> Vec<String> {
     ]
 }
 
+/// `RANGEDOCK_BENCH_SET`: `KEY=VALUE` overrides (separated by `;`) applied to every cell, to
+/// try a setting against the whole table.
+fn extra_overrides() -> Vec<String> {
+    std::env::var("RANGEDOCK_BENCH_SET")
+        .map(|list| {
+            list.split(';')
+                .map(str::trim)
+                .filter(|w| !w.is_empty())
+                .map(str::to_owned)
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
 /// The mission `config` flown by `kind` (`online`: robust with the online bias estimate) under
 /// the range model `model`.
 fn mission(config: &str, kind: &str, model: &str) -> Mission {
@@ -93,6 +111,7 @@ fn mission(config: &str, kind: &str, model: &str) -> Mission {
         overrides.push(BIAS_PRIOR_STD.to_owned());
     }
     overrides.extend(model_overrides(model));
+    overrides.extend(extra_overrides());
     Mission::load_with_overrides(Path::new(&path), &overrides)
         .unwrap_or_else(|e| panic!("{path}: {e}"))
 }
@@ -176,13 +195,29 @@ fn docking_range_biases(config: &str, model: &str) -> Vec<f64> {
         .filter_map(|i| {
             let seed = base.seed.wrapping_add(i);
             let w = SimWorld { seed, ..base };
-            let sensor = RangeModel::new(w.range_model_params(), SimRng::derive(seed, RANGE_STREAM));
+            let sensor =
+                RangeModel::new(w.range_model_params(), SimRng::derive(seed, RANGE_STREAM));
             sensor.bias_line().map(|(b0, b1)| b0 + b1 * distance)
         })
         .collect()
 }
 
-/// One row: every chosen kind's RMS, the floor, robust ÷ floor, b̂ and the drawn bias.
+/// `a`'s median and p90 each divided by `b`'s (the way the issue states its floor targets).
+fn spread_ratio(a: &[f64], b: &[f64]) -> String {
+    let (a, b) = (
+        Spread::of(a.iter().map(|x| Some(*x))),
+        Spread::of(b.iter().map(|x| Some(*x))),
+    );
+    let ratio = |x: Option<f64>, y: Option<f64>| x.zip(y).map(|(x, y)| x / y);
+    format!(
+        "{}× / {}×",
+        show(ratio(a.median, b.median), 2),
+        show(ratio(a.p90, b.p90), 2)
+    )
+}
+
+/// One row: every chosen kind's RMS, the floor, robust ÷ floor, the floor with the drawn bias
+/// added across it, the online b̂ and the drawn bias.
 fn row(config: &str, model: &str, kinds: &[&str], floor: &[f64]) -> String {
     let mut cells = Vec::new();
     let mut robust = None;
@@ -201,18 +236,77 @@ fn row(config: &str, model: &str, kinds: &[&str], floor: &[f64]) -> String {
         }
     }
     cells.push(pair(floor.iter().copied(), 3));
-    let ratio = robust.map_or("—".to_owned(), |rms| {
-        pair(rms.iter().zip(floor).map(|(r, f)| r / f), 2)
-    });
-    cells.push(ratio);
-    cells.push(online_bias);
+    cells.push(robust.map_or("—".to_owned(), |rms| spread_ratio(&rms, floor)));
     let biases = docking_range_biases(config, model);
+    // An estimator that knew everything but the bias would dock about b off, radially, on top
+    // of the tangential drift: √(floor² + b²) seed by seed.
+    let with_bias: Vec<f64> = if biases.is_empty() {
+        floor.to_vec()
+    } else {
+        floor
+            .iter()
+            .zip(&biases)
+            .map(|(f, b)| f.hypot(*b))
+            .collect()
+    };
+    cells.push(pair(with_bias.into_iter(), 3));
+    cells.push(online_bias);
     cells.push(if biases.is_empty() {
-        "0 (none)".to_owned()
+        "0".to_owned()
     } else {
         pair(biases.into_iter(), 3)
     });
     format!("| {config} | {model} | {} |", cells.join(" | "))
+}
+
+/// `kind`'s error over the last 60 s split along x* (radial: where a range bias or a slow range
+/// error moves the vehicle) and across it (tangential: the drift), RMS per seed (m).
+fn radial_tangential(config: &str, kind: &str, model: &str) -> (Vec<f64>, Vec<f64>) {
+    let m = mission(config, kind, model);
+    let base = world(&m);
+    let radial = m.docking.dimension.project(m.docking.offset_m).normalize();
+    let mut rows = each_seed(runs(), threads(), &|_| {}, |i| {
+        let seed = base.seed.wrapping_add(i as u64);
+        let outcome = rangedock::sim::run(&m, &SimWorld { seed, ..base })
+            .unwrap_or_else(|e| panic!("{config}: {e}"));
+        let start = outcome.duration_s() - 60.0 - 1e-9;
+        let (mut r2, mut t2, mut count) = (0.0, 0.0, 0usize);
+        for p in outcome.trajectory.iter().filter(|p| p.t_s >= start) {
+            let error = p.position_m - outcome.target_m;
+            let along = radial.dot(&error);
+            r2 += along * along;
+            t2 += (error - radial * along).norm_squared();
+            count += 1;
+        }
+        let n = count.max(1) as f64;
+        (seed, (r2 / n).sqrt(), (t2 / n).sqrt())
+    });
+    rows.sort_by_key(|r| r.0);
+    (
+        rows.iter().map(|r| r.1).collect(),
+        rows.iter().map(|r| r.2).collect(),
+    )
+}
+
+/// Unless `RANGEDOCK_BENCH_SPLIT=0`: robust's error (and with the online bias estimate) split
+/// radially and tangentially, per row.
+fn print_split(models: &[&str]) {
+    println!(
+        "\n| mission | range model | robust: radial RMS | tangential RMS | robust, b online: radial RMS | tangential RMS |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for config in MISSIONS {
+        for model in models {
+            let cells: Vec<String> = ["robust", "online"]
+                .iter()
+                .flat_map(|kind| {
+                    let (radial, tangential) = radial_tangential(config, kind, model);
+                    [pair(radial.into_iter(), 3), pair(tangential.into_iter(), 3)]
+                })
+                .collect();
+            println!("| {config} | {model} | {} |", cells.join(" | "));
+        }
+    }
 }
 
 fn main() {
@@ -227,15 +321,18 @@ fn main() {
         })
         .collect();
     println!(
-        "| mission | range model | {} | oracle floor | robust ÷ floor | b̂ online | b(‖x*‖) drawn |",
+        "| mission | range model | {} | oracle floor | robust ÷ floor | floor with the bias, √(floor² + b²) | b̂ online | b(‖x*‖) drawn |",
         headers.join(" | ")
     );
-    println!("|---|---|{}", "---|".repeat(kinds.len() + 4));
+    println!("|---|---|{}", "---|".repeat(kinds.len() + 5));
     for config in MISSIONS {
         let floor = floors(config);
         for model in &models {
             println!("{}", row(config, model, &kinds, &floor));
         }
+    }
+    if std::env::var("RANGEDOCK_BENCH_SPLIT").as_deref() != Ok("0") {
+        print_split(&models);
     }
     println!(
         "\nRMS docking error over the last 60 s (m), median / p90 over {} seeds (1–{}), the same seeds in every cell; {:.1} s wall",
