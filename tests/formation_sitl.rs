@@ -60,7 +60,9 @@ impl Drop for Swarm {
     }
 }
 
-fn start_swarm(dir: &Path) -> Swarm {
+/// Three vehicles of the stacks `kinds` (PX4 on UDP, ArduPilot on TCP, as each stack's SITL
+/// serves its MAVLink).
+fn start_swarm(dir: &Path, kinds: [&str; 3]) -> Swarm {
     let tags: Vec<PathBuf> = (1..=3).map(|i| dir.join(format!("tag{i}"))).collect();
     let truth = dir.join("truth.csv");
     let sinks: Vec<UdpSocket> = (0..3)
@@ -68,7 +70,7 @@ fn start_swarm(dir: &Path) -> Swarm {
         .collect();
     let mut command = Command::new(sitl_binary());
     command
-        .args(["--autopilot", "px4", "--vehicles", "3", "--seed", "7"])
+        .args(["--autopilot", kinds[0], "--vehicles", "3", "--seed", "7"])
         .args(["--landmark-m", "5,5,0"])
         // The mission's [sim] starts: 2 m apart.
         .args([
@@ -92,7 +94,7 @@ fn start_swarm(dir: &Path) -> Swarm {
         ])
         // Vehicle 3 cannot range to the landmark: it needs its neighbours.
         .args(["--uwb-blocked", "3-0"])
-        .args(["--udp-bind", "127.0.0.1:0"])
+        .args(["--udp-bind", "127.0.0.1:0", "--tcp-listen", "127.0.0.1:0"])
         .arg("--truth-out")
         .arg(&truth)
         .stdout(Stdio::piped())
@@ -101,6 +103,9 @@ fn start_swarm(dir: &Path) -> Swarm {
         ));
     for tag in &tags {
         command.arg("--uwb-link").arg(tag);
+    }
+    for (i, kind) in kinds.iter().enumerate().skip(1) {
+        command.args(["--vehicle-autopilot", &format!("{}={kind}", i + 1)]);
     }
     for sink in &sinks {
         command
@@ -119,7 +124,10 @@ fn start_swarm(dir: &Path) -> Swarm {
     let mut urls = vec![String::new(); 3];
     for e in endpoints {
         if let Some(url) = urls.get_mut(usize::from(e.vehicle).wrapping_sub(1)) {
-            *url = format!("udpout:{}", e.address);
+            *url = match e.remote {
+                Some(_) => format!("udpout:{}", e.address),
+                None => format!("tcpout:{}", e.address),
+            };
         }
     }
     assert!(
@@ -293,8 +301,25 @@ fn target(vehicle: usize) -> [f64; 2] {
 
 #[test]
 fn three_services_form_up_within_tolerance_of_the_true_formation() {
-    let dir = temp_dir("formup");
-    let swarm = start_swarm(&dir);
+    form_up("formup", ["px4", "px4", "px4"]);
+}
+
+/// ArduPilot's companions reach their autopilots over TCP (5760 + 10·i in ArduPilot SITL),
+/// and the vehicles' broadcasts travel the same relayed network.
+#[test]
+fn three_ardupilot_services_over_tcp_form_up_like_px4() {
+    form_up("formup-ardupilot", ["ardupilot", "ardupilot", "ardupilot"]);
+}
+
+/// PX4 and ArduPilot vehicles in one formation.
+#[test]
+fn a_mixed_fleet_forms_up_like_a_single_stack_one() {
+    form_up("formup-mixed", ["px4", "ardupilot", "px4"]);
+}
+
+fn form_up(name: &str, kinds: [&str; 3]) {
+    let dir = temp_dir(name);
+    let swarm = start_swarm(&dir, kinds);
     let config = mission(&dir);
     let started = Instant::now();
     // WHEN each vehicle's companion runs its own agent of the shared mission
@@ -334,7 +359,7 @@ fn three_services_form_up_within_tolerance_of_the_true_formation() {
         worst = worst.max(max);
     }
     println!(
-        "formation e2e: all in formation {formed_s:.1} s after start; worst true error over the next 10 s {worst:.3} m ({})",
+        "formation e2e {kinds:?}: all in formation {formed_s:.1} s after start; worst true error over the next 10 s {worst:.3} m ({})",
         report.join("; ")
     );
     assert!(
@@ -371,7 +396,7 @@ fn three_services_form_up_within_tolerance_of_the_true_formation() {
 #[test]
 fn stopping_a_leader_makes_its_follower_hold_not_drift() {
     let dir = temp_dir("hold");
-    let swarm = start_swarm(&dir);
+    let swarm = start_swarm(&dir, ["px4", "px4", "px4"]);
     let config = mission(&dir);
     let mut agents: Vec<Agent> = (1..=3)
         .map(|id| Agent::start(&dir, &config, &swarm, id))

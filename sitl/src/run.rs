@@ -269,7 +269,7 @@ impl<'a> Wiring<'a> {
         }
         let tag = self.open_tag(i)?;
         Ok(Slot {
-            autopilot: Autopilot::boot(self.settings.autopilot, system_id, params, 0.0),
+            autopilot: Autopilot::boot(self.settings.autopilots[i], system_id, params, 0.0),
             params,
             link,
             gcs_link,
@@ -571,7 +571,7 @@ impl Sim<'_> {
                 if now >= until {
                     slot.silent_until_s = None;
                     slot.autopilot = Autopilot::boot(
-                        self.settings.autopilot,
+                        self.settings.autopilots[i],
                         slot.autopilot.system_id(),
                         slot.params,
                         now,

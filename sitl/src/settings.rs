@@ -35,6 +35,10 @@ pub struct Cli {
     /// Flight stack to imitate [default: px4].
     #[arg(long, value_enum)]
     pub autopilot: Option<AutopilotKind>,
+    /// A mixed fleet: vehicle N (1-based) imitates KIND instead (`2=ardupilot`; repeatable).
+    /// Its transport follows its stack unless `--transport` forces one.
+    #[arg(long, value_name = "N=KIND")]
+    pub vehicle_autopilot: Vec<String>,
     /// Number of vehicles; vehicle i (1-based) has MAVLink system id i [default: 1].
     #[arg(long)]
     pub vehicles: Option<usize>,
@@ -353,6 +357,8 @@ pub enum Endpoint {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
     pub autopilot: AutopilotKind,
+    /// Each vehicle's stack (`autopilot`, unless `--vehicle-autopilot` says otherwise).
+    pub autopilots: Vec<AutopilotKind>,
     /// Start positions (m, true NED), one per vehicle.
     pub starts_m: Vec<Ned>,
     pub landmark_m: Ned,
@@ -438,7 +444,8 @@ impl Settings {
             .unwrap_or(Vec3([5.0, 5.0, 0.0]))
             .ned();
         let (speedup, step_s, duration_s) = clock(&cli, &file)?;
-        let endpoints = endpoints(&mut cli, &file, autopilot, starts_m.len());
+        let autopilots = vehicle_autopilots(&cli, autopilot, starts_m.len())?;
+        let endpoints = endpoints(&mut cli, &file, &autopilots);
         let gcs_endpoints = gcs_endpoints(&cli, &endpoints)?;
         let plant = plant(&cli, &file)?;
         let estimate_error = estimate_error(&cli, &file)?;
@@ -456,6 +463,7 @@ impl Settings {
         )?;
         Ok(Self {
             autopilot,
+            autopilots,
             starts_m,
             landmark_m,
             seed: cli.seed.or(file.seed).unwrap_or(1),
@@ -545,17 +553,49 @@ fn clock(cli: &Cli, file: &SitlFile) -> Result<(f64, f64, Option<f64>), Settings
     Ok((speedup, step_s, duration_s))
 }
 
-/// One MAVLink endpoint per vehicle, on the transport the autopilot's SITL uses by default.
-fn endpoints(
-    cli: &mut Cli,
-    file: &SitlFile,
-    autopilot: AutopilotKind,
+/// Each vehicle's stack: `default`, except where `--vehicle-autopilot N=KIND` names another.
+fn vehicle_autopilots(
+    cli: &Cli,
+    default: AutopilotKind,
     vehicles: usize,
-) -> Vec<Endpoint> {
-    let transport = cli.transport.or(file.transport).unwrap_or(match autopilot {
-        AutopilotKind::Px4 => TransportKind::Udp,
-        AutopilotKind::Ardupilot => TransportKind::Tcp,
-    });
+) -> Result<Vec<AutopilotKind>, SettingsError> {
+    let mut kinds = vec![default; vehicles];
+    for item in &cli.vehicle_autopilot {
+        let invalid = |reason| SettingsError::Invalid {
+            key: "vehicle_autopilot",
+            value: item.clone(),
+            reason,
+        };
+        let (n, kind) = item
+            .split_once('=')
+            .ok_or(invalid("expected N=px4 or N=ardupilot"))?;
+        let n: usize = n
+            .trim()
+            .parse()
+            .map_err(|_| invalid("N must be a vehicle number"))?;
+        let slot = n
+            .checked_sub(1)
+            .and_then(|i| kinds.get_mut(i))
+            .ok_or(invalid("no such vehicle"))?;
+        *slot = match kind.trim() {
+            "px4" => AutopilotKind::Px4,
+            "ardupilot" => AutopilotKind::Ardupilot,
+            _ => return Err(invalid("KIND must be px4 or ardupilot")),
+        };
+    }
+    Ok(kinds)
+}
+
+/// One MAVLink endpoint per vehicle, on the transport its stack's SITL uses by default (PX4:
+/// UDP, ArduPilot: TCP) unless one is forced for all.
+fn endpoints(cli: &mut Cli, file: &SitlFile, autopilots: &[AutopilotKind]) -> Vec<Endpoint> {
+    let forced = cli.transport.or(file.transport);
+    let transport_of = |kind: AutopilotKind| {
+        forced.unwrap_or(match kind {
+            AutopilotKind::Px4 => TransportKind::Udp,
+            AutopilotKind::Ardupilot => TransportKind::Tcp,
+        })
+    };
     let local = |port: u16| SocketAddr::from(([127, 0, 0, 1], port));
     let udp_remotes = if cli.udp_remote.is_empty() {
         vec![file.udp_remote.unwrap_or(local(14540))]
@@ -564,8 +604,8 @@ fn endpoints(
     };
     let udp_bind = cli.udp_bind.or(file.udp_bind).unwrap_or(local(14580));
     let tcp_listen = cli.tcp_listen.or(file.tcp_listen).unwrap_or(local(5760));
-    (0..vehicles)
-        .map(|i| match transport {
+    (0..autopilots.len())
+        .map(|i| match transport_of(autopilots[i]) {
             TransportKind::Udp => Endpoint::Udp {
                 bind: offset_port(udp_bind, i),
                 remote: udp_remotes
