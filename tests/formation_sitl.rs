@@ -16,6 +16,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use mavlink::dialects::common::{MavCmd, MavMessage};
+use mavlink::{MavHeader, MavlinkVersion};
+
 const LANDMARK: [f64; 2] = [5.0, 5.0];
 /// x_i* of agents 1, 2, 3 (config/realistic-formation-2d.toml).
 const OFFSETS: [[f64; 2]; 3] = [[0.0, 10.0], [-10.0, 0.0], [10.0, 0.0]];
@@ -395,8 +398,20 @@ fn form_up(name: &str, kinds: [&str; 3]) {
 
 #[test]
 fn stopping_a_leader_makes_its_follower_hold_not_drift() {
-    let dir = temp_dir("hold");
-    let swarm = start_swarm(&dir, ["px4", "px4", "px4"]);
+    leader_stops_then_returns("hold", ["px4", "px4", "px4"], false);
+}
+
+/// On ArduPilot's TCP port a restarted companion is heard again (PX4's onboard UDP link stays
+/// latched to the first companion's address, as PX4's does: see the SITL's link module), so
+/// the return of a lost vehicle is flown there.
+#[test]
+fn a_leader_that_comes_back_is_followed_again_without_a_restart() {
+    leader_stops_then_returns("return", ["ardupilot", "ardupilot", "ardupilot"], true);
+}
+
+fn leader_stops_then_returns(name: &str, kinds: [&str; 3], comes_back: bool) {
+    let dir = temp_dir(name);
+    let swarm = start_swarm(&dir, kinds);
     let config = mission(&dir);
     let mut agents: Vec<Agent> = (1..=3)
         .map(|id| Agent::start(&dir, &config, &swarm, id))
@@ -458,4 +473,86 @@ fn stopping_a_leader_makes_its_follower_hold_not_drift() {
         "agent 2 held:\n{}",
         agents[1].text()
     );
+    if !comes_back {
+        return;
+    }
+    // WHEN agent 1's service comes back (its vehicle still in the air, in its hold)
+    let resumes_before = agents[2].text().matches("all in-neighbours heard").count();
+    agents[0] = Agent::start(&dir, &config, &swarm, 1);
+    // THEN it takes its vehicle again, and agent 3 resumes the law without a restart.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while agents[2].text().matches("all in-neighbours heard").count() == resumes_before {
+        assert!(
+            Instant::now() < deadline,
+            "agent 3 did not resume:\n{}\nagent 1:\n{}",
+            agents[2].text(),
+            agents[0].text()
+        );
+        assert!(agents[2].has("rangedock run --agent"));
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Sends one COMMAND_LONG to vehicle `vehicle`'s autopilot as a ground station (system 255).
+fn ground_station_command(swarm: &Swarm, vehicle: usize, command: MavMessage) {
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let header = MavHeader {
+        system_id: 255,
+        component_id: 190,
+        sequence: 0,
+    };
+    let mut frame = Vec::new();
+    mavlink::write_versioned_msg(&mut frame, MavlinkVersion::V2, header, &command).unwrap();
+    let address = swarm.urls[vehicle - 1].trim_start_matches("udpout:");
+    socket.send_to(&frame, address).unwrap();
+}
+
+/// A vehicle that lands ends its mission and says so; its out-neighbour ends its own with
+/// `on_abort` instead of holding for a vehicle that will not come back.
+#[test]
+fn a_vehicle_that_lands_ends_its_followers_missions_cleanly() {
+    let dir = temp_dir("landed");
+    let swarm = start_swarm(&dir, ["px4", "px4", "px4"]);
+    let config = mission(&dir);
+    let mut agents: Vec<Agent> = (1..=3)
+        .map(|id| Agent::start(&dir, &config, &swarm, id))
+        .collect();
+    wait_all(&mut agents, "-> docking", Duration::from_secs(90));
+    std::thread::sleep(Duration::from_secs(5));
+    // WHEN the pilot lands vehicle 2 (PX4 AUTO.LAND: main mode 4, sub mode 6)
+    let land = rangedock::autopilot::translate::command(
+        2,
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [129.0, 4.0, 6.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    ground_station_command(&swarm, 2, land);
+    // THEN agent 2 ends once its vehicle is down, and agent 3, its out-neighbour, ends too.
+    let deadline = Instant::now() + Duration::from_secs(40);
+    let ended = |a: &Agent| a.text().contains("mission ended: aborted");
+    while !(ended(&agents[1]) && ended(&agents[2])) {
+        assert!(
+            Instant::now() < deadline,
+            "agent 2:\n{}\nagent 3:\n{}",
+            agents[1].text(),
+            agents[2].text()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(
+        agents[1]
+            .text()
+            .contains("mission ended: aborted: vehicle_landed")
+    );
+    let third = agents[2].text();
+    assert!(
+        third.contains("in-neighbour 2 ended its mission"),
+        "{third}"
+    );
+    assert!(
+        third.contains("mission ended: aborted: neighbour_ended"),
+        "{third}"
+    );
+    // Agent 1 is agent 2's peer, not its follower: it keeps flying.
+    assert!(agents[0].has("rangedock run --agent"));
+    assert!(!agents[0].text().contains("ended its mission"));
 }

@@ -20,7 +20,7 @@
 //! | offset | type | field |
 //! |---|---|---|
 //! | 0 | u8 | layout version = 1 |
-//! | 1 | u8 | flags: bit 0 = q̂ present, bit 1 = std present; other bits must be 0 |
+//! | 1 | u8 | flags: bit 0 = q̂ present, bit 1 = std present, bit 2 = the sender's mission ended; other bits must be 0 |
 //! | 2 | u32 | sender agent id (1 … 2³²−1; 0 is the landmark and never sends) |
 //! | 6 | f64 | sender timestamp t_k (s, on the sender's service clock) |
 //! | 14 | 3 × f64 | s^j: position in the sender's odometry frame (m, NED) |
@@ -44,6 +44,7 @@ pub const PAYLOAD_CAPACITY: usize = 249;
 
 const FLAG_Q_HAT: u8 = 1 << 0;
 const FLAG_STD: u8 = 1 << 1;
+const FLAG_ENDED: u8 = 1 << 2;
 
 pub use crate::vocabulary::vehicle::FormationState;
 
@@ -74,6 +75,9 @@ pub fn encode(state: &FormationState) -> [u8; PAYLOAD_CAPACITY] {
     }
     if state.q_std_m.is_some() {
         flags |= FLAG_STD;
+    }
+    if state.ended {
+        flags |= FLAG_ENDED;
     }
     let mut w = Writer {
         buf: &mut out,
@@ -113,7 +117,7 @@ pub fn decode(payload: &[u8]) -> Result<FormationState, WireError> {
         });
     }
     let flags = r.u8()?;
-    if flags & !(FLAG_Q_HAT | FLAG_STD) != 0 {
+    if flags & !(FLAG_Q_HAT | FLAG_STD | FLAG_ENDED) != 0 {
         return Err(WireError::ReservedFlags { flags });
     }
     let agent_id = r.u32()?;
@@ -135,6 +139,7 @@ pub fn decode(payload: &[u8]) -> Result<FormationState, WireError> {
         velocity_m_s,
         q_hat_m: (flags & FLAG_Q_HAT != 0).then_some(q_hat),
         q_std_m: (flags & FLAG_STD != 0).then_some(q_std),
+        ended: flags & FLAG_ENDED != 0,
     })
 }
 
@@ -214,6 +219,7 @@ mod tests {
             velocity_m_s: [0.25, 0.0, -0.125],
             q_hat_m: Some([4.0, 5.0, 0.0]),
             q_std_m: Some(0.0625),
+            ended: false,
         }
     }
 
@@ -244,6 +250,14 @@ mod tests {
         let bytes = encode(&acquiring);
         assert_eq!(bytes[1], 0);
         assert_eq!(decode(&bytes), Ok(acquiring));
+        // The last state of a mission that ended: bit 2.
+        let ended = FormationState {
+            ended: true,
+            ..sample()
+        };
+        let bytes = encode(&ended);
+        assert_eq!(bytes[1], 0x07);
+        assert_eq!(decode(&bytes), Ok(ended));
     }
 
     #[test]
@@ -269,8 +283,8 @@ mod tests {
         b[0] = 2;
         assert_eq!(decode(&b), Err(WireError::Version { version: 2 }));
         let mut b = encode(&sample());
-        b[1] = 0x07;
-        assert_eq!(decode(&b), Err(WireError::ReservedFlags { flags: 0x07 }));
+        b[1] = 0x0B;
+        assert_eq!(decode(&b), Err(WireError::ReservedFlags { flags: 0x0B }));
         let b = encode(&FormationState {
             agent_id: 0,
             ..sample()
@@ -323,7 +337,7 @@ mod tests {
             q in proptest::option::of(proptest::array::uniform3(-1e6f64..1e6)),
             s in proptest::option::of(0f64..1e3),
         ) {
-            let state = FormationState { agent_id: id, time_s: t, position_m: p, velocity_m_s: v, q_hat_m: q, q_std_m: s };
+            let state = FormationState { agent_id: id, time_s: t, position_m: p, velocity_m_s: v, q_hat_m: q, q_std_m: s, ended: false };
             prop_assert_eq!(decode(&encode(&state)), Ok(state));
         }
     }

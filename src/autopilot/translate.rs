@@ -712,6 +712,7 @@ mod tests {
             velocity_m_s: [0.5, 0.0, 0.0],
             q_hat_m: None,
             q_std_m: None,
+            ended: false,
         }
     }
 

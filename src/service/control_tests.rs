@@ -1098,6 +1098,7 @@ impl AgentBench {
             velocity_m_s: [0.0; 3],
             q_hat_m: Some([3.0, -4.0, 0.0]),
             q_std_m: None,
+            ended: false,
         };
         self.event(VehicleEvent::FormationState {
             system_id: 1,
@@ -1748,4 +1749,62 @@ fn the_separation_guard_is_announced_when_it_takes_over_and_when_it_lets_go() {
             .any(|t| t == "separation restored: flying the law"),
         "{texts:?}"
     );
+}
+
+#[test]
+fn an_agent_whose_mission_ends_says_so_and_its_follower_ends_with_on_abort() {
+    // Agent 1 docking, then its vehicle disarms: the mission ends, and its last periods
+    // broadcast that it ended.
+    let mut leader = AgentBench::new(0);
+    for _ in 0..40 {
+        leader.range(0, 12.0);
+        leader.tick(PX4_OFFBOARD, true);
+    }
+    assert_eq!(leader.control.phase(), Phase::Docking);
+    leader.range(0, 12.0);
+    let mut ended = Vec::new();
+    for _ in 0..3 {
+        let out = leader.tick(PX4_OFFBOARD, false);
+        ended.extend(broadcasts(&out).into_iter().filter(|s| s.ended));
+        if out.exit.is_some() {
+            break;
+        }
+    }
+    assert!(ended.len() >= 3, "ended broadcasts: {ended:?}");
+    assert!(
+        ended
+            .iter()
+            .all(|s| s.agent_id == 1 && s.velocity_m_s == [0.0; 3])
+    );
+    // Agent 2 flies on agent 1's states; the announcement ends its mission with on_abort
+    // (its vehicle is armed: the hold is asked for), not a hold that waits for agent 1.
+    let mut b = AgentBench::new(1);
+    for _ in 0..60 {
+        b.range(7, 4.0);
+        b.neighbour_state();
+        b.tick(PX4_OFFBOARD, true);
+    }
+    assert_eq!(b.control.phase(), Phase::Docking);
+    b.range(7, 4.0);
+    b.event(VehicleEvent::FormationState {
+        system_id: 1,
+        state: ended[0],
+    });
+    let out = b.tick(PX4_OFFBOARD, true);
+    assert!(
+        logged(&out, "in-neighbour 1 ended its mission"),
+        "{:?}",
+        out.logs
+    );
+    assert_eq!(b.control.phase(), Phase::Finishing);
+    // The next period hands the vehicle to its hold.
+    b.range(7, 4.0);
+    let out = b.tick(PX4_OFFBOARD, true);
+    let hold = VehicleCommand::SetMode {
+        mode: FlightMode::Hold,
+        armed: true,
+    };
+    assert!(commands(&out).contains(&hold), "{:?}", commands(&out));
+    // … and it tells its own out-neighbours in turn.
+    assert!(broadcasts(&out).iter().any(|s| s.ended && s.agent_id == 2));
 }

@@ -26,6 +26,10 @@ pub use crate::vocabulary::period::PeerRange;
 /// How fast the clock-offset estimate may rise (s per s): 100 ppm, well above the few tens of
 /// ppm two crystals drift apart.
 pub const CLOCK_DRIFT_ALLOWANCE: f64 = 1e-4;
+/// A sender's timestamps going back by more than this (s) mean its service restarted with a
+/// new clock, not a reordered datagram: its offset is measured afresh (else the min-offset
+/// filter would keep the old one and date every new state far in the past).
+pub const SENDER_RESTART_BACKSTEP_S: f64 = 1.0;
 /// Senders remembered (in-neighbours and others, the latter only to be counted by the core).
 const MAX_SENDERS: usize = 64;
 
@@ -35,6 +39,8 @@ struct Sender {
     /// Estimated (receiver clock − sender clock) and when it was last updated (receiver s).
     offset_s: f64,
     updated_at_s: f64,
+    /// The newest state's timestamp on the sender's own clock.
+    sender_time_s: f64,
     /// The newest state, on the receiver's clock.
     latest: AgentState,
 }
@@ -51,6 +57,8 @@ pub struct FormationLaw {
     senders: Vec<Sender>,
     /// Our own broadcasts echoed back by the network (ignored).
     pub echoes: u64,
+    /// Senders seen to restart their clock (their offset measured afresh).
+    pub restarts: u64,
 }
 
 impl FormationLaw {
@@ -83,6 +91,7 @@ impl FormationLaw {
             last_fed_rx_s: Vec::new(),
             senders: Vec::new(),
             echoes: 0,
+            restarts: 0,
         })
     }
 
@@ -123,9 +132,17 @@ impl FormationLaw {
             q_std_m: state.q_std_m,
         };
         match self.senders.iter_mut().find(|s| s.id == id) {
+            Some(s) if state.time_s + SENDER_RESTART_BACKSTEP_S < s.sender_time_s => {
+                s.offset_s = sample;
+                s.updated_at_s = at_s;
+                s.sender_time_s = state.time_s;
+                s.latest = converted(sample);
+                self.restarts += 1;
+            }
             Some(s) => {
                 let allowed = s.offset_s + CLOCK_DRIFT_ALLOWANCE * (at_s - s.updated_at_s).max(0.0);
                 s.offset_s = sample.min(allowed);
+                s.sender_time_s = s.sender_time_s.max(state.time_s);
                 s.updated_at_s = at_s;
                 s.latest = converted(s.offset_s);
             }
@@ -137,6 +154,7 @@ impl FormationLaw {
                     id,
                     offset_s: sample,
                     updated_at_s: at_s,
+                    sender_time_s: state.time_s,
                     latest: converted(sample),
                 });
             }
@@ -210,6 +228,7 @@ pub fn wire_state(state: &AgentState) -> FormationState {
         velocity_m_s: a(state.velocity_m_s),
         q_hat_m: state.q_hat_m.map(a),
         q_std_m: state.q_std_m,
+        ended: false,
     }
 }
 
@@ -226,6 +245,7 @@ mod tests {
             velocity_m_s: [0.0; 3],
             q_hat_m: None,
             q_std_m: None,
+            ended: false,
         }
     }
 
@@ -259,6 +279,29 @@ mod tests {
             "{} vs {truth}",
             s.offset_s
         );
+    }
+
+    #[test]
+    fn a_sender_that_restarts_its_clock_is_dated_afresh_not_far_in_the_past() {
+        let mut law = law();
+        // Sender clock 100 s behind, 5 ms latency, for a minute.
+        for k in 0..600 {
+            let t = 0.1 * f64::from(k);
+            law.receive(100.005 + t, &state(t));
+        }
+        // Its service restarts 5 s later: its clock starts again from 0.
+        law.receive(165.005, &state(0.0));
+        let s = &law.senders[0];
+        assert_eq!(law.restarts, 1);
+        assert!(
+            (s.latest.time_s - 165.005).abs() < 1e-9,
+            "{}",
+            s.latest.time_s
+        );
+        // A datagram reordered by less than a second is not a restart.
+        law.receive(165.2, &state(0.2));
+        law.receive(165.25, &state(0.1));
+        assert_eq!(law.restarts, 1);
     }
 
     #[test]

@@ -75,12 +75,14 @@ pub enum AbortReason {
     VehicleLanded,
     /// The ground station aborted it (MAV_CMD_USER_2 to component 191).
     Operator,
+    /// A formation in-neighbour announced that its mission ended.
+    NeighbourEnded,
     /// A failsafe that ends the mission (geofence, mission timeout, an input held stale for
     /// longer than `hold_limit_s`, …).
     Failsafe(Failsafe),
 }
 
-const ABORT_NAMES: [(AbortReason, &str); 6] = [
+const ABORT_NAMES: [(AbortReason, &str); 7] = [
     (AbortReason::EngageTimeout, "engage_timeout"),
     (
         AbortReason::DisarmedWhileEngaging,
@@ -90,6 +92,7 @@ const ABORT_NAMES: [(AbortReason, &str); 6] = [
     (AbortReason::VehicleDisarmed, "vehicle_disarmed"),
     (AbortReason::VehicleLanded, "vehicle_landed"),
     (AbortReason::Operator, "operator"),
+    (AbortReason::NeighbourEnded, "neighbour_ended"),
 ];
 
 impl AbortReason {

@@ -408,4 +408,8 @@ pub struct FormationState {
     pub q_hat_m: Option<[f64; 3]>,
     /// Largest std of that q̂ (m), when the sender's law has one.
     pub q_std_m: Option<f64>,
+    /// The sender's mission has ended (its vehicle landed, disarmed, or it aborted): its
+    /// out-neighbours end theirs with `on_abort` instead of holding for it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub ended: bool,
 }

@@ -51,6 +51,7 @@ impl MissionControl {
     }
 
     pub(super) fn finishing(&mut self, now: f64, finishing: Finishing, out: &mut Out) {
+        self.announce_end(now, out);
         let action = self.end_action(finishing.reason);
         // Done when the vehicle shows the mode; a disarmed vehicle needs no hand-over (a landed
         // vehicle disarms, which also completes a landing).

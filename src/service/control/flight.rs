@@ -63,6 +63,9 @@ impl MissionControl {
         ages: Ages,
         out: &mut Out,
     ) {
+        if self.end_after_neighbour(now, out) {
+            return;
+        }
         if let Some((reason, text)) = self.ended_by_the_vehicle(now)
             && ages
                 .heartbeat_s

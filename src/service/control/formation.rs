@@ -2,8 +2,68 @@
 //! silent, and "in formation" (station kept, not an end).
 
 use super::*;
+use crate::vocabulary::vehicle::FormationState;
+
+/// How many copies of the "mission ended" state go out in each period of finishing: a lossy
+/// radio then loses all of them rarely (0.8 % at 20 % loss), and an out-neighbour that misses
+/// them all still holds when the broadcasts stop.
+const ENDED_COPIES: usize = 3;
 
 impl MissionControl {
+    /// A formation agent's in-neighbour announced that its mission ended: this one ends too,
+    /// with `on_abort` (true once it is finishing).
+    pub(super) fn end_after_neighbour(&mut self, now: f64, out: &mut Out) -> bool {
+        let Law::Formation(agent) = &self.law else {
+            return false;
+        };
+        let Some(id) = agent.ended_neighbour else {
+            return false;
+        };
+        out.announce(
+            Severity::Warning,
+            format!("in-neighbour {id} ended its mission: ending this one (on_abort)"),
+        );
+        self.finish(now, ExitReason::Aborted(AbortReason::NeighbourEnded), out);
+        true
+    }
+
+    /// While finishing, a formation agent tells its out-neighbours that its mission ended.
+    pub(super) fn announce_end(&self, now: f64, out: &mut Out) {
+        let Law::Formation(agent) = &self.law else {
+            return;
+        };
+        let Some(last) = agent.last_broadcast else {
+            return;
+        };
+        let ended = FormationState {
+            time_s: now,
+            velocity_m_s: [0.0; 3],
+            ended: true,
+            ..last
+        };
+        for _ in 0..ENDED_COPIES {
+            out.sends.push(Outgoing::FormationState(ended));
+        }
+    }
+
+    /// A state from the network: an in-neighbour's announced end is kept for the next period;
+    /// every other state goes to the law.
+    pub(super) fn on_formation_state(&mut self, at: f64, state: &FormationState) {
+        let Law::Formation(agent) = &mut self.law else {
+            return;
+        };
+        let from_in_neighbour = agent
+            .law
+            .peers()
+            .iter()
+            .any(|(_, node)| !node.is_landmark() && node.0 == state.agent_id);
+        if state.ended && from_in_neighbour {
+            agent.ended_neighbour.get_or_insert(state.agent_id);
+        } else if !state.ended {
+            agent.law.receive(at, state);
+        }
+    }
+
     /// One formation step: (22)–(24) or the robust law per edge in [`crate::formation`], fed by
     /// [`FormationLaw`]; the same altitude hold, bound U and records as docking, plus the
     /// broadcast of this agent's state.
@@ -72,8 +132,9 @@ impl MissionControl {
             }
             agent.last_separation = separation;
         }
-        out.sends
-            .push(Outgoing::FormationState(wire_state(&output.broadcast)));
+        let broadcast = wire_state(&output.broadcast);
+        agent.last_broadcast = Some(broadcast);
+        out.sends.push(Outgoing::FormationState(broadcast));
         self.last_step_position = Some(position);
         let command = self.shape_setpoint(output.velocity_m_s, position);
         self.setpoint(command, self.hold_yaw_rad, out);

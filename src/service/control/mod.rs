@@ -130,6 +130,10 @@ struct Agent {
     last_hold: Option<HoldReason>,
     /// The separation guard's state last announced: the neighbour and whether it backs off.
     last_separation: Option<(crate::formation::NodeId, bool)>,
+    /// The last state broadcast, for the announcement that this agent's mission ended.
+    last_broadcast: Option<crate::vocabulary::vehicle::FormationState>,
+    /// An in-neighbour that announced the end of its mission.
+    ended_neighbour: Option<u32>,
     refused_states: u64,
     /// States from senders that are not in-neighbours, as the core counted them.
     ignored_states: u64,
@@ -197,6 +201,8 @@ impl MissionControl {
                 peer_ranges: Vec::new(),
                 last_hold: None,
                 last_separation: None,
+                last_broadcast: None,
+                ended_neighbour: None,
                 refused_states: 0,
                 ignored_states: 0,
             }),

@@ -174,11 +174,7 @@ impl MissionControl {
             VehicleEvent::StatusText { system_id, text } if pinned(*system_id, &self.vehicle) => {
                 out.log(Severity::Info, format!("vehicle says: {text}"));
             }
-            VehicleEvent::FormationState { state, .. } => {
-                if let Law::Formation(agent) = &mut self.law {
-                    agent.law.receive(at, state);
-                }
-            }
+            VehicleEvent::FormationState { state, .. } => self.on_formation_state(at, state),
             VehicleEvent::FormationStateRefused { system_id, reason } => {
                 self.on_refused_state(*system_id, reason, out);
             }
