@@ -40,6 +40,16 @@ pub enum RunError {
 const RNG_STREAM_LOSS: u64 = 0x300;
 /// RNG stream of the `--mavlink-garbage-hz` datagrams.
 const RNG_STREAM_GARBAGE: u64 = 0x301;
+/// The radio's jitter draws (apart from the loss draws: no jitter, the same losses).
+const RNG_STREAM_RADIO: u64 = 0x302;
+
+/// A relayed broadcast on its way, due at simulation time `due_s`.
+struct OnTheAir {
+    due_s: f64,
+    to: usize,
+    header: MavHeader,
+    message: MavMessage,
+}
 
 /// Steps run back to back at most before the loop looks at the network again.
 const MAX_CATCH_UP_STEPS: usize = 200;
@@ -389,6 +399,9 @@ struct Sim<'a> {
     garbage_rng: SimRng,
     faults: FaultProgress,
     truth: Option<TruthCsv>,
+    radio_rng: SimRng,
+    /// Relayed broadcasts still on their way (with a radio latency set).
+    on_the_air: Vec<OnTheAir>,
 }
 
 /// Runs the simulator until `duration_s` (if set) elapses in simulation time.
@@ -421,6 +434,8 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
         garbage_rng: SimRng::derive(settings.seed, RNG_STREAM_GARBAGE),
         faults: FaultProgress::default(),
         truth,
+        radio_rng: SimRng::derive(settings.seed, RNG_STREAM_RADIO),
+        on_the_air: Vec::new(),
     };
     loop {
         let target_s = started.elapsed().as_secs_f64() * settings.speedup;
@@ -457,6 +472,7 @@ impl Sim<'_> {
         self.uwb_unplug(now);
         self.garbage(now);
         self.run_autopilots(&events, now);
+        self.land_broadcasts(now);
         self.stream_tags(now);
         if let Some(truth) = &mut self.truth {
             truth.record(now, &self.world);
@@ -674,16 +690,46 @@ impl Sim<'_> {
 
     /// A companion's formation broadcast: relayed to every other vehicle's link.
     fn relay(&mut self, vehicle: usize, header: MavHeader, message: &MavMessage, from: SocketAddr) {
-        let loss = self.settings.faults.mavlink_loss;
+        let loss = self.settings.faults.radio_loss;
         if let Some(slot) = self.slots.get_mut(vehicle) {
             slot.link.observe_sender(from);
         }
+        let faults = &self.settings.faults;
+        let now = self.world.time_s();
         for (k, other) in self.slots.iter_mut().enumerate() {
             if k == vehicle || (loss > 0.0 && self.loss_rng.bernoulli(loss)) {
                 continue;
             }
-            other.link.send(header, message);
+            if faults.radio_delay_s == 0.0 && faults.radio_jitter_s == 0.0 {
+                other.link.send(header, message);
+                continue;
+            }
+            let jitter = if faults.radio_jitter_s > 0.0 {
+                self.radio_rng.uniform_in(0.0, faults.radio_jitter_s)
+            } else {
+                0.0
+            };
+            self.on_the_air.push(OnTheAir {
+                due_s: now + faults.radio_delay_s + jitter,
+                to: k,
+                header,
+                message: message.clone(),
+            });
         }
+    }
+
+    /// Delivers the relayed broadcasts whose latency is over.
+    fn land_broadcasts(&mut self, now: f64) {
+        let slots = &mut self.slots;
+        self.on_the_air.retain(|m| {
+            if m.due_s > now + 1e-9 {
+                return true;
+            }
+            if let Some(slot) = slots.get_mut(m.to) {
+                slot.link.send(m.header, &m.message);
+            }
+            false
+        });
     }
 
     /// A message for vehicle `vehicle`'s autopilot (lost like the link would, ignored while

@@ -151,6 +151,17 @@ pub struct Cli {
     /// positions, heartbeats of an unknown autopilot, positions from seconds ago [default: 0].
     #[arg(long)]
     pub mavlink_garbage_hz: Option<f64>,
+    /// The radio between the companions: every relayed formation broadcast arrives this late
+    /// (ms) … [default: 0].
+    #[arg(long)]
+    pub radio_delay_ms: Option<f64>,
+    /// … plus a uniform jitter in [0, this) ms [default: 0].
+    #[arg(long)]
+    pub radio_jitter_ms: Option<f64>,
+    /// Loss of the relayed broadcasts alone, percent (the vehicles' own links keep
+    /// `--mavlink-loss-pct`) [default: `--mavlink-loss-pct`].
+    #[arg(long)]
+    pub radio_loss_pct: Option<f64>,
 
     /// Write every vehicle's true position (t_s,vehicle,n_m,e_m,d_m, true frame) to this CSV at
     /// 10 Hz, flushed per line: the ground truth tests judge docking against.
@@ -304,6 +315,11 @@ pub struct Faults {
     pub uwb_unplug: Option<Window>,
     /// Bad datagrams per second on the link.
     pub mavlink_garbage_hz: f64,
+    /// Latency of the relayed companion broadcasts: fixed part and uniform jitter (s).
+    pub radio_delay_s: f64,
+    pub radio_jitter_s: f64,
+    /// Probability of losing one relayed broadcast.
+    pub radio_loss: f64,
 }
 
 /// UWB tag emulator settings.
@@ -768,6 +784,24 @@ fn faults(cli: &mut Cli, file: &mut SitlFile) -> Result<Faults, SettingsError> {
             non_negative,
             "must be >= 0",
         )?,
+        radio_delay_s: check(
+            "radio_delay_ms",
+            cli.radio_delay_ms.unwrap_or(0.0),
+            |v| (0.0..=10_000.0).contains(&v),
+            "must be in [0, 10000]",
+        )? / 1000.0,
+        radio_jitter_s: check(
+            "radio_jitter_ms",
+            cli.radio_jitter_ms.unwrap_or(0.0),
+            |v| (0.0..=10_000.0).contains(&v),
+            "must be in [0, 10000]",
+        )? / 1000.0,
+        radio_loss: check(
+            "radio_loss_pct",
+            cli.radio_loss_pct.unwrap_or(loss_pct),
+            |v| (0.0..=100.0).contains(&v),
+            "must be in [0, 100]",
+        )? / 100.0,
     })
 }
 

@@ -25,7 +25,9 @@
 //! [sim]                         # the docking [sim] keys, plus:
 //! start_m = { 1 = [0.0, 0.0] }  # each agent's start p^i_0
 //! message_delay_s = 0.0         # neighbour messages arrive this late …
-//! message_loss_probability = 0.0  # … or not at all
+//! message_jitter_s = 0.0        # … plus up to this much more (uniform) …
+//! message_loss_probability = 0.0  # … or not at all (the long-run fraction) …
+//! message_loss_burst_s = 0.0    # … in bursts this long on average (0: independently)
 //! [formation]                   # optional
 //! min_separation_m = 2.0        # the separation guard (see `crate::formation::separation`)
 //! ```
@@ -128,10 +130,15 @@ pub struct FormationWorld {
     pub world: SimWorld,
     /// p^i_0 per agent, in mission order (m, NED).
     pub starts_m: Vec<Ned>,
-    /// Delay of every neighbour message (s).
+    /// Delay of every neighbour message (s) …
     pub message_delay_s: f64,
-    /// Probability that one neighbour message is lost.
+    /// … plus a uniform jitter in [0, this) (s).
+    pub message_jitter_s: f64,
+    /// Probability that one neighbour message is lost (the long-run fraction) …
     pub message_loss_probability: f64,
+    /// … in bursts of this mean length (s) per sender → receiver link; 0: each message on its
+    /// own.
+    pub message_loss_burst_s: f64,
 }
 
 /// What `rangedock run --agent ID` needs of one vehicle besides its law.
@@ -207,7 +214,13 @@ pub fn is_formation(text: &str) -> bool {
 }
 
 /// Keys of `[sim]` that only formation missions have.
-const FORMATION_SIM_KEYS: [&str; 3] = ["start_m", "message_delay_s", "message_loss_probability"];
+const FORMATION_SIM_KEYS: [&str; 5] = [
+    "start_m",
+    "message_delay_s",
+    "message_jitter_s",
+    "message_loss_probability",
+    "message_loss_burst_s",
+];
 
 impl FormationMission {
     /// Parses and validates a formation mission from TOML text.
@@ -373,8 +386,7 @@ fn build(
     // The graph first: per-agent checks below look up neighbours by id.
     let graph = formation_graph(&file)?;
 
-    let (shared_sim, starts, message_delay_s, message_loss_probability) =
-        formation_sim(sim_table.as_ref(), &file)?;
+    let (shared_sim, starts, radio) = formation_sim(sim_table.as_ref(), &file)?;
 
     let AgentLaws {
         mut agents,
@@ -403,8 +415,10 @@ fn build(
     let sim = world.map(|world| FormationWorld {
         world,
         starts_m,
-        message_delay_s,
-        message_loss_probability,
+        message_delay_s: radio.delay_s,
+        message_jitter_s: radio.jitter_s,
+        message_loss_probability: radio.loss_probability,
+        message_loss_burst_s: radio.loss_burst_s,
     });
     Ok(FormationMission {
         dimension,
@@ -493,7 +507,16 @@ fn agent_laws(
 
 /// The `[sim]` keys a formation shares (all but the per-agent starts and the radio's delay
 /// and loss), the starts by agent id, and the radio's message delay and loss probability.
-type FormationSimParts = (Option<toml::Table>, Option<toml::Table>, f64, f64);
+type FormationSimParts = (Option<toml::Table>, Option<toml::Table>, Radio);
+
+/// The `[sim]` keys of the radio between the vehicles' companions.
+#[derive(Debug, Clone, Copy, Default)]
+struct Radio {
+    delay_s: f64,
+    jitter_s: f64,
+    loss_probability: f64,
+    loss_burst_s: f64,
+}
 
 /// Splits a formation's `[sim]` table: see [`FormationSimParts`].
 fn formation_sim(
@@ -501,7 +524,7 @@ fn formation_sim(
     file: &FormationFile,
 ) -> Result<FormationSimParts, MissionError> {
     Ok(match sim_table {
-        None => (None, None, 0.0, 0.0),
+        None => (None, None, Radio::default()),
         Some(t) => {
             let mut shared = t.clone();
             for key in FORMATION_SIM_KEYS {
@@ -536,14 +559,21 @@ fn formation_sim(
                         .ok_or_else(|| invalid(format!("sim.{key}"), v, "must be a number")),
                 }
             };
-            let delay = number("message_delay_s")?;
-            if !(delay.is_finite() && delay >= 0.0) {
-                return Err(invalid(
-                    "sim.message_delay_s",
-                    delay,
-                    "must be finite and ≥ 0",
-                ));
-            }
+            let non_negative = |key: &str| -> Result<f64, MissionError> {
+                let value = number(key)?;
+                if value.is_finite() && value >= 0.0 {
+                    Ok(value)
+                } else {
+                    Err(invalid(
+                        format!("sim.{key}"),
+                        value,
+                        "must be finite and ≥ 0",
+                    ))
+                }
+            };
+            let delay = non_negative("message_delay_s")?;
+            let jitter = non_negative("message_jitter_s")?;
+            let burst = non_negative("message_loss_burst_s")?;
             let loss = number("message_loss_probability")?;
             if !(0.0..1.0).contains(&loss) {
                 return Err(invalid(
@@ -552,7 +582,13 @@ fn formation_sim(
                     "must lie in [0, 1)",
                 ));
             }
-            (Some(shared), Some(starts), delay, loss)
+            let radio = Radio {
+                delay_s: delay,
+                jitter_s: jitter,
+                loss_probability: loss,
+                loss_burst_s: burst,
+            };
+            (Some(shared), Some(starts), radio)
         }
     })
 }

@@ -17,6 +17,9 @@ const RANGE_STREAM: u64 = 1000;
 const ODOMETRY_STREAM: u64 = 2000;
 const POSITION_STREAM: u64 = 3000;
 const MESSAGE_STREAM: u64 = 4000;
+/// The radio's jitter and burst draws, apart from the loss draws above so that a mission
+/// without jitter or bursts draws exactly what it always did.
+const RADIO_STREAM: u64 = 4001;
 
 /// One agent's run.
 #[derive(Debug, Clone, PartialEq)]
@@ -108,6 +111,12 @@ pub fn run_with_faults(
     let ids: Vec<NodeId> = mission.agents.iter().map(|a| a.id).collect();
     let order = mission.graph.topological_order();
     let mut message_rng = SimRng::derive(w.seed, MESSAGE_STREAM);
+    let mut radio = Radio::new(
+        world,
+        period_s,
+        ids.len(),
+        SimRng::derive(w.seed, RADIO_STREAM),
+    );
     let mut in_flight: Vec<InFlight> = Vec::new();
 
     for k in 0..steps {
@@ -136,13 +145,11 @@ pub fn run_with_faults(
             let output = a.step(k, t, truth, &position_of)?;
             commands[i] = output.velocity_m_s;
             for to in (0..ids.len()).filter(|&to| to != i) {
-                if world.message_loss_probability > 0.0
-                    && message_rng.bernoulli(world.message_loss_probability)
-                {
+                let Some(delay_s) = radio.carry(i, to, &mut message_rng) else {
                     continue;
-                }
+                };
                 in_flight.push(InFlight {
-                    deliver_at_s: t + world.message_delay_s,
+                    deliver_at_s: t + delay_s,
                     to,
                     state: output.broadcast,
                 });
@@ -220,6 +227,67 @@ fn build_agents(mission: &FormationMission, world: &FormationWorld, steps: usize
 }
 
 /// Moves every message due by `t` into its receiver's inbox (the newest state per sender).
+/// The radio between the companions: fixed delay plus uniform jitter, and losses that are
+/// independent or, with a burst length, come in bursts (a two-state Gilbert–Elliott channel per
+/// sender → receiver link whose long-run loss fraction is the mission's probability).
+struct Radio {
+    delay_s: f64,
+    jitter_s: f64,
+    loss: f64,
+    /// Per message: P(good → burst) and P(burst → good); `None` without bursts.
+    burst: Option<(f64, f64)>,
+    /// Whether each directed link is in a burst.
+    in_burst: Vec<bool>,
+    agents: usize,
+    rng: SimRng,
+}
+
+impl Radio {
+    fn new(world: &FormationWorld, period_s: f64, agents: usize, rng: SimRng) -> Self {
+        let p = world.message_loss_probability;
+        let burst = (world.message_loss_burst_s > 0.0 && p > 0.0).then(|| {
+            // Mean burst length L messages: leave with 1/L; enter so that the burst share is p.
+            let length = (world.message_loss_burst_s / period_s).max(1.0);
+            let leave = 1.0 / length;
+            (leave * p / (1.0 - p), leave)
+        });
+        Self {
+            delay_s: world.message_delay_s,
+            jitter_s: world.message_jitter_s,
+            loss: p,
+            burst,
+            in_burst: vec![false; agents * agents],
+            agents,
+            rng,
+        }
+    }
+
+    /// The delay of one message from `from` to `to`, or `None` when it is lost.
+    fn carry(&mut self, from: usize, to: usize, loss_rng: &mut SimRng) -> Option<f64> {
+        let lost = match self.burst {
+            None => self.loss > 0.0 && loss_rng.bernoulli(self.loss),
+            Some((enter, leave)) => {
+                let state = &mut self.in_burst[from * self.agents + to];
+                *state = if *state {
+                    !self.rng.bernoulli(leave)
+                } else {
+                    self.rng.bernoulli(enter)
+                };
+                *state
+            }
+        };
+        if lost {
+            return None;
+        }
+        let jitter = if self.jitter_s > 0.0 {
+            self.rng.uniform_in(0.0, self.jitter_s)
+        } else {
+            0.0
+        };
+        Some(self.delay_s + jitter)
+    }
+}
+
 fn deliver_arrived(in_flight: &mut Vec<InFlight>, agents: &mut [SimAgent], t: f64) {
     in_flight.retain(|m| {
         if m.deliver_at_s <= t + 1e-9 {
@@ -403,5 +471,59 @@ impl FormationOutcome {
             .zip(&b.positions_m)
             .map(|(p, q)| (p - q).norm())
             .reduce(f64::min)
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn radio(loss: f64, burst_s: f64, jitter_s: f64) -> Radio {
+        let text = include_str!("../../config/realistic-formation-2d.toml");
+        let mission = FormationMission::from_toml_str(text).unwrap();
+        let mut world = mission.sim.unwrap();
+        world.message_loss_probability = loss;
+        world.message_loss_burst_s = burst_s;
+        world.message_delay_s = 0.2;
+        world.message_jitter_s = jitter_s;
+        Radio::new(&world, 0.1, 2, SimRng::derive(3, RADIO_STREAM))
+    }
+
+    /// Loss fraction and mean length of the runs of lost messages over `n` messages 0 → 1.
+    fn losses(r: &mut Radio, n: usize) -> (f64, f64) {
+        let mut loss_rng = SimRng::derive(3, MESSAGE_STREAM);
+        let (mut lost, mut runs, mut previous) = (0usize, 0usize, false);
+        for _ in 0..n {
+            let now = r.carry(0, 1, &mut loss_rng).is_none();
+            lost += usize::from(now);
+            runs += usize::from(now && !previous);
+            previous = now;
+        }
+        (lost as f64 / n as f64, lost as f64 / runs.max(1) as f64)
+    }
+
+    #[test]
+    fn bursts_keep_the_loss_fraction_and_last_as_long_as_asked() {
+        // Independent: runs about 1 / (1 − p) long.
+        let (fraction, run) = losses(&mut radio(0.2, 0.0, 0.0), 200_000);
+        assert!((fraction - 0.2).abs() < 0.005, "{fraction}");
+        assert!((run - 1.25).abs() < 0.05, "{run}");
+        // Bursts of 0.5 s at T = 0.1 s: five messages on average, the same 20 % lost.
+        let (fraction, run) = losses(&mut radio(0.2, 0.5, 0.0), 200_000);
+        assert!((fraction - 0.2).abs() < 0.01, "{fraction}");
+        assert!((run - 5.0).abs() < 0.25, "{run}");
+    }
+
+    #[test]
+    fn delays_are_the_fixed_part_plus_a_bounded_jitter() {
+        let mut r = radio(0.0, 0.0, 0.1);
+        let mut loss_rng = SimRng::derive(3, MESSAGE_STREAM);
+        let delays: Vec<f64> = (0..10_000)
+            .map(|_| r.carry(0, 1, &mut loss_rng).unwrap())
+            .collect();
+        assert!(delays.iter().all(|d| (0.2..0.3).contains(d)));
+        let mean = delays.iter().sum::<f64>() / delays.len() as f64;
+        assert!((mean - 0.25).abs() < 0.005, "{mean}");
     }
 }
