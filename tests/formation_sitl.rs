@@ -66,6 +66,11 @@ impl Drop for Swarm {
 /// Three vehicles of the stacks `kinds` (PX4 on UDP, ArduPilot on TCP, as each stack's SITL
 /// serves its MAVLink).
 fn start_swarm(dir: &Path, kinds: [&str; 3]) -> Swarm {
+    start_swarm_with(dir, kinds, &[])
+}
+
+/// [`start_swarm`] with more simulator options (`extra`).
+fn start_swarm_with(dir: &Path, kinds: [&str; 3], extra: &[&str]) -> Swarm {
     let tags: Vec<PathBuf> = (1..=3).map(|i| dir.join(format!("tag{i}"))).collect();
     let truth = dir.join("truth.csv");
     let sinks: Vec<UdpSocket> = (0..3)
@@ -110,6 +115,7 @@ fn start_swarm(dir: &Path, kinds: [&str; 3]) -> Swarm {
     for (i, kind) in kinds.iter().enumerate().skip(1) {
         command.args(["--vehicle-autopilot", &format!("{}={kind}", i + 1)]);
     }
+    command.args(extra);
     for sink in &sinks {
         command
             .arg("--udp-remote")
@@ -320,9 +326,30 @@ fn a_mixed_fleet_forms_up_like_a_single_stack_one() {
     form_up("formup-mixed", ["px4", "ardupilot", "px4"]);
 }
 
+/// A radio that loses a fifth of the broadcasts and delivers the rest 200–250 ms late.
+#[test]
+fn a_lossy_late_radio_keeps_the_formation_within_tolerance() {
+    form_up_with(
+        "formup-radio",
+        ["px4", "px4", "px4"],
+        &[
+            "--radio-loss-pct",
+            "20",
+            "--radio-delay-ms",
+            "200",
+            "--radio-jitter-ms",
+            "50",
+        ],
+    );
+}
+
 fn form_up(name: &str, kinds: [&str; 3]) {
+    form_up_with(name, kinds, &[]);
+}
+
+fn form_up_with(name: &str, kinds: [&str; 3], extra: &[&str]) {
     let dir = temp_dir(name);
-    let swarm = start_swarm(&dir, kinds);
+    let swarm = start_swarm_with(&dir, kinds, extra);
     let config = mission(&dir);
     let started = Instant::now();
     // WHEN each vehicle's companion runs its own agent of the shared mission
@@ -362,7 +389,7 @@ fn form_up(name: &str, kinds: [&str; 3]) {
         worst = worst.max(max);
     }
     println!(
-        "formation e2e {kinds:?}: all in formation {formed_s:.1} s after start; worst true error over the next 10 s {worst:.3} m ({})",
+        "formation e2e {kinds:?} {extra:?}: all in formation {formed_s:.1} s after start; worst true error over the next 10 s {worst:.3} m ({})",
         report.join("; ")
     );
     assert!(
