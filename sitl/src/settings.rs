@@ -12,7 +12,9 @@ use serde::Deserialize;
 use crate::autopilot::AutopilotKind;
 use crate::uwb::UwbProtocol;
 
+mod endpoints;
 mod values;
+use endpoints::{endpoints, gcs_endpoints, vehicle_autopilots};
 pub use values::{Pair, Vec3, Window};
 use values::{parse_pair, parse_vec3, parse_window};
 
@@ -421,14 +423,6 @@ fn check(
     }
 }
 
-fn offset_port(addr: SocketAddr, by: usize) -> SocketAddr {
-    let mut a = addr;
-    if a.port() != 0 {
-        a.set_port(a.port().saturating_add(by as u16));
-    }
-    a
-}
-
 impl Settings {
     /// Reads `--config` (if any) and merges it under the command line.
     pub fn from_cli(cli: Cli) -> Result<Self, SettingsError> {
@@ -567,98 +561,6 @@ fn clock(cli: &Cli, file: &SitlFile) -> Result<(f64, f64, Option<f64>), Settings
         None => None,
     };
     Ok((speedup, step_s, duration_s))
-}
-
-/// Each vehicle's stack: `default`, except where `--vehicle-autopilot N=KIND` names another.
-fn vehicle_autopilots(
-    cli: &Cli,
-    default: AutopilotKind,
-    vehicles: usize,
-) -> Result<Vec<AutopilotKind>, SettingsError> {
-    let mut kinds = vec![default; vehicles];
-    for item in &cli.vehicle_autopilot {
-        let invalid = |reason| SettingsError::Invalid {
-            key: "vehicle_autopilot",
-            value: item.clone(),
-            reason,
-        };
-        let (n, kind) = item
-            .split_once('=')
-            .ok_or(invalid("expected N=px4 or N=ardupilot"))?;
-        let n: usize = n
-            .trim()
-            .parse()
-            .map_err(|_| invalid("N must be a vehicle number"))?;
-        let slot = n
-            .checked_sub(1)
-            .and_then(|i| kinds.get_mut(i))
-            .ok_or(invalid("no such vehicle"))?;
-        *slot = match kind.trim() {
-            "px4" => AutopilotKind::Px4,
-            "ardupilot" => AutopilotKind::Ardupilot,
-            _ => return Err(invalid("KIND must be px4 or ardupilot")),
-        };
-    }
-    Ok(kinds)
-}
-
-/// One MAVLink endpoint per vehicle, on the transport its stack's SITL uses by default (PX4:
-/// UDP, ArduPilot: TCP) unless one is forced for all.
-fn endpoints(cli: &mut Cli, file: &SitlFile, autopilots: &[AutopilotKind]) -> Vec<Endpoint> {
-    let forced = cli.transport.or(file.transport);
-    let transport_of = |kind: AutopilotKind| {
-        forced.unwrap_or(match kind {
-            AutopilotKind::Px4 => TransportKind::Udp,
-            AutopilotKind::Ardupilot => TransportKind::Tcp,
-        })
-    };
-    let local = |port: u16| SocketAddr::from(([127, 0, 0, 1], port));
-    let udp_remotes = if cli.udp_remote.is_empty() {
-        vec![file.udp_remote.unwrap_or(local(14540))]
-    } else {
-        std::mem::take(&mut cli.udp_remote)
-    };
-    let udp_bind = cli.udp_bind.or(file.udp_bind).unwrap_or(local(14580));
-    let tcp_listen = cli.tcp_listen.or(file.tcp_listen).unwrap_or(local(5760));
-    (0..autopilots.len())
-        .map(|i| match transport_of(autopilots[i]) {
-            TransportKind::Udp => Endpoint::Udp {
-                bind: offset_port(udp_bind, i),
-                remote: udp_remotes
-                    .get(i)
-                    .copied()
-                    .unwrap_or_else(|| offset_port(udp_remotes[0], i)),
-            },
-            TransportKind::Tcp => Endpoint::Tcp {
-                listen: offset_port(tcp_listen, 10 * i),
-            },
-        })
-        .collect()
-}
-
-/// PX4 SITL's ground-station links (`px4-rc.mavlink`: `mavlink start -u 18570+i … -f`), one
-/// per vehicle, all sending to the one ground station; only beside UDP onboard links (an
-/// ArduPilot TCP port already serves a ground station and a companion at once).
-fn gcs_endpoints(cli: &Cli, onboard: &[Endpoint]) -> Result<Vec<Endpoint>, SettingsError> {
-    let Some(remote) = cli.gcs_udp_remote else {
-        return Ok(Vec::new());
-    };
-    if onboard.iter().any(|e| matches!(e, Endpoint::Tcp { .. })) {
-        return Err(SettingsError::Invalid {
-            key: "gcs_udp_remote",
-            value: remote.to_string(),
-            reason: "needs the UDP transport: a TCP port serves the ground station already",
-        });
-    }
-    let bind = cli
-        .gcs_udp_bind
-        .unwrap_or(SocketAddr::from(([127, 0, 0, 1], 18570)));
-    Ok((0..onboard.len())
-        .map(|i| Endpoint::Udp {
-            bind: offset_port(bind, i),
-            remote,
-        })
-        .collect())
 }
 
 fn positive(v: f64) -> bool {

@@ -109,29 +109,7 @@ impl MissionControl {
             }
             agent.last_hold = output.hold;
         }
-        let separation = output.separation.map(|s| (s.peer, s.backing_off));
-        if separation != agent.last_separation {
-            match output.separation {
-                Some(s) => out.announce(
-                    Severity::Warning,
-                    format!(
-                        "separation guard: in-neighbour {} at {:.2} m: {}",
-                        s.peer,
-                        s.range_m,
-                        if s.backing_off {
-                            "backing off"
-                        } else {
-                            "holding (no direction to back off in yet)"
-                        }
-                    ),
-                ),
-                None => out.announce(
-                    Severity::Info,
-                    "separation restored: flying the law".to_owned(),
-                ),
-            }
-            agent.last_separation = separation;
-        }
+        announce_separation(agent, output.separation, out);
         let broadcast = wire_state(&output.broadcast);
         agent.last_broadcast = Some(broadcast);
         out.sends.push(Outgoing::FormationState(broadcast));
@@ -166,5 +144,36 @@ impl MissionControl {
             flight.engaged_at_s = None;
             self.enter(State::InFormation(*flight), out);
         }
+    }
+}
+
+/// The separation guard, when it takes over from the law and when it lets go.
+fn announce_separation(
+    agent: &mut Agent,
+    guard: Option<crate::formation::separation::SeparationGuardActive>,
+    out: &mut Out,
+) {
+    let separation = guard.map(|s| (s.peer, s.backing_off));
+    if separation != agent.last_separation {
+        match guard {
+            Some(s) => out.announce(
+                Severity::Warning,
+                format!(
+                    "separation guard: in-neighbour {} at {:.2} m: {}",
+                    s.peer,
+                    s.range_m,
+                    if s.backing_off {
+                        "backing off"
+                    } else {
+                        "holding (no direction to back off in yet)"
+                    }
+                ),
+            ),
+            None => out.announce(
+                Severity::Info,
+                "separation restored: flying the law".to_owned(),
+            ),
+        }
+        agent.last_separation = separation;
     }
 }
