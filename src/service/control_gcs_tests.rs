@@ -46,6 +46,15 @@ fn command(b: &mut Bench, command: u16, param1: f32) {
     request_from(b, GCS, 191, GcsRequest::Command { command, param1 });
 }
 
+/// Queues a PARAM_SET of `name` to rangedock from the ground station.
+fn set_param(b: &mut Bench, name: &str, value: f32) {
+    let request = GcsRequest::ParamSet {
+        name: name.to_owned(),
+        value,
+    };
+    request_from(b, GCS, 191, request);
+}
+
 /// The COMMAND_ACKs of a period: (to, command, result).
 fn acks(out: &TickOutput) -> Vec<((u8, u8), u16, AckResult)> {
     out.sends
@@ -290,15 +299,7 @@ fn the_parameter_list_has_every_applicable_parameter_once_in_index_order() {
 fn a_parameter_set_before_flight_applies_now_and_is_persisted() {
     let mut b = bench("engage = \"pilot\"");
     b.tick();
-    request_from(
-        &mut b,
-        GCS,
-        191,
-        GcsRequest::ParamSet {
-            name: "RD_SPEED_MAX".into(),
-            value: 0.3,
-        },
-    );
+    set_param(&mut b, "RD_SPEED_MAX", 0.3);
     let out = b.tick();
     assert_eq!(param_values(&out)[0].1, 0.3);
     let overlay = out.overlay.clone().expect("the overlay is rewritten");
@@ -320,24 +321,8 @@ fn a_parameter_set_before_flight_applies_now_and_is_persisted() {
 fn a_refused_parameter_set_keeps_the_value_and_names_the_rule() {
     let mut b = bench("engage = \"pilot\"");
     b.tick();
-    request_from(
-        &mut b,
-        GCS,
-        191,
-        GcsRequest::ParamSet {
-            name: "RD_FENCE_M".into(),
-            value: -1.0,
-        },
-    );
-    request_from(
-        &mut b,
-        GCS,
-        191,
-        GcsRequest::ParamSet {
-            name: "RD_ON_DOCKED".into(),
-            value: 2.0,
-        },
-    );
+    set_param(&mut b, "RD_FENCE_M", -1.0);
+    set_param(&mut b, "RD_ON_DOCKED", 2.0);
     let out = b.tick();
     let values = param_values(&out);
     assert_eq!(values[0].0, "RD_FENCE_M");
@@ -354,15 +339,7 @@ fn a_refused_parameter_set_keeps_the_value_and_names_the_rule() {
 #[test]
 fn a_parameter_set_while_docking_is_saved_for_the_next_start_not_applied() {
     let mut b = docking_after_start("");
-    request_from(
-        &mut b,
-        GCS,
-        191,
-        GcsRequest::ParamSet {
-            name: "RD_SPEED_MAX".into(),
-            value: 0.3,
-        },
-    );
+    set_param(&mut b, "RD_SPEED_MAX", 0.3);
     let out = b.healthy(PX4_OFFBOARD, true);
     assert_eq!(param_values(&out)[0].1, 0.3);
     assert!(out.overlay.is_some());
