@@ -8,6 +8,40 @@
 
 use mavlink::dialects::common::MavMessage;
 
+/// How often (simulation seconds) the relay's running totals are logged.
+const REPORT_EVERY_S: f64 = 2.0;
+
+/// The relay's running totals, logged every [`REPORT_EVERY_S`] and at the end, so that a
+/// bench can read the shared radio's load (broadcasts per second) from the SITL's log.
+#[derive(Debug, Default)]
+pub struct RelayCount {
+    /// Broadcasts the companions sent (one radio transmission each).
+    pub broadcasts: u64,
+    /// Copies handed to the other vehicles' links (after loss).
+    pub copies: u64,
+    next_report_s: f64,
+}
+
+impl RelayCount {
+    /// Logs the totals if a report is due at simulation time `now_s`.
+    pub fn report_if_due(&mut self, now_s: f64) {
+        if now_s + 1e-9 >= self.next_report_s {
+            self.next_report_s = now_s + REPORT_EVERY_S;
+            self.report(now_s);
+        }
+    }
+
+    /// Logs the totals.
+    pub fn report(&self, now_s: f64) {
+        tracing::info!(
+            time_s = now_s,
+            broadcasts = self.broadcasts,
+            copies = self.copies,
+            "mesh relay totals"
+        );
+    }
+}
+
 /// Whether a message that arrived on one vehicle's link goes to every other vehicle's link
 /// (and not to that vehicle's autopilot).
 pub fn is_relayed(message: &MavMessage) -> bool {

@@ -389,6 +389,7 @@ struct Sim<'a> {
     garbage_rng: SimRng,
     faults: FaultProgress,
     truth: Option<TruthCsv>,
+    relayed: crate::mesh::RelayCount,
 }
 
 /// Runs the simulator until `duration_s` (if set) elapses in simulation time.
@@ -421,6 +422,7 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
         garbage_rng: SimRng::derive(settings.seed, RNG_STREAM_GARBAGE),
         faults: FaultProgress::default(),
         truth,
+        relayed: crate::mesh::RelayCount::default(),
     };
     loop {
         let target_s = started.elapsed().as_secs_f64() * settings.speedup;
@@ -461,7 +463,9 @@ impl Sim<'_> {
         if let Some(truth) = &mut self.truth {
             truth.record(now, &self.world);
         }
+        self.relayed.report_if_due(now);
         if self.settings.duration_s.is_some_and(|d| now >= d) {
+            self.relayed.report(now);
             tracing::info!(time_s = now, "duration reached, stopping");
             return true;
         }
@@ -678,10 +682,12 @@ impl Sim<'_> {
         if let Some(slot) = self.slots.get_mut(vehicle) {
             slot.link.observe_sender(from);
         }
+        self.relayed.broadcasts += 1;
         for (k, other) in self.slots.iter_mut().enumerate() {
             if k == vehicle || (loss > 0.0 && self.loss_rng.bernoulli(loss)) {
                 continue;
             }
+            self.relayed.copies += 1;
             other.link.send(header, message);
         }
     }
