@@ -11,7 +11,7 @@ use mavlink::dialects::common::MavMessage;
 /// How often (simulation seconds) the relay's running totals are logged.
 const REPORT_EVERY_S: f64 = 2.0;
 
-/// The relay's running totals, logged every [`REPORT_EVERY_S`] and at the end, so that a
+/// The relay's running totals, logged every `REPORT_EVERY_S` and at the end, so that a
 /// bench can read the shared radio's load (broadcasts per second) from the SITL's log.
 #[derive(Debug, Default)]
 pub struct RelayCount {
