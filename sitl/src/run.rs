@@ -402,6 +402,7 @@ struct Sim<'a> {
     radio_rng: SimRng,
     /// Relayed broadcasts still on their way (with a radio latency set).
     on_the_air: Vec<OnTheAir>,
+    relayed: crate::mesh::RelayCount,
 }
 
 /// Runs the simulator until `duration_s` (if set) elapses in simulation time.
@@ -436,6 +437,7 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
         truth,
         radio_rng: SimRng::derive(settings.seed, RNG_STREAM_RADIO),
         on_the_air: Vec::new(),
+        relayed: crate::mesh::RelayCount::default(),
     };
     loop {
         let target_s = started.elapsed().as_secs_f64() * settings.speedup;
@@ -477,7 +479,9 @@ impl Sim<'_> {
         if let Some(truth) = &mut self.truth {
             truth.record(now, &self.world);
         }
+        self.relayed.report_if_due(now);
         if self.settings.duration_s.is_some_and(|d| now >= d) {
+            self.relayed.report(now);
             tracing::info!(time_s = now, "duration reached, stopping");
             return true;
         }
@@ -696,10 +700,12 @@ impl Sim<'_> {
         }
         let faults = &self.settings.faults;
         let now = self.world.time_s();
+        self.relayed.broadcasts += 1;
         for (k, other) in self.slots.iter_mut().enumerate() {
             if k == vehicle || (loss > 0.0 && self.loss_rng.bernoulli(loss)) {
                 continue;
             }
+            self.relayed.copies += 1;
             if faults.radio_delay_s == 0.0 && faults.radio_jitter_s == 0.0 {
                 other.link.send(header, message);
                 continue;
