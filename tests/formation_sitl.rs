@@ -69,26 +69,38 @@ fn start_swarm(dir: &Path, kinds: [&str; 3]) -> Swarm {
     start_swarm_with(dir, kinds, &[])
 }
 
+/// The shipped mission's [sim] starts, 2 m apart; vehicle 3 cannot range to the landmark: it
+/// needs its neighbours.
+const THREE: [&str; 8] = [
+    "--start-m",
+    "0,0,0",
+    "--start-m",
+    "0,-2,0",
+    "--start-m",
+    "-2,0,0",
+    "--uwb-blocked",
+    "3-0",
+];
+
 /// [`start_swarm`] with more simulator options (`extra`).
 fn start_swarm_with(dir: &Path, kinds: [&str; 3], extra: &[&str]) -> Swarm {
-    let tags: Vec<PathBuf> = (1..=3).map(|i| dir.join(format!("tag{i}"))).collect();
+    let mut args = THREE.to_vec();
+    args.extend_from_slice(extra);
+    start_vehicles(dir, &kinds, &args)
+}
+
+/// One vehicle per entry of `kinds`, with the simulator options `args` (starts among them).
+fn start_vehicles(dir: &Path, kinds: &[&str], args: &[&str]) -> Swarm {
+    let n = kinds.len();
+    let tags: Vec<PathBuf> = (1..=n).map(|i| dir.join(format!("tag{i}"))).collect();
     let truth = dir.join("truth.csv");
-    let sinks: Vec<UdpSocket> = (0..3)
+    let sinks: Vec<UdpSocket> = (0..n)
         .map(|_| UdpSocket::bind("127.0.0.1:0").unwrap())
         .collect();
     let mut command = Command::new(sitl_binary());
     command
-        .args(["--autopilot", kinds[0], "--vehicles", "3", "--seed", "7"])
-        .args(["--landmark-m", "5,5,0"])
-        // The mission's [sim] starts: 2 m apart.
-        .args([
-            "--start-m",
-            "0,0,0",
-            "--start-m",
-            "0,-2,0",
-            "--start-m",
-            "-2,0,0",
-        ])
+        .args(["--autopilot", kinds[0], "--vehicles", &n.to_string()])
+        .args(["--seed", "7", "--landmark-m", "5,5,0"])
         // Realistic UWB: σ = 0.1 m with 2 % NLOS outliers of +1…5 m on every pair.
         .args(["--uwb-noise-std-m", "0.1", "--uwb-outlier-prob", "0.02"])
         // Each flight controller's position estimate as the mission assumes: 5 mm white,
@@ -100,8 +112,6 @@ fn start_swarm_with(dir: &Path, kinds: [&str; 3], extra: &[&str]) -> Swarm {
             "--pos-drift-m-per-sqrt-s",
             "0.005",
         ])
-        // Vehicle 3 cannot range to the landmark: it needs its neighbours.
-        .args(["--uwb-blocked", "3-0"])
         .args(["--udp-bind", "127.0.0.1:0", "--tcp-listen", "127.0.0.1:0"])
         .arg("--truth-out")
         .arg(&truth)
@@ -115,7 +125,7 @@ fn start_swarm_with(dir: &Path, kinds: [&str; 3], extra: &[&str]) -> Swarm {
     for (i, kind) in kinds.iter().enumerate().skip(1) {
         command.args(["--vehicle-autopilot", &format!("{}={kind}", i + 1)]);
     }
-    command.args(extra);
+    command.args(args);
     for sink in &sinks {
         command
             .arg("--udp-remote")
@@ -130,7 +140,7 @@ fn start_swarm_with(dir: &Path, kinds: [&str; 3], extra: &[&str]) -> Swarm {
             panic!("{e}");
         }
     };
-    let mut urls = vec![String::new(); 3];
+    let mut urls = vec![String::new(); n];
     for e in endpoints {
         if let Some(url) = urls.get_mut(usize::from(e.vehicle).wrapping_sub(1)) {
             *url = match e.remote {
@@ -582,4 +592,63 @@ fn a_vehicle_that_lands_ends_its_followers_missions_cleanly() {
     // Agent 1 is agent 2's peer, not its follower: it keeps flying.
     assert!(agents[0].has("rangedock run --agent"));
     assert!(!agents[0].text().contains("ended its mission"));
+}
+
+/// The guard in the SITL: two services whose targets make their vehicles' paths cross
+/// (leader 1 from (−3, 8) to p* + (8, 3), follower 2, ranging the leader, from (8, −3) to
+/// p* + (3, 8): the straight paths meet at (8, 8)), with a 3 m guard. (Without it the two
+/// came 2.12 m close in this SITL run: their take-offs put them at the crossing at slightly
+/// different times, so a 2 m guard would not be tested.)
+#[test]
+fn crossing_paths_in_the_sitl_keep_the_guard_distance() {
+    const GUARD_M: f64 = 3.0;
+    let dir = temp_dir("crossing");
+    let args = ["--start-m", "-3,8,0", "--start-m", "8,-3,0"];
+    let swarm = start_vehicles(&dir, &["px4", "px4"], &args);
+    let shipped = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("config/realistic-formation-2d.toml"),
+    )
+    .unwrap();
+    let (head, _) = shipped.split_once("[[agents]]").unwrap();
+    let text = format!(
+        "{head}[[agents]]\nid = 1\noffset_m = [8.0, 3.0]\nexcitation_period_steps = 24\n\
+         neighbors = [{{ id = 0, weight = 0.25 }}]\n\n[[agents]]\nid = 2\n\
+         offset_m = [3.0, 8.0]\nexcitation_period_steps = 36\n\
+         neighbors = [{{ id = 0, weight = 0.25 }}, {{ id = 1, weight = 0.25 }}]\n\n\
+         [formation]\nmin_separation_m = {GUARD_M}\n\n[uwb]\nprotocol = \"nlink\"\n\n\
+         [service]\nengage = \"auto\"\ntakeoff_alt_m = 2.5\ndocked_threshold_m = 0.2\n\
+         docked_hold_s = 3.0\n"
+    );
+    let config = dir.join("crossing.toml");
+    std::fs::write(&config, text).unwrap();
+    let mut agents: Vec<Agent> = (1..=2)
+        .map(|id| Agent::start(&dir, &config, &swarm, id))
+        .collect();
+    wait_all(&mut agents, "in formation", Duration::from_secs(120));
+    // The closest the two vehicles came, by the simulator's truth (10 Hz rows, per vehicle).
+    let rows = truth_rows(&swarm.truth);
+    let at = |v: usize| -> Vec<(f64, [f64; 2])> {
+        rows.iter()
+            .filter(|r| r.1 == v)
+            .map(|r| (r.0, [r.2, r.3]))
+            .collect()
+    };
+    let (one, two) = (at(1), at(2));
+    let closest = one
+        .iter()
+        .filter_map(|(t, p)| {
+            two.iter()
+                .find(|(u, _)| (u - t).abs() < 1e-6)
+                .map(|(_, q)| distance(*p, *q))
+        })
+        .fold(f64::INFINITY, f64::min);
+    let guarded = agents[1]
+        .text()
+        .contains("separation guard: in-neighbour 1");
+    println!("formation e2e crossing: closest {closest:.3} m, guard engaged: {guarded}");
+    assert!(guarded, "the guard never engaged:\n{}", agents[1].text());
+    assert!(
+        closest >= GUARD_M - 0.1,
+        "the vehicles came {closest:.3} m close (guard {GUARD_M} m)"
+    );
 }

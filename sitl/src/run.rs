@@ -403,6 +403,8 @@ struct Sim<'a> {
     /// Relayed broadcasts still on their way (with a radio latency set).
     on_the_air: Vec<OnTheAir>,
     relayed: crate::mesh::RelayCount,
+    /// `--radio-burst-ms`: the relay's losses in bursts.
+    bursts: Option<crate::mesh::BurstChannel>,
 }
 
 /// Runs the simulator until `duration_s` (if set) elapses in simulation time.
@@ -438,6 +440,17 @@ pub fn run(settings: &Settings) -> Result<(), RunError> {
         radio_rng: SimRng::derive(settings.seed, RNG_STREAM_RADIO),
         on_the_air: Vec::new(),
         relayed: crate::mesh::RelayCount::default(),
+        // (A radio that loses everything has no bursts to model: every copy is lost.)
+        bursts: (settings.faults.radio_burst_s > 0.0
+            && settings.faults.radio_loss > 0.0
+            && settings.faults.radio_loss < 1.0)
+            .then(|| {
+                crate::mesh::BurstChannel::new(
+                    settings.faults.radio_loss,
+                    settings.faults.radio_burst_s,
+                    settings.endpoints.len(),
+                )
+            }),
     };
     loop {
         let target_s = started.elapsed().as_secs_f64() * settings.speedup;
@@ -702,7 +715,14 @@ impl Sim<'_> {
         let now = self.world.time_s();
         self.relayed.broadcasts += 1;
         for (k, other) in self.slots.iter_mut().enumerate() {
-            if k == vehicle || (loss > 0.0 && self.loss_rng.bernoulli(loss)) {
+            if k == vehicle {
+                continue;
+            }
+            let lost = match &mut self.bursts {
+                Some(bursts) => bursts.lost(vehicle, k, now, self.radio_rng.uniform()),
+                None => loss > 0.0 && self.loss_rng.bernoulli(loss),
+            };
+            if lost {
                 continue;
             }
             self.relayed.copies += 1;

@@ -161,9 +161,13 @@ pub struct Cli {
     #[arg(long)]
     pub radio_jitter_ms: Option<f64>,
     /// Loss of the relayed broadcasts alone, percent (the vehicles' own links keep
-    /// `--mavlink-loss-pct`) [default: `--mavlink-loss-pct`].
+    /// `--mavlink-loss-pct`) [default: `--mavlink-loss-pct`] …
     #[arg(long)]
     pub radio_loss_pct: Option<f64>,
+    /// … in bursts of this mean length (ms) per sender → receiver pair; 0: each copy on its
+    /// own [default: 0].
+    #[arg(long)]
+    pub radio_burst_ms: Option<f64>,
 
     /// Write every vehicle's true position (t_s,vehicle,n_m,e_m,d_m, true frame) to this CSV at
     /// 10 Hz, flushed per line: the ground truth tests judge docking against.
@@ -320,8 +324,10 @@ pub struct Faults {
     /// Latency of the relayed companion broadcasts: fixed part and uniform jitter (s).
     pub radio_delay_s: f64,
     pub radio_jitter_s: f64,
-    /// Probability of losing one relayed broadcast.
+    /// Probability of losing one relayed broadcast …
     pub radio_loss: f64,
+    /// … in bursts of this mean length (s); 0: independently.
+    pub radio_burst_s: f64,
 }
 
 /// UWB tag emulator settings.
@@ -704,6 +710,12 @@ fn faults(cli: &mut Cli, file: &mut SitlFile) -> Result<Faults, SettingsError> {
             |v| (0.0..=100.0).contains(&v),
             "must be in [0, 100]",
         )? / 100.0,
+        radio_burst_s: check(
+            "radio_burst_ms",
+            cli.radio_burst_ms.unwrap_or(0.0),
+            |v| (0.0..=60_000.0).contains(&v),
+            "must be in [0, 60000]",
+        )? / 1000.0,
     })
 }
 
