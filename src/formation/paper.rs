@@ -227,14 +227,8 @@ impl PaperAgent {
             .map(|e| {
                 let track = self.clock.inbox.track(e.peer);
                 NeighborGeometry {
-                    peer: e.peer,
                     relative_m: Some(e.p_hat_m()),
-                    odometry_relative_m: track
-                        .and_then(|tr| tr.position_at(t))
-                        .map(|s_j| dimension.project(self.position_m - s_j)),
-                    velocity_m_s: track
-                        .and_then(|tr| tr.latest())
-                        .map_or(Ned::zeros(), |l| dimension.project(l.velocity_m_s)),
+                    ..NeighborGeometry::heard(e.peer, track, t, self.position_m, dimension)
                 }
             })
             .collect();

@@ -272,18 +272,12 @@ impl RobustAgent {
             .filter(|e| !e.peer.is_landmark())
             .map(|e| {
                 let track = self.clock.inbox.track(e.peer);
-                let odometry_relative_m = track
-                    .and_then(|tr| tr.position_at(t))
-                    .map(|s_j| dimension.project(self.position_m - s_j));
+                let heard = NeighborGeometry::heard(e.peer, track, t, self.position_m, dimension);
                 NeighborGeometry {
-                    peer: e.peer,
                     relative_m: e
                         .frame_offset
-                        .and_then(|(offset, _)| Some(odometry_relative_m? + offset)),
-                    odometry_relative_m,
-                    velocity_m_s: track
-                        .and_then(|tr| tr.latest())
-                        .map_or(Ned::zeros(), |l| dimension.project(l.velocity_m_s)),
+                        .and_then(|(offset, _)| Some(heard.odometry_relative_m? + offset)),
+                    ..heard
                 }
             })
             .collect();

@@ -76,6 +76,30 @@ pub(crate) struct NeighborGeometry {
     pub velocity_m_s: Ned,
 }
 
+impl NeighborGeometry {
+    /// What the neighbour's broadcasts tell at `t_s`: s^i − s^j(t) from its track and our own
+    /// odometry position `own_m`, and its last velocity, in the mission's dimension; the law
+    /// adds its own p̂^ij.
+    pub(crate) fn heard(
+        peer: NodeId,
+        track: Option<&super::neighbor::NeighborTrack>,
+        t_s: f64,
+        own_m: Ned,
+        dimension: Dimension,
+    ) -> Self {
+        Self {
+            peer,
+            relative_m: None,
+            odometry_relative_m: track
+                .and_then(|tr| tr.position_at(t_s))
+                .map(|s_j| dimension.project(own_m - s_j)),
+            velocity_m_s: track
+                .and_then(|tr| tr.latest())
+                .map_or(Ned::zeros(), |l| dimension.project(l.velocity_m_s)),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct RangeRecord {
     time_s: f64,

@@ -1106,6 +1106,15 @@ impl AgentBench {
         });
     }
 
+    /// `periods` periods under OFFBOARD of a follower hearing agent 1 (range 4 m, fresh states).
+    fn follow_in_offboard(&mut self, periods: usize) {
+        for _ in 0..periods {
+            self.range(7, 4.0);
+            self.neighbour_state();
+            self.tick(PX4_OFFBOARD, true);
+        }
+    }
+
     /// One period of our own healthy vehicle (heartbeat, position) with the tag's ranges.
     fn tick(&mut self, custom_mode: u32, armed: bool) -> TickOutput {
         self.heartbeat_from(self.system_id, custom_mode, armed);
@@ -1183,11 +1192,7 @@ fn a_formation_agent_broadcasts_its_state_every_step_it_flies_and_only_then() {
 #[test]
 fn a_follower_flies_on_fresh_neighbour_states_and_holds_when_they_stop() {
     let mut b = AgentBench::new(1);
-    for _ in 0..60 {
-        b.range(7, 4.0);
-        b.neighbour_state();
-        b.tick(PX4_OFFBOARD, true);
-    }
+    b.follow_in_offboard(60);
     assert_eq!(b.control.phase(), Phase::Docking);
     // Flying: the law's velocity, the neighbour state 100 s "old" on its sender's clock
     // notwithstanding (clocks are aligned by the smallest latency).
@@ -1779,11 +1784,7 @@ fn an_agent_whose_mission_ends_says_so_and_its_follower_ends_with_on_abort() {
     // Agent 2 flies on agent 1's states; the announcement ends its mission with on_abort
     // (its vehicle is armed: the hold is asked for), not a hold that waits for agent 1.
     let mut b = AgentBench::new(1);
-    for _ in 0..60 {
-        b.range(7, 4.0);
-        b.neighbour_state();
-        b.tick(PX4_OFFBOARD, true);
-    }
+    b.follow_in_offboard(60);
     assert_eq!(b.control.phase(), Phase::Docking);
     b.range(7, 4.0);
     b.event(VehicleEvent::FormationState {

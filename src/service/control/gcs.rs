@@ -113,7 +113,7 @@ impl MissionControl {
     fn on_gcs_command(&mut self, now: f64, to: (u8, u8), command: u16, param1: f32, out: &mut Out) {
         let (result, level, text) = match command {
             CMD_START => self.gcs_start(now),
-            CMD_ABORT => self.gcs_abort(now, out),
+            CMD_ABORT => self.gcs_abort(),
             CMD_PAUSE => self.gcs_pause(param1),
             _ => (
                 AckResult::Unsupported,
@@ -184,7 +184,7 @@ impl MissionControl {
     }
 
     /// MAV_CMD_USER_2: always accepted; what it ends is done by [`Self::abort_now`].
-    fn gcs_abort(&mut self, _now: f64, _out: &mut Out) -> (AckResult, Severity, String) {
+    fn gcs_abort(&self) -> (AckResult, Severity, String) {
         let text = if self.vehicle.is_engaged() && self.flies_the_vehicle() {
             format!(
                 "abort from the ground station: on_abort = {}",
