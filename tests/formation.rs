@@ -365,3 +365,25 @@ fn the_formation_is_an_equilibrium_of_the_papers_law() {
         }
     }
 }
+
+/// `formation.align_neighbor_states`: with 300 ms of radio latency, carrying each late
+/// neighbour state to the step's time keeps the paper's noise-free formation far tighter than
+/// using the states as received (`cargo bench --bench radio`: 0.28 against 0.54 m).
+#[test]
+fn aligning_late_neighbour_states_is_what_keeps_a_late_radio_cheap() {
+    let late = |align: bool| {
+        let text = format!("{PAPER_2D}\n[formation]\nalign_neighbor_states = {align}\n");
+        let m = mission(&text, "paper");
+        let mut world = m.sim.clone().unwrap();
+        world.message_delay_s = 0.3;
+        let o = sim::run(&m, &world).unwrap();
+        let agent_3 = o.metrics().into_iter().find(|a| a.id == NodeId(3)).unwrap();
+        agent_3.rms_error_last_60s_m
+    };
+    let (aligned, received) = (late(true), late(false));
+    println!("agent 3, 300 ms late: aligned {aligned:.3} m, as received {received:.3} m");
+    assert!(
+        aligned < 0.6 * received,
+        "aligned {aligned} m, as received {received} m"
+    );
+}

@@ -206,3 +206,15 @@ fn the_separation_guard_distance_is_optional_positive_and_finite() {
     let err = FormationMission::from_toml_str(&unknown).unwrap_err();
     assert!(err.to_string().contains("min_distance_m"), "{err}");
 }
+
+#[test]
+fn aligning_neighbour_states_is_on_unless_the_mission_turns_it_off() {
+    let m = FormationMission::from_toml_str(PAPER_2D).unwrap();
+    assert!(m.agents.iter().all(|a| a.align_neighbor_states));
+    let off = format!("{PAPER_2D}\n[formation]\nalign_neighbor_states = false\n");
+    let m = FormationMission::from_toml_str(&off).unwrap();
+    assert!(m.agents.iter().all(|a| !a.align_neighbor_states));
+    let wrong = format!("{PAPER_2D}\n[formation]\nalign_neighbor_states = \"no\"\n");
+    let err = FormationMission::from_toml_str(&wrong).unwrap_err();
+    assert!(err.to_string().contains("align_neighbor_states"), "{err}");
+}

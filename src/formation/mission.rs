@@ -30,6 +30,7 @@
 //! message_loss_burst_s = 0.0    # … in bursts this long on average (0: independently)
 //! [formation]                   # optional
 //! min_separation_m = 2.0        # the separation guard (see `crate::formation::separation`)
+//! align_neighbor_states = true  # carry late neighbour states to the time they are used
 //! ```
 //!
 //! The shared sections are checked by the docking mission's own validation (once per agent,
@@ -375,6 +376,7 @@ fn build(
 ) -> Result<FormationMission, MissionError> {
     let (dimension, neighbor_timeout_s) = formation_header(&file)?;
     let min_separation_m = file.formation.min_separation_m()?;
+    let align_neighbor_states = file.formation.align_neighbor_states();
     let n = dimension.n();
     if file.agents.is_empty() {
         return Err(invalid(
@@ -406,6 +408,7 @@ fn build(
     let mut warnings = connect_neighbors(&mut agents, &file, n);
     for agent in &mut agents {
         agent.min_separation_m = min_separation_m;
+        agent.align_neighbor_states = align_neighbor_states;
     }
     if let Some(min_separation_m) = min_separation_m {
         warnings.extend(separation::warnings(&agents, min_separation_m));
@@ -488,6 +491,7 @@ fn agent_laws(
             neighbors: Vec::new(),
             neighbor_timeout_s,
             min_separation_m: None,
+            align_neighbor_states: true,
         });
     }
     let Some(estimator) = estimator else {

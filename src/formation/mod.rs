@@ -109,6 +109,12 @@ pub struct AgentParams {
     /// `formation.min_separation_m` (m): the distance below which the separation guard backs
     /// this agent off its vehicle in-neighbours; `None` = no guard, the law alone.
     pub min_separation_m: Option<f64>,
+    /// `formation.align_neighbor_states` (default true): a neighbour's state is carried to the
+    /// time it is used — the paper law extrapolates the newest state with the velocity it
+    /// broadcast, the robust law interpolates between the states around each range's time
+    /// (waiting for the later one). False uses the newest state as received: the switch that
+    /// measures what alignment buys under a late radio (`cargo bench --bench radio`).
+    pub align_neighbor_states: bool,
 }
 
 impl AgentParams {

@@ -123,12 +123,19 @@ impl PaperAgent {
         }
         let phi_i = std::mem::take(&mut self.pending_m);
 
-        // Step 1: neighbour positions and estimates aligned to t_k.
+        // Step 1: neighbour positions and estimates aligned to t_k (or as received).
+        let align = self.params.align_neighbor_states;
         let aligned: Vec<(Ned, Ned)> = self
             .edges
             .iter()
             .map(|e| match self.clock.inbox.track(e.peer) {
                 None => (Ned::zeros(), Ned::zeros()),
+                Some(track) if !align => {
+                    let latest = track.latest();
+                    let position = latest.map(|l| l.position_m).unwrap_or_default();
+                    let q_hat = latest.and_then(|l| l.q_hat_m).unwrap_or_default();
+                    (dimension.project(position), dimension.project(q_hat))
+                }
                 Some(track) => {
                     let latest = track.latest();
                     let position = track.position_at(t).unwrap_or_default();

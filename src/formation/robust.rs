@@ -181,12 +181,17 @@ impl RobustAgent {
             }
         }
         let max_gap_s = self.params.neighbor_timeout_s;
+        let align = self.params.align_neighbor_states;
         for edge in self.edges.iter_mut().filter(|e| !e.peer.is_landmark()) {
             let Some(track) = self.clock.inbox.track(edge.peer) else {
                 continue;
             };
             while let Some(obs) = edge.pending.front().copied() {
-                match track.bracketed_position_at(obs.time_s, max_gap_s) {
+                let aligned = match track.latest() {
+                    Some(latest) if !align => Bracketed::At(latest.position_m),
+                    _ => track.bracketed_position_at(obs.time_s, max_gap_s),
+                };
+                match aligned {
                     Bracketed::Wait => break,
                     // Before the kept history, or inside a silence: cannot be aligned.
                     Bracketed::Never => {

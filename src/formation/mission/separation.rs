@@ -13,9 +13,16 @@ use crate::mission::MissionError;
 pub(super) struct GuardSection {
     #[serde(default)]
     min_separation_m: Option<f64>,
+    /// See [`crate::formation::AgentParams::align_neighbor_states`]; default on.
+    #[serde(default)]
+    align_neighbor_states: Option<bool>,
 }
 
 impl GuardSection {
+    pub(super) fn align_neighbor_states(&self) -> bool {
+        self.align_neighbor_states.unwrap_or(true)
+    }
+
     /// The guard's distance (m): absent = guard off; present, it must be finite and > 0.
     pub(super) fn min_separation_m(&self) -> Result<Option<f64>, MissionError> {
         match self.min_separation_m {
