@@ -30,7 +30,9 @@ fn mission(config: &str, align: bool) -> FormationMission {
 
 /// (worst agent's RMS, agent 3's RMS) over the seeds of one cell.
 fn cell(m: &FormationMission, loss: f64, delay_s: f64) -> (Spread, Spread) {
-    let mut world = m.sim.clone().expect("the mission has a [sim]");
+    let Some(mut world) = m.sim.clone() else {
+        panic!("the mission has no [sim]")
+    };
     world.message_loss_probability = loss;
     world.message_delay_s = delay_s;
     world.message_jitter_s = 0.0;
