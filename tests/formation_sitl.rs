@@ -44,7 +44,7 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// A running 3-vehicle SITL.
+/// A running SITL swarm.
 struct Swarm {
     child: Child,
     /// `udpout:` URL of each vehicle's MAVLink socket.
@@ -175,6 +175,37 @@ fn mission(dir: &Path) -> PathBuf {
     let path = dir.join("formation.toml");
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// The DAG one layer deeper, for the vehicle in its middle: the shipped three agents and a
+/// fourth, 4 m beyond agent 3, that ranges agent 3 alone (landmark ← 1, 2 ← 3 ← 4). Agent 3
+/// has in-neighbours (1, 2) and an out-neighbour (4).
+fn chain_mission(dir: &Path) -> PathBuf {
+    let path = mission(dir);
+    let three = std::fs::read_to_string(&path).unwrap();
+    let (agents, sim) = three.split_once("[sim]").unwrap();
+    let text = format!(
+        "{agents}[[agents]]\nid = 4\noffset_m = [14.0, 0.0]\nexcitation_period_steps = 36\n\
+         neighbors = [{{ id = 3, weight = 0.25 }}]\n\n[sim]{}",
+        sim.replacen(
+            "3 = [-2.0, 0.0] }",
+            "3 = [-2.0, 0.0], 4 = [-2.0, -2.0] }",
+            1
+        )
+    );
+    assert!(
+        text.contains("4 = [-2.0, -2.0]"),
+        "the [sim] starts changed"
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Four vehicles for [`chain_mission`]: vehicles 3 and 4 out of the landmark's range.
+fn start_chain_swarm(dir: &Path, kind: &str) -> Swarm {
+    let mut args = THREE.to_vec();
+    args.extend_from_slice(&["--start-m", "-2,-2,0", "--uwb-blocked", "4-0"]);
+    start_vehicles(dir, &[kind; 4], &args)
 }
 
 /// One vehicle's service.
@@ -435,76 +466,117 @@ fn form_up_with(name: &str, kinds: [&str; 3], extra: &[&str]) {
 
 #[test]
 fn stopping_a_leader_makes_its_follower_hold_not_drift() {
-    leader_stops_then_returns("hold", ["px4", "px4", "px4"], false);
+    let dir = temp_dir("hold");
+    let swarm = start_swarm(&dir, ["px4", "px4", "px4"]);
+    let config = mission(&dir);
+    leader_stops_then_returns(
+        &dir,
+        &swarm,
+        &config,
+        Roles {
+            leader: 1,
+            follower: 3,
+            comes_back: false,
+        },
+    );
 }
 
+/// The vehicle in the middle of a deeper DAG (agent 3 of [`chain_mission`]) lost and regained.
 /// On ArduPilot's TCP port a restarted companion is heard again (PX4's onboard UDP link stays
 /// latched to the first companion's address, as PX4's does: see the SITL's link module), so
 /// the return of a lost vehicle is flown there.
 #[test]
-fn a_leader_that_comes_back_is_followed_again_without_a_restart() {
-    leader_stops_then_returns("return", ["ardupilot", "ardupilot", "ardupilot"], true);
+fn a_mid_dag_vehicle_that_comes_back_is_followed_again_without_a_restart() {
+    let dir = temp_dir("return");
+    let swarm = start_chain_swarm(&dir, "ardupilot");
+    let config = chain_mission(&dir);
+    leader_stops_then_returns(
+        &dir,
+        &swarm,
+        &config,
+        Roles {
+            leader: 3,
+            follower: 4,
+            comes_back: true,
+        },
+    );
 }
 
-fn leader_stops_then_returns(name: &str, kinds: [&str; 3], comes_back: bool) {
-    let dir = temp_dir(name);
-    let swarm = start_swarm(&dir, kinds);
-    let config = mission(&dir);
-    let mut agents: Vec<Agent> = (1..=3)
-        .map(|id| Agent::start(&dir, &config, &swarm, id))
+/// Which service stops, which one follows it, and whether the stopped one comes back.
+struct Roles {
+    leader: usize,
+    follower: usize,
+    comes_back: bool,
+}
+
+fn leader_stops_then_returns(dir: &Path, swarm: &Swarm, config: &Path, roles: Roles) {
+    let Roles {
+        leader,
+        follower,
+        comes_back,
+    } = roles;
+    let (l, f) = (leader - 1, follower - 1);
+    let mut agents: Vec<Agent> = (1..=swarm.urls.len() as u32)
+        .map(|id| Agent::start(dir, config, swarm, id))
         .collect();
     wait_all(
-        &mut agents[2..],
+        &mut agents[f..=f],
         "engaging -> docking",
         Duration::from_secs(90),
     );
-    // Agent 3 on its way: moving at speed towards its place.
+    // The follower on its way: moving at speed towards its place.
     let deadline = Instant::now() + Duration::from_secs(60);
     let mut moving = false;
     while Instant::now() < deadline && !moving {
-        let (t0, p0) = latest(&swarm.truth, 3);
+        let (t0, p0) = latest(&swarm.truth, follower);
         std::thread::sleep(Duration::from_secs(1));
-        let (t1, p1) = latest(&swarm.truth, 3);
+        let (t1, p1) = latest(&swarm.truth, follower);
         moving = t1 > t0 && distance(p0, p1) / (t1 - t0) > 0.3;
     }
-    assert!(moving, "vehicle 3 never moved at > 0.3 m/s");
-    // WHEN agent 1's service stops (its vehicle goes to its own hold)
-    let hold_line = "holding: no fresh state from in-neighbour 1";
-    let holds_before = agents[2].text().matches(hold_line).count();
-    agents[0].stop();
-    // THEN agent 3, whose in-neighbour it was, holds within the neighbour timeout (1 s) …
+    assert!(moving, "vehicle {follower} never moved at > 0.3 m/s");
+    // WHEN the leader's service stops (its vehicle goes to its own hold)
+    let hold_line = format!("holding: no fresh state from in-neighbour {leader}");
+    let holds_before = agents[f].text().matches(&hold_line).count();
+    agents[l].stop();
+    // THEN the follower, whose in-neighbour it was, holds within the neighbour timeout (1 s) …
     let deadline = Instant::now() + Duration::from_secs(5);
-    while agents[2].text().matches(hold_line).count() == holds_before {
+    while agents[f].text().matches(&hold_line).count() == holds_before {
         assert!(
             Instant::now() < deadline,
-            "agent 3 did not hold:\n{}",
-            agents[2].text()
+            "agent {follower} did not hold:\n{}",
+            agents[f].text()
         );
-        assert!(agents[2].has("rangedock run --agent"));
+        assert!(agents[f].has("rangedock run --agent"));
         std::thread::sleep(Duration::from_millis(50));
     }
     // … and stays put: after the velocity lag has died out, it does not drift.
     std::thread::sleep(Duration::from_secs(2));
-    let (t0, p0) = latest(&swarm.truth, 3);
+    let (t0, p0) = latest(&swarm.truth, follower);
     std::thread::sleep(Duration::from_secs(4));
-    let (t1, p1) = latest(&swarm.truth, 3);
+    let (t1, p1) = latest(&swarm.truth, follower);
     let drift = distance(p0, p1);
     println!(
-        "formation e2e: vehicle 3 moved {drift:.3} m in {:.1} s while holding",
+        "formation e2e: vehicle {follower} moved {drift:.3} m in {:.1} s while holding",
         t1 - t0
     );
     assert!(t1 - t0 > 3.0, "the truth stopped being written");
-    assert!(drift < 0.1, "vehicle 3 drifted {drift:.3} m while holding");
+    assert!(
+        drift < 0.1,
+        "vehicle {follower} drifted {drift:.3} m while holding"
+    );
     // Its setpoints are zero horizontal velocity (the 2-D altitude hold may still act).
-    let records = agents[2].records();
+    let records = agents[f].records();
     let last: Vec<&serde_json::Value> = records.iter().rev().take(20).collect();
     assert_eq!(last.len(), 20);
     for r in last {
         let sent = r["sent_m_s"].as_array().expect("a setpoint every period");
         let horizontal = sent[0].as_f64().unwrap().hypot(sent[1].as_f64().unwrap());
-        assert_eq!(horizontal, 0.0, "agent 3 commanded {sent:?} while holding");
+        assert_eq!(
+            horizontal, 0.0,
+            "agent {follower} commanded {sent:?} while holding"
+        );
     }
-    // Agent 2 does not listen to agent 1 and keeps flying.
+    // The agents that do not listen to the leader keep flying (agent 2 in both graphs).
     assert!(
         !agents[1].text().contains("holding:"),
         "agent 2 held:\n{}",
@@ -513,19 +585,19 @@ fn leader_stops_then_returns(name: &str, kinds: [&str; 3], comes_back: bool) {
     if !comes_back {
         return;
     }
-    // WHEN agent 1's service comes back (its vehicle still in the air, in its hold)
-    let resumes_before = agents[2].text().matches("all in-neighbours heard").count();
-    agents[0] = Agent::start(&dir, &config, &swarm, 1);
-    // THEN it takes its vehicle again, and agent 3 resumes the law without a restart.
+    // WHEN the leader's service comes back (its vehicle still in the air, in its hold)
+    let resumes_before = agents[f].text().matches("all in-neighbours heard").count();
+    agents[l] = Agent::start(dir, config, swarm, leader as u32);
+    // THEN it takes its vehicle again, and the follower resumes the law without a restart.
     let deadline = Instant::now() + Duration::from_secs(30);
-    while agents[2].text().matches("all in-neighbours heard").count() == resumes_before {
+    while agents[f].text().matches("all in-neighbours heard").count() == resumes_before {
         assert!(
             Instant::now() < deadline,
-            "agent 3 did not resume:\n{}\nagent 1:\n{}",
-            agents[2].text(),
-            agents[0].text()
+            "agent {follower} did not resume:\n{}\nagent {leader}:\n{}",
+            agents[f].text(),
+            agents[l].text()
         );
-        assert!(agents[2].has("rangedock run --agent"));
+        assert!(agents[f].has("rangedock run --agent"));
         std::thread::sleep(Duration::from_millis(100));
     }
 }
@@ -544,54 +616,57 @@ fn ground_station_command(swarm: &Swarm, vehicle: usize, command: MavMessage) {
     socket.send_to(&frame, address).unwrap();
 }
 
-/// A vehicle that lands ends its mission and says so; its out-neighbour ends its own with
-/// `on_abort` instead of holding for a vehicle that will not come back.
+/// A vehicle in the middle of the DAG (agent 3 of [`chain_mission`]) that lands ends its
+/// mission and says so; its out-neighbour ends its own with `on_abort` instead of holding for a
+/// vehicle that will not come back, and its in-neighbours fly on.
 #[test]
-fn a_vehicle_that_lands_ends_its_followers_missions_cleanly() {
+fn a_mid_dag_vehicle_that_lands_ends_its_followers_missions_cleanly() {
     let dir = temp_dir("landed");
-    let swarm = start_swarm(&dir, ["px4", "px4", "px4"]);
-    let config = mission(&dir);
-    let mut agents: Vec<Agent> = (1..=3)
+    let swarm = start_chain_swarm(&dir, "px4");
+    let config = chain_mission(&dir);
+    let mut agents: Vec<Agent> = (1..=4)
         .map(|id| Agent::start(&dir, &config, &swarm, id))
         .collect();
     wait_all(&mut agents, "-> docking", Duration::from_secs(90));
     std::thread::sleep(Duration::from_secs(5));
-    // WHEN the pilot lands vehicle 2 (PX4 AUTO.LAND: main mode 4, sub mode 6)
+    // WHEN the pilot lands vehicle 3 (PX4 AUTO.LAND: main mode 4, sub mode 6)
     let land = rangedock::autopilot::translate::command(
-        2,
+        3,
         MavCmd::MAV_CMD_DO_SET_MODE,
         [129.0, 4.0, 6.0, 0.0, 0.0, 0.0, 0.0],
     );
-    ground_station_command(&swarm, 2, land);
-    // THEN agent 2 ends once its vehicle is down, and agent 3, its out-neighbour, ends too.
+    ground_station_command(&swarm, 3, land);
+    // THEN agent 3 ends once its vehicle is down, and agent 4, its out-neighbour, ends too.
     let deadline = Instant::now() + Duration::from_secs(40);
     let ended = |a: &Agent| a.text().contains("mission ended: aborted");
-    while !(ended(&agents[1]) && ended(&agents[2])) {
+    while !(ended(&agents[2]) && ended(&agents[3])) {
         assert!(
             Instant::now() < deadline,
-            "agent 2:\n{}\nagent 3:\n{}",
-            agents[1].text(),
-            agents[2].text()
+            "agent 3:\n{}\nagent 4:\n{}",
+            agents[2].text(),
+            agents[3].text()
         );
         std::thread::sleep(Duration::from_millis(100));
     }
     assert!(
-        agents[1]
+        agents[2]
             .text()
             .contains("mission ended: aborted: vehicle_landed")
     );
-    let third = agents[2].text();
+    let fourth = agents[3].text();
     assert!(
-        third.contains("in-neighbour 2 ended its mission"),
-        "{third}"
+        fourth.contains("in-neighbour 3 ended its mission"),
+        "{fourth}"
     );
     assert!(
-        third.contains("mission ended: aborted: neighbour_ended"),
-        "{third}"
+        fourth.contains("mission ended: aborted: neighbour_ended"),
+        "{fourth}"
     );
-    // Agent 1 is agent 2's peer, not its follower: it keeps flying.
-    assert!(agents[0].has("rangedock run --agent"));
-    assert!(!agents[0].text().contains("ended its mission"));
+    // Agents 1 and 2 are agent 3's in-neighbours, not its followers: they keep flying.
+    for a in &mut agents[..2] {
+        assert!(a.has("rangedock run --agent"));
+        assert!(!a.text().contains("ended its mission"), "{}", a.text());
+    }
 }
 
 /// The guard in the SITL: two services whose targets make their vehicles' paths cross
