@@ -4,17 +4,18 @@
 use super::formation_wire::{self, FormationState};
 use crate::geometry::Ned;
 use crate::vocabulary::vehicle::{
-    APM_BRAKE, APM_GUIDED, APM_LAND, APM_RTL, PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_SUB_LAND,
-    PX4_SUB_LOITER, PX4_SUB_RTL,
+    APM_BRAKE, APM_GUIDED, APM_LAND, APM_RTL, LandingTarget, LandingTargetFrame, PX4_MAIN_AUTO,
+    PX4_MAIN_OFFBOARD, PX4_SUB_LAND, PX4_SUB_LOITER, PX4_SUB_PRECLAND, PX4_SUB_RTL,
 };
 pub use crate::vocabulary::vehicle::{
     AckResult, AutopilotKind, FlightMode, GcsRequest, LandedState, Outgoing, Severity,
     VehicleCommand, VehicleEvent, mode_name,
 };
 use mavlink::dialects::common::{
-    COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavComponent,
-    MavFrame, MavLandedState, MavMessage, MavModeFlag, MavParamType, MavResult, MavSeverity,
-    MavState, MavType, NAMED_VALUE_FLOAT_DATA, PARAM_VALUE_DATA, PositionTargetTypemask,
+    COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, LANDING_TARGET_DATA, LandingTargetType,
+    MavAutopilot, MavBool, MavCmd, MavComponent, MavFrame, MavLandedState, MavMessage, MavModeFlag,
+    MavParamType, MavResult, MavSeverity, MavState, MavType, NAMED_VALUE_FLOAT_DATA,
+    PARAM_REQUEST_READ_DATA, PARAM_VALUE_DATA, PositionTargetTypemask,
     SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA, V2_EXTENSION_DATA,
 };
 
@@ -26,6 +27,9 @@ fn set_mode_params(mode: FlightMode, kind: AutopilotKind) -> Option<(f32, f32)> 
             Some((PX4_MAIN_AUTO as f32, PX4_SUB_LOITER as f32))
         }
         (AutopilotKind::Px4, FlightMode::Land) => Some((PX4_MAIN_AUTO as f32, PX4_SUB_LAND as f32)),
+        (AutopilotKind::Px4, FlightMode::PrecisionLand) => {
+            Some((PX4_MAIN_AUTO as f32, PX4_SUB_PRECLAND as f32))
+        }
         (AutopilotKind::Px4, FlightMode::ReturnToLaunch) => {
             Some((PX4_MAIN_AUTO as f32, PX4_SUB_RTL as f32))
         }
@@ -230,6 +234,16 @@ fn event_of(system_id: u32, message: &MavMessage) -> Result<Option<VehicleEvent>
                 },
             }
         }
+        MavMessage::PARAM_VALUE(p) => VehicleEvent::AutopilotParam {
+            system_id,
+            name: p
+                .param_id
+                .to_str()
+                .unwrap_or("")
+                .trim_end_matches('\0')
+                .to_owned(),
+            value: p.param_value,
+        },
         MavMessage::STATUSTEXT(t) => VehicleEvent::StatusText {
             system_id,
             text: t
@@ -446,6 +460,16 @@ pub fn encode(outgoing: &Outgoing) -> Option<MavMessage> {
             target_system,
             target_component,
         }),
+        Outgoing::AutopilotParamRead {
+            target_system,
+            ref name,
+        } => MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+            param_index: -1,
+            target_system,
+            target_component: MavComponent::MAV_COMP_ID_AUTOPILOT1 as u8,
+            param_id: name.as_str().into(),
+        }),
+        Outgoing::LandingTarget(ref target) => landing_target(target),
         Outgoing::ParamValue {
             ref name,
             value,
@@ -458,6 +482,30 @@ pub fn encode(outgoing: &Outgoing) -> Option<MavMessage> {
             param_id: name.as_str().into(),
             param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
         }),
+    })
+}
+
+/// LANDING_TARGET with a valid position: a radio beacon, no angles or size.
+fn landing_target(t: &LandingTarget) -> MavMessage {
+    let [x, y, z] = t.position_m;
+    MavMessage::LANDING_TARGET(LANDING_TARGET_DATA {
+        time_usec: t.time_usec,
+        angle_x: 0.0,
+        angle_y: 0.0,
+        distance: t.distance_m as f32,
+        size_x: 0.0,
+        size_y: 0.0,
+        target_num: 0,
+        frame: match t.frame {
+            LandingTargetFrame::LocalNed => MavFrame::MAV_FRAME_LOCAL_NED,
+            LandingTargetFrame::LocalFrd => MavFrame::MAV_FRAME_LOCAL_FRD,
+        },
+        x: x as f32,
+        y: y as f32,
+        z: z as f32,
+        q: [1.0, 0.0, 0.0, 0.0],
+        mavtype: LandingTargetType::LANDING_TARGET_TYPE_RADIO_BEACON,
+        position_valid: MavBool::MAV_BOOL_TRUE,
     })
 }
 

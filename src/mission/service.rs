@@ -97,6 +97,15 @@ pub struct ServiceSection {
     pub on_docked: Option<EndAction>,
     /// "hold" (default), "land" or "rtl".
     pub on_abort: Option<EndAction>,
+    /// `on_docked = "land"`: "precision" (default: LANDING_TARGET to the autopilot's precision
+    /// landing, or rangedock's own descent on its estimate where the autopilot has none) or
+    /// "plain" (LAND where the vehicle docked).
+    pub landing: Option<Landing>,
+    /// rangedock's own descent: LAND is commanded below this height (m above the EKF
+    /// origin); default 0.5.
+    pub landing_handover_alt_m: Option<f64>,
+    /// rangedock's own descent: its vertical speed (m/s); default 0.3.
+    pub landing_descent_m_s: Option<f64>,
     /// A range older than this stops the vehicle (s); default 0.5.
     pub uwb_timeout_s: Option<f64>,
     /// A position older than this stops the vehicle (s); default 0.5.
@@ -145,6 +154,40 @@ pub enum EndAction {
     ReturnToLaunch,
 }
 named_choice!(EndAction { "hold" => Hold, "land" => Land, "rtl" => ReturnToLaunch });
+
+/// How `on_docked = "land"` lands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(try_from = "String")]
+pub enum Landing {
+    /// On the estimate, kept up to date during the descent: the autopilot's precision landing
+    /// fed with LANDING_TARGET, or rangedock's own descent where the autopilot has none.
+    Precision,
+    /// LAND where the vehicle docked; the estimate is not used any more.
+    Plain,
+}
+named_choice!(Landing { "precision" => Precision, "plain" => Plain });
+
+/// `on_docked = "land"`: how, and rangedock's own descent where the autopilot cannot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LandingSettings {
+    pub landing: Landing,
+    pub handover_alt_m: f64,
+    pub descent_m_s: f64,
+}
+
+fn landing_settings(s: &ServiceSection) -> Result<LandingSettings, MissionError> {
+    Ok(LandingSettings {
+        landing: s.landing.unwrap_or(Landing::Precision),
+        handover_alt_m: positive(
+            "service.landing_handover_alt_m",
+            s.landing_handover_alt_m.unwrap_or(0.5),
+        )?,
+        descent_m_s: positive(
+            "service.landing_descent_m_s",
+            s.landing_descent_m_s.unwrap_or(0.3),
+        )?,
+    })
+}
 
 /// How the mission is engaged.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -271,6 +314,7 @@ pub struct ServiceSettings {
     pub anchor_altitude_m: f64,
     pub on_docked: EndAction,
     pub on_abort: EndAction,
+    pub landing: LandingSettings,
     pub uwb_timeout_s: f64,
     pub position_timeout_s: f64,
     pub link_timeout_s: f64,
@@ -481,6 +525,7 @@ pub fn service_settings_from(
         anchor_altitude_m,
         on_docked: docked_action(s.on_docked)?,
         on_abort: s.on_abort.unwrap_or(EndAction::Hold),
+        landing: landing_settings(s)?,
         uwb_timeout_s: positive("service.uwb_timeout_s", s.uwb_timeout_s.unwrap_or(0.5))?,
         position_timeout_s: positive(
             "service.position_timeout_s",

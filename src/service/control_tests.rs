@@ -443,7 +443,7 @@ fn pilot_px4_with(service: &str) -> Bench {
 fn docked_lands_and_finishes_when_the_vehicle_disarms() {
     // A threshold no estimate misses and no hold: docked at the first step.
     let mut b = pilot_px4_with(
-        "engage = \"pilot\"\ndocked_threshold_m = 1000.0\ndocked_hold_s = 0.05\non_docked = \"land\"",
+        "engage = \"pilot\"\ndocked_threshold_m = 1000.0\ndocked_hold_s = 0.05\non_docked = \"land\"\nlanding = \"plain\"",
     );
     b.healthy_until(PX4_OFFBOARD, true, Phase::Docking, 20);
     b.healthy(PX4_OFFBOARD, true);

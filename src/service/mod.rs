@@ -18,6 +18,8 @@ pub mod streams;
 #[cfg(test)]
 mod control_gcs_tests;
 #[cfg(test)]
+mod control_landing_tests;
+#[cfg(test)]
 mod control_tests;
 
 pub use control::{ExitReason, MissionControl, Phase, horizontal_range};

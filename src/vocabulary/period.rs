@@ -19,6 +19,8 @@ pub enum Phase {
     Docking,
     Paused,
     Docked,
+    /// `on_docked = "land"` on the estimate (`service.landing = "precision"`).
+    Landing,
     Finishing,
 }
 
@@ -32,6 +34,7 @@ impl Phase {
             Phase::Docking => "docking",
             Phase::Paused => "paused",
             Phase::Docked => "docked",
+            Phase::Landing => "landing",
             Phase::Finishing => "finishing",
         }
     }

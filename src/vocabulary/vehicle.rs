@@ -30,6 +30,10 @@ pub enum FlightMode {
     /// throttle stick as a climb rate (a stick at its minimum descends at `PILOT_SPEED_DN`).
     Hold,
     Land,
+    /// PX4 AUTO.PRECLAND (main mode 4, sub mode 9): Land on the landing target LANDING_TARGET
+    /// reports (navigator's precland, "Required" mode). ArduCopter has no such mode: its LAND
+    /// uses the target itself when `PLND_ENABLED`.
+    PrecisionLand,
     ReturnToLaunch,
     Takeoff,
     /// Anything else (manual, position control, missions …), with the raw custom_mode.
@@ -43,6 +47,7 @@ pub(crate) const PX4_SUB_TAKEOFF: u32 = 2;
 pub(crate) const PX4_SUB_LOITER: u32 = 3;
 pub(crate) const PX4_SUB_RTL: u32 = 5;
 pub(crate) const PX4_SUB_LAND: u32 = 6;
+pub(crate) const PX4_SUB_PRECLAND: u32 = 9;
 /// ArduCopter mode numbers.
 pub(crate) const APM_GUIDED: u32 = 4;
 pub(crate) const APM_RTL: u32 = 6;
@@ -59,6 +64,7 @@ impl FlightMode {
                     (PX4_MAIN_OFFBOARD, _) => FlightMode::External,
                     (PX4_MAIN_AUTO, PX4_SUB_LOITER) => FlightMode::Hold,
                     (PX4_MAIN_AUTO, PX4_SUB_LAND) => FlightMode::Land,
+                    (PX4_MAIN_AUTO, PX4_SUB_PRECLAND) => FlightMode::PrecisionLand,
                     (PX4_MAIN_AUTO, PX4_SUB_RTL) => FlightMode::ReturnToLaunch,
                     (PX4_MAIN_AUTO, PX4_SUB_TAKEOFF) => FlightMode::Takeoff,
                     _ => FlightMode::Other(custom_mode),
@@ -257,6 +263,13 @@ pub enum VehicleEvent {
         system_id: u8,
         reason: String,
     },
+    /// PARAM_VALUE from the autopilot: one of its parameters, as rangedock asked for it (the
+    /// float as sent: ArduPilot sends integers as their value, PX4 bytewise).
+    AutopilotParam {
+        system_id: u8,
+        name: String,
+        value: f32,
+    },
     /// A request from a ground station (or any sender) with a target: a command or the
     /// parameter protocol. The controller obeys only those addressed to rangedock itself.
     Gcs {
@@ -293,6 +306,7 @@ impl VehicleEvent {
             | Self::StatusText { system_id, .. }
             | Self::FormationState { system_id, .. }
             | Self::FormationStateRefused { system_id, .. }
+            | Self::AutopilotParam { system_id, .. }
             | Self::Gcs { system_id, .. } => *system_id,
         }
     }
@@ -383,6 +397,14 @@ pub enum Outgoing {
         command: u16,
         result: AckResult,
     },
+    /// PARAM_REQUEST_READ of one of the autopilot's parameters, by name.
+    AutopilotParamRead {
+        target_system: u8,
+        name: String,
+    },
+    /// LANDING_TARGET with `position_valid = 1`: the estimated docking point for the
+    /// autopilot's precision landing, in the frame its stack reads.
+    LandingTarget(LandingTarget),
     /// PARAM_VALUE of one of rangedock's parameters (always MAV_PARAM_TYPE_REAL32).
     ParamValue {
         name: String,
@@ -390,6 +412,31 @@ pub enum Outgoing {
         index: u16,
         count: u16,
     },
+}
+
+/// A LANDING_TARGET as the controller decided it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LandingTarget {
+    pub target_system: u8,
+    /// The autopilot's clock (µs since its boot), from its last LOCAL_POSITION_NED.
+    pub time_usec: u64,
+    pub frame: LandingTargetFrame,
+    /// x, y, z (m) in `frame`.
+    pub position_m: [f64; 3],
+    /// ‖x, y, z‖ (m): ArduPilot takes the direction (x, y, z) / distance and this as the range.
+    pub distance_m: f64,
+}
+
+/// The LANDING_TARGET frames the two stacks read with `position_valid = 1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LandingTargetFrame {
+    /// MAV_FRAME_LOCAL_NED (1): the target's position in the local frame. The only frame PX4's
+    /// receiver takes with a valid position (mavlink_receiver.cpp, handle_message_landing_target).
+    LocalNed,
+    /// MAV_FRAME_LOCAL_FRD (20): the target relative to the vehicle, forward/right along its
+    /// heading, down. ArduPilot takes this frame or BODY_FRD, not LOCAL_NED
+    /// (AC_PrecLand_MAVLink::handle_msg).
+    LocalFrd,
 }
 
 /// One formation agent's broadcast, as carried on the wire (`autopilot::formation_wire` encodes

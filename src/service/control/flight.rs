@@ -285,8 +285,10 @@ impl MissionControl {
         out: &mut Out,
     ) {
         let held_s = now - hold.at_s;
-        if self.settings.on_docked != EndAction::Hold || held_s >= self.settings.docked_hold_after_s
-        {
+        if self.settings.on_docked != EndAction::Hold {
+            return self.begin_landing(now, hold.target_m, range, ages, out);
+        }
+        if held_s >= self.settings.docked_hold_after_s {
             self.zero_setpoint(out);
             self.finish(now, ExitReason::Finished, out);
             return;

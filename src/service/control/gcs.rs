@@ -27,6 +27,7 @@ pub fn phase_number(phase: Phase) -> f32 {
         Phase::Paused => 5.0,
         Phase::Docked => 6.0,
         Phase::Finishing => 7.0,
+        Phase::Landing => 8.0,
     }
 }
 

@@ -8,7 +8,7 @@
 //! `rangedock replay`, which feeds it the recorded inputs and checks every output bit for bit.
 //!
 //! Phases: wait for vehicle → wait for ranges → ready → [engage = "auto": engaging] → docking
-//! ⇄ paused → docked → finishing → exit. The safety gate ([`crate::safety`]) runs every period
+//! ⇄ paused → docked → [`on_docked = "land"`: landing] → finishing → exit. The safety gate ([`crate::safety`]) runs every period
 //! while docking.
 //!
 //! Two laws fly inside the same phases, failsafes and engage sequences: the docking law
@@ -24,6 +24,7 @@ mod finish;
 mod flight;
 mod formation;
 mod gcs;
+mod landing;
 mod setpoint;
 mod state;
 mod vehicle;
@@ -176,6 +177,8 @@ pub struct MissionControl {
     telemetry_state: gcs::Telemetry,
     /// Ground-station senders refused by `service.gcs_system_ids`, each logged once.
     unpermitted_logged: Vec<u8>,
+    /// What the autopilot offers for landing on the estimate (asked at start).
+    precland: landing::AutopilotPrecland,
 }
 
 impl MissionControl {
@@ -242,6 +245,7 @@ impl MissionControl {
             gcs_ready_told: false,
             telemetry_state: gcs::Telemetry::default(),
             unpermitted_logged: Vec::new(),
+            precland: landing::AutopilotPrecland::default(),
         }
     }
 
@@ -312,6 +316,7 @@ impl MissionControl {
             self.shut_down(&mut out);
         } else {
             self.request_streams(now, &mut out);
+            self.probe_precland(now, &mut out);
             self.step_phase(now, range, &mut out);
         }
         self.report_counters(now, input.counters, out.exit.is_some(), &mut out);
@@ -366,6 +371,7 @@ impl MissionControl {
             // A formation agent in formation keeps station: the others need its broadcasts.
             State::InFormation(flight) => self.dock(now, flight, false, range, ages, out),
             State::Docked(hold) => self.hold_docked(now, hold, range, ages, out),
+            State::Landing(landing) => self.land_on_estimate(now, landing, range, ages, out),
             State::Finishing(finishing) => self.finishing(now, finishing, out),
         }
     }

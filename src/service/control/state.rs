@@ -21,6 +21,8 @@ pub(super) enum State {
     InFormation(Flight),
     /// The docking law docked: the vehicle is held on the estimated docking point.
     Docked(DockedHold),
+    /// `on_docked = "land"`, precisely: landing on the estimate as it keeps improving.
+    Landing(super::landing::Landing),
     Finishing(Finishing),
 }
 
@@ -36,6 +38,7 @@ impl State {
             State::Docking(_) => Phase::Docking,
             State::Paused(_) => Phase::Paused,
             State::InFormation(_) | State::Docked(_) => Phase::Docked,
+            State::Landing(_) => Phase::Landing,
             State::Finishing(_) => Phase::Finishing,
         }
     }

@@ -171,6 +171,11 @@ impl MissionControl {
                 command,
                 result,
             } if pinned(system_id, &self.vehicle) => self.on_ack(at, command, result, out),
+            VehicleEvent::AutopilotParam {
+                system_id,
+                name,
+                value,
+            } if pinned(*system_id, &self.vehicle) => self.on_autopilot_param(name, *value, out),
             VehicleEvent::StatusText { system_id, text } if pinned(*system_id, &self.vehicle) => {
                 out.log(Severity::Info, format!("vehicle says: {text}"));
             }
