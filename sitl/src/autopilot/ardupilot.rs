@@ -45,6 +45,7 @@ use super::common::{
 };
 use super::messages::id;
 use super::params::{Changed, Encoding, Kind, ParamTable, spec};
+use super::precland::{ArduPrecLand, ArduPrecLandParams};
 use super::setpoint::{ArduPilotTarget, ardupilot_target};
 use super::{AutopilotParams, Command, Outbox, finite};
 use crate::world::{AxisTarget, Guidance, SimVehicle, VehicleEvent, YawTarget};
@@ -151,6 +152,10 @@ fn param_table(system_id: u8, params: &AutopilotParams) -> ParamTable {
             spec("WPNAV_SPEED_UP", Kind::Real32, 250.0),
             spec("WPNAV_SPEED_DN", Kind::Real32, 150.0),
             spec("LAND_SPEED", Kind::Int16, 50.0),
+            // Precision landing (libraries/AC_PrecLand/AC_PrecLand.cpp var_info): off by default.
+            spec("PLND_ENABLED", Kind::Int8, 0.0),
+            spec("PLND_TYPE", Kind::Int8, 0.0),
+            spec("PLND_XY_DIST_MAX", Kind::Real32, 2.5),
             spec("RTL_ALT", Kind::Int32, 1500.0),
             spec("FENCE_ENABLE", Kind::Int8, 0.0),
             spec("FRAME_CLASS", Kind::Int8, 1.0),
@@ -236,9 +241,19 @@ pub struct ArduPilot {
     on_ground_since_s: f64,
     /// A GUIDED take-off whose motors are spooling up: (climb starts at, climb).
     spooling_takeoff: Option<(f64, Guidance)>,
+    precland: ArduPrecLand,
 }
 
 impl ArduPilot {
+    /// `PLND_ENABLED` = 1 with `PLND_TYPE` = 1 (MAVLink) lands on LANDING_TARGET.
+    fn precland_params(&self) -> ArduPrecLandParams {
+        ArduPrecLandParams {
+            enabled: self.core.param("PLND_ENABLED", 0.0) == 1.0
+                && self.core.param("PLND_TYPE", 0.0) == 1.0,
+            xy_dist_max_m: self.core.param("PLND_XY_DIST_MAX", 2.5),
+        }
+    }
+
     pub fn boot(system_id: u8, params: AutopilotParams, now_s: f64) -> Self {
         let table = param_table(system_id, &params);
         let mut ap = Self {
@@ -253,6 +268,7 @@ impl ArduPilot {
             velocity_target_s: None,
             on_ground_since_s: now_s,
             spooling_takeoff: None,
+            precland: ArduPrecLand::default(),
         };
         // The boot values of the port-0 stream rates start their streams.
         for (group, _) in STREAM_GROUPS {
@@ -541,6 +557,10 @@ impl Personality for ArduPilot {
 
     fn on_message(&mut self, _header: &MavHeader, msg: &MavMessage, now: &mut Now<'_>) {
         match msg {
+            MavMessage::LANDING_TARGET(t) => {
+                let params = self.precland_params();
+                self.precland.on_target(t, params, now.v, now.t_s, now.out);
+            }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) => self.guided_target(sp, now.v, now.t_s),
             // Not flown here, but it leaves the take-off sub-mode all the same.
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(sp)
@@ -610,6 +630,14 @@ impl Personality for ArduPilot {
             } else {
                 self.enter_mode(Self::gcs_failsafe_mode(gcs_action), now);
             }
+        }
+    }
+
+    /// LAND aims at an acquired precision-landing target.
+    fn fly_mode(&mut self, now: &mut Now<'_>) {
+        if self.core.mode == CopterMode::Land && !now.v.is_on_ground() {
+            let params = self.precland_params();
+            self.precland.land(params, now.v, now.t_s, now.out);
         }
     }
 

@@ -275,6 +275,9 @@ pub trait Personality {
     /// Automatic disarming, once per tick while armed (after the return descent).
     fn auto_disarm(&mut self, now: &mut Now<'_>);
 
+    /// A mode's own behaviour over time (precision landing), once per tick while armed.
+    fn fly_mode(&mut self, _now: &mut Now<'_>) {}
+
     /// Whether a HEARTBEAT with this header and body comes from the ground station whose loss
     /// the data-link failsafe watches.
     fn is_gcs_heartbeat(&self, header: &MavHeader, heartbeat: &HEARTBEAT_DATA) -> bool;
@@ -597,6 +600,7 @@ pub trait Personality {
     fn tick(&mut self, now: &mut Now<'_>) {
         if self.core().armed {
             self.failsafes(now);
+            self.fly_mode(now);
             self.descend_over_home(now.v, now.t_s);
             self.auto_disarm(now);
         }

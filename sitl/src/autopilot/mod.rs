@@ -16,6 +16,7 @@ pub mod common;
 pub mod messages;
 pub mod mission;
 pub mod params;
+pub mod precland;
 pub mod px4;
 pub mod setpoint;
 

@@ -29,6 +29,7 @@ use super::common::{
 };
 use super::messages::id;
 use super::params::{Encoding, Kind, ParamTable, spec};
+use super::precland::{Px4PrecLand, Px4PrecLandParams};
 use super::setpoint::{clamp_horizontal_speed, px4_guidance};
 use super::{AUTOPILOT_COMPONENT_ID, AutopilotParams, Command, Outbox, finite};
 use crate::world::{Guidance, SimVehicle, VehicleEvent};
@@ -71,17 +72,20 @@ pub enum Px4Mode {
     ReturnToLaunch,
     /// OFFBOARD (6, 0).
     Offboard,
+    /// AUTO.PRECLAND (4, 9), "Precision Land": navigator's precland in its Required mode.
+    PrecLand,
 }
 
 /// Each mode's (main, sub) custom mode numbers and the name PX4 prints. A sub mode of `None`
 /// marks a main mode without sub modes: any sub mode selects it, and it reports 0.
-const PX4_MODES: [(Px4Mode, u8, Option<u8>, &str); 6] = [
+const PX4_MODES: [(Px4Mode, u8, Option<u8>, &str); 7] = [
     (Px4Mode::Position, 3, None, "Position"),
     (Px4Mode::Hold, 4, Some(3), "Hold"),
     (Px4Mode::Takeoff, 4, Some(2), "Takeoff"),
     (Px4Mode::Land, 4, Some(6), "Land"),
     (Px4Mode::ReturnToLaunch, 4, Some(5), "Return"),
     (Px4Mode::Offboard, 6, None, "Offboard"),
+    (Px4Mode::PrecLand, 4, Some(9), "Precision Land"),
 ];
 
 /// MAV_AUTOPILOT_PX4, flight_sw_version 1.15.0 release.
@@ -117,6 +121,13 @@ fn param_table(system_id: u8, params: &AutopilotParams) -> ParamTable {
             spec("COM_DISARM_LAND", Kind::Real32, LAND_DISARM_S),
             // Listed for clients; their behaviour is not modelled.
             spec("MPC_XY_CRUISE", Kind::Real32, 5.0),
+            // Precision landing (src/modules/navigator/precland_params.c).
+            spec("PLD_BTOUT", Kind::Real32, 5.0),
+            spec("PLD_HACC_RAD", Kind::Real32, 0.2),
+            spec("PLD_FAPPR_ALT", Kind::Real32, 0.1),
+            spec("PLD_SRCH_ALT", Kind::Real32, 10.0),
+            spec("PLD_SRCH_TOUT", Kind::Real32, 10.0),
+            spec("PLD_MAX_SRCH", Kind::Int32, 3.0),
             spec("MPC_Z_VEL_MAX_UP", Kind::Real32, 3.0),
             spec("MPC_Z_VEL_MAX_DN", Kind::Real32, 1.5),
             spec("RTL_RETURN_ALT", Kind::Real32, 60.0),
@@ -220,6 +231,7 @@ pub struct Px4 {
     /// Height above the local origin that the next AUTO.TAKEOFF climbs to (m), as set by
     /// MAV_CMD_NAV_TAKEOFF; `None`: `MIS_TAKEOFF_ALT` above the current altitude.
     takeoff_height_m: Option<f64>,
+    precland: Px4PrecLand,
 }
 
 impl Px4 {
@@ -237,6 +249,7 @@ impl Px4 {
             last_setpoint: None,
             unsupported_frame_reported: false,
             takeoff_height_m: None,
+            precland: Px4PrecLand::default(),
         }
     }
 
@@ -391,6 +404,10 @@ impl Personality for Px4 {
                 hold_ne_m: [here.x, here.y],
             },
             Px4Mode::Land => common::land_here(here),
+            Px4Mode::PrecLand => {
+                self.precland.begin();
+                Guidance::HoldAt(here)
+            }
             Px4Mode::ReturnToLaunch => self.core.return_guidance(here),
             Px4Mode::Offboard => self.last_setpoint.unwrap_or(Guidance::HoldAt(here)),
         }
@@ -478,6 +495,10 @@ impl Personality for Px4 {
     /// OFFBOARD setpoints: remembered (they make the stream present) in any mode, flown only
     /// in OFFBOARD while armed.
     fn on_message(&mut self, _header: &MavHeader, msg: &MavMessage, now: &mut Now<'_>) {
+        if let MavMessage::LANDING_TARGET(t) = msg {
+            self.precland.on_target(t, now.t_s, now.out);
+            return;
+        }
         let MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) = msg else {
             return;
         };
@@ -555,6 +576,19 @@ impl Personality for Px4 {
         }
     }
 
+    /// Precision Land's state machine, every tick in the air.
+    fn fly_mode(&mut self, now: &mut Now<'_>) {
+        if self.core.mode == Px4Mode::PrecLand && !now.v.is_on_ground() {
+            let params = Px4PrecLandParams {
+                target_timeout_s: self.core.param("PLD_BTOUT", 5.0),
+                acceptance_radius_m: self.core.param("PLD_HACC_RAD", 0.2),
+                final_approach_alt_m: self.core.param("PLD_FAPPR_ALT", 0.1),
+                max_searches: self.core.param("PLD_MAX_SRCH", 3.0).max(0.0) as u32,
+            };
+            self.precland.run(params, now.v, now.t_s);
+        }
+    }
+
     /// COM_DISARM_PRFLT (armed on the ground without taking off) and COM_DISARM_LAND.
     fn auto_disarm(&mut self, now: &mut Now<'_>) {
         if now.v.is_on_ground()
@@ -570,7 +604,10 @@ impl Personality for Px4 {
             && now.t_s - landed > self.core.param("COM_DISARM_LAND", LAND_DISARM_S).max(0.0)
         {
             self.set_armed(false, now, "landing");
-            if matches!(self.core.mode, Px4Mode::Land | Px4Mode::ReturnToLaunch) {
+            if matches!(
+                self.core.mode,
+                Px4Mode::Land | Px4Mode::ReturnToLaunch | Px4Mode::PrecLand
+            ) {
                 self.core.mode = Px4Mode::Hold;
             }
         }

@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::autopilot::common::test_support::{
-    ARM, Bench, gcs_heartbeat, long, param_set, velocity_target,
+    ARM, Bench, gcs_heartbeat, landing_target, long, param_set, velocity_target,
 };
 use mavlink::dialects::common::{
     MavCmd, MavFrame, MavLandedState, PositionTargetTypemask, SET_POSITION_TARGET_GLOBAL_INT_DATA,
@@ -323,4 +323,82 @@ fn the_pilot_climb_rate_follows_the_stick_and_its_dead_zone() {
         MavParamType::MAV_PARAM_TYPE_INT16,
     ));
     assert!((b.ap.pilot_climb_rate_m_s() + 1.5).abs() < 1e-9);
+}
+
+/// Hovering at 4 m in GUIDED, precision landing set by `enabled`/`kind`; then LAND, with
+/// `target(bench)` sent at 10 Hz, 2.5 s before and 25 s after.
+fn land_streaming(
+    enabled: f32,
+    kind: f32,
+    target: impl Fn(&Bench<ArduPilot>) -> MavMessage,
+) -> Bench<ArduPilot> {
+    let mut b = guided_takeoff(4.0);
+    b.step(10.0);
+    set(
+        &mut b,
+        "PLND_ENABLED",
+        enabled,
+        MavParamType::MAV_PARAM_TYPE_INT8,
+    );
+    set(&mut b, "PLND_TYPE", kind, MavParamType::MAV_PARAM_TYPE_INT8);
+    for k in 0..275 {
+        if k == 25 {
+            b.send(&long(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]));
+        }
+        let message = target(&b);
+        b.send(&message);
+        b.step(0.1);
+    }
+    assert!(b.vehicle().is_on_ground());
+    b
+}
+
+/// A pad at (3, 1) on the ground, as a companion sees it from the copter (heading north):
+/// LOCAL_FRD from the copter's estimated position.
+fn pad_seen_from(b: &Bench<ArduPilot>) -> MavMessage {
+    let p = b.vehicle().estimated_position_m(b.w.time_s()).unwrap();
+    landing_target(
+        MavFrame::MAV_FRAME_LOCAL_FRD,
+        (3.0 - p.x) as f32,
+        (1.0 - p.y) as f32,
+        (-p.z).max(0.05) as f32,
+    )
+}
+
+fn horizontal_from(b: &Bench<ArduPilot>, north: f64, east: f64) -> f64 {
+    let p = b.vehicle().true_position_m();
+    (p.x - north).hypot(p.y - east)
+}
+
+#[test]
+fn plnd_enabled_with_the_mavlink_type_lands_on_the_target() {
+    let mut b = land_streaming(1.0, 1.0, pad_seen_from);
+    let off = horizontal_from(&b, 3.0, 1.0);
+    assert!(off < 0.2, "landed {off:.3} m from the target");
+    let texts = b.texts();
+    for said in ["PrecLand: Target Found", "PrecLand: Init Complete"] {
+        assert!(texts.iter().any(|t| t == said), "{texts:?}");
+    }
+}
+
+#[test]
+fn without_plnd_enabled_land_ignores_the_target_and_lands_where_it_is() {
+    for (enabled, kind) in [(0.0, 1.0), (1.0, 2.0)] {
+        let b = land_streaming(enabled, kind, pad_seen_from);
+        let off = horizontal_from(&b, 0.0, 0.0);
+        assert!(off < 0.2, "PLND {enabled}/{kind}: moved {off:.3} m");
+    }
+}
+
+#[test]
+fn a_local_ned_target_is_not_a_frame_arducopter_reads() {
+    let ned = |_: &Bench<ArduPilot>| landing_target(MavFrame::MAV_FRAME_LOCAL_NED, 3.0, 1.0, 0.0);
+    let mut b = land_streaming(1.0, 1.0, ned);
+    assert!(horizontal_from(&b, 0.0, 0.0) < 0.2);
+    let texts = b.texts();
+    let refused = texts
+        .iter()
+        .filter(|t| *t == "Plnd: Frame not supported")
+        .count();
+    assert_eq!(refused, 1, "{texts:?}");
 }

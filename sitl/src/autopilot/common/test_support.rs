@@ -235,3 +235,25 @@ fn acks(out: &mut Outbox) -> Vec<(MavCmd, MavResult)> {
         })
         .collect()
 }
+
+/// LANDING_TARGET with a valid position (x, y, z) in `frame`, `distance` its length.
+pub(crate) fn landing_target(frame: MavFrame, north: f32, east: f32, down: f32) -> MavMessage {
+    use mavlink::dialects::common::{LANDING_TARGET_DATA, LandingTargetType, MavBool};
+    let distance = (north * north + east * east + down * down).sqrt();
+    MavMessage::LANDING_TARGET(LANDING_TARGET_DATA {
+        time_usec: 0,
+        angle_x: 0.0,
+        angle_y: 0.0,
+        distance,
+        size_x: 0.0,
+        size_y: 0.0,
+        target_num: 0,
+        frame,
+        x: north,
+        y: east,
+        z: down,
+        q: [1.0, 0.0, 0.0, 0.0],
+        mavtype: LandingTargetType::LANDING_TARGET_TYPE_RADIO_BEACON,
+        position_valid: MavBool::MAV_BOOL_TRUE,
+    })
+}

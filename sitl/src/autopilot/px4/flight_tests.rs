@@ -2,10 +2,11 @@
 
 use super::*;
 use crate::autopilot::common::test_support::{
-    ARM, Bench, gcs_heartbeat, long, param_set, params, velocity_target,
+    ARM, Bench, gcs_heartbeat, landing_target, long, param_set, params, velocity_target,
 };
+use crate::autopilot::precland::Px4PrecLandState;
 use mavlink::dialects::common::MavLandedState;
-use mavlink::dialects::common::{MavParamType, PARAM_REQUEST_LIST_DATA};
+use mavlink::dialects::common::{MavFrame, MavParamType, PARAM_REQUEST_LIST_DATA};
 
 const ACCEPTED: MavResult = MavResult::MAV_RESULT_ACCEPTED;
 
@@ -329,4 +330,90 @@ fn commands_it_does_not_implement_are_answered_unsupported_on_both_stacks() {
             MavResult::MAV_RESULT_UNSUPPORTED
         )]
     );
+}
+
+/// Airborne at MIS_TAKEOFF_ALT, then Precision Land with `target` streamed at 10 Hz for 30 s.
+fn precision_land_with(target: &MavMessage) -> Bench<Px4> {
+    let mut b = Bench::new(Px4::boot);
+    b.step(0.5);
+    b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
+    b.send(&takeoff_amsl(f32::NAN));
+    b.step(8.0);
+    b.send(target);
+    b.send(&long(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, 4.0, 9.0, 0., 0., 0., 0.],
+    ));
+    assert_eq!(b.ap.mode(), Px4Mode::PrecLand);
+    b.step_sending(30.0, target, 0.1);
+    b
+}
+
+#[test]
+fn precision_land_flies_to_a_local_ned_target_and_lands_on_it() {
+    let b = precision_land_with(&landing_target(
+        MavFrame::MAV_FRAME_LOCAL_NED,
+        3.0,
+        1.0,
+        0.0,
+    ));
+    assert!(b.vehicle().is_on_ground());
+    let p = b.vehicle().true_position_m();
+    let off = ((p.x - 3.0).powi(2) + (p.y - 1.0).powi(2)).sqrt();
+    // Within the acceptance radius plus the estimate's error.
+    assert!(off < 0.25, "landed {off:.3} m from the target at {p:?}");
+}
+
+#[test]
+fn precision_land_without_a_usable_target_falls_back_to_landing_where_it_is() {
+    let mut b = precision_land_with(&landing_target(MavFrame::MAV_FRAME_BODY_FRD, 3.0, 1.0, 2.0));
+    assert!(b.vehicle().is_on_ground());
+    let p = b.vehicle().true_position_m();
+    assert!(p.x.hypot(p.y) < 0.2, "moved to {p:?}");
+    let texts = b.texts();
+    // Said once (the stream is refused 300 times).
+    assert_eq!(
+        texts
+            .iter()
+            .filter(|t| *t == "landing target: coordinate frame 12 unsupported")
+            .count(),
+        1,
+        "{texts:?}"
+    );
+}
+
+/// (The search climb of Required mode is not modelled: with no target left, Start falls back.)
+#[test]
+fn a_target_lost_high_up_ends_in_a_normal_landing_where_the_vehicle_is() {
+    let mut b = Bench::new(Px4::boot);
+    b.step(0.5);
+    set_real(&mut b, "MIS_TAKEOFF_ALT", 12.0);
+    b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
+    b.send(&takeoff_amsl(f32::NAN));
+    b.step(20.0);
+    let target = landing_target(MavFrame::MAV_FRAME_LOCAL_NED, 1.0, 0.0, 0.0);
+    b.send(&target);
+    b.send(&long(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, 4.0, 9.0, 0., 0., 0., 0.],
+    ));
+    // Approach (≈ 2 s within 0.2 m), then descend for a while.
+    b.step_sending(5.0, &target, 0.1);
+    assert!(
+        matches!(b.ap.precland.state, Px4PrecLandState::DescendAboveTarget),
+        "{:?}",
+        b.ap.precland.state
+    );
+    // The target stops: still descending on it until PLD_BTOUT (5 s) …
+    b.step(4.5);
+    assert!(matches!(
+        b.ap.precland.state,
+        Px4PrecLandState::DescendAboveTarget
+    ));
+    // … then, high above the target, it is lost: a normal landing follows.
+    b.step(1.0);
+    assert!(b.vehicle().height_m() > 1.0);
+    assert!(matches!(b.ap.precland.state, Px4PrecLandState::Fallback));
+    b.step(20.0);
+    assert!(b.vehicle().is_on_ground());
 }
