@@ -16,9 +16,12 @@ use peers_python::python;
 mod support;
 use support::sitl_flight::*;
 
-fn dock_and_land(autopilot: &str) {
+/// `on_docked = "land"` with the autopilot's precision landing (`sitl_args` enable it on
+/// ArduPilot; the PX4 SITL has it): LANDING_TARGET on the estimate, touchdown on the docking
+/// point.
+fn dock_and_land(autopilot: &str, sitl_args: &[&str]) {
     let dir = temp_dir(&format!("dock-{autopilot}"));
-    let sitl = start_sitl(&dir, autopilot, &[]);
+    let sitl = start_sitl(&dir, autopilot, sitl_args);
     let config = mission(&dir, &sitl, MISSION_2D);
     // A take-off altitude that differs from every default (the mission's and the SITL's
     // 2.5 m): PX4 reads NAV_TAKEOFF's altitude as AMSL, ArduPilot as above home.
@@ -34,8 +37,15 @@ fn dock_and_land(autopilot: &str) {
     assert!(status.success(), "{status}:\n{}", run.log());
     let log = run.log();
     assert!(log.contains("docking -> docked"), "{log}");
-    let error = docking_error(last_truth(&sitl.truth), [6.0, -3.0, 0.0], 2);
-    assert!(error < 0.3, "true docking error {error} m\n{log}");
+    assert!(log.contains("precision landing: the autopilot's"), "{log}");
+    assert!(log.contains("docked -> landing"), "{log}");
+    let landed = touchdown(&sitl.truth, Duration::from_secs(20));
+    let error = docking_error(landed, [6.0, -3.0, 0.0], 2);
+    println!("e2e {autopilot}: touchdown {error:.3} m from the true docking point");
+    assert!(
+        error < 0.2,
+        "touchdown {error} m from the docking point\n{log}"
+    );
     // It climbed to the mission's take-off altitude (the 2-D law then holds it).
     let highest = truth_rows(&sitl.truth)
         .iter()
@@ -77,12 +87,15 @@ fn dock_and_land(autopilot: &str) {
 
 #[test]
 fn docks_a_2d_mission_on_px4_and_lands() {
-    dock_and_land("px4");
+    dock_and_land("px4", &[]);
 }
 
 #[test]
 fn docks_a_2d_mission_on_ardupilot_and_lands() {
-    dock_and_land("ardupilot");
+    dock_and_land(
+        "ardupilot",
+        &["--param", "PLND_ENABLED=1", "--param", "PLND_TYPE=1"],
+    );
 }
 
 /// A 3-D mission on `autopilot` that holds after docking, flown to its exit: the docking point
@@ -678,8 +691,20 @@ fn pilot_takes_off_then_rangedock_docks(autopilot: &str, pilot_alt_m: f64) {
     let status = run.wait_exit(Duration::from_secs(150));
     assert!(status.success(), "{status}:\n{}", run.log());
     let _ = pilot.wait();
-    let error = docking_error(last_truth(&sitl.truth), [6.0, -3.0, 0.0], 2);
-    assert!(error < 0.3, "true docking error {error} m\n{}", run.log());
+    // ArduPilot without PLND_ENABLED: rangedock descends on its estimate, then LAND.
+    if autopilot == "ardupilot" {
+        let log = run.log();
+        assert!(log.contains("rangedock descends on its estimate"), "{log}");
+        assert!(log.contains("landing -> finishing"), "{log}");
+    }
+    let landed = touchdown(&sitl.truth, Duration::from_secs(20));
+    let error = docking_error(landed, [6.0, -3.0, 0.0], 2);
+    println!("e2e pilot {autopilot}: touchdown {error:.3} m from the true docking point");
+    assert!(
+        error < 0.3,
+        "touchdown {error} m from the docking point\n{}",
+        run.log()
+    );
 }
 
 #[test]

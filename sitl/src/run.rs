@@ -34,6 +34,8 @@ pub enum RunError {
     },
     #[error("all reader threads stopped")]
     ReadersGone,
+    #[error("--param {name}: vehicle {vehicle}'s autopilot has no such parameter")]
+    UnknownParam { vehicle: usize, name: String },
 }
 
 /// RNG stream of the MAVLink packet-loss draws.
@@ -278,8 +280,17 @@ impl<'a> Wiring<'a> {
             v.invalidate_estimate_until(self.settings.faults.no_position_until_s);
         }
         let tag = self.open_tag(i)?;
+        let mut autopilot = Autopilot::boot(self.settings.autopilots[i], system_id, params, 0.0);
+        for (name, value) in &self.settings.param_presets {
+            if !autopilot.preset_param(name, *value) {
+                return Err(RunError::UnknownParam {
+                    vehicle: i + 1,
+                    name: name.clone(),
+                });
+            }
+        }
         Ok(Slot {
-            autopilot: Autopilot::boot(self.settings.autopilots[i], system_id, params, 0.0),
+            autopilot,
             params,
             link,
             gcs_link,
@@ -609,6 +620,10 @@ impl Sim<'_> {
                         slot.params,
                         now,
                     );
+                    // Checked at the first boot; parameters survive a reboot.
+                    for (name, value) in &self.settings.param_presets {
+                        slot.autopilot.preset_param(name, *value);
+                    }
                     vehicle.set_motors(false);
                     slot.booted_s = now;
                     tracing::info!(vehicle = i + 1, "autopilot booted");

@@ -101,6 +101,10 @@ pub struct Cli {
     /// like setting `SRn_EXT_STAT`/`SRn_POSITION`/`SRn_EXTRA1` (Hz) [default: 0 = none].
     #[arg(long)]
     pub ardupilot_sr_hz: Option<f64>,
+    /// An autopilot parameter's value at boot, `NAME=VALUE` (repeatable), as if set by a
+    /// ground station before the flight, e.g. `PLND_ENABLED=1`; every vehicle, every boot.
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    pub params: Vec<String>,
 
     /// Takeoff altitude when a takeoff command gives none (m) [default: 2.5, PX4 MIS_TAKEOFF_ALT].
     #[arg(long)]
@@ -250,6 +254,8 @@ struct SitlFile {
     tcp_listen: Option<SocketAddr>,
     mavlink_loss_pct: Option<f64>,
     ardupilot_sr_hz: Option<f64>,
+    #[serde(default)]
+    params: Vec<String>,
     takeoff_alt_m: Option<f64>,
     origin: Option<Vec3>,
     velocity_lag_s: Option<f64>,
@@ -397,6 +403,8 @@ pub struct Settings {
     pub takeoff_alt_m: f64,
     /// ArduPilot boot-time stream group rate (Hz), 0 = none.
     pub ardupilot_sr_hz: f64,
+    /// `--param`: parameter values set at every boot.
+    pub param_presets: Vec<(String, f64)>,
     /// Latitude, longitude (deg), altitude AMSL (m) of the true-frame origin.
     pub origin: [f64; 3],
     pub plant: PlantParams,
@@ -500,6 +508,7 @@ impl Settings {
                 |v| (0.0..=100.0).contains(&v),
                 "must be in [0, 100]",
             )?,
+            param_presets: values::parse_param_presets(&list(&mut cli.params, &mut file.params))?,
             origin: origin.0,
             plant,
             estimate_error,

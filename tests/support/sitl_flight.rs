@@ -356,6 +356,22 @@ pub fn docking_error(truth: [f64; 3], offset: [f64; 3], dimension: usize) -> f64
         .sqrt()
 }
 
+/// Where the vehicle touched down (m, true NED): the first true position on the ground (within
+/// 2 cm of the start's height) after it had flown, waiting up to `timeout` for it.
+pub fn touchdown(path: &Path, timeout: Duration) -> [f64; 3] {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let rows = truth_rows(path);
+        let ground = rows.first().map_or(0.0, |p| p[2]);
+        let flown = rows.iter().position(|p| p[2] < ground - 1.0);
+        if let Some(down) = flown.and_then(|f| rows[f..].iter().find(|p| p[2] > ground - 0.02)) {
+            return *down;
+        }
+        assert!(Instant::now() < deadline, "no touchdown in the truth");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
 /// Sends one COMMAND_LONG to the SITL as a ground station (system 255) would.
 pub fn pilot_command(sitl: &Sitl, command: MavMessage) {
     let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();

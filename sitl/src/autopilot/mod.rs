@@ -155,6 +155,16 @@ impl Autopilot {
         }
     }
 
+    /// Sets a parameter as a ground station would before the flight; `false` if this stack
+    /// has no parameter `name`.
+    pub fn preset_param(&mut self, name: &str, value: f64) -> bool {
+        let table = match self {
+            Autopilot::Px4(a) => &mut a.core_mut().param_table,
+            Autopilot::ArduPilot(a) => &mut a.core_mut().param_table,
+        };
+        table.set(name, value).is_some()
+    }
+
     pub fn system_id(&self) -> u8 {
         match self {
             Autopilot::Px4(a) => a.system_id(),

@@ -135,3 +135,25 @@ fn config_file_values_apply_under_the_command_line() {
 fn unknown_config_keys_are_rejected() {
     assert!(toml_from_str("autopliot = \"px4\"\n").is_err());
 }
+
+#[test]
+fn param_presets_are_name_value_pairs() {
+    let s = settings(&["--param", "PLND_ENABLED=1", "--param", "PLND_TYPE = 1"]).unwrap();
+    assert_eq!(
+        s.param_presets,
+        vec![
+            ("PLND_ENABLED".to_owned(), 1.0),
+            ("PLND_TYPE".to_owned(), 1.0)
+        ]
+    );
+    for bad in [
+        "PLND_ENABLED",
+        "=1",
+        "PLND_ENABLED=x",
+        "A_NAME_LONGER_THAN_16=1",
+        "X=nan",
+    ] {
+        let err = settings(&["--param", bad]).unwrap_err().to_string();
+        assert!(err.starts_with(&format!("param = {bad}")), "{bad}: {err}");
+    }
+}

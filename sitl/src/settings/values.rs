@@ -107,3 +107,29 @@ pub(super) fn parse_pair(s: &str) -> Result<Pair, String> {
     }
     Ok(Pair(a, b))
 }
+
+/// `--param NAME=VALUE` entries: a name of 1–16 characters and a finite number.
+pub fn parse_param_presets(entries: &[String]) -> Result<Vec<(String, f64)>, super::SettingsError> {
+    entries
+        .iter()
+        .map(|entry| {
+            let invalid = |reason| super::SettingsError::Invalid {
+                key: "param",
+                value: entry.clone(),
+                reason,
+            };
+            let (name, value) = entry.split_once('=').ok_or(invalid("must be NAME=VALUE"))?;
+            let name = name.trim();
+            if name.is_empty() || name.len() > 16 {
+                return Err(invalid("the name must have 1 to 16 characters"));
+            }
+            let value: f64 = value
+                .trim()
+                .parse()
+                .ok()
+                .filter(|v: &f64| v.is_finite())
+                .ok_or(invalid("the value must be a finite number"))?;
+            Ok((name.to_owned(), value))
+        })
+        .collect()
+}
