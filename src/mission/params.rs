@@ -39,6 +39,7 @@ pub struct Param {
 const ENGAGE: &[&str] = &["pilot", "auto", "gcs"];
 const ON_DOCKED: &[&str] = &["hold", "land"];
 const ON_ABORT: &[&str] = &["hold", "land", "rtl"];
+const LANDING: &[&str] = &["precision", "plain"];
 
 fn engage_index(e: Engage) -> f64 {
     match e {
@@ -122,6 +123,16 @@ pub const PARAMS: &[Param] = &[
         "",
         Kind::Choice(ON_DOCKED),
         |m| Some(action_index(m.service.on_docked))
+    ),
+    param!(
+        "RD_LANDING",
+        "service.landing",
+        "",
+        Kind::Choice(LANDING),
+        |m| Some(match m.service.landing.landing {
+            crate::mission::Landing::Precision => 0.0,
+            crate::mission::Landing::Plain => 1.0,
+        })
     ),
     param!(
         "RD_ON_ABORT",

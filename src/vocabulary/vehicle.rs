@@ -431,7 +431,7 @@ pub struct LandingTarget {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum LandingTargetFrame {
     /// MAV_FRAME_LOCAL_NED (1): the target's position in the local frame. The only frame PX4's
-    /// receiver takes with a valid position (mavlink_receiver.cpp, handle_message_landing_target).
+    /// receiver takes with a valid position (its handle_message_landing_target).
     LocalNed,
     /// MAV_FRAME_LOCAL_FRD (20): the target relative to the vehicle, forward/right along its
     /// heading, down. ArduPilot takes this frame or BODY_FRD, not LOCAL_NED

@@ -155,7 +155,10 @@ fn last_estimate_in_truth(logs: &Path, rows: &[[f64; 4]]) -> Option<[f64; 2]> {
         ];
         let position = r["input"]["events"].as_array()?.iter().find_map(|e| {
             let pos = &e["event"]["Position"];
-            Some((pos["time_boot_ms"].as_f64()? / 1000.0, pos["position_m"].as_array()?.clone()))
+            Some((
+                pos["time_boot_ms"].as_f64()? / 1000.0,
+                pos["position_m"].as_array()?.clone(),
+            ))
         });
         if let Some((t, at)) = position {
             found = Some((estimate, t, [at[0].as_f64()?, at[1].as_f64()?]));
@@ -202,7 +205,12 @@ fn fly(index: usize, row: &Row, seed: u64) -> Result<Landed> {
         .args(["--autopilot", row.autopilot, "--seed", &seed.to_string()])
         .args(["--uwb-noise-std-m", "0.1", "--uwb-outlier-prob", "0.02"])
         .args(["--pos-white-std-m", "0.005", "--pos-markov-std-m", "0.03"])
-        .args(["--pos-markov-tau-s", "2", "--pos-drift-m-per-sqrt-s", "0.005"])
+        .args([
+            "--pos-markov-tau-s",
+            "2",
+            "--pos-drift-m-per-sqrt-s",
+            "0.005",
+        ])
         .args(["--duration-s", "400"])
         .args(&transport)
         .args(row.sitl_args)
@@ -271,7 +279,10 @@ fn fly(index: usize, row: &Row, seed: u64) -> Result<Landed> {
             return Err(format!("seed {seed}: no touchdown in {}", truth.display()));
         }
         if Instant::now() > deadline {
-            return Err(format!("seed {seed}: not done in 300 s ({})", dir.display()));
+            return Err(format!(
+                "seed {seed}: not done in 300 s ({})",
+                dir.display()
+            ));
         }
         std::thread::sleep(Duration::from_millis(200));
     }
