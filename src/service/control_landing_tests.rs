@@ -232,3 +232,27 @@ fn plain_landing_asks_nothing_and_lands_where_it_docked() {
         assert_ne!(b.control.phase(), Phase::Landing);
     }
 }
+
+/// Defect (fault matrix, PX4 estimator reset during the landing): rangedock takes the reset's
+/// jump out of its own positions, so the target it sent was off by the jump in the autopilot's
+/// frame, and PX4 landed 1 m from the docking point.
+#[test]
+fn the_target_is_sent_in_the_autopilots_frame_after_an_estimator_reset() {
+    let mut b = landing_bench(AutopilotKind::Px4);
+    fly_to_docked(&mut b, PX4_OFFBOARD, &[("PLD_BTOUT", 5.0)]);
+    let before = landing_targets(&b.healthy(PX4_OFFBOARD, true))[0].position_m;
+    // The autopilot's local position jumps 1 m north at rest (a reset, not motion).
+    b.position[0] += 1.0;
+    b.last_reported = None;
+    let out = b.healthy(PX4_OFFBOARD, true);
+    assert!(logged(&out, "estimator reset"), "{:?}", out.logs);
+    let after = landing_targets(&out)[0].position_m;
+    assert!(
+        (after[0] - before[0] - 1.0).abs() < 0.02,
+        "{before:?} → {after:?}"
+    );
+    assert!(
+        (after[1] - before[1]).abs() < 0.02,
+        "{before:?} → {after:?}"
+    );
+}

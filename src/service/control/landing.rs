@@ -309,11 +309,20 @@ impl MissionControl {
     fn hand_over_landing(&mut self, now: f64, landing: &Landing, position: Ned, out: &mut Out) {
         if let (Some(kind), Some(target_system)) = (self.vehicle.kind, self.vehicle.system_id) {
             let (frame, position_m) = match kind {
-                // The pad is taken to be at the EKF origin's height.
-                AutopilotKind::Px4 => (
-                    LandingTargetFrame::LocalNed,
-                    [landing.target_m.x, landing.target_m.y, 0.0],
-                ),
+                // In the autopilot's own frame: rangedock's positions have its estimator's
+                // resets taken out (`frame_shift_m`), the autopilot's have not. The pad is taken
+                // to be at the EKF origin's height.
+                AutopilotKind::Px4 => {
+                    let shift = self.frame_shift_m;
+                    (
+                        LandingTargetFrame::LocalNed,
+                        [
+                            landing.target_m.x + shift.x,
+                            landing.target_m.y + shift.y,
+                            shift.z,
+                        ],
+                    )
+                }
                 AutopilotKind::ArduPilot => (
                     LandingTargetFrame::LocalFrd,
                     local_frd(
