@@ -146,6 +146,8 @@ pub struct SimVehicle {
     yaw_rate_rad_s: f64,
     /// Last acceleration (m/s², true NED), for the attitude.
     accel_m_s2: Ned,
+    /// Whether the GPS receiver delivers fixes (off: an injected failure).
+    gps_on: bool,
 }
 
 impl SimVehicle {
@@ -178,6 +180,21 @@ impl SimVehicle {
     /// Makes the estimate invalid until `until_s` (EKF not yet converged), for fault injection.
     pub fn invalidate_estimate_until(&mut self, until_s: f64) {
         self.estimate_valid_from_s = until_s;
+    }
+
+    /// Whether the GPS receiver delivers fixes.
+    pub fn gps_on(&self) -> bool {
+        self.gps_on
+    }
+
+    /// Switches the GPS receiver on or off (failure injection).
+    pub fn set_gps_on(&mut self, on: bool) {
+        self.gps_on = on;
+    }
+
+    /// Last acceleration (m/s², true NED).
+    pub fn acceleration_m_s2(&self) -> Ned {
+        self.accel_m_s2
     }
 
     /// Adds a jump (EKF reset) to the position estimate (m).
@@ -421,6 +438,7 @@ impl World {
                     yaw_rad: v.yaw_rad,
                     yaw_rate_rad_s: 0.0,
                     accel_m_s2: Ned::zeros(),
+                    gps_on: true,
                 }
             })
             .collect();

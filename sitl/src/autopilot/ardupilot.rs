@@ -25,7 +25,7 @@
 //!   guided sub-mode away from the take-off: a take-off in progress is replaced. While landed the
 //!   new sub-mode does nothing (`is_disarmed_or_landed()`, ArduPilot
 //!   ArduCopter/mode_guided.cpp @0013253, `mavlink.md` §2.2), so the copter stays on the ground;
-//!   in the air the target is flown (LOCAL_NED only: GLOBAL_INT targets are not flown here).
+//!   in the air the target is flown (GLOBAL_INT targets too, see [`guided`]).
 //! - Armed and landed with no take-off in progress for `DISARM_DELAY` (10 s), it disarms with
 //!   "Disarming motors" (ArduPilot ArduCopter/motors.cpp `Copter::auto_disarm_check`
 //!   @015b4d9: the timer restarts while not landed).
@@ -74,6 +74,7 @@ pub const LAND_DISARM_S: f64 = 1.0;
 pub enum CopterMode {
     Stabilize = 0,
     AltHold = 2,
+    Auto = 3,
     Guided = 4,
     Loiter = 5,
     Rtl = 6,
@@ -82,9 +83,10 @@ pub enum CopterMode {
 }
 
 /// Each mode with the name ArduCopter prints.
-const COPTER_MODES: [(CopterMode, &str); 7] = [
+const COPTER_MODES: [(CopterMode, &str); 8] = [
     (CopterMode::Stabilize, "STABILIZE"),
     (CopterMode::AltHold, "ALT_HOLD"),
+    (CopterMode::Auto, "AUTO"),
     (CopterMode::Guided, "GUIDED"),
     (CopterMode::Loiter, "LOITER"),
     (CopterMode::Rtl, "RTL"),
@@ -155,7 +157,9 @@ fn param_table(system_id: u8, params: &AutopilotParams) -> ParamTable {
             spec("FENCE_ENABLE", Kind::Int8, 0.0),
             spec("FRAME_CLASS", Kind::Int8, 1.0),
             spec("SYSID_THISMAV", Kind::Int16, f64::from(system_id)),
-        ],
+        ]
+        .into_iter()
+        .chain(guided::PARAMS),
     );
     table.alias("SYSID_MYGCS".into(), "MAV_GCS_SYSID".into());
     let boot_rate = |group: &str| match group {
@@ -194,12 +198,19 @@ impl CopterMode {
     fn requires_position(self) -> bool {
         matches!(
             self,
-            CopterMode::Guided | CopterMode::Loiter | CopterMode::Rtl | CopterMode::Brake
+            CopterMode::Guided
+                | CopterMode::Loiter
+                | CopterMode::Rtl
+                | CopterMode::Brake
+                | CopterMode::Auto
         )
     }
 
     fn allows_arming(self) -> bool {
-        !matches!(self, CopterMode::Rtl | CopterMode::Land | CopterMode::Brake)
+        !matches!(
+            self,
+            CopterMode::Rtl | CopterMode::Land | CopterMode::Brake | CopterMode::Auto
+        )
     }
 }
 
@@ -236,6 +247,8 @@ pub struct ArduPilot {
     on_ground_since_s: f64,
     /// A GUIDED take-off whose motors are spooling up: (climb starts at, climb).
     spooling_takeoff: Option<(f64, Guidance)>,
+    /// AUTO missions and the pilot's sticks ([`guided`]).
+    guided: Box<guided::Guided>,
 }
 
 impl ArduPilot {
@@ -253,6 +266,7 @@ impl ArduPilot {
             velocity_target_s: None,
             on_ground_since_s: now_s,
             spooling_takeoff: None,
+            guided: Box::default(),
         };
         // The boot values of the port-0 stream rates start their streams.
         for (group, _) in STREAM_GROUPS {
@@ -423,6 +437,7 @@ impl Personality for ArduPilot {
     }
 
     fn mode_guidance(&mut self, mode: CopterMode, v: &SimVehicle, now_s: f64) -> Guidance {
+        self.guided_on_mode(mode, v);
         self.velocity_target_s = None;
         self.spooling_takeoff = None;
         let here = common::here(v, now_s);
@@ -496,6 +511,13 @@ impl Personality for ArduPilot {
             );
             return MavResult::MAV_RESULT_FAILED;
         }
+        if !self.guided_mode_allowed(mode) {
+            now.out.statustext(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!("Flight mode change failed: {}", mode.name()),
+            );
+            return MavResult::MAV_RESULT_FAILED;
+        }
         self.enter_mode(mode, now);
         MavResult::MAV_RESULT_ACCEPTED
     }
@@ -539,16 +561,12 @@ impl Personality for ArduPilot {
         (interval_us > 0.0).then(|| f64::from(interval_us) * 1e-6)
     }
 
-    fn on_message(&mut self, _header: &MavHeader, msg: &MavMessage, now: &mut Now<'_>) {
+    fn on_message(&mut self, header: &MavHeader, msg: &MavMessage, now: &mut Now<'_>) {
+        if self.guided_message(header, msg, now) {
+            return;
+        }
         match msg {
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) => self.guided_target(sp, now.v, now.t_s),
-            // Not flown here, but it leaves the take-off sub-mode all the same.
-            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(sp)
-                if self.core.mode == CopterMode::Guided
-                    && self.is_for_me(sp.target_system, sp.target_component) =>
-            {
-                self.leave_takeoff(now.v);
-            }
             MavMessage::REQUEST_DATA_STREAM(r)
                 if self.is_for_me(r.target_system, r.target_component) =>
             {
@@ -636,6 +654,19 @@ impl Personality for ArduPilot {
         }
     }
 
+    fn extra_command(
+        &mut self,
+        header: &MavHeader,
+        cmd: &Command,
+        now: &mut Now<'_>,
+    ) -> Option<MavResult> {
+        self.guided_command(header, cmd, now)
+    }
+
+    fn behave(&mut self, now: &mut Now<'_>) {
+        self.guided_behave(now);
+    }
+
     /// ArduPilot's GCS is whoever sends with system id `SYSID_MYGCS` (GCS_Common.cpp
     /// `handle_heartbeat`, `sysid_myggcs_seen`).
     fn is_gcs_heartbeat(&self, header: &MavHeader, _heartbeat: &HEARTBEAT_DATA) -> bool {
@@ -670,7 +701,8 @@ mod tests {
         assert_eq!(CopterMode::Land as u32, 9);
         assert_eq!(CopterMode::Brake as u32, 17);
         assert_eq!(CopterMode::from_number(4), Some(CopterMode::Guided));
-        assert_eq!(CopterMode::from_number(3), None);
+        assert_eq!(CopterMode::from_number(1), None);
+        assert_eq!(CopterMode::from_number(3), Some(CopterMode::Auto));
         assert_eq!(CopterMode::from_number(17), Some(CopterMode::Brake));
         assert_eq!(CopterMode::AltHold.name(), "ALT_HOLD");
         assert_eq!(CopterMode::Guided.name(), "GUIDED");
@@ -678,6 +710,8 @@ mod tests {
         assert_eq!(IDENTITY.flight_sw_version, 0x0406_00FF);
     }
 }
+
+mod guided;
 
 #[cfg(test)]
 mod flight_tests;

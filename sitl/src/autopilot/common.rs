@@ -17,6 +17,7 @@ use rangedock::geometry::Ned;
 use super::messages::{self, StreamTable, TelemetryContext, id};
 use super::mission::{Home, MissionStore};
 use super::params::{Changed, Encoding, ParamTable};
+use super::pilot::Pilot;
 use super::setpoint::Pose;
 use super::{AUTOPILOT_COMPONENT_ID, AutopilotParams, Command, FORCE_ARM_MAGIC, Outbox};
 use crate::world::{Guidance, SimVehicle, VehicleEvent};
@@ -110,6 +111,9 @@ pub struct Core<M> {
     pub missions: MissionStore,
     /// Time of the last HEARTBEAT from the ground station (s), for the data-link failsafes.
     pub gcs_heartbeat_s: Option<f64>,
+    /// The pilot's sticks (MANUAL_CONTROL, RC override), read by the modes that fly them and
+    /// by the stick-override and RC-loss rules.
+    pub pilot: Pilot,
 }
 
 impl<M> Core<M> {
@@ -137,6 +141,7 @@ impl<M> Core<M> {
             param_table,
             missions: MissionStore::new(identity.mission_has_home),
             gcs_heartbeat_s: None,
+            pilot: Pilot::default(),
         }
     }
 
@@ -281,6 +286,21 @@ pub trait Personality {
 
     /// Reaction to a parameter a client just set (the table already holds the new value).
     fn on_param_changed(&mut self, _changed: &Changed, _now: &mut Now<'_>) {}
+
+    /// A command the shared dispatch does not know (reposition, orbit, failure injection …):
+    /// its result, or `None` for MAV_RESULT_UNSUPPORTED.
+    fn extra_command(
+        &mut self,
+        _header: &MavHeader,
+        _cmd: &Command,
+        _now: &mut Now<'_>,
+    ) -> Option<MavResult> {
+        None
+    }
+
+    /// The behaviours that steer every tick while armed (missions, orbits, the pilot's
+    /// sticks), before the failsafes run.
+    fn behave(&mut self, _now: &mut Now<'_>) {}
 
     /// The message sent for a REQUEST_MESSAGE of `message_id`, if it can be produced now.
     fn requested_message(&self, message_id: u32, v: &SimVehicle, now_s: f64) -> Option<MavMessage> {
@@ -549,7 +569,9 @@ pub trait Personality {
                     MavResult::MAV_RESULT_UNSUPPORTED
                 }
             }
-            _ => MavResult::MAV_RESULT_UNSUPPORTED,
+            _ => self
+                .extra_command(header, cmd, now)
+                .unwrap_or(MavResult::MAV_RESULT_UNSUPPORTED),
         };
         now.out.ack(cmd.command, result, header);
     }
@@ -596,6 +618,7 @@ pub trait Personality {
     /// Runs timeouts, behaviours and due streams at simulation time `now_s`.
     fn tick(&mut self, now: &mut Now<'_>) {
         if self.core().armed {
+            self.behave(now);
             self.failsafes(now);
             self.descend_over_home(now.v, now.t_s);
             self.auto_disarm(now);

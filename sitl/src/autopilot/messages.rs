@@ -27,6 +27,8 @@ pub mod id {
     pub const AUTOPILOT_VERSION: u32 = AUTOPILOT_VERSION_DATA::ID;
     pub const HOME_POSITION: u32 = HOME_POSITION_DATA::ID;
     pub const EXTENDED_SYS_STATE: u32 = EXTENDED_SYS_STATE_DATA::ID;
+    pub const GPS_RAW_INT: u32 = mavlink::dialects::common::GPS_RAW_INT_DATA::ID;
+    pub const HIGHRES_IMU: u32 = mavlink::dialects::common::HIGHRES_IMU_DATA::ID;
 }
 
 /// Which messages are streamed, and when each is due next (simulation seconds).
@@ -277,6 +279,8 @@ pub fn build(message_id: u32, v: &SimVehicle, ctx: &TelemetryContext<'_>) -> Opt
             position_ok.then(|| home_position(ctx.params, &ctx.home_local_m, ctx.now_s))
         }
         id::EXTENDED_SYS_STATE => Some(extended_sys_state(v)),
+        id::GPS_RAW_INT => Some(super::sensors::gps_raw_int(v, ctx.params, ctx.now_s)),
+        id::HIGHRES_IMU => Some(super::sensors::highres_imu(v, ctx.params, ctx.now_s)),
         id::AUTOPILOT_VERSION => Some(autopilot_version(
             ctx.flight_sw_version,
             ctx.system_id,
@@ -296,6 +300,8 @@ pub fn is_buildable(message_id: u32) -> bool {
             | id::GLOBAL_POSITION_INT
             | id::HOME_POSITION
             | id::EXTENDED_SYS_STATE
+            | id::GPS_RAW_INT
+            | id::HIGHRES_IMU
             | id::AUTOPILOT_VERSION
     )
 }

@@ -188,6 +188,11 @@ impl MissionStore {
         self.list(t)?.get(usize::from(seq)).cloned()
     }
 
+    /// The uploaded mission items, in order (ArduPilot: item 0 is the uploader's home slot).
+    pub fn mission_items(&self) -> &[MISSION_ITEM_INT_DATA] {
+        &self.mission
+    }
+
     /// Whether `msg` belongs to the mission protocol (whoever it is addressed to).
     pub fn is_protocol(msg: &MavMessage) -> bool {
         matches!(

@@ -12,16 +12,21 @@
 //! failsafes and auto-disarm.
 
 pub mod ardupilot;
+pub mod auto_mission;
 pub mod common;
+pub mod geo;
 pub mod messages;
 pub mod mission;
+pub mod motion;
 pub mod params;
+pub mod pilot;
 pub mod px4;
+pub mod sensors;
 pub mod setpoint;
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    COMMAND_ACK_DATA, MavCmd, MavMessage, MavResult, MavSeverity, STATUSTEXT_DATA,
+    COMMAND_ACK_DATA, MavCmd, MavFrame, MavMessage, MavResult, MavSeverity, STATUSTEXT_DATA,
 };
 
 use crate::world::{SimVehicle, VehicleEvent};
@@ -66,6 +71,9 @@ pub struct Command {
     pub params: [f32; 7],
     pub target_system: u8,
     pub target_component: u8,
+    /// COMMAND_INT: its frame and its x/y exactly (degrees·1e7 in the global frames);
+    /// `None` for COMMAND_LONG, whose positions are degrees and metres AMSL.
+    pub int_position: Option<(MavFrame, [i32; 2])>,
 }
 
 impl Command {
@@ -79,6 +87,7 @@ impl Command {
                 ],
                 target_system: c.target_system,
                 target_component: c.target_component,
+                int_position: None,
             }),
             MavMessage::COMMAND_INT(c) => Some(Self {
                 command: c.command,
@@ -87,6 +96,7 @@ impl Command {
                 ],
                 target_system: c.target_system,
                 target_component: c.target_component,
+                int_position: Some((c.frame, [c.x, c.y])),
             }),
             _ => None,
         }

@@ -47,13 +47,16 @@ pub const LAND_DISARM_S: f64 = 2.0;
 pub const ALREADY_HIGHER_TEXT: &str = "Already higher than takeoff altitude";
 /// PX4 `configure_streams_to_default`, MAVLINK_MODE_ONBOARD (the subset we can produce): the
 /// streams at boot, and what SET_MESSAGE_INTERVAL with interval 0 restores (Hz).
-const ONBOARD_DEFAULT_RATES_HZ: [(u32, f64); 6] = [
+const ONBOARD_DEFAULT_RATES_HZ: [(u32, f64); 8] = [
     (id::LOCAL_POSITION_NED, 30.0),
     (id::ATTITUDE, 100.0),
     (id::GLOBAL_POSITION_INT, 50.0),
     (id::EXTENDED_SYS_STATE, 5.0),
     (id::SYS_STATUS, 5.0),
     (id::HOME_POSITION, 0.5),
+    // GPS_RAW_INT goes out with every GPS update ("unlimited"): 10 Hz here.
+    (id::GPS_RAW_INT, 10.0),
+    (id::HIGHRES_IMU, 50.0),
 ];
 
 /// PX4 flight modes this stub implements, with their (main, sub) custom mode numbers.
@@ -71,17 +74,26 @@ pub enum Px4Mode {
     ReturnToLaunch,
     /// OFFBOARD (6, 0).
     Offboard,
+    /// AUTO.MISSION (4, 4).
+    Mission,
+    /// AUTO.FOLLOW_TARGET (4, 8).
+    FollowTarget,
+    /// POSCTL/ORBIT (3, 1), entered by MAV_CMD_DO_ORBIT.
+    Orbit,
 }
 
 /// Each mode's (main, sub) custom mode numbers and the name PX4 prints. A sub mode of `None`
 /// marks a main mode without sub modes: any sub mode selects it, and it reports 0.
-const PX4_MODES: [(Px4Mode, u8, Option<u8>, &str); 6] = [
+const PX4_MODES: [(Px4Mode, u8, Option<u8>, &str); 9] = [
+    (Px4Mode::Orbit, 3, Some(1), "Orbit"),
     (Px4Mode::Position, 3, None, "Position"),
     (Px4Mode::Hold, 4, Some(3), "Hold"),
     (Px4Mode::Takeoff, 4, Some(2), "Takeoff"),
     (Px4Mode::Land, 4, Some(6), "Land"),
     (Px4Mode::ReturnToLaunch, 4, Some(5), "Return"),
     (Px4Mode::Offboard, 6, None, "Offboard"),
+    (Px4Mode::Mission, 4, Some(4), "Mission"),
+    (Px4Mode::FollowTarget, 4, Some(8), "Follow Target"),
 ];
 
 /// MAV_AUTOPILOT_PX4, flight_sw_version 1.15.0 release.
@@ -129,7 +141,9 @@ fn param_table(system_id: u8, params: &AutopilotParams) -> ParamTable {
                 f64::from(AUTOPILOT_COMPONENT_ID),
             ),
             spec("SYS_AUTOSTART", Kind::Int32, 4001.0),
-        ],
+        ]
+        .into_iter()
+        .chain(guided::PARAMS),
     )
 }
 
@@ -220,6 +234,8 @@ pub struct Px4 {
     /// Height above the local origin that the next AUTO.TAKEOFF climbs to (m), as set by
     /// MAV_CMD_NAV_TAKEOFF; `None`: `MIS_TAKEOFF_ALT` above the current altitude.
     takeoff_height_m: Option<f64>,
+    /// Reposition, orbit, follow-me, missions, sticks, attitude targets ([`guided`]).
+    guided: Box<guided::Guided>,
 }
 
 impl Px4 {
@@ -237,6 +253,7 @@ impl Px4 {
             last_setpoint: None,
             unsupported_frame_reported: false,
             takeoff_height_m: None,
+            guided: Box::default(),
         }
     }
 
@@ -301,6 +318,9 @@ impl Px4 {
                 "Switching mode denied: no position estimate",
             );
             return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+        }
+        if let Some(refused) = self.guided_mode_request(mode, now) {
+            return refused;
         }
         if mode == Px4Mode::Offboard && !self.setpoints.is_present(now.t_s) {
             now.out.statustext(
@@ -368,7 +388,9 @@ impl Personality for Px4 {
             return Some("Arming denied: no position estimate");
         }
         match self.core.mode {
-            Px4Mode::Land | Px4Mode::ReturnToLaunch => Some("Arming denied: mode not armable"),
+            Px4Mode::Land | Px4Mode::ReturnToLaunch | Px4Mode::Orbit => {
+                Some("Arming denied: mode not armable")
+            }
             Px4Mode::Offboard if !self.setpoints.is_present(now_s) => {
                 Some("Arming denied: no offboard signal")
             }
@@ -378,7 +400,11 @@ impl Personality for Px4 {
 
     fn mode_guidance(&mut self, mode: Px4Mode, v: &SimVehicle, now_s: f64) -> Guidance {
         let here = common::here(v, now_s);
+        self.guided.on_mode(mode);
         match mode {
+            Px4Mode::Mission | Px4Mode::Orbit | Px4Mode::FollowTarget => {
+                self.guided_mode_guidance(mode, v, now_s)
+            }
             Px4Mode::Position | Px4Mode::Hold if v.is_on_ground() => Guidance::Idle,
             // Hold "stops and hovers, maintaining its position and altitude"; sticks would take
             // it to Position mode only when moved (`MAN_OVERRIDE_SPD`, formerly
@@ -477,7 +503,10 @@ impl Personality for Px4 {
 
     /// OFFBOARD setpoints: remembered (they make the stream present) in any mode, flown only
     /// in OFFBOARD while armed.
-    fn on_message(&mut self, _header: &MavHeader, msg: &MavMessage, now: &mut Now<'_>) {
+    fn on_message(&mut self, header: &MavHeader, msg: &MavMessage, now: &mut Now<'_>) {
+        if self.guided_message(header, msg, now) {
+            return;
+        }
         let MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) = msg else {
             return;
         };
@@ -504,6 +533,19 @@ impl Personality for Px4 {
                 }
             }
         }
+    }
+
+    fn extra_command(
+        &mut self,
+        header: &MavHeader,
+        cmd: &Command,
+        now: &mut Now<'_>,
+    ) -> Option<MavResult> {
+        self.guided_command(header, cmd, now)
+    }
+
+    fn behave(&mut self, now: &mut Now<'_>) {
+        self.guided_behave(now);
     }
 
     /// PX4 watches the heartbeats of ground stations (MAV_TYPE_GCS) for NAV_DLL_ACT.
@@ -607,6 +649,8 @@ mod tests {
         assert_eq!(IDENTITY.flight_sw_version, 0x010F_00FF);
     }
 }
+
+mod guided;
 
 #[cfg(test)]
 mod flight_tests;
