@@ -80,3 +80,18 @@ fn mavsdk_flies_ardupilot_guided_velocity_ned() {
     let args = ["--connect", url.as_str(), "--autopilot", "ardupilot"];
     run_peer(&py, "mavsdk_flow.py", &args, Duration::from_secs(150));
 }
+
+/// AUTO mission started by MAV_CMD_MISSION_START, DO_REPOSITION, a GLOBAL_INT target and RC
+/// override in LOITER, by pymavlink in one flight at three times real time.
+#[test]
+fn pymavlink_flies_ardupilot_auto_reposition_global_targets_and_rc_override() {
+    let py = python(&["pymavlink"]);
+    let sitl = ardupilot("ardupilot-features", &["--speedup", "3"]);
+    let url = format!("tcp:127.0.0.1:{}", sitl.tcp_port());
+    run_peer(
+        &py,
+        "pymavlink_ardupilot_features.py",
+        &["--connect", &url],
+        Duration::from_secs(90),
+    );
+}

@@ -59,19 +59,23 @@ fn px4_disarms_when_not_taking_off_within_ten_seconds() {
 /// to it); until then the simulator sends to a sink held in the returned tuple. Returns the
 /// simulator's bound address.
 fn px4_for_connecting_peer(name: &str) -> (std::net::UdpSocket, Sitl, String) {
+    px4_for_connecting_peer_with(name, &[])
+}
+
+/// [`px4_for_connecting_peer`] with `extra` simulator arguments.
+fn px4_for_connecting_peer_with(name: &str, extra: &[&str]) -> (std::net::UdpSocket, Sitl, String) {
     let (sink, sink_addr) = udp_sink();
-    let sitl = Sitl::start(
-        name,
-        &[
-            "--autopilot",
-            "px4",
-            "--udp-remote",
-            &sink_addr,
-            "--udp-bind",
-            "127.0.0.1:0",
-            "--no-uwb",
-        ],
-    );
+    let mut args = vec![
+        "--autopilot",
+        "px4",
+        "--udp-remote",
+        &sink_addr,
+        "--udp-bind",
+        "127.0.0.1:0",
+        "--no-uwb",
+    ];
+    args.extend_from_slice(extra);
+    let sitl = Sitl::start(name, &args);
     let bound = sitl.mavlink[0].2.to_string();
     (sink, sitl, bound)
 }
@@ -108,4 +112,17 @@ fn mavproxy_downloads_every_px4_parameter_and_the_empty_mission() {
     let url = format!("udpout:{bound}");
     let args = ["--master", url.as_str(), "--autopilot", "px4"];
     support::run_peer(&py, "mavproxy_gcs.py", &args, Duration::from_secs(90));
+}
+
+/// The ground-station features beyond take-off and offboard velocity, through MAVSDK in one
+/// flight at three times real time: GPS and IMU telemetry, a mission, goto, orbit, offboard
+/// attitude, manual control and its loss, follow-me, the log list, GPS failure injection.
+#[test]
+fn mavsdk_flies_px4_missions_goto_orbit_attitude_sticks_follow_me_and_failures() {
+    let py = python(&["mavsdk", "pymavlink"]);
+    let (_sink, _sitl, bound) =
+        px4_for_connecting_peer_with("px4-mavsdk-features", &["--speedup", "3"]);
+    let url = format!("udpout://{bound}");
+    let args = ["--connect", url.as_str()];
+    support::run_peer(&py, "mavsdk_features.py", &args, Duration::from_secs(150));
 }

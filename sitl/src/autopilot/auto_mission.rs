@@ -1,7 +1,10 @@
 //! Flying an uploaded mission (PX4 AUTO.MISSION, ArduCopter AUTO): item by item, reporting
 //! MISSION_CURRENT when the current item changes (and once a second) and MISSION_ITEM_REACHED
-//! for every navigation item reached, as the MAVLink mission protocol specifies
-//! (mavlink.io/en/services/mission.html, "Mission Execution").
+//! for every item reached, as the MAVLink mission protocol specifies
+//! (mavlink.io/en/services/mission.html, "Mission Execution"). PX4 reports DO_ items reached
+//! too (its mission result's `seq_reached` moves over every item; MAVSDK's mission progress
+//! counts on it: a mission is finished when the item before the final RTL was reached);
+//! ArduCopter only the navigation items it verifies.
 //!
 //! Items flown: NAV_WAYPOINT (param1 hold time, param2 acceptance radius), NAV_LOITER_TIME,
 //! NAV_LOITER_UNLIM, NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH and DO_CHANGE_SPEED (param2 the
@@ -36,6 +39,8 @@ pub struct MissionRules {
     pub vertical_takeoff: bool,
     /// Index of the first item flown (ArduPilot: 1, item 0 is home).
     pub first_seq: u16,
+    /// Whether DO_ items are reported reached (PX4) or only navigation items (ArduPilot).
+    pub reach_do_items: bool,
 }
 
 /// What the mission asks of the vehicle now.
@@ -193,7 +198,7 @@ impl MissionRun {
                     if item.param2 > 0.0 && item.param2.is_finite() {
                         self.speed_m_s = f64::from(item.param2);
                     }
-                    self.advance(false, out);
+                    self.advance(self.rules.reach_do_items, out);
                 }
                 MavCmd::MAV_CMD_NAV_WAYPOINT
                 | MavCmd::MAV_CMD_NAV_LOITER_TIME
@@ -202,7 +207,7 @@ impl MissionRun {
                 | MavCmd::MAV_CMD_NAV_LAND => {
                     return self.fly_item(&item, params, home, here, now_s, out);
                 }
-                _ => self.advance(false, out),
+                _ => self.advance(self.rules.reach_do_items, out),
             }
         }
         MissionStep::Finished
@@ -276,6 +281,7 @@ mod tests {
         cruise_m_s: 5.0,
         vertical_takeoff: true,
         first_seq: 0,
+        reach_do_items: true,
     };
 
     fn waypoint(seq: u16, north_m: f64, alt_m: f32) -> MISSION_ITEM_INT_DATA {
@@ -331,7 +337,7 @@ mod tests {
                 _ => None,
             })
             .collect();
-        assert_eq!(reached, vec![1, 2]);
+        assert_eq!(reached, vec![0, 1, 2], "the DO_CHANGE_SPEED too");
         assert!(
             out.iter()
                 .any(|m| matches!(m, MavMessage::MISSION_CURRENT(c) if c.seq == 2))

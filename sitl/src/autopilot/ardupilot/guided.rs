@@ -61,6 +61,7 @@ impl ArduPilot {
             cruise_m_s: self.core.param("WPNAV_SPEED", 1000.0) / 100.0,
             vertical_takeoff: false,
             first_seq: 1,
+            reach_do_items: false,
         }
     }
 

@@ -135,6 +135,7 @@ impl Px4 {
             cruise_m_s: self.core.param("MPC_XY_CRUISE", 5.0),
             vertical_takeoff: true,
             first_seq: 0,
+            reach_do_items: true,
         }
     }
 
