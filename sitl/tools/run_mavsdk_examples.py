@@ -14,7 +14,14 @@ from there, `logfile_download.py` writes there).
 An example passes when it ends the way it ends against a real PX4 SITL: the scripts that finish
 exit 0 within their time limit; the ones that stream for ever are still running at the limit;
 either way its output must contain what the script prints on success (and nothing it prints on
-failure, since some report a refused command and still exit 0), with no Python traceback.
+failure, since some report a refused command and still exit 0), with no Python traceback. For
+the examples whose output cannot show it, the simulator's log must show the flight mode the
+example asks for and no failsafe (`SITL_LOG`). `logfile_download.py` runs after
+`takeoff_and_land.py` on the same simulator: a fresh vehicle has no log to download.
+
+The examples all use UDP port 14540, so one runs at a time; to keep clear of anything else on
+that port, run the whole tool in its own network namespace, e.g.
+`unshare -rn sh -c 'ip link set lo up && sitl/tools/run_mavsdk_examples.py DIR'`.
 
 Not applicable, and why (a multicopter with no camera, gimbal, winch, gripper, RTK base,
 transponder or external-vision hardware):
@@ -42,7 +49,7 @@ APPLICABLE = {
     "geofence": ("ends", 60, r"Geofence uploaded", None),
     "goto": ("runs", 40, r"Staying connected", None),
     "highres_imu": ("runs", 20, r"HIGHRES_IMU \(105\)", None),
-    "logfile_download": ("ends", 30, r"", None),
+    "logfile_download": ("ends", 60, r"Downloading: log 0 .*\s*(\r?\d+ %)*\r?100 %", None),
     "manual_control": ("runs", 40, r"-- Starting manual control", None),
     "mavlink_direct_receive": ("runs", 20, r"ATTITUDE from 1/1", None),
     "mavlink_direct_send": ("ends", 30, r"Sending airspeed 19", None),
@@ -66,6 +73,10 @@ APPLICABLE = {
     "telemetry_takeoff_and_land": ("ends", 90, r"-- Landing", None),
     "tune": ("ends", 30, r"Tune played", None),
 }
+
+# Examples that need a vehicle that has flown: this example runs first, against the same
+# simulator (a log download needs a log, and PX4 writes one per arming).
+FLOWN_BEFORE = {"logfile_download": "takeoff_and_land"}
 
 # What the simulator's log must (and must not) show for an example whose own output cannot tell
 # (the STATUSTEXTs PX4 sends): the mode the example asks for, and no failsafe meanwhile.
@@ -131,6 +142,13 @@ def stop(proc):
         pass
 
 
+def start_example(name, examples, cwd, out):
+    return subprocess.Popen(
+        [sys.executable, "-u", str(Path(examples) / f"{name}.py")],
+        cwd=cwd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+        start_new_session=True)
+
+
 def run_one(name, examples, binary, workdir):
     kind, limit_s, want, refuse = APPLICABLE[name]
     cwd = Path(workdir) / name
@@ -139,12 +157,16 @@ def run_one(name, examples, binary, workdir):
         (cwd / f.name).symlink_to(f.resolve())
     with open(cwd / "sitl.log", "w") as log:
         sitl = start_sitl(binary, log)
+        if name in FLOWN_BEFORE:
+            with open(cwd / "before.txt", "w") as out:
+                before = start_example(FLOWN_BEFORE[name], examples, cwd, out)
+                try:
+                    before.wait(APPLICABLE[FLOWN_BEFORE[name]][1])
+                finally:
+                    stop(before)
         started = time.monotonic()
         with open(cwd / "output.txt", "w") as out:
-            script = subprocess.Popen(
-                [sys.executable, "-u", str(Path(examples) / f"{name}.py")],
-                cwd=cwd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                start_new_session=True)
+            script = start_example(name, examples, cwd, out)
             try:
                 code = script.wait(limit_s)
             except subprocess.TimeoutExpired:

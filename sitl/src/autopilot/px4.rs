@@ -435,6 +435,7 @@ impl Personality for Px4 {
     }
 
     fn on_arming(&mut self, armed: bool, now_s: f64, _out: &mut Outbox) {
+        self.guided.logs.on_arming(armed, now_s, self.core.boot_s);
         if armed {
             self.armed_at_s = now_s;
             self.took_off_since_arming = false;

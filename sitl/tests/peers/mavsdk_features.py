@@ -5,14 +5,17 @@ usage: mavsdk_features.py --connect URL
 
 Checks, in order: GPS info and the IMU stream (SET_MESSAGE_INTERVAL for HIGHRES_IMU), a
 mission flown to its end, goto_location (DO_REPOSITION), do_orbit, offboard attitude,
-manual control in position mode, follow-me, the log list, and the GPS failure injection.
+manual control in position mode, follow-me, the log list and a log download, and the GPS
+failure injection.
 Each step checks what the vehicle did (positions, velocities, flight modes), not only the
 answers to the commands. The simulator may run faster than real time (--speedup): every wait
 here is on telemetry, with generous wall-clock timeouts.
 """
 import asyncio
 import math
+import os
 import sys
+import tempfile
 import warnings
 
 warnings.filterwarnings("ignore", category=FutureWarning)
@@ -21,7 +24,6 @@ from mavsdk import System  # noqa: E402
 from mavsdk.action import OrbitYawBehavior  # noqa: E402
 from mavsdk.failure import FailureType, FailureUnit  # noqa: E402
 from mavsdk.follow_me import Config, TargetLocation  # noqa: E402
-from mavsdk.log_files import LogFilesError  # noqa: E402
 from mavsdk.mission import MissionItem, MissionPlan  # noqa: E402
 from mavsdk.offboard import Attitude  # noqa: E402
 from mavsdk.telemetry import FixType, FlightMode  # noqa: E402
@@ -160,17 +162,22 @@ async def follow(drone, home):
 
 
 async def logs_and_failure(drone):
-    try:
-        entries = await drone.log_files.get_entries()
-        raise Failure(f"log entries {entries} from a simulator that writes no logs")
-    except LogFilesError as e:
-        check(e._result.result.name == "NO_LOGFILES", f"log list: {e._result.result}")
+    entries = await drone.log_files.get_entries()
+    check(len(entries) == 1, f"one log (this arming's), got {entries}")
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "flight.ulg")
+        async for _ in drone.log_files.download_log_file(entries[0], path):
+            pass
+        with open(path, "rb") as f:
+            data = f.read()
+    check(data[:7] == b"ULog\x01\x12\x35", f"downloaded {data[:16]!r}…")
+    check(len(data) == entries[0].size_bytes, f"{len(data)} of {entries[0].size_bytes} bytes")
     await drone.param.set_param_int("SYS_FAILURE_EN", 1)
     await drone.failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
     await first(drone.telemetry.gps_info(), lambda g: g.fix_type == FixType.NO_FIX, 10,
                 "GPS off")
     await mode(drone, FlightMode.LAND, 20)
-    print("no logs; GPS failure injected, landing", flush=True)
+    print(f"log downloaded ({len(data)} bytes); GPS failure injected, landing", flush=True)
 
 
 async def fly(port):

@@ -33,9 +33,7 @@
 //!   (bit 1) switch to Position ("Pilot took over position control using sticks",
 //!   flight_modes_mc/position.html, commander_params.yaml); sticks silent for `COM_RC_LOSS_T`
 //!   in Position mode trigger the RC-loss failsafe `NAV_RCL_ACT`.
-//! - LOG_REQUEST_LIST: this simulator writes no flight logs; PX4's log handler with an empty
-//!   log directory answers one LOG_ENTRY with num_logs 0 (src/modules/mavlink/
-//!   mavlink_log_handler.cpp).
+//! - The log list and log download serve a ULog per arming ([`flight_log`]).
 //! - MAV_CMD_INJECT_FAILURE is refused (DENIED, "Failure injection disabled") unless
 //!   `SYS_FAILURE_EN` is 1; then a GPS "off" stops the receiver's fixes (GPS_RAW_INT: no fix),
 //!   EKF2 dead-reckons for `EKF2_NOAID_TOUT` (5 s) and loses the position, and the failsafe
@@ -44,7 +42,7 @@
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    FOLLOW_TARGET_DATA, LOG_ENTRY_DATA, MavCmd, MavFrame, MavMessage, MavResult, MavSeverity,
+    FOLLOW_TARGET_DATA, MavCmd, MavFrame, MavMessage, MavResult, MavSeverity,
 };
 use rangedock::geometry::Ned;
 
@@ -109,6 +107,7 @@ pub(super) struct Guided {
     sticks: StickHold,
     /// When the GPS was switched off and the position not yet lost.
     gps_off_at_s: Option<f64>,
+    pub(super) logs: flight_log::FlightLogs,
 }
 
 impl Guided {
@@ -166,11 +165,16 @@ impl Px4 {
                 true
             }
             MavMessage::LOG_REQUEST_LIST(r) if r.target_system == me => {
-                now.out
-                    .push(MavMessage::LOG_ENTRY(LOG_ENTRY_DATA::default()));
+                now.out.messages.extend(self.guided.logs.entries());
                 let _ = header;
                 true
             }
+            MavMessage::LOG_REQUEST_DATA(r) if r.target_system == me => {
+                let data = self.guided.logs.data(r.id, r.ofs, r.count);
+                now.out.messages.extend(data);
+                true
+            }
+            MavMessage::LOG_REQUEST_END(r) if r.target_system == me => true,
             _ => false,
         }
     }
@@ -384,6 +388,9 @@ impl Px4 {
 
     /// Every tick while armed: the stick rules, then the behaviour of the current mode.
     pub(super) fn guided_behave(&mut self, now: &mut Now<'_>) {
+        let estimate = now.v.estimated_position_m(now.t_s);
+        let (boot_s, velocity) = (self.core.boot_s, now.v.velocity_m_s());
+        self.guided.logs.sample(now.t_s, boot_s, estimate, velocity);
         self.gps_failsafe(now);
         if self.stick_rules(now) {
             return;
@@ -532,6 +539,8 @@ impl Px4 {
         now.v.set_guidance(common::land_here(here));
     }
 }
+
+mod flight_log;
 
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
