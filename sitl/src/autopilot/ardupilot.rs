@@ -17,7 +17,8 @@
 //!   dead zone (`THR_DZ`, ±10 % around mid-stick) it holds the altitude, below it it descends
 //!   in proportion down to `PILOT_SPEED_DN` (0: `PILOT_SPEED_UP`, 2.5 m/s) at the stick's
 //!   minimum (ardupilot.org copter/docs/altholdmode.html "Controls"; ArduCopter/Attitude.cpp
-//!   `get_pilot_desired_climb_rate`). This stub has no RC: its throttle channel reads 1000 µs,
+//!   `get_pilot_desired_climb_rate`). Without RC_CHANNELS_OVERRIDE (`ardupilot/guided.rs`) this stub has
+//!   no RC: its throttle channel reads 1000 µs,
 //!   the minimum, which is what ArduCopter's SITL reads with no RC and what a pilot's stick is
 //!   after flying in GUIDED; so a vehicle left in LOITER sinks to the ground. BRAKE holds
 //!   where it stopped and ignores the sticks (copter/docs/brake-mode.html).
@@ -25,7 +26,7 @@
 //!   guided sub-mode away from the take-off: a take-off in progress is replaced. While landed the
 //!   new sub-mode does nothing (`is_disarmed_or_landed()`, ArduPilot
 //!   ArduCopter/mode_guided.cpp @0013253, `mavlink.md` §2.2), so the copter stays on the ground;
-//!   in the air the target is flown (GLOBAL_INT targets too, see [`guided`]).
+//!   in the air the target is flown (GLOBAL_INT targets too, see `ardupilot/guided.rs`).
 //! - Armed and landed with no take-off in progress for `DISARM_DELAY` (10 s), it disarms with
 //!   "Disarming motors" (ArduPilot ArduCopter/motors.cpp `Copter::auto_disarm_check`
 //!   @015b4d9: the timer restarts while not landed).
@@ -45,6 +46,7 @@ use super::common::{
 };
 use super::messages::id;
 use super::params::{Changed, Encoding, Kind, ParamTable, spec};
+use super::pilot::climb_rate_m_s;
 use super::setpoint::{ArduPilotTarget, ardupilot_target};
 use super::{AutopilotParams, Command, Outbox, finite};
 use crate::world::{AxisTarget, Guidance, SimVehicle, VehicleEvent, YawTarget};
@@ -247,7 +249,7 @@ pub struct ArduPilot {
     on_ground_since_s: f64,
     /// A GUIDED take-off whose motors are spooling up: (climb starts at, climb).
     spooling_takeoff: Option<(f64, Guidance)>,
-    /// AUTO missions and the pilot's sticks ([`guided`]).
+    /// AUTO missions and the pilot's sticks (`guided.rs`).
     guided: Box<guided::Guided>,
 }
 
@@ -288,26 +290,15 @@ impl ArduPilot {
     /// `get_pilot_desired_climb_rate`: zero inside `THR_DZ` around mid-stick, proportional
     /// outside it, full `PILOT_SPEED_DN` at the stick's minimum.
     fn pilot_climb_rate_m_s(&self) -> f64 {
-        // RC3 1100–1900 µs (its default RC3_MIN/MAX) onto the throttle's 0–1000.
-        let throttle = ((THROTTLE_NO_RC_US - 1100.0) / 800.0 * 1000.0).clamp(0.0, 1000.0);
+        // RC3 1100–1900 µs (its default RC3_MIN/MAX) onto the throttle's 0–1.
+        let throttle = ((THROTTLE_NO_RC_US - 1100.0) / 800.0).clamp(0.0, 1.0);
         let dead_zone = self
             .core
             .param("THR_DZ", THROTTLE_DEAD_ZONE)
-            .clamp(0.0, 400.0);
-        let up_cm_s = self.core.param("PILOT_SPEED_UP", PILOT_SPEED_UP_CM_S);
-        let down_cm_s = match self.core.param("PILOT_SPEED_DN", 0.0) {
-            d if d > 0.0 => d,
-            _ => up_cm_s,
-        };
-        let (bottom, top) = (500.0 - dead_zone, 500.0 + dead_zone);
-        let rate_cm_s = if throttle < bottom {
-            -down_cm_s * (bottom - throttle) / bottom
-        } else if throttle > top {
-            up_cm_s * (throttle - top) / (1000.0 - top)
-        } else {
-            0.0
-        };
-        rate_cm_s / 100.0
+            .clamp(0.0, 400.0)
+            / 500.0;
+        let (up_m_s, down_m_s) = self.pilot_speeds_m_s();
+        climb_rate_m_s(throttle, dead_zone, up_m_s, down_m_s)
     }
 
     fn is_for_me(&self, target_system: u8, target_component: u8) -> bool {

@@ -234,7 +234,7 @@ pub struct Px4 {
     /// Height above the local origin that the next AUTO.TAKEOFF climbs to (m), as set by
     /// MAV_CMD_NAV_TAKEOFF; `None`: `MIS_TAKEOFF_ALT` above the current altitude.
     takeoff_height_m: Option<f64>,
-    /// Reposition, orbit, follow-me, missions, sticks, attitude targets ([`guided`]).
+    /// Reposition, orbit, follow-me, missions, sticks, attitude targets (`guided.rs`).
     guided: Box<guided::Guided>,
 }
 

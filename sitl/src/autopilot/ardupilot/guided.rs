@@ -302,7 +302,7 @@ impl ArduPilot {
     }
 
     /// `PILOT_SPEED_UP` and `PILOT_SPEED_DN` (0: the same as up), m/s.
-    fn pilot_speeds_m_s(&self) -> (f64, f64) {
+    pub(super) fn pilot_speeds_m_s(&self) -> (f64, f64) {
         let up_cm_s = self
             .core
             .param("PILOT_SPEED_UP", super::PILOT_SPEED_UP_CM_S);
