@@ -16,7 +16,8 @@ exit 0 within their time limit; the ones that stream for ever are still running 
 either way its output must contain what the script prints on success (and nothing it prints on
 failure, since some report a refused command and still exit 0), with no Python traceback. For
 the examples whose output cannot show it, the simulator's log must show the flight mode the
-example asks for and no failsafe (`SITL_LOG`). `logfile_download.py` runs after
+example asks for and no failsafe (`SITL_LOG`), and the simulator's ground truth the flight
+(`TRUTH_PATH_M`). `logfile_download.py` runs after
 `takeoff_and_land.py` on the same simulator: a fresh vehicle has no log to download.
 
 The examples all use UDP port 14540, so one runs at a time; to keep clear of anything else on
@@ -28,6 +29,7 @@ transponder or external-vision hardware):
 """
 
 import argparse
+import math
 import os
 import re
 import shutil
@@ -74,6 +76,11 @@ APPLICABLE = {
     "tune": ("ends", 30, r"Tune played", None),
 }
 
+# Examples whose flight only the simulator's ground truth shows: the least horizontal path (m)
+# the vehicle must fly (manual_control's random sticks fly it about; a vehicle that ignores
+# them just hovers where it took off).
+TRUTH_PATH_M = {"manual_control": 5.0}
+
 # Examples that need a vehicle that has flown: this example runs first, against the same
 # simulator (a log download needs a log, and PX4 writes one per arming).
 FLOWN_BEFORE = {"logfile_download": "takeoff_and_land"}
@@ -110,9 +117,9 @@ NOT_APPLICABLE = {
 __doc__ += "".join(f"- {k}: {v}\n" for k, v in NOT_APPLICABLE.items())
 
 
-def start_sitl(binary, log):
+def start_sitl(binary, log, truth):
     sitl = subprocess.Popen(
-        [binary, "--autopilot", "px4", "--no-uwb"],
+        [binary, "--autopilot", "px4", "--no-uwb", "--truth-out", str(truth)],
         stdout=subprocess.PIPE, stderr=log, text=True, start_new_session=True)
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline:
@@ -142,6 +149,16 @@ def stop(proc):
         pass
 
 
+def horizontal_path_m(truth):
+    """Length of the horizontal path in the simulator's truth file (`t_s,vehicle,n_m,e_m,d_m`)."""
+    points = []
+    for line in Path(truth).read_text().splitlines()[1:]:
+        fields = line.split(",")
+        if len(fields) == 5:
+            points.append((float(fields[2]), float(fields[3])))
+    return sum(math.dist(a, b) for a, b in zip(points, points[1:]))
+
+
 def start_example(name, examples, cwd, out):
     return subprocess.Popen(
         [sys.executable, "-u", str(Path(examples) / f"{name}.py")],
@@ -156,7 +173,7 @@ def run_one(name, examples, binary, workdir):
     for f in Path(examples).iterdir():
         (cwd / f.name).symlink_to(f.resolve())
     with open(cwd / "sitl.log", "w") as log:
-        sitl = start_sitl(binary, log)
+        sitl = start_sitl(binary, log, cwd / "truth.csv")
         if name in FLOWN_BEFORE:
             with open(cwd / "before.txt", "w") as out:
                 before = start_example(FLOWN_BEFORE[name], examples, cwd, out)
@@ -189,6 +206,10 @@ def run_one(name, examples, binary, workdir):
         problems.append(f"no output matching {want!r}")
     if refuse and re.search(refuse, text):
         problems.append(f"printed {refuse!r}")
+    if name in TRUTH_PATH_M:
+        path = horizontal_path_m(cwd / "truth.csv")
+        if path < TRUTH_PATH_M[name]:
+            problems.append(f"flew {path:.1f} m horizontally, less than {TRUTH_PATH_M[name]} m")
     if name in SITL_LOG:
         log = (cwd / "sitl.log").read_text(errors="replace")
         needed, forbidden = SITL_LOG[name]

@@ -20,7 +20,7 @@ use mavlink::dialects::common::{MANUAL_CONTROL_DATA, RC_CHANNELS_OVERRIDE_DATA};
 use rangedock::geometry::Ned;
 
 use super::setpoint::body_to_ned;
-use crate::world::{AxisTarget, Guidance, YawTarget};
+use crate::world::{AxisTarget, Guidance, SimVehicle, YawTarget};
 
 /// Stick positions: roll (right +), pitch (forward +) and yaw (clockwise +) in −1…1, throttle in
 /// 0…1 with 0.5 at mid-stick.
@@ -176,6 +176,25 @@ pub struct StickHold {
 }
 
 impl StickHold {
+    /// [`StickHold::guidance`] for vehicle `v` as its autopilot sees it at `now_s`.
+    pub fn fly(
+        &mut self,
+        sticks: &Sticks,
+        limits: &StickLimits,
+        v: &SimVehicle,
+        now_s: f64,
+    ) -> Guidance {
+        let here = v.estimated_position_m(now_s).unwrap_or_default();
+        self.guidance(
+            sticks,
+            limits,
+            here,
+            v.velocity_m_s(),
+            v.yaw_rad(),
+            v.is_on_ground(),
+        )
+    }
+
     /// The guidance for `sticks` now, with the vehicle at `here` moving at `velocity_m_s`,
     /// heading `yaw_rad`.
     pub fn guidance(

@@ -263,15 +263,7 @@ impl ArduPilot {
                 .clamp(0.0, 400.0)
                 / 500.0,
         };
-        let here = common::here(now.v, now.t_s);
-        let g = self.guided.sticks.guidance(
-            &sticks,
-            &limits,
-            here,
-            now.v.velocity_m_s(),
-            now.v.yaw_rad(),
-            now.v.is_on_ground(),
-        );
+        let g = self.guided.sticks.fly(&sticks, &limits, now.v, now.t_s);
         now.v.set_guidance(g);
     }
 

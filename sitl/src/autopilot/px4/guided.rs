@@ -141,7 +141,7 @@ impl Px4 {
     /// The messages of this module; `true` when `msg` was fully handled.
     pub(super) fn guided_message(
         &mut self,
-        header: &MavHeader,
+        _header: &MavHeader,
         msg: &MavMessage,
         now: &mut Now<'_>,
     ) -> bool {
@@ -166,7 +166,6 @@ impl Px4 {
             }
             MavMessage::LOG_REQUEST_LIST(r) if r.target_system == me => {
                 now.out.messages.extend(self.guided.logs.entries());
-                let _ = header;
                 true
             }
             MavMessage::LOG_REQUEST_DATA(r) if r.target_system == me => {
@@ -504,15 +503,7 @@ impl Px4 {
             dead_zone: self.core.param("MPC_HOLD_DZ", 0.1),
             throttle_dead_zone: self.core.param("MPC_HOLD_DZ", 0.1),
         };
-        let here = common::here(now.v, now.t_s);
-        let g = self.guided.sticks.guidance(
-            &sticks,
-            &limits,
-            here,
-            now.v.velocity_m_s(),
-            now.v.yaw_rad(),
-            now.v.is_on_ground(),
-        );
+        let g = self.guided.sticks.fly(&sticks, &limits, now.v, now.t_s);
         now.v.set_guidance(g);
         true
     }
