@@ -51,7 +51,8 @@ APPLICABLE = {
     "geofence": ("ends", 60, r"Geofence uploaded", None),
     "goto": ("runs", 40, r"Staying connected", None),
     "highres_imu": ("runs", 20, r"HIGHRES_IMU \(105\)", None),
-    "logfile_download": ("ends", 60, r"Downloading: log 0 .*\s*(\r?\d+ %)*\r?100 %", None),
+    # A short log comes in one burst: MAVSDK then reports no progress before its success.
+    "logfile_download": ("ends", 60, r"Downloading: log 0 from", None),
     "manual_control": ("runs", 40, r"-- Starting manual control", None),
     "mavlink_direct_receive": ("runs", 20, r"ATTITUDE from 1/1", None),
     "mavlink_direct_send": ("ends", 30, r"Sending airspeed 19", None),
@@ -84,6 +85,9 @@ TRUTH_PATH_M = {"manual_control": 5.0}
 # Examples that need a vehicle that has flown: this example runs first, against the same
 # simulator (a log download needs a log, and PX4 writes one per arming).
 FLOWN_BEFORE = {"logfile_download": "takeoff_and_land"}
+
+# Files an example writes into its working directory: pattern, and how each must begin.
+WRITES = {"logfile_download": ("*.ulog", b"ULog\x01\x12\x35")}
 
 # What the simulator's log must (and must not) show for an example whose own output cannot tell
 # (the STATUSTEXTs PX4 sends): the mode the example asks for, and no failsafe meanwhile.
@@ -206,6 +210,11 @@ def run_one(name, examples, binary, workdir):
         problems.append(f"no output matching {want!r}")
     if refuse and re.search(refuse, text):
         problems.append(f"printed {refuse!r}")
+    if name in WRITES:
+        pattern, magic = WRITES[name]
+        files = list(cwd.glob(pattern))
+        if not files or any(f.read_bytes()[: len(magic)] != magic for f in files):
+            problems.append(f"wrote no {pattern} beginning {magic!r}")
     if name in TRUTH_PATH_M:
         path = horizontal_path_m(cwd / "truth.csv")
         if path < TRUTH_PATH_M[name]:
