@@ -139,8 +139,14 @@ impl MissionRun {
         self.reached_at_s = None;
     }
 
-    /// MISSION_CURRENT on a change of the current item and once a second.
-    fn report_current(&mut self, now_s: f64, out: &mut Vec<MavMessage>) {
+    /// The mission was handed over to RTL or LAND by its items: it is complete.
+    pub fn complete(&mut self) {
+        self.finished = true;
+    }
+
+    /// MISSION_CURRENT on a change of the current item and once a second; its mission_state
+    /// is COMPLETE once the mission ended (MAVSDK takes a mission as finished from it).
+    pub fn report_current(&mut self, now_s: f64, out: &mut Vec<MavMessage>) {
         let seq = self.current_seq();
         let due = self
             .sent_current

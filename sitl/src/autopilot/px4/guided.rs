@@ -103,6 +103,8 @@ pub(super) struct Guided {
     reposition: Option<(Ned, f64, YawTarget)>,
     orbit: Option<Circle>,
     mission: Option<MissionRun>,
+    /// A mission its items handed over to Return or Land: still reported, as complete.
+    completed_mission: Option<MissionRun>,
     target: Option<Target>,
     sticks: StickHold,
     /// When the GPS was switched off and the position not yet lost.
@@ -121,6 +123,8 @@ impl Guided {
         }
         if mode != Px4Mode::Mission {
             self.mission = None;
+        } else {
+            self.completed_mission = None;
         }
         self.sticks = StickHold::default();
     }
@@ -417,6 +421,9 @@ impl Px4 {
             Px4Mode::Mission => self.fly_mission(here, now),
             _ => {}
         }
+        if let Some(done) = self.guided.completed_mission.as_mut() {
+            done.report_current(now.t_s, &mut now.out.messages);
+        }
     }
 
     fn follow(&mut self, here: Ned, now: &mut Now<'_>) {
@@ -443,15 +450,27 @@ impl Px4 {
         let Some(run) = self.guided.mission.as_mut() else {
             return;
         };
-        match run.step(&params, &home, here, now.t_s, &mut now.out.messages) {
-            MissionStep::Fly(g) => now.v.set_guidance(g),
-            MissionStep::ReturnToLaunch => self.enter_mode(Px4Mode::ReturnToLaunch, now),
-            MissionStep::Land => self.enter_mode(Px4Mode::Land, now),
+        let handover = match run.step(&params, &home, here, now.t_s, &mut now.out.messages) {
+            MissionStep::Fly(g) => {
+                now.v.set_guidance(g);
+                None
+            }
+            MissionStep::ReturnToLaunch => Some(Px4Mode::ReturnToLaunch),
+            MissionStep::Land => Some(Px4Mode::Land),
             MissionStep::Finished => {
                 if !matches!(now.v.guidance(), Guidance::HoldAt(_)) {
                     now.v.set_guidance(Guidance::HoldAt(here));
                 }
+                None
             }
+        };
+        if let Some(mode) = handover {
+            let mut done = self.guided.mission.take();
+            if let Some(run) = done.as_mut() {
+                run.complete();
+            }
+            self.enter_mode(mode, now);
+            self.guided.completed_mission = done;
         }
     }
 

@@ -221,9 +221,8 @@ fn a_mission_takes_off_flies_its_items_and_returns() {
     b.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM));
     b.send(&set_mode(Px4Mode::Mission));
     b.step(40.0);
-    let reached: Vec<u16> = b
-        .out
-        .take()
+    let sent = b.out.take();
+    let reached: Vec<u16> = sent
         .iter()
         .filter_map(|m| match m {
             MavMessage::MISSION_ITEM_REACHED(r) => Some(r.seq),
@@ -232,6 +231,18 @@ fn a_mission_takes_off_flies_its_items_and_returns() {
         .collect();
     assert_eq!(reached, vec![0, 1]);
     assert_eq!(b.ap.core.mode, Px4Mode::ReturnToLaunch);
+    // Handed over to Return by its RTL item, the mission is reported complete.
+    let last_state = sent.iter().rev().find_map(|m| match m {
+        MavMessage::MISSION_CURRENT(c) => Some((c.seq, c.mission_state)),
+        _ => None,
+    });
+    assert_eq!(
+        last_state,
+        Some((
+            2,
+            mavlink::dialects::common::MissionState::MISSION_STATE_COMPLETE
+        ))
+    );
     b.step(40.0);
     assert!(!b.ap.is_armed(), "landed at home and disarmed");
     let p = b.vehicle().true_position_m();
