@@ -1,14 +1,23 @@
-//! Geodetic positions of ground-station commands (degrees·1e7, altitudes in one of MAVLink's
-//! frames) as points of a vehicle's local NED frame: the inverse of
-//! [`messages::to_geodetic`](super::messages::to_geodetic), flat-earth around the origin.
+//! Local NED positions as geodetic ones and back, flat-earth around the origin: the telemetry's
+//! latitudes and longitudes ([`to_geodetic`]), and the points of ground-station commands
+//! (degrees·1e7, altitudes in one of MAVLink's frames) in a vehicle's local frame.
 
 use mavlink::dialects::common::MavFrame;
 use rangedock::geometry::Ned;
 
 use super::AutopilotParams;
 
-/// Mean Earth radius of the flat-earth conversion (m), as in `messages`.
+/// Mean Earth radius of the flat-earth conversion (m).
 const EARTH_RADIUS_M: f64 = 6_371_000.0;
+
+/// Local NED (m) → latitude, longitude (deg), altitude AMSL (m), flat-earth around the origin.
+pub fn to_geodetic(params: &AutopilotParams, local_m: &Ned) -> (f64, f64, f64) {
+    let lat0 = params.origin_lat_deg;
+    let lat = lat0 + (local_m.x / EARTH_RADIUS_M).to_degrees();
+    let lon = params.origin_lon_deg
+        + (local_m.y / (EARTH_RADIUS_M * lat0.to_radians().cos())).to_degrees();
+    (lat, lon, params.origin_alt_amsl_m - local_m.z)
+}
 
 /// Latitude, longitude (deg) → local north, east (m).
 pub fn to_local_ne(params: &AutopilotParams, lat_deg: f64, lon_deg: f64) -> [f64; 2] {
@@ -57,7 +66,6 @@ pub fn to_local(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::autopilot::messages::to_geodetic;
 
     #[test]
     fn local_points_survive_the_round_trip_through_geodetic() {

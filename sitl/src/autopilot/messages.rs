@@ -13,9 +13,6 @@ use rangedock::geometry::Ned;
 use super::AutopilotParams;
 use crate::world::{LandedState, SimVehicle};
 
-/// Mean Earth radius for the flat-earth conversion of local NED to geodetic (m).
-const EARTH_RADIUS_M: f64 = 6_371_000.0;
-
 /// Message ids the personalities can stream or send on request.
 pub mod id {
     use super::*;
@@ -81,14 +78,7 @@ pub fn time_boot_ms(now_s: f64, boot_s: f64) -> u32 {
     ((now_s - boot_s).max(0.0) * 1000.0) as u64 as u32
 }
 
-/// Local NED (m) → latitude, longitude (deg), altitude AMSL (m), flat-earth around the origin.
-pub fn to_geodetic(params: &AutopilotParams, local_m: &Ned) -> (f64, f64, f64) {
-    let lat0 = params.origin_lat_deg;
-    let lat = lat0 + (local_m.x / EARTH_RADIUS_M).to_degrees();
-    let lon = params.origin_lon_deg
-        + (local_m.y / (EARTH_RADIUS_M * lat0.to_radians().cos())).to_degrees();
-    (lat, lon, params.origin_alt_amsl_m - local_m.z)
-}
+pub use super::geo::to_geodetic;
 
 pub fn local_position_ned(v: &SimVehicle, now_s: f64, boot_s: f64) -> Option<MavMessage> {
     let p = v.estimated_position_m(now_s)?;

@@ -14,7 +14,7 @@ use mavlink::dialects::common::{
 use rangedock::geometry::Ned;
 
 use super::AutopilotParams;
-use super::messages::to_geodetic;
+use super::geo::to_geodetic;
 use crate::world::{GRAVITY_M_S2, SimVehicle};
 
 /// The Earth's field near the default origin (Zurich), NED (gauss): about 0.21 north,
