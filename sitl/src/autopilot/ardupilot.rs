@@ -17,7 +17,8 @@
 //!   dead zone (`THR_DZ`, ±10 % around mid-stick) it holds the altitude, below it it descends
 //!   in proportion down to `PILOT_SPEED_DN` (0: `PILOT_SPEED_UP`, 2.5 m/s) at the stick's
 //!   minimum (ardupilot.org copter/docs/altholdmode.html "Controls"; ArduCopter/Attitude.cpp
-//!   `get_pilot_desired_climb_rate`). This stub has no RC: its throttle channel reads 1000 µs,
+//!   `get_pilot_desired_climb_rate`). Without RC_CHANNELS_OVERRIDE (`ardupilot/guided.rs`) this stub has
+//!   no RC: its throttle channel reads 1000 µs,
 //!   the minimum, which is what ArduCopter's SITL reads with no RC and what a pilot's stick is
 //!   after flying in GUIDED; so a vehicle left in LOITER sinks to the ground. BRAKE holds
 //!   where it stopped and ignores the sticks (copter/docs/brake-mode.html).
@@ -25,7 +26,7 @@
 //!   guided sub-mode away from the take-off: a take-off in progress is replaced. While landed the
 //!   new sub-mode does nothing (`is_disarmed_or_landed()`, ArduPilot
 //!   ArduCopter/mode_guided.cpp @0013253, `mavlink.md` §2.2), so the copter stays on the ground;
-//!   in the air the target is flown (LOCAL_NED only: GLOBAL_INT targets are not flown here).
+//!   in the air the target is flown (GLOBAL_INT targets too, see `ardupilot/guided.rs`).
 //! - Armed and landed with no take-off in progress for `DISARM_DELAY` (10 s), it disarms with
 //!   "Disarming motors" (ArduPilot ArduCopter/motors.cpp `Copter::auto_disarm_check`
 //!   @015b4d9: the timer restarts while not landed).
@@ -45,6 +46,7 @@ use super::common::{
 };
 use super::messages::id;
 use super::params::{Changed, Encoding, Kind, ParamTable, spec};
+use super::pilot::climb_rate_m_s;
 use super::precland::{ArduPrecLand, ArduPrecLandParams};
 use super::setpoint::{ArduPilotTarget, ardupilot_target};
 use super::{AutopilotParams, Command, Outbox, finite};
@@ -75,6 +77,7 @@ pub const LAND_DISARM_S: f64 = 1.0;
 pub enum CopterMode {
     Stabilize = 0,
     AltHold = 2,
+    Auto = 3,
     Guided = 4,
     Loiter = 5,
     Rtl = 6,
@@ -83,9 +86,10 @@ pub enum CopterMode {
 }
 
 /// Each mode with the name ArduCopter prints.
-const COPTER_MODES: [(CopterMode, &str); 7] = [
+const COPTER_MODES: [(CopterMode, &str); 8] = [
     (CopterMode::Stabilize, "STABILIZE"),
     (CopterMode::AltHold, "ALT_HOLD"),
+    (CopterMode::Auto, "AUTO"),
     (CopterMode::Guided, "GUIDED"),
     (CopterMode::Loiter, "LOITER"),
     (CopterMode::Rtl, "RTL"),
@@ -160,7 +164,9 @@ fn param_table(system_id: u8, params: &AutopilotParams) -> ParamTable {
             spec("FENCE_ENABLE", Kind::Int8, 0.0),
             spec("FRAME_CLASS", Kind::Int8, 1.0),
             spec("SYSID_THISMAV", Kind::Int16, f64::from(system_id)),
-        ],
+        ]
+        .into_iter()
+        .chain(guided::PARAMS),
     );
     table.alias("SYSID_MYGCS".into(), "MAV_GCS_SYSID".into());
     let boot_rate = |group: &str| match group {
@@ -199,12 +205,19 @@ impl CopterMode {
     fn requires_position(self) -> bool {
         matches!(
             self,
-            CopterMode::Guided | CopterMode::Loiter | CopterMode::Rtl | CopterMode::Brake
+            CopterMode::Guided
+                | CopterMode::Loiter
+                | CopterMode::Rtl
+                | CopterMode::Brake
+                | CopterMode::Auto
         )
     }
 
     fn allows_arming(self) -> bool {
-        !matches!(self, CopterMode::Rtl | CopterMode::Land | CopterMode::Brake)
+        !matches!(
+            self,
+            CopterMode::Rtl | CopterMode::Land | CopterMode::Brake | CopterMode::Auto
+        )
     }
 }
 
@@ -242,9 +255,19 @@ pub struct ArduPilot {
     /// A GUIDED take-off whose motors are spooling up: (climb starts at, climb).
     spooling_takeoff: Option<(f64, Guidance)>,
     precland: ArduPrecLand,
+    /// AUTO missions and the pilot's sticks (`guided.rs`).
+    guided: Box<guided::Guided>,
 }
 
 impl ArduPilot {
+    /// LAND aims at an acquired precision-landing target.
+    fn precision_land(&mut self, now: &mut Now<'_>) {
+        if self.core.mode == CopterMode::Land && !now.v.is_on_ground() {
+            let params = self.precland_params();
+            self.precland.land(params, now.v, now.t_s, now.out);
+        }
+    }
+
     /// `PLND_ENABLED` = 1 with `PLND_TYPE` = 1 (MAVLink) lands on LANDING_TARGET.
     fn precland_params(&self) -> ArduPrecLandParams {
         ArduPrecLandParams {
@@ -269,6 +292,7 @@ impl ArduPilot {
             on_ground_since_s: now_s,
             spooling_takeoff: None,
             precland: ArduPrecLand::default(),
+            guided: Box::default(),
         };
         // The boot values of the port-0 stream rates start their streams.
         for (group, _) in STREAM_GROUPS {
@@ -290,26 +314,15 @@ impl ArduPilot {
     /// `get_pilot_desired_climb_rate`: zero inside `THR_DZ` around mid-stick, proportional
     /// outside it, full `PILOT_SPEED_DN` at the stick's minimum.
     fn pilot_climb_rate_m_s(&self) -> f64 {
-        // RC3 1100–1900 µs (its default RC3_MIN/MAX) onto the throttle's 0–1000.
-        let throttle = ((THROTTLE_NO_RC_US - 1100.0) / 800.0 * 1000.0).clamp(0.0, 1000.0);
+        // RC3 1100–1900 µs (its default RC3_MIN/MAX) onto the throttle's 0–1.
+        let throttle = ((THROTTLE_NO_RC_US - 1100.0) / 800.0).clamp(0.0, 1.0);
         let dead_zone = self
             .core
             .param("THR_DZ", THROTTLE_DEAD_ZONE)
-            .clamp(0.0, 400.0);
-        let up_cm_s = self.core.param("PILOT_SPEED_UP", PILOT_SPEED_UP_CM_S);
-        let down_cm_s = match self.core.param("PILOT_SPEED_DN", 0.0) {
-            d if d > 0.0 => d,
-            _ => up_cm_s,
-        };
-        let (bottom, top) = (500.0 - dead_zone, 500.0 + dead_zone);
-        let rate_cm_s = if throttle < bottom {
-            -down_cm_s * (bottom - throttle) / bottom
-        } else if throttle > top {
-            up_cm_s * (throttle - top) / (1000.0 - top)
-        } else {
-            0.0
-        };
-        rate_cm_s / 100.0
+            .clamp(0.0, 400.0)
+            / 500.0;
+        let (up_m_s, down_m_s) = self.pilot_speeds_m_s();
+        climb_rate_m_s(throttle, dead_zone, up_m_s, down_m_s)
     }
 
     fn is_for_me(&self, target_system: u8, target_component: u8) -> bool {
@@ -439,6 +452,7 @@ impl Personality for ArduPilot {
     }
 
     fn mode_guidance(&mut self, mode: CopterMode, v: &SimVehicle, now_s: f64) -> Guidance {
+        self.guided_on_mode(mode, v);
         self.velocity_target_s = None;
         self.spooling_takeoff = None;
         let here = common::here(v, now_s);
@@ -512,6 +526,13 @@ impl Personality for ArduPilot {
             );
             return MavResult::MAV_RESULT_FAILED;
         }
+        if !self.guided_mode_allowed(mode) {
+            now.out.statustext(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!("Flight mode change failed: {}", mode.name()),
+            );
+            return MavResult::MAV_RESULT_FAILED;
+        }
         self.enter_mode(mode, now);
         MavResult::MAV_RESULT_ACCEPTED
     }
@@ -555,20 +576,16 @@ impl Personality for ArduPilot {
         (interval_us > 0.0).then(|| f64::from(interval_us) * 1e-6)
     }
 
-    fn on_message(&mut self, _header: &MavHeader, msg: &MavMessage, now: &mut Now<'_>) {
+    fn on_message(&mut self, header: &MavHeader, msg: &MavMessage, now: &mut Now<'_>) {
+        if self.guided_message(header, msg, now) {
+            return;
+        }
         match msg {
             MavMessage::LANDING_TARGET(t) => {
                 let params = self.precland_params();
                 self.precland.on_target(t, params, now.v, now.t_s, now.out);
             }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) => self.guided_target(sp, now.v, now.t_s),
-            // Not flown here, but it leaves the take-off sub-mode all the same.
-            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(sp)
-                if self.core.mode == CopterMode::Guided
-                    && self.is_for_me(sp.target_system, sp.target_component) =>
-            {
-                self.leave_takeoff(now.v);
-            }
             MavMessage::REQUEST_DATA_STREAM(r)
                 if self.is_for_me(r.target_system, r.target_component) =>
             {
@@ -633,14 +650,6 @@ impl Personality for ArduPilot {
         }
     }
 
-    /// LAND aims at an acquired precision-landing target.
-    fn fly_mode(&mut self, now: &mut Now<'_>) {
-        if self.core.mode == CopterMode::Land && !now.v.is_on_ground() {
-            let params = self.precland_params();
-            self.precland.land(params, now.v, now.t_s, now.out);
-        }
-    }
-
     /// Disarm after touching down in LAND/RTL, or after `DISARM_DELAY` landed with no take-off
     /// spooling up (motors.cpp `auto_disarm_check`).
     fn auto_disarm(&mut self, now: &mut Now<'_>) {
@@ -662,6 +671,20 @@ impl Personality for ArduPilot {
         if !now.v.is_on_ground() {
             self.on_ground_since_s = now.t_s;
         }
+    }
+
+    fn extra_command(
+        &mut self,
+        header: &MavHeader,
+        cmd: &Command,
+        now: &mut Now<'_>,
+    ) -> Option<MavResult> {
+        self.guided_command(header, cmd, now)
+    }
+
+    fn behave(&mut self, now: &mut Now<'_>) {
+        self.guided_behave(now);
+        self.precision_land(now);
     }
 
     /// ArduPilot's GCS is whoever sends with system id `SYSID_MYGCS` (GCS_Common.cpp
@@ -698,7 +721,8 @@ mod tests {
         assert_eq!(CopterMode::Land as u32, 9);
         assert_eq!(CopterMode::Brake as u32, 17);
         assert_eq!(CopterMode::from_number(4), Some(CopterMode::Guided));
-        assert_eq!(CopterMode::from_number(3), None);
+        assert_eq!(CopterMode::from_number(1), None);
+        assert_eq!(CopterMode::from_number(3), Some(CopterMode::Auto));
         assert_eq!(CopterMode::from_number(17), Some(CopterMode::Brake));
         assert_eq!(CopterMode::AltHold.name(), "ALT_HOLD");
         assert_eq!(CopterMode::Guided.name(), "GUIDED");
@@ -706,6 +730,8 @@ mod tests {
         assert_eq!(IDENTITY.flight_sw_version, 0x0406_00FF);
     }
 }
+
+mod guided;
 
 #[cfg(test)]
 mod flight_tests;

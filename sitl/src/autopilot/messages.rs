@@ -13,9 +13,6 @@ use rangedock::geometry::Ned;
 use super::AutopilotParams;
 use crate::world::{LandedState, SimVehicle};
 
-/// Mean Earth radius for the flat-earth conversion of local NED to geodetic (m).
-const EARTH_RADIUS_M: f64 = 6_371_000.0;
-
 /// Message ids the personalities can stream or send on request.
 pub mod id {
     use super::*;
@@ -27,6 +24,8 @@ pub mod id {
     pub const AUTOPILOT_VERSION: u32 = AUTOPILOT_VERSION_DATA::ID;
     pub const HOME_POSITION: u32 = HOME_POSITION_DATA::ID;
     pub const EXTENDED_SYS_STATE: u32 = EXTENDED_SYS_STATE_DATA::ID;
+    pub const GPS_RAW_INT: u32 = mavlink::dialects::common::GPS_RAW_INT_DATA::ID;
+    pub const HIGHRES_IMU: u32 = mavlink::dialects::common::HIGHRES_IMU_DATA::ID;
 }
 
 /// Which messages are streamed, and when each is due next (simulation seconds).
@@ -79,14 +78,7 @@ pub fn time_boot_ms(now_s: f64, boot_s: f64) -> u32 {
     ((now_s - boot_s).max(0.0) * 1000.0) as u64 as u32
 }
 
-/// Local NED (m) → latitude, longitude (deg), altitude AMSL (m), flat-earth around the origin.
-pub fn to_geodetic(params: &AutopilotParams, local_m: &Ned) -> (f64, f64, f64) {
-    let lat0 = params.origin_lat_deg;
-    let lat = lat0 + (local_m.x / EARTH_RADIUS_M).to_degrees();
-    let lon = params.origin_lon_deg
-        + (local_m.y / (EARTH_RADIUS_M * lat0.to_radians().cos())).to_degrees();
-    (lat, lon, params.origin_alt_amsl_m - local_m.z)
-}
+pub use super::geo::to_geodetic;
 
 pub fn local_position_ned(v: &SimVehicle, now_s: f64, boot_s: f64) -> Option<MavMessage> {
     let p = v.estimated_position_m(now_s)?;
@@ -277,6 +269,8 @@ pub fn build(message_id: u32, v: &SimVehicle, ctx: &TelemetryContext<'_>) -> Opt
             position_ok.then(|| home_position(ctx.params, &ctx.home_local_m, ctx.now_s))
         }
         id::EXTENDED_SYS_STATE => Some(extended_sys_state(v)),
+        id::GPS_RAW_INT => Some(super::sensors::gps_raw_int(v, ctx.params, ctx.now_s)),
+        id::HIGHRES_IMU => Some(super::sensors::highres_imu(v, ctx.params, ctx.now_s)),
         id::AUTOPILOT_VERSION => Some(autopilot_version(
             ctx.flight_sw_version,
             ctx.system_id,
@@ -296,6 +290,8 @@ pub fn is_buildable(message_id: u32) -> bool {
             | id::GLOBAL_POSITION_INT
             | id::HOME_POSITION
             | id::EXTENDED_SYS_STATE
+            | id::GPS_RAW_INT
+            | id::HIGHRES_IMU
             | id::AUTOPILOT_VERSION
     )
 }
