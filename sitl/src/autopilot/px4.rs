@@ -676,12 +676,15 @@ mod tests {
             Px4Mode::Land,
             Px4Mode::ReturnToLaunch,
             Px4Mode::Offboard,
+            Px4Mode::PrecLand,
         ] {
             assert_eq!(Px4Mode::from_custom_mode(m.custom_mode()), Some(m));
         }
         // Main modes without sub modes ignore the sub mode.
         assert_eq!(Px4Mode::from_main_sub(6, 7), Some(Px4Mode::Offboard));
-        assert_eq!(Px4Mode::from_main_sub(4, 9), None);
+        // AUTO.RTGS (4, 7) is not modelled; AUTO.PRECLAND is (4, 9).
+        assert_eq!(Px4Mode::from_main_sub(4, 7), None);
+        assert_eq!(Px4Mode::PrecLand.custom_mode(), 151_257_088);
         assert_eq!(Px4Mode::ReturnToLaunch.name(), "Return");
         assert_eq!(Px4Mode::Hold.name(), "Hold");
         // 1.15.0, official release.
