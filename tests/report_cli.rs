@@ -36,14 +36,14 @@ fn the_recorded_px4_flight_is_summarised_and_drawn() {
     let stdout = text(&out.stdout);
     assert!(out.status.success(), "{stdout}{}", text(&out.stderr));
     for expected in [
-        "28.0 s, 281 records",
+        "38.2 s, 383 records",
         "engaging 1.2–8.0 s (6.8 s)",
-        "docking 8.0–27.1 s (19.1 s)",
-        "docked at 27.1 s, 19.1 s after docking began",
-        "ξ = 0.003 m",
+        "docking 8.0–27.5 s (19.5 s)",
+        "docked at 27.5 s, 19.5 s after docking began",
+        "ξ = 0.035 m",
         "failsafes: none",
-        "UWB: 701 frames, 0 errors",
-        "MAVLink: 1483 received, 0 parse errors",
+        "UWB: 956 frames, 0 errors",
+        "MAVLink: 1959 received, 0 parse errors",
         "plot: ",
     ] {
         assert!(stdout.contains(expected), "{expected:?} missing:\n{stdout}");
@@ -58,7 +58,7 @@ fn the_recorded_px4_flight_is_summarised_and_drawn() {
         "estimate error (m, log scale)",
         "commanded (setpoint sent)",
         "measured (autopilot)",
-        "docking: 19.1 s",
+        "docking: 19.5 s",
     ] {
         assert!(drawing.contains(label), "{label:?} not drawn");
     }
@@ -96,14 +96,14 @@ fn the_json_summary_has_the_phases_in_order_and_the_counters() {
             "engaging",
             "docking",
             "docked",
-            "finishing"
+            "landing"
         ]
     );
     assert!(
-        (v["docked_at_s"].as_f64().unwrap() - 27.1).abs() < 0.01,
+        (v["docked_at_s"].as_f64().unwrap() - 27.5).abs() < 0.01,
         "{v}"
     );
-    assert_eq!(v["counters"]["uwb_frames"], 701);
+    assert_eq!(v["counters"]["uwb_frames"], 956);
     // The estimated docking point when docked is p − q̂ of the first "docked" record ...
     let docked: serde_json::Value = std::fs::read_to_string(golden())
         .unwrap()
@@ -136,7 +136,7 @@ fn a_last_line_cut_short_by_a_killed_service_is_skipped() {
     let stdout = text(&out.stdout);
     assert!(out.status.success(), "{stdout}{}", text(&out.stderr));
     assert!(
-        stdout.contains("280 records (last line cut short: skipped)"),
+        stdout.contains("382 records (last line cut short: skipped)"),
         "{stdout}"
     );
 }
@@ -250,9 +250,9 @@ fn the_library_call_for_the_demo_writes_the_plot_and_returns_the_summary() {
     let summary = rangedock::report::flight::plot_flight(&golden(), &svg).unwrap();
     assert_eq!(summary.plot.as_deref(), Some(svg.as_path()));
     assert!(std::fs::metadata(&svg).unwrap().len() > 10_000);
-    assert_eq!(summary.records, 281);
+    assert_eq!(summary.records, 383);
     assert!(
-        summary.to_string().contains("docked at 27.1 s"),
+        summary.to_string().contains("docked at 27.5 s"),
         "{summary}"
     );
     let missing = rangedock::report::flight::plot_flight(&dir.join("nope.jsonl"), &svg);
