@@ -39,13 +39,7 @@ fn dock_and_land(autopilot: &str, sitl_args: &[&str]) {
     assert!(log.contains("docking -> docked"), "{log}");
     assert!(log.contains("precision landing: the autopilot's"), "{log}");
     assert!(log.contains("docked -> landing"), "{log}");
-    let landed = touchdown(&sitl.truth, Duration::from_secs(20));
-    let error = docking_error(landed, [6.0, -3.0, 0.0], 2);
-    println!("e2e {autopilot}: touchdown {error:.3} m from the true docking point");
-    assert!(
-        error < 0.2,
-        "touchdown {error} m from the docking point\n{log}"
-    );
+    assert_touchdown_within(&sitl, 0.2, &format!("e2e {autopilot}"), &log);
     // It climbed to the mission's take-off altitude (the 2-D law then holds it).
     let highest = truth_rows(&sitl.truth)
         .iter()
@@ -83,6 +77,18 @@ fn dock_and_land(autopilot: &str, sitl_args: &[&str]) {
     // slew), and a re-send meanwhile is refused (issue: the confirmation raced it).
     assert_eq!(sent_count(&dir, "Takeoff"), 1, "{log}");
     assert_replays_exactly(&dir);
+}
+
+/// The 2-D missions' touchdown (waited for in the truth) within `tolerance_m` of the true
+/// docking point; `log` for the failure message.
+fn assert_touchdown_within(sitl: &Sitl, tolerance_m: f64, label: &str, log: &str) {
+    let landed = touchdown(&sitl.truth, Duration::from_secs(20));
+    let error = docking_error(landed, [6.0, -3.0, 0.0], 2);
+    println!("{label}: touchdown {error:.3} m from the true docking point");
+    assert!(
+        error < tolerance_m,
+        "touchdown {error} m from the docking point\n{log}"
+    );
 }
 
 #[test]
@@ -697,14 +703,8 @@ fn pilot_takes_off_then_rangedock_docks(autopilot: &str, pilot_alt_m: f64) {
         assert!(log.contains("rangedock descends on its estimate"), "{log}");
         assert!(log.contains("landing -> finishing"), "{log}");
     }
-    let landed = touchdown(&sitl.truth, Duration::from_secs(20));
-    let error = docking_error(landed, [6.0, -3.0, 0.0], 2);
-    println!("e2e pilot {autopilot}: touchdown {error:.3} m from the true docking point");
-    assert!(
-        error < 0.3,
-        "touchdown {error} m from the docking point\n{}",
-        run.log()
-    );
+    let label = format!("e2e pilot {autopilot}");
+    assert_touchdown_within(&sitl, 0.3, &label, &run.log());
 }
 
 #[test]

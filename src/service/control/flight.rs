@@ -310,16 +310,12 @@ impl MissionControl {
             self.end(ExitReason::Finished, out);
             return;
         }
-        let fresh = |age: Option<f64>, limit: f64| age.is_some_and(|a| a < limit);
-        let position = self
-            .vehicle
-            .position_m
-            .filter(|_| fresh(ages.position_s, self.settings.position_timeout_s));
+        let position = self.fresh_position(ages);
         let Some(position) = position else {
             self.zero_setpoint(out);
             return;
         };
-        if let Some(range) = range.filter(|_| fresh(ages.range_s, self.settings.uwb_timeout_s)) {
+        if let Some(range) = self.fresh_range(range, ages) {
             let Some(output) = self.step_docking_law(range, position, out) else {
                 return;
             };
@@ -329,6 +325,28 @@ impl MissionControl {
         let towards = self.dimension.project(hold.target_m - position) * POSITION_HOLD_GAIN;
         let command = self.shape_setpoint(towards, position);
         self.setpoint(command, self.hold_yaw_rad, out);
+    }
+}
+
+impl MissionControl {
+    /// The vehicle's position, if it is no older than `position_timeout_s`.
+    pub(super) fn fresh_position(&self, ages: Ages) -> Option<Ned> {
+        let fresh = ages
+            .position_s
+            .is_some_and(|a| a < self.settings.position_timeout_s);
+        self.vehicle.position_m.filter(|_| fresh)
+    }
+
+    /// This period's range, if it is no older than `uwb_timeout_s`.
+    pub(super) fn fresh_range(
+        &self,
+        range: Option<RangeReading>,
+        ages: Ages,
+    ) -> Option<RangeReading> {
+        range.filter(|_| {
+            ages.range_s
+                .is_some_and(|a| a < self.settings.uwb_timeout_s)
+        })
     }
 }
 

@@ -259,11 +259,7 @@ impl MissionControl {
             self.end(ExitReason::Finished, out);
             return;
         }
-        let fresh = |age: Option<f64>, limit: f64| age.is_some_and(|a| a < limit);
-        let position = self
-            .vehicle
-            .position_m
-            .filter(|_| fresh(ages.position_s, self.settings.position_timeout_s));
+        let position = self.fresh_position(ages);
         let stale_too_long = now - landing.since_s > LANDING_TIMEOUT_S
             || (position.is_none()
                 && ages
@@ -283,7 +279,7 @@ impl MissionControl {
             }
             return;
         };
-        if let Some(range) = range.filter(|_| fresh(ages.range_s, self.settings.uwb_timeout_s))
+        if let Some(range) = self.fresh_range(range, ages)
             && let Some(output) = self.step_docking_law(range, position, out)
         {
             landing.target_m = position - output.q_hat_m;
