@@ -22,6 +22,9 @@ use crate::settings::{Endpoint, Settings, Window};
 use crate::uwb::{TagModel, TagPort, TagPortError};
 use crate::world::{FlightParams, VehicleEvent, VehicleSpec, World, WorldSpec};
 
+mod truth;
+use truth::TruthCsv;
+
 /// Errors that stop the simulator.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -281,14 +284,11 @@ impl<'a> Wiring<'a> {
         }
         let tag = self.open_tag(i)?;
         let mut autopilot = Autopilot::boot(self.settings.autopilots[i], system_id, params, 0.0);
-        for (name, value) in &self.settings.param_presets {
-            if !autopilot.preset_param(name, *value) {
-                return Err(RunError::UnknownParam {
-                    vehicle: i + 1,
-                    name: name.clone(),
-                });
-            }
-        }
+        let presets = autopilot.preset_params(&self.settings.param_presets);
+        presets.map_err(|name| RunError::UnknownParam {
+            vehicle: i + 1,
+            name,
+        })?;
         Ok(Slot {
             autopilot,
             params,
@@ -299,75 +299,6 @@ impl<'a> Wiring<'a> {
             tag,
             booted_s: 0.0,
         })
-    }
-}
-
-/// The `--truth-out` CSV: every vehicle's true position at 10 Hz, flushed per row.
-struct TruthCsv {
-    path: PathBuf,
-    out: std::io::BufWriter<std::fs::File>,
-    next_s: f64,
-    /// Whether a write failed already (said once in the log).
-    failed: bool,
-}
-
-impl TruthCsv {
-    fn create(path: &std::path::Path) -> Option<Self> {
-        match std::fs::File::create(path) {
-            Ok(file) => {
-                let mut csv = Self {
-                    path: path.to_path_buf(),
-                    out: std::io::BufWriter::new(file),
-                    next_s: 0.0,
-                    failed: false,
-                };
-                let written = writeln!(csv.out, "t_s,vehicle,n_m,e_m,d_m");
-                let flushed = csv.out.flush();
-                csv.check(written.and(flushed));
-                Some(csv)
-            }
-            Err(e) => {
-                tracing::warn!(path = %path.display(), error = %e, "cannot write the truth CSV");
-                None
-            }
-        }
-    }
-
-    /// Writes the rows due at `now` (s).
-    fn record(&mut self, now: f64, world: &World) {
-        if now < self.next_s {
-            return;
-        }
-        self.next_s += 0.1;
-        let mut written = Ok(());
-        for i in 0..world.vehicle_count() {
-            if let Some(v) = world.vehicle(i) {
-                let p = v.true_position_m();
-                written = written.and(writeln!(
-                    self.out,
-                    "{now:.3},{},{},{},{}",
-                    i + 1,
-                    p.x,
-                    p.y,
-                    p.z
-                ));
-            }
-        }
-        let flushed = self.out.flush();
-        self.check(written.and(flushed));
-    }
-
-    /// The ground truth tests judge against has a gap: said once, the simulation goes on.
-    fn check(&mut self, written: std::io::Result<()>) {
-        if let Err(e) = written
-            && !std::mem::replace(&mut self.failed, true)
-        {
-            tracing::warn!(
-                path = %self.path.display(),
-                error = %e,
-                "cannot write the truth CSV; rows are missing"
-            );
-        }
     }
 }
 
@@ -621,9 +552,7 @@ impl Sim<'_> {
                         now,
                     );
                     // Checked at the first boot; parameters survive a reboot.
-                    for (name, value) in &self.settings.param_presets {
-                        slot.autopilot.preset_param(name, *value);
-                    }
+                    let _ = slot.autopilot.preset_params(&self.settings.param_presets);
                     vehicle.set_motors(false);
                     slot.booted_s = now;
                     tracing::info!(vehicle = i + 1, "autopilot booted");

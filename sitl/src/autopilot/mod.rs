@@ -165,14 +165,17 @@ impl Autopilot {
         }
     }
 
-    /// Sets a parameter as a ground station would before the flight; `false` if this stack
-    /// has no parameter `name`.
-    pub fn preset_param(&mut self, name: &str, value: f64) -> bool {
+    /// Sets parameters as a ground station would before the flight; the first name this stack
+    /// has no parameter for is the error (those before it are set).
+    pub fn preset_params(&mut self, presets: &[(String, f64)]) -> Result<(), String> {
         let table = match self {
             Autopilot::Px4(a) => &mut a.core_mut().param_table,
             Autopilot::ArduPilot(a) => &mut a.core_mut().param_table,
         };
-        table.set(name, value).is_some()
+        for (name, value) in presets {
+            table.set(name, *value).ok_or_else(|| name.clone())?;
+        }
+        Ok(())
     }
 
     pub fn system_id(&self) -> u8 {

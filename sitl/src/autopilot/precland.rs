@@ -88,7 +88,8 @@ impl ArduPrecLand {
         let norm = (x * x + y * y + z * z).sqrt();
         let distance = f64::from(t.distance);
         // With a valid position only the direction is read; the range is `distance`.
-        if !valid || !(distance > 0.0) || !(norm > 0.0) || z <= 0.0 {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if !valid || !positive(distance) || !positive(norm) || z <= 0.0 {
             return;
         }
         let (forward, right) = (x / norm * distance, y / norm * distance);
