@@ -515,32 +515,36 @@ fn every_fault_of_the_matrix_is_handled_as_documented() {
         .flat_map(|s| std::iter::repeat_n(s, repeat))
         .collect();
     assert!(!scenarios.is_empty(), "no scenario's name holds {only:?}");
-    // Six flights at a time: they mostly wait on simulated time.
-    let mut results: Vec<(usize, Result<String, String>)> = Vec::new();
-    let indices: Vec<usize> = (0..scenarios.len()).collect();
-    for chunk in indices.chunks(6) {
-        std::thread::scope(|scope| {
-            let joins: Vec<_> = chunk
-                .iter()
-                .map(|&i| {
-                    let scenario = &scenarios[i];
-                    scope.spawn(move || {
+    // Six flights at a time, each worker taking the next scenario as soon as its flight ends
+    // (they mostly wait on simulated time, and their lengths differ).
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut results: Vec<(usize, Result<String, String>)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..6)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(scenario) = scenarios.get(i) else {
+                            return done;
+                        };
                         let flight = fly(scenario);
                         let verdict = (scenario.judge)(&flight).map_err(|e| {
                             format!("{e}\n--- rangedock log:\n{}", tail(&flight.log(), 25))
                         });
-                        (i, verdict)
-                    })
+                        done.push((i, verdict));
+                    }
                 })
-                .collect();
-            for join in joins {
-                results.push(
-                    join.join()
-                        .unwrap_or_else(|_| (usize::MAX, Err("panicked".to_owned()))),
-                );
-            }
-        });
-    }
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| {
+                w.join()
+                    .unwrap_or_else(|_| vec![(usize::MAX, Err("panicked".to_owned()))])
+            })
+            .collect()
+    });
     results.sort_by_key(|(i, _)| *i);
     println!("| scenario | expected | observed |\n|---|---|---|");
     let mut failures = Vec::new();

@@ -45,7 +45,7 @@ fn fly(name: &str, period_s: f64) -> (std::path::PathBuf, flight::Sitl, flight::
             &sitl.uwb_link,
             &dir.join("logs"),
             period_s,
-            "on_docked = \"land\"",
+            "on_docked = \"land\"\nlanding = \"plain\"",
         ),
     )
     .unwrap();

@@ -22,7 +22,7 @@ use support::sitl_flight::*;
 fn dock_and_land(autopilot: &str, sitl_args: &[&str]) {
     let dir = temp_dir(&format!("dock-{autopilot}"));
     let sitl = start_sitl(&dir, autopilot, sitl_args);
-    let config = mission(&dir, &sitl, MISSION_2D);
+    let config = precise_landing(mission(&dir, &sitl, MISSION_2D));
     // A take-off altitude that differs from every default (the mission's and the SITL's
     // 2.5 m): PX4 reads NAV_TAKEOFF's altitude as AMSL, ArduPilot as above home.
     let text = std::fs::read_to_string(&config).unwrap().replace(
@@ -77,6 +77,15 @@ fn dock_and_land(autopilot: &str, sitl_args: &[&str]) {
     // slew), and a re-send meanwhile is refused (issue: the confirmation raced it).
     assert_eq!(sent_count(&dir, "Takeoff"), 1, "{log}");
     assert_replays_exactly(&dir);
+}
+
+/// The mission at `path` with `landing = "precision"` (the shared missions land plainly).
+fn precise_landing(path: PathBuf) -> PathBuf {
+    let text = std::fs::read_to_string(&path).unwrap();
+    let precise = text.replace("landing = \"plain\"", "landing = \"precision\"");
+    assert_ne!(text, precise, "the shared mission no longer lands plainly");
+    std::fs::write(&path, precise).unwrap();
+    path
 }
 
 /// The 2-D missions' touchdown (waited for in the truth) within `tolerance_m` of the true
@@ -669,7 +678,7 @@ fn run_pilot(args: &[&str]) -> Child {
 fn pilot_takes_off_then_rangedock_docks(autopilot: &str, pilot_alt_m: f64) {
     let dir = temp_dir(&format!("pilot-{autopilot}"));
     let sitl = start_sitl(&dir, autopilot, &[]);
-    let config = mission(&dir, &sitl, MISSION_2D);
+    let config = precise_landing(mission(&dir, &sitl, MISSION_2D));
     let text = std::fs::read_to_string(&config)
         .unwrap()
         .replace("engage = \"auto\"", "engage = \"pilot\"");

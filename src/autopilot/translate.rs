@@ -69,11 +69,14 @@ fn mav_result(result: AckResult) -> MavResult {
     }
 }
 
+/// A MAVLink char array's text, without its padding (empty if it is not UTF-8).
+fn chars<const N: usize>(t: &mavlink::types::CharArray<N>) -> String {
+    t.to_str().unwrap_or("").trim_end_matches('\0').to_owned()
+}
+
 /// A request with a target (a command, the parameter protocol), as the controller reads it.
 fn gcs_event(system_id: u8, message: &MavMessage) -> Option<VehicleEvent> {
-    let text = |t: &mavlink::types::CharArray<16>| {
-        t.to_str().unwrap_or("").trim_end_matches('\0').to_owned()
-    };
+    let text = chars::<16>;
     let (target_system, target_component, request) = match message {
         MavMessage::COMMAND_LONG(c) => (
             c.target_system,
@@ -236,22 +239,12 @@ fn event_of(system_id: u32, message: &MavMessage) -> Result<Option<VehicleEvent>
         }
         MavMessage::PARAM_VALUE(p) => VehicleEvent::AutopilotParam {
             system_id,
-            name: p
-                .param_id
-                .to_str()
-                .unwrap_or("")
-                .trim_end_matches('\0')
-                .to_owned(),
+            name: chars(&p.param_id),
             value: p.param_value,
         },
         MavMessage::STATUSTEXT(t) => VehicleEvent::StatusText {
             system_id,
-            text: t
-                .text
-                .to_str()
-                .unwrap_or("")
-                .trim_end_matches('\0')
-                .to_owned(),
+            text: chars(&t.text),
         },
         other => return Ok(gcs_event(system_id, other)),
     };

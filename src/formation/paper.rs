@@ -110,23 +110,13 @@ impl PaperAgent {
         self.q_hat_m
     }
 
-    /// One sampling instant; see the module doc for the order.
-    pub fn step(&mut self, input: &AgentInput<'_>) -> Result<AgentOutput, FormationStepError> {
+    /// Each edge's neighbour position s^j and estimate q̂^j at t_k: the newest state carried
+    /// to t_k with the velocity it broadcast, or as received when `align_neighbor_states` is
+    /// off; zeros for a neighbour never heard.
+    fn neighbours_at(&self, t: f64) -> Vec<(Ned, Ned)> {
         let dimension = self.params.dimension;
-        let (k, t, phi_i) = self.clock.begin(input, dimension)?;
-        self.position_m += phi_i;
-        self.pending_m += phi_i;
-
-        let timeout = self.params.neighbor_timeout_s;
-        if let Some(missing) = self.clock.inbox.first_missing(t, timeout) {
-            return Ok(self.output(k, t, Ned::zeros(), None, Some(missing)));
-        }
-        let phi_i = std::mem::take(&mut self.pending_m);
-
-        // Step 1: neighbour positions and estimates aligned to t_k (or as received).
         let align = self.params.align_neighbor_states;
-        let aligned: Vec<(Ned, Ned)> = self
-            .edges
+        self.edges
             .iter()
             .map(|e| match self.clock.inbox.track(e.peer) {
                 None => (Ned::zeros(), Ned::zeros()),
@@ -145,7 +135,24 @@ impl PaperAgent {
                     (dimension.project(position), dimension.project(q_hat))
                 }
             })
-            .collect();
+            .collect()
+    }
+
+    /// One sampling instant; see the module doc for the order.
+    pub fn step(&mut self, input: &AgentInput<'_>) -> Result<AgentOutput, FormationStepError> {
+        let dimension = self.params.dimension;
+        let (k, t, phi_i) = self.clock.begin(input, dimension)?;
+        self.position_m += phi_i;
+        self.pending_m += phi_i;
+
+        let timeout = self.params.neighbor_timeout_s;
+        if let Some(missing) = self.clock.inbox.first_missing(t, timeout) {
+            return Ok(self.output(k, t, Ned::zeros(), None, Some(missing)));
+        }
+        let phi_i = std::mem::take(&mut self.pending_m);
+
+        // Step 1: neighbour positions and estimates aligned to t_k (or as received).
+        let aligned = self.neighbours_at(t);
 
         // Step 2: (22), with p̂^ij_{k−1} and q̂^j_{k−1}.
         if k > 0 {

@@ -154,6 +154,37 @@ impl RobustAgent {
         &self.params
     }
 
+    /// Feeds each neighbour edge's queued ranges once the neighbour's position at the range's
+    /// time is known (interpolated between the states around it), or at once with the newest
+    /// state when `align_neighbor_states` is off; ranges that cannot be aligned are dropped.
+    fn feed_aligned_ranges(&mut self) {
+        let dimension = self.params.dimension;
+        let max_gap_s = self.params.neighbor_timeout_s;
+        let align = self.params.align_neighbor_states;
+        for edge in self.edges.iter_mut().filter(|e| !e.peer.is_landmark()) {
+            let Some(track) = self.clock.inbox.track(edge.peer) else {
+                continue;
+            };
+            while let Some(obs) = edge.pending.front().copied() {
+                let aligned = match track.latest() {
+                    Some(latest) if !align => Bracketed::At(latest.position_m),
+                    _ => track.bracketed_position_at(obs.time_s, max_gap_s),
+                };
+                match aligned {
+                    Bracketed::Wait => break,
+                    // Before the kept history, or inside a silence: cannot be aligned.
+                    Bracketed::Never => {
+                        edge.pending.pop_front();
+                    }
+                    Bracketed::At(position_j) => {
+                        edge.pending.pop_front();
+                        edge.feed(dimension.project(obs.position_m - position_j), obs.range_m);
+                    }
+                }
+            }
+        }
+    }
+
     /// One sampling instant.
     pub fn step(&mut self, input: &AgentInput<'_>) -> Result<AgentOutput, FormationStepError> {
         let dimension = self.params.dimension;
@@ -180,30 +211,7 @@ impl RobustAgent {
                 });
             }
         }
-        let max_gap_s = self.params.neighbor_timeout_s;
-        let align = self.params.align_neighbor_states;
-        for edge in self.edges.iter_mut().filter(|e| !e.peer.is_landmark()) {
-            let Some(track) = self.clock.inbox.track(edge.peer) else {
-                continue;
-            };
-            while let Some(obs) = edge.pending.front().copied() {
-                let aligned = match track.latest() {
-                    Some(latest) if !align => Bracketed::At(latest.position_m),
-                    _ => track.bracketed_position_at(obs.time_s, max_gap_s),
-                };
-                match aligned {
-                    Bracketed::Wait => break,
-                    // Before the kept history, or inside a silence: cannot be aligned.
-                    Bracketed::Never => {
-                        edge.pending.pop_front();
-                    }
-                    Bracketed::At(position_j) => {
-                        edge.pending.pop_front();
-                        edge.feed(dimension.project(obs.position_m - position_j), obs.range_m);
-                    }
-                }
-            }
-        }
+        self.feed_aligned_ranges();
 
         let timeout = self.params.neighbor_timeout_s;
         let missing = self.clock.inbox.first_missing(t, timeout);

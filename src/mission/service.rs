@@ -483,6 +483,11 @@ fn uwb_settings(uwb: Option<&UwbSection>) -> Result<Option<UwbSettings>, Mission
     }))
 }
 
+/// `value` if it is finite and ≥ 0 (the error names `key`).
+fn at_least_zero(key: &str, value: f64) -> Result<f64, MissionError> {
+    non_negative(key, value).map(|()| value)
+}
+
 pub fn service_settings_from(
     a: &AutopilotSection,
     uwb: Option<&UwbSection>,
@@ -559,17 +564,15 @@ pub fn service_settings_from(
             "service.docked_hold_s",
             s.docked_hold_s.unwrap_or(DEFAULT_DOCKED_HOLD_S),
         )?,
-        docked_hold_after_s: {
-            let hold_s = s.docked_hold_after_s.unwrap_or(DEFAULT_DOCKED_HOLD_AFTER_S);
-            non_negative("service.docked_hold_after_s", hold_s)?;
-            hold_s
-        },
+        docked_hold_after_s: at_least_zero(
+            "service.docked_hold_after_s",
+            s.docked_hold_after_s.unwrap_or(DEFAULT_DOCKED_HOLD_AFTER_S),
+        )?,
         log_dir: s.log_dir.as_ref().map(std::path::PathBuf::from),
-        telemetry_hz: {
-            let hz = s.telemetry_hz.unwrap_or(DEFAULT_TELEMETRY_HZ);
-            non_negative("service.telemetry_hz", hz)?;
-            hz
-        },
+        telemetry_hz: at_least_zero(
+            "service.telemetry_hz",
+            s.telemetry_hz.unwrap_or(DEFAULT_TELEMETRY_HZ),
+        )?,
         gcs_system_ids: s.gcs_system_ids.clone(),
     })
 }

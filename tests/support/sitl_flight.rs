@@ -191,7 +191,9 @@ pub fn mission(dir: &Path, sitl: &Sitl, body: &str) -> PathBuf {
         &sitl.url,
         &sitl.uwb_link,
         &dir.join("logs"),
-        "on_docked = \"land\"",
+        // The plain LAND where it docked: flights that test the landing itself ask for
+        // `landing = "precision"` (the default), which adds its hand-over and approach.
+        "on_docked = \"land\"\nlanding = \"plain\"",
     );
     let path = dir.join("mission.toml");
     std::fs::write(&path, text).unwrap();
