@@ -119,6 +119,9 @@ mission_timeout_s = 600.0                   # abort if not docked this long afte
 docked_threshold_m = 0.15                   # docked when ξ, the law's error indicator, stays below this (m) ...
 docked_hold_s = 3.0                         # ... for this long (s)
 docked_hold_after_s = 10.0                  # on_docked = "hold": rangedock holds the docking point this long, then PX4 Hold / ArduCopter BRAKE (s)
+landing = "precision"                       # on_docked = "land": on the estimate (LANDING_TARGET to the autopilot's precision landing, or rangedock's own descent); "plain": LAND where it docked
+landing_handover_alt_m = 0.5                # rangedock's own descent: LAND below this height (m above the EKF origin)
+landing_descent_m_s = 0.3                   # rangedock's own descent: its speed (m/s)
 log_dir = "/var/lib/rangedock"              # step log + tlog directory (the systemd unit's StateDirectory)
 "#
     )
