@@ -82,6 +82,11 @@ fn verdict(kind: AutopilotKind, value: impl Fn(&str) -> Option<f32>) -> Autopilo
     }
 }
 
+/// The value the autopilot gave for parameter `name`, if it answered.
+fn answer(answers: &[(String, f32)], name: &str) -> Option<f32> {
+    answers.iter().find(|(a, _)| a == name).map(|(_, v)| *v)
+}
+
 /// Landing on the estimate: who flies the descent.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) enum LandingBy {
@@ -132,8 +137,7 @@ impl MissionControl {
             AutopilotPrecland::Available(_) | AutopilotPrecland::Unavailable(_) => return,
         };
         if requests == PARAM_REQUESTS_MAX {
-            let value = |n: &str| answers.iter().find(|(a, _)| a == n).map(|(_, v)| *v);
-            self.conclude_precland(verdict(kind, value), out);
+            self.conclude_precland(verdict(kind, |n| answer(&answers, n)), out);
             return;
         }
         for name in names {
@@ -166,8 +170,7 @@ impl MissionControl {
         answers.push((name.to_owned(), value));
         if names.iter().all(|n| answers.iter().any(|(a, _)| a == n)) {
             let answers = answers.clone();
-            let value = |n: &str| answers.iter().find(|(a, _)| a == n).map(|(_, v)| *v);
-            self.conclude_precland(verdict(kind, value), out);
+            self.conclude_precland(verdict(kind, |n| answer(&answers, n)), out);
         }
     }
 
