@@ -85,10 +85,14 @@ def main():
     command(m, C.MAV_CMD_COMPONENT_ARM_DISARM, [1])
     command(m, C.MAV_CMD_NAV_TAKEOFF, [NAN] * 7)
     wait(m, "HEARTBEAT", 20, lambda h: h.custom_mode == PX4_HOLD)
-    # PX4 needs the setpoint stream before it accepts OFFBOARD.
+    # PX4 needs the setpoint stream before it accepts OFFBOARD. Keep reading meanwhile: a
+    # second of PX4's onboard streams unread fills the socket's default receive buffer, and the
+    # kernel then drops what comes next, such as the mode command's COMMAND_ACK.
     for _ in range(20):
         send_velocity(m, 0.0, 0.0, 0.0)
-        time.sleep(0.05)
+        pause_until = time.monotonic() + 0.05
+        while time.monotonic() < pause_until:
+            m.recv_match(blocking=True, timeout=max(0.0, pause_until - time.monotonic()))
     command(m, C.MAV_CMD_DO_SET_MODE, [129, 6, 0])
     last = wait(m, "LOCAL_POSITION_NED", 5)
     centre = (last.x, last.y, last.z)
