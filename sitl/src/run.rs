@@ -137,6 +137,7 @@ fn build_world(settings: &Settings) -> World {
         anchor_m: settings.landmark_m,
         plant: settings.plant,
         estimate_error: settings.estimate_error,
+        height_error: settings.height_error,
         flight: FlightParams::default(),
         seed: settings.seed,
     })

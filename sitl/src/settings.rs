@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use clap::Parser;
 use rangedock::geometry::Ned;
+use rangedock::plant::vertical::{HeightErrorParams, VerticalParams};
 use rangedock::plant::{PlantParams, PositionErrorParams, RangeModelParams};
 use serde::Deserialize;
 
@@ -137,6 +138,20 @@ pub struct Cli {
     /// Position estimate: random-walk drift (m/√s) [default: 0.002].
     #[arg(long)]
     pub pos_drift_m_per_sqrt_s: Option<f64>,
+    /// The vehicle's vertical response: "multicopter" (the lag across and along, default) or
+    /// "px4-multicopter" (PX4's vertical velocity loop with its default gains and asymmetric
+    /// limits, as rangedock's simulator models it).
+    #[arg(long)]
+    pub plant: Option<SitlPlant>,
+    /// Height estimate: white noise std (m), on top of the position's [default: 0].
+    #[arg(long)]
+    pub height_white_std_m: Option<f64>,
+    /// Height estimate: barometer-like Gauss–Markov error std (m) [default: 0].
+    #[arg(long)]
+    pub height_markov_std_m: Option<f64>,
+    /// Height estimate: that error's correlation time (s) [default: 5].
+    #[arg(long)]
+    pub height_markov_tau_s: Option<f64>,
     /// Fault: no position estimate until this time (s); arming is refused before it
     /// [default: 0].
     #[arg(long)]
@@ -267,6 +282,10 @@ struct SitlFile {
     pos_markov_std_m: Option<f64>,
     pos_markov_tau_s: Option<f64>,
     pos_drift_m_per_sqrt_s: Option<f64>,
+    plant: Option<SitlPlant>,
+    height_white_std_m: Option<f64>,
+    height_markov_std_m: Option<f64>,
+    height_markov_tau_s: Option<f64>,
     no_position_until_s: Option<f64>,
     estimate_jump_at_s: Option<f64>,
     estimate_jump_m: Option<Vec3>,
@@ -411,6 +430,8 @@ pub struct Settings {
     pub origin: [f64; 3],
     pub plant: PlantParams,
     pub estimate_error: PositionErrorParams,
+    /// The height estimate's own error (inactive by default).
+    pub height_error: HeightErrorParams,
     pub faults: Faults,
     /// Ground-truth CSV, if requested.
     pub truth_out: Option<PathBuf>,
@@ -475,6 +496,7 @@ impl Settings {
         let gcs_endpoints = gcs_endpoints(&cli, &endpoints)?;
         let plant = plant(&cli, &file)?;
         let estimate_error = estimate_error(&cli, &file)?;
+        let height_error = height_error(&cli, &file)?;
         let faults = faults(&mut cli, &mut file)?;
         let uwb = uwb(&mut cli, &mut file)?;
         let origin = cli
@@ -514,6 +536,7 @@ impl Settings {
             origin: origin.0,
             plant,
             estimate_error,
+            height_error,
             faults,
             truth_out: cli.truth_out.or(file.truth_out),
             setpoint_log: cli.setpoint_log.or(file.setpoint_log),
@@ -592,8 +615,66 @@ fn probability(v: f64) -> bool {
     (0.0..=1.0).contains(&v)
 }
 
-/// The multicopter's velocity lag and limits.
+/// `--plant`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SitlPlant {
+    Multicopter,
+    Px4Multicopter,
+}
+
+/// The multicopter's velocity lag and limits, with PX4's vertical loop along down when asked.
 fn plant(cli: &Cli, file: &SitlFile) -> Result<PlantParams, SettingsError> {
+    let across = multicopter(cli, file)?;
+    Ok(match (cli.plant.or(file.plant), across) {
+        (
+            Some(SitlPlant::Px4Multicopter),
+            PlantParams::Multicopter {
+                velocity_lag_s,
+                max_accel_m_s2,
+                max_speed_m_s,
+            },
+        ) => PlantParams::Px4Multicopter {
+            velocity_lag_s,
+            max_accel_m_s2,
+            max_speed_m_s,
+            vertical: VerticalParams::PX4_DEFAULT,
+        },
+        _ => across,
+    })
+}
+
+/// The height estimate's error: the same model as the simulator's `[sim] height_*` keys.
+fn height_error(cli: &Cli, file: &SitlFile) -> Result<HeightErrorParams, SettingsError> {
+    Ok(HeightErrorParams {
+        white_std_m: check(
+            "height_white_std_m",
+            cli.height_white_std_m
+                .or(file.height_white_std_m)
+                .unwrap_or(0.0),
+            non_negative,
+            "must be >= 0",
+        )?,
+        markov_std_m: check(
+            "height_markov_std_m",
+            cli.height_markov_std_m
+                .or(file.height_markov_std_m)
+                .unwrap_or(0.0),
+            non_negative,
+            "must be >= 0",
+        )?,
+        markov_tau_s: check(
+            "height_markov_tau_s",
+            cli.height_markov_tau_s
+                .or(file.height_markov_tau_s)
+                .unwrap_or(5.0),
+            positive,
+            "must be > 0",
+        )?,
+    })
+}
+
+fn multicopter(cli: &Cli, file: &SitlFile) -> Result<PlantParams, SettingsError> {
     Ok(PlantParams::Multicopter {
         velocity_lag_s: check(
             "velocity_lag_s",

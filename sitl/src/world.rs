@@ -13,7 +13,7 @@
 //! vehicles never learn the anchor position.
 
 use rangedock::geometry::{Dimension, Ned};
-use rangedock::plant::{PlantParams, PositionErrorParams, PositionEstimate, Vehicle};
+use rangedock::plant::{HeightErrorParams, PlantParams, PositionErrorParams, PositionEstimate, Vehicle};
 use rangedock::sim::rng::SimRng;
 
 /// Climb speed command above which a vehicle on the ground lifts off (m/s).
@@ -401,6 +401,8 @@ pub struct WorldSpec {
     pub anchor_m: Ned,
     pub plant: PlantParams,
     pub estimate_error: PositionErrorParams,
+    /// The height estimate's own barometer-like error (inactive: no draws).
+    pub height_error: HeightErrorParams,
     pub flight: FlightParams,
     pub seed: u64,
 }
@@ -416,6 +418,8 @@ pub struct World {
 
 /// RNG stream ids: one independent stream per consumer (see `SimRng::derive`).
 pub const RNG_STREAM_ESTIMATE: u64 = 0x100;
+/// The height error's streams, one per vehicle, so turning it on leaves every other draw as it was.
+pub const RNG_STREAM_HEIGHT: u64 = 0x4000_0000;
 
 impl World {
     pub fn new(spec: &WorldSpec) -> Self {
@@ -425,7 +429,11 @@ impl World {
             .enumerate()
             .map(|(i, v)| {
                 let rng = SimRng::derive(spec.seed, RNG_STREAM_ESTIMATE + i as u64);
-                let estimate = PositionEstimate::new(spec.estimate_error, Dimension::Three, rng);
+                let estimate = PositionEstimate::new(spec.estimate_error, Dimension::Three, rng)
+                    .with_height_error(
+                        spec.height_error,
+                        SimRng::derive(spec.seed, RNG_STREAM_HEIGHT + i as u64),
+                    );
                 SimVehicle {
                     spec: *v,
                     body: Vehicle::new(spec.plant, v.start_m),
@@ -502,7 +510,11 @@ mod tests {
     use super::*;
 
     fn one_vehicle_world(start: Ned) -> World {
-        World::new(&WorldSpec {
+        World::new(&one_vehicle_spec(start))
+    }
+
+    fn one_vehicle_spec(start: Ned) -> WorldSpec {
+        WorldSpec {
             vehicles: vec![VehicleSpec {
                 start_m: start,
                 yaw_rad: 0.0,
@@ -510,9 +522,10 @@ mod tests {
             anchor_m: Ned::new(5.0, 5.0, 0.0),
             plant: PlantParams::default_multicopter(),
             estimate_error: PositionErrorParams::default(),
+            height_error: HeightErrorParams::default(),
             flight: FlightParams::default(),
             seed: 1,
-        })
+        }
     }
 
     fn run(world: &mut World, seconds: f64) -> Vec<(usize, VehicleEvent)> {
@@ -628,6 +641,34 @@ mod tests {
         run(&mut w, 0.1);
         let v = w.vehicle(0).unwrap();
         assert!((v.estimated_position_m(0.2).unwrap().x - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_height_error_wanders_the_reported_height_alone() {
+        let mut w = one_vehicle_world(Ned::zeros());
+        let spec = WorldSpec {
+            height_error: HeightErrorParams {
+                white_std_m: 0.0,
+                markov_std_m: 0.5,
+                markov_tau_s: 5.0,
+            },
+            ..one_vehicle_spec(Ned::zeros())
+        };
+        let mut wandering = World::new(&spec);
+        let (mut worst_down, mut worst_across) = (0.0_f64, 0.0_f64);
+        for k in 1..=300 {
+            run(&mut w, 0.1);
+            run(&mut wandering, 0.1);
+            let t = f64::from(k) * 0.1;
+            let plain = w.vehicle(0).unwrap().estimated_position_m(t).unwrap();
+            let off = wandering.vehicle(0).unwrap().estimated_position_m(t).unwrap();
+            worst_down = worst_down.max((off.z - plain.z).abs());
+            worst_across = worst_across.max((off.x - plain.x).hypot(off.y - plain.y));
+        }
+        // On the ground, not flying: the reported height moves by the error, north and east
+        // not at all, and the other draws are the same as without it (their own streams).
+        assert!(worst_down > 0.2, "{worst_down}");
+        assert_eq!(worst_across, 0.0);
     }
 
     #[test]

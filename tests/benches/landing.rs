@@ -23,12 +23,14 @@
 //! the vehicle's position-estimate error at that step (from its step log and the truth), and
 //! the touchdown's distance to that estimate (what the landing itself adds).
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-type Result<T> = std::result::Result<T, String>;
+#[path = "support/sitl_run.rs"]
+mod sitl_run;
+use sitl_run::{Killed, Result, binaries, median_and_worst, mission_law, start_sitl};
 
 /// The SITL's landmark (its default, m north/east).
 const LANDMARK: [f64; 2] = [5.0, 5.0];
@@ -76,32 +78,9 @@ const ROWS: [Row; 5] = [
     },
 ];
 
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn binaries() -> Result<(PathBuf, PathBuf)> {
-    let rangedock = PathBuf::from(env!("CARGO_BIN_EXE_rangedock"));
-    let sitl = rangedock.with_file_name("rangedock-sitl");
-    if !sitl.exists() {
-        return Err(format!(
-            "{} not built: cargo build --release --workspace",
-            sitl.display()
-        ));
-    }
-    Ok((rangedock, sitl))
-}
-
 /// The shipped realistic 2-D law, without its `[sim]`, with the service sections for the SITL.
 fn mission(url: &str, tag: &Path, landing: &str) -> Result<String> {
-    let path = format!("{}/config/realistic-2d.toml", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).map_err(|e| format!("{path}: {e}"))?;
-    let law = text.split("\n[sim]").next().unwrap_or(&text);
+    let law = mission_law("realistic-2d.toml")?;
     Ok(format!(
         "{law}\n[autopilot]\nurl = \"{url}\"\n[uwb]\nport = \"{}\"\nprotocol = \"nlink\"\n\
          [service]\nengage = \"auto\"\ntakeoff_alt_m = 2.5\non_docked = \"land\"\n\
@@ -193,45 +172,13 @@ fn fly(index: usize, row: &Row, seed: u64) -> Result<Landed> {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
     let (tag, truth) = (dir.join("tag"), dir.join("truth.csv"));
-    // PX4: the SITL sends to this sink until the service's first datagram latches it.
-    let sink = std::net::UdpSocket::bind("127.0.0.1:0").map_err(|e| e.to_string())?;
-    let remote = sink.local_addr().map_err(|e| e.to_string())?.to_string();
-    let transport: Vec<&str> = if row.autopilot == "px4" {
-        vec!["--udp-bind", "127.0.0.1:0", "--udp-remote", &remote]
-    } else {
-        vec!["--tcp-listen", "127.0.0.1:0"]
-    };
-    let mut child = Command::new(&sitl)
-        .args(["--autopilot", row.autopilot, "--seed", &seed.to_string()])
-        .args(["--uwb-noise-std-m", "0.1", "--uwb-outlier-prob", "0.02"])
-        .args(["--pos-white-std-m", "0.005", "--pos-markov-std-m", "0.03"])
-        .args([
-            "--pos-markov-tau-s",
-            "2",
-            "--pos-drift-m-per-sqrt-s",
-            "0.005",
-        ])
-        .args(["--duration-s", "400"])
-        .args(&transport)
-        .args(row.sitl_args)
-        .arg("--uwb-link")
-        .arg(&tag)
-        .arg("--truth-out")
-        .arg(&truth)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .map_err(|e| e.to_string())?;
-    let stdout = child.stdout.take().ok_or("no SITL stdout")?;
-    let _sitl = Killed(child);
-    let endpoint = rangedock::demo::wait_for_sitl(stdout, Duration::from_secs(30))?
-        .into_iter()
-        .find(|e| e.vehicle == 1)
-        .ok_or("no MAVLINK line")?;
-    let url = match endpoint.remote {
-        Some(_) => format!("udpout:{}", endpoint.address),
-        None => format!("tcpout:{}", endpoint.address),
-    };
+    let seed_text = seed.to_string();
+    let truth_text = truth.to_string_lossy().into_owned();
+    let mut args = vec!["--seed", &seed_text, "--duration-s", "400"];
+    args.extend(sitl_run::REALISTIC_SENSORS);
+    args.extend(row.sitl_args);
+    args.extend(["--truth-out", &truth_text]);
+    let (_sitl, url) = start_sitl(&sitl, row.autopilot, &tag, &args)?;
     let config = dir.join("mission.toml");
     let mut text = mission(&url, &tag, row.landing)?;
     text.push_str(&format!("log_dir = \"{}\"\n", dir.join("logs").display()));
@@ -355,14 +302,7 @@ fn main() -> Result<()> {
     println!("|---|---|---|---|---|");
     for (row, flights) in ROWS.iter().zip(results).filter(|(_, e)| !e.is_empty()) {
         let landed: Vec<Landed> = flights.iter().flatten().copied().collect();
-        let spread = |values: Vec<f64>| {
-            let mut v = values;
-            v.sort_by(f64::total_cmp);
-            match (v.get(v.len().saturating_sub(1) / 2), v.last()) {
-                (Some(m), Some(w)) => format!("{m:.3} / {w:.3} m"),
-                _ => "–".to_owned(),
-            }
-        };
+        let spread = |values: Vec<f64>| median_and_worst(&values, 3, " m");
         println!(
             "| {} | {}/{} | {} | {} | {} |",
             row.label,

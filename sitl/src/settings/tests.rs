@@ -157,3 +157,38 @@ fn param_presets_are_name_value_pairs() {
         assert!(err.starts_with(&format!("param = {bad}")), "{bad}: {err}");
     }
 }
+
+#[test]
+fn the_px4_vertical_loop_and_the_height_error_are_opt_in_and_checked() {
+    let plain = settings(&[]).unwrap();
+    assert!(matches!(plain.plant, PlantParams::Multicopter { .. }));
+    assert!(!plain.height_error.is_active());
+    let px4 = settings(&[
+        "--plant",
+        "px4-multicopter",
+        "--height-markov-std-m",
+        "0.5",
+        "--velocity-lag-s",
+        "0.4",
+    ])
+    .unwrap();
+    match px4.plant {
+        PlantParams::Px4Multicopter {
+            velocity_lag_s,
+            vertical,
+            ..
+        } => {
+            assert_eq!(velocity_lag_s, 0.4);
+            assert_eq!(vertical, VerticalParams::PX4_DEFAULT);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(px4.height_error.markov_std_m, 0.5);
+    assert_eq!(px4.height_error.markov_tau_s, 5.0);
+    let e = settings(&["--height-markov-tau-s", "0"]).unwrap_err();
+    assert!(e.to_string().starts_with("height_markov_tau_s"), "{e}");
+    let file = toml_from_str("plant = \"px4-multicopter\"\nheight_white_std_m = 0.1\n").unwrap();
+    let s = Settings::merge(Cli::try_parse_from(["rangedock-sitl"]).unwrap(), file).unwrap();
+    assert!(matches!(s.plant, PlantParams::Px4Multicopter { .. }));
+    assert_eq!(s.height_error.white_std_m, 0.1);
+}

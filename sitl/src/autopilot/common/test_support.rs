@@ -36,6 +36,7 @@ fn world() -> World {
             drift_m_per_sqrt_s: 0.002,
             ..Default::default()
         },
+        height_error: Default::default(),
         flight: FlightParams::default(),
         seed: 3,
     })

@@ -1,0 +1,257 @@
+//! 3-D on a PX4-like vehicle, end to end (issue #22, item 5): `config/realistic-2d-px4.toml` and
+//! `config/realistic-3d-px4.toml` (the landmark on the ground, engaged 2.5 m up, the docking
+//! point 4 m above the landmark) flown by `rangedock run` against `rangedock-sitl --autopilot
+//! px4` with the realistic sensors, PX4's vertical velocity loop (`--plant px4-multicopter`)
+//! and the barometer-like height error of the simulator's px4-multicopter preset (Gauss–Markov,
+//! 0.5 m, 5 s), N seeds per row. Per flight, from the service's step log: the time from the
+//! first docking step to the first landmark estimate, and to the phase `docked` (the service's
+//! rule: ξ < 0.15 m held for 3 s). Prints a Markdown table; asserts nothing.
+//!
+//! ```text
+//! cargo build --release --workspace        # rangedock and rangedock-sitl
+//! cargo bench --bench px4_3d               # about 10 min; -- --seeds N, --rows 0,2
+//! RANGEDOCK_BENCH_KEEP=1 cargo bench …       # keep each flight's logs in the temp dir
+//! ```
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+#[path = "support/sitl_run.rs"]
+mod sitl_run;
+use sitl_run::{Killed, Result, binaries, median_and_worst, mission_law, start_sitl};
+
+/// Flights run side by side (each is two light processes in real time).
+const PARALLEL: usize = 4;
+/// A flight that has not docked by then counts as not docked (s after the service started).
+const FLIGHT_BOUND_S: u64 = 330;
+
+/// The height error of the simulator's px4-multicopter preset (`src/mission/sim.rs`).
+const PX4_LIKE: [&str; 6] = [
+    "--plant",
+    "px4-multicopter",
+    "--height-markov-std-m",
+    "0.5",
+    "--height-markov-tau-s",
+    "5",
+];
+
+struct Row {
+    label: &'static str,
+    mission: &'static str,
+    sitl_args: &'static [&'static str],
+    overrides: &'static [&'static str],
+}
+
+const ROWS: [Row; 4] = [
+    Row {
+        label: "2-D (realistic-2d-px4)",
+        mission: "realistic-2d-px4.toml",
+        sitl_args: &PX4_LIKE,
+        overrides: &[],
+    },
+    Row {
+        label: "3-D (realistic-3d-px4), as shipped",
+        mission: "realistic-3d-px4.toml",
+        sitl_args: &PX4_LIKE,
+        overrides: &[],
+    },
+    Row {
+        label: "3-D, height_std_m = 0.5 and acquisition_weave = every-turn",
+        mission: "realistic-3d-px4.toml",
+        sitl_args: &PX4_LIKE,
+        overrides: &[
+            "estimator.height_std_m=0.5",
+            "estimator.acquisition_weave=every-turn",
+        ],
+    },
+    Row {
+        label: "3-D, as shipped, no height error in the SITL",
+        mission: "realistic-3d-px4.toml",
+        sitl_args: &["--plant", "px4-multicopter"],
+        overrides: &[],
+    },
+];
+
+/// Seconds from the first docking step to the first estimate and to `docked`.
+#[derive(Clone, Copy)]
+struct Flown {
+    first_estimate_s: Option<f64>,
+    docked_s: Option<f64>,
+}
+
+/// Reads the flight's step log: (first docking step, first estimate, docked) times.
+fn timeline(logs: &Path) -> Option<Flown> {
+    let log = std::fs::read_dir(logs)
+        .ok()?
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.to_string_lossy().ends_with(".steps.jsonl"))?;
+    let text = std::fs::read_to_string(log).ok()?;
+    let (mut start, mut estimate, mut docked) = (None, None, None);
+    for line in text.lines().skip(1) {
+        let Ok(r) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
+        let t = r["t_s"].as_f64()?;
+        let phase = r["phase"].as_str().unwrap_or("");
+        if start.is_none() && phase == "docking" {
+            start = Some(t);
+        }
+        if estimate.is_none() && start.is_some() && r["landmark_std_m"].is_number() {
+            estimate = Some(t);
+        }
+        if docked.is_none() && phase == "docked" {
+            docked = Some(t);
+        }
+    }
+    let start = start?;
+    Some(Flown {
+        first_estimate_s: estimate.map(|t| t - start),
+        docked_s: docked.map(|t| t - start),
+    })
+}
+
+fn fly(index: usize, row: &Row, seed: u64) -> Result<Flown> {
+    let (rangedock, sitl) = binaries()?;
+    let dir = std::env::temp_dir().join(format!(
+        "rangedock-px4-3d-bench-{}-row{index}-{seed}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let tag = dir.join("tag");
+    let seed_text = seed.to_string();
+    let bound = (FLIGHT_BOUND_S + 60).to_string();
+    let mut args = vec!["--seed", &seed_text, "--duration-s", &bound];
+    args.extend(sitl_run::REALISTIC_SENSORS);
+    args.extend(row.sitl_args);
+    let (_sitl, url) = start_sitl(&sitl, "px4", &tag, &args)?;
+    let logs = dir.join("logs");
+    let config = dir.join("mission.toml");
+    let text = format!(
+        "{}\n[autopilot]\nurl = \"{url}\"\n[uwb]\nport = \"{}\"\nprotocol = \"nlink\"\n\
+         [service]\nengage = \"auto\"\ntakeoff_alt_m = 2.5\non_docked = \"hold\"\n\
+         log_dir = \"{}\"\n",
+        mission_law(row.mission)?,
+        tag.display(),
+        logs.display()
+    );
+    std::fs::write(&config, text).map_err(|e| e.to_string())?;
+    let stderr_path = dir.join("rangedock.log");
+    let mut command = Command::new(&rangedock);
+    command.args(["run", "--config"]).arg(&config);
+    for o in row.overrides {
+        command.args(["--set", o]);
+    }
+    let service = command
+        .stdout(Stdio::null())
+        .stderr(Stdio::from(
+            std::fs::File::create(&stderr_path).map_err(|e| e.to_string())?,
+        ))
+        .spawn()
+        .map_err(|e| e.to_string())?;
+    let mut service = Killed(service);
+    let deadline = Instant::now() + Duration::from_secs(FLIGHT_BOUND_S);
+    while Instant::now() < deadline {
+        if let Some(status) = service.0.try_wait().map_err(|e| e.to_string())? {
+            return Err(format!(
+                "seed {seed}: rangedock exited {status} ({})",
+                stderr_path.display()
+            ));
+        }
+        let log = std::fs::read_to_string(&stderr_path).unwrap_or_default();
+        if log.contains("-> docked") {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(250));
+    }
+    // The records writer drains its queue every 250 ms.
+    std::thread::sleep(Duration::from_millis(600));
+    drop(service);
+    let flown = timeline(&logs).ok_or_else(|| format!("seed {seed}: no step log in {}", logs.display()));
+    if std::env::var_os("RANGEDOCK_BENCH_KEEP").is_none() {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    flown
+}
+
+/// `--seeds N` (default 5) and `--rows I,J,…` (default all, 0-based).
+fn options() -> Result<(u64, Vec<usize>)> {
+    let mut args = std::env::args().skip(1);
+    let mut seeds = 5;
+    let mut rows: Vec<usize> = (0..ROWS.len()).collect();
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--bench" => {}
+            "--rows" => {
+                rows = args
+                    .next()
+                    .ok_or("--rows needs a list")?
+                    .split(',')
+                    .map(|r| r.trim().parse().ok().filter(|&r| r < ROWS.len()))
+                    .collect::<Option<_>>()
+                    .ok_or("--rows: 0-based row numbers")?;
+            }
+            "--seeds" => {
+                seeds = args
+                    .next()
+                    .and_then(|v| v.parse().ok())
+                    .ok_or("--seeds needs a number")?;
+            }
+            other => return Err(format!("unknown argument {other}")),
+        }
+    }
+    Ok((seeds, rows))
+}
+
+fn main() -> Result<()> {
+    let (seeds, rows) = options()?;
+    let jobs: Vec<(usize, u64)> = rows
+        .iter()
+        .flat_map(|&r| (1..=seeds).map(move |s| (r, s)))
+        .collect();
+    let next = Mutex::new(jobs.into_iter());
+    let results = Mutex::new(vec![Vec::new(); ROWS.len()]);
+    let started = Instant::now();
+    std::thread::scope(|scope| {
+        for _ in 0..PARALLEL {
+            scope.spawn(|| {
+                loop {
+                    let job = next.lock().map(|mut j| j.next()).ok().flatten();
+                    let Some((r, seed)) = job else { break };
+                    let outcome = fly(r, &ROWS[r], seed);
+                    if let Err(e) = &outcome {
+                        eprintln!("{}: {e}", ROWS[r].label);
+                    }
+                    if let Ok(mut all) = results.lock() {
+                        all[r].push(outcome.ok());
+                    }
+                }
+            });
+        }
+    });
+    let results = results.into_inner().map_err(|e| e.to_string())?;
+    println!(
+        "PX4 SITL, px4-multicopter plant, {seeds} seeds per row, seconds after the first docking step ({:.0} s)",
+        started.elapsed().as_secs_f64()
+    );
+    println!();
+    println!("| mission | docked within {FLIGHT_BOUND_S} s | first estimate, median / worst | docked, median / worst |");
+    println!("|---|---|---|---|");
+    for (row, flights) in ROWS.iter().zip(results).filter(|(_, f)| !f.is_empty()) {
+        let flown: Vec<Flown> = flights.iter().flatten().copied().collect();
+        let docked: Vec<f64> = flown.iter().filter_map(|f| f.docked_s).collect();
+        let first: Vec<f64> = flown.iter().filter_map(|f| f.first_estimate_s).collect();
+        println!(
+            "| {} | {}/{} | {} | {} |",
+            row.label,
+            docked.len(),
+            flights.len(),
+            median_and_worst(&first, 1, " s"),
+            median_and_worst(&docked, 1, " s"),
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,107 @@
+//! What the end-to-end benches share: the two release binaries, a child process killed with
+//! its owner, the realistic sensors' SITL flags, and a SITL started with its link address read
+//! from its `MAVLINK` line.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+pub type Result<T> = std::result::Result<T, String>;
+
+/// The SITL's sensors as the realistic missions assume them: UWB σ = 0.1 m with 2 % NLOS
+/// outliers of +1…5 m, the position estimate's 5 mm white, 3 cm Gauss–Markov (τ = 2 s) and
+/// 5 mm/√s random-walk errors.
+pub const REALISTIC_SENSORS: [&str; 12] = [
+    "--uwb-noise-std-m",
+    "0.1",
+    "--uwb-outlier-prob",
+    "0.02",
+    "--pos-white-std-m",
+    "0.005",
+    "--pos-markov-std-m",
+    "0.03",
+    "--pos-markov-tau-s",
+    "2",
+    "--pos-drift-m-per-sqrt-s",
+    "0.005",
+];
+
+/// `rangedock` and `rangedock-sitl` from the same release build.
+pub fn binaries() -> Result<(PathBuf, PathBuf)> {
+    let rangedock = PathBuf::from(env!("CARGO_BIN_EXE_rangedock"));
+    let sitl = rangedock.with_file_name("rangedock-sitl");
+    if !sitl.exists() {
+        return Err(format!(
+            "{} not built: cargo build --release --workspace",
+            sitl.display()
+        ));
+    }
+    Ok((rangedock, sitl))
+}
+
+/// A child process, killed and reaped when this goes out of scope (also on a panic).
+pub struct Killed(pub Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `sitl` for one vehicle with `args` (PX4 over UDP, ArduPilot over TCP), its tag on
+/// `tag`; returns the process and the URL the service connects with.
+pub fn start_sitl(
+    sitl: &Path,
+    autopilot: &str,
+    tag: &Path,
+    args: &[&str],
+) -> Result<(Killed, String)> {
+    // PX4: the SITL sends to this sink until the service's first datagram latches it.
+    let sink = std::net::UdpSocket::bind("127.0.0.1:0").map_err(|e| e.to_string())?;
+    let remote = sink.local_addr().map_err(|e| e.to_string())?.to_string();
+    let transport: Vec<&str> = if autopilot == "px4" {
+        vec!["--udp-bind", "127.0.0.1:0", "--udp-remote", &remote]
+    } else {
+        vec!["--tcp-listen", "127.0.0.1:0"]
+    };
+    let mut child = Command::new(sitl)
+        .args(["--autopilot", autopilot])
+        .args(&transport)
+        .args(args)
+        .arg("--uwb-link")
+        .arg(tag)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .map_err(|e| e.to_string())?;
+    let stdout = child.stdout.take().ok_or("no SITL stdout")?;
+    let process = Killed(child);
+    let endpoint = rangedock::demo::wait_for_sitl(stdout, Duration::from_secs(30))?
+        .into_iter()
+        .find(|e| e.vehicle == 1)
+        .ok_or("no MAVLINK line")?;
+    let url = match endpoint.remote {
+        Some(_) => format!("udpout:{}", endpoint.address),
+        None => format!("tcpout:{}", endpoint.address),
+    };
+    Ok((process, url))
+}
+
+/// A shipped mission's law (everything before its `[sim]`), read from `config/`.
+pub fn mission_law(file: &str) -> Result<String> {
+    let path = format!("{}/config/{file}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{path}: {e}"))?;
+    Ok(text.split("\n[sim]").next().unwrap_or(&text).to_owned())
+}
+
+/// Median and largest of `values` with `decimals` places, as "m / w" and `unit`, or "–" when
+/// there are none.
+pub fn median_and_worst(values: &[f64], decimals: usize, unit: &str) -> String {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    match (v.get(v.len().saturating_sub(1) / 2), v.last()) {
+        (Some(m), Some(w)) => format!("{m:.decimals$} / {w:.decimals$}{unit}"),
+        _ => "–".to_owned(),
+    }
+}
