@@ -9,7 +9,7 @@
 //!
 //! ```text
 //! cargo build --release --workspace        # rangedock and rangedock-sitl
-//! cargo bench --bench px4_3d               # about 10 min; -- --seeds N, --rows 0,2
+//! cargo bench --bench px4_3d               # about 9 min; -- --seeds N, --rows 0,2
 //! RANGEDOCK_BENCH_KEEP=1 cargo bench …       # keep each flight's logs in the temp dir
 //! ```
 
@@ -44,7 +44,7 @@ struct Row {
     overrides: &'static [&'static str],
 }
 
-const ROWS: [Row; 4] = [
+const ROWS: [Row; 5] = [
     Row {
         label: "2-D (realistic-2d-px4)",
         mission: "realistic-2d-px4.toml",
@@ -52,26 +52,35 @@ const ROWS: [Row; 4] = [
         overrides: &[],
     },
     Row {
-        label: "3-D (realistic-3d-px4), as shipped",
+        label: "3-D (realistic-3d-px4: height_std_m = 0.5, acquisition_weave = every-turn)",
         mission: "realistic-3d-px4.toml",
         sitl_args: &PX4_LIKE,
         overrides: &[],
     },
     Row {
-        label: "3-D, height_std_m = 0.5 and acquisition_weave = every-turn",
+        label: "3-D without the two (height_std_m = 0, first-quarter-turn)",
         mission: "realistic-3d-px4.toml",
         sitl_args: &PX4_LIKE,
-        overrides: &[
-            "estimator.height_std_m=0.5",
-            "estimator.acquisition_weave=every-turn",
-        ],
+        overrides: &WITHOUT_THE_OPTIONS,
     },
     Row {
-        label: "3-D, as shipped, no height error in the SITL",
+        label: "3-D without the two, no height error in the SITL",
+        mission: "realistic-3d-px4.toml",
+        sitl_args: &["--plant", "px4-multicopter"],
+        overrides: &WITHOUT_THE_OPTIONS,
+    },
+    Row {
+        label: "3-D as shipped, no height error in the SITL",
         mission: "realistic-3d-px4.toml",
         sitl_args: &["--plant", "px4-multicopter"],
         overrides: &[],
     },
+];
+
+/// The estimator's defaults, which the 3-D PX4 mission overrides.
+const WITHOUT_THE_OPTIONS: [&str; 2] = [
+    "estimator.height_std_m=0",
+    "estimator.acquisition_weave=first-quarter-turn",
 ];
 
 /// Seconds from the first docking step to the first estimate and to `docked`.
