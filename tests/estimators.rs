@@ -135,3 +135,20 @@ fn online_bias_estimate_recovers_most_of_a_biased_realistic_run() {
         "{b} ± {std}"
     );
 }
+
+#[test]
+fn a_track_that_keeps_disagreeing_with_the_ranges_is_dropped_and_acquired_again() {
+    // realistic-3d-px4, seed 18: the first fit lands in the wrong place; twenty ranges in a row
+    // disagree with it. Widening the track's covariance instead of starting over let the
+    // estimate run off with the vehicle (101 m RMS error over the last 60 s, 111 m off at the
+    // end of 300 s); acquiring again docks it (0.81 m RMS, most of it the height error).
+    let m = mission("realistic-3d-px4", &[]);
+    let world = rangedock::mission::SimWorld {
+        seed: 18,
+        ..m.sim.unwrap()
+    };
+    let outcome = sim::run(&m, &world).unwrap();
+    let rms = outcome.rms_error_last_s(60.0);
+    assert!(rms < 2.0, "RMS over the last 60 s {rms} m");
+    assert!(outcome.final_error_m() < 2.0, "{}", outcome.final_error_m());
+}

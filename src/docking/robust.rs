@@ -15,7 +15,8 @@
 //!    moves θ in the vehicle's frame; measurement noise adds the position error to the range noise.
 //! 4. **Gate ranges** whose innovation exceeds `gate_sigma`·√S, which removes NLOS outliers (one-
 //!    sided, metres) without touching ordinary noise. A long run of rejections (a real jump of the
-//!    position estimate) is accepted with inflated covariance so the filter cannot lock itself out.
+//!    position estimate, or a track in the wrong place) drops the track and acquires again, so the
+//!    filter cannot lock itself out.
 //! 5. **Excite only while uncertain.** The excitation amplitude of (10) is C·f(min(ξ̂, κ·σ_θ)):
 //!    ξ̂ is (12) evaluated with ranges predicted from θ̂ (so noise does not keep the vehicle
 //!    circling), and σ_θ is the estimate's largest standard deviation.
@@ -104,7 +105,8 @@ impl Default for RobustParams {
     }
 }
 
-/// Consecutive gated ranges after which the filter re-opens (a real jump, not outliers).
+/// Consecutive gated ranges after which the track is dropped and acquired again (a real jump,
+/// not outliers).
 const MAX_CONSECUTIVE_REJECTIONS: u32 = 20;
 /// The initial-fit buffer (the excitation phase lasts a few seconds).
 const MAX_INIT_SAMPLES: usize = 600;
@@ -255,15 +257,17 @@ impl RobustLaw {
             if self.consecutive_rejections < MAX_CONSECUTIVE_REJECTIONS {
                 return None;
             }
-            // Persistent disagreement: the geometry changed (an estimate reset), not an outlier.
-            for i in 0..3 {
-                covariance[(i, i)] += innovation.powi(2);
-            }
+            // Persistent disagreement: the geometry changed (a jump of the position estimate),
+            // or the track is in the wrong place. Start over from a fresh fit: widening the
+            // covariance instead let a wrong track run off with the vehicle (realistic-3d-px4,
+            // seed 18: 100 m away after 300 s).
             self.consecutive_rejections = 0;
-        } else {
-            self.consecutive_rejections = 0;
+            self.phase = Phase::Acquire {
+                samples: Vec::new(),
+            };
+            return None;
         }
-        let s = (h.transpose() * *covariance * h)[(0, 0)] + r;
+        self.consecutive_rejections = 0;
         let gain = *covariance * h / s;
         *state += gain * innovation;
         if dimension == Dimension::Two {
