@@ -13,7 +13,9 @@
 //! vehicles never learn the anchor position.
 
 use rangedock::geometry::{Dimension, Ned};
-use rangedock::plant::{HeightErrorParams, PlantParams, PositionErrorParams, PositionEstimate, Vehicle};
+use rangedock::plant::{
+    HeightErrorParams, PlantParams, PositionErrorParams, PositionEstimate, Vehicle,
+};
 use rangedock::sim::rng::SimRng;
 
 /// Climb speed command above which a vehicle on the ground lifts off (m/s).
@@ -661,7 +663,11 @@ mod tests {
             run(&mut wandering, 0.1);
             let t = f64::from(k) * 0.1;
             let plain = w.vehicle(0).unwrap().estimated_position_m(t).unwrap();
-            let off = wandering.vehicle(0).unwrap().estimated_position_m(t).unwrap();
+            let off = wandering
+                .vehicle(0)
+                .unwrap()
+                .estimated_position_m(t)
+                .unwrap();
             worst_down = worst_down.max((off.z - plain.z).abs());
             worst_across = worst_across.max((off.x - plain.x).hypot(off.y - plain.y));
         }

@@ -179,7 +179,8 @@ fn fly(index: usize, row: &Row, seed: u64) -> Result<Flown> {
     // The records writer drains its queue every 250 ms.
     std::thread::sleep(Duration::from_millis(600));
     drop(service);
-    let flown = timeline(&logs).ok_or_else(|| format!("seed {seed}: no step log in {}", logs.display()));
+    let flown =
+        timeline(&logs).ok_or_else(|| format!("seed {seed}: no step log in {}", logs.display()));
     if std::env::var_os("RANGEDOCK_BENCH_KEEP").is_none() {
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -247,7 +248,9 @@ fn main() -> Result<()> {
         started.elapsed().as_secs_f64()
     );
     println!();
-    println!("| mission | docked within {FLIGHT_BOUND_S} s | first estimate, median / worst | docked, median / worst |");
+    println!(
+        "| mission | docked within {FLIGHT_BOUND_S} s | first estimate, median / worst | docked, median / worst |"
+    );
     println!("|---|---|---|---|");
     for (row, flights) in ROWS.iter().zip(results).filter(|(_, f)| !f.is_empty()) {
         let flown: Vec<Flown> = flights.iter().flatten().copied().collect();
