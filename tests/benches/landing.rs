@@ -25,12 +25,13 @@
 
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 #[path = "support/sitl_run.rs"]
 mod sitl_run;
-use sitl_run::{Killed, Result, binaries, median_and_worst, mission_law, start_sitl};
+use sitl_run::{
+    Killed, Result, binaries, fly_all, median_and_worst, mission_law, seeds_and_rows, start_sitl,
+};
 
 /// The SITL's landmark (its default, m north/east).
 const LANDMARK: [f64; 2] = [5.0, 5.0];
@@ -235,62 +236,17 @@ fn fly(index: usize, row: &Row, seed: u64) -> Result<Landed> {
     }
 }
 
-/// `--seeds N` (default 10) and `--rows I,J,…` (default all, 0-based).
-fn options() -> Result<(u64, Vec<usize>)> {
-    let mut args = std::env::args().skip(1);
-    let mut seeds = 10;
-    let mut rows: Vec<usize> = (0..ROWS.len()).collect();
-    while let Some(a) = args.next() {
-        match a.as_str() {
-            "--bench" => {}
-            "--rows" => {
-                rows = args
-                    .next()
-                    .ok_or("--rows needs a list")?
-                    .split(',')
-                    .map(|r| r.trim().parse().ok().filter(|&r| r < ROWS.len()))
-                    .collect::<Option<_>>()
-                    .ok_or("--rows: 0-based row numbers")?;
-            }
-            "--seeds" => {
-                seeds = args
-                    .next()
-                    .and_then(|v| v.parse().ok())
-                    .ok_or("--seeds needs a number")?;
-            }
-            other => return Err(format!("unknown argument {other}")),
-        }
-    }
-    Ok((seeds, rows))
-}
-
 fn main() -> Result<()> {
-    let (seeds, rows) = options()?;
-    let jobs: Vec<(usize, u64)> = rows
-        .iter()
-        .flat_map(|&r| (1..=seeds).map(move |s| (r, s)))
-        .collect();
-    let next = Mutex::new(jobs.into_iter());
-    let results = Mutex::new(vec![Vec::new(); ROWS.len()]);
+    let (seeds, rows) = seeds_and_rows(10, ROWS.len())?;
     let started = Instant::now();
-    std::thread::scope(|scope| {
-        for _ in 0..PARALLEL {
-            scope.spawn(|| {
-                loop {
-                    let job = next.lock().map(|mut j| j.next()).ok().flatten();
-                    let Some((r, seed)) = job else { break };
-                    let outcome = fly(r, &ROWS[r], seed);
-                    if let Err(e) = &outcome {
-                        eprintln!("{}: {e}", ROWS[r].label);
-                    }
-                    if let Ok(mut all) = results.lock() {
-                        all[r].push(outcome.ok());
-                    }
-                }
-            });
-        }
-    });
-    let results = results.into_inner().map_err(|e| e.to_string())?;
+    let results = fly_all(
+        &rows,
+        ROWS.len(),
+        seeds,
+        PARALLEL,
+        |r| ROWS[r].label.to_owned(),
+        |r, seed| fly(r, &ROWS[r], seed),
+    );
     println!(
         "realistic-2d in the SITL, {seeds} seeds per row, touchdown's horizontal distance to the true docking point ({:.0} s)",
         started.elapsed().as_secs_f64()

@@ -105,3 +105,71 @@ pub fn median_and_worst(values: &[f64], decimals: usize, unit: &str) -> String {
         _ => "–".to_owned(),
     }
 }
+
+/// `--seeds N` (default `default_seeds`) and `--rows I,J,…` (0-based, below `row_count`;
+/// default all) from the bench's command line.
+pub fn seeds_and_rows(default_seeds: u64, row_count: usize) -> Result<(u64, Vec<usize>)> {
+    let mut args = std::env::args().skip(1);
+    let mut seeds = default_seeds;
+    let mut rows: Vec<usize> = (0..row_count).collect();
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--bench" => {}
+            "--rows" => {
+                rows = args
+                    .next()
+                    .ok_or("--rows needs a list")?
+                    .split(',')
+                    .map(|r| r.trim().parse().ok().filter(|&r| r < row_count))
+                    .collect::<Option<_>>()
+                    .ok_or("--rows: 0-based row numbers")?;
+            }
+            "--seeds" => {
+                seeds = args
+                    .next()
+                    .and_then(|v| v.parse().ok())
+                    .ok_or("--seeds needs a number")?;
+            }
+            other => return Err(format!("unknown argument {other}")),
+        }
+    }
+    Ok((seeds, rows))
+}
+
+/// Flies `fly(row, seed)` for seeds 1…`seeds` of every row in `rows`, `parallel` flights at a
+/// time, each worker taking the next flight as its last one ends. Per row (indexed as `rows`'
+/// values, `row_count` in all), the outcomes in the order they ended; a failed flight is `None`
+/// and its error goes to stderr under `label(row)`.
+pub fn fly_all<T: Send>(
+    rows: &[usize],
+    row_count: usize,
+    seeds: u64,
+    parallel: usize,
+    label: impl Fn(usize) -> String + Sync,
+    fly: impl Fn(usize, u64) -> Result<T> + Sync,
+) -> Vec<Vec<Option<T>>> {
+    let jobs: Vec<(usize, u64)> = rows
+        .iter()
+        .flat_map(|&r| (1..=seeds).map(move |s| (r, s)))
+        .collect();
+    let next = std::sync::Mutex::new(jobs.into_iter());
+    let results = std::sync::Mutex::new((0..row_count).map(|_| Vec::new()).collect::<Vec<_>>());
+    std::thread::scope(|scope| {
+        for _ in 0..parallel {
+            scope.spawn(|| {
+                loop {
+                    let job = next.lock().map(|mut j| j.next()).ok().flatten();
+                    let Some((r, seed)) = job else { break };
+                    let outcome = fly(r, seed);
+                    if let Err(e) = &outcome {
+                        eprintln!("{}: {e}", label(r));
+                    }
+                    if let Ok(mut all) = results.lock() {
+                        all[r].push(outcome.ok());
+                    }
+                }
+            });
+        }
+    });
+    results.into_inner().unwrap_or_default()
+}
