@@ -393,9 +393,19 @@ fn px4_plant_keys_are_checked_and_named() {
 }
 
 #[test]
-fn height_std_and_acquisition_weave_of_the_robust_estimator_are_checked() {
+fn height_std_and_the_acquisition_pattern_of_the_robust_estimator_are_checked() {
     let text = with(REALISTIC_3D_PX4, "height_std_m", "-0.2");
     assert_rejected(&text, &["estimator.height_std_m = -0.2", "≥ 0"]);
     let text = with(REALISTIC_3D_PX4, "acquisition_weave", "\"sometimes\"");
     assert_rejected(&text, &["sometimes"]);
+    for advance in ["-0.1", "0.95"] {
+        let text = with(REALISTIC_3D_PX4, "acquisition_advance", advance);
+        assert_rejected(
+            &text,
+            &[
+                &format!("estimator.acquisition_advance = {advance}"),
+                "[0, 0.9]",
+            ],
+        );
+    }
 }

@@ -126,36 +126,55 @@ fn settle_time_is_measured_to_the_end_of_the_run() {
     assert_eq!(outcome.settle_time_s(100.0), Some(0.0));
 }
 
-/// Median time to the first estimate (s) of realistic-3d-px4 over seeds 1…9 (120 s each), with
-/// `plant`, `height_error` and the estimator's `height_std_m` and `acquisition_weave` replaced.
-fn px4_3d_first_estimate_median_s(
-    plant: Option<rangedock::plant::PlantParams>,
-    height_error: Option<rangedock::plant::HeightErrorParams>,
+/// The estimator's options of realistic-3d-px4 that these scenarios switch.
+#[derive(Clone, Copy)]
+struct Px4Options {
     height_std_m: f64,
     acquisition_weave: AcquisitionWeave,
-) -> f64 {
+    acquisition_advance: f64,
+}
+
+const OPTIONS_OFF: Px4Options = Px4Options {
+    height_std_m: 0.0,
+    acquisition_weave: AcquisitionWeave::FirstQuarterTurn,
+    acquisition_advance: 0.0,
+};
+
+/// Medians over seeds 1…9 (120 s each) of realistic-3d-px4's time to the first estimate and to
+/// docked (the service's rule, ξ < 0.15 m for 3 s), in s (infinite when never), with `plant`,
+/// `height_error` and the estimator's options replaced.
+fn px4_3d_medians_s(
+    plant: Option<rangedock::plant::PlantParams>,
+    height_error: Option<rangedock::plant::HeightErrorParams>,
+    options: Px4Options,
+) -> (f64, f64) {
     let path = format!(
         "{}/config/realistic-3d-px4.toml",
         env!("CARGO_MANIFEST_DIR")
     );
     let mut mission = Mission::load(std::path::Path::new(&path)).unwrap();
     if let rangedock::docking::EstimatorParams::Robust(robust) = &mut mission.estimator {
-        robust.height_std_m = height_std_m;
-        robust.acquisition_weave = acquisition_weave;
+        robust.height_std_m = options.height_std_m;
+        robust.acquisition_weave = options.acquisition_weave;
+        robust.acquisition_advance = options.acquisition_advance;
     }
     let mut world = mission.sim.unwrap();
     world.plant = plant.unwrap_or(world.plant);
     world.height_error = height_error.unwrap_or(world.height_error);
     world.duration_s = 120.0;
-    let mut firsts: Vec<f64> = (1..=9)
+    let (mut firsts, mut dockeds): (Vec<f64>, Vec<f64>) = (1..=9)
         .map(|seed| {
             let world = rangedock::mission::SimWorld { seed, ..world };
             let outcome = sim::run(&mission, &world).unwrap();
-            outcome.first_estimate_s().unwrap_or(f64::INFINITY)
+            (
+                outcome.first_estimate_s().unwrap_or(f64::INFINITY),
+                outcome.docked_s(0.15, 3.0).unwrap_or(f64::INFINITY),
+            )
         })
-        .collect();
+        .unzip();
     firsts.sort_by(f64::total_cmp);
-    firsts[firsts.len() / 2]
+    dockeds.sort_by(f64::total_cmp);
+    (firsts[firsts.len() / 2], dockeds[dockeds.len() / 2])
 }
 
 #[test]
@@ -163,16 +182,42 @@ fn px4_height_error_delays_the_first_3d_estimate_and_height_std_brings_it_forwar
     // WHEN realistic-3d-px4 is flown on the symmetric multicopter with a clean height, on the
     // px4-multicopter preset, and on the preset with the estimator told of its height error
     // and weaving on every turn
-    let clean = px4_3d_first_estimate_median_s(
+    let (clean, _) = px4_3d_medians_s(
         Some(rangedock::plant::PlantParams::default_multicopter()),
         Some(rangedock::plant::HeightErrorParams::default()),
-        0.0,
-        AcquisitionWeave::FirstQuarterTurn,
+        OPTIONS_OFF,
     );
-    let px4 = px4_3d_first_estimate_median_s(None, None, 0.0, AcquisitionWeave::FirstQuarterTurn);
-    let told = px4_3d_first_estimate_median_s(None, None, 0.5, AcquisitionWeave::EveryTurn);
+    let (px4, _) = px4_3d_medians_s(None, None, OPTIONS_OFF);
+    let told = Px4Options {
+        height_std_m: 0.5,
+        acquisition_weave: AcquisitionWeave::EveryTurn,
+        ..OPTIONS_OFF
+    };
+    let (told, _) = px4_3d_medians_s(None, None, told);
     // THEN the preset's height error delays the first estimate, and modelling it brings it
     // forward
     assert!(px4 > 1.3 * clean, "px4 {px4} s, clean {clean} s");
     assert!(told < 0.7 * px4, "told {told} s, px4 {px4} s");
+}
+
+#[test]
+fn an_advancing_acquisition_docks_the_3d_px4_mission_sooner() {
+    // WHEN realistic-3d-px4 is flown with the height options, its acquisition helix closed or
+    // advancing toward x* at half the speed bound (as shipped)
+    let closed = Px4Options {
+        height_std_m: 0.5,
+        acquisition_weave: AcquisitionWeave::EveryTurn,
+        acquisition_advance: 0.0,
+    };
+    let advancing = Px4Options {
+        acquisition_advance: 0.5,
+        ..closed
+    };
+    let (_, closed_s) = px4_3d_medians_s(None, None, closed);
+    let (_, advancing_s) = px4_3d_medians_s(None, None, advancing);
+    // THEN it docks sooner by seconds (the simulator's 60 seeds: 34.9 → 28.9 s median)
+    assert!(
+        advancing_s < closed_s - 3.0,
+        "advancing {advancing_s} s, closed {closed_s} s"
+    );
 }

@@ -152,6 +152,10 @@ pub struct Cli {
     /// Height estimate: that error's correlation time (s) [default: 5].
     #[arg(long)]
     pub height_markov_tau_s: Option<f64>,
+    /// Height estimate: ω (rad/s) of the estimator's height fusion that error passes through,
+    /// a second-order low-pass (EKF2's defaults give 0.67) [default: 0, none].
+    #[arg(long)]
+    pub height_filter_rad_s: Option<f64>,
     /// Fault: no position estimate until this time (s); arming is refused before it
     /// [default: 0].
     #[arg(long)]
@@ -286,6 +290,7 @@ struct SitlFile {
     height_white_std_m: Option<f64>,
     height_markov_std_m: Option<f64>,
     height_markov_tau_s: Option<f64>,
+    height_filter_rad_s: Option<f64>,
     no_position_until_s: Option<f64>,
     estimate_jump_at_s: Option<f64>,
     estimate_jump_m: Option<Vec3>,
@@ -670,6 +675,14 @@ fn height_error(cli: &Cli, file: &SitlFile) -> Result<HeightErrorParams, Setting
                 .unwrap_or(5.0),
             positive,
             "must be > 0",
+        )?,
+        filter_rad_s: check(
+            "height_filter_rad_s",
+            cli.height_filter_rad_s
+                .or(file.height_filter_rad_s)
+                .unwrap_or(0.0),
+            non_negative,
+            "must be >= 0",
         )?,
     })
 }

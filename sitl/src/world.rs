@@ -653,6 +653,7 @@ mod tests {
                 white_std_m: 0.0,
                 markov_std_m: 0.5,
                 markov_tau_s: 5.0,
+                filter_rad_s: 0.67,
             },
             ..one_vehicle_spec(Ned::zeros())
         };

@@ -71,6 +71,20 @@ pub struct RobustParams {
     pub height_std_m: f64,
     /// How long the 3-D acquisition pattern weaves vertically.
     pub acquisition_weave: AcquisitionWeave,
+    /// The share of the speed bound with which the 3-D acquisition helix's centre advances
+    /// toward x* (0, the default: the helix closes on itself, so the vehicle ends its
+    /// acquisition near where it began). The advance reverses every ‖x*‖ (at least four
+    /// radii), so the pattern stays bounded however long the acquisition lasts.
+    pub acquisition_advance: f64,
+}
+
+/// The 3-D acquisition pattern's shape.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AcquisitionShape {
+    pub weave: AcquisitionWeave,
+    pub radius_m: f64,
+    /// `RobustParams::acquisition_advance`.
+    pub advance: f64,
 }
 
 /// How long the 3-D acquisition helix carries its vertical weave cos 3φ.
@@ -101,6 +115,7 @@ impl Default for RobustParams {
             range_bias_std_m: 0.0,
             height_std_m: 0.0,
             acquisition_weave: AcquisitionWeave::FirstQuarterTurn,
+            acquisition_advance: 0.0,
         }
     }
 }
@@ -366,8 +381,11 @@ impl RobustLaw {
         let g = &self.params.gains;
         acquisition_velocity(
             self.params.dimension,
-            self.robust.acquisition_weave,
-            self.robust.acquisition_radius_m,
+            AcquisitionShape {
+                weave: self.robust.acquisition_weave,
+                radius_m: self.robust.acquisition_radius_m,
+                advance: self.robust.acquisition_advance,
+            },
             g.max_speed_m_s,
             g.period_s,
             k,
@@ -467,16 +485,18 @@ const WEAVE: f64 = 0.25;
 /// alone is nearly planar over its first fraction of a turn (its torsion is small), and
 /// positions close to a plane leave the landmark's mirror image through that plane explaining
 /// the ranges as well, so an exact fit had to wait seconds for the helix to leave the plane.
+/// With an advance a > 0 the course is tilted toward `heading` by a before normalising, so
+/// the helix's centre moves toward the docking point's expected place while it acquires;
+/// the advance reverses every leg (see [`advance_direction`]).
 pub fn acquisition_velocity(
     dimension: Dimension,
-    weave_over: AcquisitionWeave,
-    radius_m: f64,
+    shape: AcquisitionShape,
     speed_m_s: f64,
     period_s: f64,
     k: u64,
     heading: &Ned,
 ) -> Ned {
-    let radius = radius_m.max(1e-3);
+    let radius = shape.radius_m.max(1e-3);
     let angle = speed_m_s / radius * k as f64 * period_s;
     let course = if heading.x.hypot(heading.y) > 1e-9 {
         heading.y.atan2(heading.x)
@@ -497,7 +517,7 @@ pub fn acquisition_velocity(
             };
             // The weave over the first quarter turn only (it ends where cos 3φ = 0, so the
             // course is continuous): afterwards the helix alone spreads the positions widest.
-            let weaving = match weave_over {
+            let weaving = match shape.weave {
                 AcquisitionWeave::FirstQuarterTurn => angle < std::f64::consts::FRAC_PI_2,
                 AcquisitionWeave::EveryTurn => true,
             };
@@ -507,9 +527,25 @@ pub fn acquisition_velocity(
                 0.0
             };
             let down = climb / std::f64::consts::TAU + weave;
-            (horizontal + Ned::new(0.0, 0.0, down)).normalize() * speed_m_s
+            let course = (horizontal + Ned::new(0.0, 0.0, down)).normalize();
+            let advance = advance_direction(shape, speed_m_s, k as f64 * period_s, heading);
+            (course + advance * shape.advance).normalize() * speed_m_s
         }
     }
+}
+
+/// The unit direction the acquisition helix's centre advances in, `t_s` into the acquisition:
+/// along `heading` (zero when it is), reversing every leg of ‖heading‖ (at least four radii)
+/// flown at the advance's nominal speed a·U.
+fn advance_direction(shape: AcquisitionShape, speed_m_s: f64, t_s: f64, heading: &Ned) -> Ned {
+    let nominal_m_s = shape.advance * speed_m_s;
+    if nominal_m_s <= 0.0 || heading.norm() < 1e-9 {
+        return Ned::zeros();
+    }
+    let leg_m = heading.norm().max(4.0 * shape.radius_m);
+    let leg = (nominal_m_s * t_s / leg_m) as u64;
+    let sign = if leg.is_multiple_of(2) { 1.0 } else { -1.0 };
+    heading.normalize() * sign
 }
 
 fn project_covariance(covariance: &mut Matrix4<f64>, dimension: Dimension) {
@@ -537,9 +573,18 @@ mod tests {
         (0..steps)
             .map(|k| {
                 let v = match weave {
-                    Some((over, radius_m)) => {
-                        acquisition_velocity(dimension, over, radius_m, 0.75, 0.1, k, heading)
-                    }
+                    Some((weave, radius_m)) => acquisition_velocity(
+                        dimension,
+                        AcquisitionShape {
+                            weave,
+                            radius_m,
+                            advance: 0.0,
+                        },
+                        0.75,
+                        0.1,
+                        k,
+                        heading,
+                    ),
                     None => super::super::survey::pattern_velocity(dimension, 1.0, 0.75, 0.1, k),
                 };
                 p += v * 0.1;
@@ -602,5 +647,56 @@ mod tests {
             every > 1.15 * first,
             "every turn {every} m, first quarter {first} m"
         );
+    }
+
+    fn advancing_positions(heading: &Ned, advance: f64, steps: u64) -> Vec<Ned> {
+        let shape = AcquisitionShape {
+            weave: AcquisitionWeave::EveryTurn,
+            radius_m: 2.0,
+            advance,
+        };
+        let mut p = Ned::zeros();
+        (0..steps)
+            .map(|k| {
+                p += acquisition_velocity(Dimension::Three, shape, 0.75, 0.1, k, heading) * 0.1;
+                p
+            })
+            .collect()
+    }
+
+    #[test]
+    fn an_advancing_helix_gains_ground_toward_x_star_and_still_leaves_the_plane() {
+        // realistic-3d-px4's x* and helix: after 12 s the closed helix is back within a few
+        // metres of the start along x*; advancing at half the speed bound it is ≥ 3 m further
+        // along, and its positions spread out of their best plane no less.
+        let heading = Ned::new(6.0, -3.0, -4.0);
+        let axis = heading.normalize();
+        let closed = advancing_positions(&heading, 0.0, 120);
+        let advancing = advancing_positions(&heading, 0.5, 120);
+        let along = |p: &[Ned]| p.last().unwrap().dot(&axis);
+        assert!(
+            along(&advancing) > along(&closed) + 3.0,
+            "advancing {} m, closed {} m",
+            along(&advancing),
+            along(&closed)
+        );
+        let (a, c) = (thinnest_spread(&advancing), thinnest_spread(&closed));
+        assert!(a >= c, "advancing {a} m, closed {c} m");
+    }
+
+    #[test]
+    fn an_advancing_helix_stays_bounded() {
+        // An hour of acquisition: the advance reverses every leg, so the vehicle stays within a
+        // leg and the helix's own extent of the start.
+        for heading in [
+            Ned::new(6.0, -3.0, -4.0),
+            Ned::new(0.0, 0.0, 2.0),
+            Ned::zeros(),
+        ] {
+            let positions = advancing_positions(&heading, 0.5, 36_000);
+            let leg = heading.norm().max(8.0);
+            let far = positions.iter().map(|p| p.norm()).fold(0.0, f64::max);
+            assert!(far < leg + 6.0, "{heading:?}: {far} m");
+        }
     }
 }

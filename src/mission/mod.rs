@@ -16,6 +16,9 @@ use crate::docking::{
 };
 use crate::geometry::{Dimension, Ned};
 
+/// `estimator.acquisition_advance` at most: a helix tilted further is hardly a helix.
+const MAX_ACQUISITION_ADVANCE: f64 = 0.9;
+
 /// Why a mission file was not accepted. Messages are one line and name the key.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MissionError {
@@ -213,6 +216,9 @@ pub struct EstimatorSection {
     /// "first-quarter-turn" (default) or "every-turn": how long the 3-D acquisition helix
     /// weaves vertically; robust.
     pub acquisition_weave: Option<WeaveKind>,
+    /// Share of U with which the 3-D acquisition helix advances toward x*, in [0, 0.9];
+    /// robust. Default 0.
+    pub acquisition_advance: Option<f64>,
     /// Survey pattern radius (m). Default 2.
     pub survey_radius_m: Option<f64>,
     /// Survey pattern turns. Default 1.
@@ -557,6 +563,17 @@ fn robust_params(e: &EstimatorSection, range_std_m: f64) -> Result<RobustParams,
             None => d.acquisition_weave,
             Some(WeaveKind::FirstQuarterTurn) => AcquisitionWeave::FirstQuarterTurn,
             Some(WeaveKind::EveryTurn) => AcquisitionWeave::EveryTurn,
+        },
+        acquisition_advance: {
+            let v = e.acquisition_advance.unwrap_or(d.acquisition_advance);
+            if !(v.is_finite() && (0.0..=MAX_ACQUISITION_ADVANCE).contains(&v)) {
+                return Err(invalid(
+                    "estimator.acquisition_advance",
+                    v,
+                    format!("must be in [0, {MAX_ACQUISITION_ADVANCE}]"),
+                ));
+            }
+            v
         },
     })
 }

@@ -62,6 +62,10 @@ pub struct SimSection {
     /// Its correlation time (s); default 5.
     #[serde(default)]
     pub height_markov_tau_s: Option<f64>,
+    /// ω of the height fusion that part passes through (rad/s); default 0 (none), or the
+    /// preset's value with "px4-multicopter".
+    #[serde(default)]
+    pub height_filter_rad_s: Option<f64>,
     /// Multicopter velocity-tracking time constant (s); default 0.3.
     #[serde(default)]
     pub velocity_lag_s: Option<f64>,
@@ -123,7 +127,14 @@ pub const PX4_HEIGHT_ERROR: HeightErrorParams = HeightErrorParams {
     white_std_m: 0.0,
     markov_std_m: 0.5,
     markov_tau_s: 5.0,
+    filter_rad_s: PX4_HEIGHT_FILTER_RAD_S,
 };
+
+/// ω of EKF2's height fusion with its defaults: the accelerometer noise `EKF2_ACC_NOISE`
+/// 0.35 m/s² (q = 0.1225 m²/s⁴), the barometer noise `EKF2_BARO_NOISE` 3.5 m (R = 12.25 m²),
+/// fused at 20 Hz (an assumed rate): ω = (q·f/R)^¼ = 0.2^¼ ≈ 0.67 rad/s. The height estimate
+/// then follows the barometer's wander with a lag of about 2 s instead of stepping with it.
+pub const PX4_HEIGHT_FILTER_RAD_S: f64 = 0.67;
 
 /// The simulated world: what the vehicle cannot see.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -196,6 +207,7 @@ impl SimWorld {
         non_negative("sim.height_white_std_m", h.white_std_m)?;
         non_negative("sim.height_markov_std_m", h.markov_std_m)?;
         positive("sim.height_markov_tau_s", h.markov_tau_s)?;
+        non_negative("sim.height_filter_rad_s", h.filter_rad_s)?;
         if let PlantParams::Px4Multicopter { vertical: v, .. } = self.plant {
             positive("sim.vertical_velocity_p_per_s", v.velocity_p_per_s)?;
             non_negative("sim.vertical_velocity_i_per_s2", v.velocity_i_per_s2)?;
@@ -372,5 +384,6 @@ fn height_error(s: &SimSection) -> HeightErrorParams {
         white_std_m: s.height_white_std_m.unwrap_or(d.white_std_m),
         markov_std_m: s.height_markov_std_m.unwrap_or(d.markov_std_m),
         markov_tau_s: s.height_markov_tau_s.unwrap_or(d.markov_tau_s),
+        filter_rad_s: s.height_filter_rad_s.unwrap_or(d.filter_rad_s),
     }
 }

@@ -247,6 +247,7 @@ mod tests {
             white_std_m: 0.0,
             markov_std_m: 0.5,
             markov_tau_s: 10.0,
+            filter_rad_s: 0.0,
         };
         let plain = |dimension| {
             PositionEstimate::new(

@@ -81,6 +81,13 @@ pub struct HeightErrorParams {
     pub markov_std_m: f64,
     /// Its correlation time (s).
     pub markov_tau_s: f64,
+    /// ω (rad/s) of the estimator's height fusion the correlated part passes through: the
+    /// height estimate follows the barometer's slow wander, not its every step (an EKF that
+    /// propagates height with the accelerometer and corrects it with the barometer is, in
+    /// steady state, a second-order low-pass of the barometer with natural frequency
+    /// ω = (q·f/R)^¼ and damping 1/√2, q the accelerometer noise's variance, R the barometer's,
+    /// f its fusion rate). 0 (the default) passes the wander straight through.
+    pub filter_rad_s: f64,
 }
 
 impl HeightErrorParams {
@@ -96,6 +103,9 @@ impl HeightErrorParams {
 pub struct HeightError {
     params: HeightErrorParams,
     markov_m: f64,
+    /// The correlated part as the height estimate follows it, and its rate (m, m/s).
+    followed_m: f64,
+    followed_m_s: f64,
     rng: SimRng,
     white_rng: SimRng,
 }
@@ -108,6 +118,8 @@ impl HeightError {
         Self {
             params,
             markov_m,
+            followed_m: markov_m,
+            followed_m_s: 0.0,
             rng,
             white_rng,
         }
@@ -123,16 +135,31 @@ impl HeightError {
                 .normal(p.markov_std_m * (1.0 - decay * decay).sqrt());
             self.markov_m = self.markov_m * decay + innovation;
         }
+        let w = p.filter_rad_s;
+        if w > 0.0 {
+            // Semi-implicit Euler in sub-steps of at most 0.05/ω, well inside its stability.
+            let steps = (dt_s * w / 0.05).ceil().max(1.0);
+            let h = dt_s / steps;
+            for _ in 0..steps as u32 {
+                let accel = w * w * (self.markov_m - self.followed_m)
+                    - std::f64::consts::SQRT_2 * w * self.followed_m_s;
+                self.followed_m_s += accel * h;
+                self.followed_m += self.followed_m_s * h;
+            }
+        } else {
+            self.followed_m = self.markov_m;
+        }
     }
 
-    /// One reading's error, down positive (m): the correlated part plus fresh white noise.
+    /// One reading's error, down positive (m): the correlated part as followed plus fresh
+    /// white noise.
     pub fn read_m(&mut self) -> f64 {
-        self.markov_m + self.white_rng.normal(self.params.white_std_m)
+        self.followed_m + self.white_rng.normal(self.params.white_std_m)
     }
 
-    /// The correlated part alone (m).
-    pub fn markov_m(&self) -> f64 {
-        self.markov_m
+    /// The correlated part alone, as the height estimate follows it (m).
+    pub fn followed_m(&self) -> f64 {
+        self.followed_m
     }
 }
 
@@ -181,6 +208,7 @@ mod tests {
             white_std_m: 0.0,
             markov_std_m: 0.3,
             markov_tau_s: 10.0,
+            filter_rad_s: 0.0,
         };
         let mut squares = 0.0;
         let mut n = 0.0;
@@ -195,5 +223,45 @@ mod tests {
         let std = (squares / n).sqrt();
         assert!((std - 0.3).abs() < 0.03, "{std}");
         assert!(!HeightErrorParams::default().is_active());
+    }
+
+    /// Std of the reading and RMS of its change over one 0.1-s step, over 100 seeds × 300 s.
+    fn std_and_step_change(filter_rad_s: f64) -> (f64, f64) {
+        let params = HeightErrorParams {
+            white_std_m: 0.0,
+            markov_std_m: 0.5,
+            markov_tau_s: 5.0,
+            filter_rad_s,
+        };
+        let (mut squares, mut changes, mut n) = (0.0, 0.0, 0.0);
+        for seed in 0..100 {
+            let mut e = HeightError::new(params, SimRng::seed_from(seed));
+            let mut last = e.read_m();
+            for _ in 0..3000 {
+                e.advance(0.1);
+                let now = e.read_m();
+                squares += now * now;
+                changes += (now - last).powi(2);
+                last = now;
+                n += 1.0;
+            }
+        }
+        ((squares / n).sqrt(), (changes / n).sqrt())
+    }
+
+    #[test]
+    fn the_followed_height_error_keeps_its_wander_and_loses_its_steps() {
+        // Unfiltered, the Gauss–Markov part steps by σ·√(1 − e^(−2T/τ)) ≈ 0.1 m every 0.1 s
+        // (a height rate of ~1 m/s no EKF would report); through the fusion's low-pass the
+        // steps shrink by an order of magnitude while most of the wander stays.
+        let (raw_std, raw_step) = std_and_step_change(0.0);
+        let (std, step) = std_and_step_change(0.67);
+        assert!((raw_std - 0.5).abs() < 0.03, "{raw_std}");
+        assert!((raw_step - 0.099).abs() < 0.005, "{raw_step}");
+        assert!(
+            std > 0.8 * raw_std && std < raw_std,
+            "{std} against {raw_std}"
+        );
+        assert!(step < 0.15 * raw_step, "{step} against {raw_step}");
     }
 }

@@ -3,7 +3,7 @@
 //! point 4 m above the landmark) flown by `rangedock run` against `rangedock-sitl --autopilot
 //! px4` with the realistic sensors, PX4's vertical velocity loop (`--plant px4-multicopter`)
 //! and the barometer-like height error of the simulator's px4-multicopter preset (Gauss–Markov,
-//! 0.5 m, 5 s), N seeds per row. Per flight, from the service's step log: the time from the
+//! 0.5 m, 5 s, followed through EKF2's height fusion at 0.67 rad/s), N seeds per row. Per flight, from the service's step log: the time from the
 //! first docking step to the first landmark estimate, and to the phase `docked` (the service's
 //! rule: ξ < 0.15 m held for 3 s). Prints a Markdown table; asserts nothing.
 //!
@@ -29,7 +29,20 @@ const PARALLEL: usize = 4;
 const FLIGHT_BOUND_S: u64 = 330;
 
 /// The height error of the simulator's px4-multicopter preset (`src/mission/sim.rs`).
-const PX4_LIKE: [&str; 6] = [
+const PX4_LIKE: [&str; 8] = [
+    "--plant",
+    "px4-multicopter",
+    "--height-markov-std-m",
+    "0.5",
+    "--height-markov-tau-s",
+    "5",
+    "--height-filter-rad-s",
+    "0.67",
+];
+
+/// The same error stepping with the Gauss–Markov process itself (the SITL's model before the
+/// fusion's low-pass).
+const PX4_LIKE_UNFOLLOWED: [&str; 6] = [
     "--plant",
     "px4-multicopter",
     "--height-markov-std-m",
@@ -45,7 +58,7 @@ struct Row {
     overrides: &'static [&'static str],
 }
 
-const ROWS: [Row; 5] = [
+const ROWS: [Row; 6] = [
     Row {
         label: "2-D (realistic-2d-px4)",
         mission: "realistic-2d-px4.toml",
@@ -53,22 +66,28 @@ const ROWS: [Row; 5] = [
         overrides: &[],
     },
     Row {
-        label: "3-D (realistic-3d-px4: height_std_m = 0.5, acquisition_weave = every-turn)",
+        label: "3-D as shipped (realistic-3d-px4: height_std_m = 0.5, every-turn, advance 0.5)",
         mission: "realistic-3d-px4.toml",
         sitl_args: &PX4_LIKE,
         overrides: &[],
     },
     Row {
-        label: "3-D without the two (height_std_m = 0, first-quarter-turn)",
+        label: "3-D as shipped before the advance (acquisition_advance = 0)",
+        mission: "realistic-3d-px4.toml",
+        sitl_args: &PX4_LIKE,
+        overrides: &["estimator.acquisition_advance=0"],
+    },
+    Row {
+        label: "3-D without the three (height_std_m = 0, first-quarter-turn, no advance)",
         mission: "realistic-3d-px4.toml",
         sitl_args: &PX4_LIKE,
         overrides: &WITHOUT_THE_OPTIONS,
     },
     Row {
-        label: "3-D without the two, no height error in the SITL",
+        label: "3-D as shipped, the height error not followed through the fusion",
         mission: "realistic-3d-px4.toml",
-        sitl_args: &["--plant", "px4-multicopter"],
-        overrides: &WITHOUT_THE_OPTIONS,
+        sitl_args: &PX4_LIKE_UNFOLLOWED,
+        overrides: &[],
     },
     Row {
         label: "3-D as shipped, no height error in the SITL",
@@ -79,9 +98,10 @@ const ROWS: [Row; 5] = [
 ];
 
 /// The estimator's defaults, which the 3-D PX4 mission overrides.
-const WITHOUT_THE_OPTIONS: [&str; 2] = [
+const WITHOUT_THE_OPTIONS: [&str; 3] = [
     "estimator.height_std_m=0",
     "estimator.acquisition_weave=first-quarter-turn",
+    "estimator.acquisition_advance=0",
 ];
 
 /// Seconds from the first docking step to the first estimate and to `docked`.

@@ -185,6 +185,11 @@ fn the_px4_vertical_loop_and_the_height_error_are_opt_in_and_checked() {
     }
     assert_eq!(px4.height_error.markov_std_m, 0.5);
     assert_eq!(px4.height_error.markov_tau_s, 5.0);
+    assert_eq!(px4.height_error.filter_rad_s, 0.0);
+    let followed = settings(&["--height-filter-rad-s", "0.67"]).unwrap();
+    assert_eq!(followed.height_error.filter_rad_s, 0.67);
+    let e = settings(&["--height-filter-rad-s=-1"]).unwrap_err();
+    assert!(e.to_string().starts_with("height_filter_rad_s"), "{e}");
     let e = settings(&["--height-markov-tau-s", "0"]).unwrap_err();
     assert!(e.to_string().starts_with("height_markov_tau_s"), "{e}");
     let file = toml_from_str("plant = \"px4-multicopter\"\nheight_white_std_m = 0.1\n").unwrap();
