@@ -41,15 +41,8 @@ const PX4_LIKE: [&str; 8] = [
 ];
 
 /// The same error stepping with the Gauss–Markov process itself (the SITL's model before the
-/// fusion's low-pass).
-const PX4_LIKE_UNFOLLOWED: [&str; 6] = [
-    "--plant",
-    "px4-multicopter",
-    "--height-markov-std-m",
-    "0.5",
-    "--height-markov-tau-s",
-    "5",
-];
+/// fusion's low-pass): `PX4_LIKE` without its last flag.
+const PX4_LIKE_UNFOLLOWED: &[&str] = PX4_LIKE.as_slice().split_at(6).0;
 
 struct Row {
     label: &'static str,
@@ -86,7 +79,7 @@ const ROWS: [Row; 6] = [
     Row {
         label: "3-D as shipped, the height error not followed through the fusion",
         mission: "realistic-3d-px4.toml",
-        sitl_args: &PX4_LIKE_UNFOLLOWED,
+        sitl_args: PX4_LIKE_UNFOLLOWED,
         overrides: &[],
     },
     Row {
