@@ -487,7 +487,7 @@ const WEAVE: f64 = 0.25;
 /// the ranges as well, so an exact fit had to wait seconds for the helix to leave the plane.
 /// With an advance a > 0 the course is tilted toward `heading` by a before normalising, so
 /// the helix's centre moves toward the docking point's expected place while it acquires;
-/// the advance reverses every leg (see [`advance_direction`]).
+/// the advance reverses every leg (`advance_direction`).
 pub fn acquisition_velocity(
     dimension: Dimension,
     shape: AcquisitionShape,
