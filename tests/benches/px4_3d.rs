@@ -51,7 +51,7 @@ struct Row {
     overrides: &'static [&'static str],
 }
 
-const ROWS: [Row; 6] = [
+const ROWS: [Row; 7] = [
     Row {
         label: "2-D (realistic-2d-px4)",
         mission: "realistic-2d-px4.toml",
@@ -85,6 +85,14 @@ const ROWS: [Row; 6] = [
     Row {
         label: "3-D as shipped, no height error in the SITL",
         mission: "realistic-3d-px4.toml",
+        sitl_args: &["--plant", "px4-multicopter"],
+        overrides: &[],
+    },
+    Row {
+        // The service projects each range onto the horizontal with its height estimate, so in
+        // the SITL (unlike the simulator's 2-D) the height error reaches the 2-D ranges too.
+        label: "2-D, no height error in the SITL",
+        mission: "realistic-2d-px4.toml",
         sitl_args: &["--plant", "px4-multicopter"],
         overrides: &[],
     },
