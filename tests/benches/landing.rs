@@ -29,9 +29,7 @@ use std::time::{Duration, Instant};
 
 #[path = "support/sitl_run.rs"]
 mod sitl_run;
-use sitl_run::{
-    Killed, Result, binaries, fly_all, median_and_worst, mission_law, seeds_and_rows, start_sitl,
-};
+use sitl_run::{Killed, Result, binaries, fly_rows, median_and_worst, mission_law, start_sitl};
 
 /// The SITL's landmark (its default, m north/east).
 const LANDMARK: [f64; 2] = [5.0, 5.0];
@@ -237,19 +235,10 @@ fn fly(index: usize, row: &Row, seed: u64) -> Result<Landed> {
 }
 
 fn main() -> Result<()> {
-    let (seeds, rows) = seeds_and_rows(10, ROWS.len())?;
-    let started = Instant::now();
-    let results = fly_all(
-        &rows,
-        ROWS.len(),
-        seeds,
-        PARALLEL,
-        |r| ROWS[r].label.to_owned(),
-        |r, seed| fly(r, &ROWS[r], seed),
-    );
+    let (seeds, results, elapsed) = fly_rows(10, &ROWS, PARALLEL, |row| row.label.to_owned(), fly)?;
     println!(
         "realistic-2d in the SITL, {seeds} seeds per row, touchdown's horizontal distance to the true docking point ({:.0} s)",
-        started.elapsed().as_secs_f64()
+        elapsed.as_secs_f64()
     );
     println!();
     println!(

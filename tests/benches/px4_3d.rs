@@ -19,9 +19,7 @@ use std::time::{Duration, Instant};
 
 #[path = "support/sitl_run.rs"]
 mod sitl_run;
-use sitl_run::{
-    Killed, Result, binaries, fly_all, median_and_worst, mission_law, seeds_and_rows, start_sitl,
-};
+use sitl_run::{Killed, Result, binaries, fly_rows, median_and_worst, mission_law, start_sitl};
 
 /// Flights run side by side (each is two light processes in real time).
 const PARALLEL: usize = 4;
@@ -210,19 +208,10 @@ fn fly(index: usize, row: &Row, seed: u64) -> Result<Flown> {
 }
 
 fn main() -> Result<()> {
-    let (seeds, rows) = seeds_and_rows(5, ROWS.len())?;
-    let started = Instant::now();
-    let results = fly_all(
-        &rows,
-        ROWS.len(),
-        seeds,
-        PARALLEL,
-        |r| ROWS[r].label.to_owned(),
-        |r, seed| fly(r, &ROWS[r], seed),
-    );
+    let (seeds, results, elapsed) = fly_rows(5, &ROWS, PARALLEL, |row| row.label.to_owned(), fly)?;
     println!(
         "PX4 SITL, px4-multicopter plant, {seeds} seeds per row, seconds after the first docking step ({:.0} s)",
-        started.elapsed().as_secs_f64()
+        elapsed.as_secs_f64()
     );
     println!();
     println!(

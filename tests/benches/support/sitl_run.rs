@@ -108,7 +108,7 @@ pub fn median_and_worst(values: &[f64], decimals: usize, unit: &str) -> String {
 
 /// `--seeds N` (default `default_seeds`) and `--rows I,J,…` (0-based, below `row_count`;
 /// default all) from the bench's command line.
-pub fn seeds_and_rows(default_seeds: u64, row_count: usize) -> Result<(u64, Vec<usize>)> {
+fn seeds_and_rows(default_seeds: u64, row_count: usize) -> Result<(u64, Vec<usize>)> {
     let mut args = std::env::args().skip(1);
     let mut seeds = default_seeds;
     let mut rows: Vec<usize> = (0..row_count).collect();
@@ -140,7 +140,7 @@ pub fn seeds_and_rows(default_seeds: u64, row_count: usize) -> Result<(u64, Vec<
 /// time, each worker taking the next flight as its last one ends. Per row (indexed as `rows`'
 /// values, `row_count` in all), the outcomes in the order they ended; a failed flight is `None`
 /// and its error goes to stderr under `label(row)`.
-pub fn fly_all<T: Send>(
+fn fly_all<T: Send>(
     rows: &[usize],
     row_count: usize,
     seeds: u64,
@@ -172,4 +172,31 @@ pub fn fly_all<T: Send>(
         }
     });
     results.into_inner().unwrap_or_default()
+}
+
+/// What [`fly_rows`] flew: the seed count, each row's outcomes (a failed flight is `None`) and
+/// the wall time.
+pub type Flights<T> = (u64, Vec<Vec<Option<T>>>, Duration);
+
+/// The bench's flights: `--seeds N` (default `default_seeds`) of each row `--rows` picks from
+/// `rows` (default all), flown by [`fly_all`] as `fly(index, row, seed)`; the outcomes are indexed as
+/// `rows`.
+pub fn fly_rows<R: Sync, T: Send>(
+    default_seeds: u64,
+    rows: &[R],
+    parallel: usize,
+    label: impl Fn(&R) -> String + Sync,
+    fly: impl Fn(usize, &R, u64) -> Result<T> + Sync,
+) -> Result<Flights<T>> {
+    let (seeds, selected) = seeds_and_rows(default_seeds, rows.len())?;
+    let started = std::time::Instant::now();
+    let results = fly_all(
+        &selected,
+        rows.len(),
+        seeds,
+        parallel,
+        |r| label(&rows[r]),
+        |r, seed| fly(r, &rows[r], seed),
+    );
+    Ok((seeds, results, started.elapsed()))
 }
