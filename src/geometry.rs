@@ -53,6 +53,35 @@ impl Dimension {
     }
 }
 
+/// The 2-D law needs the horizontal range: remove the vertical separation to the anchor. When
+/// the vehicle is about as high above the anchor as the range itself, the horizontal part is
+/// ill-determined (an altitude error of δ shifts it by δ·Δz/d_h); it is clamped at 0.
+pub fn horizontal_range(range_m: f64, vertical_separation_m: f64) -> f64 {
+    (range_m * range_m - vertical_separation_m * vertical_separation_m)
+        .max(0.0)
+        .sqrt()
+}
+
+/// The most a horizontal range is said to move per metre of height-estimate error: where the
+/// vehicle is nearly above the anchor the horizontal range says next to nothing, and a finite
+/// cap keeps the estimator's arithmetic finite.
+pub const MAX_HEIGHT_SENSITIVITY: f64 = 100.0;
+
+/// A range made horizontal for the 2-D law ([`horizontal_range`]) with how far it moves per
+/// metre of error of the vertical separation it was made with, |∂d_h/∂Δz| = |Δz|/d_h (capped
+/// at [`MAX_HEIGHT_SENSITIVITY`]): the vehicle's height estimate's error reaches the 2-D law
+/// through it.
+pub fn horizontal_range_with_sensitivity(range_m: f64, vertical_separation_m: f64) -> (f64, f64) {
+    let horizontal_m = horizontal_range(range_m, vertical_separation_m);
+    let separation = vertical_separation_m.abs();
+    let sensitivity = if separation == 0.0 {
+        0.0
+    } else {
+        (separation / horizontal_m).min(MAX_HEIGHT_SENSITIVITY)
+    };
+    (horizontal_m, sensitivity)
+}
+
 impl TryFrom<u8> for Dimension {
     type Error = String;
     fn try_from(value: u8) -> Result<Self, Self::Error> {
@@ -73,6 +102,26 @@ impl From<Dimension> for u8 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_horizontal_range_moves_by_the_separation_over_itself_per_metre_of_height_error() {
+        let (horizontal, sensitivity) = horizontal_range_with_sensitivity(5.0, 3.0);
+        assert!((horizontal - 4.0).abs() < 1e-12);
+        assert!((sensitivity - 0.75).abs() < 1e-12);
+        // The finite difference agrees: 1 cm more separation, 7.5 mm less range.
+        let moved = horizontal_range(5.0, 3.01);
+        assert!(((horizontal - moved) / 0.01 - sensitivity).abs() < 0.01);
+        assert_eq!(horizontal_range_with_sensitivity(7.0, 0.0), (7.0, 0.0));
+        assert_eq!(
+            horizontal_range_with_sensitivity(7.0, -3.0).1,
+            3.0 / 40f64.sqrt()
+        );
+        // Straight above the anchor the horizontal range says nothing: capped, finite.
+        assert_eq!(
+            horizontal_range_with_sensitivity(2.0, 3.0),
+            (0.0, MAX_HEIGHT_SENSITIVITY)
+        );
+    }
 
     #[test]
     fn two_dimensional_projection_zeroes_down() {

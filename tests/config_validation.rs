@@ -409,3 +409,14 @@ fn height_std_and_the_acquisition_pattern_of_the_robust_estimator_are_checked() 
         );
     }
 }
+
+#[test]
+fn the_2d_altitude_above_the_landmark_is_checked_and_only_for_2d() {
+    const REALISTIC_2D_PX4: &str = include_str!("../config/realistic-2d-px4.toml");
+    let text = with(REALISTIC_2D_PX4, "altitude_m", "-1.0");
+    assert_rejected(&text, &["sim.altitude_m = -1", "≥ 0"]);
+    let text = format!("{REALISTIC_3D_PX4}\naltitude_m = 2.5\n");
+    assert_rejected(&text, &["sim.altitude_m = 2.5", "2-D", "start_m"]);
+    let text = with(REALISTIC_2D_PX4, "altitude_m", "0.0");
+    assert!(rangedock::mission::Mission::from_toml_str(&text).is_ok());
+}

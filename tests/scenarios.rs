@@ -221,3 +221,104 @@ fn an_advancing_acquisition_docks_the_3d_px4_mission_sooner() {
         "advancing {advancing_s} s, closed {closed_s} s"
     );
 }
+
+/// realistic-2d-px4 over seeds 1…20 (120 s each) with the estimator's `height_std_m` replaced:
+/// the worst RMS docking error over the last 60 s (m, infinite when a run ends beyond 0.5 m or
+/// never docks) and the number of runs that docked by the service's rule.
+fn px4_2d_worst_rms_m(height_std_m: f64) -> (f64, usize) {
+    let path = format!(
+        "{}/config/realistic-2d-px4.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mut mission = Mission::load(std::path::Path::new(&path)).unwrap();
+    if let rangedock::docking::EstimatorParams::Robust(robust) = &mut mission.estimator {
+        robust.height_std_m = height_std_m;
+    }
+    let mut world = mission.sim.unwrap();
+    world.duration_s = 120.0;
+    (1..=20).fold((0.0_f64, 0), |(worst, docked), seed| {
+        let world = rangedock::mission::SimWorld { seed, ..world };
+        let outcome = sim::run(&mission, &world).unwrap();
+        let rms = if outcome.final_error_m() < 0.5 {
+            outcome.rms_error_last_s(60.0)
+        } else {
+            f64::INFINITY
+        };
+        (
+            worst.max(rms),
+            docked + usize::from(outcome.docked_s(0.15, 3.0).is_some()),
+        )
+    })
+}
+
+#[test]
+fn in_2d_on_px4_the_projected_height_error_is_weighed_and_every_run_docks() {
+    // GIVEN realistic-2d-px4: the vehicle 2.5 m above the landmark, its ranges made horizontal
+    // with a height estimate that wanders by 0.5 m (about 0.19 m in each horizontal range)
+    let world = Mission::load(std::path::Path::new(&format!(
+        "{}/config/realistic-2d-px4.toml",
+        env!("CARGO_MANIFEST_DIR")
+    )))
+    .unwrap()
+    .sim
+    .unwrap();
+    assert_eq!(world.altitude_m, 2.5);
+    // WHEN the estimator weighs each range by the projection's height sensitivity (as
+    // shipped, height_std_m = 0.5) or takes every range as the range noise alone
+    let (weighed_m, weighed_docked) = px4_2d_worst_rms_m(0.5);
+    let (unweighed_m, _) = px4_2d_worst_rms_m(0.0);
+    // THEN weighed, all 20 dock and none ends far off (the simulator's 60 seeds: worst RMS
+    // 0.54 m against 1.13 m)
+    assert_eq!(weighed_docked, 20);
+    assert!(weighed_m < 0.7, "weighed: worst RMS {weighed_m} m");
+    assert!(
+        unweighed_m > 1.5 * weighed_m,
+        "unweighed {unweighed_m} m, weighed {weighed_m} m"
+    );
+}
+
+#[test]
+fn a_2d_vehicle_above_the_landmark_ranges_slant_and_the_law_gets_them_made_horizontal() {
+    let path = format!(
+        "{}/config/realistic-2d-px4.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mission = Mission::load(std::path::Path::new(&path)).unwrap();
+    let exact = rangedock::mission::SimWorld {
+        range_noise_std_m: 0.0,
+        outlier_probability: 0.0,
+        duration_s: 60.0,
+        ..mission.sim.unwrap()
+    };
+    // Deviation of each range the law got from the true horizontal distance (m).
+    let deviations = |world: &rangedock::mission::SimWorld| -> Vec<f64> {
+        sim::run(&mission, world)
+            .unwrap()
+            .trajectory
+            .iter()
+            .filter(|p| p.measured_range_m.is_finite())
+            .map(|p| p.measured_range_m - (p.position_m - world.landmark_m).norm())
+            .collect()
+    };
+    let rms = |v: &[f64]| (v.iter().map(|d| d * d).sum::<f64>() / v.len() as f64).sqrt();
+    // WHEN the height estimate is exact, the projection is: the horizontal distance itself
+    let clean = rangedock::mission::SimWorld {
+        height_error: rangedock::plant::HeightErrorParams::default(),
+        ..exact
+    };
+    assert!(
+        rms(&deviations(&clean)) < 1e-9,
+        "{}",
+        rms(&deviations(&clean))
+    );
+    // WHEN it wanders as PX4's does (0.5 m), the horizontal ranges are off by decimetres:
+    // about Δz/d_h (0.2–0.5 on this flight) times the height error
+    let wandering = rms(&deviations(&exact));
+    assert!((0.05..0.4).contains(&wandering), "{wandering}");
+    // WHEN the vehicle flies at the landmark's height there is nothing to project
+    let level = rangedock::mission::SimWorld {
+        altitude_m: 0.0,
+        ..exact
+    };
+    assert!(rms(&deviations(&level)) < 1e-9);
+}

@@ -343,20 +343,13 @@ pub fn thinnest_spread_m(samples: &[RangeObservation], dimension: Dimension) -> 
     smallest.max(0.0).sqrt()
 }
 
-/// The part of `fit`'s residual scale (m) that the range noise accounts for, when the height
-/// estimate carries an error of std `height_std_m` besides: √(σ_res² − ⟨u_z²⟩σ_h²), with ⟨u_z²⟩
-/// the mean square of the lines of sight's down components at the fit, never below the assumed
-/// range noise `range_std_m` nor above the residual scale. With `height_std_m` = 0 it is the residual scale itself.
-pub fn range_residual_std_m(
-    samples: &[RangeObservation],
-    fit: &LandmarkFit,
-    height_std_m: f64,
-    range_std_m: f64,
-) -> f64 {
-    if height_std_m <= 0.0 || samples.is_empty() {
-        return fit.residual_std_m;
+/// ⟨u_z²⟩: the mean square of the lines of sight's down components at `fit` — how much, on
+/// average over `samples`, a 3-D range moves per metre of height-estimate error, squared.
+pub fn mean_square_down(samples: &[RangeObservation], fit: &LandmarkFit) -> f64 {
+    if samples.is_empty() {
+        return 0.0;
     }
-    let mean_square_down = samples
+    samples
         .iter()
         .map(|s| {
             let delta = s.position_m - fit.landmark_m;
@@ -368,8 +361,19 @@ pub fn range_residual_std_m(
             }
         })
         .sum::<f64>()
-        / samples.len() as f64;
-    let range_part = fit.residual_std_m.powi(2) - mean_square_down * height_std_m.powi(2);
+        / samples.len() as f64
+}
+
+/// The part of `fit`'s residual scale (m) that the range noise accounts for, when the height
+/// estimate's error puts `height_variance_m2` into the ranges besides (⟨s²⟩σ_h², s the ranges'
+/// sensitivity to it: [`mean_square_down`] in 3-D, the projection's in 2-D):
+/// √(σ_res² − ⟨s²⟩σ_h²), never below the assumed range noise `range_std_m` nor above the
+/// residual scale. With no height variance it is the residual scale itself.
+pub fn range_residual_std_m(fit: &LandmarkFit, height_variance_m2: f64, range_std_m: f64) -> f64 {
+    if height_variance_m2 <= 0.0 {
+        return fit.residual_std_m;
+    }
+    let range_part = fit.residual_std_m.powi(2) - height_variance_m2;
     // Never stricter than the test without a height error.
     range_part
         .max(range_std_m.powi(2))
@@ -581,11 +585,9 @@ mod tests {
             })
             .collect();
         let fit = robust_fit(&samples, Dimension::Three, None, &PARAMS).unwrap();
-        assert_eq!(
-            range_residual_std_m(&samples, &fit, 0.0, 0.1),
-            fit.residual_std_m
-        );
-        let share = range_residual_std_m(&samples, &fit, 0.4, 0.1);
+        assert_eq!(range_residual_std_m(&fit, 0.0, 0.1), fit.residual_std_m);
+        let height_variance = mean_square_down(&samples, &fit) * 0.4_f64.powi(2);
+        let share = range_residual_std_m(&fit, height_variance, 0.1);
         assert!(fit.residual_std_m > 0.15, "{}", fit.residual_std_m);
         assert!(
             share < 0.8 * fit.residual_std_m,

@@ -66,6 +66,12 @@ pub struct StepInput {
     /// a dropout, repeats the last one). The paper's law assumes a fresh range every step and
     /// ignores this; the other estimators do not count a repeated sample twice.
     pub range_is_new: bool,
+    /// 2-D: how far the range moves per metre of error of the vehicle's height estimate, when
+    /// the caller made it horizontal with that estimate (|Δz|/d_h,
+    /// [`crate::geometry::horizontal_range_with_sensitivity`]); 0 when the range is horizontal
+    /// already. The robust estimator weighs the range with it (`estimator.height_std_m`); in 3-D
+    /// the line of sight gives the sensitivity and this is ignored.
+    pub height_sensitivity: f64,
 }
 
 impl StepOutput {
@@ -108,6 +114,7 @@ impl StepInput {
             range_m,
             displacement_m,
             range_is_new: true,
+            height_sensitivity: 0.0,
         }
     }
 }
@@ -152,6 +159,8 @@ pub enum StepError {
     InvalidRange { range_m: f64 },
     #[error("displacement ({n}, {e}, {d}) m is not finite")]
     InvalidDisplacement { n: f64, e: f64, d: f64 },
+    #[error("height sensitivity {sensitivity} is not a finite non-negative number")]
+    InvalidHeightSensitivity { sensitivity: f64 },
 }
 
 /// The docking law's state between sampling instants.
@@ -248,6 +257,10 @@ pub(crate) fn validate_input(input: &StepInput) -> Result<(), StepError> {
             e: d.y,
             d: d.z,
         });
+    }
+    let s = input.height_sensitivity;
+    if !(s.is_finite() && s >= 0.0) {
+        return Err(StepError::InvalidHeightSensitivity { sensitivity: s });
     }
     Ok(())
 }
@@ -371,6 +384,15 @@ mod tests {
             Err(StepError::InvalidDisplacement { .. })
         ));
         assert!(law.step(StepInput::fresh(-1.0, Ned::zeros())).is_err());
+        for sensitivity in [f64::NAN, -0.5, f64::INFINITY] {
+            assert!(matches!(
+                law.step(StepInput {
+                    height_sensitivity: sensitivity,
+                    ..StepInput::fresh(3.0, Ned::zeros())
+                }),
+                Err(StepError::InvalidHeightSensitivity { .. })
+            ));
+        }
         assert_eq!(law, before);
     }
 

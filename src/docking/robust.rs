@@ -131,7 +131,11 @@ const MIRROR_MARGIN: f64 = 16.0;
 #[derive(Debug, Clone, PartialEq)]
 enum Phase {
     /// No estimate yet: excite and log.
-    Acquire { samples: Vec<RangeObservation> },
+    Acquire {
+        samples: Vec<RangeObservation>,
+        /// Each sample's [`StepInput::height_sensitivity`] (2-D; unused in 3-D).
+        height_sensitivities: Vec<f64>,
+    },
     /// EKF on x = (θ, b): the landmark and the constant range bias (index 3; held at 0 with
     /// zero variance when the bias is not estimated).
     Track {
@@ -186,6 +190,7 @@ impl RobustLaw {
             robust,
             phase: Phase::Acquire {
                 samples: Vec::new(),
+                height_sensitivities: Vec::new(),
             },
             position_m: Ned::zeros(),
             next_step: 0,
@@ -241,7 +246,7 @@ impl RobustLaw {
     }
 
     /// EKF measurement update with gating; returns the innovation (m) when accepted.
-    fn update_track(&mut self, range_m: f64) -> Option<f64> {
+    fn update_track(&mut self, range_m: f64, height_sensitivity: f64) -> Option<f64> {
         let dimension = self.params.dimension;
         let r = self.measurement_std_m().powi(2);
         let gate = self.robust.gate_sigma;
@@ -259,8 +264,14 @@ impl RobustLaw {
         // zero variance when it is not estimated, and the update is exactly the θ-only one).
         let u = -delta / distance;
         let h = Vector4::new(u.x, u.y, u.z, 1.0);
+        // The height estimate's error moves the range by u_z per metre in 3-D, by the
+        // caller's projection onto the horizontal in 2-D.
         let r = if height_std_m > 0.0 {
-            r + (u.z * height_std_m).powi(2)
+            let sensitivity = match dimension {
+                Dimension::Two => height_sensitivity,
+                Dimension::Three => u.z,
+            };
+            r + (sensitivity * height_std_m).powi(2)
         } else {
             r
         };
@@ -279,6 +290,7 @@ impl RobustLaw {
             self.consecutive_rejections = 0;
             self.phase = Phase::Acquire {
                 samples: Vec::new(),
+                height_sensitivities: Vec::new(),
             };
             return None;
         }
@@ -309,29 +321,48 @@ impl RobustLaw {
 
     /// Acquiring: keeps the range with the position it was taken at and tracks from the first
     /// fit that is tight, spread wide enough and clear of its mirror image.
-    fn acquire(&mut self, range_m: f64) {
+    fn acquire(&mut self, range_m: f64, height_sensitivity: f64) {
         let dimension = self.params.dimension;
         let fit_params = self.fit_params();
         let init_max_std_m = self.robust.init_max_std_m;
         let init_min_spread_sigmas = self.robust.init_min_spread_sigmas;
         let bias_prior_std_m = self.robust.range_bias_std_m;
         let height_std_m = self.robust.height_std_m;
-        let Phase::Acquire { samples } = &mut self.phase else {
+        let Phase::Acquire {
+            samples,
+            height_sensitivities,
+        } = &mut self.phase
+        else {
             return;
         };
         if samples.len() >= MAX_INIT_SAMPLES {
             samples.remove(0);
+            height_sensitivities.remove(0);
         }
         samples.push(RangeObservation {
             position_m: self.position_m,
             range_m,
         });
+        height_sensitivities.push(height_sensitivity);
+        let height_variance_m2 = |f: &fit::LandmarkFit| {
+            if height_std_m <= 0.0 {
+                return 0.0;
+            }
+            let mean_square_sensitivity = match dimension {
+                Dimension::Two => {
+                    height_sensitivities.iter().map(|s| s * s).sum::<f64>()
+                        / height_sensitivities.len() as f64
+                }
+                Dimension::Three => fit::mean_square_down(samples, f),
+            };
+            mean_square_sensitivity * height_std_m.powi(2)
+        };
         if samples.len() > dimension.n() + 2
             && let Some(f) = fit::robust_fit(samples, dimension, None, &fit_params)
             && f.max_std_m() < init_max_std_m
             && fit::thinnest_spread_m(samples, dimension)
                 >= init_min_spread_sigmas
-                    * fit::range_residual_std_m(samples, &f, height_std_m, fit_params.range_std_m)
+                    * fit::range_residual_std_m(&f, height_variance_m2(&f), fit_params.range_std_m)
             && fit::mirror_margin(samples, dimension, &f, &fit_params)
                 .is_none_or(|margin| margin > MIRROR_MARGIN)
         {
@@ -408,8 +439,10 @@ impl RobustLaw {
         self.diffuse(period);
         if input.range_is_new {
             match &self.phase {
-                Phase::Acquire { .. } => self.acquire(input.range_m),
-                Phase::Track { .. } => innovation = self.update_track(input.range_m),
+                Phase::Acquire { .. } => self.acquire(input.range_m, input.height_sensitivity),
+                Phase::Track { .. } => {
+                    innovation = self.update_track(input.range_m, input.height_sensitivity)
+                }
             }
         }
 

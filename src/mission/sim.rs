@@ -30,6 +30,11 @@ pub struct SimSection {
     /// Simulated duration (s); default 600.
     #[serde(default)]
     pub duration_s: Option<f64>,
+    /// 2-D: the vehicle's height above the landmark (m), held; default 0 (the ranges are
+    /// horizontal). Above 0 the tag measures the slant range, and the law gets it made
+    /// horizontal with the vehicle's height estimate, as the service does, height error and all.
+    #[serde(default)]
+    pub altitude_m: Option<f64>,
     /// "integrator" (the paper's plant (1), default), "multicopter" or "px4-multicopter".
     #[serde(default)]
     pub plant: PlantKind,
@@ -159,8 +164,10 @@ pub struct SimWorld {
     /// The fitted range-error preset, if any (`sim.range_model`).
     pub range_model: Option<RangePreset>,
     pub position_error: PositionErrorParams,
-    /// The height estimate's barometer-like error (3-D only).
+    /// The height estimate's barometer-like error (3-D; in 2-D with `altitude_m` > 0).
     pub height_error: HeightErrorParams,
+    /// 2-D: the vehicle's height above the landmark (m); 0: the ranges are horizontal.
+    pub altitude_m: f64,
 }
 
 impl SimWorld {
@@ -208,6 +215,7 @@ impl SimWorld {
         non_negative("sim.height_markov_std_m", h.markov_std_m)?;
         positive("sim.height_markov_tau_s", h.markov_tau_s)?;
         non_negative("sim.height_filter_rad_s", h.filter_rad_s)?;
+        non_negative("sim.altitude_m", self.altitude_m)?;
         if let PlantParams::Px4Multicopter { vertical: v, .. } = self.plant {
             positive("sim.vertical_velocity_p_per_s", v.velocity_p_per_s)?;
             non_negative("sim.vertical_velocity_i_per_s2", v.velocity_i_per_s2)?;
@@ -335,7 +343,15 @@ pub(super) fn sim_world(s: &SimSection, dimension: Dimension) -> Result<SimWorld
             drift_m_per_sqrt_s: s.position_drift_m_per_sqrt_s,
         },
         height_error: height_error(s),
+        altitude_m: s.altitude_m.unwrap_or(0.0),
     };
+    if s.altitude_m.is_some() && dimension == Dimension::Three {
+        return Err(invalid(
+            "sim.altitude_m",
+            world.altitude_m,
+            "is for 2-D missions (in 3-D the height is sim.start_m's down component)",
+        ));
+    }
     world.validate()?;
     Ok(world)
 }

@@ -10,8 +10,9 @@ pub mod replay;
 pub use crate::rng;
 
 use crate::docking::{Docking, StepError, StepInput, StepOutput};
-use crate::geometry::{Dimension, Ned};
+use crate::geometry::{Dimension, Ned, horizontal_range_with_sensitivity};
 use crate::mission::{Mission, SimWorld};
+use crate::plant::vertical::HeightError;
 use crate::plant::{Odometry, PositionEstimate, RangeModel, Vehicle, substeps};
 use crate::rng::SimRng;
 
@@ -127,6 +128,9 @@ struct Plant {
     estimate: PositionEstimate,
     vehicle: Vehicle,
     last_range_time: Option<f64>,
+    /// 2-D with `sim.altitude_m` > 0: the height above the landmark (m) and the height
+    /// estimate's error the service's projection onto the horizontal carries into the range.
+    slant: Option<(f64, HeightError)>,
 }
 
 impl Plant {
@@ -152,6 +156,16 @@ impl Plant {
             ),
             vehicle: Vehicle::new(world.plant, dimension.project(world.start_m)),
             last_range_time: None,
+            slant: (dimension == Dimension::Two && world.altitude_m > 0.0).then(|| {
+                (
+                    world.altitude_m,
+                    // The 3-D height error's stream: in 2-D the estimate has none of its own.
+                    HeightError::new(
+                        world.height_error,
+                        SimRng::derive(world.seed, HEIGHT_STREAM),
+                    ),
+                )
+            }),
         }
     }
 
@@ -160,18 +174,30 @@ impl Plant {
     fn sense(&mut self, t_s: f64, world: &SimWorld, range_bias_m: f64) -> Option<StepInput> {
         let truth = self.vehicle.position_m;
         let position_estimate = self.estimate.read(&truth);
-        let reading = self
-            .range_model
-            .latest_at((truth - world.landmark_m).norm(), t_s)?;
+        let distance_m = (truth - world.landmark_m).norm();
+        let measured_distance_m = match &self.slant {
+            Some((altitude_m, _)) => distance_m.hypot(*altitude_m),
+            None => distance_m,
+        };
+        let reading = self.range_model.latest_at(measured_distance_m, t_s)?;
         // The known bias (uwb.range_bias_m) comes off before the law sees the range, as in
         // the service's reader.
         let range_m = (reading.range_m - range_bias_m).max(0.0);
+        // The service's 2-D projection, with the height it believes the vehicle is at (the
+        // error is along down, as in 3-D).
+        let (range_m, height_sensitivity) = match &mut self.slant {
+            Some((altitude_m, height)) => {
+                horizontal_range_with_sensitivity(range_m, *altitude_m - height.read_m())
+            }
+            None => (range_m, 0.0),
+        };
         let range_is_new = self.last_range_time != Some(reading.measured_at_s);
         self.last_range_time = Some(reading.measured_at_s);
         Some(StepInput {
             range_m,
             displacement_m: self.odometry.displacement(position_estimate),
             range_is_new,
+            height_sensitivity,
         })
     }
 
@@ -180,6 +206,9 @@ impl Plant {
         for _ in 0..substeps {
             self.vehicle.step(command, dt);
             self.estimate.advance(dt);
+            if let Some((_, height)) = &mut self.slant {
+                height.advance(dt);
+            }
         }
     }
 }

@@ -42,38 +42,60 @@ struct Row {
     autopilot: &'static str,
     sitl_args: &'static [&'static str],
     landing: &'static str,
+    /// The vehicle's position estimate wanders as the realistic sensors say (false: it is the
+    /// truth, the UWB errors stay).
+    position_error: bool,
 }
 
-const ROWS: [Row; 5] = [
+const ROWS: [Row; 7] = [
     Row {
         label: "PX4, Precision Land on LANDING_TARGET",
         autopilot: "px4",
         sitl_args: &[],
         landing: "precision",
+        position_error: true,
     },
     Row {
         label: "PX4, plain LAND where it docked",
         autopilot: "px4",
         sitl_args: &[],
         landing: "plain",
+        position_error: true,
     },
     Row {
         label: "ArduPilot, LAND with PLND_ENABLED on LANDING_TARGET",
         autopilot: "ardupilot",
         sitl_args: &["--param", "PLND_ENABLED=1", "--param", "PLND_TYPE=1"],
         landing: "precision",
+        position_error: true,
     },
     Row {
         label: "ArduPilot without precision landing: rangedock's descent",
         autopilot: "ardupilot",
         sitl_args: &[],
         landing: "precision",
+        position_error: true,
     },
     Row {
         label: "ArduPilot, plain LAND where it docked",
         autopilot: "ardupilot",
         sitl_args: &[],
         landing: "plain",
+        position_error: true,
+    },
+    Row {
+        label: "PX4, Precision Land, position estimate without error",
+        autopilot: "px4",
+        sitl_args: &[],
+        landing: "precision",
+        position_error: false,
+    },
+    Row {
+        label: "ArduPilot, LAND with PLND_ENABLED, position estimate without error",
+        autopilot: "ardupilot",
+        sitl_args: &["--param", "PLND_ENABLED=1", "--param", "PLND_TYPE=1"],
+        landing: "precision",
+        position_error: false,
     },
 ];
 
@@ -100,65 +122,131 @@ fn truth_rows(truth: &Path) -> Vec<[f64; 4]> {
         .collect()
 }
 
-/// The first true position on the ground after the vehicle had flown (n, e).
-fn touchdown(rows: &[[f64; 4]]) -> Option<[f64; 2]> {
+/// The first true position on the ground after the vehicle had flown (t_s, n, e).
+fn touchdown(rows: &[[f64; 4]]) -> Option<[f64; 3]> {
     let flown = rows.iter().position(|p| p[3] < -1.0)?;
     rows[flown..]
         .iter()
         .find(|p| p[3] > -0.02)
-        .map(|p| [p[1], p[2]])
+        .map(|p| [p[0], p[1], p[2]])
 }
 
-/// The docking point as the service last estimated it, carried into the true frame with the
-/// vehicle's position-estimate error at that step (n, e): the last step record with a q̂ and
-/// the LOCAL_POSITION_NED it consumed, against the truth row of that autopilot time.
-fn last_estimate_in_truth(logs: &Path, rows: &[[f64; 4]]) -> Option<[f64; 2]> {
+/// What an ideal estimator averages the vehicle's position-estimate error over before
+/// docking (s): several of the Gauss–Markov part's 2-s correlation times.
+const IDEAL_AVERAGE_S: f64 = 10.0;
+
+/// Per step of the service's log with a LOCAL_POSITION_NED: its autopilot time (s), the phase,
+/// the position-estimate error there (estimate − truth, n, e) and the docking point the service
+/// estimated (its own frame), when it had one.
+struct Step {
+    t_s: f64,
+    phase: String,
+    error_m: [f64; 2],
+    estimate_m: Option<[f64; 2]>,
+}
+
+/// The true position (n, e) at `t_s`, interpolated between the truth rows around it (the
+/// vehicle moves up to 7.5 cm between two rows at the speed bound).
+fn truth_at(rows: &[[f64; 4]], t_s: f64) -> Option<[f64; 2]> {
+    let after = rows.iter().position(|r| r[0] >= t_s)?;
+    let b = rows[after];
+    let Some(a) = after.checked_sub(1).map(|i| rows[i]) else {
+        return Some([b[1], b[2]]);
+    };
+    let w = if b[0] > a[0] {
+        (t_s - a[0]) / (b[0] - a[0])
+    } else {
+        1.0
+    };
+    Some([a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2])])
+}
+
+/// The service's steps, against the truth at each step's autopilot time.
+fn steps(logs: &Path, rows: &[[f64; 4]]) -> Option<Vec<Step>> {
     let log = std::fs::read_dir(logs)
         .ok()?
         .flatten()
         .map(|e| e.path())
         .find(|p| p.to_string_lossy().ends_with(".steps.jsonl"))?;
     let text = std::fs::read_to_string(log).ok()?;
-    let mut found = None;
+    let mut steps = Vec::new();
     for line in text.lines().skip(1) {
         let Ok(r) = serde_json::from_str::<serde_json::Value>(line) else {
             continue;
         };
-        let (Some(q), Some(p)) = (r["q_hat_m"].as_array(), r["p_m"].as_array()) else {
-            continue;
-        };
-        let estimate = [
-            p[0].as_f64()? - q[0].as_f64()?,
-            p[1].as_f64()? - q[1].as_f64()?,
-        ];
-        let position = r["input"]["events"].as_array()?.iter().find_map(|e| {
+        let Some((t_s, at)) = r["input"]["events"].as_array()?.iter().find_map(|e| {
             let pos = &e["event"]["Position"];
+            let at = pos["position_m"].as_array()?;
             Some((
                 pos["time_boot_ms"].as_f64()? / 1000.0,
-                pos["position_m"].as_array()?.clone(),
+                [at[0].as_f64()?, at[1].as_f64()?],
             ))
+        }) else {
+            continue;
+        };
+        let truth = truth_at(rows, t_s)?;
+        let estimate_m = match (r["q_hat_m"].as_array(), r["p_m"].as_array()) {
+            (Some(q), Some(p)) => Some([
+                p[0].as_f64()? - q[0].as_f64()?,
+                p[1].as_f64()? - q[1].as_f64()?,
+            ]),
+            _ => None,
+        };
+        steps.push(Step {
+            t_s,
+            phase: r["phase"].as_str().unwrap_or_default().to_owned(),
+            error_m: [at[0] - truth[0], at[1] - truth[1]],
+            estimate_m,
         });
-        if let Some((t, at)) = position {
-            found = Some((estimate, t, [at[0].as_f64()?, at[1].as_f64()?]));
-        }
     }
-    let (estimate, t, at) = found?;
-    let truth = rows
+    Some(steps)
+}
+
+/// The docking point as the service last estimated it, carried into the true frame with the
+/// vehicle's position-estimate error at that step (n, e).
+fn last_estimate_in_truth(steps: &[Step]) -> Option<[f64; 2]> {
+    let step = steps.iter().rev().find(|s| s.estimate_m.is_some())?;
+    let estimate = step.estimate_m?;
+    Some([estimate[0] - step.error_m[0], estimate[1] - step.error_m[1]])
+}
+
+/// Where an ideal estimator would have touched down (m from the true docking point): one that
+/// knew the docking point in its own frame as well as averaging the vehicle's position-estimate
+/// error over the [`IDEAL_AVERAGE_S`] before docking allows, and saw the direction to the
+/// beacon (the only one a range sees) perfectly from then on, landed exactly on it. What is
+/// left is the change of that error across the line of sight, from its mean before docking to
+/// touchdown, which no range to one beacon can see.
+fn ideal_touchdown_m(steps: &[Step], touchdown_s: f64, across: [f64; 2]) -> Option<f64> {
+    let docked_s = steps
         .iter()
-        .min_by(|a, b| (a[0] - t).abs().total_cmp(&(b[0] - t).abs()))?;
-    Some([
-        estimate[0] - (at[0] - truth[1]),
-        estimate[1] - (at[1] - truth[2]),
-    ])
+        .find(|s| matches!(s.phase.as_str(), "docked" | "landing" | "finishing"))?
+        .t_s;
+    let before: Vec<&Step> = steps
+        .iter()
+        .filter(|s| s.t_s <= docked_s && s.t_s >= docked_s - IDEAL_AVERAGE_S)
+        .collect();
+    let mean = |i: usize| before.iter().map(|s| s.error_m[i]).sum::<f64>() / before.len() as f64;
+    let at_touchdown = steps.iter().min_by(|a, b| {
+        (a.t_s - touchdown_s)
+            .abs()
+            .total_cmp(&(b.t_s - touchdown_s).abs())
+    })?;
+    let change = [
+        at_touchdown.error_m[0] - mean(0),
+        at_touchdown.error_m[1] - mean(1),
+    ];
+    (!before.is_empty()).then(|| (change[0] * across[0] + change[1] * across[1]).abs())
 }
 
 /// One flight's figures (m): the touchdown's distance to the true docking point, the last
-/// estimate's (in the true frame), and the touchdown's to that estimate.
+/// estimate's (in the true frame), the touchdown's to that estimate, and the ideal estimator's
+/// touchdown ([`ideal_touchdown_m`]).
 #[derive(Clone, Copy)]
 struct Landed {
     touchdown_m: f64,
     estimate_m: Option<f64>,
     from_estimate_m: Option<f64>,
+    ideal_m: Option<f64>,
 }
 
 /// One flight.
@@ -174,7 +262,11 @@ fn fly(index: usize, row: &Row, seed: u64) -> Result<Landed> {
     let seed_text = seed.to_string();
     let truth_text = truth.to_string_lossy().into_owned();
     let mut args = vec!["--seed", &seed_text, "--duration-s", "400"];
-    args.extend(sitl_run::REALISTIC_SENSORS);
+    args.extend(if row.position_error {
+        &sitl_run::REALISTIC_SENSORS[..]
+    } else {
+        &sitl_run::REALISTIC_SENSORS[..sitl_run::UWB_FLAGS]
+    });
     args.extend(row.sitl_args);
     args.extend(["--truth-out", &truth_text]);
     let (_sitl, url) = start_sitl(&sitl, row.autopilot, &tag, &args)?;
@@ -186,6 +278,7 @@ fn fly(index: usize, row: &Row, seed: u64) -> Result<Landed> {
         .docking
         .offset_m;
     let docking_point = [LANDMARK[0] + x.x, LANDMARK[1] + x.y];
+    let across = [-x.y / x.x.hypot(x.y), x.x / x.x.hypot(x.y)];
     std::fs::write(&config, text).map_err(|e| e.to_string())?;
     let service = Command::new(&rangedock)
         .args(["run", "--config"])
@@ -207,14 +300,25 @@ fn fly(index: usize, row: &Row, seed: u64) -> Result<Landed> {
             let down_by = Instant::now() + Duration::from_secs(20);
             while Instant::now() < down_by {
                 let rows = truth_rows(&truth);
-                if let Some(p) = touchdown(&rows) {
+                if let Some([t_s, n, e]) = touchdown(&rows) {
+                    let p = [n, e];
                     let distance = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
-                    let estimate = last_estimate_in_truth(&dir.join("logs"), &rows);
+                    let steps = steps(&dir.join("logs"), &rows).unwrap_or_default();
+                    let estimate = last_estimate_in_truth(&steps);
                     let landed = Landed {
                         touchdown_m: distance(p, docking_point),
                         estimate_m: estimate.map(|e| distance(e, docking_point)),
                         from_estimate_m: estimate.map(|e| distance(p, e)),
+                        ideal_m: ideal_touchdown_m(&steps, t_s, across),
                     };
+                    eprintln!(
+                        "{} seed {seed}: touchdown {:.3} m, ideal estimator {}",
+                        row.label,
+                        landed.touchdown_m,
+                        landed
+                            .ideal_m
+                            .map_or("–".to_owned(), |v| format!("{v:.3} m"))
+                    );
                     if std::env::var_os("RANGEDOCK_BENCH_KEEP").is_none() {
                         let _ = std::fs::remove_dir_all(&dir);
                     }
@@ -242,20 +346,21 @@ fn main() -> Result<()> {
     );
     println!();
     println!(
-        "| landing | flights landed | touchdown to the docking point, median / worst | the last estimate's error | touchdown to the estimate |"
+        "| landing | flights landed | touchdown to the docking point, median / worst | the last estimate's error | touchdown to the estimate | an ideal estimator's touchdown |"
     );
-    println!("|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|");
     for (row, flights) in ROWS.iter().zip(results).filter(|(_, e)| !e.is_empty()) {
         let landed: Vec<Landed> = flights.iter().flatten().copied().collect();
         let spread = |values: Vec<f64>| median_and_worst(&values, 3, " m");
         println!(
-            "| {} | {}/{} | {} | {} | {} |",
+            "| {} | {}/{} | {} | {} | {} | {} |",
             row.label,
             landed.len(),
             flights.len(),
             spread(landed.iter().map(|l| l.touchdown_m).collect()),
             spread(landed.iter().filter_map(|l| l.estimate_m).collect()),
             spread(landed.iter().filter_map(|l| l.from_estimate_m).collect()),
+            spread(landed.iter().filter_map(|l| l.ideal_m).collect()),
         );
     }
     Ok(())

@@ -49,7 +49,7 @@ struct Row {
     overrides: &'static [&'static str],
 }
 
-const ROWS: [Row; 7] = [
+const ROWS: [Row; 8] = [
     Row {
         label: "2-D (realistic-2d-px4)",
         mission: "realistic-2d-px4.toml",
@@ -93,6 +93,15 @@ const ROWS: [Row; 7] = [
         mission: "realistic-2d-px4.toml",
         sitl_args: &["--plant", "px4-multicopter"],
         overrides: &[],
+    },
+    Row {
+        label: "2-D before the projection's weighing (height_std_m = 0, 1-m circle)",
+        mission: "realistic-2d-px4.toml",
+        sitl_args: &PX4_LIKE,
+        overrides: &[
+            "estimator.height_std_m=0",
+            "estimator.acquisition_radius_m=1",
+        ],
     },
 ];
 

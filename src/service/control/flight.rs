@@ -5,6 +5,7 @@
 
 use super::setpoint::POSITION_HOLD_GAIN;
 use super::*;
+use crate::geometry::horizontal_range_with_sensitivity;
 
 /// Fresh samples in a row with one value, and how far (m) the vehicle moved meanwhile, that
 /// make a range stuck: at 25 Hz, 0.4 s; a moving vehicle's true range changes by centimetres,
@@ -234,9 +235,11 @@ impl MissionControl {
         let range_is_new = self.last_range_rx_s != Some(range.rx_s);
         self.last_range_rx_s = Some(range.rx_s);
         let anchor_down_m = -self.settings.anchor_altitude_m;
-        let range_m = match self.dimension {
-            Dimension::Two => horizontal_range(range.range_m, position.z - anchor_down_m),
-            Dimension::Three => range.range_m,
+        let (range_m, height_sensitivity) = match self.dimension {
+            Dimension::Two => {
+                horizontal_range_with_sensitivity(range.range_m, position.z - anchor_down_m)
+            }
+            Dimension::Three => (range.range_m, 0.0),
         };
         let phi = match self.last_step_position {
             Some(previous) => position - previous,
@@ -249,6 +252,7 @@ impl MissionControl {
             range_m,
             displacement_m: phi,
             range_is_new,
+            height_sensitivity,
         });
         let output = match stepped {
             Ok(o) => o,

@@ -12,14 +12,7 @@ pub(super) const ALTITUDE_HOLD_SHARE_OF_U: f64 = 0.5;
 /// hold's; the setpoint is saturated to U like every other.
 pub(super) const POSITION_HOLD_GAIN: f64 = ALTITUDE_HOLD_GAIN;
 
-/// The 2-D law needs the horizontal range: remove the vertical separation to the anchor. When
-/// the vehicle is about as high above the anchor as the range itself, the horizontal part is
-/// ill-determined (an altitude error of δ shifts it by δ·Δz/d_h); it is clamped at 0.
-pub fn horizontal_range(range_m: f64, vertical_separation_m: f64) -> f64 {
-    (range_m * range_m - vertical_separation_m * vertical_separation_m)
-        .max(0.0)
-        .sqrt()
-}
+pub use crate::geometry::horizontal_range;
 
 /// Saturate to the speed bound U with the law's own projection (11), so no setpoint ever
 /// exceeds it.

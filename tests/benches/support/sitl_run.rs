@@ -10,7 +10,7 @@ pub type Result<T> = std::result::Result<T, String>;
 
 /// The SITL's sensors as the realistic missions assume them: UWB σ = 0.1 m with 2 % NLOS
 /// outliers of +1…5 m, the position estimate's 5 mm white, 3 cm Gauss–Markov (τ = 2 s) and
-/// 5 mm/√s random-walk errors.
+/// 5 mm/√s random-walk errors. The UWB flags come first ([`UWB_FLAGS`] of them).
 pub const REALISTIC_SENSORS: [&str; 12] = [
     "--uwb-noise-std-m",
     "0.1",
@@ -25,6 +25,11 @@ pub const REALISTIC_SENSORS: [&str; 12] = [
     "--pos-drift-m-per-sqrt-s",
     "0.005",
 ];
+
+/// How many of [`REALISTIC_SENSORS`]' words are the UWB's (the rest are the position
+/// estimate's).
+#[allow(dead_code)] // not every bench that includes this file uses it
+pub const UWB_FLAGS: usize = 4;
 
 /// `rangedock` and `rangedock-sitl` from the same release build.
 pub fn binaries() -> Result<(PathBuf, PathBuf)> {
