@@ -62,12 +62,14 @@ pub struct RobustParams {
     /// Prior std of a constant range bias b estimated online (m); 0 leaves b out of the state
     /// (b = 0 exactly, the filter of earlier versions).
     pub range_bias_std_m: f64,
-    /// σ_h: assumed std of the height estimate's slowly varying (barometer-like) error (m),
-    /// 3-D only; 0 (the default) models none. A range moves by u_z·e_h when the height is off
-    /// by e_h (u_z the line of sight's down component), so σ_h adds (u_z·σ_h)² to each range's
-    /// variance in the filter, and the acquisition's spread test compares the positions'
-    /// spread with the range part of the residuals alone: the height error inflates the
-    /// residuals but does not make a short arc's fit ambiguous the way range noise does.
+    /// σ_h: assumed std of the height estimate's slowly varying (barometer-like) error (m);
+    /// 0 (the default) models none. A range moves by s·e_h when the height is off by e_h: in
+    /// 3-D s = u_z (the line of sight's down component), in 2-D s is the sensitivity of the
+    /// range the caller made horizontal with that height ([`StepInput::height_sensitivity`]).
+    /// So σ_h adds (s·σ_h)² to each range's variance in the filter, and the acquisition's
+    /// spread test compares the positions' spread with the range part of the residuals alone:
+    /// the height error inflates the residuals but does not make a short arc's fit ambiguous
+    /// the way range noise does.
     pub height_std_m: f64,
     /// How long the 3-D acquisition pattern weaves vertically.
     pub acquisition_weave: AcquisitionWeave,

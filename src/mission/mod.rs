@@ -208,10 +208,11 @@ pub struct EstimatorSection {
     pub init_min_spread_sigmas: Option<f64>,
     /// κ: excitation bounded by κ × the estimate's std; robust. Default 1.0.
     pub excitation_uncertainty_gain: Option<f64>,
-    /// 3-D acquisition helix radius (m); robust. Default 1.
+    /// Acquisition circle's radius (the helix's in 3-D) (m); robust. Default 1.
     pub acquisition_radius_m: Option<f64>,
-    /// σ_h: assumed std of the height estimate's slowly varying error (m); robust, 3-D.
-    /// Default 0 (none modelled).
+    /// σ_h: assumed std of the height estimate's slowly varying error (m); robust, in 3-D
+    /// along each line of sight, in 2-D through the projection onto the horizontal. Default 0
+    /// (none modelled).
     pub height_std_m: Option<f64>,
     /// "first-quarter-turn" (default) or "every-turn": how long the 3-D acquisition helix
     /// weaves vertically; robust.

@@ -3,12 +3,12 @@
 //! down against the true docking point. Rows: each personality with the autopilot's precision
 //! landing fed LANDING_TARGET (PX4 Precision Land; ArduCopter LAND with `PLND_ENABLED` = 1,
 //! `PLND_TYPE` = 1), rangedock's own descent on its estimate (ArduCopter without precision
-//! landing), and `landing = "plain"` (LAND where it docked). Prints a Markdown table; asserts
-//! nothing.
+//! landing), `landing = "plain"` (LAND where it docked), and the two precision landings with the
+//! vehicle's position estimate exact. Prints a Markdown table; asserts nothing.
 //!
 //! ```text
 //! cargo build --release --workspace        # rangedock and rangedock-sitl
-//! cargo bench --bench landing              # about 12 min; -- --seeds N for fewer
+//! cargo bench --bench landing              # about 15 min; -- --seeds N for fewer
 //! cargo bench --bench landing -- --rows 0,1  # some rows only (0-based, as printed)
 //! RANGEDOCK_BENCH_KEEP=1 cargo bench …       # keep each flight's logs and records in the temp dir
 //! ```
@@ -20,8 +20,10 @@
 //! ground after the flight (`--truth-out`), its horizontal distance to landmark + x* (the
 //! SITL's landmark (5, 5) and the mission's x* = (5√3, −5)). Beside it, where that error comes
 //! from: the service's last estimate of the docking point, carried into the true frame with
-//! the vehicle's position-estimate error at that step (from its step log and the truth), and
-//! the touchdown's distance to that estimate (what the landing itself adds).
+//! the vehicle's position-estimate error at that step (from its step log and the truth), the
+//! touchdown's distance to that estimate (what the landing itself adds), and where an ideal
+//! estimator would have touched down ([`ideal_touchdown_m`]: the floor the position-estimate
+//! error sets).
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -43,7 +45,7 @@ struct Row {
     sitl_args: &'static [&'static str],
     landing: &'static str,
     /// The vehicle's position estimate wanders as the realistic sensors say (false: it is the
-    /// truth, the UWB errors stay).
+    /// truth exactly; the UWB errors stay).
     position_error: bool,
 }
 
@@ -262,11 +264,13 @@ fn fly(index: usize, row: &Row, seed: u64) -> Result<Landed> {
     let seed_text = seed.to_string();
     let truth_text = truth.to_string_lossy().into_owned();
     let mut args = vec!["--seed", &seed_text, "--duration-s", "400"];
-    args.extend(if row.position_error {
-        &sitl_run::REALISTIC_SENSORS[..]
+    if row.position_error {
+        args.extend(sitl_run::REALISTIC_SENSORS);
     } else {
-        &sitl_run::REALISTIC_SENSORS[..sitl_run::UWB_FLAGS]
-    });
+        // The SITL's own default is 2 cm of white error.
+        args.extend(&sitl_run::REALISTIC_SENSORS[..sitl_run::UWB_FLAGS]);
+        args.extend(["--pos-white-std-m", "0"]);
+    }
     args.extend(row.sitl_args);
     args.extend(["--truth-out", &truth_text]);
     let (_sitl, url) = start_sitl(&sitl, row.autopilot, &tag, &args)?;
