@@ -1809,3 +1809,65 @@ fn an_agent_whose_mission_ends_says_so_and_its_follower_ends_with_on_abort() {
     // … and it tells its own out-neighbours in turn.
     assert!(broadcasts(&out).iter().any(|s| s.ended && s.agent_id == 2));
 }
+
+/// A 2-D robust docking flown by the controller over a landmark at (5, 5) on the ground, the
+/// vehicle held `altitude_m` up and moved by its setpoints, its tag measuring slant ranges; the
+/// estimator told `height_std_m` and the anchor `anchor_altitude_m` up. Returns the landmark
+/// std of every recorded period.
+fn landmark_stds_over_2d_flight(
+    height_std_m: f64,
+    altitude_m: f64,
+    anchor_altitude_m: f64,
+) -> Vec<Option<f64>> {
+    let text = mission_toml(
+        2,
+        &format!("engage = \"pilot\"\nanchor_altitude_m = {anchor_altitude_m}"),
+    )
+    .replace(
+        "range_std_m = 0.05\n",
+        &format!("range_std_m = 0.05\nheight_std_m = {height_std_m}\n"),
+    );
+    let mut b = Bench::new(AutopilotKind::Px4, &Mission::from_toml_str(&text).unwrap());
+    b.position = [0.0, 0.0, -altitude_m];
+    let slant = |p: [f64; 3]| {
+        ((p[0] - 5.0).powi(2) + (p[1] - 5.0).powi(2) + (p[2] + anchor_altitude_m).powi(2)).sqrt()
+    };
+    let mut stds = Vec::new();
+    for k in 0..400 {
+        b.heartbeat(if k < 5 { PX4_POSCTL } else { PX4_OFFBOARD }, true);
+        let p = b.position;
+        b.position_at(p);
+        b.fresh_range(slant(p) + 0.01 * (k as f64 * 0.7).sin());
+        let out = b.tick();
+        if let Some(v) = setpoints(&out).last() {
+            b.position = [p[0] + v[0] * PERIOD_S, p[1] + v[1] * PERIOD_S, p[2]];
+        }
+        stds.push(out.record.landmark_std_m);
+    }
+    stds
+}
+
+#[test]
+fn in_2d_ranges_are_weighed_by_how_far_the_projection_moves_them_per_metre_of_height() {
+    // WHEN the vehicle flies 2.5 m above a landmark on the ground, told of a 1 m height error
+    let told = landmark_stds_over_2d_flight(1.0, 2.5, 0.0);
+    let untold = landmark_stds_over_2d_flight(0.0, 2.5, 0.0);
+    let tracked = |s: &[Option<f64>]| s.iter().filter(|v| v.is_some()).count();
+    assert!(tracked(&untold) > 100, "the untold flight never tracked");
+    assert!(tracked(&told) > 100, "the told flight never tracked");
+    // THEN its ranges weigh less and its estimate is less sure of itself
+    // The docked hold records no estimate: the last period that had one.
+    let last = |s: &[Option<f64>]| s.iter().rev().find_map(|v| *v).unwrap();
+    assert!(
+        last(&told) > 1.2 * last(&untold),
+        "told {} m, untold {} m",
+        last(&told),
+        last(&untold)
+    );
+    // WHEN the anchor is at the vehicle's height there is nothing to project, and the same
+    // height error changes nothing
+    assert_eq!(
+        landmark_stds_over_2d_flight(1.0, 2.5, 2.5),
+        landmark_stds_over_2d_flight(0.0, 2.5, 2.5)
+    );
+}
