@@ -49,7 +49,7 @@ struct Row {
     overrides: &'static [&'static str],
 }
 
-const ROWS: [Row; 8] = [
+const ROWS: [Row; 9] = [
     Row {
         label: "2-D (realistic-2d-px4)",
         mission: "realistic-2d-px4.toml",
@@ -102,6 +102,12 @@ const ROWS: [Row; 8] = [
             "estimator.height_std_m=0",
             "estimator.acquisition_radius_m=1",
         ],
+    },
+    Row {
+        label: "2-D with the projection's weighing and the 1-m circle it had before",
+        mission: "realistic-2d-px4.toml",
+        sitl_args: &PX4_LIKE,
+        overrides: &["estimator.acquisition_radius_m=1"],
     },
 ];
 
