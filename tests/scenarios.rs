@@ -6,12 +6,14 @@ use rangedock::docking::robust::AcquisitionWeave;
 use rangedock::mission::Mission;
 use rangedock::sim;
 
-fn paper(dimension: u8) -> Mission {
-    let path = format!(
-        "{}/config/paper-{dimension}d.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
+/// A shipped mission from `config/`.
+fn shipped(file: &str) -> Mission {
+    let path = format!("{}/config/{file}", env!("CARGO_MANIFEST_DIR"));
     Mission::load(std::path::Path::new(&path)).unwrap()
+}
+
+fn paper(dimension: u8) -> Mission {
+    shipped(&format!("paper-{dimension}d.toml"))
 }
 
 #[test]
@@ -148,11 +150,7 @@ fn px4_3d_medians_s(
     height_error: Option<rangedock::plant::HeightErrorParams>,
     options: Px4Options,
 ) -> (f64, f64) {
-    let path = format!(
-        "{}/config/realistic-3d-px4.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let mut mission = Mission::load(std::path::Path::new(&path)).unwrap();
+    let mut mission = shipped("realistic-3d-px4.toml");
     if let rangedock::docking::EstimatorParams::Robust(robust) = &mut mission.estimator {
         robust.height_std_m = options.height_std_m;
         robust.acquisition_weave = options.acquisition_weave;
@@ -226,11 +224,7 @@ fn an_advancing_acquisition_docks_the_3d_px4_mission_sooner() {
 /// the worst RMS docking error over the last 60 s (m, infinite when a run ends beyond 0.5 m or
 /// never docks) and the number of runs that docked by the service's rule.
 fn px4_2d_worst_rms_m(height_std_m: f64) -> (f64, usize) {
-    let path = format!(
-        "{}/config/realistic-2d-px4.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let mut mission = Mission::load(std::path::Path::new(&path)).unwrap();
+    let mut mission = shipped("realistic-2d-px4.toml");
     if let rangedock::docking::EstimatorParams::Robust(robust) = &mut mission.estimator {
         robust.height_std_m = height_std_m;
     }
@@ -255,13 +249,7 @@ fn px4_2d_worst_rms_m(height_std_m: f64) -> (f64, usize) {
 fn in_2d_on_px4_the_projected_height_error_is_weighed_and_every_run_docks() {
     // GIVEN realistic-2d-px4: the vehicle 2.5 m above the landmark, its ranges made horizontal
     // with a height estimate that wanders by 0.5 m (about 0.19 m in each horizontal range)
-    let world = Mission::load(std::path::Path::new(&format!(
-        "{}/config/realistic-2d-px4.toml",
-        env!("CARGO_MANIFEST_DIR")
-    )))
-    .unwrap()
-    .sim
-    .unwrap();
+    let world = shipped("realistic-2d-px4.toml").sim.unwrap();
     assert_eq!(world.altitude_m, 2.5);
     // WHEN the estimator weighs each range by the projection's height sensitivity (as
     // shipped, height_std_m = 0.5) or takes every range as the range noise alone
@@ -279,11 +267,7 @@ fn in_2d_on_px4_the_projected_height_error_is_weighed_and_every_run_docks() {
 
 #[test]
 fn a_2d_vehicle_above_the_landmark_ranges_slant_and_the_law_gets_them_made_horizontal() {
-    let path = format!(
-        "{}/config/realistic-2d-px4.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let mission = Mission::load(std::path::Path::new(&path)).unwrap();
+    let mission = shipped("realistic-2d-px4.toml");
     let exact = rangedock::mission::SimWorld {
         range_noise_std_m: 0.0,
         outlier_probability: 0.0,

@@ -31,7 +31,9 @@ use std::time::{Duration, Instant};
 
 #[path = "support/sitl_run.rs"]
 mod sitl_run;
-use sitl_run::{Killed, Result, binaries, fly_rows, median_and_worst, mission_law, start_sitl};
+use sitl_run::{
+    Killed, Result, binaries, fly_rows, median_and_worst, mission_law, start_sitl, step_records,
+};
 
 /// The SITL's landmark (its default, m north/east).
 const LANDMARK: [f64; 2] = [5.0, 5.0];
@@ -165,17 +167,8 @@ fn truth_at(rows: &[[f64; 4]], t_s: f64) -> Option<[f64; 2]> {
 
 /// The service's steps, against the truth at each step's autopilot time.
 fn steps(logs: &Path, rows: &[[f64; 4]]) -> Option<Vec<Step>> {
-    let log = std::fs::read_dir(logs)
-        .ok()?
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.to_string_lossy().ends_with(".steps.jsonl"))?;
-    let text = std::fs::read_to_string(log).ok()?;
     let mut steps = Vec::new();
-    for line in text.lines().skip(1) {
-        let Ok(r) = serde_json::from_str::<serde_json::Value>(line) else {
-            continue;
-        };
+    for r in step_records(logs)? {
         let Some((t_s, at)) = r["input"]["events"].as_array()?.iter().find_map(|e| {
             let pos = &e["event"]["Position"];
             let at = pos["position_m"].as_array()?;

@@ -19,7 +19,9 @@ use std::time::{Duration, Instant};
 
 #[path = "support/sitl_run.rs"]
 mod sitl_run;
-use sitl_run::{Killed, Result, binaries, fly_rows, median_and_worst, mission_law, start_sitl};
+use sitl_run::{
+    Killed, Result, binaries, fly_rows, median_and_worst, mission_law, start_sitl, step_records,
+};
 
 /// Flights run side by side (each is two light processes in real time).
 const PARALLEL: usize = 4;
@@ -127,17 +129,8 @@ struct Flown {
 
 /// Reads the flight's step log: (first docking step, first estimate, docked) times.
 fn timeline(logs: &Path) -> Option<Flown> {
-    let log = std::fs::read_dir(logs)
-        .ok()?
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.to_string_lossy().ends_with(".steps.jsonl"))?;
-    let text = std::fs::read_to_string(log).ok()?;
     let (mut start, mut estimate, mut docked) = (None, None, None);
-    for line in text.lines().skip(1) {
-        let Ok(r) = serde_json::from_str::<serde_json::Value>(line) else {
-            continue;
-        };
+    for r in step_records(logs)? {
         let t = r["t_s"].as_f64()?;
         let phase = r["phase"].as_str().unwrap_or("");
         if start.is_none() && phase == "docking" {

@@ -93,6 +93,23 @@ pub fn start_sitl(
     Ok((process, url))
 }
 
+/// The records of the service's step log in `logs` (its `*.steps.jsonl`, the header line
+/// skipped; a line that does not parse is left out), or `None` without one.
+pub fn step_records(logs: &Path) -> Option<Vec<serde_json::Value>> {
+    let log = std::fs::read_dir(logs)
+        .ok()?
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.to_string_lossy().ends_with(".steps.jsonl"))?;
+    let text = std::fs::read_to_string(log).ok()?;
+    Some(
+        text.lines()
+            .skip(1)
+            .filter_map(|line| serde_json::from_str(line).ok())
+            .collect(),
+    )
+}
+
 /// A shipped mission's law (everything before its `[sim]`), read from `config/`.
 pub fn mission_law(file: &str) -> Result<String> {
     let path = format!("{}/config/{file}", env!("CARGO_MANIFEST_DIR"));
