@@ -947,6 +947,76 @@ fn take_off_attempts_are_bounded() {
     assert_eq!(out.exit, Some(ExitReason::Aborted(abort("takeoff_failed"))));
 }
 
+/// Defect (fault matrix, 20 % MAVLink loss on PX4, 2 of 7 runs): three NAV_TAKEOFFs lost on
+/// the way to the vehicle, each re-sent after its ACK timeout, and the engage aborted
+/// `takeoff_failed` with the vehicle armed on the ground, having done nothing. A re-send after
+/// an ACK that never came is not a take-off attempt; the engage timeout bounds them.
+#[test]
+fn take_off_sends_without_an_ack_are_not_attempts_and_the_engage_timeout_bounds_them() {
+    let mut b = px4_auto_on_the_ground_with_home();
+    let takeoffs_in = |out: &TickOutput| {
+        commands(out)
+            .iter()
+            .filter(|c| matches!(c, VehicleCommand::Takeoff { .. }))
+            .count()
+    };
+    // Six sends lost on the way (no ACK, nothing climbs), then the vehicle answers every one
+    // by accepting it and not climbing: three answered attempts, then takeoff_failed.
+    let (mut unanswered, mut answered) = (0, 0);
+    let mut exit = None;
+    for _ in 0..2000 {
+        let out = b.healthy(PX4_LOITER, true);
+        for _ in 0..takeoffs_in(&out) {
+            if unanswered < 6 {
+                unanswered += 1;
+            } else {
+                answered += 1;
+                b.ack(22, AckResult::Accepted);
+            }
+        }
+        assert!(
+            !logged(&out, "take-off failed") || answered == 3,
+            "aborted after {unanswered} unanswered and {answered} answered sends"
+        );
+        if out.exit.is_some() || b.control.phase() == Phase::Finishing {
+            exit = Some(b.control.phase());
+            break;
+        }
+    }
+    assert_eq!((unanswered, answered), (6, 3));
+    assert_eq!(exit, Some(Phase::Finishing));
+
+    // Nothing ever answered: the sends go on, backed off, until the engage timeout (100 s),
+    // whose message says what went unanswered.
+    let mut b = px4_auto_on_the_ground_with_home();
+    let mut sends = 0;
+    for _ in 0..3000 {
+        let out = b.healthy(PX4_LOITER, true);
+        sends += takeoffs_in(&out);
+        if logged(&out, "engage timed out") {
+            assert!(
+                logged(
+                    &out,
+                    &format!("NAV_TAKEOFF sent {sends} time(s) without a COMMAND_ACK")
+                ),
+                "{:?}",
+                out.logs
+            );
+            assert!(!logged(&out, "take-off failed"));
+            assert!(sends > 20, "{sends} sends in 100 s");
+            b.healthy(PX4_LOITER, true);
+            let out = b.healthy(PX4_LOITER, true);
+            assert_eq!(out.exit, Some(ExitReason::Aborted(abort("engage_timeout"))));
+            return;
+        }
+        assert!(
+            !logged(&out, "take-off failed"),
+            "after {sends} unanswered sends"
+        );
+    }
+    panic!("no engage timeout after {sends} unanswered take-off sends");
+}
+
 #[test]
 fn a_vehicle_that_disarms_itself_while_engaging_is_not_re_armed() {
     let mut b = Bench::new(AutopilotKind::ArduPilot, &mission(2, "engage = \"auto\""));

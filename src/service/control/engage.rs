@@ -12,7 +12,10 @@ pub(super) const HOME_POSITION_ID: u32 = 242;
 /// target sent to ArduCopter during its take-off climb replaces the take-off.
 pub(super) const SETTLED_VERTICAL_SPEED_M_S: f64 = 0.3;
 
-/// engage = "auto": NAV_TAKEOFF is sent at most this many times before the engage aborts.
+/// engage = "auto": the vehicle may answer NAV_TAKEOFF this many times (accepted without
+/// climbing, or refused) before the engage aborts. A re-send after an ACK that never came is
+/// not an attempt: on a lossy link the command or its ACK was lost, and the vehicle did
+/// nothing; the engage timeout bounds how long that goes on.
 pub(super) const TAKEOFF_ATTEMPTS_MAX: u32 = 3;
 
 /// ArduPilot accepts NAV_TAKEOFF only from the ground: below this altitude (m) it is "on the
@@ -207,10 +210,18 @@ impl MissionControl {
     /// next command of the stack's sequence (take-offs counted).
     fn engage_auto(&mut self, now: f64, mut engaging: Engaging, out: &mut Out) {
         if now - engaging.started_s > self.settings.engage_timeout_s {
+            let unanswered = match self.commands.pending {
+                Some(p) if p.ack.is_none() => format!(
+                    "; {} sent {} time(s) without a COMMAND_ACK",
+                    p.command.name(),
+                    p.attempts
+                ),
+                _ => String::new(),
+            };
             out.announce(
                 Severity::Error,
                 format!(
-                    "engage timed out after {:.0} s: mode {}, {}, altitude {:.2} m of {:.2} m",
+                    "engage timed out after {:.0} s: mode {}, {}, altitude {:.2} m of {:.2} m{unanswered}",
                     self.settings.engage_timeout_s,
                     self.vehicle.mode_name(),
                     if self.vehicle.armed {
@@ -247,14 +258,19 @@ impl MissionControl {
         let Some(command) = self.next_engage_command(now) else {
             return;
         };
+        let unanswered_resend = self
+            .commands
+            .pending
+            .is_some_and(|p| p.command == command && p.ack.is_none());
         if matches!(command, VehicleCommand::Takeoff { .. })
             && self.commands.would_send(now, command)
+            && !unanswered_resend
         {
             if engaging.takeoff_attempts >= TAKEOFF_ATTEMPTS_MAX {
                 out.announce(
                     Severity::Error,
                     format!(
-                        "take-off failed after {TAKEOFF_ATTEMPTS_MAX} attempts: altitude {:.2} m, mode {}",
+                        "take-off failed after {TAKEOFF_ATTEMPTS_MAX} answered attempts: altitude {:.2} m, mode {}",
                         self.vehicle.altitude_m(),
                         self.vehicle.mode_name()
                     ),
