@@ -411,6 +411,30 @@ fn height_std_and_the_acquisition_pattern_of_the_robust_estimator_are_checked() 
 }
 
 #[test]
+fn the_online_bias_slope_prior_is_checked() {
+    let slope = |v: &str| {
+        with(
+            REALISTIC_3D_PX4,
+            "kind",
+            &format!("\"robust\"\nrange_bias_slope_std = {v}"),
+        )
+    };
+    assert_rejected(
+        &slope("-0.01"),
+        &["estimator.range_bias_slope_std = -0.01", "≥ 0"],
+    );
+    assert_rejected(
+        &slope("0.2"),
+        &["estimator.range_bias_slope_std = 0.2", "≤ 0.05"],
+    );
+    let m = Mission::from_toml_str(&slope("0.01")).unwrap();
+    let rangedock::docking::EstimatorParams::Robust(p) = m.estimator else {
+        panic!("not robust");
+    };
+    assert_eq!(p.range_bias_slope_std, 0.01);
+}
+
+#[test]
 fn the_2d_altitude_above_the_landmark_is_checked_and_only_for_2d() {
     const REALISTIC_2D_PX4: &str = include_str!("../config/realistic-2d-px4.toml");
     let text = with(REALISTIC_2D_PX4, "altitude_m", "-1.0");

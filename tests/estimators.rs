@@ -137,6 +137,27 @@ fn online_bias_estimate_recovers_most_of_a_biased_realistic_run() {
 }
 
 #[test]
+fn a_bias_that_grows_with_distance_is_followed_on_a_long_approach_by_b0_plus_b1_d() {
+    // The indoor preset's bias is b₀ + b₁·d (0.16 m + 9.4 mm/m, spread between pairs). On an
+    // approach from 35 m to the 10-m docking range a constant b̂ settles on the bias of the
+    // distances it saw, not of the docking range; b₁ in the state follows it (60-seed bench
+    // figures in README). 8 seeds, 300 s.
+    let world = [
+        "sim.start_m=[-20.0, -20.0]",
+        "sim.range_model=indoor-trolley-moving",
+        "sim.range_noise_std_m=0",
+        "sim.outlier_probability=0",
+        "estimator.range_bias_std_m=0.2",
+    ];
+    let mut with_slope = world.to_vec();
+    with_slope.push("estimator.range_bias_slope_std=0.01");
+    let (constant, _) = median_rms("realistic-2d", "robust", &world, 8);
+    let (slope, converged) = median_rms("realistic-2d", "robust", &with_slope, 8);
+    assert!(converged);
+    assert!(slope < 0.7 * constant, "{slope} vs {constant}");
+}
+
+#[test]
 fn a_track_that_keeps_disagreeing_with_the_ranges_is_dropped_and_acquired_again() {
     // realistic-3d-px4, seed 18: the first fit lands in the wrong place; twenty ranges in a row
     // disagree with it. Widening the track's covariance instead of starting over let the

@@ -8,7 +8,7 @@
 //! weights and a final hard rejection of residuals beyond `reject_sigma` robust standard
 //! deviations (NLOS outliers are large and one-sided, so Huber alone would still lean on them).
 
-use nalgebra::{Matrix3, Matrix4, Vector4};
+use nalgebra::{Matrix3, Matrix4, Matrix5, Vector4, Vector5};
 
 use crate::geometry::{Dimension, Ned};
 
@@ -238,27 +238,30 @@ fn huber_normal_equations(
     (normal, gradient)
 }
 
-/// The state of a filter that also estimates a constant range bias b, d = ‖s − θ‖ + b, started
-/// from a fit that assumed b = 0: (θ, b) as a `Vector4` (b last) and its covariance.
+/// The state of a filter that also estimates a range bias b₀ + b₁·d that grows with the
+/// distance d, the measurement being d̃ = (1 + b₁)·‖s − θ‖ + b₀, started from a fit that
+/// assumed no bias: (θ, b₀, b₁) as a `Vector5` and its covariance. A prior std of 0 leaves
+/// that term out (held at 0 with zero variance); with both 0 there is nothing to add.
 ///
-/// On a short arc b is nearly indistinguishable from moving θ along the line of sight (both
+/// On a short arc b₀ is nearly indistinguishable from moving θ along the line of sight (both
 /// change every range by about the same amount): the fit has absorbed an unknown bias as a
-/// radial shift of θ. One Gauss–Newton step of the joint problem from (θ_fit, 0), over the
-/// fit's inliers with the prior b ~ N(0, `prior_std_m`²), gives the joint estimate and the
-/// covariance that carries that correlation; the information about b left after θ is
+/// radial shift of θ. b₁ is more so, until the distance has changed. One Gauss–Newton step of
+/// the joint problem from (θ_fit, 0, 0), over the fit's inliers with the priors
+/// b₀ ~ N(0, `prior_std_m`²) and b₁ ~ N(0, `slope_prior_std`²), gives the joint estimate and
+/// the covariance that carries those correlations; the information about b left after θ is
 /// marginalised is what the curvature of the ranges along the arc contributes.
 pub fn with_range_bias(
     samples: &[RangeObservation],
     dimension: Dimension,
     fit: &LandmarkFit,
-    prior_std_m: f64,
+    (prior_std_m, slope_prior_std): (f64, f64),
     params: &RobustFitParams,
-) -> Option<(Vector4<f64>, Matrix4<f64>)> {
+) -> Option<(Vector5<f64>, Matrix5<f64>)> {
     let theta = fit.landmark_m;
     let sigma2 = fit.noise_std_m.max(1e-6).powi(2);
     let limit = (params.reject_sigma * fit.residual_std_m).max(3.0 * params.range_std_m);
-    let mut information = Matrix4::<f64>::zeros();
-    let mut gradient = Vector4::<f64>::zeros();
+    let mut information = Matrix5::<f64>::zeros();
+    let mut gradient = Vector5::<f64>::zeros();
     for s in samples {
         let delta = dimension.project(theta - s.position_m);
         let distance = delta.norm();
@@ -266,36 +269,53 @@ pub fn with_range_bias(
         if distance < 1e-9 || r.abs() > limit {
             continue;
         }
-        // ∂d/∂θ = (θ − s)/‖θ − s‖, ∂d/∂b = 1.
+        // ∂d/∂θ = (θ − s)/‖θ − s‖, ∂d/∂b₀ = 1, ∂d/∂b₁ = ‖θ − s‖ (at b₁ = 0).
         let u = delta / distance;
-        let h = Vector4::new(u.x, u.y, u.z, 1.0);
+        let h = Vector5::new(u.x, u.y, u.z, 1.0, distance);
         let w = huber_weight(r, params.huber_m);
         information += h * h.transpose() * (w / sigma2);
         gradient += h * (w * r / sigma2);
     }
-    information[(3, 3)] += 1.0 / prior_std_m.max(1e-6).powi(2);
+    // A term left out, and z in 2-D, gets unit information decoupled from the rest, and zero
+    // covariance after the inverse: the other terms come out as without it.
+    let mut fixed = Vec::with_capacity(3);
     if dimension == Dimension::Two {
-        information[(2, 2)] += 1.0;
+        fixed.push(2);
+    }
+    for (index, prior) in [(3, prior_std_m), (4, slope_prior_std)] {
+        if prior > 0.0 {
+            information[(index, index)] += 1.0 / prior.max(1e-6).powi(2);
+        } else {
+            fixed.push(index);
+        }
+    }
+    for &i in &fixed {
+        for j in 0..5 {
+            if j != i {
+                information[(i, j)] = 0.0;
+                information[(j, i)] = 0.0;
+            }
+        }
+        // z in 2-D keeps its (zero) share of the normal equations plus one, as before.
+        information[(i, i)] = if i == 2 {
+            information[(i, i)] + 1.0
+        } else {
+            1.0
+        };
+        gradient[i] = 0.0;
     }
     let mut covariance = information.cholesky()?.inverse();
-    if dimension == Dimension::Two {
-        for i in 0..4 {
-            covariance[(2, i)] = 0.0;
-            covariance[(i, 2)] = 0.0;
+    for &i in &fixed {
+        for j in 0..5 {
+            covariance[(i, j)] = 0.0;
+            covariance[(j, i)] = 0.0;
         }
     }
     let step = covariance * gradient;
-    let state = Vector4::new(theta.x, theta.y, theta.z, 0.0) + step;
-    let state = Vector4::new(
-        state[0],
-        state[1],
-        if dimension == Dimension::Two {
-            0.0
-        } else {
-            state[2]
-        },
-        state[3],
-    );
+    let mut state = Vector5::new(theta.x, theta.y, theta.z, 0.0, 0.0) + step;
+    if dimension == Dimension::Two {
+        state[2] = 0.0;
+    }
     Some((state, covariance))
 }
 
@@ -531,6 +551,37 @@ mod tests {
     }
 
     #[test]
+    fn on_the_acquisition_circle_the_bias_slope_is_measured_loosely_and_left_out_is_zero() {
+        // b(d) = 0.1 m + 0.01·d, σ = 0.1 m, on a 1-m circle 7 m from the landmark: the 2 m by
+        // which the distance changes measure b₁ a little (b₀ trades with θ along the line of
+        // sight, as without b₁); the estimate agrees with its own covariance. With b₁ left out
+        // it is held at 0 with zero variance.
+        let landmark = Ned::new(5.0, 5.0, 0.0);
+        let mut rng = SimRng::seed_from(5);
+        let samples: Vec<RangeObservation> = circle(landmark, 1.0, 200, false)
+            .into_iter()
+            .map(|s| RangeObservation {
+                range_m: 1.01 * s.range_m + 0.1 + rng.normal(0.1),
+                ..s
+            })
+            .collect();
+        let fit = robust_fit(&samples, Dimension::Two, None, &PARAMS).unwrap();
+        let (x, p) = with_range_bias(&samples, Dimension::Two, &fit, (0.2, 0.02), &PARAMS).unwrap();
+        let slope_std = p[(4, 4)].sqrt();
+        assert!(slope_std > 0.0 && slope_std < 0.02, "b₁ ± {slope_std}");
+        assert!(
+            (x[4] - 0.01).abs() < 3.0 * slope_std,
+            "b₁ {} ± {slope_std}",
+            x[4]
+        );
+        let (state, covariance) =
+            with_range_bias(&samples, Dimension::Two, &fit, (0.2, 0.0), &PARAMS).unwrap();
+        assert_eq!(state[4], 0.0);
+        assert!((0..5).all(|i| covariance[(4, i)] == 0.0 && covariance[(i, 4)] == 0.0));
+        assert!(covariance[(3, 3)] > 0.0);
+    }
+
+    #[test]
     fn a_short_arc_leaves_the_bias_to_the_prior_and_a_wide_one_measures_it() {
         // Ranges with a bias of 0.1 m and σ = 0.1 m: a fit that ignores the bias moves θ away
         // along the line of sight, and the joint step recovers b only if the lines of sight
@@ -544,7 +595,7 @@ mod tests {
         };
         let joint = |samples: &[RangeObservation]| {
             let fit = robust_fit(samples, Dimension::Two, None, &PARAMS).unwrap();
-            with_range_bias(samples, Dimension::Two, &fit, 0.2, &PARAMS).unwrap()
+            with_range_bias(samples, Dimension::Two, &fit, (0.2, 0.0), &PARAMS).unwrap()
         };
         let mut far: Vec<RangeObservation> = circle(landmark, 1.0, 200, false);
         bias(&mut far);

@@ -280,7 +280,8 @@ pub enum EstimatorParams {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Docking {
     Paper(DockingLaw),
-    Robust(RobustLaw),
+    /// Boxed: its filter state (θ, b₀, b₁ and their covariance) makes it the largest by far.
+    Robust(Box<RobustLaw>),
     Survey(SurveyLaw),
 }
 
@@ -288,7 +289,7 @@ impl Docking {
     pub fn new(params: DockingParams, estimator: EstimatorParams) -> Self {
         match estimator {
             EstimatorParams::Paper => Docking::Paper(DockingLaw::new(params)),
-            EstimatorParams::Robust(r) => Docking::Robust(RobustLaw::new(params, r)),
+            EstimatorParams::Robust(r) => Docking::Robust(Box::new(RobustLaw::new(params, r))),
             EstimatorParams::Survey(s) => Docking::Survey(SurveyLaw::new(params, s)),
         }
     }

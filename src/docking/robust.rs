@@ -20,12 +20,14 @@
 //! 5. **Excite only while uncertain.** The excitation amplitude of (10) is C·f(min(ξ̂, κ·σ_θ)):
 //!    ξ̂ is (12) evaluated with ranges predicted from θ̂ (so noise does not keep the vehicle
 //!    circling), and σ_θ is the estimate's largest standard deviation.
-//! 6. **Optionally, a constant range bias b in the state** (`range_bias_std_m` > 0): the
-//!    measurement becomes d = ‖s − θ‖ + b. It is observable only as far as the lines of sight
-//!    spread (the approach, weakly the acquisition circle's curvature); (12) and the controller
-//!    keep using the geometric range ‖s − θ̂‖.
+//! 6. **Optionally, a range bias in the state**: a constant b₀ (`range_bias_std_m` > 0) and a
+//!    share b₁ of the distance (`range_bias_slope_std` > 0, the bias real tags show growing
+//!    with distance): the measurement becomes d = (1 + b₁)·‖s − θ‖ + b₀. b₀ is observable only
+//!    as far as the lines of sight spread (the approach, weakly the acquisition circle's
+//!    curvature), b₁ only as far as the distance changes (the approach); (12) and the
+//!    controller keep using the geometric range ‖s − θ̂‖.
 
-use nalgebra::{Matrix3, Matrix4, Vector4};
+use nalgebra::{Matrix3, Matrix5, Vector5};
 
 use super::controller::{self, TriggerPoint};
 use super::excitation::Excitation;
@@ -59,9 +61,12 @@ pub struct RobustParams {
     /// from nearly coplanar positions is ambiguous (mirror image, and later rotation about a
     /// straight flight line), so acquisition flies the survey's pattern instead.
     pub acquisition_radius_m: f64,
-    /// Prior std of a constant range bias b estimated online (m); 0 leaves b out of the state
-    /// (b = 0 exactly, the filter of earlier versions).
+    /// Prior std of a constant range bias b₀ estimated online (m); 0 leaves b₀ out of the
+    /// state (b₀ = 0 exactly, the filter of earlier versions).
     pub range_bias_std_m: f64,
+    /// Prior std of the bias's share of the distance b₁ (m per m of distance), estimated
+    /// online; 0 (the default) leaves it out of the state.
+    pub range_bias_slope_std: f64,
     /// σ_h: assumed std of the height estimate's slowly varying (barometer-like) error (m);
     /// 0 (the default) models none. A range moves by s·e_h when the height is off by e_h: in
     /// 3-D s = u_z (the line of sight's down component), in 2-D s is the sensitivity of the
@@ -115,6 +120,7 @@ impl Default for RobustParams {
             excitation_uncertainty_gain: 1.0,
             acquisition_radius_m: 1.0,
             range_bias_std_m: 0.0,
+            range_bias_slope_std: 0.0,
             height_std_m: 0.0,
             acquisition_weave: AcquisitionWeave::FirstQuarterTurn,
             acquisition_advance: 0.0,
@@ -138,19 +144,19 @@ enum Phase {
         /// Each sample's [`StepInput::height_sensitivity`] (2-D; unused in 3-D).
         height_sensitivities: Vec<f64>,
     },
-    /// EKF on x = (θ, b): the landmark and the constant range bias (index 3; held at 0 with
-    /// zero variance when the bias is not estimated).
+    /// EKF on x = (θ, b₀, b₁): the landmark and the range bias's constant (index 3) and its
+    /// share of the distance (index 4), each held at 0 with zero variance when not estimated.
     Track {
-        state: Vector4<f64>,
-        covariance: Matrix4<f64>,
+        state: Vector5<f64>,
+        covariance: Matrix5<f64>,
     },
 }
 
-fn theta_of(state: &Vector4<f64>) -> Ned {
+fn theta_of(state: &Vector5<f64>) -> Ned {
     Ned::new(state[0], state[1], state[2])
 }
 
-fn theta_covariance(covariance: &Matrix4<f64>) -> Matrix3<f64> {
+fn theta_covariance(covariance: &Matrix5<f64>) -> Matrix3<f64> {
     covariance.fixed_view::<3, 3>(0, 0).into_owned()
 }
 
@@ -163,7 +169,8 @@ pub struct RobustStatus {
     pub landmark_std_m: Option<f64>,
     /// Ranges rejected by the gate so far.
     pub rejected_ranges: u64,
-    /// b̂ and its std (m) when the range bias is estimated and the filter is tracking.
+    /// b̂ and its std (m) when the range bias is estimated and the filter is tracking: at the
+    /// current distance, b̂₀ + b̂₁·‖s − θ̂‖.
     pub range_bias_m: Option<f64>,
     pub range_bias_std_m: Option<f64>,
 }
@@ -221,14 +228,28 @@ impl RobustLaw {
         }
     }
 
-    /// (b̂, std) of the range bias (m) while tracking with the bias estimated.
+    /// (b̂, std) of the range bias (m) at the current distance while tracking with the bias
+    /// estimated.
     fn range_bias(&self) -> Option<(f64, f64)> {
         match &self.phase {
-            Phase::Track { state, covariance } if self.robust.range_bias_std_m > 0.0 => {
-                Some((state[3], covariance[(3, 3)].max(0.0).sqrt()))
+            Phase::Track { state, covariance } if self.estimates_bias() => {
+                let distance = self
+                    .params
+                    .dimension
+                    .project(self.position_m - theta_of(state))
+                    .norm();
+                let bias = state[3] + state[4] * distance;
+                let variance = covariance[(3, 3)]
+                    + 2.0 * distance * covariance[(3, 4)]
+                    + distance * distance * covariance[(4, 4)];
+                Some((bias, variance.max(0.0).sqrt()))
             }
             _ => None,
         }
+    }
+
+    fn estimates_bias(&self) -> bool {
+        self.robust.range_bias_std_m > 0.0 || self.robust.range_bias_slope_std > 0.0
     }
 
     fn fit_params(&self) -> RobustFitParams {
@@ -262,10 +283,12 @@ impl RobustLaw {
         if distance < 1e-6 {
             return None;
         }
-        // d = ‖s − θ‖ + b ⇒ ∂d/∂θ = −u with u = (s − θ)/‖s − θ‖, ∂d/∂b = 1 (b stays 0 with
-        // zero variance when it is not estimated, and the update is exactly the θ-only one).
+        // d = (1 + b₁)‖s − θ‖ + b₀ ⇒ ∂d/∂θ = −(1 + b₁)u with u = (s − θ)/‖s − θ‖,
+        // ∂d/∂b₀ = 1, ∂d/∂b₁ = ‖s − θ‖ (a term not estimated stays 0 with zero variance, and
+        // the update is exactly the one without it).
         let u = -delta / distance;
-        let h = Vector4::new(u.x, u.y, u.z, 1.0);
+        let scale = 1.0 + state[4];
+        let h = Vector5::new(u.x * scale, u.y * scale, u.z * scale, 1.0, distance);
         // The height estimate's error moves the range by u_z per metre in 3-D, by the
         // caller's projection onto the horizontal in 2-D.
         let r = if height_std_m > 0.0 {
@@ -277,7 +300,7 @@ impl RobustLaw {
         } else {
             r
         };
-        let innovation = range_m - (distance + state[3]);
+        let innovation = range_m - (distance * scale + state[3]);
         let s = (h.transpose() * *covariance * h)[(0, 0)] + r;
         if innovation.abs() > gate * s.sqrt() {
             self.rejected += 1;
@@ -302,7 +325,7 @@ impl RobustLaw {
         if dimension == Dimension::Two {
             state[2] = 0.0;
         }
-        let i_kh = Matrix4::identity() - gain * h.transpose();
+        let i_kh = Matrix5::identity() - gain * h.transpose();
         // Joseph form keeps the covariance symmetric positive semi-definite.
         *covariance = i_kh * *covariance * i_kh.transpose() + gain * gain.transpose() * r;
         project_covariance(covariance, dimension);
@@ -328,7 +351,10 @@ impl RobustLaw {
         let fit_params = self.fit_params();
         let init_max_std_m = self.robust.init_max_std_m;
         let init_min_spread_sigmas = self.robust.init_min_spread_sigmas;
-        let bias_prior_std_m = self.robust.range_bias_std_m;
+        let bias_priors = (
+            self.robust.range_bias_std_m,
+            self.robust.range_bias_slope_std,
+        );
         let height_std_m = self.robust.height_std_m;
         let Phase::Acquire {
             samples,
@@ -370,14 +396,17 @@ impl RobustLaw {
         {
             let theta = f.landmark_m;
             let theta_only = || {
-                let mut covariance = Matrix4::zeros();
+                let mut covariance = Matrix5::zeros();
                 covariance
                     .fixed_view_mut::<3, 3>(0, 0)
                     .copy_from(&f.covariance_m2);
-                (Vector4::new(theta.x, theta.y, theta.z, 0.0), covariance)
+                (
+                    Vector5::new(theta.x, theta.y, theta.z, 0.0, 0.0),
+                    covariance,
+                )
             };
-            let (state, covariance) = if bias_prior_std_m > 0.0 {
-                fit::with_range_bias(samples, dimension, &f, bias_prior_std_m, &fit_params)
+            let (state, covariance) = if bias_priors.0 > 0.0 || bias_priors.1 > 0.0 {
+                fit::with_range_bias(samples, dimension, &f, bias_priors, &fit_params)
                     .unwrap_or_else(theta_only)
             } else {
                 theta_only()
@@ -583,9 +612,9 @@ fn advance_direction(shape: AcquisitionShape, speed_m_s: f64, t_s: f64, heading:
     heading.normalize() * sign
 }
 
-fn project_covariance(covariance: &mut Matrix4<f64>, dimension: Dimension) {
+fn project_covariance(covariance: &mut Matrix5<f64>, dimension: Dimension) {
     if dimension == Dimension::Two {
-        for i in 0..4 {
+        for i in 0..5 {
             covariance[(2, i)] = 0.0;
             covariance[(i, 2)] = 0.0;
         }

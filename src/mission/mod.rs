@@ -19,6 +19,10 @@ use crate::geometry::{Dimension, Ned};
 /// `estimator.acquisition_advance` at most: a helix tilted further is hardly a helix.
 const MAX_ACQUISITION_ADVANCE: f64 = 0.9;
 
+/// `estimator.range_bias_slope_std` at most (m per m): the recorded tags' bias grows by
+/// 4.5–11 mm per metre; a prior of 5 % would let b₁ absorb the range itself.
+const MAX_RANGE_BIAS_SLOPE: f64 = 0.05;
+
 /// Why a mission file was not accepted. Messages are one line and name the key.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MissionError {
@@ -201,6 +205,9 @@ pub struct EstimatorSection {
     pub gate_sigma: Option<f64>,
     /// Prior std of a constant range bias estimated online (m); robust. Default 0 (off).
     pub range_bias_std_m: Option<f64>,
+    /// Prior std of the range bias's share of the distance, estimated online (m per m);
+    /// robust. Default 0 (off).
+    pub range_bias_slope_std: Option<f64>,
     /// Std below which the initial fit is accepted (m); robust. Default 1.0.
     pub init_max_std_m: Option<f64>,
     /// Minimum spread of the acquisition positions, in residual standard deviations, before the
@@ -555,6 +562,18 @@ fn robust_params(e: &EstimatorSection, range_std_m: f64) -> Result<RobustParams,
                     "estimator.range_bias_std_m",
                     v,
                     format!("must be ≤ {MAX_RANGE_BIAS_M} m"),
+                ));
+            }
+            v
+        },
+        range_bias_slope_std: {
+            let v = e.range_bias_slope_std.unwrap_or(d.range_bias_slope_std);
+            non_negative("estimator.range_bias_slope_std", v)?;
+            if v > MAX_RANGE_BIAS_SLOPE {
+                return Err(invalid(
+                    "estimator.range_bias_slope_std",
+                    v,
+                    format!("must be ≤ {MAX_RANGE_BIAS_SLOPE} (m per m of distance)"),
                 ));
             }
             v

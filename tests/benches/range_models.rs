@@ -11,16 +11,19 @@
 //! estimate since then, replayed from each seed's own position stream. That stream does not
 //! depend on the range model, so one floor serves every model of a mission. Extra columns: the
 //! robust estimator with the opt-in online bias estimate (`estimator.range_bias_std_m = 0.2`,
-//! a constant b in its state) and its final b̂, robust ÷ floor (median ÷ median, p90 ÷ p90),
+//! a constant b in its state) and with b₀ + b₁·d in its state (`range_bias_slope_std = 0.01`
+//! besides), their final b̂ at the docking range, robust ÷ floor (median ÷ median, p90 ÷ p90),
 //! the bias b = b₀ + b₁·‖x*‖ the preset drew for each seed at the docking range, and the floor
 //! of an estimator that knew everything but that bias, √(floor² + b²) seed by seed.
 //!
 //! `cargo bench --bench range_models`. `RANGEDOCK_BENCH_RUNS` (default 60) seeds per cell,
-//! `RANGEDOCK_BENCH_KINDS` (comma-separated, of `paper`, `survey`, `robust`, `online`) restricts
-//! the columns, `RANGEDOCK_BENCH_MODELS` (comma-separated, `synthetic` or preset names) the rows,
+//! `RANGEDOCK_BENCH_KINDS` (comma-separated, of `paper`, `survey`, `robust`, `online`, `slope`)
+//! restricts the columns, `RANGEDOCK_BENCH_MODELS` (comma-separated, `synthetic` or preset
+//! names) the rows,
 //! `RANGEDOCK_BENCH_THREADS` the worker threads (default: every core), and
 //! `RANGEDOCK_BENCH_SET="KEY=VALUE;…"` adds mission overrides to every cell;
-//! then a second table splits robust's error (and the online variant's) along and across x*
+//! `RANGEDOCK_BENCH_FAR_START=1` starts every flight 35 m from the landmark (see [`far_start`]);
+//! then a second table splits robust's error (and the online variants') along and across x*
 //! (`RANGEDOCK_BENCH_SPLIT=0` skips it).
 
 use std::path::Path;
@@ -37,6 +40,10 @@ const POSITION_STREAM: u64 = 3;
 /// Prior std of b for the online estimate (m), as in the estimators bench's bias table.
 const BIAS_PRIOR_STD: &str = "estimator.range_bias_std_m=0.2";
 
+/// Prior std of b₁ for the online estimate of b₀ + b₁·d (m per m): the fitted presets' b₁ is
+/// 4.5–9.4 mm/m, spread up to 8 mm/m between pairs.
+const BIAS_SLOPE_PRIOR_STD: &str = "estimator.range_bias_slope_std=0.01";
+
 const MISSIONS: [&str; 2] = ["realistic-2d", "realistic-3d"];
 const MODELS: [&str; 4] = [
     "synthetic",
@@ -44,7 +51,7 @@ const MODELS: [&str; 4] = [
     "dwm1001-outdoor-moving",
     "indoor-trolley-moving",
 ];
-const KINDS: [&str; 4] = ["paper", "survey", "robust", "online"];
+const KINDS: [&str; 5] = ["paper", "survey", "robust", "online", "slope"];
 
 fn env_usize(key: &str, default: usize) -> usize {
     std::env::var(key)
@@ -101,16 +108,32 @@ fn extra_overrides() -> Vec<String> {
         .unwrap_or_default()
 }
 
-/// The mission `config` flown by `kind` (`online`: robust with the online bias estimate) under
-/// the range model `model`.
+/// The mission `config` flown by `kind` (`online`: robust with the online estimate of a
+/// constant bias; `slope`: of b₀ + b₁·d) under the range model `model`.
 fn mission(config: &str, kind: &str, model: &str) -> Mission {
     let path = format!("{}/config/{config}.toml", env!("CARGO_MANIFEST_DIR"));
-    let estimator = if kind == "online" { "robust" } else { kind };
+    let estimator = if matches!(kind, "online" | "slope") {
+        "robust"
+    } else {
+        kind
+    };
     let mut overrides = vec![format!("estimator.kind={estimator}")];
-    if kind == "online" {
+    if matches!(kind, "online" | "slope") {
         overrides.push(BIAS_PRIOR_STD.to_owned());
     }
+    if kind == "slope" {
+        overrides.push(BIAS_SLOPE_PRIOR_STD.to_owned());
+    }
     overrides.extend(model_overrides(model));
+    if far_start() {
+        overrides.push(
+            match config {
+                "realistic-3d" => "sim.start_m=[-20.0, -20.0, 0.0]",
+                _ => "sim.start_m=[-20.0, -20.0]",
+            }
+            .to_owned(),
+        );
+    }
     overrides.extend(extra_overrides());
     Mission::load_with_overrides(Path::new(&path), &overrides)
         .unwrap_or_else(|e| panic!("{path}: {e}"))
@@ -138,8 +161,20 @@ fn rms_values(s: &Summary) -> Vec<f64> {
     s.runs.iter().map(|r| r.rms_error_last_60s_m).collect()
 }
 
+/// `RANGEDOCK_BENCH_FAR_START=1`: every mission starts 35 m from the landmark, on the side away
+/// from the docking point (10 m from it), so the approach spans 35 → 10 m and the bias's share
+/// of the distance b₁·d changes by 25·b₁ on the way in (the shipped missions' approach spans
+/// 7 → 10 m). The vehicle then arrives at about 55 s instead of 20 s.
+fn far_start() -> bool {
+    std::env::var("RANGEDOCK_BENCH_FAR_START").as_deref() == Ok("1")
+}
+
+fn arrival_s() -> f64 {
+    if far_start() { 55.0 } else { 20.0 }
+}
+
 /// The oracle floor of one seed (see the file's header): RMS over the last 60 s of the
-/// tangential drift accumulated since arrival at 20 s, the position estimate replayed step by
+/// tangential drift accumulated since arrival (at 20 s; 55 s from the far start), the position estimate replayed step by
 /// step exactly as the simulator advances it (m).
 fn oracle_floor(m: &Mission, world: &SimWorld) -> f64 {
     let dimension = m.docking.dimension;
@@ -158,7 +193,7 @@ fn oracle_floor(m: &Mission, world: &SimWorld) -> f64 {
     for k in 0..steps {
         let t = k as f64 * period;
         let drift = replay.drift_m();
-        if t >= 20.0 && at_arrival.is_none() {
+        if t >= arrival_s() && at_arrival.is_none() {
             at_arrival = Some(drift);
         }
         if t >= window_start {
@@ -221,16 +256,16 @@ fn spread_ratio(a: &[f64], b: &[f64]) -> String {
 fn row(config: &str, model: &str, kinds: &[&str], floor: &[f64]) -> String {
     let mut cells = Vec::new();
     let mut robust = None;
-    let mut online_bias = "—".to_owned();
+    let mut online_biases = Vec::new();
     for kind in kinds {
         let s = summary(config, kind, model);
         let rms = rms_values(&s);
         cells.push(pair(rms.iter().copied(), 3));
         match *kind {
             "robust" => robust = Some(rms),
-            "online" => {
+            "online" | "slope" => {
                 let estimates = s.runs.iter().filter_map(|r| r.range_bias.map(|b| b.0));
-                online_bias = pair(estimates, 3);
+                online_biases.push(pair(estimates, 3));
             }
             _ => {}
         }
@@ -250,7 +285,11 @@ fn row(config: &str, model: &str, kinds: &[&str], floor: &[f64]) -> String {
             .collect()
     };
     cells.push(pair(with_bias.into_iter(), 3));
-    cells.push(online_bias);
+    cells.push(if online_biases.is_empty() {
+        "—".to_owned()
+    } else {
+        online_biases.join(" · ")
+    });
     cells.push(if biases.is_empty() {
         "0".to_owned()
     } else {
@@ -288,16 +327,22 @@ fn radial_tangential(config: &str, kind: &str, model: &str) -> (Vec<f64>, Vec<f6
     )
 }
 
-/// Unless `RANGEDOCK_BENCH_SPLIT=0`: robust's error (and with the online bias estimate) split
-/// radially and tangentially, per row.
-fn print_split(models: &[&str]) {
-    println!(
-        "\n| mission | range model | robust: radial RMS | tangential RMS | robust, b online: radial RMS | tangential RMS |"
-    );
-    println!("|---|---|---|---|---|---|");
+/// Unless `RANGEDOCK_BENCH_SPLIT=0`: robust's error (and with each online bias estimate
+/// chosen) split radially and tangentially, per row.
+fn print_split(models: &[&str], kinds: &[&str]) {
+    let split_kinds: Vec<&str> = ["robust", "online", "slope"]
+        .into_iter()
+        .filter(|k| kinds.contains(k))
+        .collect();
+    let names: Vec<String> = split_kinds
+        .iter()
+        .map(|k| format!("{}: radial RMS | tangential RMS", kind_header(k)))
+        .collect();
+    println!("\n| mission | range model | {} |", names.join(" | "));
+    println!("|---|---|{}", "---|---|".repeat(split_kinds.len()));
     for config in MISSIONS {
         for model in models {
-            let cells: Vec<String> = ["robust", "online"]
+            let cells: Vec<String> = split_kinds
                 .iter()
                 .flat_map(|kind| {
                     let (radial, tangential) = radial_tangential(config, kind, model);
@@ -309,19 +354,22 @@ fn print_split(models: &[&str]) {
     }
 }
 
+/// A kind's column name.
+fn kind_header(kind: &str) -> &str {
+    match kind {
+        "online" => "robust, b online",
+        "slope" => "robust, b₀ + b₁·d online",
+        other => other,
+    }
+}
+
 fn main() {
     let start = std::time::Instant::now();
     let kinds = chosen("RANGEDOCK_BENCH_KINDS", &KINDS);
     let models = chosen("RANGEDOCK_BENCH_MODELS", &MODELS);
-    let headers: Vec<&str> = kinds
-        .iter()
-        .map(|k| match *k {
-            "online" => "robust, b online",
-            other => other,
-        })
-        .collect();
+    let headers: Vec<&str> = kinds.iter().map(|k| kind_header(k)).collect();
     println!(
-        "| mission | range model | {} | oracle floor | robust ÷ floor | floor with the bias, √(floor² + b²) | b̂ online | b(‖x*‖) drawn |",
+        "| mission | range model | {} | oracle floor | robust ÷ floor | floor with the bias, √(floor² + b²) | b̂ online (b · b₀ + b₁·d) | b(‖x*‖) drawn |",
         headers.join(" | ")
     );
     println!("|---|---|{}", "---|".repeat(kinds.len() + 5));
@@ -332,7 +380,7 @@ fn main() {
         }
     }
     if std::env::var("RANGEDOCK_BENCH_SPLIT").as_deref() != Ok("0") {
-        print_split(&models);
+        print_split(&models, &kinds);
     }
     println!(
         "\nRMS docking error over the last 60 s (m), median / p90 over {} seeds (1–{}), the same seeds in every cell; {:.1} s wall",
