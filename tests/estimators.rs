@@ -157,6 +157,40 @@ fn a_bias_that_grows_with_distance_is_followed_on_a_long_approach_by_b0_plus_b1_
     assert!(slope < 0.7 * constant, "{slope} vs {constant}");
 }
 
+/// Worst RMS error over the last 60 s across `seeds` runs (m).
+fn worst_rms(name: &str, extra: &[&str], seeds: u64) -> f64 {
+    let mut overrides = vec!["sim.duration_s=300"];
+    overrides.extend_from_slice(extra);
+    let m = mission(name, &overrides);
+    let world = m.sim.unwrap();
+    let summary = sim::monte_carlo::run_many(&m, &world, seeds as usize, 2, &|_| {}).unwrap();
+    summary
+        .runs
+        .iter()
+        .map(|r| r.rms_error_last_60s_m)
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn in_3d_from_35_m_out_the_shipped_acquisition_threshold_keeps_the_first_fits_error_small() {
+    // A straight approach cannot see a rotation of the landmark about its own line, so in 3-D
+    // the first fit's error in that direction stays to the end; the DW1000 preset's bias,
+    // growing with distance, puts metres there when the fit is taken from less than half a
+    // helix turn 36 m out (README: "3-D from far away"). 20 seeds, 300 s.
+    let far = [
+        "sim.start_m=[-20.0, -20.0, 0.0]",
+        "sim.range_model=dw1000-outdoor-static",
+        "sim.range_noise_std_m=0",
+        "sim.outlier_probability=0",
+    ];
+    let shipped = worst_rms("realistic-3d", &far, 20);
+    let mut loose = far.to_vec();
+    loose.push("estimator.init_max_std_m=1.0");
+    let before = worst_rms("realistic-3d", &loose, 20);
+    assert!(shipped < 0.8, "worst {shipped} m");
+    assert!(before > 1.5 * shipped, "{before} vs {shipped}");
+}
+
 #[test]
 fn a_track_that_keeps_disagreeing_with_the_ranges_is_dropped_and_acquired_again() {
     // realistic-3d-px4, seed 18: the first fit lands in the wrong place; twenty ranges in a row
