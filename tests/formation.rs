@@ -127,10 +127,8 @@ fn follower_at_target(kind: &str) -> (FormationAgent, [AgentState; 2], [RangeSam
         q_hat_m: Some(Ned::zeros()),
         q_std_m: Some(0.01),
     };
-    let ranges = [0, 1].map(|i| RangeSample {
-        peer: m.agents[i].id,
-        range_m: (place(2) - place(i)).norm(),
-    });
+    let ranges =
+        [0, 1].map(|i| RangeSample::measured(m.agents[i].id, (place(2) - place(i)).norm()));
     (agent, [leader(0), leader(1)], ranges)
 }
 
@@ -217,6 +215,45 @@ fn the_core_refuses_time_going_backwards() {
 }
 
 #[test]
+fn the_core_refuses_a_range_or_height_sensitivity_that_is_not_a_finite_non_negative_number() {
+    for kind in ["paper", "robust"] {
+        let (mut agent, leaders, ranges) = follower_at_target(kind);
+        agent
+            .step(&AgentInput {
+                time_s: 1.0,
+                displacement_m: Ned::zeros(),
+                ranges: &ranges,
+                neighbors: &leaders,
+            })
+            .unwrap();
+        let before = agent.clone();
+        let bad = |edit: &dyn Fn(&mut RangeSample)| {
+            let mut bad = ranges;
+            edit(&mut bad[0]);
+            bad
+        };
+        for (ranges, what) in [
+            (bad(&|r| r.range_m = f64::NAN), "range NaN"),
+            (bad(&|r| r.range_m = -1.0), "range < 0"),
+            (
+                bad(&|r| r.height_sensitivity = f64::INFINITY),
+                "sensitivity ∞",
+            ),
+            (bad(&|r| r.height_sensitivity = -0.1), "sensitivity < 0"),
+        ] {
+            let refused = agent.step(&AgentInput {
+                time_s: 1.1,
+                displacement_m: Ned::zeros(),
+                ranges: &ranges,
+                neighbors: &leaders,
+            });
+            assert!(refused.is_err(), "{kind}: {what} accepted");
+            assert_eq!(agent, before, "{kind}: {what} changed the state");
+        }
+    }
+}
+
+#[test]
 fn a_stopped_leader_makes_its_follower_hold_in_closed_loop() {
     for kind in ["paper", "robust"] {
         let m = mission(PAPER_2D, kind);
@@ -288,10 +325,10 @@ fn a_moving_leaders_late_states_are_time_aligned() {
             .find(|j| j % 3 != 2)
             .unwrap_or(0);
         let states = [leader_state(newest)];
-        let ranges = [RangeSample {
-            peer: NodeId(1),
-            range_m: (position - leader_at(k)).norm(),
-        }];
+        let ranges = [RangeSample::measured(
+            NodeId(1),
+            (position - leader_at(k)).norm(),
+        )];
         let out = follower
             .step(&AgentInput {
                 time_s: k as f64 * period,
@@ -327,10 +364,7 @@ fn the_formation_is_an_equilibrium_of_the_papers_law() {
         let ranges: Vec<RangeSample> = params
             .neighbors
             .iter()
-            .map(|nb| RangeSample {
-                peer: nb.id,
-                range_m: (place(params.id) - place(nb.id)).norm(),
-            })
+            .map(|nb| RangeSample::measured(nb.id, (place(params.id) - place(nb.id)).norm()))
             .collect();
         for k in 0..100 {
             let t = 0.1 * k as f64;

@@ -157,6 +157,21 @@ pub struct RangeSample {
     pub peer: NodeId,
     /// d^ij_k (m).
     pub range_m: f64,
+    /// How far the range moves per metre of height-estimate error, when the caller made it
+    /// horizontal with that estimate (the 2-D law's landmark range:
+    /// [`crate::docking::StepInput::height_sensitivity`]); 0 otherwise. Finite, ≥ 0.
+    pub height_sensitivity: f64,
+}
+
+impl RangeSample {
+    /// A range as measured, not made horizontal (sensitivity 0).
+    pub fn measured(peer: NodeId, range_m: f64) -> Self {
+        Self {
+            peer,
+            range_m,
+            height_sensitivity: 0.0,
+        }
+    }
 }
 
 /// The measurements and messages of one sampling instant of one agent.
@@ -212,6 +227,10 @@ pub enum FormationStepError {
     InvalidDisplacement,
     #[error("range {range_m} m to {peer} is not a finite non-negative number")]
     InvalidRange { peer: NodeId, range_m: f64 },
+    #[error(
+        "height sensitivity {sensitivity} of the range to {peer} is not a finite non-negative number"
+    )]
+    InvalidHeightSensitivity { peer: NodeId, sensitivity: f64 },
     #[error("state from {id} is not finite")]
     InvalidState { id: NodeId },
 }
@@ -298,6 +317,12 @@ fn validate_input(
             return Err(FormationStepError::InvalidRange {
                 peer: r.peer,
                 range_m: r.range_m,
+            });
+        }
+        if !(r.height_sensitivity.is_finite() && r.height_sensitivity >= 0.0) {
+            return Err(FormationStepError::InvalidHeightSensitivity {
+                peer: r.peer,
+                sensitivity: r.height_sensitivity,
             });
         }
     }

@@ -49,6 +49,7 @@ struct Observation {
     /// s^i at `time_s`.
     position_m: Ned,
     range_m: f64,
+    height_sensitivity: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -64,14 +65,19 @@ struct RobustEdge {
 }
 
 impl RobustEdge {
-    /// One range with the relative position s^i − s^j at the instant it was taken.
-    fn feed(&mut self, relative_m: Ned, range_m: f64) {
+    /// One range with the relative position s^i − s^j at the instant it was taken, and its
+    /// sensitivity to the height estimate ([`RangeSample::height_sensitivity`]).
+    fn feed(&mut self, relative_m: Ned, range_m: f64, height_sensitivity: f64) {
         let displacement = self
             .last_fed_relative_m
             .map_or(Ned::zeros(), |last| relative_m - last);
         self.last_fed_relative_m = Some(relative_m);
         // Inputs were validated by the agent; the edge law cannot refuse them.
-        if let Ok(out) = self.law.step(StepInput::fresh(range_m, displacement))
+        let input = StepInput {
+            height_sensitivity,
+            ..StepInput::fresh(range_m, displacement)
+        };
+        if let Ok(out) = self.law.step(input)
             && let Some(std) = out.landmark_std_m
         {
             let p_hat = out.q_hat_m + self.offset_m;
@@ -178,7 +184,11 @@ impl RobustAgent {
                     }
                     Bracketed::At(position_j) => {
                         edge.pending.pop_front();
-                        edge.feed(dimension.project(obs.position_m - position_j), obs.range_m);
+                        edge.feed(
+                            dimension.project(obs.position_m - position_j),
+                            obs.range_m,
+                            obs.height_sensitivity,
+                        );
                     }
                 }
             }
@@ -199,7 +209,7 @@ impl RobustAgent {
                 continue;
             };
             if edge.peer.is_landmark() {
-                edge.feed(self.position_m, r.range_m);
+                edge.feed(self.position_m, r.range_m, r.height_sensitivity);
             } else {
                 if edge.pending.len() == MAX_PENDING {
                     edge.pending.pop_front();
@@ -208,6 +218,7 @@ impl RobustAgent {
                     time_s: t,
                     position_m: self.position_m,
                     range_m: r.range_m,
+                    height_sensitivity: r.height_sensitivity,
                 });
             }
         }

@@ -347,10 +347,7 @@ mod tests {
         range_m: f64,
         relative: Option<Ned>,
     ) -> (Ned, Option<SeparationGuardActive>) {
-        let ranges = [RangeSample {
-            peer: NodeId(1),
-            range_m,
-        }];
+        let ranges = [RangeSample::measured(NodeId(1), range_m)];
         let geometry = [NeighborGeometry {
             peer: NodeId(1),
             relative_m: relative,

@@ -331,10 +331,8 @@ impl SimAgent {
                 && *last != Some(r.measured_at_s)
             {
                 *last = Some(r.measured_at_s);
-                ranges.push(super::RangeSample {
-                    peer: *peer,
-                    range_m: r.range_m,
-                });
+                // The simulator's 2-D agents fly level with their landmark: nothing to project.
+                ranges.push(super::RangeSample::measured(*peer, r.range_m));
             }
         }
         let output = self

@@ -1111,6 +1111,8 @@ engage = "pilot"
 struct AgentBench {
     control: MissionControl,
     system_id: u8,
+    /// Our vehicle's reported position (NED, m).
+    position: [f64; 3],
     t: f64,
     events: Vec<TimedEvent>,
     peer_ranges: Vec<PeerRange>,
@@ -1126,6 +1128,7 @@ impl AgentBench {
         Self {
             control: MissionControl::formation(&mission, index).unwrap(),
             system_id: mission.vehicles[index].service.system_id.get(),
+            position: [0.0, 0.0, -2.5],
             t: 0.0,
             events: Vec::new(),
             peer_ranges: Vec::new(),
@@ -1191,7 +1194,7 @@ impl AgentBench {
         self.event(VehicleEvent::Position {
             system_id: self.system_id,
             time_boot_ms: (self.t * 1000.0) as u32,
-            position_m: [0.0, 0.0, -2.5],
+            position_m: self.position,
             velocity_m_s: [0.0; 3],
         });
         let out = self.control.tick(TickInput {
@@ -1257,6 +1260,60 @@ fn a_formation_agent_broadcasts_its_state_every_step_it_flies_and_only_then() {
         assert_eq!(sent[0].time_s, t, "stamped with the step's time");
         assert_eq!(setpoints(&out).len(), 1);
     }
+}
+
+/// Agent 1 of [`FORMATION`] flown by the robust law, 2.5 m above a landmark at (5, 5) whose
+/// anchor is `anchor_altitude_m` up, told of a `height_std_m` height error: the std of q̂ it
+/// broadcasts, period by period (`None` before its estimate).
+fn formation_q_stds_over_2d_flight(height_std_m: f64, anchor_altitude_m: f64) -> Vec<Option<f64>> {
+    let text = FORMATION
+        .replace(
+            "kind = \"paper\"",
+            &format!("kind = \"robust\"\nrange_std_m = 0.05\nheight_std_m = {height_std_m}"),
+        )
+        .replace(
+            "engage = \"pilot\"",
+            &format!("engage = \"pilot\"\nanchor_altitude_m = {anchor_altitude_m}"),
+        );
+    let mut b = AgentBench::of(&text, 0);
+    let slant = |p: [f64; 3]| {
+        ((p[0] - 5.0).powi(2) + (p[1] - 5.0).powi(2) + (p[2] + anchor_altitude_m).powi(2)).sqrt()
+    };
+    let mut stds = Vec::new();
+    for k in 0..400 {
+        let p = b.position;
+        b.range(0, slant(p) + 0.01 * (k as f64 * 0.7).sin());
+        let out = b.tick(if k < 5 { PX4_POSCTL } else { PX4_OFFBOARD }, true);
+        if let Some(v) = setpoints(&out).last() {
+            b.position = [p[0] + v[0] * PERIOD_S, p[1] + v[1] * PERIOD_S, p[2]];
+        }
+        stds.push(broadcasts(&out).first().and_then(|s| s.q_std_m));
+    }
+    stds
+}
+
+#[test]
+fn a_2d_formation_weighs_its_landmark_range_by_the_projections_height_sensitivity() {
+    // WHEN the agent flies 2.5 m above a landmark on the ground, told of a 1 m height error
+    let told = formation_q_stds_over_2d_flight(1.0, 0.0);
+    let untold = formation_q_stds_over_2d_flight(0.0, 0.0);
+    let tracked = |s: &[Option<f64>]| s.iter().filter(|v| v.is_some()).count();
+    assert!(tracked(&untold) > 100, "the untold flight never tracked");
+    assert!(tracked(&told) > 100, "the told flight never tracked");
+    // THEN its landmark range weighs less and its q̂ is less sure of itself
+    let last = |s: &[Option<f64>]| s.iter().rev().find_map(|v| *v).unwrap();
+    assert!(
+        last(&told) > 1.2 * last(&untold),
+        "told {} m, untold {} m",
+        last(&told),
+        last(&untold)
+    );
+    // WHEN the anchor is at the vehicle's height there is nothing to project, and the same
+    // height error changes nothing
+    assert_eq!(
+        formation_q_stds_over_2d_flight(1.0, 2.5),
+        formation_q_stds_over_2d_flight(0.0, 2.5)
+    );
 }
 
 #[test]

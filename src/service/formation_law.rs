@@ -163,13 +163,14 @@ impl FormationLaw {
 
     /// One step at `now_s` (receiver clock). `ranges` are the tag's latest per peer; those new
     /// since the last step and from in-neighbours are fed, the landmark's through
-    /// `landmark_range` (the 2-D law removes the vertical separation).
+    /// `landmark_range`, which gives the range the law takes and its sensitivity to the height
+    /// estimate (the 2-D law removes the vertical separation).
     pub fn step(
         &mut self,
         now_s: f64,
         displacement_m: Ned,
         ranges: &[PeerRange],
-        landmark_range: impl Fn(f64) -> f64,
+        landmark_range: impl Fn(f64) -> (f64, f64),
     ) -> Result<(AgentOutput, Option<f64>), FormationStepError> {
         let mut fed = Vec::new();
         let mut landmark_m = None;
@@ -188,17 +189,18 @@ impl FormationLaw {
             {
                 continue;
             }
-            let range_m = if node.is_landmark() {
-                let d = landmark_range(r.range_m);
+            let sample = if node.is_landmark() {
+                let (d, height_sensitivity) = landmark_range(r.range_m);
                 landmark_m = Some(d);
-                d
+                RangeSample {
+                    peer: node,
+                    range_m: d,
+                    height_sensitivity,
+                }
             } else {
-                r.range_m
+                RangeSample::measured(node, r.range_m)
             };
-            fed.push(RangeSample {
-                peer: node,
-                range_m,
-            });
+            fed.push(sample);
             fed_rx.push((r.peer, r.rx_s));
         }
         let states: Vec<AgentState> = self.senders.iter().map(|s| s.latest).collect();

@@ -2,6 +2,7 @@
 //! silent, and "in formation" (station kept, not an end).
 
 use super::*;
+use crate::geometry::horizontal_range_with_sensitivity;
 use crate::vocabulary::vehicle::FormationState;
 
 /// How many copies of the "mission ended" state go out in each period of finishing: a lossy
@@ -83,9 +84,11 @@ impl MissionControl {
         };
         let dimension = self.dimension;
         let anchor_down_m = -self.settings.anchor_altitude_m;
+        // 2-D: horizontal, weighed by how far the height estimate's error moves it (the
+        // docking flight's projection).
         let landmark_range = |d: f64| match dimension {
-            Dimension::Two => horizontal_range(d, position.z - anchor_down_m),
-            Dimension::Three => d,
+            Dimension::Two => horizontal_range_with_sensitivity(d, position.z - anchor_down_m),
+            Dimension::Three => (d, 0.0),
         };
         let ranges = std::mem::take(&mut agent.peer_ranges);
         let stepped = agent.law.step(now, phi, &ranges, landmark_range);
