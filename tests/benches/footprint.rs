@@ -7,7 +7,12 @@
 //! cargo build --release --workspace        # rangedock and rangedock-sitl
 //! RANGEDOCK_PYTHON=target/ci-venv/bin/python cargo bench --bench footprint
 //! cargo bench --bench footprint -- --duration-s 15 --rates 50 --no-variants   # a short run
+//! cargo bench --bench footprint -- --duration-s 40 --rates 50 --no-variants --no-peers --bare
 //! ```
+//!
+//! The variants include a bare loop (`--bare` adds it alone): this bench's own binary, run as
+//! a process that does only what a once-per-period service must on this link (see
+//! [`bare_loop`]), to show what the machine charges for the wake-ups themselves.
 //!
 //! Per process, over a steady-state window (default 60 s, `--duration-s` or
 //! `FOOTPRINT_DURATION_S`) that starts `--settle-s` after the loop is running (rangedock: phase
@@ -41,6 +46,8 @@ use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavMessage};
 use mavlink::{MavHeader, MavlinkVersion};
 use rangedock::autopilot::translate::VehicleEvent;
 use rangedock::flightlog::StepRecord;
+use rangedock::geometry::Ned;
+use rangedock::service::streams::PLAN;
 
 type Result<T> = std::result::Result<T, String>;
 
@@ -61,6 +68,8 @@ struct Options {
     peers: bool,
     /// Also the variants that show what the trim and the per-tick reads save.
     variants: bool,
+    /// Also the bare loop (with the variants, or alone with `--bare`).
+    bare: bool,
     python: Option<String>,
 }
 
@@ -74,6 +83,7 @@ fn options() -> Result<Options> {
         rates_hz: vec![10.0, 50.0],
         peers: true,
         variants: true,
+        bare: false,
         python: std::env::var("RANGEDOCK_PYTHON")
             .ok()
             .filter(|p| !p.is_empty()),
@@ -96,6 +106,7 @@ fn options() -> Result<Options> {
             }
             "--no-peers" => o.peers = false,
             "--no-variants" => o.variants = false,
+            "--bare" => o.bare = true,
             other => {
                 return Err(format!(
                     "unknown argument {other:?}; flags: --duration-s S, --settle-s S, \
@@ -717,6 +728,137 @@ fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, variant: Variant) ->
     })
 }
 
+/// `--bare-loop ADDRESS RATE_HZ MAX_S` (the bench runs itself so, as a process of its own):
+/// the least a service that wakes once per period does on this link, and nothing else. It asks
+/// the SITL for the streams rangedock asks for ([`PLAN`]), then each period sleeps to its
+/// deadline, drains the socket and decodes every frame as rangedock does, and sends one
+/// zero-velocity setpoint; a heartbeat every second. No UWB tag, law, controller, records or
+/// tokio: what it costs is a floor under any design that keeps one wake-up per period here.
+fn bare_loop(address: &str, rate_hz: f64, max_s: f64) -> Result<()> {
+    use rangedock::autopilot::translate::{companion_heartbeat, velocity_setpoint};
+    use rangedock::autopilot::{signing, udp_peer};
+    let socket = UdpSocket::bind("127.0.0.1:0").map_err(|e| e.to_string())?;
+    socket.connect(address).map_err(|e| e.to_string())?;
+    socket.set_nonblocking(true).map_err(|e| e.to_string())?;
+    let mut sequence = 0u8;
+    let mut send = |message: &MavMessage| -> Result<()> {
+        let header = MavHeader {
+            system_id: 1,
+            component_id: rangedock::autopilot::link::COMPANION_COMPONENT_ID,
+            sequence,
+        };
+        sequence = sequence.wrapping_add(1);
+        let mut frame = Vec::with_capacity(64);
+        mavlink::write_versioned_msg(&mut frame, MavlinkVersion::V2, header, message)
+            .map_err(|e| e.to_string())?;
+        match socket.send(&frame) {
+            Ok(_) => Ok(()),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Ok(()),
+            Err(e) => Err(e.to_string()),
+        }
+    };
+    let stream_requests: Vec<MavMessage> = PLAN
+        .iter()
+        .map(|&(id, rate)| {
+            MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                target_system: 1,
+                target_component: 1,
+                command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                confirmation: 0,
+                param1: id as f32,
+                param2: rate.map_or(-1.0, |hz| (1e6 / hz) as f32),
+                ..Default::default()
+            })
+        })
+        .collect();
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
+    let start = Instant::now();
+    let mut deadline = start;
+    let mut buffer = vec![0u8; 65_536];
+    let mut frames = 0u64;
+    let mut last_second = None;
+    while start.elapsed().as_secs_f64() < max_s {
+        deadline += period;
+        let now = Instant::now();
+        if deadline > now {
+            std::thread::sleep(deadline - now);
+        }
+        loop {
+            match socket.recv(&mut buffer) {
+                Ok(length) => {
+                    for frame in udp_peer::frames_in(&buffer[..length]) {
+                        if signing::decode(&frame).is_ok() {
+                            frames += 1;
+                        }
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                // Nobody listening yet (the SITL not up): keep the pace.
+                Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => break,
+                Err(e) => return Err(e.to_string()),
+            }
+        }
+        let second = start.elapsed().as_secs();
+        if last_second != Some(second) {
+            last_second = Some(second);
+            send(&companion_heartbeat())?;
+            // The stream requests, once a second for the first three (no ACK is awaited).
+            if second < 3 {
+                for request in &stream_requests {
+                    send(request)?;
+                }
+            } else if second == 3 {
+                println!("STEADY {frames}");
+            }
+        }
+        let time_boot_ms = (start.elapsed().as_secs_f64() * 1e3) as u32;
+        send(&velocity_setpoint(1, time_boot_ms, &Ned::zeros(), 0.0))?;
+    }
+    Ok(())
+}
+
+fn run_bare_loop(bin: &Binaries, o: &Options, rate_hz: f64) -> Result<Row> {
+    let mut procs = Procs::default();
+    let dir = scratch_dir(&format!("bare-{rate_hz}"))?;
+    let bound_s = o.duration_s + o.settle_s + 60.0;
+    let sitl = start_sitl(bin, &dir, None, false, bound_s, &mut procs)?;
+    let me = std::env::current_exe().map_err(|e| e.to_string())?;
+    let mut child = Command::new(me)
+        .args([
+            "--bare-loop",
+            &sitl.local,
+            &rate_hz.to_string(),
+            &format!("{bound_s:.0}"),
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .map_err(|e| e.to_string())?;
+    let lines = lines_of(child.stdout.take().ok_or("no bare-loop stdout")?);
+    let pid = procs.add("bare loop", child);
+    let steady = wait_line(&lines, "STEADY", Duration::from_secs(30))?;
+    if steady.trim() == "STEADY 0" {
+        return Err("the bare loop heard nothing from the SITL".to_owned());
+    }
+    std::thread::sleep(Duration::from_secs_f64(o.settle_s));
+    let window = measure(&[pid], o.duration_s, &mut procs)?;
+    drop(procs);
+    let received = received(&sitl.setpoints, &window);
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(Row {
+        process: BARE_LOOP.to_owned(),
+        rate_hz,
+        usage: window.usage[0].clone(),
+        received: Some(received),
+        ages: None,
+    })
+}
+
+/// The bare loop's row label.
+const BARE_LOOP: &str =
+    "bare loop: sleep to the tick, drain and decode, one setpoint (no tag, law, records, tokio)";
+
 fn peer_script(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/benches/peers")
@@ -925,9 +1067,14 @@ fn print_tables(rows: &[Row], o: &Options) {
         }
     }
     println!();
-    println!("rangedock's threads: CPU (% of one core) and wake-ups (context switches) per second");
+    println!(
+        "rangedock's threads (and the bare loop's): CPU (% of one core) and wake-ups (context switches) per second"
+    );
     println!();
-    for r in rows.iter().filter(|r| r.ages.is_some()) {
+    for r in rows
+        .iter()
+        .filter(|r| r.ages.is_some() || r.process == BARE_LOOP)
+    {
         let threads: Vec<String> = r
             .usage
             .threads
@@ -1001,6 +1148,22 @@ fn targets(rows: &[Row], o: &Options) {
 }
 
 fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some("--bare-loop") {
+        let run = || -> Result<()> {
+            let [_, _, address, rate, max_s] = &args[..] else {
+                return Err("--bare-loop ADDRESS RATE_HZ MAX_S".to_owned());
+            };
+            let rate: f64 = rate.parse().map_err(|e| format!("{rate}: {e}"))?;
+            let max_s: f64 = max_s.parse().map_err(|e| format!("{max_s}: {e}"))?;
+            bare_loop(address, rate, max_s)
+        };
+        if let Err(e) = run() {
+            eprintln!("bare loop: {e}");
+            std::process::exit(2);
+        }
+        return;
+    }
     let o = match options() {
         Ok(o) => o,
         Err(e) => {
@@ -1060,6 +1223,14 @@ fn main() {
                 variant.label(),
                 rate,
                 run_rangedock(&bin, &o, rate, variant).map(|r| vec![r]),
+            );
+        }
+        if o.variants || o.bare {
+            eprintln!("bare loop at {rate} Hz …");
+            push(
+                BARE_LOOP,
+                rate,
+                run_bare_loop(&bin, &o, rate).map(|r| vec![r]),
             );
         }
         if let Some(py) = &python {
