@@ -457,6 +457,15 @@ fn non_negative(key: &str, value: f64) -> Result<(), MissionError> {
     }
 }
 
+/// Finite, ≥ 0 and at most `max` (`unit` follows the bound in the message).
+fn non_negative_at_most(key: &str, value: f64, max: f64, unit: &str) -> Result<f64, MissionError> {
+    non_negative(key, value)?;
+    if value > max {
+        return Err(invalid(key, value, format!("must be ≤ {max}{unit}")));
+    }
+    Ok(value)
+}
+
 fn format_vector(v: &[f64]) -> String {
     let parts: Vec<String> = v.iter().map(|x| x.to_string()).collect();
     format!("[{}]", parts.join(", "))
@@ -554,30 +563,18 @@ fn robust_params(e: &EstimatorSection, range_std_m: f64) -> Result<RobustParams,
         },
         excitation_uncertainty_gain: kappa,
         acquisition_radius_m: positive("estimator.acquisition_radius_m", radius_m)?,
-        range_bias_std_m: {
-            let v = e.range_bias_std_m.unwrap_or(d.range_bias_std_m);
-            non_negative("estimator.range_bias_std_m", v)?;
-            if v > MAX_RANGE_BIAS_M {
-                return Err(invalid(
-                    "estimator.range_bias_std_m",
-                    v,
-                    format!("must be ≤ {MAX_RANGE_BIAS_M} m"),
-                ));
-            }
-            v
-        },
-        range_bias_slope_std: {
-            let v = e.range_bias_slope_std.unwrap_or(d.range_bias_slope_std);
-            non_negative("estimator.range_bias_slope_std", v)?;
-            if v > MAX_RANGE_BIAS_SLOPE {
-                return Err(invalid(
-                    "estimator.range_bias_slope_std",
-                    v,
-                    format!("must be ≤ {MAX_RANGE_BIAS_SLOPE} (m per m of distance)"),
-                ));
-            }
-            v
-        },
+        range_bias_std_m: non_negative_at_most(
+            "estimator.range_bias_std_m",
+            e.range_bias_std_m.unwrap_or(d.range_bias_std_m),
+            MAX_RANGE_BIAS_M,
+            " m",
+        )?,
+        range_bias_slope_std: non_negative_at_most(
+            "estimator.range_bias_slope_std",
+            e.range_bias_slope_std.unwrap_or(d.range_bias_slope_std),
+            MAX_RANGE_BIAS_SLOPE,
+            " (m per m of distance)",
+        )?,
         height_std_m,
         acquisition_weave: match e.acquisition_weave {
             None => d.acquisition_weave,

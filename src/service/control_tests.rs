@@ -1262,6 +1262,23 @@ fn a_formation_agent_broadcasts_its_state_every_step_it_flies_and_only_then() {
     }
 }
 
+/// Told of a height error, a 2-D flight over a ground landmark tracks and ends less sure of its
+/// estimate than the same flight untold (`stds`: the estimate's std per period, `None` before
+/// it, as recorded or broadcast).
+fn assert_told_flight_is_less_sure(told: &[Option<f64>], untold: &[Option<f64>]) {
+    let tracked = |s: &[Option<f64>]| s.iter().filter(|v| v.is_some()).count();
+    assert!(tracked(untold) > 100, "the untold flight never tracked");
+    assert!(tracked(told) > 100, "the told flight never tracked");
+    // The docked hold records no estimate: the last period that had one.
+    let last = |s: &[Option<f64>]| s.iter().rev().find_map(|v| *v).unwrap();
+    assert!(
+        last(told) > 1.2 * last(untold),
+        "told {} m, untold {} m",
+        last(told),
+        last(untold)
+    );
+}
+
 /// Agent 1 of [`FORMATION`] flown by the robust law, 2.5 m above a landmark at (5, 5) whose
 /// anchor is `anchor_altitude_m` up, told of a `height_std_m` height error: the std of q̂ it
 /// broadcasts, period by period (`None` before its estimate).
@@ -1297,17 +1314,8 @@ fn a_2d_formation_weighs_its_landmark_range_by_the_projections_height_sensitivit
     // WHEN the agent flies 2.5 m above a landmark on the ground, told of a 1 m height error
     let told = formation_q_stds_over_2d_flight(1.0, 0.0);
     let untold = formation_q_stds_over_2d_flight(0.0, 0.0);
-    let tracked = |s: &[Option<f64>]| s.iter().filter(|v| v.is_some()).count();
-    assert!(tracked(&untold) > 100, "the untold flight never tracked");
-    assert!(tracked(&told) > 100, "the told flight never tracked");
     // THEN its landmark range weighs less and its q̂ is less sure of itself
-    let last = |s: &[Option<f64>]| s.iter().rev().find_map(|v| *v).unwrap();
-    assert!(
-        last(&told) > 1.2 * last(&untold),
-        "told {} m, untold {} m",
-        last(&told),
-        last(&untold)
-    );
+    assert_told_flight_is_less_sure(&told, &untold);
     // WHEN the anchor is at the vehicle's height there is nothing to project, and the same
     // height error changes nothing
     assert_eq!(
@@ -1979,18 +1987,8 @@ fn in_2d_ranges_are_weighed_by_how_far_the_projection_moves_them_per_metre_of_he
     // WHEN the vehicle flies 2.5 m above a landmark on the ground, told of a 1 m height error
     let told = landmark_stds_over_2d_flight(1.0, 2.5, 0.0);
     let untold = landmark_stds_over_2d_flight(0.0, 2.5, 0.0);
-    let tracked = |s: &[Option<f64>]| s.iter().filter(|v| v.is_some()).count();
-    assert!(tracked(&untold) > 100, "the untold flight never tracked");
-    assert!(tracked(&told) > 100, "the told flight never tracked");
     // THEN its ranges weigh less and its estimate is less sure of itself
-    // The docked hold records no estimate: the last period that had one.
-    let last = |s: &[Option<f64>]| s.iter().rev().find_map(|v| *v).unwrap();
-    assert!(
-        last(&told) > 1.2 * last(&untold),
-        "told {} m, untold {} m",
-        last(&told),
-        last(&untold)
-    );
+    assert_told_flight_is_less_sure(&told, &untold);
     // WHEN the anchor is at the vehicle's height there is nothing to project, and the same
     // height error changes nothing
     assert_eq!(

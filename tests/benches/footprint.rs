@@ -728,6 +728,30 @@ fn run_rangedock(bin: &Binaries, o: &Options, rate_hz: f64, variant: Variant) ->
     })
 }
 
+/// Settles, measures `pid` over the window, and makes its row from what the SITL received.
+fn measured_row(
+    o: &Options,
+    pid: u32,
+    mut procs: Procs,
+    sitl: &Sitl,
+    dir: &Path,
+    process: &str,
+    rate_hz: f64,
+) -> Result<Row> {
+    std::thread::sleep(Duration::from_secs_f64(o.settle_s));
+    let window = measure(&[pid], o.duration_s, &mut procs)?;
+    drop(procs);
+    let received = received(&sitl.setpoints, &window);
+    let _ = std::fs::remove_dir_all(dir);
+    Ok(Row {
+        process: process.to_owned(),
+        rate_hz,
+        usage: window.usage[0].clone(),
+        received: Some(received),
+        ages: None,
+    })
+}
+
 /// `--bare-loop ADDRESS RATE_HZ MAX_S` (the bench runs itself so, as a process of its own):
 /// the least a service that wakes once per period does on this link, and nothing else. It asks
 /// the SITL for the streams rangedock asks for ([`PLAN`]), then each period sleeps to its
@@ -841,18 +865,7 @@ fn run_bare_loop(bin: &Binaries, o: &Options, rate_hz: f64) -> Result<Row> {
     if steady.trim() == "STEADY 0" {
         return Err("the bare loop heard nothing from the SITL".to_owned());
     }
-    std::thread::sleep(Duration::from_secs_f64(o.settle_s));
-    let window = measure(&[pid], o.duration_s, &mut procs)?;
-    drop(procs);
-    let received = received(&sitl.setpoints, &window);
-    let _ = std::fs::remove_dir_all(&dir);
-    Ok(Row {
-        process: BARE_LOOP.to_owned(),
-        rate_hz,
-        usage: window.usage[0].clone(),
-        received: Some(received),
-        ages: None,
-    })
+    measured_row(o, pid, procs, &sitl, &dir, BARE_LOOP, rate_hz)
 }
 
 /// The bare loop's row label.
@@ -901,18 +914,7 @@ fn run_pymavlink(bin: &Binaries, o: &Options, python: &str, rate_hz: f64) -> Res
             dir.join("peer.log").display()
         )
     })?;
-    std::thread::sleep(Duration::from_secs_f64(o.settle_s));
-    let window = measure(&[pid], o.duration_s, &mut procs)?;
-    drop(procs);
-    let received = received(&sitl.setpoints, &window);
-    let _ = std::fs::remove_dir_all(&dir);
-    Ok(Row {
-        process: "pymavlink loop".to_owned(),
-        rate_hz,
-        usage: window.usage[0].clone(),
-        received: Some(received),
-        ages: None,
-    })
+    measured_row(o, pid, procs, &sitl, &dir, "pymavlink loop", rate_hz)
 }
 
 fn run_mavsdk(bin: &Binaries, o: &Options, python: &str, rate_hz: f64) -> Result<Vec<Row>> {
