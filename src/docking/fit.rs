@@ -276,8 +276,9 @@ pub fn with_range_bias(
         information += h * h.transpose() * (w / sigma2);
         gradient += h * (w * r / sigma2);
     }
-    // A term left out, and z in 2-D, gets unit information decoupled from the rest, and zero
-    // covariance after the inverse: the other terms come out as without it.
+    // A term left out, and z in 2-D (whose row is zero: u_z = 0), gets unit information
+    // decoupled from the rest, and zero covariance after the inverse: the other terms come out
+    // as without it.
     let mut fixed = Vec::with_capacity(3);
     if dimension == Dimension::Two {
         fixed.push(2);
@@ -296,12 +297,7 @@ pub fn with_range_bias(
                 information[(j, i)] = 0.0;
             }
         }
-        // z in 2-D keeps its (zero) share of the normal equations plus one, as before.
-        information[(i, i)] = if i == 2 {
-            information[(i, i)] + 1.0
-        } else {
-            1.0
-        };
+        information[(i, i)] = 1.0;
         gradient[i] = 0.0;
     }
     let mut covariance = information.cholesky()?.inverse();

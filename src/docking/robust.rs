@@ -355,6 +355,7 @@ impl RobustLaw {
             self.robust.range_bias_std_m,
             self.robust.range_bias_slope_std,
         );
+        let estimates_bias = self.estimates_bias();
         let height_std_m = self.robust.height_std_m;
         let Phase::Acquire {
             samples,
@@ -405,7 +406,7 @@ impl RobustLaw {
                     covariance,
                 )
             };
-            let (state, covariance) = if bias_priors.0 > 0.0 || bias_priors.1 > 0.0 {
+            let (state, covariance) = if estimates_bias {
                 fit::with_range_bias(samples, dimension, &f, bias_priors, &fit_params)
                     .unwrap_or_else(theta_only)
             } else {

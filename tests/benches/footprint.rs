@@ -42,7 +42,7 @@ use std::process::{Child, ChildStdout, Command, Stdio};
 use std::sync::mpsc::{self, Receiver};
 use std::time::{Duration, Instant, SystemTime};
 
-use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavMessage};
+use mavlink::dialects::common::{MavCmd, MavMessage};
 use mavlink::{MavHeader, MavlinkVersion};
 use rangedock::autopilot::translate::VehicleEvent;
 use rangedock::flightlog::StepRecord;
@@ -626,23 +626,24 @@ fn restore_default_streams(sitl: &Sitl) -> Result<()> {
     // (message id, interval µs; 0 = the stack's default)
     let wanted: [(u32, f32); 3] = [(33, 0.0), (1, 0.0), (30, 0.0)];
     for (id, interval_us) in wanted {
-        let message = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            target_system: 1,
-            target_component: 1,
-            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-            confirmation: 0,
-            param1: id as f32,
-            param2: interval_us,
-            ..Default::default()
-        });
-        let mut frame = Vec::new();
-        mavlink::write_versioned_msg(&mut frame, MavlinkVersion::V2, header, &message)
-            .map_err(|e| e.to_string())?;
+        let message = rangedock::autopilot::translate::command(
+            1,
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [id as f32, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
         socket
-            .send_to(&frame, &sitl.local)
+            .send_to(&frame(header, &message)?, &sitl.local)
             .map_err(|e| e.to_string())?;
     }
     Ok(())
+}
+
+/// `message` as one MAVLink 2 frame.
+fn frame(header: MavHeader, message: &MavMessage) -> Result<Vec<u8>> {
+    let mut frame = Vec::with_capacity(64);
+    mavlink::write_versioned_msg(&mut frame, MavlinkVersion::V2, header, message)
+        .map_err(|e| e.to_string())?;
+    Ok(frame)
 }
 
 /// How the service is run.
@@ -759,7 +760,9 @@ fn measured_row(
 /// zero-velocity setpoint; a heartbeat every second. No UWB tag, law, controller, records or
 /// tokio: what it costs is a floor under any design that keeps one wake-up per period here.
 fn bare_loop(address: &str, rate_hz: f64, max_s: f64) -> Result<()> {
-    use rangedock::autopilot::translate::{companion_heartbeat, velocity_setpoint};
+    use rangedock::autopilot::translate::{
+        companion_heartbeat, message_interval, velocity_setpoint,
+    };
     use rangedock::autopilot::{signing, udp_peer};
     let socket = UdpSocket::bind("127.0.0.1:0").map_err(|e| e.to_string())?;
     socket.connect(address).map_err(|e| e.to_string())?;
@@ -772,28 +775,16 @@ fn bare_loop(address: &str, rate_hz: f64, max_s: f64) -> Result<()> {
             sequence,
         };
         sequence = sequence.wrapping_add(1);
-        let mut frame = Vec::with_capacity(64);
-        mavlink::write_versioned_msg(&mut frame, MavlinkVersion::V2, header, message)
-            .map_err(|e| e.to_string())?;
-        match socket.send(&frame) {
+        match socket.send(&frame(header, message)?) {
             Ok(_) => Ok(()),
             Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Ok(()),
             Err(e) => Err(e.to_string()),
         }
     };
+    // As the service encodes them (`None`, off: rate 0).
     let stream_requests: Vec<MavMessage> = PLAN
         .iter()
-        .map(|&(id, rate)| {
-            MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-                target_system: 1,
-                target_component: 1,
-                command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-                confirmation: 0,
-                param1: id as f32,
-                param2: rate.map_or(-1.0, |hz| (1e6 / hz) as f32),
-                ..Default::default()
-            })
-        })
+        .map(|&(id, rate)| message_interval(1, id, rate.unwrap_or(0.0)))
         .collect();
     let period = Duration::from_secs_f64(1.0 / rate_hz);
     let start = Instant::now();
